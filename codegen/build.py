@@ -1,0 +1,151 @@
+"""Generate and compile a plant's library under ``generated/``, atomically and reproducibly.
+
+The library directory is named by a hash of what determines it
+(:mod:`codegen.fingerprint`); it is built in a temporary directory, its
+``meta.json`` written last, then renamed into place, so an interrupted build
+leaves nothing that loads and two concurrent builds cannot corrupt each other.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import sympy as sp
+
+from . import config as cfgmod
+from .controller import Derivation, Variant
+from .emit import loop_source, program_function, rk4_step
+from .errors import ToolchainError
+from .fingerprint import CFLAGS, default_parameterization, file_sha256, is_valid, library_dir
+from .lagrange import derive
+from .model import parse_model
+from .regressor import parameterize
+
+GENERATED = cfgmod.ROOT / "generated"
+LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
+
+
+def derive_plant(cfg: dict, parameterization: str | None = None):
+    """(model, dynamics, parameterization) of a loaded config."""
+    model = parse_model(cfg["name"], cfg["model"], where=cfg.get("path", cfg["name"]))
+    dyn = derive(model)
+    par = parameterize(dyn, parameterization or default_parameterization(cfg["model"]))
+    return model, dyn, par
+
+
+def variants(model):
+    algos = ["exact", "approximated"] if model.elastic else ["exact"]
+    return [Variant(a, ad) for a in algos for ad in (False, True)]
+
+
+def build(plant: str, config_dir=None, out_dir=None, log=None) -> Path:
+    """Generate and compile the library of ``plant`` if needed; returns its directory."""
+    cfg = cfgmod.load(plant, config_dir)
+    dest, fp = library_dir(cfg, out_dir or GENERATED)
+    if is_valid(dest, fp):
+        return dest
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{dest.name}-", dir=dest.parent))
+    try:
+        _generate(cfg, tmp, fp, log or (lambda s: None))
+        if dest.exists():          # stale or broken (hash matched, files did not), or a race
+            if is_valid(dest, fp):
+                shutil.rmtree(tmp, ignore_errors=True)
+                return dest
+            shutil.rmtree(dest, ignore_errors=True)
+        try:
+            os.rename(tmp, dest)
+        except OSError:
+            if not is_valid(dest, fp):
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return dest
+
+
+def _generate(cfg, tmp: Path, fp: str, log):
+    name = cfg["name"]
+    timings = {}
+    t0 = time.perf_counter()
+    model, dyn, par = derive_plant(cfg)
+    funcs, meta_variants = [], {}
+    # plant-level functions: true-plant matrices and the estimates' values p(params)
+    from .emit import Translator
+    th = ca.SX.sym("params", len(model.parameters))
+    q, qd = ca.SX.sym("q", len(model.coordinates)), ca.SX.sym("qd", len(model.coordinates))
+    tr = Translator({**dict(zip(model.param_symbols(), [th[i] for i in range(th.numel())])),
+                     **dict(zip(model.q, [q[i] for i in range(q.numel())])),
+                     **dict(zip(model.deriv(1), [qd[i] for i in range(qd.numel())]))})
+    funcs.append(ca.Function("model", [q, qd, th], [tr.matrix(dyn.H), tr.matrix(dyn.C),
+                             tr.matrix(dyn.g), tr.matrix(dyn.K)],
+                             ["q", "qd", "params"], ["H", "C", "g", "K"], {"cse": True}))
+    funcs.append(ca.Function("to_p", [th], [tr.matrix(sp.Matrix(par.to_p))],
+                             ["params"], ["p"], {"cse": True}))
+    tsym = ca.SX.sym("t")
+    trj = ca.SX.sym("traj", len(model.traj_parameters))
+    tr.env[model.syms["t"]] = tsym
+    tr.env.update({model.syms[n]: trj[i] for i, n in enumerate(model.traj_parameters)})
+    qld = sp.Matrix([model.desired[c] for c in model.links])
+    t_s = model.syms["t"]
+    funcs.append(ca.Function("desired", [tsym, th, trj],
+                             [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(3)],
+                             ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
+    programs = {}
+    for v in variants(model):
+        d = Derivation(par, v)
+        programs[v.name] = (d, d.controller(), d.dynamics())
+    timings["derive_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    loops = []
+    for vname, (d, cprog, dprog) in programs.items():
+        ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
+        dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
+        steps = [rk4_step(f"step_{vname}", ctrl, dynf, continuous=False)]
+        if d.v.algorithm == "exact":
+            steps.append(rk4_step(f"stepc_{vname}", ctrl, dynf, continuous=True))
+        funcs += [ctrl, dynf] + steps
+        loops += [loop_source(s) for s in steps]
+        y_names = ([f"{c}_r" for c in d.M] + [f"{c}_r_dot" for c in d.M] +
+                   [f"{c}_r_ddot" for c in d.M] if model.elastic else [])
+        if d.v.adaptive:
+            y_names += [f"{s.name}_hat_dot" for s in d.p]
+        meta_variants[vname] = {
+            "state": d.state_names(), "memory": [s.name for s in d.memory_symbols()],
+            "theta": [n for n, _ in d.theta_symbols()], "y": y_names,
+            "n_instructions": {f.name(): f.n_instructions() for f in [ctrl, dynf] + steps},
+        }
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
+    for f in funcs:
+        cg.add(f)
+    cg.generate(str(tmp) + os.sep)
+    (tmp / "loops.c").write_text(
+        f'#include <math.h>\n#include "{name}.h"\n' + "".join(loops))
+    timings["codegen_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    lib = f"lib{name}.so"
+    cmd = ["gcc", *CFLAGS, "-o", lib, f"{name}.c", "loops.c", "-lm"]
+    proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise ToolchainError(f"compiling the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
+    timings["compile_s"] = time.perf_counter() - t2
+    log(f"{name}: derived in {timings['derive_s']:.1f} s, generated C in "
+        f"{timings['codegen_s']:.1f} s, compiled in {timings['compile_s']:.1f} s")
+    meta = {
+        "plant": name, "fingerprint": fp, "library": lib, "library_sha256": file_sha256(tmp / lib),
+        "parameterization": par.kind, "p": par.names, "coordinates": model.coordinates,
+        "links": model.links, "motors": model.motors, "inputs": list(model.inputs),
+        "parameters": model.parameters, "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
+    }
+    LAST_TIMINGS.clear()
+    LAST_TIMINGS.update(timings)
+    (tmp / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True))
+
+

@@ -1,0 +1,136 @@
+"""Plant config files (TOML): loading and validation of the numbers, no SymPy.
+
+A config has the symbolic ``[model]`` table (it determines the generated code)
+and the numbers users edit: ``[parameters]``, ``[trajectory]``,
+``[gains.fixed]``, ``[gains.adaptive]``, ``[estimate]``, ``[simulation]``.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import tomllib
+from pathlib import Path
+
+from .errors import ConfigError
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = ROOT / "configs" / "plants"
+
+_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation"}
+_MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
+          "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed"}
+_GAINS = {"Lambda", "kappa", "Gamma"}
+_SIM = {"h", "T"}
+
+
+def _suggest(key, allowed):
+    close = difflib.get_close_matches(key, sorted(allowed), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def check_keys(table, allowed, where):
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}: unknown key '{key}'{_suggest(key, allowed)}; "
+                              f"allowed: {sorted(allowed)}")
+
+
+def number(value, where, positive=False, nonnegative=False):
+    """A finite float from a config value, with the project's error otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{where}: must be finite, got {v}")
+    if positive and v <= 0:
+        raise ConfigError(f"{where}: must be positive, got {v}")
+    if nonnegative and v < 0:
+        raise ConfigError(f"{where}: must not be negative, got {v}")
+    return v
+
+
+def vector(value, n, where, positive=False):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * n
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: expected a list of {n} numbers, got {value!r}")
+    if len(value) != n:
+        raise ConfigError(f"{where}: expected {n} values, got {len(value)}")
+    return [number(v, f"{where}[{i}]", positive=positive) for i, v in enumerate(value)]
+
+
+def config_path(plant: str, config_dir=None) -> Path:
+    """Path of a plant's config: a file path, or a name looked up in the config dir."""
+    p = Path(plant)
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ConfigError(f"config file {p} does not exist")
+        return p
+    d = Path(config_dir or os.environ.get("ACTCRC_CONFIG_DIR") or CONFIG_DIR)
+    path = d / f"{plant}.toml"
+    if not path.is_file():
+        names = sorted(f.stem for f in d.glob("*.toml"))
+        raise ConfigError(f"no plant '{plant}' in {d}{_suggest(plant, names)}; plants: {names}")
+    return path
+
+
+def load(plant: str, config_dir=None) -> dict:
+    """Load and validate a plant config; returns the raw dict with ``name`` and ``path`` added."""
+    path = config_path(plant, config_dir)
+    try:
+        with open(path, "rb") as fh:
+            cfg = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    where = str(path)
+    check_keys(cfg, _TOP, where)
+    model = cfg.get("model")
+    if not isinstance(model, dict):
+        raise ConfigError(f"{where}: missing [model] table")
+    check_keys(model, _MODEL, f"{where} [model]")
+    for key in ("coordinates", "parameters", "inputs"):
+        if key not in model:
+            raise ConfigError(f"{where} [model]: missing key '{key}'")
+    params = model["parameters"]
+    validate_parameters(cfg.get("parameters", {}), params, f"{where} [parameters]",
+                        signed=model.get("signed", []))
+    tpars = model.get("trajectory", {}).get("parameters", [])
+    tr = cfg.get("trajectory", {})
+    check_keys(tr, set(tpars), f"{where} [trajectory]")
+    for p in tpars:
+        if p not in tr:
+            raise ConfigError(f"{where} [trajectory]: missing value for '{p}'")
+        number(tr[p], f"{where} [trajectory] {p}")
+    gains = cfg.get("gains", {})
+    check_keys(gains, {"fixed", "adaptive"}, f"{where} [gains]")
+    for kind, g in gains.items():
+        check_keys(g, _GAINS, f"{where} [gains.{kind}]")
+    sim = cfg.get("simulation", {})
+    check_keys(sim, _SIM, f"{where} [simulation]")
+    for k, v in sim.items():
+        number(v, f"{where} [simulation] {k}", positive=True)
+    est = cfg.get("estimate", {})
+    check_keys(est, {"start"}, f"{where} [estimate]")
+    for k, v in est.get("start", {}).items():
+        if k not in params:
+            raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{_suggest(k, params)}")
+        number(v, f"{where} [estimate.start] {k}", nonnegative=True)
+    cfg["name"] = path.stem
+    cfg["path"] = str(path)
+    return cfg
+
+
+def validate_parameters(values, names, where, partial=False, signed=()):
+    """Check a parameter mapping: known names, finite numbers, positive unless ``signed``."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}: expected a mapping of parameter values, got {type(values).__name__}")
+    check_keys(values, set(names), where)
+    out = {}
+    for p in names:
+        if p not in values:
+            if partial:
+                continue
+            raise ConfigError(f"{where}: missing value for parameter '{p}'")
+        out[p] = number(values[p], f"{where} {p}", positive=p not in signed)
+    return out

@@ -1,0 +1,293 @@
+"""Derivation of the controllers as straight-line programs (thesis 2.1, 3.2, 3.3, 4.6).
+
+For a plant with elastic transmissions, q = [q_s, q_e, q_m]:
+
+    D u = H(q, p_hat) qdd_r + C(q, qd, p_hat) qd_r + g(q, p_hat) + K_k q_r + kappa ed_r
+
+row by row: the stiff-link rows give u_s, the elastic-link rows are solved
+for q_mr, the motor rows give u_e. ``qd_mr`` and ``qdd_mr`` are total time
+derivatives along the closed loop (operator ``D_t`` below), with ideal link
+accelerations and jerks from the true plant and ``p_hat' = Gamma W_r^T ed_r``.
+For a rigid plant (no transmissions) the same law is Slotine and Li's basic
+algorithm. The approximated algorithm replaces qdd_l and qdd_mr by two-point
+differences over the sample period h, with a memory z = [qd_l, qd_mr, started].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .errors import ModelError
+from .program import Program
+from .regressor import Parameterization
+
+
+def _S(name):
+    return sp.Symbol(name, real=True)
+
+
+def _vec(names):
+    return [_S(n) for n in names]
+
+
+@dataclass
+class Variant:
+    """One controller variant of a plant."""
+    algorithm: str      # "exact" or "approximated"
+    adaptive: bool
+
+    @property
+    def name(self):
+        return f"{self.algorithm}_{'adaptive' if self.adaptive else 'fixed'}"
+
+
+class Derivation:
+    """Symbols and shared expressions of one (parameterization, variant)."""
+
+    def __init__(self, par: Parameterization, variant: Variant):
+        self.par, self.v = par, variant
+        m = self.m = par.dyn.model
+        if variant.algorithm not in ("exact", "approximated"):
+            raise ModelError(f"algorithm must be 'exact' or 'approximated', got {variant.algorithm!r}")
+        if variant.algorithm == "approximated" and not m.elastic:
+            raise ModelError(f"plant '{m.name}' is rigid: the approximated algorithm differentiates "
+                             "the motor reference, which a rigid plant does not have")
+        self.n = len(m.coordinates)
+        self.L, self.M = m.links, m.motors
+        self.li, self.mi = m.index(self.L), m.index(self.M)
+        self.si, self.ei = m.index(m.stiff_links), m.index(m.elastic_links)
+        self.t = m.syms["t"]
+        self.q, self.qd = list(m.q), list(m.deriv(1))
+        self.qdd, self.q3 = list(m.deriv(2)), list(m.deriv(3))
+        self.des = [_vec(f"{c}_des_{k}" for c in self.L) for k in range(5)]
+        self.lr = [_vec(f"{c}_r{'_' + 'd' * k + 'ot' if k else ''}" for c in self.L) for k in range(5)]
+        self.mr = [_vec(f"{c}_r{'_' + 'd' * k + 'ot' if k else ''}" for c in self.M) for k in range(3)]
+        self.p = list(par.p)
+        self.pd = _vec(f"{s.name}_dot" for s in self.p)
+        self.pdd = _vec(f"{s.name}_ddot" for s in self.p)
+        self.Lam = _vec(f"Lambda_{c}" for c in self.L)
+        self.kap = _vec(f"kappa_{c}" for c in m.coordinates)
+        self.Gam = _vec(f"Gamma_{s.name}" for s in self.p)
+        self.u = _vec(m.inputs)
+        self.ud = _vec(f"{u}_dot" for u in m.inputs)
+        self.plant = {s: _S(f"{s.name}__plant") for s in m.param_symbols()}
+        self.umax = _vec(f"umax_{u}" for u in m.inputs)
+        self.h = _S("h")
+        self.zq = _vec(f"{c}_dot_prev" for c in self.L)
+        self.zm = _vec(f"{c}_r_dot_prev" for c in self.M)
+        self.started = _S("started")
+        # rates of the total time derivative along the closed loop
+        r = {}
+        r.update(zip(self.q, self.qd))
+        r.update(zip(self.qd, self.qdd))
+        r.update(zip([self.qdd[i] for i in self.li], [self.q3[i] for i in self.li]))
+        for k in range(4):
+            r.update(zip(self.des[k], self.des[k + 1]))
+            r.update(zip(self.lr[k], self.lr[k + 1]))
+        if variant.adaptive:
+            r.update(zip(self.p, self.pd))
+            r.update(zip(self.pd, self.pdd))
+        r.update(zip(self.u, self.ud))
+        self.rates = r
+
+    # -- the total time derivative -------------------------------------------------
+    def D_t(self, e):
+        """Total time derivative of a scalar or matrix along the closed loop."""
+        if isinstance(e, sp.MatrixBase):
+            return e.applyfunc(self.D_t)
+        syms = sorted(e.free_symbols & set(self.rates), key=lambda s: s.name)
+        out = sp.Integer(0)
+        for s in syms:
+            out += sp.diff(e, s) * self.rates[s]
+        for i in self.mi:
+            if self.qdd[i] in out.free_symbols:
+                raise ModelError(f"plant '{self.m.name}': the derivative chain needs the motor "
+                                 f"acceleration of '{self.m.coordinates[i]}' (an algebraic loop)")
+        return out
+
+    # -- pieces ----------------------------------------------------------------------
+    def theta_symbols(self):
+        """Ordered (name, symbol) pairs of the flat parameter vector theta."""
+        m, items = self.m, []
+        items += [(f"ctrl.{s.name}", s) for s in self.par.known]
+        if not self.v.adaptive:
+            items += [(f"model.{s.name}", s) for s in self.p]
+        items += [(f"plant.{s.name}", self.plant[s]) for s in m.param_symbols()]
+        items += [(f"Lambda.{c}", s) for c, s in zip(self.L, self.Lam)]
+        items += [(f"kappa.{c}", s) for c, s in zip(m.coordinates, self.kap)]
+        if self.v.adaptive:
+            items += [(f"Gamma.{s.name}", g) for s, g in zip(self.p, self.Gam)]
+        items += [(f"traj.{n}", m.syms[n]) for n in m.traj_parameters]
+        items += [(f"umax.{u}", s) for u, s in zip(m.inputs, self.umax)]
+        return items
+
+    def state_names(self):
+        m = self.m
+        names = list(m.coordinates) + [f"{c}_dot" for c in m.coordinates]
+        if self.v.adaptive:
+            names += [f"{s.name}_hat" for s in self.p]
+        return names + [f"{c}_r" for c in self.L]
+
+    def state_symbols(self):
+        return self.q + self.qd + (self.p if self.v.adaptive else []) + self.lr[0]
+
+    def memory_symbols(self):
+        if self.v.algorithm == "approximated":
+            return self.zq + self.zm + [self.started]
+        return []
+
+    def _common_inputs(self, prog: Program):
+        prog.inputs["t"] = [self.t]
+        prog.inputs["x"] = self.state_symbols()
+
+    def _references(self, prog: Program, upto: int = 2):
+        """Assign desired trajectory derivatives and qd_lr, qdd_lr."""
+        m, t = self.m, self.t
+        base = sp.Matrix([m.desired[c] for c in self.L])
+        for k in range(upto + 1):
+            prog.assign(self.des[k], base.diff(t, k) if k else base)
+        ql = sp.Matrix([self.q[i] for i in self.li])
+        qdl = sp.Matrix([self.qd[i] for i in self.li])
+        Lam = sp.diag(*self.Lam)
+        prog.assign(self.lr[1], sp.Matrix(self.des[1]) + Lam * (sp.Matrix(self.des[0]) - ql))
+        prog.assign(self.lr[2], sp.Matrix(self.des[2]) + Lam * (sp.Matrix(self.des[1]) - qdl))
+
+    def _full_refs(self):
+        """Columns q_r, qd_r, qdd_r over all coordinates (link and motor reference symbols)."""
+        cols = []
+        for k in range(3):
+            col = [None] * self.n
+            for j, i in enumerate(self.li):
+                col[i] = self.lr[k][j]
+            for j, i in enumerate(self.mi):
+                col[i] = self.mr[k][j]
+            cols.append(sp.Matrix(col))
+        return cols
+
+    def law(self):
+        """Right-hand side of the control law, one row per coordinate."""
+        q_r, qd_r, qdd_r = self._full_refs()
+        P = self.par
+        ed_r = qd_r - sp.Matrix(self.qd)
+        return P.H * qdd_r + P.C * qd_r + P.g + P.K * q_r + sp.diag(*self.kap) * ed_r
+
+    def adaptation(self):
+        """p_hat' = Gamma W_r^T ed_r (link rows only; the motor rows of W_r are zero)."""
+        _, qd_r, qdd_r = self._full_refs()
+        W, _ = self.par.regressor(qd_r, qdd_r)
+        ed_r = qd_r - sp.Matrix(self.qd)
+        pd = sp.diag(*self.Gam) * (W.T * ed_r)
+        bad = pd.free_symbols & set(self.mr[1] + self.mr[2] + self.mr[0])
+        if bad:
+            raise ModelError(f"plant '{self.m.name}': the adaptation law needs the motor "
+                             f"references {sorted(map(str, bad))}")
+        return pd
+
+    def plant_terms(self):
+        """True plant H and n = C qd + g + K q, in the plant's own parameter symbols."""
+        dyn = self.par.dyn
+        return dyn.H.subs(self.plant), dyn.n_vec().subs(self.plant)
+
+    # -- programs ------------------------------------------------------------------
+    def controller(self) -> Program:
+        """Controller at (t, x, z): outputs u, y = [q_mr, qd_mr, qdd_mr, p_hat'], z_next."""
+        m, v = self.m, self.v
+        prog = Program()
+        self._common_inputs(prog)
+        prog.inputs["z"] = self.memory_symbols()
+        prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
+        prog.inputs["h"] = [self.h]
+        self._references(prog, upto=4 if m.elastic else 2)
+        Y = self.law()
+        driven = {m.coordinates.index(c): j for j, c in enumerate(m.inputs.values())}
+        mrefs = set(sum(self.mr, []))
+        u_expr = [None] * len(self.u)
+        for i in self.si if m.elastic else range(self.n):
+            e = Y[i]
+            if e.free_symbols & mrefs:
+                raise ModelError(f"plant '{m.name}': the law of '{m.coordinates[i]}' needs the motor reference")
+            u_expr[driven[i]] = e
+        stiff_in = [driven[i] for i in (self.si if m.elastic else range(self.n))]
+        if stiff_in:
+            prog.assign([self.u[j] for j in stiff_in], [u_expr[j] for j in stiff_in])
+        y = []
+        if m.elastic:
+            y = self._elastic_chain(prog, Y, stiff_in)
+            mot_in = [driven[i] for i in self.mi]
+            prog.assign([self.u[j] for j in mot_in], [Y[i] for i in self.mi])
+        elif v.adaptive:
+            prog.assign(self.pd, self.adaptation())
+        if v.adaptive:
+            y += self.pd
+        prog.outputs["u"] = sp.Matrix(self.u)
+        prog.outputs["y"] = sp.Matrix(y)
+        if v.algorithm == "approximated":
+            prog.outputs["z_next"] = sp.Matrix([self.qd[i] for i in self.li] + self.mr[1] + [1])
+        else:
+            prog.outputs["z_next"] = sp.zeros(0, 1)
+        return prog
+
+    def _elastic_chain(self, prog, Y, stiff_in):
+        m, v = self.m, self.v
+        exact = v.algorithm == "exact"
+        H_p, n_p = self.plant_terms()
+        li = self.li
+        Hll = H_p.extract(li, li)
+        Dl = self.par.dyn.D.extract(li, list(range(len(self.u))))
+        u_col = sp.Matrix([self.u[j] if j in stiff_in else 0 for j in range(len(self.u))])
+        qdd_l = [self.qdd[i] for i in li]
+        qd_l = sp.Matrix([self.qd[i] for i in li])
+        Lam = sp.diag(*self.Lam)
+        # link accelerations: ideal (true plant) or two-point difference
+        if exact:
+            prog.solve(qdd_l, Hll, Dl * u_col - n_p.extract(li, [0]))
+        else:
+            prog.assign(qdd_l, self.started * (qd_l - sp.Matrix(self.zq)) / self.h)
+        if v.adaptive:
+            prog.assign(self.pd, self.adaptation())
+        prog.assign(self.lr[3], sp.Matrix(self.des[3]) + Lam * (sp.Matrix(self.des[2]) - sp.Matrix(qdd_l)))
+        # q_mr from the elastic-link rows of the law
+        E = sp.Matrix([Y[i] for i in self.ei])
+        if E.free_symbols & set(self.mr[1] + self.mr[2]):
+            raise ModelError(f"plant '{m.name}': the elastic-link rows need motor reference velocities")
+        A = E.jacobian(sp.Matrix(self.mr[0]))
+        if A.free_symbols & set(self.state_symbols()) or sp.simplify(A.det()) == 0:
+            raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
+        q_mr = A.LUsolve(-E.subs({s: 0 for s in self.mr[0]})).applyfunc(sp.simplify)
+        qd_mr = self.D_t(q_mr)
+        if exact:
+            u_s = sp.Matrix([Y[i] for i in self.si])
+            if stiff_in:
+                prog.assign([self.ud[j] for j in stiff_in], self.D_t(u_s))
+            F = Hll * sp.Matrix(qdd_l) + n_p.extract(li, [0]) - Dl * u_col
+            dF = self.D_t(F)
+            q3_l = [self.q3[i] for i in li]
+            prog.solve(q3_l, Hll, -dF.subs({s: 0 for s in q3_l}))
+            prog.assign(self.lr[4], sp.Matrix(self.des[4]) + Lam * (sp.Matrix(self.des[3]) - sp.Matrix(q3_l)))
+            if v.adaptive:
+                prog.assign(self.pdd, self.D_t(self.adaptation()))
+            prog.assign(self.mr[0], q_mr)
+            prog.assign(self.mr[1], qd_mr)
+            prog.assign(self.mr[2], self.D_t(qd_mr))
+        else:
+            prog.assign(self.mr[0], q_mr)
+            prog.assign(self.mr[1], qd_mr)
+            prog.assign(self.mr[2], self.started * (sp.Matrix(self.mr[1]) - sp.Matrix(self.zm)) / self.h)
+        return self.mr[0] + self.mr[1] + self.mr[2]
+
+    def dynamics(self) -> Program:
+        """Closed-loop state derivative for a given input u: x' = [qd, qdd, p_hat', qd_lr]."""
+        prog = Program()
+        self._common_inputs(prog)
+        prog.inputs["u"] = list(self.u)
+        prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
+        self._references(prog, upto=2)
+        H_p, n_p = self.plant_terms()
+        qdd = prog.solve(_vec(f"{c}_acc" for c in self.m.coordinates), H_p,
+                         self.par.dyn.D * sp.Matrix(self.u) - n_p)
+        rhs = list(self.qd) + list(qdd)
+        if self.v.adaptive:
+            rhs += list(prog.assign(self.pd, self.adaptation()))
+        prog.outputs["xdot"] = sp.Matrix(rhs + self.lr[1])
+        return prog

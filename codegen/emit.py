@@ -1,0 +1,195 @@
+"""SymPy programs -> CasADi functions -> C -> a compiled shared library.
+
+Every plant gets one library holding all its controller variants, the closed
+loop RK4 step of each (sampled: held input; continuous: controller in every
+stage) and a C loop over the step, so that a whole run is compiled code.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import sympy as sp
+
+from .program import Program
+
+_FUNCS = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.asin: ca.asin, sp.acos: ca.acos,
+          sp.atan: ca.atan, sp.exp: ca.exp, sp.log: ca.log, sp.sinh: ca.sinh,
+          sp.cosh: ca.cosh, sp.tanh: ca.tanh}
+
+
+class Translator:
+    """Translate SymPy expressions to CasADi SX, sharing repeated subexpressions."""
+
+    def __init__(self, env):
+        self.env = dict(env)
+        self.memo = {}
+
+    def __call__(self, e):
+        hit = self.memo.get(e)
+        if hit is not None:
+            return hit
+        r = self._tr(e)
+        self.memo[e] = r
+        return r
+
+    def _tr(self, e):
+        if e.is_Symbol:
+            try:
+                return self.env[e]
+            except KeyError:
+                raise KeyError(f"symbol {e} has no value") from None
+        if e.is_Number or e is sp.pi or e.is_NumberSymbol:
+            return ca.SX(float(e))
+        if e.is_Add:
+            args = [self(a) for a in e.args]
+            out = args[0]
+            for a in args[1:]:
+                out = out + a
+            return out
+        if e.is_Mul:
+            args = [self(a) for a in e.args]
+            out = args[0]
+            for a in args[1:]:
+                out = out * a
+            return out
+        if e.is_Pow:
+            b, x = e.args
+            bb = self(b)
+            if x == sp.Rational(1, 2):
+                return ca.sqrt(bb)
+            if x == sp.Rational(-1, 2):
+                return 1 / ca.sqrt(bb)
+            if x.is_Integer:
+                k = int(x)
+                if k == 2:
+                    return bb * bb
+                if k == -1:
+                    return 1 / bb
+                if k == -2:
+                    return 1 / (bb * bb)
+                return ca.constpow(bb, k)
+            if x.is_Rational:
+                return ca.power(bb, float(x))
+            return ca.power(bb, self(x))
+        if e.func is sp.atan2:
+            return ca.atan2(self(e.args[0]), self(e.args[1]))
+        f = _FUNCS.get(e.func)
+        if f is not None:
+            return f(self(e.args[0]))
+        raise NotImplementedError(f"cannot translate {e.func} to CasADi")
+
+    def matrix(self, M):
+        M = sp.Matrix(M)
+        out = ca.SX(M.shape[0], M.shape[1])
+        for i in range(M.shape[0]):
+            for j in range(M.shape[1]):
+                out[i, j] = self(M[i, j])
+        return out
+
+
+def run_program(prog: Program, inputs: dict):
+    """Evaluate ``prog`` on CasADi SX inputs (name -> SX column); returns name -> SX column."""
+    env = {}
+    for name, syms in prog.inputs.items():
+        v = inputs[name]
+        for i, s in enumerate(syms):
+            env[s] = v[i]
+    tr = Translator(env)
+    for st in prog.steps:
+        if st.expr is not None:
+            vals = tr.matrix(st.expr)
+        else:
+            vals = ca.solve(tr.matrix(st.A), tr.matrix(st.b))
+        for i, s in enumerate(st.target):
+            tr.env[s] = vals[i]
+    return {k: tr.matrix(v) if v.shape[0] else ca.SX(0, 1) for k, v in prog.outputs.items()}
+
+
+def sx_inputs(prog: Program, names):
+    return {n: ca.SX.sym(n, len(prog.inputs[n])) for n in names}
+
+
+def program_function(name, prog: Program, in_names, out_names, opts=None):
+    """CasADi Function of a program with the given input and output order."""
+    ins = sx_inputs(prog, in_names)
+    outs = run_program(prog, ins)
+    return ca.Function(name, [ins[n] for n in in_names], [outs[n] for n in out_names],
+                       in_names, out_names, {"cse": True, **(opts or {})})
+
+
+def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool):
+    """One fixed step: controller at t_n held over the step (sampled) or in every stage."""
+    nx, nz = ctrl.size1_in(1), ctrl.size1_in(2)
+    nth = ctrl.size1_in(3)
+    t, h = ca.SX.sym("t"), ca.SX.sym("h")
+    x, z, th = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("theta", nth)
+    umax = th[nth - ctrl.size1_out(0):]
+
+    def held(tt, xx):
+        u, y, zn = ctrl(tt, xx, z, th, h)
+        return ca.fmin(ca.fmax(u, -umax), umax), y, zn
+
+    u0, y0, zn = held(t, x)
+    if continuous:
+        def f(tt, xx):
+            return dyn(tt, xx, held(tt, xx)[0], th)
+    else:
+        def f(tt, xx):
+            return dyn(tt, xx, u0, th)
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(name, [t, x, z, th, h], [xn, u0, y0, zn],
+                       ["t", "x", "z", "theta", "h"], ["x_next", "u", "y", "z_next"], {"cse": True})
+
+
+LOOP_TEMPLATE = r"""
+/* Fixed-step loop over the generated step function {step}. Rows of X, U, Y are
+   time samples t_n = n h, n = 0..N; U[n], Y[n] are the controller output held
+   over [t_n, t_n+1). Stops at the first non-finite or out-of-bound value:
+   info = [valid rows, code (0 ok, 1 non-finite, 2 bound, 3 eval error), signal index]. */
+long long run_{step}(long long N, double h, const double* x0, const double* z0,
+                     const double* theta, double bound_x, double bound_u,
+                     double* X, double* U, double* Y, long long* info) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}];
+  casadi_real w[{sz_w}];
+  double z[{nz1}], zn[{nz1}], xs[{nx}], t;
+  long long n;
+  int i;
+  for (i = 0; i < {nx}; ++i) X[i] = x0[i];
+  for (i = 0; i < {nz}; ++i) z[i] = z0[i];
+  for (n = 0; n <= N; ++n) {{
+    t = (double)n * h;
+    arg[0] = &t; arg[1] = X + n * {nx}; arg[2] = z; arg[3] = theta; arg[4] = &h;
+    res[0] = (n < N) ? X + (n + 1) * {nx} : xs;
+    res[1] = U + n * {nu}; res[2] = Y + n * {ny}; res[3] = zn;
+    if ({step}(arg, res, iw, w, 0)) {{ info[0] = n; info[1] = 3; info[2] = -1; return n; }}
+    for (i = 0; i < {nz}; ++i) z[i] = zn[i];
+    for (i = 0; i < {nu}; ++i) {{
+      double v = U[n * {nu} + i];
+      if (!isfinite(v)) {{ info[0] = n; info[1] = 1; info[2] = {nx} + i; return n; }}
+      if (fabs(v) > bound_u) {{ info[0] = n; info[1] = 2; info[2] = {nx} + i; return n; }}
+    }}
+    if (n == N) break;
+    for (i = 0; i < {nx}; ++i) {{
+      double v = X[(n + 1) * {nx} + i];
+      if (!isfinite(v)) {{ info[0] = n + 1; info[1] = 1; info[2] = i; return n + 1; }}
+      if (fabs(v) > bound_x) {{ info[0] = n + 1; info[1] = 2; info[2] = i; return n + 1; }}
+    }}
+  }}
+  info[0] = N + 1; info[1] = 0; info[2] = -1;
+  return N + 1;
+}}
+"""
+
+
+def loop_source(step: ca.Function) -> str:
+    """C source of the whole-run loop over a generated step function."""
+    nz = step.size1_in(2)
+    return LOOP_TEMPLATE.format(
+        step=step.name(), sz_arg=max(step.sz_arg(), 5), sz_res=max(step.sz_res(), 4),
+        sz_iw=max(step.sz_iw(), 1), sz_w=max(step.sz_w(), 1), nx=step.size1_in(1),
+        nz=nz, nz1=max(nz, 1), nu=step.size1_out(1), ny=step.size1_out(2))
