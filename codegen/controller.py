@@ -254,7 +254,7 @@ class Derivation:
         A = E.jacobian(sp.Matrix(self.mr[0]))
         if A.free_symbols & set(self.state_symbols()) or sp.simplify(A.det()) == 0:
             raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
-        q_mr = A.LUsolve(-E.subs({s: 0 for s in self.mr[0]})).applyfunc(sp.simplify)
+        q_mr = A.LUsolve(-E.subs({s: 0 for s in self.mr[0]}))
         qd_mr = self.D_t(q_mr)
         if exact:
             u_s = sp.Matrix([Y[i] for i in self.si])

@@ -44,8 +44,8 @@ class Parameterization:
         if qd_r is None:
             qd_r, qdd_r = self.reference_symbols()
         Y = (self.H * qdd_r + self.C * qd_r + self.g).applyfunc(sp.expand)
-        W = Y.jacobian(sp.Matrix(self.p)).applyfunc(sp.simplify)
-        Y0 = Y.subs({s: 0 for s in self.p}).applyfunc(sp.simplify)
+        W = Y.jacobian(sp.Matrix(self.p)).applyfunc(sp.expand)
+        Y0 = Y.subs({s: 0 for s in self.p}).applyfunc(sp.expand)
         return W, Y0
 
 
@@ -117,7 +117,7 @@ def parameterize(dyn: Dynamics, kind: str = "lumped", unknown=None) -> Parameter
     par = Parameterization(dyn, kind, p, known, to_p, H, C, g, dyn.K)
     W, _ = par.regressor()
     for j in m.index(m.motors):
-        if any(sp.simplify(w) != 0 for w in W.row(j)):
+        if any(w != 0 for w in W.row(j)):
             raise ModelError(f"{where}: the regressor row of motor '{m.coordinates[j]}' is not zero "
                              "(an estimated parameter enters the motor dynamics); the adaptation "
                              "law would need the motor velocity error, an algebraic loop")

@@ -17,7 +17,14 @@ from codegen import config as cfgmod
 from codegen.errors import ConfigError
 from codegen.fingerprint import is_valid, library_dir
 
+import os
+
 GENERATED = cfgmod.ROOT / "generated"
+
+
+def generated_dir(out_dir=None) -> Path:
+    """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else generated/."""
+    return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or GENERATED)
 
 _dbl = ctypes.POINTER(ctypes.c_double)
 _ll = ctypes.c_longlong
@@ -69,7 +76,7 @@ class Library:
 def get_library(plant: str, config_dir=None, out_dir=None, log=None) -> tuple[Library, dict]:
     """(library, config) of ``plant``; generates and compiles it first if missing or stale."""
     cfg = cfgmod.load(plant, config_dir)
-    out = Path(out_dir or GENERATED)
+    out = generated_dir(out_dir)
     dest, fp = library_dir(cfg, out)
     if not is_valid(dest, fp):
         from codegen.build import build      # SymPy only when something must be generated

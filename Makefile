@@ -1,0 +1,34 @@
+# All a user types on a fresh machine: `make generate && make simulate`, `make test`.
+# The targets make and use a project-local virtual environment (.venv).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: venv generate simulate test bench figures clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+generate: $(STAMP)
+	$(PY) -m runtime.cli generate
+
+simulate: $(STAMP)
+	$(PY) -m runtime.cli simulate
+
+test: $(STAMP)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
+
+bench:
+	@echo "make bench: not built yet (issue 5)"; exit 1
+
+figures:
+	@echo "make figures: not built yet (issue 4)"; exit 1
+
+clean:
+	rm -rf generated/*/ generated/.tmp-* results

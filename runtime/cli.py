@@ -1,0 +1,64 @@
+"""Command line: ``python -m runtime.cli {generate,simulate,show} ...``.
+
+Errors of the project's own kind print one readable line and exit with code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from codegen import config as cfgmod
+from codegen.errors import ToolchainError
+
+PLANTS = ["flexible_tr", "rigid_tr", "mass", "two_mass", "rr_elastic"]
+
+
+def cmd_generate(args):
+    from codegen.build import build
+    for p in args.plants or sorted(f.stem for f in Path(args.config_dir or cfgmod.CONFIG_DIR).glob("*.toml")):
+        d = build(p, config_dir=args.config_dir, log=lambda s: print("  " + s))
+        print(f"{p}: {d}")
+
+
+def cmd_simulate(args):
+    from .headline import headline
+    headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
+
+
+def cmd_show(args):
+    from codegen.show import show
+    print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
+               config_dir=args.config_dir))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="actcrc", description="ACTCRC toolchain: derive, generate, "
+                                 "compile and simulate controllers of robots with elastic joints.")
+    ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    g = sub.add_parser("generate", help="derive, generate C and compile the plants' libraries")
+    g.add_argument("plants", nargs="*", help="plant names (default: all configs)")
+    g.set_defaults(func=cmd_generate)
+    s = sub.add_parser("simulate", help="the headline case: adaptive ACTCRC of the flexible "
+                       "TR-robot from m_e1_hat = 0, exact and approximated")
+    s.add_argument("--T", type=float, default=60.0, help="simulated time [s] (default 60)")
+    s.add_argument("--h", type=float, default=1e-3, help="step [s] (default 1e-3)")
+    s.add_argument("--out", default="results", help="output folder (default results/)")
+    s.set_defaults(func=cmd_simulate)
+    sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
+    sh.add_argument("plant")
+    sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
+    sh.add_argument("--parameterization", choices=["lumped", "physical"], default=None)
+    sh.set_defaults(func=cmd_show)
+    args = ap.parse_args(argv)
+    try:
+        args.func(args)
+    except ToolchainError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
