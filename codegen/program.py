@@ -49,13 +49,16 @@ class Program:
             assert v.size == len(syms), (name, v.size, len(syms))
             env.update(zip(syms, v))
 
+        import mpmath
+
         def num(M):
+            if M.shape[0] * M.shape[1] == 0:
+                return np.zeros(M.shape)
             args = sorted(M.free_symbols, key=lambda s: s.name)
-            f = sp.lambdify(args, M, "mpmath")
-            import mpmath
+            f = sp.lambdify(args, list(M), "mpmath")
             with mpmath.workdps(30):
                 r = f(*[mpmath.mpf(env[a]) for a in args])
-                return np.array([[float(x) for x in row] for row in r.tolist()])
+                return np.array([float(x) for x in r]).reshape(M.shape)
 
         for st in self.steps:
             if st.expr is not None:

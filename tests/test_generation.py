@@ -1,0 +1,75 @@
+"""Generated code: deterministic, named by what determines it, never stale, never half-built."""
+import filecmp
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from codegen import config
+from codegen.build import build
+from codegen.fingerprint import is_valid, library_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_generation_is_byte_identical_across_processes(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out, seed in ((a, "1"), (b, "2")):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        subprocess.run([sys.executable, "-c", f"from codegen.build import build; build('flexible_tr', out_dir='{out}')"],
+                       cwd=ROOT, env=env, check=True)
+    (da,), (db,) = list(a.iterdir()), list(b.iterdir())
+    assert da.name == db.name
+    names = sorted(p.name for p in da.iterdir())
+    assert {"flexible_tr.c", "flexible_tr.h", "loops.c", "meta.json", "libflexible_tr.so"} <= set(names)
+    for n in names:
+        assert filecmp.cmp(da / n, db / n, shallow=False), n
+
+
+def test_a_parameter_change_in_the_config_changes_the_result(tmp_path, monkeypatch):
+    cfg_dir = tmp_path / "configs"
+    shutil.copytree(ROOT / "configs" / "plants", cfg_dir)
+    base = runtime.simulate("flexible_tr", "exact", False, T=2.0, config_dir=cfg_dir)
+    path = cfg_dir / "flexible_tr.toml"
+    path.write_text(path.read_text().replace("k = 4980.0", "k = 199.2"))
+    soft = runtime.simulate("flexible_tr", "exact", False, T=2.0, config_dir=cfg_dir)
+    assert np.abs(soft.u - base.u).max() > 1.0
+    # the same run with k passed explicitly gives the same numbers: the config value was used
+    same = runtime.simulate("flexible_tr", "exact", False, T=2.0, params={"k": 199.2})
+    assert np.array_equal(same.u, soft.u)
+
+
+def test_a_model_change_builds_a_new_library(tmp_path, monkeypatch):
+    cfg_dir, out = tmp_path / "configs", tmp_path / "gen"
+    shutil.copytree(ROOT / "configs" / "plants", cfg_dir)
+    monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(out))
+    r1 = runtime.simulate("rigid_tr", "exact", False, T=1.0, config_dir=cfg_dir)
+    path = cfg_dir / "rigid_tr.toml"
+    path.write_text(path.read_text().replace('inertia = "m_e2*l**2/12"', 'inertia = "m_e2*l**2/3"'))
+    r2 = runtime.simulate("rigid_tr", "exact", False, T=1.0, config_dir=cfg_dir)
+    assert len(list(out.glob("rigid_tr-*"))) == 2
+    assert np.abs(r2.u - r1.u).max() > 1e-3
+
+
+def test_a_library_whose_checksum_does_not_match_is_rebuilt(tmp_path):
+    cfg = config.load("mass")
+    d = build("mass", out_dir=tmp_path)
+    dest, fp = library_dir(cfg, tmp_path)
+    assert d == dest and is_valid(dest, fp)
+    lib = dest / "libmass.so"
+    lib.write_bytes(lib.read_bytes()[:-16] + b"\0" * 16)          # corrupt it
+    assert not is_valid(dest, fp)
+    build("mass", out_dir=tmp_path)
+    assert is_valid(dest, fp)
+
+
+def test_unchanged_rebuild_is_a_no_op(tmp_path):
+    d = build("mass", out_dir=tmp_path)
+    mtime = (d / "meta.json").stat().st_mtime_ns
+    assert build("mass", out_dir=tmp_path) == d
+    assert (d / "meta.json").stat().st_mtime_ns == mtime
