@@ -199,13 +199,14 @@ class Run:
 
 def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None, mode="sampled",
              plant_params=None, p_hat0=None, saturation=None, trajectory=None, q0=None, qd0=None,
-             bound=1e6, config_dir=None) -> Run:
+             bound=1e6, input_bound=1e9, config_dir=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
     controller in every RK4 stage (exact algorithm only). ``p_hat0`` defaults to the
     config's ``[estimate.start]`` (m_e1_hat = 0). ``saturation`` maps input names to
-    limits. A state or input that becomes non-finite or exceeds ``bound`` raises
+    limits. A state that becomes non-finite or exceeds ``bound`` (an input:
+    ``input_bound``) raises
     :class:`SimulationError` naming time and signal, with the partial run attached.
     """
     s = _setup(plant, algorithm, adaptive, params, gains, plant_params, saturation, trajectory,
@@ -215,6 +216,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     T = number(T if T is not None else sim.get("T", 10.0), "T", positive=True)
     h = number(h if h is not None else sim.get("h", 1e-3), "h", positive=True)
     bound = number(bound, "bound", positive=True)
+    input_bound = number(input_bound, "input_bound", positive=True)
     if mode not in ("sampled", "continuous"):
         raise ConfigError(f"mode must be 'sampled' or 'continuous', got {mode!r}")
     if mode == "continuous" and algorithm != "exact":
@@ -242,12 +244,12 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     z0 = np.zeros(max(len(var["memory"]), 1))
     step = f"{'stepc' if mode == 'continuous' else 'step'}_{s.name}"
     t0 = time.perf_counter()
-    info = s.lib.run(step, N, h, x0, z0, s.theta, X, U, Y, bound, bound)
+    info = s.lib.run(step, N, h, x0, z0, s.theta, X, U, Y, bound, input_bound)
     wall = time.perf_counter() - t0
     rows = int(info[0])
     t = np.arange(rows) * h
     des = s.lib.function("desired").map(max(rows, 1))
-    qd_, qdd_, _ = des(t.reshape(1, -1) if rows else [[0.0]],
+    qd_, qdd_, _ = des(t.reshape(1, -1) if rows else np.zeros((1, 1)),
                        [s.params[p] for p in meta["parameters"]],
                        [s.trajectory[p] for p in meta["trajectory"]])
     run = Run(plant, algorithm, bool(adaptive), mode, h, t, X[:rows], U[:rows], Y[:rows, :ny],
@@ -256,7 +258,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     if info[1] != 0:
         sig = int(info[2])
         what = var["state"][sig] if 0 <= sig < nx else (meta["inputs"][sig - nx] if sig >= nx else "?")
-        reason = {1: "became non-finite", 2: f"exceeded the bound {bound:g}",
+        limit = bound if 0 <= sig < nx else input_bound
+        reason = {1: "became non-finite", 2: f"exceeded the bound {limit:g}",
                   3: "could not be evaluated"}[int(info[1])]
         raise SimulationError(f"{plant} {s.name} ({mode}): {what} {reason} at t = "
                               f"{rows * h:.6g} s; the run before it is kept in .result", run)

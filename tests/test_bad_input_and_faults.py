@@ -1,0 +1,145 @@
+"""Bad input gets the project's own error naming the problem; faults stop runs cleanly."""
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from codegen import config
+from codegen.errors import ConfigError, ModelError, SimulationError
+from codegen.fingerprint import is_valid, library_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def cfg_dir(tmp_path):
+    d = tmp_path / "configs"
+    shutil.copytree(ROOT / "configs" / "plants", d)
+    return d
+
+
+def edit(cfg_dir, plant, old, new):
+    p = cfg_dir / f"{plant}.toml"
+    text = p.read_text()
+    assert old in text
+    p.write_text(text.replace(old, new, 1))
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("m_e1 = 2.0", "m_e = 2.0", "unknown key 'm_e'"),
+    ("m_e1 = 2.0", "m_e1 = -2.0", "m_e1: must be positive"),
+    ("m_e1 = 2.0", "m_e1 = nan", "m_e1: must be finite"),
+    ("m_e1 = 2.0", 'm_e1 = "two"', "m_e1: expected a number"),
+    ("h = 1e-3", "h = 0.0", "h: must be positive"),
+    ("[simulation]", "[simulaton]", "did you mean 'simulation'"),
+    ("x_M = 0.0", "", "[trajectory]: missing value for 'x_M'"),
+])
+def test_config_errors_name_file_key_and_reason(cfg_dir, old, new, message):
+    edit(cfg_dir, "flexible_tr", old, new)
+    with pytest.raises(ConfigError) as exc:
+        config.load("flexible_tr", cfg_dir)
+    assert message in str(exc.value) and "flexible_tr.toml" in str(exc.value)
+
+
+def test_api_argument_errors():
+    with pytest.raises(ConfigError, match="Lambda: expected 2 values, got 3"):
+        runtime.simulate("flexible_tr", "exact", False, gains={"Lambda": [8, 8, 8]}, T=1.0)
+    with pytest.raises(ConfigError, match="must be positive"):
+        runtime.simulate("flexible_tr", "exact", False, gains={"kappa": [250, -1, 250]}, T=1.0)
+    with pytest.raises(ConfigError, match="unknown key 'mass'"):
+        runtime.simulate("flexible_tr", "exact", False, params={"mass": 1.0}, T=1.0)
+    with pytest.raises(ConfigError, match="not a whole number of steps"):
+        runtime.simulate("flexible_tr", "exact", False, T=1.00005, h=1e-3)
+    with pytest.raises(ConfigError, match="approximated algorithm is defined on samples"):
+        runtime.simulate("flexible_tr", "approximated", False, T=1.0, mode="continuous")
+    with pytest.raises(ConfigError, match="unknown input"):
+        runtime.simulate("flexible_tr", "exact", False, T=1.0, saturation={"u_x": 1.0})
+    with pytest.raises(ConfigError, match="no variant 'approximated_fixed'"):
+        runtime.simulate("rigid_tr", "approximated", False, T=1.0)
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('link = "q_e"', 'link = "q_x"', "transmission names link 'q_x', which is not a coordinate"),
+    ('inputs = { u_s = "q_s", u_e = "q_m" }', 'inputs = { u_s = "q_s", u_e = "q_m", u_x = "q_e" }',
+     "elastic link 'q_e' is also driven directly"),
+    ('mass = "m_e1"', 'mass = "m_e1*w"', "undeclared symbol(s) ['w']"),
+    ('inertia = "J"', 'inertia = "-J"', "not positive definite"),
+])
+def test_plant_description_errors(cfg_dir, old, new, message):
+    edit(cfg_dir, "flexible_tr", old, new)
+    with pytest.raises(ModelError) as exc:
+        from codegen.build import derive_plant
+        from codegen.lagrange import check_positive_definite
+        cfg = config.load("flexible_tr", cfg_dir)
+        _, dyn, _ = derive_plant(cfg)
+        check_positive_definite(dyn, cfg["parameters"])
+    assert message in str(exc.value)
+
+
+def test_cli_bad_config_is_one_line_exit_2(cfg_dir):
+    edit(cfg_dir, "flexible_tr", "m_e1 = 2.0", "m_e1 = 0.0")
+    p = subprocess.run([sys.executable, "-m", "runtime.cli", "--config-dir", str(cfg_dir),
+                        "simulate", "--T", "1"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and "m_e1: must be positive" in p.stderr
+
+
+def test_bound_violation_stops_with_time_signal_and_partial_run():
+    with pytest.raises(SimulationError) as exc:
+        runtime.simulate("flexible_tr", "exact", False, T=10.0, bound=1.0)
+    err = exc.value
+    import re
+    m = re.search(r": (\w+) exceeded the bound 1 at t = ([0-9.e-]+) s", str(err))
+    assert m, str(err)
+    r = err.result
+    assert m.group(1) in r.state_names
+    assert 0 < len(r.t) < 10001 and np.all(np.abs(r.x) <= 1.0)
+    assert float(m.group(2)) == pytest.approx(len(r.t) * 1e-3)
+    # the same run without the bound does exceed it right there
+    free = runtime.simulate("flexible_tr", "exact", False, T=10.0)
+    assert abs(free[m.group(1)][len(r.t)]) > 1.0
+
+
+def test_diverging_run_is_reported_not_returned():
+    """Lambda = 8 with the adaptive Gamma overflows at 1 ms (conventions.md)."""
+    with pytest.raises(SimulationError, match="at t = ") as exc:
+        runtime.simulate("flexible_tr", "exact", True, T=20.0,
+                         gains={"Lambda": [8.0, 8.0], "Gamma": [1e5, 1e5, 1e5]})
+    assert np.all(np.isfinite(exc.value.result.x))
+
+
+def test_interrupted_generation_leaves_nothing_that_loads(tmp_path):
+    out = tmp_path / "gen"
+    code = f"from codegen.build import build; build('flexible_tr', out_dir='{out}')"
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(out.glob(".tmp-*/*.c")):
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    cfg = config.load("flexible_tr")
+    dest, fp = library_dir(cfg, out)
+    assert not is_valid(dest, fp) and not dest.exists()
+    # the next use rebuilds it
+    from codegen.build import build
+    assert is_valid(build("flexible_tr", out_dir=out), fp)
+
+
+def test_two_generations_at_once_do_not_corrupt_each_other(tmp_path):
+    out = tmp_path / "gen"
+    code = f"from codegen.build import build; print(build('two_mass', out_dir='{out}'))"
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate()[0].strip() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert outs[0] == outs[1]
+    cfg = config.load("two_mass")
+    dest, fp = library_dir(cfg, out)
+    assert is_valid(dest, fp) and not list(out.glob(".tmp-*"))
+    assert math.isfinite(runtime.simulate("two_mass", "exact", False, T=1.0).x[-1, 0])
