@@ -101,7 +101,8 @@ def load(plant: str, config_dir=None) -> dict:
     for p in tpars:
         if p not in tr:
             raise ConfigError(f"{where} [trajectory]: missing value for '{p}'")
-        number(tr[p], f"{where} [trajectory] {p}")
+        number(tr[p], f"{where} [trajectory] {p}",
+               positive=p not in model.get("trajectory", {}).get("signed", []))
     gains = cfg.get("gains", {})
     check_keys(gains, {"fixed", "adaptive"}, f"{where} [gains]")
     for kind, g in gains.items():

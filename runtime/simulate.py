@@ -77,7 +77,7 @@ def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturat
     if trajectory:
         traj.update(trajectory)
     traj = validate_parameters(traj, meta["trajectory"], "trajectory",
-                               signed=meta["trajectory"])
+                               signed=cfg["model"].get("trajectory", {}).get("signed", []))
     umax = {u: math.inf for u in meta["inputs"]}
     if saturation:
         bad = set(saturation) - set(umax)
@@ -98,8 +98,43 @@ def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturat
     values.update({f"traj.{n}": v for n, v in traj.items()})
     values.update({f"umax.{u}": v for u, v in umax.items()})
     theta = np.array([values[n] for n in var["theta"]], dtype=float)
+    _check_inertia(lib, plant_params, "plant_params")
+    _check_inertia(lib, params, "params")
     return Setup(lib, cfg, algorithm, bool(adaptive), var, theta, params, plant_params,
                  p_model, p_true, g, traj)
+
+
+def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
+    """Refuse parameters for which H(q) is not positive definite at sampled configurations."""
+    meta = lib.meta
+    n = len(meta["coordinates"])
+    qs = np.random.default_rng(0).uniform(-np.pi, np.pi, (samples, n))
+    qs[0] = 0.0
+    H = lib.function("model").map(samples)(qs.T, np.zeros((n, samples)),
+                                           [values[p] for p in meta["parameters"]])[0]
+    H = np.array(H).reshape(n, samples, n).transpose(1, 0, 2)
+    for qv, Hq in zip(qs, H):
+        ev = np.linalg.eigvalsh(0.5 * (Hq + Hq.T))
+        if not np.all(np.isfinite(ev)) or ev.min() <= 1e-12 * max(1.0, np.abs(ev).max()):
+            raise ConfigError(f"{what}: the inertia matrix H of plant '{meta['plant']}' is not "
+                              f"positive definite at q = {np.round(qv, 3).tolist()} "
+                              f"(eigenvalues {np.round(ev, 6).tolist()})")
+
+
+def _check_trajectory(s: Setup, t: np.ndarray):
+    """Refuse a desired trajectory that leaves its domain (an unreachable circle) on the grid."""
+    meta = s.lib.meta
+    des = s.lib.function("desired").map(t.size)
+    out = [np.array(a) for a in des(t.reshape(1, -1), [s.params[p] for p in meta["parameters"]],
+                                     [s.trajectory[p] for p in meta["trajectory"]])]
+    for k, a in enumerate(out):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            j, n = np.argwhere(bad)[0]
+            raise ConfigError(f"the desired trajectory of '{meta['links'][j]}' (derivative {k}) is "
+                              f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
+                              f"domain (can the arm reach the [trajectory] it is given?)")
+    return out
 
 
 class Controller:
@@ -238,6 +273,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     parts.append(q0[link_idx])                      # q_lr(0) = q_l(0)
     x0 = np.concatenate(parts)
     nx, nu, ny = len(var["state"]), len(meta["inputs"]), len(var["y"])
+    q_d, qd_d, _ = _check_trajectory(s, np.arange(N + 1) * h)
     X = np.empty((N + 1, nx))
     U = np.empty((N + 1, nu))
     Y = np.empty((N + 1, max(ny, 1)))
@@ -248,12 +284,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     wall = time.perf_counter() - t0
     rows = int(info[0])
     t = np.arange(rows) * h
-    des = s.lib.function("desired").map(max(rows, 1))
-    qd_, qdd_, _ = des(t.reshape(1, -1) if rows else np.zeros((1, 1)),
-                       [s.params[p] for p in meta["parameters"]],
-                       [s.trajectory[p] for p in meta["trajectory"]])
     run = Run(plant, algorithm, bool(adaptive), mode, h, t, X[:rows], U[:rows], Y[:rows, :ny],
-              np.array(qd_).T[:rows], np.array(qdd_).T[:rows], var["state"], var["y"],
+              q_d.T[:rows], qd_d.T[:rows], var["state"], var["y"],
               meta["inputs"], s.p_true, s.p_model, wall, meta)
     if info[1] != 0:
         sig = int(info[2])

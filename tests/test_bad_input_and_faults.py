@@ -143,3 +143,23 @@ def test_two_generations_at_once_do_not_corrupt_each_other(tmp_path):
     dest, fp = library_dir(cfg, out)
     assert is_valid(dest, fp) and not list(out.glob(".tmp-*"))
     assert math.isfinite(runtime.simulate("two_mass", "exact", False, T=1.0).x[-1, 0])
+
+
+def test_unreachable_circle_is_refused_saying_when():
+    with pytest.raises(ConfigError) as exc:
+        runtime.simulate("flexible_tr", "exact", False, T=5.0, trajectory={"x_M": 0.5})
+    msg = str(exc.value)
+    assert "not defined at t = 0 s" in msg and "inverse kinematics" in msg
+    with pytest.raises(ConfigError, match=r"not defined at t = 2\.\d+ s"):
+        # x_d = 0.45 + 0.35 cos(t) exceeds l = 0.75 once cos(t) < 6/7 ... and back: first at t > 0
+        runtime.simulate("flexible_tr", "exact", False, T=5.0,
+                         trajectory={"x_M": -0.45, "omega": 1.0})
+
+
+def test_parameters_making_H_indefinite_are_refused(cfg_dir, tmp_path, monkeypatch):
+    """Positivity of each value is not enough where a parameter is declared signed."""
+    monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(tmp_path / "gen"))
+    edit(cfg_dir, "flexible_tr", 'signed = ["g0"]', 'signed = ["g0", "J"]')
+    with pytest.raises(ConfigError, match="plant_params: the inertia matrix H .* not positive definite"):
+        runtime.simulate("flexible_tr", "exact", False, T=1.0, params={"J": -5.0},
+                         plant_params={"J": -5.0}, config_dir=cfg_dir)
