@@ -69,6 +69,8 @@ def test_api_argument_errors():
     ('inputs = { u_s = "q_s", u_e = "q_m" }', 'inputs = { u_s = "q_s", u_e = "q_m", u_x = "q_e" }',
      "elastic link 'q_e' is also driven directly"),
     ('mass = "m_e1"', 'mass = "m_e1*w"', "undeclared symbol(s) ['w']"),
+    ('inputs = { u_s = "q_s", u_e = "q_m" }', 'inputs = { u_s = "q_s", u_e = "q_m", u_x = "q_s" }',
+     "two inputs drive the same coordinate"),
     ('inertia = "J"', 'inertia = "-J"', "not positive definite"),
 ])
 def test_plant_description_errors(cfg_dir, old, new, message):
