@@ -59,6 +59,8 @@ def plot_runs(runs: dict, out: Path, k: float):
     ax[0, 1].set(title="estimates p_hat (dotted: true)", xlabel="t [s]")
     ax[1, 0].set(title="inputs (held)", xlabel="t [s]", ylabel="u_s [N], u_e [Nm]")
     ax[1, 1].set(title="spring torque z_e = k (q_m - q_e)", xlabel="t [s]", ylabel="[Nm]")
+    ax[1, 0].set_yscale("symlog", linthresh=10)      # start transient and steady state both visible
+    ax[1, 1].set_yscale("symlog", linthresh=1)
     for a in ax.ravel():
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8)
