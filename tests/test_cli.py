@@ -30,3 +30,14 @@ def test_unknown_plant_is_one_line_exit_2():
 def test_help():
     p = cli("--help")
     assert p.returncode == 0 and "generate" in p.stdout and "simulate" in p.stdout
+
+
+def test_main_job_writes_table_runs_and_plots(tmp_path):
+    p = cli("simulate", "--T", "2", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    assert "exact" in p.stdout and "approximated" in p.stdout and "true p = [15.0000 3.5000 3.0000]" in p.stdout
+    for name in ("headline_exact.npz", "headline_approximated.npz", "headline.png", "headline.txt"):
+        assert (tmp_path / name).stat().st_size > 0
+    import numpy as np
+    with np.load(tmp_path / "headline_exact.npz") as z:
+        assert z["x"].shape == (2001, 11) and list(z["state_names"])[6:9] == ["m1_hat", "m2_hat", "m3_hat"]
