@@ -22,7 +22,8 @@ from . import config as cfgmod
 from .controller import Derivation, Variant
 from .emit import loop_source, program_function, rk4_step
 from .errors import ToolchainError
-from .fingerprint import CFLAGS, default_parameterization, file_sha256, is_valid, library_dir
+from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir,
+                          library_options)
 from .lagrange import derive
 from .model import parse_model
 from .regressor import parameterize
@@ -31,29 +32,36 @@ GENERATED = cfgmod.ROOT / "generated"
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
 
-def derive_plant(cfg: dict, parameterization: str | None = None):
+def derive_plant(cfg: dict, parameterization: str | None = None, unknown=None):
     """(model, dynamics, parameterization) of a loaded config."""
     model = parse_model(cfg["name"], cfg["model"], where=cfg.get("path", cfg["name"]))
     dyn = derive(model)
-    par = parameterize(dyn, parameterization or default_parameterization(cfg["model"]))
+    par = parameterize(dyn, parameterization or default_parameterization(cfg["model"]), unknown)
     return model, dyn, par
 
 
-def variants(model):
+def variants(model, par=None):
+    """Controller variants generated for a plant (no approximated k estimation)."""
     algos = ["exact", "approximated"] if model.elastic else ["exact"]
-    return [Variant(a, ad) for a in algos for ad in (False, True)]
+    k_est = bool(par and par.stiffness_estimates)
+    return [Variant(a, ad) for a in algos for ad in (False, True)
+            if not (k_est and ad and a == "approximated")]
 
 
-def build(plant: str, config_dir=None, out_dir=None, log=None) -> Path:
-    """Generate and compile the library of ``plant`` if needed; returns its directory."""
+def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None) -> Path:
+    """Generate and compile the library of ``plant`` if needed; returns its directory.
+
+    ``estimate``: names of physical parameters to estimate instead of the plant's
+    default parameterization (for example ``["k"]``).
+    """
     cfg = cfgmod.load(plant, config_dir)
-    dest, fp = library_dir(cfg, out_dir or GENERATED)
+    dest, fp = library_dir(cfg, out_dir or GENERATED, estimate)
     if is_valid(dest, fp):
         return dest
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{dest.name}-", dir=dest.parent))
     try:
-        _generate(cfg, tmp, fp, log or (lambda s: None))
+        _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate))
         if dest.exists():          # stale or broken (hash matched, files did not), or a race
             if is_valid(dest, fp):
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -71,11 +79,11 @@ def build(plant: str, config_dir=None, out_dir=None, log=None) -> Path:
     return dest
 
 
-def _generate(cfg, tmp: Path, fp: str, log):
+def _generate(cfg, tmp: Path, fp: str, log, options):
     name = cfg["name"]
     timings = {}
     t0 = time.perf_counter()
-    model, dyn, par = derive_plant(cfg)
+    model, dyn, par = derive_plant(cfg, options["parameterization"], options["unknown"])
     funcs, meta_variants = [], {}
     # plant-level functions: true-plant matrices and the estimates' values p(params)
     from .emit import Translator
@@ -99,7 +107,7 @@ def _generate(cfg, tmp: Path, fp: str, log):
                              [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(3)],
                              ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
     programs = {}
-    for v in variants(model):
+    for v in variants(model, par):
         d = Derivation(par, v)
         programs[v.name] = (d, d.controller(), d.dynamics())
     timings["derive_s"] = time.perf_counter() - t0
@@ -117,6 +125,8 @@ def _generate(cfg, tmp: Path, fp: str, log):
                    [f"{c}_r_ddot" for c in d.M] if model.elastic else [])
         if d.v.adaptive:
             y_names += [f"{s.name}_hat_dot" for s in d.p]
+        if d.integrate_mr:
+            y_names += [f"{c}_r_alg" for c in d.M]
         meta_variants[vname] = {
             "state": d.state_names(), "memory": [s.name for s in d.memory_symbols()],
             "theta": [n for n, _ in d.theta_symbols()], "y": y_names,
@@ -140,7 +150,7 @@ def _generate(cfg, tmp: Path, fp: str, log):
         f"{timings['codegen_s']:.1f} s, compiled in {timings['compile_s']:.1f} s")
     meta = {
         "plant": name, "fingerprint": fp, "library": lib, "library_sha256": file_sha256(tmp / lib),
-        "parameterization": par.kind, "p": par.names, "coordinates": model.coordinates,
+        "parameterization": par.kind, "p": par.names, "varying": model.unknown, "coordinates": model.coordinates,
         "links": model.links, "motors": model.motors, "inputs": list(model.inputs),
         "parameters": model.parameters, "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
     }

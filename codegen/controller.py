@@ -77,15 +77,25 @@ class Derivation:
         self.zq = _vec(f"{c}_dot_prev" for c in self.L)
         self.zm = _vec(f"{c}_r_dot_prev" for c in self.M)
         self.started = _S("started")
+        # estimating a stiffness: q_mr becomes an integrated state and the estimates'
+        # rates are dropped from its derivatives (thesis 4.5, conventions.md)
+        self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
+        if self.integrate_mr and variant.algorithm != "exact":
+            raise ModelError(f"plant '{m.name}': estimating a stiffness is supported by the exact "
+                             "algorithm only")
+        # true plant parameters that may vary in time: P (1 + a_P cos(omega_P t))
+        self.varying = [m.syms[n] for n in m.unknown]
+        self.var_amp = _vec(f"{s.name}__amp" for s in self.varying)
+        self.var_omega = _vec(f"{s.name}__omega" for s in self.varying)
         # rates of the total time derivative along the closed loop
-        r = {}
+        r = {self.t: sp.Integer(1)}
         r.update(zip(self.q, self.qd))
         r.update(zip(self.qd, self.qdd))
         r.update(zip([self.qdd[i] for i in self.li], [self.q3[i] for i in self.li]))
         for k in range(4):
             r.update(zip(self.des[k], self.des[k + 1]))
             r.update(zip(self.lr[k], self.lr[k + 1]))
-        if variant.adaptive:
+        if variant.adaptive and not self.integrate_mr:
             r.update(zip(self.p, self.pd))
             r.update(zip(self.pd, self.pdd))
         r.update(zip(self.u, self.ud))
@@ -114,6 +124,8 @@ class Derivation:
         if not self.v.adaptive:
             items += [(f"model.{s.name}", s) for s in self.p]
         items += [(f"plant.{s.name}", self.plant[s]) for s in m.param_symbols()]
+        items += [(f"vary_amp.{s.name}", a) for s, a in zip(self.varying, self.var_amp)]
+        items += [(f"vary_omega.{s.name}", w) for s, w in zip(self.varying, self.var_omega)]
         items += [(f"Lambda.{c}", s) for c, s in zip(self.L, self.Lam)]
         items += [(f"kappa.{c}", s) for c, s in zip(m.coordinates, self.kap)]
         if self.v.adaptive:
@@ -127,10 +139,12 @@ class Derivation:
         names = list(m.coordinates) + [f"{c}_dot" for c in m.coordinates]
         if self.v.adaptive:
             names += [f"{s.name}_hat" for s in self.p]
-        return names + [f"{c}_r" for c in self.L]
+        names += [f"{c}_r" for c in self.L]
+        return names + ([f"{c}_r" for c in self.M] if self.integrate_mr else [])
 
     def state_symbols(self):
-        return self.q + self.qd + (self.p if self.v.adaptive else []) + self.lr[0]
+        return (self.q + self.qd + (self.p if self.v.adaptive else []) + self.lr[0]
+                + (self.mr[0] if self.integrate_mr else []))
 
     def memory_symbols(self):
         if self.v.algorithm == "approximated":
@@ -174,12 +188,12 @@ class Derivation:
 
     def adaptation(self):
         """p_hat' = Gamma W_r^T ed_r (link rows only; the motor rows of W_r are zero)."""
-        _, qd_r, qdd_r = self._full_refs()
-        W, _ = self.par.regressor(qd_r, qdd_r)
+        q_r, qd_r, qdd_r = self._full_refs()
+        W, _ = self.par.regressor(qd_r, qdd_r, q_r)
         ed_r = qd_r - sp.Matrix(self.qd)
         pd = sp.diag(*self.Gam) * (W.T * ed_r)
         bad = pd.free_symbols & set(self.mr[1] + self.mr[2] + self.mr[0])
-        if bad:
+        if bad and not self.integrate_mr:
             raise ModelError(f"plant '{self.m.name}': the adaptation law needs the motor "
                              f"references {sorted(map(str, bad))}")
         return pd
@@ -187,11 +201,14 @@ class Derivation:
     def plant_terms(self):
         """True plant H and n = C qd + g + K q, in the plant's own parameter symbols."""
         dyn = self.par.dyn
-        return dyn.H.subs(self.plant), dyn.n_vec().subs(self.plant)
+        sub = dict(self.plant)
+        for s, a, w in zip(self.varying, self.var_amp, self.var_omega):
+            sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t))
+        return dyn.H.subs(sub), dyn.n_vec().subs(sub)
 
     # -- programs ------------------------------------------------------------------
     def controller(self) -> Program:
-        """Controller at (t, x, z): outputs u, y = [q_mr, qd_mr, qdd_mr, p_hat'], z_next."""
+        """Controller at (t, x, z): outputs u, y = [q_mr, qd_mr, qdd_mr, p_hat' (, q_mr algebraic)], z_next."""
         m, v = self.m, self.v
         prog = Program()
         self._common_inputs(prog)
@@ -220,6 +237,8 @@ class Derivation:
             prog.assign(self.pd, self.adaptation())
         if v.adaptive:
             y += self.pd
+        if self.integrate_mr:           # the algebraic q_mr, to start the integrated one on it
+            y += list(self.q_mr_formula(Y))
         prog.outputs["u"] = sp.Matrix(self.u)
         prog.outputs["y"] = sp.Matrix(y)
         if v.algorithm == "approximated":
@@ -227,6 +246,17 @@ class Derivation:
         else:
             prog.outputs["z_next"] = sp.zeros(0, 1)
         return prog
+
+    def q_mr_formula(self, Y):
+        """q_mr solved from the elastic-link rows of the law (column of expressions)."""
+        m = self.m
+        E = sp.Matrix([Y[i] for i in self.ei])
+        if E.free_symbols & set(self.mr[1] + self.mr[2]):
+            raise ModelError(f"plant '{m.name}': the elastic-link rows need motor reference velocities")
+        A = E.jacobian(sp.Matrix(self.mr[0]))
+        if A.free_symbols & set(self.q + self.qd) or sp.simplify(A.det()) == 0:
+            raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
+        return A.LUsolve(-E.subs({s: 0 for s in self.mr[0]}))
 
     def _elastic_chain(self, prog, Y, stiff_in):
         m, v = self.m, self.v
@@ -244,17 +274,10 @@ class Derivation:
             prog.solve(qdd_l, Hll, Dl * u_col - n_p.extract(li, [0]))
         else:
             prog.assign(qdd_l, self.started * (qd_l - sp.Matrix(self.zq)) / self.h)
-        if v.adaptive:
+        if v.adaptive and not self.integrate_mr:
             prog.assign(self.pd, self.adaptation())
         prog.assign(self.lr[3], sp.Matrix(self.des[3]) + Lam * (sp.Matrix(self.des[2]) - sp.Matrix(qdd_l)))
-        # q_mr from the elastic-link rows of the law
-        E = sp.Matrix([Y[i] for i in self.ei])
-        if E.free_symbols & set(self.mr[1] + self.mr[2]):
-            raise ModelError(f"plant '{m.name}': the elastic-link rows need motor reference velocities")
-        A = E.jacobian(sp.Matrix(self.mr[0]))
-        if A.free_symbols & set(self.state_symbols()) or sp.simplify(A.det()) == 0:
-            raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
-        q_mr = A.LUsolve(-E.subs({s: 0 for s in self.mr[0]}))
+        q_mr = self.q_mr_formula(Y)
         qd_mr = self.D_t(q_mr)
         if exact:
             u_s = sp.Matrix([Y[i] for i in self.si])
@@ -265,10 +288,13 @@ class Derivation:
             q3_l = [self.q3[i] for i in li]
             prog.solve(q3_l, Hll, -dF.subs({s: 0 for s in q3_l}))
             prog.assign(self.lr[4], sp.Matrix(self.des[4]) + Lam * (sp.Matrix(self.des[3]) - sp.Matrix(q3_l)))
-            if v.adaptive:
+            if v.adaptive and not self.integrate_mr:
                 prog.assign(self.pdd, self.D_t(self.adaptation()))
-            prog.assign(self.mr[0], q_mr)
+            if not self.integrate_mr:
+                prog.assign(self.mr[0], q_mr)
             prog.assign(self.mr[1], qd_mr)
+            if self.integrate_mr:          # needs ed_mr: after qd_mr, which ignores k_hat'
+                prog.assign(self.pd, self.adaptation())
             prog.assign(self.mr[2], self.D_t(qd_mr))
         else:
             prog.assign(self.mr[0], q_mr)
@@ -277,17 +303,24 @@ class Derivation:
         return self.mr[0] + self.mr[1] + self.mr[2]
 
     def dynamics(self) -> Program:
-        """Closed-loop state derivative for a given input u: x' = [qd, qdd, p_hat', qd_lr]."""
+        """Closed-loop state derivative for a given input u: x' = [qd, qdd, p_hat', qd_lr (, qd_mr)]."""
         prog = Program()
         self._common_inputs(prog)
         prog.inputs["u"] = list(self.u)
         prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
-        self._references(prog, upto=2)
+        self._references(prog, upto=3 if self.integrate_mr else 2)
         H_p, n_p = self.plant_terms()
         qdd = prog.solve(_vec(f"{c}_acc" for c in self.m.coordinates), H_p,
                          self.par.dyn.D * sp.Matrix(self.u) - n_p)
         rhs = list(self.qd) + list(qdd)
+        if self.integrate_mr:                 # qd_mr (without k_hat') along the plant
+            prog.assign([self.qdd[i] for i in self.li], [qdd[i] for i in self.li])
+            Lam = sp.diag(*self.Lam)
+            prog.assign(self.lr[3], sp.Matrix(self.des[3]) + Lam * (
+                sp.Matrix(self.des[2]) - sp.Matrix([self.qdd[i] for i in self.li])))
+            prog.assign(self.mr[1], self.D_t(self.q_mr_formula(self.law())))
         if self.v.adaptive:
             rhs += list(prog.assign(self.pd, self.adaptation()))
-        prog.outputs["xdot"] = sp.Matrix(rhs + self.lr[1])
+        rhs += self.lr[1] + (self.mr[1] if self.integrate_mr else [])
+        prog.outputs["xdot"] = sp.Matrix(rhs)
         return prog

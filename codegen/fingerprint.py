@@ -36,11 +36,19 @@ def default_parameterization(model_table) -> str:
     return "lumped" if model_table.get("lumped") else "physical"
 
 
-def library_dir(cfg: dict, out_dir) -> tuple[Path, str]:
+def library_options(cfg: dict, estimate=None) -> dict:
+    """Parameterization of a library: the plant's default, or physical with ``estimate``."""
+    if estimate:
+        return {"parameterization": "physical", "unknown": sorted(estimate)}
+    return {"parameterization": default_parameterization(cfg["model"]), "unknown": None}
+
+
+def library_dir(cfg: dict, out_dir, estimate=None) -> tuple[Path, str]:
     """(directory, fingerprint) of the library a loaded config needs."""
-    options = {"parameterization": default_parameterization(cfg["model"])}
+    options = library_options(cfg, estimate)
     fp = fingerprint(cfg["model"], options)
-    return Path(out_dir) / f"{cfg['name']}-{fp[:16]}", fp
+    tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
+    return Path(out_dir) / f"{cfg['name']}{tag}-{fp[:16]}", fp
 
 
 def is_valid(dest: Path, fp: str) -> bool:

@@ -1,6 +1,6 @@
 """Parameterizations and the regressor W_r.
 
-    W_r(q, qd, qd_r, qdd_r) p + Y_0 = H qdd_r + C qd_r + g
+    W_r(q, qd, qd_r, qdd_r) p + Y_0 = H qdd_r + C qd_r + g     (+ K_k q_r if a stiffness is estimated)
 
 ``p`` is either the lumped parameters of the plant description (``[m1, m2, m3]``
 for the TR robots) or named physical parameters (``m_e1``), in which case the
@@ -34,16 +34,25 @@ class Parameterization:
         return [s.name for s in self.p]
 
     def reference_symbols(self):
-        """Columns qd_r, qdd_r of reference velocity and acceleration symbols."""
+        """Columns qd_r, qdd_r, q_r of reference velocity, acceleration and position symbols."""
         cs = self.dyn.model.coordinates
         return (sp.Matrix([sp.Symbol(f"{c}_r_dot", real=True) for c in cs]),
-                sp.Matrix([sp.Symbol(f"{c}_r_ddot", real=True) for c in cs]))
+                sp.Matrix([sp.Symbol(f"{c}_r_ddot", real=True) for c in cs]),
+                sp.Matrix([sp.Symbol(f"{c}_r", real=True) for c in cs]))
 
-    def regressor(self, qd_r=None, qdd_r=None):
+    @property
+    def stiffness_estimates(self):
+        stiff = {s for tr in self.dyn.model.transmissions for s in tr.stiffness.free_symbols}
+        return [s for s in self.p if s in stiff]
+
+    def regressor(self, qd_r=None, qdd_r=None, q_r=None):
         """(W_r, Y_0): W_r is n x len(p), Y_0 the known part, both SymPy matrices."""
         if qd_r is None:
-            qd_r, qdd_r = self.reference_symbols()
-        Y = (self.H * qdd_r + self.C * qd_r + self.g).applyfunc(sp.expand)
+            qd_r, qdd_r, q_r = self.reference_symbols()
+        Y = self.H * qdd_r + self.C * qd_r + self.g
+        if self.stiffness_estimates:
+            Y = Y + self.K * q_r
+        Y = Y.applyfunc(sp.expand)
         W = Y.jacobian(sp.Matrix(self.p)).applyfunc(sp.expand)
         Y0 = Y.subs({s: 0 for s in self.p}).applyfunc(sp.expand)
         return W, Y0
@@ -110,13 +119,14 @@ def parameterize(dyn: Dynamics, kind: str = "lumped", unknown=None) -> Parameter
     else:
         raise ModelError(f"{where}: parameterization must be 'lumped' or 'physical', got {kind!r}")
     est_stiff = stiff & set(p)
-    if est_stiff:
-        raise ModelError(f"{where}: estimating a stiffness ({sorted(map(str, est_stiff))}) is not "
-                         "supported by the generated controllers yet")
-    _check_linear([("H", H), ("C", C), ("g", g)], p, where)
+    if est_stiff and len(est_stiff) != len(p):
+        raise ModelError(f"{where}: estimating stiffnesses {sorted(map(str, est_stiff))} together "
+                         "with other parameters is not supported (the motor reference would need "
+                         "the estimates' rates, which need the motor reference)")
+    _check_linear([("H", H), ("C", C), ("g", g), ("K_k", dyn.K)], p, where)
     par = Parameterization(dyn, kind, p, known, to_p, H, C, g, dyn.K)
     W, _ = par.regressor()
-    for j in m.index(m.motors):
+    for j in m.index(m.motors) if not est_stiff else []:
         if any(w != 0 for w in W.row(j)):
             raise ModelError(f"{where}: the regressor row of motor '{m.coordinates[j]}' is not zero "
                              "(an estimated parameter enters the motor dynamics); the adaptation "

@@ -73,14 +73,14 @@ class Library:
         return info
 
 
-def get_library(plant: str, config_dir=None, out_dir=None, log=None) -> tuple[Library, dict]:
+def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None):
     """(library, config) of ``plant``; generates and compiles it first if missing or stale."""
     cfg = cfgmod.load(plant, config_dir)
     out = generated_dir(out_dir)
-    dest, fp = library_dir(cfg, out)
+    dest, fp = library_dir(cfg, out, estimate)
     if not is_valid(dest, fp):
         from codegen.build import build      # SymPy only when something must be generated
-        dest = build(plant, config_dir=config_dir, out_dir=out, log=log)
+        dest = build(plant, config_dir=config_dir, out_dir=out, log=log, estimate=estimate)
     return _load(str(dest), fp), cfg
 
 

@@ -60,10 +60,12 @@ class Setup:
 
 
 def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturation=None,
-           trajectory=None, config_dir=None) -> Setup:
+           trajectory=None, config_dir=None, estimate=None, plant_variation=None) -> Setup:
     if algorithm not in ("exact", "approximated"):
         raise ConfigError(f"algorithm must be 'exact' or 'approximated', got {algorithm!r}")
-    lib, cfg = get_library(plant, config_dir)
+    if estimate is not None and (not isinstance(estimate, (list, tuple)) or not estimate):
+        raise ConfigError(f"estimate must be a non-empty list of parameter names, got {estimate!r}")
+    lib, cfg = get_library(plant, config_dir, estimate=list(estimate) if estimate else None)
     meta = lib.meta
     var = lib.variant(algorithm, bool(adaptive))
     names = meta["parameters"]
@@ -96,6 +98,15 @@ def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturat
     if adaptive:
         values.update({f"Gamma.{n}": v for n, v in zip(meta["p"], g["Gamma"])})
     values.update({f"traj.{n}": v for n, v in traj.items()})
+    variation = dict(plant_variation or {})
+    bad = set(variation) - set(meta["varying"])
+    if bad:
+        raise ConfigError(f"plant_variation: {sorted(bad)} cannot vary in time; the generated code "
+                          f"lets {meta['varying']} vary (the plant's 'unknown' list)")
+    for n in meta["varying"]:
+        a, w = variation.get(n, (0.0, 0.0))
+        values[f"vary_amp.{n}"] = number(a, f"plant_variation {n} amplitude")
+        values[f"vary_omega.{n}"] = number(w, f"plant_variation {n} omega")
     values.update({f"umax.{u}": v for u, v in umax.items()})
     theta = np.array([values[n] for n in var["theta"]], dtype=float)
     _check_inertia(lib, plant_params, "plant_params")
@@ -172,7 +183,7 @@ class Controller:
 
 
 def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_params=None,
-                    trajectory=None, config_dir=None) -> Controller:
+                    trajectory=None, config_dir=None, estimate=None) -> Controller:
     """Load (generating if needed) a compiled controller of ``plant``.
 
     ``params``: the controller model's physical parameters (defaults: the config's);
@@ -181,7 +192,7 @@ def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_p
     (per link), kappa (per coordinate), Gamma (per estimate, adaptive).
     """
     return Controller(_setup(plant, algorithm, adaptive, params, gains, plant_params,
-                             trajectory=trajectory, config_dir=config_dir))
+                             trajectory=trajectory, config_dir=config_dir, estimate=estimate))
 
 
 @dataclass
@@ -234,18 +245,22 @@ class Run:
 
 def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None, mode="sampled",
              plant_params=None, p_hat0=None, saturation=None, trajectory=None, q0=None, qd0=None,
-             bound=1e6, input_bound=1e9, config_dir=None) -> Run:
+             bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
+             plant_variation=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
     controller in every RK4 stage (exact algorithm only). ``p_hat0`` defaults to the
     config's ``[estimate.start]`` (m_e1_hat = 0). ``saturation`` maps input names to
-    limits. A state that becomes non-finite or exceeds ``bound`` (an input:
+    limits. ``estimate``: physical parameters to estimate instead of the plant's
+    default parameterization (e.g. ``["k"]``: q_mr is then integrated).
+    ``plant_variation``: {name: (a, omega)} makes a true parameter P (1 + a cos(omega t)).
+    A state that becomes non-finite or exceeds ``bound`` (an input:
     ``input_bound``) raises
     :class:`SimulationError` naming time and signal, with the partial run attached.
     """
     s = _setup(plant, algorithm, adaptive, params, gains, plant_params, saturation, trajectory,
-               config_dir)
+               config_dir, estimate, plant_variation)
     meta, var, cfg = s.lib.meta, s.variant, s.cfg
     sim = cfg.get("simulation", {})
     T = number(T if T is not None else sim.get("T", 10.0), "T", positive=True)
@@ -271,7 +286,15 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
         parts.append(np.array(vector(list(np.ravel(p_hat0)), len(meta["p"]), "p_hat0")))
     link_idx = [meta["coordinates"].index(c) for c in meta["links"]]
     parts.append(q0[link_idx])                      # q_lr(0) = q_l(0)
+    motor_idx = [meta["coordinates"].index(c) for c in meta["motors"]]
+    integrated_mr = len(var["state"]) > sum(len(a) for a in parts)
+    if integrated_mr:                               # start the integrated q_mr on the law's e-row
+        parts.append(q0[motor_idx])
     x0 = np.concatenate(parts)
+    if integrated_mr:
+        y0 = Controller(s).evaluate(0.0, x0, h=h)["y"]
+        alg = [var["y"].index(f"{c}_r_alg") for c in meta["motors"]]
+        x0[len(x0) - len(alg):] = y0[alg]
     nx, nu, ny = len(var["state"]), len(meta["inputs"]), len(var["y"])
     q_d, qd_d, _ = _check_trajectory(s, np.arange(N + 1) * h)
     X = np.empty((N + 1, nx))

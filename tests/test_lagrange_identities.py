@@ -38,7 +38,7 @@ def test_C_qd_is_the_lagrangian_coriolis_vector(any_plant):
 def test_regressor_identity(any_plant):
     """W_r p + Y_0 = H qdd_r + C qd_r + g, with H, C, g in the physical parameters."""
     cfg, model, dyn, par = any_plant
-    qd_r, qdd_r = par.reference_symbols()
+    qd_r, qdd_r, _ = par.reference_symbols()
     W, Y0 = par.regressor(qd_r, qdd_r)
     p_of_phys = dict(zip(par.p, par.to_p))
     lhs = (W * sp.Matrix(par.p) + Y0).subs(p_of_phys)
@@ -54,7 +54,7 @@ def test_regressor_identity_physical_parameterization():
     _, model, dyn, _ = derived("flexible_tr")
     par = parameterize(dyn, "physical", ["m_e1"])
     W, Y0 = par.regressor()
-    qd_r, qdd_r = par.reference_symbols()
+    qd_r, qdd_r, _ = par.reference_symbols()
     assert Y0 != sp.zeros(3, 1)                       # known part: m_e2, m_s, J terms
     residual = W * sp.Matrix(par.p) + Y0 - (dyn.H * qdd_r + dyn.C * qd_r + dyn.g)
     assert residual.applyfunc(sp.simplify) == sp.zeros(3, 1)

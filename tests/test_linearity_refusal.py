@@ -21,10 +21,20 @@ def test_product_of_two_unknowns_is_refused():
         parameterize(dyn, "physical", ["m_p", "l_2"])
 
 
-def test_stiffness_estimate_is_refused_clearly():
+def test_stiffness_with_masses_is_refused_clearly():
     _, _, dyn, _ = derived("flexible_tr")
-    with pytest.raises(ModelError, match="stiffness"):
-        parameterize(dyn, "physical", ["k"])
+    with pytest.raises(ModelError, match="stiffnesses \\['k'\\] together with other parameters"):
+        parameterize(dyn, "physical", ["k", "m_e1"])
+
+
+def test_stiffness_estimate_has_the_spring_column():
+    import sympy as sp
+    _, model, dyn, _ = derived("flexible_tr")
+    par = parameterize(dyn, "physical", ["k"])
+    W, _ = par.regressor()
+    S = model.syms
+    q_er, q_mr = sp.Symbol("q_e_r", real=True), sp.Symbol("q_m_r", real=True)
+    assert W == sp.Matrix([0, q_er - q_mr, q_mr - q_er])
 
 
 def test_physical_masses_are_accepted():
