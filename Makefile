@@ -27,8 +27,8 @@ test: $(STAMP)
 bench:
 	@echo "make bench: not built yet (issue 5)"; exit 1
 
-figures:
-	@echo "make figures: not built yet (issue 4)"; exit 1
+figures: $(STAMP)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.cli figures
 
 clean:
 	rm -rf generated/*/ generated/.tmp-* results

@@ -26,6 +26,19 @@ def cmd_simulate(args):
     headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
 
 
+def cmd_figures(args):
+    from .report import figures
+    figures(Path(args.out), only=args.only or None)
+
+
+def cmd_gains(args):
+    from .gains import lqr_gains
+    g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir)
+    print(f"{args.plant}: Lambda = {[round(x, 4) for x in g['Lambda']]}, "
+          f"kappa = {[round(x, 4) for x in g['kappa']]}")
+    print(f"how: {g['how']}")
+
+
 def cmd_show(args):
     from codegen.show import show
     print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
@@ -46,6 +59,15 @@ def main(argv=None):
     s.add_argument("--h", type=float, default=1e-3, help="step [s] (default 1e-3)")
     s.add_argument("--out", default="results", help="output folder (default results/)")
     s.set_defaults(func=cmd_simulate)
+    f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
+    f.add_argument("only", nargs="*", help="experiment ids (default: all)")
+    f.add_argument("--out", default="results")
+    f.set_defaults(func=cmd_figures)
+    gn = sub.add_parser("gains", help="starting kappa and Lambda from an LQR of the linearization")
+    gn.add_argument("plant")
+    gn.add_argument("--q", type=float, default=1e4, help="weight on link positions")
+    gn.add_argument("--r", type=float, default=1e-2, help="weight on inputs")
+    gn.set_defaults(func=cmd_gains)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
     sh.add_argument("plant")
     sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")

@@ -216,6 +216,8 @@ class Run:
     p_model: np.ndarray
     wall_time: float
     meta: dict = field(repr=False, default_factory=dict)
+    params: dict = field(default_factory=dict)          # the controller model's
+    plant_params: dict = field(default_factory=dict)    # the true plant's
 
     def __getitem__(self, name):
         """A signal by name: a state, an input, a y entry or ``e_<link>`` (desired - actual)."""
@@ -309,7 +311,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     t = np.arange(rows) * h
     run = Run(plant, algorithm, bool(adaptive), mode, h, t, X[:rows], U[:rows], Y[:rows, :ny],
               q_d.T[:rows], qd_d.T[:rows], var["state"], var["y"],
-              meta["inputs"], s.p_true, s.p_model, wall, meta)
+              meta["inputs"], s.p_true, s.p_model, wall, meta, s.params, s.plant_params)
     if info[1] != 0:
         sig = int(info[2])
         what = var["state"][sig] if 0 <= sig < nx else (meta["inputs"][sig - nx] if sig >= nx else "?")
