@@ -196,7 +196,7 @@ def rigid_adaptive(exp, out, T=None):
             ("max |e|, last 10 s, adaptive", f"{v['steady_adaptive']:.2e}"),
             ("p_hat(T), adaptive", np.array2string(ad.p_hat[-1], precision=4)),
             ("true p", np.array2string(ad.p_true, precision=4))]
-    st = (f"Measured: true m_e1 {v['steady_true']:.1e}, 5 m_e1 {v['steady_5m']:.1e} (far above 1e-4), "
+    st = (f"True m_e1 {v['steady_true']:.1e}, 5 m_e1 {v['steady_5m']:.1e} (far above 1e-4), "
           f"adaptive {v['steady_adaptive']:.1e} with estimates within {100 * v['p_err_adaptive']:.2f} %.")
     return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp)))
 
@@ -512,7 +512,8 @@ def saturation(exp, out, T=None):
         else:
             parts.append(f"the saturated {name} run has not converged at T (max |e| in the last "
                          f"10 s {v['steady'][labs[i]]:.2e})")
-    st = "; ".join(parts).capitalize() + "."
+    st = "; ".join(parts) + "."
+    st = st[0].upper() + st[1:]
     if not tracked[labs[3]]:
         st += (f" Its estimates wind up while the input is clipped (max {runs[labs[3]].p_hat.max():.0f}"
                " against 15): the adaptation law sees the unclipped law's error; with this Gamma it "
