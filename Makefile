@@ -24,8 +24,8 @@ simulate: $(STAMP)
 test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
-bench:
-	@echo "make bench: not built yet (issue 5)"; exit 1
+bench: $(STAMP)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.bench
 
 figures: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.cli figures

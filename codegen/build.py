@@ -54,14 +54,21 @@ def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None) ->
     ``estimate``: names of physical parameters to estimate instead of the plant's
     default parameterization (for example ``["k"]``).
     """
-    cfg = cfgmod.load(plant, config_dir)
-    dest, fp = library_dir(cfg, out_dir or GENERATED, estimate)
+    return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate)
+
+
+def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None) -> Path:
+    """:func:`build` for a config already loaded (or made, as the benchmark chains are).
+
+    ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
+    """
+    dest, fp = library_dir(cfg, out_dir or GENERATED, estimate, only)
     if is_valid(dest, fp):
         return dest
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{dest.name}-", dir=dest.parent))
     try:
-        _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate))
+        _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate, only))
         if dest.exists():          # stale or broken (hash matched, files did not), or a race
             if is_valid(dest, fp):
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -108,6 +115,8 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
                              ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
     programs = {}
     for v in variants(model, par):
+        if options.get("only") and v.name not in options["only"]:
+            continue
         d = Derivation(par, v)
         programs[v.name] = (d, d.controller(), d.dynamics())
     timings["derive_s"] = time.perf_counter() - t0
@@ -127,6 +136,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
             y_names += [f"{s.name}_hat_dot" for s in d.p]
         if d.integrate_mr:
             y_names += [f"{c}_r_alg" for c in d.M]
+        y_names += [f"{c}_des" for c in d.L] + [f"{c}_des_dot" for c in d.L]
         meta_variants[vname] = {
             "state": d.state_names(), "memory": [s.name for s in d.memory_symbols()],
             "theta": [n for n, _ in d.theta_symbols()], "y": y_names,

@@ -6,10 +6,12 @@ and the numbers users edit: ``[parameters]``, ``[trajectory]``,
 """
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import os
 import tomllib
+from functools import lru_cache
 from pathlib import Path
 
 from .errors import ConfigError
@@ -78,6 +80,13 @@ def config_path(plant: str, config_dir=None) -> Path:
 def load(plant: str, config_dir=None) -> dict:
     """Load and validate a plant config; returns the raw dict with ``name`` and ``path`` added."""
     path = config_path(plant, config_dir)
+    st = path.stat()
+    return copy.deepcopy(_load(str(path.resolve()), st.st_mtime_ns, st.st_size))
+
+
+@lru_cache(maxsize=64)
+def _load(path: str, mtime_ns: int, size: int) -> dict:
+    path = Path(path)
     try:
         with open(path, "rb") as fh:
             cfg = tomllib.load(fh)

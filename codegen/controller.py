@@ -239,6 +239,7 @@ class Derivation:
             y += self.pd
         if self.integrate_mr:           # the algebraic q_mr, to start the integrated one on it
             y += list(self.q_mr_formula(Y))
+        y += self.des[0] + self.des[1]  # desired link positions and velocities, for the record
         prog.outputs["u"] = sp.Matrix(self.u)
         prog.outputs["y"] = sp.Matrix(y)
         if v.algorithm == "approximated":

@@ -31,6 +31,16 @@ class Dynamics:
         return self.C * self.model.deriv(1) + self.g + self.K * self.model.q
 
 
+def canonical_trig(e):
+    """Products of sines and cosines rewritten as sums (a canonical Fourier form).
+
+    Terms like cos(a) cos(b) + sin(a) sin(b) collapse to cos(a - b) by plain
+    addition, so no general (slow) simplification is needed.
+    """
+    from sympy.simplify.fu import TR8
+    return sp.expand(TR8(sp.expand(e)))
+
+
 def christoffel(H: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
     """Coriolis matrix from Christoffel symbols of the first kind (n x n)."""
     n = H.shape[0]
@@ -38,8 +48,8 @@ def christoffel(H: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
     C = sp.zeros(n, n)
     for i in range(n):
         for j in range(n):
-            C[i, j] = sp.simplify(sum(
-                (dH[k][i, j] + dH[j][i, k] - dH[i][j, k]) * qd[k] for k in range(n)) / 2)
+            C[i, j] = sp.factor_terms(sp.expand(sum(
+                (dH[k][i, j] + dH[j][i, k] - dH[i][j, k]) * qd[k] for k in range(n)) / 2))
     return C
 
 
@@ -47,15 +57,15 @@ def derive(model: PlantModel) -> Dynamics:
     """Derive H, C, g, K_k and D of ``model`` by Lagrange's equations."""
     q, qd = model.q, model.deriv(1)
     T = sp.expand(model.kinetic)
-    if sp.expand(T.subs({v: 0 for v in qd})) != 0 or any(
-            sp.simplify(sp.diff(T, a, b, c)) != 0 for a in qd for b in qd for c in qd):
+    lam = sp.Dummy("lambda")
+    if sp.expand(T.subs({v: lam * v for v in qd}, simultaneous=True) - lam ** 2 * T) != 0:
         raise ModelError(f"plant '{model.name}': kinetic energy is not a quadratic form "
                          "in the velocities")
-    H = sp.hessian(T, qd).applyfunc(sp.simplify)
+    H = sp.hessian(T, qd).applyfunc(lambda e: sp.factor_terms(canonical_trig(e)))
     if any(s in H.free_symbols for s in qd):
         raise ModelError(f"plant '{model.name}': kinetic energy is not quadratic in the velocities")
     C = christoffel(H, q, qd)
-    g = sp.Matrix([sp.simplify(sp.diff(model.potential, c)) for c in q])
+    g = sp.Matrix([sp.factor_terms(canonical_trig(sp.diff(model.potential, c))) for c in q])
     V_spring = sum((tr.stiffness * (model.syms[tr.link] - model.syms[tr.motor]) ** 2 / 2
                     for tr in model.transmissions), sp.Integer(0))
     K = sp.hessian(V_spring, q) if model.transmissions else sp.zeros(len(q), len(q))

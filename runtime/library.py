@@ -48,6 +48,14 @@ class Library:
             f = self._funcs[name] = ca.external(name, str(self.path.resolve()))
         return f
 
+    def mapped(self, name, n):
+        """``function(name).map(n)``, built once per size."""
+        key = (name, n)
+        f = self._funcs.get(key)
+        if f is None:
+            f = self._funcs[key] = self.function(name).map(n)
+        return f
+
     def variant(self, algorithm: str, adaptive: bool) -> dict:
         name = f"{algorithm}_{'adaptive' if adaptive else 'fixed'}"
         try:

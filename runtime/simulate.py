@@ -121,7 +121,7 @@ def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
     n = len(meta["coordinates"])
     qs = np.random.default_rng(0).uniform(-np.pi, np.pi, (samples, n))
     qs[0] = 0.0
-    H = lib.function("model").map(samples)(qs.T, np.zeros((n, samples)),
+    H = lib.mapped("model", samples)(qs.T, np.zeros((n, samples)),
                                            [values[p] for p in meta["parameters"]])[0]
     H = np.array(H).reshape(n, samples, n).transpose(1, 0, 2)
     for qv, Hq in zip(qs, H):
@@ -132,10 +132,11 @@ def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
                               f"(eigenvalues {np.round(ev, 6).tolist()})")
 
 
-def _check_trajectory(s: Setup, t: np.ndarray):
-    """Refuse a desired trajectory that leaves its domain (an unreachable circle) on the grid."""
+def _check_trajectory(s: Setup, T: float, points: int = 2001):
+    """Refuse a desired trajectory that leaves its domain (an unreachable circle) on a grid."""
     meta = s.lib.meta
-    des = s.lib.function("desired").map(t.size)
+    t = np.linspace(0.0, T, points)
+    des = s.lib.mapped("desired", t.size)
     out = [np.array(a) for a in des(t.reshape(1, -1), [s.params[p] for p in meta["parameters"]],
                                      [s.trajectory[p] for p in meta["trajectory"]])]
     for k, a in enumerate(out):
@@ -298,10 +299,10 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
         alg = [var["y"].index(f"{c}_r_alg") for c in meta["motors"]]
         x0[len(x0) - len(alg):] = y0[alg]
     nx, nu, ny = len(var["state"]), len(meta["inputs"]), len(var["y"])
-    q_d, qd_d, _ = _check_trajectory(s, np.arange(N + 1) * h)
+    _check_trajectory(s, T)
     X = np.empty((N + 1, nx))
     U = np.empty((N + 1, nu))
-    Y = np.empty((N + 1, max(ny, 1)))
+    Y = np.empty((N + 1, ny))
     z0 = np.zeros(max(len(var["memory"]), 1))
     step = f"{'stepc' if mode == 'continuous' else 'step'}_{s.name}"
     t0 = time.perf_counter()
@@ -309,8 +310,14 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     wall = time.perf_counter() - t0
     rows = int(info[0])
     t = np.arange(rows) * h
+    links = meta["links"]
+    di = [var["y"].index(f"{c}_des") for c in links]
+    dvi = [var["y"].index(f"{c}_des_dot") for c in links]
+    if info[1] != 0 and rows <= N and not np.all(np.isfinite(Y[rows, di + dvi])):
+        raise ConfigError(f"the desired trajectory is not defined at t = {rows * h:.6g} s: the inverse "
+                          "kinematics leaves its domain (can the arm reach the [trajectory] it is given?)")
     run = Run(plant, algorithm, bool(adaptive), mode, h, t, X[:rows], U[:rows], Y[:rows, :ny],
-              q_d.T[:rows], qd_d.T[:rows], var["state"], var["y"],
+              Y[:rows, di], Y[:rows, dvi], var["state"], var["y"],
               meta["inputs"], s.p_true, s.p_model, wall, meta, s.params, s.plant_params)
     if info[1] != 0:
         sig = int(info[2])

@@ -1,0 +1,447 @@
+"""``make bench``: exact against approximated, compiled against naive, measured side by side.
+
+Every figure is the median of repeated runs after a warm-up, in one invocation;
+ratios are taken pair by pair. Writes ``results/bench.json``,
+``docs/benchmarks.md`` and ``results/bench_scaling.png``.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+from codegen.config import ROOT
+
+from .library import get_library
+from .simulate import _setup, simulate
+
+NS_PER_OP = 0.45                       # casadi-notes.md: generated C on this kind of machine
+OPT_LEVELS = {"-O0": ["-O0"], "-O1": ["-O1"], "-O2": ["-O2"], "-O3 -march=native": ["-O3", "-march=native"]}
+_dbl = ctypes.POINTER(ctypes.c_double)
+
+DRIVER = r"""
+#include <time.h>
+#include "{plant}.h"
+extern long long run_{step}(long long, double, const double*, const double*, const double*,
+                            double, double, double*, double*, double*, long long*);
+static double now(void) {{ struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
+                           return t.tv_sec * 1e9 + t.tv_nsec; }}
+/* ns per call of {fn}, over reps calls (the state is nudged so nothing is cached) */
+double bench_{fn}(long long reps, double t, double* x, const double* z, const double* th,
+                  double h, double* out) {{
+  const casadi_real* arg[{sz_arg}]; casadi_real* res[{sz_res}];
+  casadi_int iw[{sz_iw}]; casadi_real w[{sz_w}];
+  double y[{ny}], zn[{nz}];
+  long long r; double t0;
+  arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = th; arg[4] = &h;
+  res[0] = out; res[1] = y; res[2] = zn;
+  t0 = now();
+  for (r = 0; r < reps; ++r) {{ {fn}(arg, res, iw, w, 0); x[0] += 1e-15 * out[0]; }}
+  return (now() - t0) / reps;
+}}
+/* ns for one whole run of the compiled loop */
+double bench_run_{step}(long long N, double h, const double* x0, const double* z0,
+                        const double* th, double* X, double* U, double* Y) {{
+  long long info[3]; double t0 = now();
+  run_{step}(N, h, x0, z0, th, 1e300, 1e300, X, U, Y, info);
+  return now() - t0;
+}}
+"""
+
+
+def _median(f, repeat):
+    f()                                          # warm-up
+    return statistics.median(f() for _ in range(repeat))
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+class Driver:
+    """The generated C of a library compiled with a timing driver, at one optimization level."""
+
+    def __init__(self, lib, variant: str, flags, workdir: Path):
+        import casadi as ca
+        meta = lib.meta
+        self.lib = lib
+        fn, step = f"ctrl_{variant}", f"step_{variant}"
+        f = lib.function(fn)
+        self.fn, self.step = fn, step
+        src = DRIVER.format(plant=meta["plant"], fn=fn, step=step, sz_arg=max(f.sz_arg(), 5),
+                            sz_res=max(f.sz_res(), 3), sz_iw=max(f.sz_iw(), 1), sz_w=max(f.sz_w(), 1),
+                            ny=max(f.size1_out(1), 1), nz=max(f.size1_out(2), 1))
+        d = Path(tempfile.mkdtemp(dir=workdir))
+        for name in (f"{meta['plant']}.c", f"{meta['plant']}.h", "loops.c"):
+            shutil.copy(lib.dir / name, d / name)
+        (d / "driver.c").write_text(src)
+        t0 = time.perf_counter()
+        subprocess.run(["gcc", *flags, "-fPIC", "-shared", "-fno-semantic-interposition", "-o",
+                        "bench.so", f"{meta['plant']}.c", "loops.c", "driver.c", "-lm"],
+                       cwd=d, check=True, capture_output=True)
+        self.compile_s = time.perf_counter() - t0
+        self.cdll = ctypes.CDLL(str(d / "bench.so"))
+        del ca
+
+    def eval_ns(self, setup, reps=200_000, repeat=7):
+        """Median ns per controller evaluation at a state near the start of the run."""
+        fn = getattr(self.cdll, f"bench_{self.fn}")
+        fn.restype = ctypes.c_double
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_double, _dbl, _dbl, _dbl, ctypes.c_double, _dbl]
+        x = np.zeros(len(setup.variant["state"]))
+        x[:3] = [0.1, 0.2, 0.25] if x.size > 3 else x[:3]
+        z = np.zeros(max(len(setup.variant["memory"]), 1))
+        out = np.zeros(8)
+        th = np.ascontiguousarray(setup.theta)
+        ptr = lambda a: a.ctypes.data_as(_dbl)  # noqa: E731
+        return _median(lambda: fn(reps, 0.3, ptr(x), ptr(z), ptr(th), 1e-3, ptr(out)), repeat)
+
+    def run_ns(self, setup, N, h, repeat=5):
+        fn = getattr(self.cdll, f"bench_run_{self.step}")
+        fn.restype = ctypes.c_double
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_double] + [_dbl] * 6
+        nx, nu, ny = len(setup.variant["state"]), len(self.lib.meta["inputs"]), len(setup.variant["y"])
+        X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, max(ny, 1)))
+        x0 = simulate_x0(setup)
+        z0 = np.zeros(max(len(setup.variant["memory"]), 1))
+        ptr = lambda a: np.ascontiguousarray(a).ctypes.data_as(_dbl)  # noqa: E731
+        return _median(lambda: fn(N, h, ptr(x0), ptr(z0), ptr(setup.theta), ptr(X), ptr(U), ptr(Y)),
+                       repeat)
+
+
+def simulate_x0(setup):
+    """Initial state of conventions.md for a setup (rest at zero, m_e1_hat = 0)."""
+    meta = setup.lib.meta
+    n = len(meta["coordinates"])
+    parts = [np.zeros(2 * n)]
+    if setup.adaptive:
+        start = {**setup.params, **setup.cfg.get("estimate", {}).get("start", {})}
+        parts.append(np.array(setup.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel())
+    parts.append(np.zeros(len(meta["links"])))
+    return np.concatenate(parts)
+
+
+# -- the naive baseline ------------------------------------------------------------------
+
+class Naive:
+    """What a user would write without this project: SymPy lambdified, stepped from Python."""
+
+    def __init__(self, plant, algorithm, adaptive):
+        import sympy as sp
+        from codegen import config
+        from codegen.build import derive_plant, variants
+        from codegen.controller import Derivation
+        cfg = config.load(plant)
+        model, _, par = derive_plant(cfg)
+        v = next(v for v in variants(model, par) if v.name == f"{algorithm}_{'adaptive' if adaptive else 'fixed'}")
+        d = Derivation(par, v)
+        self.setup = _setup(plant, algorithm, adaptive, None, None)
+        self.progs = (d.controller(), d.dynamics())
+        self.compiled = []
+        for prog in self.progs:
+            steps = []
+            for st in prog.steps:
+                mats = [st.expr] if st.expr is not None else [st.A, st.b]
+                args = sorted(set().union(*(M.free_symbols for M in mats)), key=lambda s: s.name)
+                fs = [sp.lambdify(args, list(M), "math") for M in mats]
+                steps.append((st.target, args, fs, st.expr is None, [M.shape for M in mats]))
+            outs = {k: (sorted(M.free_symbols, key=lambda s: s.name), sp.lambdify(
+                sorted(M.free_symbols, key=lambda s: s.name), list(M), "math"))
+                    for k, M in prog.outputs.items()}
+            self.compiled.append((prog.inputs, steps, outs))
+
+    def _call(self, which, values):
+        inputs, steps, outs = self.compiled[which]
+        env = {}
+        for name, syms in inputs.items():
+            env.update(zip(syms, values[name]))
+        for target, args, fs, is_solve, shapes in steps:
+            a = [env[s] for s in args]
+            if is_solve:
+                A = np.array(fs[0](*a)).reshape(shapes[0])
+                val = np.linalg.solve(A, np.array(fs[1](*a), dtype=float))
+            else:
+                val = fs[0](*a)
+            env.update(zip(target, val))
+        return {k: np.array(f(*[env[s] for s in args]), dtype=float) for k, (args, f) in outs.items()}
+
+    def ctrl(self, t, x, h):
+        return self._call(0, {"t": [t], "x": x, "z": [], "theta": self.setup.theta, "h": [h]})["u"]
+
+    def dyn(self, t, x, u):
+        return self._call(1, {"t": [t], "x": x, "u": u, "theta": self.setup.theta})["xdot"]
+
+    def rk4(self, T, h):
+        """Fixed-step loop as conventions.md (controller once per step, held input)."""
+        x = simulate_x0(self.setup)
+        N = int(round(T / h))
+        X = np.empty((N + 1, x.size))
+        X[0] = x
+        for n in range(N):
+            t = n * h
+            u = self.ctrl(t, x, h)
+            k1 = self.dyn(t, x, u)
+            k2 = self.dyn(t + h / 2, x + h / 2 * k1, u)
+            k3 = self.dyn(t + h / 2, x + h / 2 * k2, u)
+            k4 = self.dyn(t + h, x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            X[n + 1] = x
+        return X
+
+    def solve_ivp(self, T, rtol=1e-8, atol=1e-10):
+        """scipy's adaptive integrator with the controller in the right-hand side."""
+        from scipy.integrate import solve_ivp
+        return solve_ivp(lambda t, x: self.dyn(t, x, self.ctrl(t, x, 1e-3)), (0, T),
+                         simulate_x0(self.setup), method="RK45", rtol=rtol, atol=atol)
+
+
+# -- the benchmark -----------------------------------------------------------------------
+
+def _time(f):
+    t0 = time.perf_counter()
+    f()
+    return time.perf_counter() - t0
+
+
+def bench_eval(work, quick):
+    cases = [("flexible_tr", "exact_fixed"), ("flexible_tr", "exact_adaptive"),
+             ("flexible_tr", "approximated_adaptive"), ("rigid_tr", "exact_adaptive")]
+    out = []
+    for plant, var in cases:
+        lib, _ = get_library(plant)
+        alg, kind = var.split("_")
+        s = _setup(plant, alg, kind == "adaptive", None, None)
+        drv = Driver(lib, var, ["-O2"], work)
+        ns = drv.eval_ns(s, reps=2000 if quick else 200_000, repeat=3 if quick else 7)
+        ops = lib.meta["variants"][var]["n_instructions"][f"ctrl_{var}"]
+        target = 1.5 * ops * NS_PER_OP
+        out.append({"plant": plant, "variant": var, "label": "Slotine-Li" if plant == "rigid_tr" else var,
+                    "ns": ns, "ops": ops, "ns_per_op": ns / ops, "target_ns": target,
+                    "meets": ns <= target})
+    return out
+
+
+def bench_runs(work, quick):
+    T, h = (2.0, 1e-3) if quick else (60.0, 1e-3)
+    N = int(round(T / h))
+    rows = []
+    for alg in ("exact", "approximated"):
+        lib, _ = get_library("flexible_tr")
+        s = _setup("flexible_tr", alg, True, None, None)
+        drv = Driver(lib, f"{alg}_adaptive", ["-O2"], work)
+        c_s = drv.run_ns(s, N, h, repeat=3 if quick else 5) * 1e-9
+        py_s = _median(lambda: _time(lambda: simulate("flexible_tr", alg, True, T=T, h=h)),
+                       3 if quick else 5)
+        rows.append({"algorithm": alg, "T": T, "h": h, "python_s": py_s, "c_loop_s": c_s,
+                     "ratio": py_s / c_s, "meets": py_s <= 2 * c_s})
+    return rows
+
+
+def bench_naive(runs, quick):
+    Tn = 0.05 if quick else 1.0
+    naive = Naive("flexible_tr", "exact", True)
+    rk4 = _median(lambda: _time(lambda: naive.rk4(Tn, 1e-3)), 1 if quick else 3) / Tn
+    ivp = _median(lambda: _time(lambda: naive.solve_ivp(Tn)), 1 if quick else 3) / Tn
+    exact = next(r for r in runs if r["algorithm"] == "exact")
+    per_s = {"project simulate() exact adaptive": exact["python_s"] / exact["T"],
+             "project C loop exact adaptive": exact["c_loop_s"] / exact["T"]}
+    appr = next(r for r in runs if r["algorithm"] == "approximated")
+    per_s["project simulate() approximated adaptive"] = appr["python_s"] / appr["T"]
+    return {"simulated_s": Tn, "naive_rk4_s_per_sim_s": rk4, "naive_solve_ivp_s_per_sim_s": ivp,
+            "speedups": {k: {"over_rk4": rk4 / v, "over_solve_ivp": ivp / v} for k, v in per_s.items()},
+            "meets": rk4 / per_s["project simulate() exact adaptive"] >= 300}
+
+
+def bench_generation(work, quick):
+    from codegen import build as b
+    from codegen import config
+    out = {}
+    cfg = config.load("flexible_tr")
+    gen = work / "gen"
+    cold = _time(lambda: b.build_config(cfg, gen))
+    out["cold_s"] = cold
+    out["cold_parts_s"] = dict(b.LAST_TIMINGS)
+    out["unchanged_s"] = _median(lambda: _time(lambda: b.build_config(cfg, gen)), 3)
+    lib, _ = get_library("flexible_tr")
+    levels = {}
+    s = _setup("flexible_tr", "exact", True, None, None)
+    for name, flags in OPT_LEVELS.items():
+        drv = Driver(lib, "exact_adaptive", flags, work)
+        levels[name] = {"compile_s": drv.compile_s,
+                        "eval_ns": drv.eval_ns(s, reps=2000 if quick else 100_000, repeat=3 if quick else 5)}
+    out["levels"] = levels
+    out["meets"] = cold < 15 and out["unchanged_s"] < 1
+    return out
+
+
+def bench_scaling(work, quick):
+    from codegen import build as b
+    from codegen.chain import chain_model, chain_values
+    ns = [1, 2] if quick else [1, 2, 3, 4, 5, 6]
+    rows = []
+    for n in ns:
+        cfg = {"name": f"chain{n}", "path": f"chain{n}", "model": chain_model(n),
+               "parameters": chain_values(n), "trajectory": {"a": 0.3, "omega": 1.0},
+               "gains": {"adaptive": {"Lambda": [4.0] * n, "kappa": [50.0] * (2 * n), "Gamma": [10.0]}}}
+        t0 = time.perf_counter()
+        d = b.build_config(cfg, work / "chains", only=["exact_adaptive"])
+        total = time.perf_counter() - t0
+        meta = json.loads((d / "meta.json").read_text())
+        ops = meta["variants"]["exact_adaptive"]["n_instructions"]["ctrl_exact_adaptive"]
+        row = {"n": n, "total_s": total, **{k: v for k, v in b.LAST_TIMINGS.items()}, "ops": ops}
+        from .library import Library
+        lib = Library(d)
+        theta = _chain_theta(lib, cfg)
+        drv = Driver(lib, "exact_adaptive", ["-O2"], work)
+
+        class S:                          # the few fields eval_ns needs
+            variant = meta["variants"]["exact_adaptive"]
+        S.theta = theta
+        row["eval_ns"] = drv.eval_ns(S, reps=1000 if quick else 20_000, repeat=3)
+        rows.append(row)
+    if len(rows) >= 3:
+        lnn = np.log([r["n"] for r in rows])
+        for key in ("ops", "eval_ns", "total_s"):
+            rows_fit = np.polyfit(lnn[1:], np.log([r[key] for r in rows][1:]), 1)[0]
+            for r in rows:
+                r.setdefault("fit", {})
+            rows[-1]["fit"][key] = float(rows_fit)
+    return rows
+
+
+def _chain_theta(lib, cfg):
+    meta = lib.meta
+    var = meta["variants"]["exact_adaptive"]
+    vals = {}
+    p = cfg["parameters"]
+    vals.update({f"ctrl.{k}": v for k, v in p.items()})
+    vals.update({f"plant.{k}": v for k, v in p.items()})
+    g = cfg["gains"]["adaptive"]
+    vals.update({f"Lambda.{c}": x for c, x in zip(meta["links"], g["Lambda"])})
+    vals.update({f"kappa.{c}": x for c, x in zip(meta["coordinates"], g["kappa"])})
+    vals.update({f"Gamma.{q}": x for q, x in zip(meta["p"], g["Gamma"])})
+    vals.update({f"traj.{k}": v for k, v in cfg["trajectory"].items()})
+    vals.update({f"umax.{u}": 1e300 for u in meta["inputs"]})
+    vals.update({f"vary_amp.{k}": 0.0 for k in meta["varying"]})
+    vals.update({f"vary_omega.{k}": 0.0 for k in meta["varying"]})
+    return np.array([vals[n] for n in var["theta"]])
+
+
+def plot_scaling(rows, path: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    n = np.array([r["n"] for r in rows])
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    ax[0].loglog(n, [r["ops"] for r in rows], "o-", label="operations (ctrl)")
+    ax[0].loglog(n, rows[1]["ops"] * (n / 2.0) ** 3, "k:", label="n^3")
+    ax[1].loglog(n, [r["eval_ns"] for r in rows], "o-", label="ns per evaluation")
+    for key in ("derive_s", "codegen_s", "compile_s", "total_s"):
+        ax[2].loglog(n, [r[key] for r in rows], "o-", label=key)
+    for a, t in zip(ax, ("operation count", "evaluation time", "generation time [s]")):
+        a.set(xlabel="links n", title=t)
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=8)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
+    """Run every benchmark in this one invocation; write JSON and the Markdown table."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    out, docs = Path(out), Path(docs)
+    out.mkdir(parents=True, exist_ok=True)
+    docs.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as w:
+        work = Path(w)
+        res = {"date": date.today().isoformat(), "cpu": cpu_model(), "quick": quick}
+        print("controller evaluations ...", flush=True)
+        res["eval"] = bench_eval(work, quick)
+        print("whole runs ...", flush=True)
+        res["runs"] = bench_runs(work, quick)
+        print("naive baselines ...", flush=True)
+        res["naive"] = bench_naive(res["runs"], quick)
+        print("generation ...", flush=True)
+        res["generation"] = bench_generation(work, quick)
+        print("scaling ...", flush=True)
+        res["scaling"] = bench_scaling(work, quick)
+    (out / "bench.json").write_text(json.dumps(res, indent=1))
+    plot_scaling(res["scaling"], out / "bench_scaling.png")
+    if not quick:
+        shutil.copy(out / "bench_scaling.png", docs / "bench_scaling.png")
+    md = markdown(res)
+    (docs / ("benchmarks.md" if not quick else "benchmarks-quick.md")).write_text(md)
+    print(md)
+    return res
+
+
+def _yes(ok):
+    return "yes" if ok else "**no**"
+
+
+def markdown(res) -> str:
+    L = [f"# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
+         "invocation of `make bench`; medians after a warm-up; ratios pair by pair."
+         + (" QUICK MODE (tests): tiny repetitions, not representative." if res["quick"] else ""), "",
+         "## Controller evaluation (compiled C, timing loop in C, -O2)", "",
+         "| controller | ns / call | CasADi operations | ns / op | target 1.5 x ops x 0.45 ns | met |",
+         "|---|---|---|---|---|---|"]
+    for r in res["eval"]:
+        L.append(f"| {r['label']} ({r['plant']}) | {r['ns']:.0f} | {r['ops']} | {r['ns_per_op']:.2f} | "
+                 f"{r['target_ns']:.0f} | {_yes(r['meets'])} |")
+    L += ["", "## Whole run: adaptive ACTCRC of the flexible TR-robot, h = 1 ms", "",
+          "| algorithm | simulated [s] | Python call to arrays [ms] | pure C loop [ms] | ratio | target <= 2 | ",
+          "|---|---|---|---|---|---|"]
+    for r in res["runs"]:
+        L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['python_s']:.1f} | {1e3 * r['c_loop_s']:.1f} | "
+                 f"{r['ratio']:.2f} | {_yes(r['meets'])} |")
+    nv = res["naive"]
+    L += ["", f"## Against the naive baseline (SymPy lambdified to `math`, stepped from Python; "
+          f"measured over {nv['simulated_s']:g} s of simulated time)", "",
+          f"Naive fixed-step RK4: {nv['naive_rk4_s_per_sim_s']:.2f} s per simulated second; "
+          f"naive solve_ivp (RK45, rtol 1e-8): {nv['naive_solve_ivp_s_per_sim_s']:.2f} s per simulated second.", "",
+          "| project variant | speed-up over naive RK4 | over naive solve_ivp |", "|---|---|---|"]
+    for k, v in nv["speedups"].items():
+        L.append(f"| {k} | {v['over_rk4']:.0f} | {v['over_solve_ivp']:.0f} |")
+    L.append(f"\nTarget: at least 300 times faster than the naive fixed-step loop: {_yes(nv['meets'])}.")
+    g = res["generation"]
+    L += ["", "## Generation (flexible TR-robot, all variants)", "",
+          f"Cold: {g['cold_s']:.2f} s (derive {g['cold_parts_s'].get('derive_s', 0):.2f} s, generate C "
+          f"{g['cold_parts_s'].get('codegen_s', 0):.2f} s, compile {g['cold_parts_s'].get('compile_s', 0):.2f} s); "
+          f"rerun with nothing changed: {1e3 * g['unchanged_s']:.1f} ms. Targets 15 s and 1 s: {_yes(g['meets'])}.", "",
+          "| gcc flags | compile [s] | exact adaptive controller [ns / call] |", "|---|---|---|"]
+    for k, v in g["levels"].items():
+        L.append(f"| {k} | {v['compile_s']:.2f} | {v['eval_ns']:.0f} |")
+    L += ["", "## Scaling: planar chains of n links, all joints elastic, under gravity (exact adaptive)", "",
+          "| n | derive [s] | generate C [s] | compile [s] | total [s] | operations | ns / call |",
+          "|---|---|---|---|---|---|---|"]
+    for r in res["scaling"]:
+        L.append(f"| {r['n']} | {r['derive_s']:.2f} | {r['codegen_s']:.2f} | {r['compile_s']:.2f} | "
+                 f"{r['total_s']:.2f} | {r['ops']} | {r['eval_ns']:.0f} |")
+    fit = res["scaling"][-1].get("fit")
+    if fit:
+        L.append(f"\nFitted growth from n = 2 on: operations ~ n^{fit['ops']:.2f}, evaluation time ~ "
+                 f"n^{fit['eval_ns']:.2f}, generation time ~ n^{fit['total_s']:.2f}.")
+    L += ["", "![scaling](bench_scaling.png)", ""]
+    return "\n".join(L)
+
+
+if __name__ == "__main__":
+    import sys
+    bench(quick="--quick" in sys.argv)

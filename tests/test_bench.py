@@ -1,0 +1,28 @@
+"""The benchmark runs and writes its table (quick mode; no timing is asserted)."""
+import json
+
+from runtime.bench import Naive, bench
+
+
+def test_bench_runs_and_writes_json_and_markdown(tmp_path):
+    res = bench(out=tmp_path / "results", docs=tmp_path / "docs", quick=True)
+    data = json.loads((tmp_path / "results" / "bench.json").read_text())
+    assert data["cpu"] and data["date"] and data["quick"] is True
+    assert {r["variant"] for r in data["eval"]} >= {"exact_fixed", "exact_adaptive", "approximated_adaptive"}
+    assert all(r["ns"] > 0 and r["ops"] > 0 for r in data["eval"])
+    assert [r["n"] for r in data["scaling"]] == [1, 2]
+    md = (tmp_path / "docs" / "benchmarks-quick.md").read_text()
+    for heading in ("Controller evaluation", "Whole run", "naive baseline", "Generation", "Scaling"):
+        assert heading in md
+    assert (tmp_path / "results" / "bench_scaling.png").stat().st_size > 5000
+    assert res["generation"]["unchanged_s"] < res["generation"]["cold_s"]
+
+
+def test_naive_baseline_computes_the_same_run():
+    """The baseline is a fair comparison: it simulates the same closed loop."""
+    import numpy as np
+    import runtime
+    naive = Naive("flexible_tr", "exact", True)
+    X = naive.rk4(0.05, 1e-3)
+    r = runtime.simulate("flexible_tr", "exact", True, T=0.05, h=1e-3)
+    assert np.allclose(X, r.x, rtol=1e-9, atol=1e-9)
