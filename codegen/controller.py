@@ -6,7 +6,8 @@ For a plant with elastic transmissions, q = [q_s, q_e, q_m]:
 
 row by row: the stiff-link rows give u_s, the elastic-link rows are solved
 for q_mr, the motor rows give u_e. ``qd_mr`` and ``qdd_mr`` are total time
-derivatives along the closed loop (operator ``D_t`` below), with ideal link
+derivatives along the closed loop (``self.rates``; taken by forward-mode AD when
+emitted, see :mod:`codegen.program`), with ideal link
 accelerations and jerks from the true plant and ``p_hat' = Gamma W_r^T ed_r``.
 For a rigid plant (no transmissions) the same law is Slotine and Li's basic
 algorithm. The approximated algorithm replaces qdd_l and qdd_mr by two-point
@@ -100,21 +101,6 @@ class Derivation:
             r.update(zip(self.pd, self.pdd))
         r.update(zip(self.u, self.ud))
         self.rates = r
-
-    # -- the total time derivative -------------------------------------------------
-    def D_t(self, e):
-        """Total time derivative of a scalar or matrix along the closed loop."""
-        if isinstance(e, sp.MatrixBase):
-            return e.applyfunc(self.D_t)
-        syms = sorted(e.free_symbols & set(self.rates), key=lambda s: s.name)
-        out = sp.Integer(0)
-        for s in syms:
-            out += sp.diff(e, s) * self.rates[s]
-        for i in self.mi:
-            if self.qdd[i] in out.free_symbols:
-                raise ModelError(f"plant '{self.m.name}': the derivative chain needs the motor "
-                                 f"acceleration of '{self.m.coordinates[i]}' (an algebraic loop)")
-        return out
 
     # -- pieces ----------------------------------------------------------------------
     def theta_symbols(self):
@@ -210,7 +196,7 @@ class Derivation:
     def controller(self) -> Program:
         """Controller at (t, x, z): outputs u, y = [q_mr, qd_mr, qdd_mr, p_hat' (, q_mr algebraic)], z_next."""
         m, v = self.m, self.v
-        prog = Program()
+        prog = Program(rates=self.rates)
         self._common_inputs(prog)
         prog.inputs["z"] = self.memory_symbols()
         prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
@@ -279,33 +265,34 @@ class Derivation:
             prog.assign(self.pd, self.adaptation())
         prog.assign(self.lr[3], sp.Matrix(self.des[3]) + Lam * (sp.Matrix(self.des[2]) - sp.Matrix(qdd_l)))
         q_mr = self.q_mr_formula(Y)
-        qd_mr = self.D_t(q_mr)
         if exact:
             u_s = sp.Matrix([Y[i] for i in self.si])
             if stiff_in:
-                prog.assign([self.ud[j] for j in stiff_in], self.D_t(u_s))
+                prog.derivative([self.ud[j] for j in stiff_in], u_s)
+            # link jerks: d/dt (H_ll qdd_l + n_l - D_l u_s) = 0, solved for q3_l
             F = Hll * sp.Matrix(qdd_l) + n_p.extract(li, [0]) - Dl * u_col
-            dF = self.D_t(F)
             q3_l = [self.q3[i] for i in li]
-            prog.solve(q3_l, Hll, -dF.subs({s: 0 for s in q3_l}))
+            rest = _vec(f"{c}_jerk_rhs" for c in self.L)
+            prog.derivative(rest, F, zero=q3_l)
+            prog.solve(q3_l, Hll, -sp.Matrix(rest))
             prog.assign(self.lr[4], sp.Matrix(self.des[4]) + Lam * (sp.Matrix(self.des[3]) - sp.Matrix(q3_l)))
             if v.adaptive and not self.integrate_mr:
-                prog.assign(self.pdd, self.D_t(self.adaptation()))
+                prog.derivative(self.pdd, self.adaptation())
             if not self.integrate_mr:
                 prog.assign(self.mr[0], q_mr)
-            prog.assign(self.mr[1], qd_mr)
+            prog.derivative(self.mr[1], q_mr)
             if self.integrate_mr:          # needs ed_mr: after qd_mr, which ignores k_hat'
                 prog.assign(self.pd, self.adaptation())
-            prog.assign(self.mr[2], self.D_t(qd_mr))
+            prog.derivative(self.mr[2], q_mr, order=2)
         else:
             prog.assign(self.mr[0], q_mr)
-            prog.assign(self.mr[1], qd_mr)
+            prog.derivative(self.mr[1], q_mr)
             prog.assign(self.mr[2], self.started * (sp.Matrix(self.mr[1]) - sp.Matrix(self.zm)) / self.h)
         return self.mr[0] + self.mr[1] + self.mr[2]
 
     def dynamics(self) -> Program:
         """Closed-loop state derivative for a given input u: x' = [qd, qdd, p_hat', qd_lr (, qd_mr)]."""
-        prog = Program()
+        prog = Program(rates=self.rates)
         self._common_inputs(prog)
         prog.inputs["u"] = list(self.u)
         prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
@@ -319,7 +306,7 @@ class Derivation:
             Lam = sp.diag(*self.Lam)
             prog.assign(self.lr[3], sp.Matrix(self.des[3]) + Lam * (
                 sp.Matrix(self.des[2]) - sp.Matrix([self.qdd[i] for i in self.li])))
-            prog.assign(self.mr[1], self.D_t(self.q_mr_formula(self.law())))
+            prog.derivative(self.mr[1], self.q_mr_formula(self.law()))
         if self.v.adaptive:
             rhs += list(prog.assign(self.pd, self.adaptation()))
         rhs += self.lr[1] + (self.mr[1] if self.integrate_mr else [])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import casadi as ca
 import sympy as sp
 
+from .errors import ModelError
 from .program import Program
 
 _FUNCS = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.asin: ca.asin, sp.acos: ca.acos,
@@ -95,13 +96,49 @@ def run_program(prog: Program, inputs: dict):
             env[s] = v[i]
     tr = Translator(env)
     for st in prog.steps:
-        if st.expr is not None:
+        if st.deriv is not None:
+            try:
+                vals = _derivative(st, prog.rates, tr.env)
+            except MissingRate as exc:
+                raise ModelError(f"the derivative of {[s.name for s in st.target]} needs {exc.args[0]}, "
+                                 "which the closed loop does not provide (an algebraic loop?)") from None
+        elif st.expr is not None:
             vals = tr.matrix(st.expr)
         else:
             vals = ca.solve(tr.matrix(st.A), tr.matrix(st.b))
         for i, s in enumerate(st.target):
             tr.env[s] = vals[i]
     return {k: tr.matrix(v) if v.shape[0] else ca.SX(0, 1) for k, v in prog.outputs.items()}
+
+
+class MissingRate(KeyError):
+    """A derivative needs a quantity that the program does not provide."""
+
+
+def _derivative(st, rates, env):
+    """D_t^k of a step's expression by forward-mode AD (jtimes) in placeholder symbols."""
+    syms = set(st.deriv.free_symbols) | set(rates)
+    for r in rates.values():
+        syms |= getattr(r, "free_symbols", set())
+    syms = sorted(syms, key=lambda s: s.name)
+    ph = {s: ca.SX.sym(s.name) for s in syms}
+    trp = Translator(ph)
+    f = trp.matrix(st.deriv)
+    keys = sorted(rates, key=lambda s: s.name)
+    kv = ca.vertcat(*[ph[s] for s in keys])
+    rv = ca.vertcat(*[trp(sp.sympify(rates[s])) for s in keys])
+    for _ in range(st.order):
+        f = ca.jtimes(f, kv, rv)
+    if st.zero:
+        f = ca.substitute(f, ca.vertcat(*[ph[z] for z in st.zero]), ca.SX.zeros(len(st.zero)))
+    by_name = {s.name: s for s in syms}
+    used = sorted({by_name[v.name()] for v in ca.symvar(f)}, key=lambda s: s.name)
+    missing = [s.name for s in used if s not in env]
+    if missing:
+        raise MissingRate(", ".join(missing))
+    if not used:
+        return f
+    return ca.substitute(f, ca.vertcat(*[ph[s] for s in used]), ca.vertcat(*[env[s] for s in used]))
 
 
 def sx_inputs(prog: Program, names):

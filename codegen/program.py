@@ -1,9 +1,12 @@
 """A straight-line program of SymPy assignments: the derived controller's IR.
 
-Each step assigns a vector of symbols either an expression column or the
-solution of a linear system ``A x = b`` (kept unsolved, so that the inverse of
-an inertia matrix never swells the expressions). The same program is emitted
-to CasADi and evaluated numerically from SymPy for verification.
+Each step assigns a vector of symbols an expression column, the solution of
+a linear system ``A x = b`` (kept unsolved, so that the inverse of an inertia
+matrix never swells the expressions), or a total time derivative ``D_t^k E``
+along the closed loop, given by the program's ``rates`` (symbol -> its time
+derivative). Derivatives are taken by CasADi's forward-mode AD when emitted,
+so no expression is ever differentiated symbolically on the way to C; the
+SymPy reference evaluation (for tests) differentiates symbolically.
 """
 from __future__ import annotations
 
@@ -18,6 +21,19 @@ class Step:
     expr: sp.Matrix | None = None      # column, same length as target
     A: sp.Matrix | None = None         # or: target = A^-1 b
     b: sp.Matrix | None = None
+    deriv: sp.Matrix | None = None     # or: target = D_t^order deriv, with `zero` set to 0
+    order: int = 1
+    zero: tuple = ()
+
+
+def total_derivative(e, rates, order=1):
+    """Symbolic total time derivative (SymPy; reference only)."""
+    if isinstance(e, sp.MatrixBase):
+        return e.applyfunc(lambda x: total_derivative(x, rates, order))
+    for _ in range(order):
+        syms = sorted(e.free_symbols & set(rates), key=lambda s: s.name)
+        e = sum((sp.diff(e, s) * rates[s] for s in syms), sp.Integer(0))
+    return e
 
 
 @dataclass
@@ -26,6 +42,14 @@ class Program:
     inputs: dict[str, list[sp.Symbol]] = field(default_factory=dict)
     steps: list[Step] = field(default_factory=list)
     outputs: dict[str, sp.Matrix] = field(default_factory=dict)
+    rates: dict = field(default_factory=dict)
+
+    def derivative(self, target, expr, order=1, zero=()):
+        """target = D_t^order expr (then the symbols ``zero`` set to 0)."""
+        expr = sp.Matrix(expr)
+        assert len(target) == len(expr), (target, expr)
+        self.steps.append(Step(list(target), deriv=expr, order=order, zero=tuple(zero)))
+        return sp.Matrix(target)
 
     def assign(self, target, expr):
         expr = sp.Matrix(expr)
@@ -61,7 +85,10 @@ class Program:
                 return np.array([float(x) for x in r]).reshape(M.shape)
 
         for st in self.steps:
-            if st.expr is not None:
+            if st.deriv is not None:
+                d = total_derivative(st.deriv, self.rates, st.order)
+                val = num(d.subs({z: 0 for z in st.zero})).ravel()
+            elif st.expr is not None:
                 val = num(st.expr).ravel()
             else:
                 val = np.linalg.solve(num(st.A), num(st.b).ravel())

@@ -154,13 +154,18 @@ class Naive:
         self.setup = _setup(plant, algorithm, adaptive, None, None)
         self.progs = (d.controller(), d.dynamics())
         self.compiled = []
+        from codegen.program import total_derivative
         for prog in self.progs:
             steps = []
             for st in prog.steps:
-                mats = [st.expr] if st.expr is not None else [st.A, st.b]
+                if st.deriv is not None:      # what a user would do: differentiate symbolically
+                    d = total_derivative(st.deriv, prog.rates, st.order).subs({z: 0 for z in st.zero})
+                    mats = [d]
+                else:
+                    mats = [st.expr] if st.expr is not None else [st.A, st.b]
                 args = sorted(set().union(*(M.free_symbols for M in mats)), key=lambda s: s.name)
                 fs = [sp.lambdify(args, list(M), "math") for M in mats]
-                steps.append((st.target, args, fs, st.expr is None, [M.shape for M in mats]))
+                steps.append((st.target, args, fs, len(mats) == 2, [M.shape for M in mats]))
             outs = {k: (sorted(M.free_symbols, key=lambda s: s.name), sp.lambdify(
                 sorted(M.free_symbols, key=lambda s: s.name), list(M), "math"))
                     for k, M in prog.outputs.items()}
