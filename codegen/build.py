@@ -29,6 +29,7 @@ from .model import parse_model
 from .regressor import parameterize
 
 GENERATED = cfgmod.ROOT / "generated"
+INLINE_LIMIT = 5000         # controller operations above which the continuous step calls it
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
 
@@ -126,8 +127,9 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
         dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
         steps = [rk4_step(f"step_{vname}", ctrl, dynf, continuous=False)]
-        if d.v.algorithm == "exact":
-            steps.append(rk4_step(f"stepc_{vname}", ctrl, dynf, continuous=True))
+        if d.v.algorithm == "exact":     # four controllers per step: inline only while small
+            steps.append(rk4_step(f"stepc_{vname}", ctrl, dynf, continuous=True,
+                                  inline=ctrl.n_instructions() < INLINE_LIMIT))
         funcs += [ctrl, dynf] + steps
         loops += [loop_source(s) for s in steps]
         y_names = ([f"{c}_r" for c in d.M] + [f"{c}_r_dot" for c in d.M] +

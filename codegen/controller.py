@@ -186,11 +186,13 @@ class Derivation:
 
     def plant_terms(self):
         """True plant H and n = C qd + g + K q, in the plant's own parameter symbols."""
-        dyn = self.par.dyn
-        sub = dict(self.plant)
-        for s, a, w in zip(self.varying, self.var_amp, self.var_omega):
-            sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t))
-        return dyn.H.subs(sub), dyn.n_vec().subs(sub)
+        if getattr(self, "_plant_terms", None) is None:
+            dyn = self.par.dyn
+            sub = dict(self.plant)
+            for s, a, w in zip(self.varying, self.var_amp, self.var_omega):
+                sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t))
+            self._plant_terms = dyn.H.xreplace(sub), dyn.n_vec().xreplace(sub)
+        return self._plant_terms
 
     # -- programs ------------------------------------------------------------------
     def controller(self) -> Program:
@@ -243,7 +245,7 @@ class Derivation:
         A = E.jacobian(sp.Matrix(self.mr[0]))
         if A.free_symbols & set(self.q + self.qd) or sp.simplify(A.det()) == 0:
             raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
-        return A.LUsolve(-E.subs({s: 0 for s in self.mr[0]}))
+        return A.LUsolve(-E.xreplace({s: sp.Integer(0) for s in self.mr[0]}))
 
     def _elastic_chain(self, prog, Y, stiff_in):
         m, v = self.m, self.v

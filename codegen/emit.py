@@ -153,12 +153,19 @@ def program_function(name, prog: Program, in_names, out_names, opts=None):
                        in_names, out_names, {"cse": True, **(opts or {})})
 
 
-def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool):
-    """One fixed step: controller at t_n held over the step (sampled) or in every stage."""
+def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline: bool = True):
+    """One fixed step: controller at t_n held over the step (sampled) or in every stage.
+
+    ``inline``: expand the controller and plant into one SX function (fastest, the
+    default); otherwise an MX function that calls them (a fraction of the C, for
+    large plants: measured 2x slower per step on the flexible TR-robot, but the
+    continuous step of a 6-link chain compiles in a fraction of the time).
+    """
     nx, nz = ctrl.size1_in(1), ctrl.size1_in(2)
     nth = ctrl.size1_in(3)
-    t, h = ca.SX.sym("t"), ca.SX.sym("h")
-    x, z, th = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("theta", nth)
+    X = ca.SX if inline else ca.MX
+    t, h = X.sym("t"), X.sym("h")
+    x, z, th = X.sym("x", nx), X.sym("z", nz), X.sym("theta", nth)
     umax = th[nth - ctrl.size1_out(0):]
 
     def held(tt, xx):
@@ -178,7 +185,8 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool):
     k4 = f(t + h, x + h * k3)
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function(name, [t, x, z, th, h], [xn, u0, y0, zn],
-                       ["t", "x", "z", "theta", "h"], ["x_next", "u", "y", "z_next"], {"cse": True})
+                       ["t", "x", "z", "theta", "h"], ["x_next", "u", "y", "z_next"],
+                       {"cse": True} if inline else {})
 
 
 LOOP_TEMPLATE = r"""

@@ -53,17 +53,32 @@ def christoffel(H: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
     return C
 
 
+def _is_quadratic_form(T, H, model, samples=3) -> bool:
+    """T == 1/2 qd^T H qd at random numeric points (cheap, no expansion of T)."""
+    import random
+    rng = random.Random(0)
+    q, qd = list(model.q), list(model.deriv(1))
+    syms = sorted((T.free_symbols | H.free_symbols), key=lambda s: s.name)
+    for _ in range(samples):
+        vals = {s: rng.uniform(0.3, 1.7) for s in syms}
+        Tn = float(T.evalf(subs=vals))
+        v = sp.Matrix([vals.get(s, 0.0) for s in qd])
+        Hn = H.evalf(subs=vals)
+        quad = float((v.T * Hn * v)[0] / 2)
+        if abs(Tn - quad) > 1e-9 * max(1.0, abs(Tn)):
+            return False
+    return True
+
+
 def derive(model: PlantModel) -> Dynamics:
     """Derive H, C, g, K_k and D of ``model`` by Lagrange's equations."""
     q, qd = model.q, model.deriv(1)
-    T = sp.expand(model.kinetic)
-    lam = sp.Dummy("lambda")
-    if sp.expand(T.subs({v: lam * v for v in qd}, simultaneous=True) - lam ** 2 * T) != 0:
+    T = model.kinetic
+    # differentiate the unexpanded energy (product rule keeps it small), then canonicalize
+    H = sp.hessian(T, qd).applyfunc(lambda e: sp.factor_terms(canonical_trig(e)))
+    if any(s in H.free_symbols for s in qd) or not _is_quadratic_form(T, H, model):
         raise ModelError(f"plant '{model.name}': kinetic energy is not a quadratic form "
                          "in the velocities")
-    H = sp.hessian(T, qd).applyfunc(lambda e: sp.factor_terms(canonical_trig(e)))
-    if any(s in H.free_symbols for s in qd):
-        raise ModelError(f"plant '{model.name}': kinetic energy is not quadratic in the velocities")
     C = christoffel(H, q, qd)
     g = sp.Matrix([sp.factor_terms(canonical_trig(sp.diff(model.potential, c))) for c in q])
     V_spring = sum((tr.stiffness * (model.syms[tr.link] - model.syms[tr.motor]) ** 2 / 2

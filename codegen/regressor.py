@@ -49,21 +49,31 @@ class Parameterization:
         """(W_r, Y_0): W_r is n x len(p), Y_0 the known part, both SymPy matrices."""
         if qd_r is None:
             qd_r, qdd_r, q_r = self.reference_symbols()
+        key = (tuple(qd_r), tuple(qdd_r), tuple(q_r) if q_r is not None else None)
+        cache = self.__dict__.setdefault("_regressors", {})
+        if key not in cache:
+            cache[key] = self._regressor(qd_r, qdd_r, q_r)
+        return cache[key]
+
+    def _regressor(self, qd_r, qdd_r, q_r):
         Y = self.H * qdd_r + self.C * qd_r + self.g
         if self.stiffness_estimates:
             Y = Y + self.K * q_r
         Y = Y.applyfunc(sp.expand)
         W = Y.jacobian(sp.Matrix(self.p)).applyfunc(sp.expand)
-        Y0 = Y.subs({s: 0 for s in self.p}).applyfunc(sp.expand)
+        Y0 = Y.xreplace({s: sp.Integer(0) for s in self.p}).applyfunc(sp.expand)
         return W, Y0
 
 
 def _check_linear(entries, p, where):
+    pset = set(p)
     for name, M in entries:
         for idx in range(len(M)):
             e = M[idx]
             for a in p:
                 da = sp.diff(e, a)
+                if not (da.free_symbols & pset):
+                    continue                     # affine in a, no cross terms: the usual case
                 for b in p:
                     if sp.simplify(sp.diff(da, b)) != 0:
                         pos = f"[{idx // M.shape[1]},{idx % M.shape[1]}]" if M.shape[1] > 1 else f"[{idx}]"

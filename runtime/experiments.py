@@ -168,6 +168,11 @@ def _figure(runs: dict, path: Path, spring=False, extra=None):
         a.legend(fontsize=7, loc="upper right")
     if extra:
         extra(fig, ax)
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -291,10 +296,7 @@ def free_response(exp, out, T=None):
         for a in ax:
             a.grid(True, alpha=0.3)
             a.legend(fontsize=8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        return path
+        return _save(fig, path)
     return Outcome(exp, v, rows, _verdict(ok), st, draw(_fig_path(out, exp)))
 
 
@@ -358,10 +360,7 @@ def rigid_on_flexible(exp, out, T=None):
         ax[1].set_yscale("symlog", linthresh=10)
         for a in ax:
             a.grid(True, alpha=0.3)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        return path
+        return _save(fig, path)
     return Outcome(exp, v, rows, _verdict(ok), st, draw(_fig_path(out, exp)))
 
 
@@ -603,10 +602,7 @@ def exact_vs_approximated(exp, out, T=None):
             a.set(xlabel="h [s]", ylabel="max |e|, last 10 s", title=key)
             a.grid(True, which="both", alpha=0.3)
             a.legend(fontsize=7)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        return path
+        return _save(fig, path)
     agrees = bool(np.all(np.array(f["ratio"]) > 3))
     return Outcome(exp, v, rows, _verdict(agrees, True), st, draw(_fig_path(out, exp)))
 
