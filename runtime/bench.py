@@ -361,6 +361,8 @@ def plot_scaling(rows, path: Path):
         ax[2].loglog(n, [r[key] for r in rows], "o-", label=key)
     for a, t in zip(ax, ("operation count", "evaluation time", "generation time [s]")):
         a.set(xlabel="links n", title=t)
+        a.set_xticks(n, [str(k) for k in n])
+        a.minorticks_off()
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=8)
     fig.savefig(path, dpi=90)
@@ -408,8 +410,11 @@ def markdown(res) -> str:
          "| controller | ns / call | CasADi operations | ns / op | target 1.5 x ops x 0.45 ns | met |",
          "|---|---|---|---|---|---|"]
     for r in res["eval"]:
+        miss = "" if r["meets"] else f" (missed by {r['ns'] / r['target_ns']:.2f}x)"
         L.append(f"| {r['label']} ({r['plant']}) | {r['ns']:.0f} | {r['ops']} | {r['ns_per_op']:.2f} | "
-                 f"{r['target_ns']:.0f} | {_yes(r['meets'])} |")
+                 f"{r['target_ns']:.0f} | {_yes(r['meets'])}{miss} |")
+    L.append("\nOperations: CasADi's instruction count of the generated controller function "
+             "(`Function.n_instructions`, assignments included).")
     L += ["", "## Whole run: adaptive ACTCRC of the flexible TR-robot, h = 1 ms", "",
           "| algorithm | simulated [s] | Python call to arrays [ms] | pure C loop [ms] | ratio | target <= 2 | ",
           "|---|---|---|---|---|---|"]
@@ -443,6 +448,27 @@ def markdown(res) -> str:
     if fit:
         L.append(f"\nFitted growth from n = 2 on: operations ~ n^{fit['ops']:.2f}, evaluation time ~ "
                  f"n^{fit['eval_ns']:.2f}, generation time ~ n^{fit['total_s']:.2f}.")
+        last = res["scaling"][-1]
+        first = res["scaling"][1]
+        L += ["", f"Targets: generation for n = {last['n']} under 2 minutes: "
+              f"{_yes(last['total_s'] < 120)} ({last['total_s']:.0f} s); operations growing no faster "
+              f"than about n^3: {_yes(fit['ops'] < 3.5)} (n^{fit['ops']:.2f}).", "",
+              "Where the cost comes from as n grows: H and C have n^2 entries, each a sum over up to "
+              "n bodies, and C needs n^3 Christoffel terms; the controller evaluates the law, its "
+              "elastic-row solution q_mr and that solution's first and second time derivatives. "
+              "The derivatives are taken by CasADi's forward-mode AD (jtimes), which costs a "
+              "constant factor per order, so operations follow the size of H and C (about n^3). "
+              "An earlier version differentiated the SymPy expressions: at n = 6 that gave 46269 "
+              "operations instead of 29052, and 92 s instead of about 1 s for the derivation of "
+              "the chain (measured during development, not by this run). At n = "
+              f"{last['n']} the generation time splits into derivation {last['derive_s']:.0f} s "
+              f"(SymPy: Lagrange's equations and the regressor), C generation {last['codegen_s']:.0f} s "
+              f"and gcc {last['compile_s']:.0f} s. The time per operation rises from "
+              f"{first['eval_ns'] / first['ops']:.2f} ns (n = {first['n']}) to "
+              f"{last['eval_ns'] / last['ops']:.2f} ns (n = {last['n']}), so evaluation time grows "
+              "faster than the operation count; a likely cause (not verified) is code size: the "
+              "straight-line C of the large controllers is megabytes, more than the instruction "
+              "caches hold."]
     L += ["", "![scaling](bench_scaling.png)", ""]
     return "\n".join(L)
 
