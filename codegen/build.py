@@ -41,35 +41,44 @@ def derive_plant(cfg: dict, parameterization: str | None = None, unknown=None):
     return model, dyn, par
 
 
-def variants(model, par=None):
-    """Controller variants generated for a plant (no approximated k estimation)."""
+def variants(model, par=None, measurement="plant"):
+    """Controller variants generated for a plant (no approximated k estimation).
+
+    ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model.
+    """
     algos = ["exact", "approximated"] if model.elastic else ["exact"]
     k_est = bool(par and par.stiffness_estimates)
-    return [Variant(a, ad) for a in algos for ad in (False, True)
-            if not (k_est and ad and a == "approximated")]
+    out = [Variant(a, ad) for a in algos for ad in (False, True)
+           if not (k_est and ad and a == "approximated")]
+    if measurement == "model" and model.elastic:
+        out += [Variant("exact", ad, "model") for ad in (False, True)]
+    return out
 
 
-def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None) -> Path:
+def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
+          measurement="plant") -> Path:
     """Generate and compile the library of ``plant`` if needed; returns its directory.
 
     ``estimate``: names of physical parameters to estimate instead of the plant's
     default parameterization (for example ``["k"]``).
     """
-    return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate)
+    return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate,
+                        measurement=measurement)
 
 
-def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None) -> Path:
+def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
+                 measurement="plant") -> Path:
     """:func:`build` for a config already loaded (or made, as the benchmark chains are).
 
     ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
     """
-    dest, fp = library_dir(cfg, out_dir or GENERATED, estimate, only)
+    dest, fp = library_dir(cfg, out_dir or GENERATED, estimate, only, measurement)
     if is_valid(dest, fp):
         return dest
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{dest.name}-", dir=dest.parent))
     try:
-        _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate, only))
+        _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate, only, measurement))
         if dest.exists():          # stale or broken (hash matched, files did not), or a race
             if is_valid(dest, fp):
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -115,7 +124,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
                              [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(3)],
                              ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
     programs = {}
-    for v in variants(model, par):
+    for v in variants(model, par, options.get("measurement", "plant")):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)
@@ -139,6 +148,8 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         if d.integrate_mr:
             y_names += [f"{c}_r_alg" for c in d.M]
         y_names += [f"{c}_des" for c in d.L] + [f"{c}_des_dot" for c in d.L]
+        if d.v.measurement == "model":
+            y_names += ["H_ll_det", "H_ll_diag_prod"]
         meta_variants[vname] = {
             "state": d.state_names(), "memory": [s.name for s in d.memory_symbols()],
             "theta": [n for n, _ in d.theta_symbols()], "y": y_names,

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .errors import ModelError
+from .limits import SINGULAR_REL_DET
 from .program import Program
 from .regressor import Parameterization
 
@@ -37,10 +38,13 @@ class Variant:
     """One controller variant of a plant."""
     algorithm: str      # "exact" or "approximated"
     adaptive: bool
+    measurement: str = "plant"   # qdd_l, q3_l from the true plant, or "model" (from p_hat)
 
     @property
     def name(self):
-        return f"{self.algorithm}_{'adaptive' if self.adaptive else 'fixed'}"
+        base = f"{self.algorithm}_{'adaptive' if self.adaptive else 'fixed'}"
+        return base + ("_model" if self.measurement == "model" else "")
+
 
 
 class Derivation:
@@ -51,6 +55,10 @@ class Derivation:
         m = self.m = par.dyn.model
         if variant.algorithm not in ("exact", "approximated"):
             raise ModelError(f"algorithm must be 'exact' or 'approximated', got {variant.algorithm!r}")
+        if variant.measurement not in ("plant", "model"):
+            raise ModelError(f"measurement must be 'plant' or 'model', got {variant.measurement!r}")
+        if variant.measurement == "model" and (variant.algorithm != "exact" or not m.elastic):
+            raise ModelError("model-based measurements belong to the exact algorithm of an elastic plant")
         if variant.algorithm == "approximated" and not m.elastic:
             raise ModelError(f"plant '{m.name}' is rigid: the approximated algorithm differentiates "
                              "the motor reference, which a rigid plant does not have")
@@ -78,6 +86,7 @@ class Derivation:
         self.zq = _vec(f"{c}_dot_prev" for c in self.L)
         self.zm = _vec(f"{c}_r_dot_prev" for c in self.M)
         self.started = _S("started")
+        self.det_rel = [_S("H_ll_det"), _S("H_ll_diag_prod")]
         # estimating a stiffness: q_mr becomes an integrated state and the estimates'
         # rates are dropped from its derivatives (thesis 4.5, conventions.md)
         self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
@@ -228,6 +237,8 @@ class Derivation:
         if self.integrate_mr:           # the algebraic q_mr, to start the integrated one on it
             y += list(self.q_mr_formula(Y))
         y += self.des[0] + self.des[1]  # desired link positions and velocities, for the record
+        if v.measurement == "model":
+            y += self.det_rel
         prog.outputs["u"] = sp.Matrix(self.u)
         prog.outputs["y"] = sp.Matrix(y)
         if v.algorithm == "approximated":
@@ -247,10 +258,17 @@ class Derivation:
             raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
         return A.LUsolve(-E.xreplace({s: sp.Integer(0) for s in self.mr[0]}))
 
+    def measurement_terms(self):
+        """H and n of the model that gives qdd_l and q3_l: the true plant, or the controller's."""
+        if self.v.measurement == "plant":
+            return self.plant_terms()
+        P = self.par
+        return P.H, P.C * sp.Matrix(self.qd) + P.g + P.K * sp.Matrix(self.q)
+
     def _elastic_chain(self, prog, Y, stiff_in):
         m, v = self.m, self.v
         exact = v.algorithm == "exact"
-        H_p, n_p = self.plant_terms()
+        H_p, n_p = self.measurement_terms()
         li = self.li
         Hll = H_p.extract(li, li)
         Dl = self.par.dyn.D.extract(li, list(range(len(self.u))))
@@ -259,7 +277,19 @@ class Derivation:
         qd_l = sp.Matrix([self.qd[i] for i in li])
         Lam = sp.diag(*self.Lam)
         # link accelerations: ideal (true plant) or two-point difference
-        if exact:
+        if exact and v.measurement == "model":
+            # never divide by a singular model inertia: guard, and report det through y
+            if len(li) > 4:
+                raise ModelError("model-based measurements are generated for up to 4 links")
+            det, scale = prog.assign(self.det_rel, [Hll.det(), sp.prod([Hll[i, i] for i in range(len(li))])])
+            ok = sp.StrictGreaterThan(det, SINGULAR_REL_DET * scale)
+            A = Hll.applyfunc(lambda e: e)
+            for i in range(len(li)):
+                for j in range(len(li)):
+                    A[i, j] = sp.Piecewise((Hll[i, j], ok), (1 if i == j else 0, True))
+            b = (Dl * u_col - n_p.extract(li, [0])).applyfunc(lambda e: sp.Piecewise((e, ok), (sp.nan, True)))
+            prog.solve(qdd_l, A, b)
+        elif exact:
             prog.solve(qdd_l, Hll, Dl * u_col - n_p.extract(li, [0]))
         else:
             prog.assign(qdd_l, self.started * (qd_l - sp.Matrix(self.zq)) / self.h)

@@ -71,6 +71,15 @@ class Translator:
             if x.is_Rational:
                 return ca.power(bb, float(x))
             return ca.power(bb, self(x))
+        if e is sp.nan:
+            return ca.SX(float("nan"))
+        if isinstance(e, sp.Piecewise):
+            (a, cond), (b, _) = e.args                # two branches: value if cond, else other
+            return ca.if_else(self(cond), self(a), self(b))
+        if isinstance(e, sp.core.relational.Relational):
+            ops = {sp.StrictGreaterThan: lambda x, y: x > y, sp.StrictLessThan: lambda x, y: x < y,
+                   sp.GreaterThan: lambda x, y: x >= y, sp.LessThan: lambda x, y: x <= y}
+            return ops[type(e)](self(e.lhs), self(e.rhs))
         if e.func is sp.atan2:
             return ca.atan2(self(e.args[0]), self(e.args[1]))
         f = _FUNCS.get(e.func)

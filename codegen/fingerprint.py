@@ -13,7 +13,7 @@ from pathlib import Path
 GENERATOR_VERSION = "1"
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fno-semantic-interposition"]
 _SOURCES = ["model.py", "lagrange.py", "regressor.py", "program.py", "controller.py",
-            "emit.py", "build.py", "fingerprint.py"]
+            "emit.py", "build.py", "fingerprint.py", "limits.py"]
 
 
 @lru_cache(maxsize=None)
@@ -50,7 +50,7 @@ def default_parameterization(model_table) -> str:
     return "lumped" if model_table.get("lumped") else "physical"
 
 
-def library_options(cfg: dict, estimate=None, only=None) -> dict:
+def library_options(cfg: dict, estimate=None, only=None, measurement="plant") -> dict:
     """Parameterization of a library: the plant's default, or physical with ``estimate``."""
     if estimate:
         opts = {"parameterization": "physical", "unknown": sorted(estimate)}
@@ -58,14 +58,17 @@ def library_options(cfg: dict, estimate=None, only=None) -> dict:
         opts = {"parameterization": default_parameterization(cfg["model"]), "unknown": None}
     if only:
         opts["only"] = sorted(only)
+    if measurement != "plant":
+        opts["measurement"] = measurement
     return opts
 
 
-def library_dir(cfg: dict, out_dir, estimate=None, only=None) -> tuple[Path, str]:
+def library_dir(cfg: dict, out_dir, estimate=None, only=None, measurement="plant") -> tuple[Path, str]:
     """(directory, fingerprint) of the library a loaded config needs."""
-    options = library_options(cfg, estimate, only)
+    options = library_options(cfg, estimate, only, measurement)
     fp = fingerprint(cfg["model"], options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
+    tag += "" if measurement == "plant" else f"-{measurement}"
     return Path(out_dir) / f"{cfg['name']}{tag}-{fp[:16]}", fp
 
 

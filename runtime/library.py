@@ -56,8 +56,9 @@ class Library:
             f = self._funcs[key] = self.function(name).map(n)
         return f
 
-    def variant(self, algorithm: str, adaptive: bool) -> dict:
+    def variant(self, algorithm: str, adaptive: bool, measurement: str = "plant") -> dict:
         name = f"{algorithm}_{'adaptive' if adaptive else 'fixed'}"
+        name += "_model" if measurement == "model" else ""
         try:
             return self.meta["variants"][name]
         except KeyError:
@@ -81,14 +82,16 @@ class Library:
         return info
 
 
-def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None):
+def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
+                measurement="plant"):
     """(library, config) of ``plant``; generates and compiles it first if missing or stale."""
     cfg = cfgmod.load(plant, config_dir)
     out = generated_dir(out_dir)
-    dest, fp = library_dir(cfg, out, estimate)
+    dest, fp = library_dir(cfg, out, estimate, measurement=measurement)
     if not is_valid(dest, fp):
         from codegen.build import build      # SymPy only when something must be generated
-        dest = build(plant, config_dir=config_dir, out_dir=out, log=log, estimate=estimate)
+        dest = build(plant, config_dir=config_dir, out_dir=out, log=log, estimate=estimate,
+                     measurement=measurement)
     return _load(str(dest), fp), cfg
 
 

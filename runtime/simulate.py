@@ -12,6 +12,7 @@ import numpy as np
 
 from codegen.config import ConfigError, number, validate_parameters, vector
 from codegen.errors import SimulationError
+from codegen.limits import SINGULAR_REL_DET
 
 from .library import Library, get_library
 
@@ -53,21 +54,29 @@ class Setup:
     p_true: np.ndarray
     gains: dict
     trajectory: dict
+    measurement: str = "plant"
 
     @property
     def name(self):
-        return f"{self.algorithm}_{'adaptive' if self.adaptive else 'fixed'}"
+        base = f"{self.algorithm}_{'adaptive' if self.adaptive else 'fixed'}"
+        return base + ("_model" if self.measurement == "model" else "")
 
 
 def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturation=None,
-           trajectory=None, config_dir=None, estimate=None, plant_variation=None) -> Setup:
+           trajectory=None, config_dir=None, estimate=None, plant_variation=None,
+           measurement="plant") -> Setup:
     if algorithm not in ("exact", "approximated"):
         raise ConfigError(f"algorithm must be 'exact' or 'approximated', got {algorithm!r}")
     if estimate is not None and (not isinstance(estimate, (list, tuple)) or not estimate):
         raise ConfigError(f"estimate must be a non-empty list of parameter names, got {estimate!r}")
-    lib, cfg = get_library(plant, config_dir, estimate=list(estimate) if estimate else None)
+    if measurement not in ("plant", "model"):
+        raise ConfigError(f"measurement must be 'plant' or 'model', got {measurement!r}")
+    if measurement == "model" and algorithm != "exact":
+        raise ConfigError("model-based measurements belong to the exact algorithm")
+    lib, cfg = get_library(plant, config_dir, estimate=list(estimate) if estimate else None,
+                           measurement=measurement)
     meta = lib.meta
-    var = lib.variant(algorithm, bool(adaptive))
+    var = lib.variant(algorithm, bool(adaptive), measurement)
     names = meta["parameters"]
     signed = cfg["model"].get("signed", [])
     base = dict(cfg.get("parameters", {}))
@@ -112,7 +121,7 @@ def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturat
     _check_inertia(lib, plant_params, "plant_params")
     _check_inertia(lib, params, "params")
     return Setup(lib, cfg, algorithm, bool(adaptive), var, theta, params, plant_params,
-                 p_model, p_true, g, traj)
+                 p_model, p_true, g, traj, measurement)
 
 
 def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
@@ -184,7 +193,7 @@ class Controller:
 
 
 def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_params=None,
-                    trajectory=None, config_dir=None, estimate=None) -> Controller:
+                    trajectory=None, config_dir=None, estimate=None, measurement="plant") -> Controller:
     """Load (generating if needed) a compiled controller of ``plant``.
 
     ``params``: the controller model's physical parameters (defaults: the config's);
@@ -193,7 +202,8 @@ def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_p
     (per link), kappa (per coordinate), Gamma (per estimate, adaptive).
     """
     return Controller(_setup(plant, algorithm, adaptive, params, gains, plant_params,
-                             trajectory=trajectory, config_dir=config_dir, estimate=estimate))
+                             trajectory=trajectory, config_dir=config_dir, estimate=estimate,
+                             measurement=measurement))
 
 
 @dataclass
@@ -249,7 +259,7 @@ class Run:
 def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None, mode="sampled",
              plant_params=None, p_hat0=None, saturation=None, trajectory=None, q0=None, qd0=None,
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
-             plant_variation=None) -> Run:
+             plant_variation=None, measurement="plant") -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
@@ -258,12 +268,14 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     limits. ``estimate``: physical parameters to estimate instead of the plant's
     default parameterization (e.g. ``["k"]``: q_mr is then integrated).
     ``plant_variation``: {name: (a, omega)} makes a true parameter P (1 + a cos(omega t)).
+    ``measurement="model"``: the exact algorithm's qdd_l, q3_l from the controller's model
+    (p_hat) instead of the true plant; a singular model inertia stops the run, reported.
     A state that becomes non-finite or exceeds ``bound`` (an input:
     ``input_bound``) raises
     :class:`SimulationError` naming time and signal, with the partial run attached.
     """
     s = _setup(plant, algorithm, adaptive, params, gains, plant_params, saturation, trajectory,
-               config_dir, estimate, plant_variation)
+               config_dir, estimate, plant_variation, measurement)
     meta, var, cfg = s.lib.meta, s.variant, s.cfg
     sim = cfg.get("simulation", {})
     T = number(T if T is not None else sim.get("T", 10.0), "T", positive=True)
@@ -319,6 +331,17 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     run = Run(plant, algorithm, bool(adaptive), mode, h, t, X[:rows], U[:rows], Y[:rows, :ny],
               Y[:rows, di], Y[:rows, dvi], var["state"], var["y"],
               meta["inputs"], s.p_true, s.p_model, wall, meta, s.params, s.plant_params)
+    if info[1] != 0 and "H_ll_det" in var["y"] and rows <= N:
+        det = Y[rows, var["y"].index("H_ll_det")]
+        scale = Y[rows, var["y"].index("H_ll_diag_prod")]
+        if not det > SINGULAR_REL_DET * scale:
+            rel = f"det / product of diagonal = {det / scale:.3g}" if scale > 0 else f"det = {det:.3g}"
+            p_hat = X[rows, [var["state"].index(f"{p}_hat") for p in meta["p"]]] if adaptive else s.p_model
+            raise SimulationError(
+                f"{plant} {s.name} ({mode}): at t = {rows * h:.6g} s the estimates p_hat = "
+                f"{np.round(p_hat, 6).tolist()} make the model's link inertia matrix singular "
+                f"({rel}); the model-based accelerations are not "
+                "computed. The run before it is kept in .result", run)
     if info[1] != 0:
         sig = int(info[2])
         what = var["state"][sig] if 0 <= sig < nx else (meta["inputs"][sig - nx] if sig >= nx else "?")
