@@ -28,7 +28,7 @@ bench: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.bench
 
 figures: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.cli figures
+	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.cli figures --docs
 
 clean:
 	rm -rf generated/*/ generated/.tmp-* results

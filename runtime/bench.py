@@ -393,7 +393,7 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
     if not quick:
         shutil.copy(out / "bench_scaling.png", docs / "bench_scaling.png")
     md = markdown(res)
-    (docs / ("benchmarks.md" if not quick else "benchmarks-quick.md")).write_text(md)
+    (docs / "benchmarks.md" if not quick else out / "benchmarks-quick.md").write_text(md)
     print(md)
     return res
 

@@ -28,7 +28,9 @@ def cmd_simulate(args):
 
 def cmd_figures(args):
     from .report import figures
-    figures(Path(args.out), only=args.only or None)
+    from codegen.config import ROOT
+    figures(Path(args.out), only=args.only or None,
+            docs=ROOT / "docs" / "experiments" if args.docs else None)
 
 
 def cmd_gains(args):
@@ -62,6 +64,7 @@ def main(argv=None):
     f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
     f.add_argument("only", nargs="*", help="experiment ids (default: all)")
     f.add_argument("--out", default="results")
+    f.add_argument("--docs", action="store_true", help="also copy report and figures to docs/experiments")
     f.set_defaults(func=cmd_figures)
     gn = sub.add_parser("gains", help="starting kappa and Lambda from an LQR of the linearization")
     gn.add_argument("plant")

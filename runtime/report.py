@@ -57,8 +57,11 @@ def write_report(outcomes, out: Path, seconds: dict) -> Path:
     return path
 
 
-def figures(out=Path("results"), only=None):
-    """Run the whole catalog (or the ids in ``only``) with a progress bar; write the report."""
+def figures(out=Path("results"), only=None, docs=None):
+    """Run the whole catalog (or the ids in ``only``) with a progress bar; write the report.
+
+    ``docs``: also copy the report and its figures there (the committed copy).
+    """
     from tqdm import tqdm
     exps = [e for e in load_catalog() if not only or e.id in only]
     outcomes, seconds = [], {}
@@ -69,6 +72,14 @@ def figures(out=Path("results"), only=None):
         outcomes.append(run_experiment(e, out / "figures"))
         seconds[e.id] = time.perf_counter() - t0
     path = write_report(outcomes, Path(out), seconds)
+    if docs and not only:
+        import shutil
+        docs = Path(docs)
+        (docs / "figures").mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, docs / "report.md")
+        for o in outcomes:
+            if o.figure:
+                shutil.copy(o.figure, docs / "figures" / o.figure.name)
     for o in outcomes:
         print(f"{o.experiment.id:>9}  {_MARK[o.agrees]:<15} {o.statement}")
     print(f"wrote {path}")

@@ -11,7 +11,7 @@ def test_bench_runs_and_writes_json_and_markdown(tmp_path):
     assert {r["variant"] for r in data["eval"]} >= {"exact_fixed", "exact_adaptive", "approximated_adaptive"}
     assert all(r["ns"] > 0 and r["ops"] > 0 for r in data["eval"])
     assert [r["n"] for r in data["scaling"]] == [1, 2]
-    md = (tmp_path / "docs" / "benchmarks-quick.md").read_text()
+    md = (tmp_path / "results" / "benchmarks-quick.md").read_text()
     for heading in ("Controller evaluation", "Whole run", "naive baseline", "Generation", "Scaling"):
         assert heading in md
     assert (tmp_path / "results" / "bench_scaling.png").stat().st_size > 5000
