@@ -46,7 +46,6 @@ class Variant:
         return base + ("_model" if self.measurement == "model" else "")
 
 
-
 class Derivation:
     """Symbols and shared expressions of one (parameterization, variant)."""
 
@@ -86,7 +85,7 @@ class Derivation:
         self.zq = _vec(f"{c}_dot_prev" for c in self.L)
         self.zm = _vec(f"{c}_r_dot_prev" for c in self.M)
         self.started = _S("started")
-        self.det_rel = [_S("H_ll_det"), _S("H_ll_diag_prod")]
+        self.det_syms = [_S("H_ll_det"), _S("H_ll_diag_prod")]
         # estimating a stiffness: q_mr becomes an integrated state and the estimates'
         # rates are dropped from its derivatives (thesis 4.5, conventions.md)
         self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
@@ -238,7 +237,7 @@ class Derivation:
             y += list(self.q_mr_formula(Y))
         y += self.des[0] + self.des[1]  # desired link positions and velocities, for the record
         if v.measurement == "model":
-            y += self.det_rel
+            y += self.det_syms
         prog.outputs["u"] = sp.Matrix(self.u)
         prog.outputs["y"] = sp.Matrix(y)
         if v.algorithm == "approximated":
@@ -266,7 +265,7 @@ class Derivation:
         return P.H, P.C * sp.Matrix(self.qd) + P.g + P.K * sp.Matrix(self.q)
 
     def _elastic_chain(self, prog, Y, stiff_in):
-        m, v = self.m, self.v
+        v = self.v
         exact = v.algorithm == "exact"
         H_p, n_p = self.measurement_terms()
         li = self.li
@@ -281,7 +280,7 @@ class Derivation:
             # never divide by a singular model inertia: guard, and report det through y
             if len(li) > 4:
                 raise ModelError("model-based measurements are generated for up to 4 links")
-            det, scale = prog.assign(self.det_rel, [Hll.det(), sp.prod([Hll[i, i] for i in range(len(li))])])
+            det, scale = prog.assign(self.det_syms, [Hll.det(), sp.prod([Hll[i, i] for i in range(len(li))])])
             ok = sp.StrictGreaterThan(det, SINGULAR_REL_DET * scale)
             A = Hll.applyfunc(lambda e: e)
             for i in range(len(li)):

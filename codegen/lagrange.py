@@ -57,7 +57,7 @@ def _is_quadratic_form(T, H, model, samples=3) -> bool:
     """T == 1/2 qd^T H qd at random numeric points (cheap, no expansion of T)."""
     import random
     rng = random.Random(0)
-    q, qd = list(model.q), list(model.deriv(1))
+    qd = list(model.deriv(1))
     syms = sorted((T.free_symbols | H.free_symbols), key=lambda s: s.name)
     for _ in range(samples):
         vals = {s: rng.uniform(0.3, 1.7) for s in syms}

@@ -251,7 +251,7 @@ def bench_runs(work, quick):
         s = _setup("flexible_tr", alg, True, None, None)
         drv = Driver(lib, f"{alg}_adaptive", ["-O2"], work)
         c_s = drv.run_ns(s, N, h, repeat=3 if quick else 5) * 1e-9
-        py_s = _median(lambda: _time(lambda: simulate("flexible_tr", alg, True, T=T, h=h)),
+        py_s = _median(lambda a=alg: _time(lambda: simulate("flexible_tr", a, True, T=T, h=h)),
                        3 if quick else 5)
         rows.append({"algorithm": alg, "T": T, "h": h, "python_s": py_s, "c_loop_s": c_s,
                      "ratio": py_s / c_s, "meets": py_s <= 2 * c_s})
@@ -403,7 +403,7 @@ def _yes(ok):
 
 
 def markdown(res) -> str:
-    L = [f"# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
+    L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
          "invocation of `make bench`; medians after a warm-up; ratios pair by pair."
          + (" QUICK MODE (tests): tiny repetitions, not representative." if res["quick"] else ""), "",
          "## Controller evaluation (compiled C, timing loop in C, -O2)", "",

@@ -483,7 +483,7 @@ def varying_mass(exp, out, T=None):
           "fast one (it cannot follow: the error is as large as the variation).")
 
     def extra(fig, ax):
-        for (label, r), spec in zip(runs.items(), exp.runs):
+        for r, spec in zip(runs.values(), exp.runs):
             a, w = spec["plant_variation"]["m_e1"]
             ax[1].plot(r.t, true_p_of_t(r, "m_e1", a, w)[:, 2], "k--", lw=0.6)
     return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp), extra=extra))

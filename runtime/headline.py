@@ -53,7 +53,7 @@ def plot_runs(runs: dict, out: Path, k: float):
             ax[1, 0].plot(r.t, r.u[:, j], ls, label=f"{u} {label}")
         z = k * (r["q_m"] - r["q_e"])
         ax[1, 1].plot(r.t, z, ls, label=f"z_e {label}")
-    for j, v in enumerate(next(iter(runs.values())).p_true):
+    for v in next(iter(runs.values())).p_true:
         ax[0, 1].axhline(v, color="k", lw=0.6, ls=":")
     ax[0, 0].set(title="tracking errors |q_ld - q_l|", xlabel="t [s]", ylabel="[m], [rad]")
     ax[0, 1].set(title="estimates p_hat (dotted: true)", xlabel="t [s]")

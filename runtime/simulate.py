@@ -290,7 +290,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     N = round(T / h)
     if N < 1 or abs(N * h - T) > 1e-9 * max(T, 1.0):
         raise ConfigError(f"T = {T} s is not a whole number of steps h = {h} s")
-    n, nl = len(meta["coordinates"]), len(meta["links"])
+    n = len(meta["coordinates"])
     q0 = np.zeros(n) if q0 is None else np.array(vector(list(q0), n, "q0"))
     qd0 = np.zeros(n) if qd0 is None else np.array(vector(list(qd0), n, "qd0"))
     parts = [q0, qd0]

@@ -22,7 +22,7 @@ def test_controller_equals_sympy_at_random_states(plant, vname):
     f = s.lib.function(f"ctrl_{vname}")
     rng = np.random.default_rng(1)
     nx, nz = len(s.variant["state"]), len(s.variant["memory"])
-    for trial in range(4):
+    for _ in range(4):
         theta = s.theta * rng.uniform(0.8, 1.2, s.theta.size)
         theta[~np.isfinite(theta)] = 1e9
         x = rng.normal(0, 0.3, nx)

@@ -32,7 +32,6 @@ def test_stiffness_estimate_has_the_spring_column():
     _, model, dyn, _ = derived("flexible_tr")
     par = parameterize(dyn, "physical", ["k"])
     W, _ = par.regressor()
-    S = model.syms
     q_er, q_mr = sp.Symbol("q_e_r", real=True), sp.Symbol("q_m_r", real=True)
     assert W == sp.Matrix([0, q_er - q_mr, q_mr - q_er])
 

@@ -7,7 +7,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import runtime
-from codegen import config
 from codegen.build import variants
 from codegen.controller import Derivation
 from codegen.errors import ToolchainError
