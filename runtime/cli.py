@@ -35,7 +35,8 @@ def cmd_figures(args):
 
 def cmd_gains(args):
     from .gains import lqr_gains
-    g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir)
+    g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
+                  q0=args.q0)
     print(f"{args.plant}: Lambda = {[round(x, 4) for x in g['Lambda']]}, "
           f"kappa = {[round(x, 4) for x in g['kappa']]}")
     print(f"how: {g['how']}")
@@ -70,6 +71,7 @@ def main(argv=None):
     gn.add_argument("plant")
     gn.add_argument("--q", type=float, default=1e4, help="weight on link positions")
     gn.add_argument("--r", type=float, default=1e-2, help="weight on inputs")
+    gn.add_argument("--q0", type=float, nargs="+", help="operating point (default: q = 0)")
     gn.set_defaults(func=cmd_gains)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
     sh.add_argument("plant")

@@ -22,7 +22,7 @@ def linearize(plant: str, q0=None, config_dir=None):
     sub = {model.syms[p]: v for p, v in cfg["parameters"].items()}
     q, qd = model.q, model.deriv(1)
     n, m = len(q), len(model.inputs)
-    q0 = np.zeros(n) if q0 is None else np.asarray(q0, float)
+    q0 = np.zeros(n) if q0 is None else np.array(config.vector(list(q0), n, "q0"))
     at = {**{q[i]: q0[i] for i in range(n)}, **{s: 0 for s in qd}}
     u = sp.Matrix(sp.symbols(f"u0:{m}"))
     H, nv = dyn.H.subs(sub), dyn.n_vec().subs(sub)
@@ -39,10 +39,10 @@ def linearize(plant: str, q0=None, config_dir=None):
     return A, B, model
 
 
-def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None) -> dict:
+def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None) -> dict:
     """Lambda (per link) and kappa (per coordinate) from an LQR design of the linearization."""
     import control
-    A, B, model = linearize(plant, config_dir=config_dir)
+    A, B, model = linearize(plant, q0=q0, config_dir=config_dir)
     n = len(model.coordinates)
     Q = np.diag([q_weight if c in model.links else 1.0 for c in model.coordinates] + [1.0] * n)
     R = r_weight * np.eye(B.shape[1])
@@ -56,6 +56,6 @@ def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None) -> dict:
         if c in model.links:
             Lam.append(float(abs(L[j, i]) / max(abs(L[j, n + i]), 1e-12)))
     return {"Lambda": Lam, "kappa": kappa, "L": L, "A": A, "B": B,
-            "how": f"LQR of the plant linearized at rest, Q = diag({q_weight:g} on link positions, "
+            "how": f"LQR of the plant linearized at rest at q0 = {list(q0) if q0 is not None else 0}, Q = diag({q_weight:g} on link positions, "
                    f"1 elsewhere), R = {r_weight:g} I; kappa = velocity gain, "
                    "Lambda = position gain / velocity gain of the coordinate's input row"}

@@ -41,3 +41,10 @@ def test_main_job_writes_table_runs_and_plots(tmp_path):
     import numpy as np
     with np.load(tmp_path / "headline_exact.npz") as z:
         assert z["x"].shape == (2001, 11) and list(z["state_names"])[6:9] == ["m1_hat", "m2_hat", "m3_hat"]
+
+
+def test_gains_command_prints_lqr_gains_and_refuses_a_bad_point():
+    p = cli("gains", "flexible_tr")
+    assert p.returncode == 0 and "Lambda = [" in p.stdout and "kappa = [" in p.stdout and "LQR" in p.stdout
+    p = cli("gains", "flexible_tr", "--q0", "1", "2")
+    assert p.returncode == 2 and "q0: expected 3 values, got 2" in p.stderr
