@@ -18,8 +18,9 @@ def lyapunov(run, s):
     Lam = np.array(s.gains["Lambda"])
     li = [meta["coordinates"].index(c) for c in meta["links"]]
     qd_lr = run.qd_d + Lam * (run.q_d - q[:, li])
-    q_r = np.column_stack([q_lr, run["q_m_r"]])
-    qd_r = np.column_stack([qd_lr, run["q_m_r_dot"]])
+    motors = meta["motors"]
+    q_r = np.column_stack([q_lr] + [run[f"{c}_r"] for c in motors])
+    qd_r = np.column_stack([qd_lr] + [run[f"{c}_r_dot"] for c in motors])
     e, ed = q_r - q, qd_r - qd
     model = s.lib.function("model").map(len(run.t))
     params = [s.plant_params[p] for p in meta["parameters"]]
@@ -57,3 +58,14 @@ def test_lyapunov_rises_when_the_controller_stiffness_is_wrong():
     V, Vdot = lyapunov(run, s)
     integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
     assert np.abs(V - V[0] - integral).max() > 1e-3 * V[0]
+
+
+def test_slotine_li_lyapunov_function_on_the_rigid_robot():
+    """V = 1/2 (ed_r^T H ed_r + p~^T Gamma^-1 p~) with dV/dt = -ed_r^T kappa ed_r (thesis 2.1)."""
+    h = 1e-4
+    run = runtime.simulate("rigid_tr", "exact", True, T=4.0, h=h, mode="continuous")
+    s = _setup("rigid_tr", "exact", True, None, None)
+    V, Vdot = lyapunov(run, s)
+    assert np.diff(V).max() < 1e-9 * V[0]
+    integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
+    assert np.abs(V - V[0] - integral).max() < 1e-5 * V[0]
