@@ -149,7 +149,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
             y_names += [f"{c}_r_alg" for c in d.M]
         y_names += [f"{c}_des" for c in d.L] + [f"{c}_des_dot" for c in d.L]
         if d.v.measurement == "model":
-            y_names += ["H_ll_det", "H_ll_diag_prod"]
+            y_names += ["H_ll_det", "H_ll_diag_prod", "H_ll_pd"]
         meta_variants[vname] = {
             "state": d.state_names(), "memory": [s.name for s in d.memory_symbols()],
             "theta": [n for n, _ in d.theta_symbols()], "y": y_names,

@@ -86,6 +86,7 @@ class Derivation:
         self.zm = _vec(f"{c}_r_dot_prev" for c in self.M)
         self.started = _S("started")
         self.det_syms = [_S("H_ll_det"), _S("H_ll_diag_prod")]
+        self.pd_flag = _S("H_ll_pd")
         # estimating a stiffness: q_mr becomes an integrated state and the estimates'
         # rates are dropped from its derivatives (thesis 4.5, conventions.md)
         self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
@@ -237,7 +238,7 @@ class Derivation:
             y += list(self.q_mr_formula(Y))
         y += self.des[0] + self.des[1]  # desired link positions and velocities, for the record
         if v.measurement == "model":
-            y += self.det_syms
+            y += self.det_syms + [self.pd_flag]
         prog.outputs["u"] = sp.Matrix(self.u)
         prog.outputs["y"] = sp.Matrix(y)
         if v.algorithm == "approximated":
@@ -280,8 +281,14 @@ class Derivation:
             # never divide by a singular model inertia: guard, and report det through y
             if len(li) > 4:
                 raise ModelError("model-based measurements are generated for up to 4 links")
-            det, scale = prog.assign(self.det_syms, [Hll.det(), sp.prod([Hll[i, i] for i in range(len(li))])])
-            ok = sp.StrictGreaterThan(det, SINGULAR_REL_DET * scale)
+            nl = len(li)
+            det, scale = prog.assign(self.det_syms, [Hll.det(), sp.prod([Hll[i, i] for i in range(nl)])])
+            # Sylvester: every leading minor positive, relative to its diagonal product
+            minors = [Hll.extract(list(range(k)), list(range(k))).det() for k in range(1, nl)] + [det]
+            diags = [sp.prod([Hll[i, i] for i in range(k)]) for k in range(1, nl)] + [scale]
+            ok = sp.And(*[sp.StrictGreaterThan(mk, SINGULAR_REL_DET * sp.Abs(dk))
+                          for mk, dk in zip(minors, diags)])
+            prog.assign([self.pd_flag], [sp.Piecewise((1, ok), (0, True))])
             A = Hll.applyfunc(lambda e: e)
             for i in range(len(li)):
                 for j in range(len(li)):

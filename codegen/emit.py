@@ -76,12 +76,19 @@ class Translator:
         if isinstance(e, sp.Piecewise):
             (a, cond), (b, _) = e.args                # two branches: value if cond, else other
             return ca.if_else(self(cond), self(a), self(b))
+        if isinstance(e, sp.And):
+            out = self(e.args[0])
+            for a in e.args[1:]:
+                out = ca.logic_and(out, self(a))
+            return out
         if isinstance(e, sp.core.relational.Relational):
             ops = {sp.StrictGreaterThan: lambda x, y: x > y, sp.StrictLessThan: lambda x, y: x < y,
                    sp.GreaterThan: lambda x, y: x >= y, sp.LessThan: lambda x, y: x <= y}
             return ops[type(e)](self(e.lhs), self(e.rhs))
         if e.func is sp.atan2:
             return ca.atan2(self(e.args[0]), self(e.args[1]))
+        if e.func is sp.Abs:
+            return ca.fabs(self(e.args[0]))
         f = _FUNCS.get(e.func)
         if f is not None:
             return f(self(e.args[0]))

@@ -514,9 +514,20 @@ def saturation(exp, out, T=None):
     st = "; ".join(parts) + "."
     st = st[0].upper() + st[1:]
     if not tracked[labs[3]]:
+        # does a smaller Gamma help? (the conventions' Gamma is large for the weak excitation)
+        gamma = _setup(exp.plant, "exact", True, None, None).gains["Gamma"]
+        g10 = {"Gamma": [x / 10 for x in gamma]}
+        T_ = runs[labs[3]].t[-1]
+        sat10 = simulate(exp.plant, "exact", True, T=T_, gains=g10, saturation={"u_s": 15.0, "u_e": 10.0})
+        free10 = simulate(exp.plant, "exact", True, T=T_, gains=g10)
+        v["steady_gamma10"] = {"saturated": steady(sat10), "unsaturated": steady(free10)}
+        rows.append(("Gamma / 10: max |e|, last 10 s, saturated / unsaturated",
+                     f"{steady(sat10):.2e} / {steady(free10):.2e}"))
         st += (f" Its estimates wind up while the input is clipped (max {runs[labs[3]].p_hat.max():.0f}"
                " against 15): the adaptation law sees the unclipped law's error; with this Gamma it "
-               "recovers only after the run.")
+               "recovers only after the run. A tenth of Gamma does not help within the run: "
+               f"{steady(sat10):.1e} saturated, and {steady(free10):.1e} even unsaturated (too slow "
+               "for the weak excitation of the circle).")
     return Outcome(exp, v, rows, _verdict(ok, any(tracked.values())), st,
                    _figure(runs, _fig_path(out, exp)))
 
@@ -625,7 +636,32 @@ def lqr_gains(exp, out, T=None):
                    _figure({"LQR gains": r}, _fig_path(out, exp), spring=True))
 
 
-ANALYSES = {f.__name__: f for f in (
+def model_based(exp, out, T=None):
+    """Not in the thesis: accelerations and jerks from the model instead of ideal measurements."""
+    from codegen.errors import SimulationError
+    T = T or exp.T
+    ideal = simulate(exp.plant, "exact", True, T=T)
+    fixed = simulate(exp.plant, "exact", False, T=T, measurement="model")
+    try:
+        simulate(exp.plant, "exact", True, T=T, measurement="model")
+        diverged_at, msg = math.inf, ""
+    except SimulationError as err:
+        diverged_at, msg = len(err.result.t) * err.result.h, str(err)
+    v = {"ideal_steady": steady(ideal), "fixed_model_steady": steady(fixed),
+         "adaptive_model_diverged_at": diverged_at}
+    ok = math.isfinite(diverged_at) and v["ideal_steady"] < 1e-4
+    rows = [("adaptive, ideal measurements: max |e|, last 10 s", f"{v['ideal_steady']:.2e}"),
+            ("non-adaptive, model = plant, model-based: max |e|, last 10 s", f"{v['fixed_model_steady']:.2e}"),
+            ("adaptive, model-based: run stopped at t [s]", f"{diverged_at:.3f}")]
+    st = ("With the true parameters the model-based measurements equal the ideal ones; from "
+          f"m_e1_hat = 0 the adaptive model-based loop diverges at t = {diverged_at:.3f} s ({msg[:80]}...), "
+          "while the ideal one converges: qd_mr must be the true derivative of q_mr for the Lyapunov "
+          "argument, as conventions.md says.")
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure({"ideal": ideal, "model-based, fixed": fixed},
+                                                         _fig_path(out, exp)))
+
+
+ANALYSES = {f.__name__: f for f in (model_based, 
     rigid_adaptive, mass_gamma, free_response, rigid_on_flexible, two_mass_ctcrc, ctcrc, actcrc,
     lambda_influence, kappa_influence, soft_spring, varying_mass, saturation, stiffness_estimate,
     exact_vs_approximated, lqr_gains)}

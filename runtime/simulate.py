@@ -12,7 +12,6 @@ import numpy as np
 
 from codegen.config import ConfigError, number, validate_parameters, vector
 from codegen.errors import SimulationError
-from codegen.limits import SINGULAR_REL_DET
 
 from .library import Library, get_library
 
@@ -334,14 +333,14 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     if info[1] != 0 and "H_ll_det" in var["y"] and rows <= N:
         det = Y[rows, var["y"].index("H_ll_det")]
         scale = Y[rows, var["y"].index("H_ll_diag_prod")]
-        if not det > SINGULAR_REL_DET * scale:
+        if Y[rows, var["y"].index("H_ll_pd")] != 1.0:
             rel = f"det / product of diagonal = {det / scale:.3g}" if scale > 0 else f"det = {det:.3g}"
             p_hat = X[rows, [var["state"].index(f"{p}_hat") for p in meta["p"]]] if adaptive else s.p_model
             raise SimulationError(
                 f"{plant} {s.name} ({mode}): at t = {rows * h:.6g} s the estimates p_hat = "
-                f"{np.round(p_hat, 6).tolist()} make the model's link inertia matrix singular "
-                f"({rel}); the model-based accelerations are not "
-                "computed. The run before it is kept in .result", run)
+                f"{np.round(p_hat, 6).tolist()} make the model's link inertia matrix singular or "
+                f"indefinite ({rel}); the model-based accelerations are not computed. The run "
+                "before it is kept in .result", run)
     if info[1] != 0:
         sig = int(info[2])
         what = var["state"][sig] if 0 <= sig < nx else (meta["inputs"][sig - nx] if sig >= nx else "?")

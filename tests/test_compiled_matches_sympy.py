@@ -10,15 +10,16 @@ from runtime.simulate import _setup
 CASES = [(p, v) for p in ["flexible_tr", "rigid_tr", "mass", "two_mass"]
          for v in ["exact_fixed", "exact_adaptive", "approximated_fixed", "approximated_adaptive"]
          if not (p in ("rigid_tr", "mass") and v.startswith("approx"))]
+CASES += [("flexible_tr", "exact_fixed_model"), ("flexible_tr", "exact_adaptive_model")]
 
 
 @pytest.mark.parametrize("plant, vname", CASES)
 def test_controller_equals_sympy_at_random_states(plant, vname):
     cfg, model, dyn, par = derived(plant)
-    v = next(v for v in variants(model) if v.name == vname)
+    v = next(v for v in variants(model, par, "model") if v.name == vname)
     prog = Derivation(par, v).controller()
-    algorithm, kind = vname.split("_")
-    s = _setup(plant, algorithm, kind == "adaptive", None, None)
+    algorithm, kind = vname.split("_")[:2]
+    s = _setup(plant, algorithm, kind == "adaptive", None, None, measurement=v.measurement)
     f = s.lib.function(f"ctrl_{vname}")
     rng = np.random.default_rng(1)
     nx, nz = len(s.variant["state"]), len(s.variant["memory"])

@@ -25,7 +25,7 @@ def outcome(eid, tmp_path_factory):
 def test_catalog_is_valid_and_complete():
     ids = [e.id for e in load_catalog()]
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
-                "4.4", "4.5", "4.6", "4.7-4.10"]:
+                "4.4", "4.5", "4.6", "4.7-4.10", "extra-model"]:
         assert eid in ids
 
 
@@ -127,3 +127,15 @@ def test_report_lists_every_experiment(tmp_path, tmp_path_factory):
     text = path.read_text()
     assert "## 3.4" in text and "## 4.2" in text and "*Thesis:*" in text and "agrees" in text
     assert (tmp_path / "experiments.json").is_file()
+
+
+def test_extra_model_based_measurements_break_the_adaptive_loop(tmp_path_factory):
+    v = outcome("extra-model", tmp_path_factory)
+    assert v["ideal_steady"] < 1e-4 and v["fixed_model_steady"] < 1e-4
+    assert v["adaptive_model_diverged_at"] < 1.0       # stopped and reported, not run on
+
+
+def test_4_5_smaller_gamma_does_not_rescue_the_saturated_adaptive_run(tmp_path_factory):
+    v = outcome("4.5", tmp_path_factory)
+    assert v["steady_gamma10"]["saturated"] > 1e-3
+    assert v["steady_gamma10"]["unsaturated"] > 1e-4     # too slow within the run even unsaturated
