@@ -438,6 +438,12 @@ def markdown(res) -> str:
           "| gcc flags | compile [s] | exact adaptive controller [ns / call] |", "|---|---|---|"]
     for k, v in g["levels"].items():
         L.append(f"| {k} | {v['compile_s']:.2f} | {v['eval_ns']:.0f} |")
+    first = next((r for r in res["eval"] if r["variant"] == "exact_adaptive"), None)
+    if first and "-O2" in g["levels"]:
+        a, b = first["ns"], g["levels"]["-O2"]["eval_ns"]
+        L.append(f"\nThe -O2 row and the exact adaptive row of the first table time the same function "
+                 f"in the same run: {a:.0f} against {b:.0f} ns, a {abs(a - b) / min(a, b) * 100:.0f} % "
+                 "difference that is this shared machine's noise; read differences below that as none.")
     L += ["", "## Scaling: planar chains of n links, all joints elastic, under gravity (exact adaptive)", "",
           "| n | derive [s] | generate C [s] | compile [s] | total [s] | operations | ns / call |",
           "|---|---|---|---|---|---|---|"]
