@@ -79,6 +79,8 @@ class Derivation:
         self.Gam = _vec(f"Gamma_{s.name}" for s in self.p)
         self.u = _vec(m.inputs)
         self.ud = _vec(f"{u}_dot" for u in m.inputs)
+        self.ua = _vec(f"{u}_applied" for u in m.inputs)        # after actuator saturation
+        self.uad = _vec(f"{u}_applied_dot" for u in m.inputs)
         self.plant = {s: _S(f"{s.name}__plant") for s in m.param_symbols()}
         self.umax = _vec(f"umax_{u}" for u in m.inputs)
         self.h = _S("h")
@@ -109,6 +111,7 @@ class Derivation:
             r.update(zip(self.p, self.pd))
             r.update(zip(self.pd, self.pdd))
         r.update(zip(self.u, self.ud))
+        r.update(zip(self.ua, self.uad))
         self.rates = r
 
     # -- pieces ----------------------------------------------------------------------
@@ -272,7 +275,11 @@ class Derivation:
         li = self.li
         Hll = H_p.extract(li, li)
         Dl = self.par.dyn.D.extract(li, list(range(len(self.u))))
-        u_col = sp.Matrix([self.u[j] if j in stiff_in else 0 for j in range(len(self.u))])
+        if exact and stiff_in:
+            # the ideal sensors see the plant under the input the actuator applies (clipped)
+            prog.assign([self.ua[j] for j in stiff_in],
+                        [sp.Min(sp.Max(self.u[j], -self.umax[j]), self.umax[j]) for j in stiff_in])
+        u_col = sp.Matrix([self.ua[j] if j in stiff_in else 0 for j in range(len(self.u))])
         qdd_l = [self.qdd[i] for i in li]
         qd_l = sp.Matrix([self.qd[i] for i in li])
         Lam = sp.diag(*self.Lam)
@@ -307,6 +314,9 @@ class Derivation:
             u_s = sp.Matrix([Y[i] for i in self.si])
             if stiff_in:
                 prog.derivative([self.ud[j] for j in stiff_in], u_s)
+                prog.assign([self.uad[j] for j in stiff_in],     # a clipped input does not move
+                            [sp.Piecewise((self.ud[j], sp.StrictLessThan(sp.Abs(self.u[j]), self.umax[j])),
+                                          (0, True)) for j in stiff_in])
             # link jerks: d/dt (H_ll qdd_l + n_l - D_l u_s) = 0, solved for q3_l
             F = Hll * sp.Matrix(qdd_l) + n_p.extract(li, [0]) - Dl * u_col
             q3_l = [self.q3[i] for i in li]

@@ -89,6 +89,12 @@ class Translator:
             return ca.atan2(self(e.args[0]), self(e.args[1]))
         if e.func is sp.Abs:
             return ca.fabs(self(e.args[0]))
+        if e.func in (sp.Min, sp.Max):
+            f = ca.fmin if e.func is sp.Min else ca.fmax
+            out = self(e.args[0])
+            for a in e.args[1:]:
+                out = f(out, self(a))
+            return out
         f = _FUNCS.get(e.func)
         if f is not None:
             return f(self(e.args[0]))

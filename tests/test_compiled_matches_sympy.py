@@ -23,9 +23,12 @@ def test_controller_equals_sympy_at_random_states(plant, vname):
     f = s.lib.function(f"ctrl_{vname}")
     rng = np.random.default_rng(1)
     nx, nz = len(s.variant["state"]), len(s.variant["memory"])
-    for _ in range(4):
+    umax = [i for i, n in enumerate(s.variant["theta"]) if n.startswith("umax.")]
+    for trial in range(4):
         theta = s.theta * rng.uniform(0.8, 1.2, s.theta.size)
         theta[~np.isfinite(theta)] = 1e9
+        if trial % 2:                               # actuator limits active: clipped measurements
+            theta[umax] = 5.0
         x = rng.normal(0, 0.3, nx)
         if kind == "adaptive":                      # estimates near the true ones
             i0 = 2 * len(model.coordinates)
