@@ -9,6 +9,7 @@ the desired link trajectory as expressions of time ``t``.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -18,6 +19,21 @@ from .errors import ModelError
 _ALLOWED_FUNCS = {n: getattr(sp, n) for n in (
     "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sqrt", "exp", "log",
     "sinh", "cosh", "tanh", "pi", "Rational")}
+
+
+_NUMBER = re.compile(r"(?<![A-Za-z_])\d+\.?\d*(?:[eE][+-]?\d+)?")
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_CHARS = re.compile(r"^[A-Za-z0-9_+\-*/(). ,]*$")
+
+
+def _check_tokens(text: str, allowed: set, where: str):
+    """Refuse anything but numbers, operators and declared names before SymPy evaluates it."""
+    if not _CHARS.match(text) or "__" in text:
+        raise ModelError(f"{where}: only numbers, + - * / ** ( ) and declared names may appear")
+    for name in _IDENT.findall(_NUMBER.sub("0", text)):
+        if name not in allowed and name not in _ALLOWED_FUNCS:
+            raise ModelError(f"{where}: uses undeclared symbol(s) ['{name}']; declare them in "
+                             "'coordinates' or 'parameters'")
 
 
 def vel_name(c: str, order: int = 1) -> str:
@@ -117,11 +133,17 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
             return sp.nsimplify(text)
         if not isinstance(text, str):
             raise ModelError(f"{where}: {what} must be an expression string, got {text!r}")
+        _check_tokens(text, set(allowed), f"{where}: {what} = {text!r}")
         local = {**_ALLOWED_FUNCS, **{n: syms[n] for n in allowed}}
         try:
             e = sp.sympify(text, locals=local, rational=True)
-        except (sp.SympifyError, SyntaxError, TypeError) as exc:
+        except (sp.SympifyError, SyntaxError, TypeError, ValueError, AttributeError,
+                ZeroDivisionError) as exc:
             raise ModelError(f"{where}: cannot parse {what} = {text!r}: {exc}") from None
+        if not isinstance(e, sp.Expr):
+            raise ModelError(f"{where}: {what} = {text!r} is not an expression")
+        if e.has(sp.zoo, sp.oo, sp.nan, sp.I):
+            raise ModelError(f"{where}: {what} = {text!r} is not a finite real expression")
         unknown = {s.name for s in e.free_symbols} - set(allowed)
         if unknown:
             raise ModelError(f"{where}: {what} = {text!r} uses undeclared symbol(s) "

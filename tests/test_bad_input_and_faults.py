@@ -165,3 +165,12 @@ def test_parameters_making_H_indefinite_are_refused(cfg_dir, tmp_path, monkeypat
     with pytest.raises(ConfigError, match="plant_params: the inertia matrix H .* not positive definite"):
         runtime.simulate("flexible_tr", "exact", False, T=1.0, params={"J": -5.0},
                          plant_params={"J": -5.0}, config_dir=cfg_dir)
+
+
+def test_expressions_are_never_evaluated_as_python(cfg_dir, tmp_path):
+    marker = tmp_path / "pwned"
+    edit(cfg_dir, "flexible_tr", 'mass = "m_e1"', f'mass = "__import__(\\"os\\").system(\\"touch {marker}\\")"')
+    from codegen.build import derive_plant
+    with pytest.raises(ModelError, match="only numbers"):
+        derive_plant(config.load("flexible_tr", cfg_dir))
+    assert not marker.exists()

@@ -7,6 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import runtime
+from codegen import config
 from codegen.build import variants
 from codegen.controller import Derivation
 from codegen.errors import ToolchainError
@@ -77,3 +78,30 @@ def test_random_invalid_api_parameters_end_in_the_projects_error(name, value):
     except ToolchainError:
         return
     raise AssertionError(f"no error for params {{{name!r}: {value!r}}}")
+
+
+EXPRS = st.one_of(st.text(alphabet="ablq_es0123456789+-*/() .,^%$#@!'\"", max_size=12),
+                  st.sampled_from(["sin(", "q_e +* 2", "foo(q_e)", "l**", "1/0", "q_s,q_e",
+                                   "lambda: 1", "m_e1 if 1 else 2", "[1, 2]", "q_e.real"]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(text=EXPRS, slot=st.sampled_from(['mass = "m_e1"', 'inertia = "J"', 'stiffness = "k"',
+                                         'position = ["l*sin(q_e)", "q_s + l*cos(q_e)"]']))
+def test_random_bad_plant_expressions_end_in_the_projects_error(tmp_path_factory, text, slot):
+    from codegen.build import derive_plant
+    from codegen.errors import ModelError
+    d = tmp_path_factory.mktemp("plant")
+    src = (ROOT / "configs" / "plants" / "flexible_tr.toml").read_text()
+    key = slot.split(" = ")[0]
+    value = f'["{text}", "q_s"]' if key == "position" else f'"{text}"'
+    bad = src.replace(slot, f"{key} = {value}", 1)
+    (d / "flexible_tr.toml").write_text(bad)
+    try:
+        cfg = config.load("flexible_tr", d)
+        _, dyn, _ = derive_plant(cfg)
+    except (ModelError, ToolchainError):
+        return
+    # a random string may be a valid expression (say "0.5"): then the derivation is sound
+    import sympy as sp
+    assert (dyn.H - dyn.H.T).applyfunc(sp.simplify) == sp.zeros(*dyn.H.shape)
