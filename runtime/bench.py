@@ -59,8 +59,21 @@ double bench_run_{step}(long long N, double h, const double* x0, const double* z
 """
 
 
-def _median(f, repeat):
-    f()                                          # warm-up
+def _round_robin(cases, reps, rounds):
+    """Median ns per call of each (driver, setup), measured in interleaved rounds, so that a
+    burst of load on this shared machine hits every case alike."""
+    samples = [[] for _ in cases]
+    for d, s in cases:
+        d.eval_ns(s, reps=reps, repeat=1)                 # warm-up
+    for _ in range(rounds):
+        for i, (d, s) in enumerate(cases):
+            samples[i].append(d.eval_ns(s, reps=reps, repeat=1, warm=False))
+    return [statistics.median(x) for x in samples]
+
+
+def _median(f, repeat, warm=True):
+    if warm:
+        f()                                      # warm-up
     return statistics.median(f() for _ in range(repeat))
 
 
@@ -99,7 +112,7 @@ class Driver:
         self.cdll = ctypes.CDLL(str(d / "bench.so"))
         del ca
 
-    def eval_ns(self, setup, reps=200_000, repeat=7):
+    def eval_ns(self, setup, reps=200_000, repeat=7, warm=True):
         """Median ns per controller evaluation at a state near the start of the run."""
         fn = getattr(self.cdll, f"bench_{self.fn}")
         fn.restype = ctypes.c_double
@@ -110,7 +123,7 @@ class Driver:
         out = np.zeros(8)
         th = np.ascontiguousarray(setup.theta)
         ptr = lambda a: a.ctypes.data_as(_dbl)  # noqa: E731
-        return _median(lambda: fn(reps, 0.3, ptr(x), ptr(z), ptr(th), 1e-3, ptr(out)), repeat)
+        return _median(lambda: fn(reps, 0.3, ptr(x), ptr(z), ptr(th), 1e-3, ptr(out)), repeat, warm)
 
     def run_ns(self, setup, N, h, repeat=5):
         fn = getattr(self.cdll, f"bench_run_{self.step}")
@@ -227,13 +240,16 @@ def _time(f):
 def bench_eval(work, quick):
     cases = [("flexible_tr", "exact_fixed"), ("flexible_tr", "exact_adaptive"),
              ("flexible_tr", "approximated_adaptive"), ("rigid_tr", "exact_adaptive")]
-    out = []
+    prepared = []
     for plant, var in cases:
         lib, _ = get_library(plant)
         alg, kind = var.split("_")
         s = _setup(plant, alg, kind == "adaptive", None, None)
-        drv = Driver(lib, var, ["-O2"], work)
-        ns = drv.eval_ns(s, reps=2000 if quick else 200_000, repeat=3 if quick else 7)
+        prepared.append((plant, var, lib, s, Driver(lib, var, ["-O2"], work)))
+    times = _round_robin([(d, s) for _, _, _, s, d in prepared], 2000 if quick else 200_000,
+                         3 if quick else 9)
+    out = []
+    for (plant, var, lib, s, drv), ns in zip(prepared, times):
         ops = lib.meta["variants"][var]["n_instructions"][f"ctrl_{var}"]
         target = 1.5 * ops * NS_PER_OP
         out.append({"plant": plant, "variant": var, "label": "Slotine-Li" if plant == "rigid_tr" else var,
@@ -284,12 +300,12 @@ def bench_generation(work, quick):
     out["cold_parts_s"] = dict(b.LAST_TIMINGS)
     out["unchanged_s"] = _median(lambda: _time(lambda: b.build_config(cfg, gen)), 3)
     lib, _ = get_library("flexible_tr")
-    levels = {}
     s = _setup("flexible_tr", "exact", True, None, None)
-    for name, flags in OPT_LEVELS.items():
-        drv = Driver(lib, "exact_adaptive", flags, work)
-        levels[name] = {"compile_s": drv.compile_s,
-                        "eval_ns": drv.eval_ns(s, reps=2000 if quick else 100_000, repeat=3 if quick else 5)}
+    drivers = {name: Driver(lib, "exact_adaptive", flags, work) for name, flags in OPT_LEVELS.items()}
+    times = _round_robin([(d, s) for d in drivers.values()], 2000 if quick else 100_000,
+                         3 if quick else 9)
+    levels = {name: {"compile_s": d.compile_s, "eval_ns": ns}
+              for (name, d), ns in zip(drivers.items(), times)}
     out["levels"] = levels
     out["meets"] = cold < 15 and out["unchanged_s"] < 1
     return out
@@ -404,7 +420,8 @@ def _yes(ok):
 
 def markdown(res) -> str:
     L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
-         "invocation of `make bench`; medians after a warm-up; ratios pair by pair."
+         "invocation of `make bench`; medians after a warm-up (controller timings: medians of "
+         "interleaved rounds); ratios pair by pair."
          + (" QUICK MODE (tests): tiny repetitions, not representative." if res["quick"] else ""), "",
          "## Controller evaluation (compiled C, timing loop in C, -O2)", "",
          "| controller | ns / call | CasADi operations | ns / op | target 1.5 x ops x 0.45 ns | met |",
@@ -442,8 +459,8 @@ def markdown(res) -> str:
     if first and "-O2" in g["levels"]:
         a, b = first["ns"], g["levels"]["-O2"]["eval_ns"]
         L.append(f"\nThe -O2 row and the exact adaptive row of the first table time the same function "
-                 f"in the same run: {a:.0f} against {b:.0f} ns, a {abs(a - b) / min(a, b) * 100:.0f} % "
-                 "difference that is this shared machine's noise; read differences below that as none.")
+                 f"in the same run: {a:.0f} against {b:.0f} ns ({abs(a - b) / min(a, b) * 100:.0f} % "
+                 "apart), a measure of this shared machine's run-to-run spread.")
     L += ["", "## Scaling: planar chains of n links, all joints elastic, under gravity (exact adaptive)", "",
           "| n | derive [s] | generate C [s] | compile [s] | total [s] | operations | ns / call |",
           "|---|---|---|---|---|---|---|"]
