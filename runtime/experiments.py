@@ -92,12 +92,17 @@ def steady(run: Run, last=10.0, per_link=False):
     return e if per_link else float(e.max())
 
 
-def settle_time(run: Run, thr: float):
-    """First time after which max |q_ld - q_l| stays below ``thr`` (inf if never)."""
-    bad = np.nonzero(np.abs(run.link_error).max(axis=1) >= thr)[0]
+def stays_below(t, signal, thr):
+    """First time after which ``signal`` stays below ``thr`` (inf if it never does)."""
+    bad = np.nonzero(signal >= thr)[0]
     if bad.size == 0:
         return 0.0
-    return float(run.t[bad[-1] + 1]) if bad[-1] + 1 < run.t.size else math.inf
+    return float(t[bad[-1] + 1]) if bad[-1] + 1 < t.size else math.inf
+
+
+def settle_time(run: Run, thr: float):
+    """First time after which max |q_ld - q_l| stays below ``thr`` (inf if never)."""
+    return stays_below(run.t, np.abs(run.link_error).max(axis=1), thr)
 
 
 def ed_r(run: Run, Lambda):
@@ -425,9 +430,8 @@ def kappa_influence(exp, out, T=None):
     runs = run_all(exp, T)
     out_v = {}
     for label, r in runs.items():
-        e = np.abs(ed_r(r, [8.0, 8.0])).max(axis=1)
-        bad = np.nonzero(e >= 1e-2 * e[0])[0]
-        out_v[label] = float(r.t[bad[-1] + 1]) if bad[-1] + 1 < r.t.size else math.inf
+        e = np.abs(ed_r(r, r.gains["Lambda"])).max(axis=1)
+        out_v[label] = stays_below(r.t, e, 1e-2 * e[0])
     (l10, t10), (l250, t250) = out_v.items()
     v = {"decay_10": t10, "decay_250": t250}
     ok = t250 < t10

@@ -228,6 +228,7 @@ class Run:
     meta: dict = field(repr=False, default_factory=dict)
     params: dict = field(default_factory=dict)          # the controller model's
     plant_params: dict = field(default_factory=dict)    # the true plant's
+    gains: dict = field(default_factory=dict)
 
     def __getitem__(self, name):
         """A signal by name: a state, an input, a y entry or ``e_<link>`` (desired - actual)."""
@@ -329,7 +330,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
                           "kinematics leaves its domain (can the arm reach the [trajectory] it is given?)")
     run = Run(plant, algorithm, bool(adaptive), mode, h, t, X[:rows], U[:rows], Y[:rows, :ny],
               Y[:rows, di], Y[:rows, dvi], var["state"], var["y"],
-              meta["inputs"], s.p_true, s.p_model, wall, meta, s.params, s.plant_params)
+              meta["inputs"], s.p_true, s.p_model, wall, meta, s.params, s.plant_params, s.gains)
     if info[1] != 0 and "H_ll_det" in var["y"] and rows <= N:
         det = Y[rows, var["y"].index("H_ll_det")]
         scale = Y[rows, var["y"].index("H_ll_diag_prod")]
