@@ -249,7 +249,7 @@ def bench_eval(work, quick):
     times = _round_robin([(d, s) for _, _, _, s, d in prepared], 2000 if quick else 200_000,
                          3 if quick else 9)
     out = []
-    for (plant, var, lib, s, drv), ns in zip(prepared, times):
+    for (plant, var, lib, _, _), ns in zip(prepared, times):
         ops = lib.meta["variants"][var]["n_instructions"][f"ctrl_{var}"]
         target = 1.5 * ops * NS_PER_OP
         out.append({"plant": plant, "variant": var, "label": "Slotine-Li" if plant == "rigid_tr" else var,
