@@ -23,7 +23,7 @@ import numpy as np
 from codegen.config import ROOT
 
 from .library import get_library
-from .simulate import _setup, simulate
+from .simulate import _setup, initial_state, pack_theta, simulate
 
 NS_PER_OP = 0.45                       # casadi-notes.md: generated C on this kind of machine
 OPT_LEVELS = {"-O0": ["-O0"], "-O1": ["-O1"], "-O2": ["-O2"], "-O3 -march=native": ["-O3", "-march=native"]}
@@ -131,23 +131,11 @@ class Driver:
         fn.argtypes = [ctypes.c_longlong, ctypes.c_double] + [_dbl] * 6
         nx, nu, ny = len(setup.variant["state"]), len(self.lib.meta["inputs"]), len(setup.variant["y"])
         X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, max(ny, 1)))
-        x0 = simulate_x0(setup)
+        x0 = initial_state(setup)
         z0 = np.zeros(max(len(setup.variant["memory"]), 1))
         ptr = lambda a: np.ascontiguousarray(a).ctypes.data_as(_dbl)  # noqa: E731
         return _median(lambda: fn(N, h, ptr(x0), ptr(z0), ptr(setup.theta), ptr(X), ptr(U), ptr(Y)),
                        repeat)
-
-
-def simulate_x0(setup):
-    """Initial state of conventions.md for a setup (rest at zero, m_e1_hat = 0)."""
-    meta = setup.lib.meta
-    n = len(meta["coordinates"])
-    parts = [np.zeros(2 * n)]
-    if setup.adaptive:
-        start = {**setup.params, **setup.cfg.get("estimate", {}).get("start", {})}
-        parts.append(np.array(setup.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel())
-    parts.append(np.zeros(len(meta["links"])))
-    return np.concatenate(parts)
 
 
 # -- the naive baseline ------------------------------------------------------------------
@@ -207,7 +195,7 @@ class Naive:
 
     def rk4(self, T, h):
         """Fixed-step loop as conventions.md (controller once per step, held input)."""
-        x = simulate_x0(self.setup)
+        x = initial_state(self.setup)
         N = int(round(T / h))
         X = np.empty((N + 1, x.size))
         X[0] = x
@@ -226,7 +214,7 @@ class Naive:
         """scipy's adaptive integrator with the controller in the right-hand side."""
         from scipy.integrate import solve_ivp
         return solve_ivp(lambda t, x: self.dyn(t, x, self.ctrl(t, x, 1e-3)), (0, T),
-                         simulate_x0(self.setup), method="RK45", rtol=rtol, atol=atol)
+                         initial_state(self.setup), method="RK45", rtol=rtol, atol=atol)
 
 
 # -- the benchmark -----------------------------------------------------------------------
@@ -348,20 +336,9 @@ def bench_scaling(work, quick):
 
 def _chain_theta(lib, cfg):
     meta = lib.meta
-    var = meta["variants"]["exact_adaptive"]
-    vals = {}
     p = cfg["parameters"]
-    vals.update({f"ctrl.{k}": v for k, v in p.items()})
-    vals.update({f"plant.{k}": v for k, v in p.items()})
-    g = cfg["gains"]["adaptive"]
-    vals.update({f"Lambda.{c}": x for c, x in zip(meta["links"], g["Lambda"])})
-    vals.update({f"kappa.{c}": x for c, x in zip(meta["coordinates"], g["kappa"])})
-    vals.update({f"Gamma.{q}": x for q, x in zip(meta["p"], g["Gamma"])})
-    vals.update({f"traj.{k}": v for k, v in cfg["trajectory"].items()})
-    vals.update({f"umax.{u}": 1e300 for u in meta["inputs"]})
-    vals.update({f"vary_amp.{k}": 0.0 for k in meta["varying"]})
-    vals.update({f"vary_omega.{k}": 0.0 for k in meta["varying"]})
-    return np.array([vals[n] for n in var["theta"]])
+    return pack_theta(meta, meta["variants"]["exact_adaptive"], p, p, [], cfg["gains"]["adaptive"],
+                      cfg["trajectory"], {u: 1e300 for u in meta["inputs"]})
 
 
 def plot_scaling(rows, path: Path):

@@ -97,16 +97,24 @@ def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturat
     to_p = lib.function("to_p")
     p_model = np.array(to_p([params[n] for n in names])).ravel()
     p_true = np.array(to_p([plant_params[n] for n in names])).ravel()
+    theta = pack_theta(meta, var, params, plant_params, p_model, g, traj, umax, plant_variation)
+    _check_inertia(lib, plant_params, "plant_params")
+    _check_inertia(lib, params, "params")
+    return Setup(lib, cfg, algorithm, bool(adaptive), var, theta, params, plant_params,
+                 p_model, p_true, g, traj, measurement)
+
+
+def pack_theta(meta, var, params, plant_params, p_model, gains, traj, umax, variation=None):
+    """The flat parameter vector theta of a variant, in the order its meta data gives."""
     values = {}
     values.update({f"ctrl.{n}": v for n, v in params.items()})
     values.update({f"model.{n}": v for n, v in zip(meta["p"], p_model)})
     values.update({f"plant.{n}": v for n, v in plant_params.items()})
-    values.update({f"Lambda.{c}": v for c, v in zip(meta["links"], g["Lambda"])})
-    values.update({f"kappa.{c}": v for c, v in zip(meta["coordinates"], g["kappa"])})
-    if adaptive:
-        values.update({f"Gamma.{n}": v for n, v in zip(meta["p"], g["Gamma"])})
+    values.update({f"Lambda.{c}": v for c, v in zip(meta["links"], gains["Lambda"])})
+    values.update({f"kappa.{c}": v for c, v in zip(meta["coordinates"], gains["kappa"])})
+    values.update({f"Gamma.{n}": v for n, v in zip(meta["p"], gains.get("Gamma", []))})
     values.update({f"traj.{n}": v for n, v in traj.items()})
-    variation = dict(plant_variation or {})
+    variation = dict(variation or {})
     bad = set(variation) - set(meta["varying"])
     if bad:
         raise ConfigError(f"plant_variation: {sorted(bad)} cannot vary in time; the generated code "
@@ -116,11 +124,32 @@ def _setup(plant, algorithm, adaptive, params, gains, plant_params=None, saturat
         values[f"vary_amp.{n}"] = number(a, f"plant_variation {n} amplitude")
         values[f"vary_omega.{n}"] = number(w, f"plant_variation {n} omega")
     values.update({f"umax.{u}": v for u, v in umax.items()})
-    theta = np.array([values[n] for n in var["theta"]], dtype=float)
-    _check_inertia(lib, plant_params, "plant_params")
-    _check_inertia(lib, params, "params")
-    return Setup(lib, cfg, algorithm, bool(adaptive), var, theta, params, plant_params,
-                 p_model, p_true, g, traj, measurement)
+    return np.array([values[n] for n in var["theta"]], dtype=float)
+
+
+def initial_state(s: "Setup", q0=None, qd0=None, p_hat0=None, h=1e-3):
+    """x0 of conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
+    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row."""
+    meta, var = s.lib.meta, s.variant
+    n = len(meta["coordinates"])
+    q0 = np.zeros(n) if q0 is None else np.array(vector(list(q0), n, "q0"))
+    qd0 = np.zeros(n) if qd0 is None else np.array(vector(list(qd0), n, "qd0"))
+    parts = [q0, qd0]
+    if s.adaptive:
+        if p_hat0 is None:
+            start = {**s.params, **s.cfg.get("estimate", {}).get("start", {})}
+            p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
+        parts.append(np.array(vector(list(np.ravel(p_hat0)), len(meta["p"]), "p_hat0")))
+    parts.append(q0[[meta["coordinates"].index(c) for c in meta["links"]]])   # q_lr(0) = q_l(0)
+    integrated_mr = len(var["state"]) > sum(len(a) for a in parts)
+    if integrated_mr:
+        parts.append(q0[[meta["coordinates"].index(c) for c in meta["motors"]]])
+    x0 = np.concatenate(parts)
+    if integrated_mr:
+        y0 = Controller(s).evaluate(0.0, x0, h=h)["y"]
+        alg = [var["y"].index(f"{c}_r_alg") for c in meta["motors"]]
+        x0[len(x0) - len(alg):] = y0[alg]
+    return x0
 
 
 def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
@@ -290,26 +319,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     N = round(T / h)
     if N < 1 or abs(N * h - T) > 1e-9 * max(T, 1.0):
         raise ConfigError(f"T = {T} s is not a whole number of steps h = {h} s")
-    n = len(meta["coordinates"])
-    q0 = np.zeros(n) if q0 is None else np.array(vector(list(q0), n, "q0"))
-    qd0 = np.zeros(n) if qd0 is None else np.array(vector(list(qd0), n, "qd0"))
-    parts = [q0, qd0]
-    if adaptive:
-        if p_hat0 is None:
-            start = {**s.params, **cfg.get("estimate", {}).get("start", {})}
-            p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
-        parts.append(np.array(vector(list(np.ravel(p_hat0)), len(meta["p"]), "p_hat0")))
-    link_idx = [meta["coordinates"].index(c) for c in meta["links"]]
-    parts.append(q0[link_idx])                      # q_lr(0) = q_l(0)
-    motor_idx = [meta["coordinates"].index(c) for c in meta["motors"]]
-    integrated_mr = len(var["state"]) > sum(len(a) for a in parts)
-    if integrated_mr:                               # start the integrated q_mr on the law's e-row
-        parts.append(q0[motor_idx])
-    x0 = np.concatenate(parts)
-    if integrated_mr:
-        y0 = Controller(s).evaluate(0.0, x0, h=h)["y"]
-        alg = [var["y"].index(f"{c}_r_alg") for c in meta["motors"]]
-        x0[len(x0) - len(alg):] = y0[alg]
+    x0 = initial_state(s, q0, qd0, p_hat0, h)
     nx, nu, ny = len(var["state"]), len(meta["inputs"]), len(var["y"])
     _check_trajectory(s, T)
     X = np.empty((N + 1, nx))
