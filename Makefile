@@ -25,7 +25,7 @@ test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 bench: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.bench
+	OPENBLAS_NUM_THREADS=1 $(PY) -m bench
 
 figures: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.cli figures --docs

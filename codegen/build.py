@@ -20,10 +20,12 @@ import sympy as sp
 
 from . import config as cfgmod
 from .controller import Derivation, Variant
-from .emit import loop_source, program_function, rk4_step
+from .csource import STATUS, loop_source, loops_header
+from .emit import Translator, program_function, rk4_step
 from .errors import ToolchainError
+from .names import step_name
 from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir,
-                          library_options)
+                          library_options, write_meta)
 from .lagrange import derive
 from .model import parse_model
 from .regressor import parameterize
@@ -97,23 +99,70 @@ def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
 
 
 def _generate(cfg, tmp: Path, fp: str, log, options):
+    """Derive, generate C, compile and write ``meta.json`` (last) into ``tmp``."""
     name = cfg["name"]
     timings = {}
     t0 = time.perf_counter()
     model, dyn, par = derive_plant(cfg, options["parameterization"], options["unknown"])
-    funcs, meta_variants = [], {}
-    # plant-level functions: true-plant matrices and the estimates' values p(params)
-    from .emit import Translator
+    programs = _derive_variants(model, par, options)
+    timings["derive_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    funcs = _plant_functions(model, dyn, par)
+    steps, meta_variants = [], {}
+    for vname, (d, cprog, dprog) in programs.items():
+        vfuncs, vsteps = _variant_functions(vname, d, cprog, dprog)
+        funcs += vfuncs
+        steps += vsteps
+        meta_variants[vname] = {
+            "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
+            "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
+            "loops": {("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
+                      for s in vsteps},
+        }
+    _write_sources(tmp, name, funcs, steps, meta_variants)
+    timings["codegen_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    lib = _compile(tmp, name)
+    timings["compile_s"] = time.perf_counter() - t2
+    log(f"{name}: derived in {timings['derive_s']:.1f} s, generated C in "
+        f"{timings['codegen_s']:.1f} s, compiled in {timings['compile_s']:.1f} s")
+    meta = {
+        "plant": name, "fingerprint": fp, "library": lib, "library_sha256": file_sha256(tmp / lib),
+        "parameterization": par.kind, "p": par.names, "varying": model.unknown,
+        "coordinates": model.coordinates, "links": model.links, "motors": model.motors,
+        "transmissions": [[tr.link, tr.motor] for tr in model.transmissions],
+        "inputs": list(model.inputs), "parameters": model.parameters,
+        "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
+        "status": {k.lower(): v for k, v in STATUS.items()}, "header": f"{name}_loops.h",
+    }
+    LAST_TIMINGS.clear()
+    LAST_TIMINGS.update(timings)
+    write_meta(tmp / "meta.json", meta)
+
+
+def _derive_variants(model, par, options) -> dict:
+    """variant name -> (derivation, controller program, dynamics program)."""
+    programs = {}
+    for v in variants(model, par, options.get("measurement", "plant")):
+        if options.get("only") and v.name not in options["only"]:
+            continue
+        d = Derivation(par, v)
+        programs[v.name] = (d, d.controller(), d.dynamics())
+    return programs
+
+
+def _plant_functions(model, dyn, par) -> list:
+    """True-plant matrices ``model``, the estimates' values ``to_p`` and the ``desired`` path."""
     th = ca.SX.sym("params", len(model.parameters))
     q, qd = ca.SX.sym("q", len(model.coordinates)), ca.SX.sym("qd", len(model.coordinates))
     tr = Translator({**dict(zip(model.param_symbols(), [th[i] for i in range(th.numel())])),
                      **dict(zip(model.q, [q[i] for i in range(q.numel())])),
                      **dict(zip(model.deriv(1), [qd[i] for i in range(qd.numel())]))})
-    funcs.append(ca.Function("model", [q, qd, th], [tr.matrix(dyn.H), tr.matrix(dyn.C),
-                             tr.matrix(dyn.g), tr.matrix(dyn.K)],
-                             ["q", "qd", "params"], ["H", "C", "g", "K"], {"cse": True}))
-    funcs.append(ca.Function("to_p", [th], [tr.matrix(sp.Matrix(par.to_p))],
-                             ["params"], ["p"], {"cse": True}))
+    funcs = [ca.Function("model", [q, qd, th], [tr.matrix(dyn.H), tr.matrix(dyn.C),
+                         tr.matrix(dyn.g), tr.matrix(dyn.K)],
+                         ["q", "qd", "params"], ["H", "C", "g", "K"], {"cse": True}),
+             ca.Function("to_p", [th], [tr.matrix(sp.Matrix(par.to_p))],
+                         ["params"], ["p"], {"cse": True})]
     tsym = ca.SX.sym("t")
     trj = ca.SX.sym("traj", len(model.traj_parameters))
     tr.env[model.syms["t"]] = tsym
@@ -123,62 +172,48 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
     funcs.append(ca.Function("desired", [tsym, th, trj],
                              [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(3)],
                              ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
-    programs = {}
-    for v in variants(model, par, options.get("measurement", "plant")):
-        if options.get("only") and v.name not in options["only"]:
-            continue
-        d = Derivation(par, v)
-        programs[v.name] = (d, d.controller(), d.dynamics())
-    timings["derive_s"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    loops = []
-    for vname, (d, cprog, dprog) in programs.items():
-        ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
-        dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
-        steps = [rk4_step(f"step_{vname}", ctrl, dynf, continuous=False)]
-        if d.v.algorithm == "exact":     # four controllers per step: inline only while small
-            steps.append(rk4_step(f"stepc_{vname}", ctrl, dynf, continuous=True,
-                                  inline=ctrl.n_instructions() < INLINE_LIMIT))
-        funcs += [ctrl, dynf] + steps
-        loops += [loop_source(s) for s in steps]
-        y_names = ([f"{c}_r" for c in d.M] + [f"{c}_r_dot" for c in d.M] +
-                   [f"{c}_r_ddot" for c in d.M] if model.elastic else [])
-        if d.v.adaptive:
-            y_names += [f"{s.name}_hat_dot" for s in d.p]
-        if d.integrate_mr:
-            y_names += [f"{c}_r_alg" for c in d.M]
-        y_names += [f"{c}_des" for c in d.L] + [f"{c}_des_dot" for c in d.L]
-        if d.v.measurement == "model":
-            y_names += ["H_ll_det", "H_ll_diag_prod", "H_ll_pd"]
-        meta_variants[vname] = {
-            "state": d.state_names(), "memory": [s.name for s in d.memory_symbols()],
-            "theta": [n for n, _ in d.theta_symbols()], "y": y_names,
-            "n_instructions": {f.name(): f.n_instructions() for f in [ctrl, dynf] + steps},
-        }
+    return funcs
+
+
+def _variant_functions(vname, d, cprog, dprog):
+    """(functions, step functions) of one variant: controller, dynamics and RK4 steps."""
+    ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
+    dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
+    steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False)]
+    if d.v.algorithm == "exact":     # four controllers per step: inline only while small
+        steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,
+                              inline=ctrl.n_instructions() < INLINE_LIMIT))
+    return [ctrl, dynf] + steps, steps
+
+
+def _signature(prog) -> dict:
+    """A program's named blocks with offsets: vector -> [{block, offset, size, names}]."""
+    out = {}
+    for vec, blocks in prog.signature.items():
+        off, rows = 0, []
+        for block, names in blocks:
+            rows.append({"block": block, "offset": off, "size": len(names), "names": names})
+            off += len(names)
+        out["z" if vec == "z_next" else vec] = rows
+    return out
+
+
+def _write_sources(tmp: Path, name: str, funcs, steps, meta_variants):
+    """The CasADi C file and header, the loops and the layout header, into ``tmp``."""
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
     for f in funcs:
         cg.add(f)
     cg.generate(str(tmp) + os.sep)
-    (tmp / "loops.c").write_text(
-        f'#include <math.h>\n#include "{name}.h"\n' + "".join(loops))
-    timings["codegen_s"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
+    sigs = {v: {k: b for k, b in m["signature"].items() if k != "xdot"} for v, m in meta_variants.items()}
+    (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, [s.name() for s in steps]))
+    (tmp / "loops.c").write_text(f'#include <math.h>\n#include "{name}.h"\n#include "{name}_loops.h"\n\n'
+                                 + "\n".join(loop_source(s, name) for s in steps))
+
+
+def _compile(tmp: Path, name: str) -> str:
     lib = f"lib{name}.so"
     cmd = ["gcc", *CFLAGS, "-o", lib, f"{name}.c", "loops.c", "-lm"]
     proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
     if proc.returncode != 0:
         raise ToolchainError(f"compiling the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
-    timings["compile_s"] = time.perf_counter() - t2
-    log(f"{name}: derived in {timings['derive_s']:.1f} s, generated C in "
-        f"{timings['codegen_s']:.1f} s, compiled in {timings['compile_s']:.1f} s")
-    meta = {
-        "plant": name, "fingerprint": fp, "library": lib, "library_sha256": file_sha256(tmp / lib),
-        "parameterization": par.kind, "p": par.names, "varying": model.unknown, "coordinates": model.coordinates,
-        "links": model.links, "motors": model.motors, "inputs": list(model.inputs),
-        "parameters": model.parameters, "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
-    }
-    LAST_TIMINGS.clear()
-    LAST_TIMINGS.update(timings)
-    (tmp / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True))
-
-
+    return lib

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import numbers
 import os
 import tomllib
 from functools import lru_cache
@@ -38,11 +39,25 @@ def check_keys(table, allowed, where):
                               f"allowed: {sorted(allowed)}")
 
 
+def is_real(value) -> bool:
+    """A real number (Python or numpy integer or float), not a bool, a complex or a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, _np_bool()))
+
+
+def _np_bool():
+    import sys
+    np = sys.modules.get("numpy")
+    return np.bool_ if np is not None else bool
+
+
 def number(value, where, positive=False, nonnegative=False):
     """A finite float from a config value, with the project's error otherwise."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if not is_real(value):
         raise ConfigError(f"{where}: expected a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except (OverflowError, ValueError):
+        raise ConfigError(f"{where}: {value!r} is too large") from None
     if not math.isfinite(v):
         raise ConfigError(f"{where}: must be finite, got {v}")
     if positive and v <= 0:
@@ -53,8 +68,13 @@ def number(value, where, positive=False, nonnegative=False):
 
 
 def vector(value, n, where, positive=False):
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    """A list of ``n`` finite floats (a single number stands for all ``n``)."""
+    if is_real(value):
         value = [value] * n
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        value = value.tolist()           # numpy arrays
+    if isinstance(value, tuple):
+        value = list(value)
     if not isinstance(value, list):
         raise ConfigError(f"{where}: expected a list of {n} numbers, got {value!r}")
     if len(value) != n:
@@ -114,8 +134,10 @@ def _load(path: str, mtime_ns: int, size: int) -> dict:
                positive=p not in model.get("trajectory", {}).get("signed", []))
     gains = cfg.get("gains", {})
     check_keys(gains, {"fixed", "adaptive"}, f"{where} [gains]")
+    sizes = gain_sizes(model)
     for kind, g in gains.items():
-        check_keys(g, _GAINS, f"{where} [gains.{kind}]")
+        validate_gains(g, sizes, f"{where} [gains.{kind}]", partial=True,
+                       adaptive=kind == "adaptive")
     sim = cfg.get("simulation", {})
     check_keys(sim, _SIM, f"{where} [simulation]")
     for k, v in sim.items():
@@ -129,6 +151,39 @@ def _load(path: str, mtime_ns: int, size: int) -> dict:
     cfg["name"] = path.stem
     cfg["path"] = str(path)
     return cfg
+
+
+def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:
+    """Lengths of Lambda (links), kappa (coordinates) and Gamma (estimates) of a ``[model]`` table.
+
+    ``n_estimates`` defaults to the plant's default parameterization (lumped, else unknown).
+    """
+    coords = model.get("coordinates", [])
+    motors = {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
+    if n_estimates is None:
+        n_estimates = len(model.get("lumped") or model.get("unknown", []))
+    return {"Lambda": len([c for c in coords if c not in motors]), "kappa": len(coords),
+            "Gamma": n_estimates}
+
+
+def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False) -> dict:
+    """Check a gains table: Lambda per link, kappa per coordinate, Gamma per estimate, all > 0.
+
+    The one place gains are checked, for config files and API overrides alike.
+    """
+    if not isinstance(g, dict):
+        raise ConfigError(f"{where}: gains must be a mapping with Lambda, kappa"
+                          f"{', Gamma' if adaptive else ''}, got {g!r}")
+    allowed = _GAINS if adaptive else _GAINS - {"Gamma"}
+    check_keys(g, allowed, where)
+    out = {}
+    for k in sorted(allowed):
+        if k not in g:
+            if partial:
+                continue
+            raise ConfigError(f"{where}: missing '{k}' ({sizes[k]} values)")
+        out[k] = vector(g[k], sizes[k], f"{where} {k}", positive=True)
+    return out
 
 
 def validate_parameters(values, names, where, partial=False, signed=()):

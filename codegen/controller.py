@@ -21,6 +21,7 @@ import sympy as sp
 
 from .errors import ModelError
 from .limits import SINGULAR_REL_DET
+from .names import variant_name
 from .program import Program
 from .regressor import Parameterization
 
@@ -33,6 +34,11 @@ def _vec(names):
     return [_S(n) for n in names]
 
 
+def ref_name(c: str, order: int = 0) -> str:
+    """Name of the reference of coordinate ``c`` or of its ``order``-th derivative (q_e_r_dot)."""
+    return f"{c}_r" + (f"_{'d' * order}ot" if order else "")
+
+
 @dataclass
 class Variant:
     """One controller variant of a plant."""
@@ -42,8 +48,7 @@ class Variant:
 
     @property
     def name(self):
-        base = f"{self.algorithm}_{'adaptive' if self.adaptive else 'fixed'}"
-        return base + ("_model" if self.measurement == "model" else "")
+        return variant_name(self.algorithm, self.adaptive, self.measurement)
 
 
 class Derivation:
@@ -51,7 +56,19 @@ class Derivation:
 
     def __init__(self, par: Parameterization, variant: Variant):
         self.par, self.v = par, variant
-        m = self.m = par.dyn.model
+        self.m = par.dyn.model
+        self._check_variant()
+        self._symbols()
+        # estimating a stiffness: q_mr becomes an integrated state and the estimates'
+        # rates are dropped from its derivatives (thesis 4.5, docs/conventions.md)
+        self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
+        if self.integrate_mr and variant.algorithm != "exact":
+            raise ModelError(f"plant '{self.m.name}': estimating a stiffness is supported by the exact "
+                             "algorithm only")
+        self.rates = self._rates()
+
+    def _check_variant(self):
+        m, variant = self.m, self.v
         if variant.algorithm not in ("exact", "approximated"):
             raise ModelError(f"algorithm must be 'exact' or 'approximated', got {variant.algorithm!r}")
         if variant.measurement not in ("plant", "model"):
@@ -61,6 +78,10 @@ class Derivation:
         if variant.algorithm == "approximated" and not m.elastic:
             raise ModelError(f"plant '{m.name}' is rigid: the approximated algorithm differentiates "
                              "the motor reference, which a rigid plant does not have")
+
+    def _symbols(self):
+        """The symbol tables: coordinates and their derivatives, references, estimates, gains."""
+        m = self.m
         self.n = len(m.coordinates)
         self.L, self.M = m.links, m.motors
         self.li, self.mi = m.index(self.L), m.index(self.M)
@@ -69,9 +90,9 @@ class Derivation:
         self.q, self.qd = list(m.q), list(m.deriv(1))
         self.qdd, self.q3 = list(m.deriv(2)), list(m.deriv(3))
         self.des = [_vec(f"{c}_des_{k}" for c in self.L) for k in range(5)]
-        self.lr = [_vec(f"{c}_r{'_' + 'd' * k + 'ot' if k else ''}" for c in self.L) for k in range(5)]
-        self.mr = [_vec(f"{c}_r{'_' + 'd' * k + 'ot' if k else ''}" for c in self.M) for k in range(3)]
-        self.p = list(par.p)
+        self.lr = [_vec(ref_name(c, k) for c in self.L) for k in range(5)]
+        self.mr = [_vec(ref_name(c, k) for c in self.M) for k in range(3)]
+        self.p = list(self.par.p)
         self.pd = _vec(f"{s.name}_dot" for s in self.p)
         self.pdd = _vec(f"{s.name}_ddot" for s in self.p)
         self.Lam = _vec(f"Lambda_{c}" for c in self.L)
@@ -89,17 +110,13 @@ class Derivation:
         self.started = _S("started")
         self.det_syms = [_S("H_ll_det"), _S("H_ll_diag_prod")]
         self.pd_flag = _S("H_ll_pd")
-        # estimating a stiffness: q_mr becomes an integrated state and the estimates'
-        # rates are dropped from its derivatives (thesis 4.5, conventions.md)
-        self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
-        if self.integrate_mr and variant.algorithm != "exact":
-            raise ModelError(f"plant '{m.name}': estimating a stiffness is supported by the exact "
-                             "algorithm only")
         # true plant parameters that may vary in time: P (1 + a_P cos(omega_P t))
         self.varying = [m.syms[n] for n in m.unknown]
         self.var_amp = _vec(f"{s.name}__amp" for s in self.varying)
         self.var_omega = _vec(f"{s.name}__omega" for s in self.varying)
-        # rates of the total time derivative along the closed loop
+
+    def _rates(self):
+        """Symbol -> its time derivative along the closed loop (for total derivatives)."""
         r = {self.t: sp.Integer(1)}
         r.update(zip(self.q, self.qd))
         r.update(zip(self.qd, self.qdd))
@@ -107,51 +124,66 @@ class Derivation:
         for k in range(4):
             r.update(zip(self.des[k], self.des[k + 1]))
             r.update(zip(self.lr[k], self.lr[k + 1]))
-        if variant.adaptive and not self.integrate_mr:
+        if self.v.adaptive and not self.integrate_mr:
             r.update(zip(self.p, self.pd))
             r.update(zip(self.pd, self.pdd))
         r.update(zip(self.u, self.ud))
         r.update(zip(self.ua, self.uad))
-        self.rates = r
+        return r
 
     # -- pieces ----------------------------------------------------------------------
-    def theta_symbols(self):
-        """Ordered (name, symbol) pairs of the flat parameter vector theta."""
-        m, items = self.m, []
-        items += [(f"ctrl.{s.name}", s) for s in self.par.known]
+    def theta_blocks(self):
+        """Blocks of the flat parameter vector theta: (block, element names, symbols)."""
+        m, P = self.m, self.p
+        b = [("ctrl", [s.name for s in self.par.known], list(self.par.known))]
         if not self.v.adaptive:
-            items += [(f"model.{s.name}", s) for s in self.p]
-        items += [(f"plant.{s.name}", self.plant[s]) for s in m.param_symbols()]
-        items += [(f"vary_amp.{s.name}", a) for s, a in zip(self.varying, self.var_amp)]
-        items += [(f"vary_omega.{s.name}", w) for s, w in zip(self.varying, self.var_omega)]
-        items += [(f"Lambda.{c}", s) for c, s in zip(self.L, self.Lam)]
-        items += [(f"kappa.{c}", s) for c, s in zip(m.coordinates, self.kap)]
+            b.append(("model", [s.name for s in P], list(P)))
+        b.append(("plant", list(m.parameters), [self.plant[s] for s in m.param_symbols()]))
+        b.append(("vary_amp", [s.name for s in self.varying], self.var_amp))
+        b.append(("vary_omega", [s.name for s in self.varying], self.var_omega))
+        b.append(("Lambda", list(self.L), self.Lam))
+        b.append(("kappa", list(m.coordinates), self.kap))
         if self.v.adaptive:
-            items += [(f"Gamma.{s.name}", g) for s, g in zip(self.p, self.Gam)]
-        items += [(f"traj.{n}", m.syms[n]) for n in m.traj_parameters]
-        items += [(f"umax.{u}", s) for u, s in zip(m.inputs, self.umax)]
-        return items
+            b.append(("Gamma", [s.name for s in P], self.Gam))
+        b.append(("traj", list(m.traj_parameters), [m.syms[n] for n in m.traj_parameters]))
+        b.append(("umax", list(m.inputs), self.umax))
+        return b
+
+    def x_blocks(self):
+        """Blocks of the closed-loop state: positions, velocities, estimates, integrated references."""
+        cs = self.m.coordinates
+        b = [("q", list(cs), self.q), ("qd", [f"{c}_dot" for c in cs], self.qd)]
+        if self.v.adaptive:
+            b.append(("p_hat", [f"{s.name}_hat" for s in self.p], self.p))
+        b.append(("q_lr", [ref_name(c) for c in self.L], self.lr[0]))
+        if self.integrate_mr:
+            b.append(("q_mr", [ref_name(c) for c in self.M], self.mr[0]))
+        return b
+
+    def z_blocks(self):
+        """Blocks of the approximated algorithm's memory (empty for the exact one)."""
+        if self.v.algorithm != "approximated":
+            return []
+        return [("qd_l_prev", [s.name for s in self.zq], self.zq),
+                ("qd_mr_prev", [s.name for s in self.zm], self.zm),
+                ("started", ["started"], [self.started])]
+
+    def u_blocks(self):
+        return [("u", list(self.m.inputs), self.u)]
 
     def state_names(self):
-        m = self.m
-        names = list(m.coordinates) + [f"{c}_dot" for c in m.coordinates]
-        if self.v.adaptive:
-            names += [f"{s.name}_hat" for s in self.p]
-        names += [f"{c}_r" for c in self.L]
-        return names + ([f"{c}_r" for c in self.M] if self.integrate_mr else [])
+        return [n for _, names, _ in self.x_blocks() for n in names]
 
     def state_symbols(self):
-        return (self.q + self.qd + (self.p if self.v.adaptive else []) + self.lr[0]
-                + (self.mr[0] if self.integrate_mr else []))
+        return [s for _, _, syms in self.x_blocks() for s in syms]
 
     def memory_symbols(self):
-        if self.v.algorithm == "approximated":
-            return self.zq + self.zm + [self.started]
-        return []
+        return [s for _, _, syms in self.z_blocks() for s in syms]
 
     def _common_inputs(self, prog: Program):
         prog.inputs["t"] = [self.t]
-        prog.inputs["x"] = self.state_symbols()
+        prog.block_input("x", self.x_blocks())
+        prog.block_input("theta", self.theta_blocks())
 
     def _references(self, prog: Program, upto: int = 2):
         """Assign desired trajectory derivatives and qd_lr, qdd_lr."""
@@ -208,12 +240,11 @@ class Derivation:
 
     # -- programs ------------------------------------------------------------------
     def controller(self) -> Program:
-        """Controller at (t, x, z): outputs u, y = [q_mr, qd_mr, qdd_mr, p_hat' (, q_mr algebraic)], z_next."""
+        """Controller at (t, x, z): outputs u, y (named blocks), z_next."""
         m, v = self.m, self.v
         prog = Program(rates=self.rates)
         self._common_inputs(prog)
-        prog.inputs["z"] = self.memory_symbols()
-        prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
+        prog.block_input("z", self.z_blocks())
         prog.inputs["h"] = [self.h]
         self._references(prog, upto=4 if m.elastic else 2)
         Y = self.law()
@@ -228,26 +259,33 @@ class Derivation:
         stiff_in = [driven[i] for i in (self.si if m.elastic else range(self.n))]
         if stiff_in:
             prog.assign([self.u[j] for j in stiff_in], [u_expr[j] for j in stiff_in])
-        y = []
+        y = []                          # blocks of the output y
         if m.elastic:
-            y = self._elastic_chain(prog, Y, stiff_in)
+            mr = self._elastic_chain(prog, Y, stiff_in)
+            y += [(blk, [ref_name(c, k) for c in self.M], mr[k])
+                  for k, blk in enumerate(("q_mr", "qd_mr", "qdd_mr"))]
             mot_in = [driven[i] for i in self.mi]
             prog.assign([self.u[j] for j in mot_in], [Y[i] for i in self.mi])
         elif v.adaptive:
             prog.assign(self.pd, self.adaptation())
         if v.adaptive:
-            y += self.pd
+            y.append(("p_hat_dot", [f"{s.name}_hat_dot" for s in self.p], self.pd))
         if self.integrate_mr:           # the algebraic q_mr, to start the integrated one on it
-            y += list(self.q_mr_formula(Y))
-        y += self.des[0] + self.des[1]  # desired link positions and velocities, for the record
+            y.append(("q_mr_alg", [f"{c}_r_alg" for c in self.M], list(self.q_mr_formula(Y))))
+        # desired link positions and velocities, for the record
+        y.append(("q_ld", [f"{c}_des" for c in self.L], self.des[0]))
+        y.append(("qd_ld", [f"{c}_des_dot" for c in self.L], self.des[1]))
         if v.measurement == "model":
-            y += self.det_syms + [self.pd_flag]
-        prog.outputs["u"] = sp.Matrix(self.u)
-        prog.outputs["y"] = sp.Matrix(y)
+            y.append(("model_check", [s.name for s in self.det_syms + [self.pd_flag]],
+                      self.det_syms + [self.pd_flag]))
+        prog.block_output("u", self.u_blocks())
+        prog.block_output("y", y)
         if v.algorithm == "approximated":
-            prog.outputs["z_next"] = sp.Matrix([self.qd[i] for i in self.li] + self.mr[1] + [1])
+            z_next = [self.qd[i] for i in self.li] + self.mr[1] + [1]
+            prog.block_output("z_next", [(blk, names, z_next[a:a + len(names)]) for (blk, names, _), a
+                                         in zip(self.z_blocks(), (0, len(self.L), len(self.L) + len(self.M)))])
         else:
-            prog.outputs["z_next"] = sp.zeros(0, 1)
+            prog.block_output("z_next", [])
         return prog
 
     def q_mr_formula(self, Y):
@@ -336,19 +374,18 @@ class Derivation:
             prog.assign(self.mr[0], q_mr)
             prog.derivative(self.mr[1], q_mr)
             prog.assign(self.mr[2], self.started * (sp.Matrix(self.mr[1]) - sp.Matrix(self.zm)) / self.h)
-        return self.mr[0] + self.mr[1] + self.mr[2]
+        return self.mr
 
     def dynamics(self) -> Program:
         """Closed-loop state derivative for a given input u: x' = [qd, qdd, p_hat', qd_lr (, qd_mr)]."""
         prog = Program(rates=self.rates)
         self._common_inputs(prog)
-        prog.inputs["u"] = list(self.u)
-        prog.inputs["theta"] = [s for _, s in self.theta_symbols()]
+        prog.block_input("u", self.u_blocks())
         self._references(prog, upto=3 if self.integrate_mr else 2)
         H_p, n_p = self.plant_terms()
         qdd = prog.solve(_vec(f"{c}_acc" for c in self.m.coordinates), H_p,
                          self.par.dyn.D * sp.Matrix(self.u) - n_p)
-        rhs = list(self.qd) + list(qdd)
+        rates = {"q": list(self.qd), "qd": list(qdd)}
         if self.integrate_mr:                 # qd_mr (without k_hat') along the plant
             prog.assign([self.qdd[i] for i in self.li], [qdd[i] for i in self.li])
             Lam = sp.diag(*self.Lam)
@@ -356,7 +393,10 @@ class Derivation:
                 sp.Matrix(self.des[2]) - sp.Matrix([self.qdd[i] for i in self.li])))
             prog.derivative(self.mr[1], self.q_mr_formula(self.law()))
         if self.v.adaptive:
-            rhs += list(prog.assign(self.pd, self.adaptation()))
-        rhs += self.lr[1] + (self.mr[1] if self.integrate_mr else [])
-        prog.outputs["xdot"] = sp.Matrix(rhs)
+            rates["p_hat"] = list(prog.assign(self.pd, self.adaptation()))
+        rates["q_lr"] = self.lr[1]
+        if self.integrate_mr:
+            rates["q_mr"] = self.mr[1]
+        prog.block_output("xdot", [(f"{blk}_dot", [f"{n}'" for n in names], rates[blk])
+                                   for blk, names, _ in self.x_blocks()])
         return prog

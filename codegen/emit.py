@@ -2,7 +2,8 @@
 
 Every plant gets one library holding all its controller variants, the closed
 loop RK4 step of each (sampled: held input; continuous: controller in every
-stage) and a C loop over the step, so that a whole run is compiled code.
+stage); :mod:`codegen.csource` writes the C loop over the step, so that a whole run
+is compiled code.
 """
 from __future__ import annotations
 
@@ -209,54 +210,3 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
     return ca.Function(name, [t, x, z, th, h], [xn, u0, y0, zn],
                        ["t", "x", "z", "theta", "h"], ["x_next", "u", "y", "z_next"],
                        {"cse": True} if inline else {})
-
-
-LOOP_TEMPLATE = r"""
-/* Fixed-step loop over the generated step function {step}. Rows of X, U, Y are
-   time samples t_n = n h, n = 0..N; U[n], Y[n] are the controller output held
-   over [t_n, t_n+1). Stops at the first non-finite or out-of-bound value:
-   info = [valid rows, code (0 ok, 1 non-finite, 2 bound, 3 eval error), signal index]. */
-long long run_{step}(long long N, double h, const double* x0, const double* z0,
-                     const double* theta, double bound_x, double bound_u,
-                     double* X, double* U, double* Y, long long* info) {{
-  const casadi_real* arg[{sz_arg}];
-  casadi_real* res[{sz_res}];
-  casadi_int iw[{sz_iw}];
-  casadi_real w[{sz_w}];
-  double z[{nz1}], zn[{nz1}], xs[{nx}], t;
-  long long n;
-  int i;
-  for (i = 0; i < {nx}; ++i) X[i] = x0[i];
-  for (i = 0; i < {nz}; ++i) z[i] = z0[i];
-  for (n = 0; n <= N; ++n) {{
-    t = (double)n * h;
-    arg[0] = &t; arg[1] = X + n * {nx}; arg[2] = z; arg[3] = theta; arg[4] = &h;
-    res[0] = (n < N) ? X + (n + 1) * {nx} : xs;
-    res[1] = U + n * {nu}; res[2] = Y + n * {ny}; res[3] = zn;
-    if ({step}(arg, res, iw, w, 0)) {{ info[0] = n; info[1] = 3; info[2] = -1; return n; }}
-    for (i = 0; i < {nz}; ++i) z[i] = zn[i];
-    for (i = 0; i < {nu}; ++i) {{
-      double v = U[n * {nu} + i];
-      if (!isfinite(v)) {{ info[0] = n; info[1] = 1; info[2] = {nx} + i; return n; }}
-      if (fabs(v) > bound_u) {{ info[0] = n; info[1] = 2; info[2] = {nx} + i; return n; }}
-    }}
-    if (n == N) break;
-    for (i = 0; i < {nx}; ++i) {{
-      double v = X[(n + 1) * {nx} + i];
-      if (!isfinite(v)) {{ info[0] = n + 1; info[1] = 1; info[2] = i; return n + 1; }}
-      if (fabs(v) > bound_x) {{ info[0] = n + 1; info[1] = 2; info[2] = i; return n + 1; }}
-    }}
-  }}
-  info[0] = N + 1; info[1] = 0; info[2] = -1;
-  return N + 1;
-}}
-"""
-
-
-def loop_source(step: ca.Function) -> str:
-    """C source of the whole-run loop over a generated step function."""
-    nz = step.size1_in(2)
-    return LOOP_TEMPLATE.format(
-        step=step.name(), sz_arg=max(step.sz_arg(), 5), sz_res=max(step.sz_res(), 4),
-        sz_iw=max(step.sz_iw(), 1), sz_w=max(step.sz_w(), 1), nx=step.size1_in(1),
-        nz=nz, nz1=max(nz, 1), nu=step.size1_out(1), ny=step.size1_out(2))

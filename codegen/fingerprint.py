@@ -10,10 +10,15 @@ from functools import lru_cache
 from importlib.metadata import version
 from pathlib import Path
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fno-semantic-interposition"]
-_SOURCES = ["model.py", "lagrange.py", "regressor.py", "program.py", "controller.py",
-            "emit.py", "build.py", "fingerprint.py", "limits.py"]
+HERE = Path(__file__).resolve().parent
+
+
+def _sources() -> list[Path]:
+    """Every source of the generator: all of ``codegen/`` and its templates (no hand-kept list)."""
+    return sorted(p for p in HERE.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                  and p.suffix in (".py", ".c", ".h", ".md", ".txt", ".in"))
 
 
 @lru_cache(maxsize=None)
@@ -24,17 +29,15 @@ def _versions():
 @lru_cache(maxsize=None)
 def _source_digest(stamps) -> str:
     h = hashlib.sha256()
-    here = Path(__file__).resolve().parent
-    for name in _SOURCES:
-        h.update(name.encode())
-        h.update((here / name).read_bytes())
+    for path, _, _ in stamps:
+        h.update(Path(path).relative_to(HERE).as_posix().encode())
+        h.update(Path(path).read_bytes())
     return h.hexdigest()
 
 
 def fingerprint(model_table: dict, options: dict) -> str:
     """Hex SHA-256 of everything that determines the generated code of a plant."""
-    here = Path(__file__).resolve().parent
-    stamps = tuple((here / n).stat().st_mtime_ns for n in _SOURCES)   # re-read sources on change
+    stamps = tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in _sources())
     casadi_v, sympy_v = _versions()
     payload = {"model": model_table, "options": options, "generator": GENERATOR_VERSION,
                "casadi": casadi_v, "sympy": sympy_v, "cflags": CFLAGS,
@@ -72,21 +75,52 @@ def library_dir(cfg: dict, out_dir, estimate=None, only=None, measurement="plant
     return Path(out_dir) / f"{cfg['name']}{tag}-{fp[:16]}", fp
 
 
-def is_valid(dest: Path, fp: str) -> bool:
-    """True if ``dest`` holds a complete library whose hash and file checksum match."""
+def _meta_digest(meta: dict) -> str:
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def write_meta(path: Path, meta: dict):
+    """Write ``meta.json`` with its own checksum (which covers the library's checksum)."""
+    Path(path).write_text(json.dumps({**meta, "meta_sha256": _meta_digest(meta)}, indent=1,
+                                     sort_keys=True))
+
+
+def read_meta(dest: Path) -> dict | None:
+    """``meta.json`` of a library directory if it is intact (its checksum matches), else None."""
     meta = Path(dest) / "meta.json"
     try:
         st = meta.stat()
-        m = json.loads(meta.read_text())
-        lib = Path(dest) / m["library"]
-        ls = lib.stat()
-    except (ValueError, KeyError, OSError):
-        return False
-    return (m.get("fingerprint") == fp and
-            _checksum_ok(str(lib), ls.st_mtime_ns, ls.st_size, st.st_mtime_ns, m["library_sha256"]))
+        return _read_meta(str(meta), st.st_mtime_ns, st.st_size)
+    except OSError:
+        return None
 
 
 @lru_cache(maxsize=256)
-def _checksum_ok(lib, mtime_ns, size, meta_mtime_ns, expected) -> bool:
+def _read_meta(path, mtime_ns, size):
+    try:
+        m = json.loads(Path(path).read_text())
+    except (ValueError, OSError):
+        return None
+    if not isinstance(m, dict) or m.get("meta_sha256") != _meta_digest(m):
+        return None
+    return m
+
+
+def is_valid(dest: Path, fp: str) -> bool:
+    """True if ``dest`` holds a complete library: its hash, meta.json and file checksums match."""
+    m = read_meta(dest)
+    if m is None or m.get("fingerprint") != fp:
+        return False
+    lib = Path(dest) / m["library"]
+    try:
+        ls = lib.stat()
+    except OSError:
+        return False
+    return _checksum_ok(str(lib), ls.st_mtime_ns, ls.st_size, m["library_sha256"])
+
+
+@lru_cache(maxsize=256)
+def _checksum_ok(lib, mtime_ns, size, expected) -> bool:
     """Checksum of a library file, cached while its size and times are unchanged."""
     return file_sha256(lib) == expected

@@ -26,6 +26,15 @@ class Step:
     zero: tuple = ()
 
 
+def _layout(name, blocks: Blocks):
+    seen = set()
+    for block, names, items in blocks:
+        assert len(names) == len(items), (name, block, names, items)
+        assert block not in seen, (name, block)
+        seen.add(block)
+    return [(block, list(names)) for block, names, _ in blocks]
+
+
 def total_derivative(e, rates, order=1):
     """Symbolic total time derivative (SymPy; reference only)."""
     if isinstance(e, sp.MatrixBase):
@@ -36,13 +45,33 @@ def total_derivative(e, rates, order=1):
     return e
 
 
+Blocks = list[tuple[str, list[str], list]]      # (block name, element names, symbols or expressions)
+
+
 @dataclass
 class Program:
-    """Inputs (name -> symbols), ordered steps, outputs (name -> column expression)."""
+    """Inputs (name -> symbols), ordered steps, outputs (name -> column expression).
+
+    ``signature`` holds the named blocks of every vector input and output
+    (name -> [(block, element names)]): the layout contract that the library's
+    ``meta.json``, its C header and every consumer read.
+    """
     inputs: dict[str, list[sp.Symbol]] = field(default_factory=dict)
     steps: list[Step] = field(default_factory=list)
     outputs: dict[str, sp.Matrix] = field(default_factory=dict)
     rates: dict = field(default_factory=dict)
+    signature: dict[str, list[tuple[str, list[str]]]] = field(default_factory=dict)
+
+    def block_input(self, name, blocks: Blocks):
+        """Declare input ``name`` as the concatenation of named blocks of symbols."""
+        self.signature[name] = _layout(name, blocks)
+        self.inputs[name] = [s for _, _, syms in blocks for s in syms]
+
+    def block_output(self, name, blocks: Blocks):
+        """Declare output ``name`` as the concatenation of named blocks of expressions."""
+        self.signature[name] = _layout(name, blocks)
+        exprs = [e for _, _, es in blocks for e in es]
+        self.outputs[name] = sp.Matrix(exprs) if exprs else sp.zeros(0, 1)
 
     def derivative(self, target, expr, order=1, zero=()):
         """target = D_t^order expr (then the symbols ``zero`` set to 0)."""

@@ -1,7 +1,11 @@
-"""Run-time side: load compiled controllers and simulate (no SymPy on this path)."""
+"""Run-time side: load compiled controllers and simulate (no SymPy, SciPy or matplotlib here)."""
 from codegen.errors import ConfigError, ModelError, SimulationError, ToolchainError
 
-from .simulate import Controller, Run, load_controller, simulate
+from .prepare import Prepared, initial_state, prepare
+from .signature import Signature
+from .simulate import Controller, Run, load_controller, run, simulate
+from .spec import RunSpec, SimOptions
 
-__all__ = ["load_controller", "simulate", "Controller", "Run", "ToolchainError", "ConfigError",
+__all__ = ["load_controller", "simulate", "prepare", "run", "initial_state", "Controller", "Run",
+           "Prepared", "RunSpec", "SimOptions", "Signature", "ToolchainError", "ConfigError",
            "ModelError", "SimulationError"]

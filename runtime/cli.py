@@ -22,19 +22,19 @@ def cmd_generate(args):
 
 
 def cmd_simulate(args):
-    from .headline import headline
+    from studies.headline import headline
     headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
 
 
 def cmd_figures(args):
-    from .report import figures
+    from studies.report import figures
     from codegen.config import ROOT
     figures(Path(args.out), only=args.only or None,
             docs=ROOT / "docs" / "experiments" if args.docs else None)
 
 
 def cmd_gains(args):
-    from .gains import lqr_gains
+    from studies.gains import lqr_gains
     g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
                   q0=args.q0)
     print(f"{args.plant}: Lambda = {[round(x, 4) for x in g['Lambda']]}, "

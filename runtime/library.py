@@ -1,13 +1,14 @@
 """Find, (re)build if needed, and load a plant's compiled library. No SymPy here.
 
 A library is loaded only if its directory's fingerprint equals the one of the
-current config and generator, and the shared object's checksum matches its
-``meta.json``; anything else is rebuilt first.
+current config and generator, and the checksums of its ``meta.json`` and
+shared object match; anything else is rebuilt first (one call into codegen).
 """
 from __future__ import annotations
 
 import ctypes
-import json
+import os
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -15,30 +16,49 @@ import numpy as np
 
 from codegen import config as cfgmod
 from codegen.errors import ConfigError
-from codegen.fingerprint import is_valid, library_dir
+from codegen.fingerprint import is_valid, library_dir, read_meta
+from codegen.names import variant_name
 
-import os
+from .signature import Signature
 
 GENERATED = cfgmod.ROOT / "generated"
+
+_dbl = ctypes.POINTER(ctypes.c_double)
+_ll = ctypes.c_longlong
+# long long run_<step>(N, h, x0, z0, theta, bound_x, bound_u, X, U, Y, info): codegen/templates/loop.c
+LOOP_ARGTYPES = [_ll, ctypes.c_double, _dbl, _dbl, _dbl, ctypes.c_double, ctypes.c_double,
+                 _dbl, _dbl, _dbl, ctypes.POINTER(_ll)]
 
 
 def generated_dir(out_dir=None) -> Path:
     """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else generated/."""
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or GENERATED)
 
-_dbl = ctypes.POINTER(ctypes.c_double)
-_ll = ctypes.c_longlong
+
+@dataclass(frozen=True)
+class Variant:
+    """One compiled controller variant of a library: its name, signature and loops."""
+    name: str
+    signature: Signature
+    loops: dict                   # mode -> C loop symbol
+    n_instructions: dict
 
 
 class Library:
-    """A loaded plant library: its meta data, ctypes loops and CasADi functions."""
+    """A loaded plant library: its meta data, variants, ctypes loops and CasADi functions."""
 
-    def __init__(self, directory: Path):
+    def __init__(self, directory: Path, meta: dict | None = None):
         self.dir = Path(directory)
-        self.meta = json.loads((self.dir / "meta.json").read_text())
+        self.meta = meta if meta is not None else read_meta(self.dir)
+        if self.meta is None:
+            raise ConfigError(f"{self.dir}: no intact meta.json (its checksum does not match)")
         self.path = self.dir / self.meta["library"]
         self._cdll = ctypes.CDLL(str(self.path))
         self._funcs = {}
+        self._loops = {}
+        self.status = {v: k for k, v in self.meta["status"].items()}     # code -> name
+        self.variants = {n: Variant(n, Signature(n, v["signature"]), v["loops"], v["n_instructions"])
+                         for n, v in self.meta["variants"].items()}
 
     def function(self, name):
         """CasADi Function ``name`` from the library (ordinary Python calls, ~40 us each)."""
@@ -56,29 +76,51 @@ class Library:
             f = self._funcs[key] = self.function(name).map(n)
         return f
 
-    def variant(self, algorithm: str, adaptive: bool, measurement: str = "plant") -> dict:
-        name = f"{algorithm}_{'adaptive' if adaptive else 'fixed'}"
-        name += "_model" if measurement == "model" else ""
+    def variant(self, algorithm: str, adaptive: bool, measurement: str = "plant") -> Variant:
+        name = variant_name(algorithm, adaptive, measurement)
         try:
-            return self.meta["variants"][name]
+            return self.variants[name]
         except KeyError:
-            have = sorted(self.meta["variants"])
             raise ConfigError(f"plant '{self.meta['plant']}' has no variant {name!r} "
-                              f"(variants: {have})") from None
+                              f"(variants: {sorted(self.variants)})") from None
 
-    def run(self, step_name, N, h, x0, z0, theta, X, U, Y, bound_x, bound_u):
-        """Call the compiled loop ``run_<step_name>``; returns info [rows, code, signal]."""
-        fn = getattr(self._cdll, f"run_{step_name}")
-        fn.restype = _ll
-        fn.argtypes = [_ll, ctypes.c_double, _dbl, _dbl, _dbl, ctypes.c_double, ctypes.c_double,
-                       _dbl, _dbl, _dbl, ctypes.POINTER(_ll)]
+    def _loop(self, symbol):
+        fn = self._loops.get(symbol)
+        if fn is None:
+            fn = getattr(self._cdll, symbol)
+            fn.restype, fn.argtypes = _ll, LOOP_ARGTYPES
+            self._loops[symbol] = fn
+        return fn
+
+    def run(self, variant: Variant, mode: str, N: int, h: float, x0, z0, theta, X, U, Y,
+            bound_x: float, bound_u: float):
+        """Call the compiled whole-run loop of ``variant`` in ``mode``; returns info [rows, status, signal].
+
+        Every array is checked against the variant's signature first: the C loop reads
+        exactly ``x0``, ``z0``, ``theta`` and writes exactly ``N + 1`` rows of X, U, Y.
+        """
+        sig = variant.signature
+        if mode not in variant.loops:
+            raise ConfigError(f"variant {variant.name} has no {mode} loop (loops: {sorted(variant.loops)})")
+        N = int(N)
+        if N < 0:
+            raise ConfigError(f"N must not be negative, got {N}")
+        ins = []
+        for what, a, n in (("x0", x0, sig.x.size), ("z0", z0, sig.z.size), ("theta", theta, sig.theta.size)):
+            a = np.asarray(a)
+            if a.dtype.kind not in "fiu" or a.ndim != 1 or a.size != n:
+                raise ConfigError(f"{what}: expected {n} real numbers ({variant.name}), got shape "
+                                  f"{a.shape} of {a.dtype}")
+            ins.append(np.ascontiguousarray(a, dtype=np.float64) if n else np.zeros(1))
+        for what, a, n in (("X", X, sig.x.size), ("U", U, sig.u.size), ("Y", Y, sig.y.size)):
+            if (not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != (N + 1, n)
+                    or not a.flags.c_contiguous or not a.flags.writeable):
+                raise ConfigError(f"{what}: expected a writeable C-contiguous float64 array of shape "
+                                  f"{(N + 1, n)}, got {getattr(a, 'shape', type(a).__name__)}")
         info = np.zeros(3, dtype=np.int64)
-        arrays = [np.ascontiguousarray(a, dtype=float) for a in (x0, z0, theta)]
-        for a in (X, U, Y):
-            assert a.flags.c_contiguous and a.dtype == np.float64
-        fn(N, h, *(a.ctypes.data_as(_dbl) for a in arrays), bound_x, bound_u,
-           *(a.ctypes.data_as(_dbl) for a in (X, U, Y)),
-           info.ctypes.data_as(ctypes.POINTER(_ll)))
+        self._loop(variant.loops[mode])(
+            N, float(h), *(a.ctypes.data_as(_dbl) for a in ins), float(bound_x), float(bound_u),
+            *(a.ctypes.data_as(_dbl) for a in (X, U, Y)), info.ctypes.data_as(ctypes.POINTER(_ll)))
         return info
 
 
@@ -86,13 +128,17 @@ def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=No
                 measurement="plant"):
     """(library, config) of ``plant``; generates and compiles it first if missing or stale."""
     cfg = cfgmod.load(plant, config_dir)
+    return library_for(cfg, out_dir, log, estimate, measurement), cfg
+
+
+def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="plant") -> Library:
+    """The library of a loaded config, built first if missing or stale."""
     out = generated_dir(out_dir)
     dest, fp = library_dir(cfg, out, estimate, measurement=measurement)
     if not is_valid(dest, fp):
-        from codegen.build import build      # SymPy only when something must be generated
-        dest = build(plant, config_dir=config_dir, out_dir=out, log=log, estimate=estimate,
-                     measurement=measurement)
-    return _load(str(dest), fp), cfg
+        from codegen.build import build_config      # SymPy only when something must be generated
+        dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement)
+    return _load(str(dest), fp)
 
 
 @lru_cache(maxsize=None)

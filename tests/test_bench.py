@@ -1,7 +1,7 @@
 """The benchmark runs and writes its table (quick mode; no timing is asserted)."""
 import json
 
-from runtime.bench import Naive, bench
+from bench.benchmark import Naive, bench
 
 
 def test_bench_runs_and_writes_json_and_markdown(tmp_path):

@@ -5,7 +5,7 @@ import pytest
 from codegen.build import variants
 from codegen.controller import Derivation
 from conftest import derived
-from runtime.simulate import _setup
+from runtime import prepare
 
 CASES = [(p, v) for p in ["flexible_tr", "rigid_tr", "mass", "two_mass"]
          for v in ["exact_fixed", "exact_adaptive", "approximated_fixed", "approximated_adaptive"]
@@ -19,11 +19,12 @@ def test_controller_equals_sympy_at_random_states(plant, vname):
     v = next(v for v in variants(model, par, "model") if v.name == vname)
     prog = Derivation(par, v).controller()
     algorithm, kind = vname.split("_")[:2]
-    s = _setup(plant, algorithm, kind == "adaptive", None, None, measurement=v.measurement)
+    s = prepare(plant, algorithm, kind == "adaptive", measurement=v.measurement)
     f = s.lib.function(f"ctrl_{vname}")
     rng = np.random.default_rng(1)
-    nx, nz = len(s.variant["state"]), len(s.variant["memory"])
-    umax = [i for i, n in enumerate(s.variant["theta"]) if n.startswith("umax.")]
+    sig = s.signature
+    nx, nz = sig.x.size, sig.z.size
+    umax = sig.theta["umax"].slice
     for trial in range(4):
         theta = s.theta * rng.uniform(0.8, 1.2, s.theta.size)
         theta[~np.isfinite(theta)] = 1e9
@@ -31,8 +32,7 @@ def test_controller_equals_sympy_at_random_states(plant, vname):
             theta[umax] = 5.0
         x = rng.normal(0, 0.3, nx)
         if kind == "adaptive":                      # estimates near the true ones
-            i0 = 2 * len(model.coordinates)
-            x[i0:i0 + len(par.p)] = s.p_true * rng.uniform(0.5, 1.5, len(par.p))
+            x[sig.x["p_hat"].slice] = s.p_true * rng.uniform(0.5, 1.5, len(par.p))
         z = np.r_[rng.normal(0, 0.3, nz - 1), 1.0] if nz else np.zeros(0)
         t, h = rng.uniform(0, 10), 1e-3
         ref = prog.evaluate({"t": [t], "x": x, "z": z, "theta": theta, "h": [h]})

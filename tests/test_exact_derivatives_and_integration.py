@@ -4,7 +4,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import runtime
-from runtime.simulate import _setup
+from runtime import prepare
 
 
 @pytest.mark.parametrize("adaptive", [False, True])
@@ -32,7 +32,7 @@ def test_qd_mr_and_qdd_mr_are_the_time_derivatives_along_the_loop(adaptive):
 def test_continuous_mode_agrees_with_adaptive_step_integrator(adaptive):
     T, h = 1.0, 2.5e-4
     r = runtime.simulate("flexible_tr", "exact", adaptive, T=T, h=h, mode="continuous")
-    s = _setup("flexible_tr", "exact", adaptive, None, None)
+    s = prepare("flexible_tr", "exact", adaptive)
     ctrl, dyn = s.lib.function(f"ctrl_{s.name}"), s.lib.function(f"dyn_{s.name}")
     z = np.zeros(0)
 

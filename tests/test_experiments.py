@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from runtime.experiments import get, load_catalog, run_experiment
-from runtime.report import write_report
+from studies.experiments import get, load_catalog, run_experiment
+from studies.report import write_report
 
 _cache = {}
 

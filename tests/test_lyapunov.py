@@ -5,16 +5,13 @@
 import numpy as np
 
 import runtime
-from runtime.simulate import _setup
+from runtime import prepare
 
 
 def lyapunov(run, s):
-    meta = s.lib.meta
+    meta, sx = s.lib.meta, s.signature.x
     n = len(meta["coordinates"])
-    q, qd = run.x[:, :n], run.x[:, n:2 * n]
-    nl, r = len(meta["links"]), len(meta["p"])
-    p_hat = run.x[:, 2 * n:2 * n + r]
-    q_lr = run.x[:, 2 * n + r:2 * n + r + nl]
+    q, qd, p_hat, q_lr = (sx.get(run.x, b) for b in ("q", "qd", "p_hat", "q_lr"))
     Lam = np.array(s.gains["Lambda"])
     li = [meta["coordinates"].index(c) for c in meta["links"]]
     qd_lr = run.qd_d + Lam * (run.q_d - q[:, li])
@@ -37,7 +34,7 @@ def lyapunov(run, s):
 def test_lyapunov_function_never_increases_and_matches_its_derivative():
     h = 1e-4
     run = runtime.simulate("flexible_tr", "exact", True, T=4.0, h=h, mode="continuous")
-    s = _setup("flexible_tr", "exact", True, None, None)
+    s = prepare("flexible_tr", "exact", True)
     V, Vdot = lyapunov(run, s)
     assert V[0] > 1.0                                  # a real transient: 0.75 m off the path
     dV = np.diff(V)
@@ -54,7 +51,7 @@ def test_lyapunov_rises_when_the_controller_stiffness_is_wrong():
     h = 1e-4
     run = runtime.simulate("flexible_tr", "exact", True, T=4.0, h=h, mode="continuous",
                            params={"k": 5 * 4980.0}, plant_params={"k": 4980.0})
-    s = _setup("flexible_tr", "exact", True, {"k": 5 * 4980.0}, None, {"k": 4980.0})
+    s = prepare("flexible_tr", "exact", True, params={"k": 5 * 4980.0}, plant_params={"k": 4980.0})
     V, Vdot = lyapunov(run, s)
     integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
     assert np.abs(V - V[0] - integral).max() > 1e-3 * V[0]
@@ -64,7 +61,7 @@ def test_slotine_li_lyapunov_function_on_the_rigid_robot():
     """V = 1/2 (ed_r^T H ed_r + p~^T Gamma^-1 p~) with dV/dt = -ed_r^T kappa ed_r (thesis 2.1)."""
     h = 1e-4
     run = runtime.simulate("rigid_tr", "exact", True, T=4.0, h=h, mode="continuous")
-    s = _setup("rigid_tr", "exact", True, None, None)
+    s = prepare("rigid_tr", "exact", True)
     V, Vdot = lyapunov(run, s)
     assert np.diff(V).max() < 1e-9 * V[0]
     integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])

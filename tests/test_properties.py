@@ -12,7 +12,7 @@ from codegen.build import variants
 from codegen.controller import Derivation
 from codegen.errors import ToolchainError
 from conftest import derived
-from runtime.simulate import _setup
+from runtime import prepare
 
 ROOT = Path(__file__).resolve().parent.parent
 pos = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
@@ -26,10 +26,10 @@ def test_random_valid_parameters_compiled_equals_sympy(m_e1, m_e2, m_s, J, l, k,
     v = next(v for v in variants(model) if v.name == "exact_adaptive")
     prog = Derivation(par, v).controller()
     params = {"m_e1": m_e1, "m_e2": m_e2, "m_s": m_s, "J": J, "l": l, "k": k}
-    s = _setup("flexible_tr", "exact", True, params, None)
+    s = prepare("flexible_tr", "exact", True, params=params)
     f = s.lib.function("ctrl_exact_adaptive")
     rng = np.random.default_rng(seed)
-    x = rng.normal(0, 0.3, len(s.variant["state"]))
+    x = rng.normal(0, 0.3, s.signature.x.size)
     x[6:9] = s.p_true * rng.uniform(0.5, 1.5, 3)
     t = float(rng.uniform(0, 20))
     theta = s.theta.copy()

@@ -15,7 +15,8 @@ import numpy as np
 
 from codegen.config import ROOT, ConfigError, check_keys
 
-from .simulate import Run, _setup, simulate
+from runtime import Run, initial_state, prepare, simulate
+from runtime.library import get_library
 
 CATALOG = ROOT / "configs" / "experiments.toml"
 _RUN_KEYS = {"label", "algorithm", "adaptive", "params", "plant_params", "gains", "saturation",
@@ -69,6 +70,23 @@ def get(experiment_id: str, path=CATALOG) -> Experiment:
     raise ConfigError(f"no experiment '{experiment_id}' in {path}")
 
 
+def spec_of(exp: Experiment, label: str) -> dict:
+    """The run of an experiment called ``label`` (its TOML table)."""
+    for spec in exp.runs:
+        if spec["label"] == label:
+            return spec
+    raise ConfigError(f"experiment {exp.id}: no run labelled {label!r} "
+                      f"(runs: {[r['label'] for r in exp.runs]})")
+
+
+def labelled(runs: dict, *labels):
+    """The runs called ``labels``, in that order (an analysis names the runs it reads)."""
+    missing = [lab for lab in labels if lab not in runs]
+    if missing:
+        raise ConfigError(f"the analysis needs runs labelled {missing}; the catalog has {list(runs)}")
+    return [runs[lab] for lab in labels]
+
+
 def run_all(exp: Experiment, T=None, h=None) -> dict[str, Run]:
     """Simulate every run of an experiment; returns label -> Run."""
     runs = {}
@@ -114,15 +132,25 @@ def ed_r(run: Run, Lambda):
 
 
 def spring_torque(run: Run):
-    """z_e = k (q_m - q_e) of the true plant [Nm], first transmission."""
-    tr = run.meta["motors"][0], run.meta["links"][-1]
-    k = next(v for n, v in run.plant_params.items() if n.startswith("k"))
-    return k * (run[tr[0]] - run[tr[1]])
+    """(N+1,) the first transmission's spring force on its motor, (K_k q)_motor, of the true
+    plant (k (q_m - q_e) for the TR-robot) [Nm or N]."""
+    meta = run.meta
+    lib, _ = get_library(run.plant)
+    n = len(meta["coordinates"])
+    K = np.array(lib.function("model")(np.zeros(n), np.zeros(n),
+                                       [run.plant_params[p] for p in meta["parameters"]])[3])
+    q = run.signature.x.get(run.x, "q")
+    return q @ K[meta["coordinates"].index(meta["motors"][0])]
+
+
+def spring_label(run: Run) -> str:
+    """Axis label of :func:`spring_torque`."""
+    link, motor = run.meta["transmissions"][0]
+    return f"spring (K_k q) on {motor} (N or Nm)"
 
 
 def true_p_of_t(run: Run, name, a, w):
     """(N+1, r) true estimated parameters when plant parameter ``name`` is P (1 + a cos(w t))."""
-    from .library import get_library
     lib, _ = get_library(run.plant)
     names = run.meta["parameters"]
     P = np.tile([run.plant_params[n] for n in names], (run.t.size, 1))
@@ -196,7 +224,7 @@ def _verdict(ok: bool, partly=False):
 
 def rigid_adaptive(exp, out, T=None):
     runs = run_all(exp, T)
-    true, wrong, ad = runs.values()
+    true, wrong, ad = labelled(runs, "true m_e1", "5 m_e1 in the controller", "adaptive, m_e1_hat(0) = 0")
     v = {"steady_true": steady(true), "steady_5m": steady(wrong), "steady_adaptive": steady(ad),
          "p_err_adaptive": rel_err(ad.p_hat[-1], ad.p_true)}
     ok = v["steady_true"] < 1e-4 and v["steady_5m"] > 1e-3 and v["steady_adaptive"] < 1e-4 \
@@ -213,7 +241,8 @@ def rigid_adaptive(exp, out, T=None):
 
 def mass_gamma(exp, out, T=None):
     runs = run_all(exp, T)
-    hi, pr, lo, npe = runs.values()
+    hi, pr, lo, npe = labelled(runs, "Gamma too high (1e4)", "Gamma proper (100)", "Gamma too low (3)",
+                               "set point, not PE (Gamma 100)")
     m = hi.p_true[0]
 
     def peak_times(r):
@@ -249,37 +278,54 @@ def mass_gamma(exp, out, T=None):
 
 
 def free_response(exp, out, T=None):
+    """Unforced plant from the run's q0: linearized period, spectra of the first stiff link
+    and of the first transmission's deflection (q_m - q_e for the TR-robot)."""
     from scipy.integrate import solve_ivp
     T = T or exp.T
-    s = _setup(exp.plant, "exact", False, None, None)
-    dyn = s.lib.function("dyn_exact_fixed")
-    nx = len(s.variant["state"])
-    u0 = np.zeros(len(s.lib.meta["inputs"]))
+    (spec,) = exp.runs
+    s = prepare(exp.plant, "exact", False)
+    meta, sig = s.lib.meta, s.signature
+    dyn = s.lib.function(f"dyn_{s.name}")
+    u0 = np.zeros(sig.u.size)
+    x_rest = initial_state(s)
+    nq = sig.x["q"].size
 
-    def f(t, x):
-        return np.array(dyn(t, np.r_[x, np.zeros(nx - 6)], u0, s.theta)).ravel()[:6]
+    def f(t, y):
+        x = x_rest.copy()
+        x[sig.x["q"].slice], x[sig.x["qd"].slice] = y[:nq], y[nq:]
+        xd = np.array(dyn(t, x, u0, s.theta)).ravel()
+        return np.r_[sig.xdot.get(xd, "q_dot"), sig.xdot.get(xd, "qd_dot")]
 
     fs = 1000.0
     t_eval = np.arange(0, T, 1 / fs)
-    sol = solve_ivp(f, (0, T), [0, 1.0, 0, 0, 0, 0], method="DOP853", rtol=1e-10, atol=1e-10,
+    q0 = np.array(spec["q0"], dtype=float)
+    sol = solve_ivp(f, (0, T), np.r_[q0, np.zeros(nq)], method="DOP853", rtol=1e-10, atol=1e-10,
                     t_eval=t_eval)
-    p = s.params
-    I = (p["m_e1"] + p["m_e2"] / 3) * p["l"] ** 2
-    period = 2 * np.pi * np.sqrt(I * p["J"] / (p["k"] * (I + p["J"])))
+    # linearized at rest at zero: the elastic modes' frequencies from H^-1 K_k
+    H0, _, _, K0 = (np.array(m) for m in s.lib.function("model")(
+        np.zeros(nq), np.zeros(nq), [s.params[p] for p in meta["parameters"]]))
+    omega2 = np.linalg.eigvals(np.linalg.solve(H0, K0)).real
+    period = float(2 * np.pi / np.sqrt(omega2.max()))
+    coords = meta["coordinates"]
+    link, motor = meta["transmissions"][0]
+    stiff = next(c for c in meta["links"] if c not in {lk for lk, _ in meta["transmissions"]})
+    y_stiff = sol.y[coords.index(stiff)]
+    defl = sol.y[coords.index(motor)] - sol.y[coords.index(link)]
+    dname = f"{motor} - {link}"
 
     def spectrum(sig):
         a = np.abs(np.fft.rfft((sig - sig.mean()) * np.hanning(sig.size)))
         return np.fft.rfftfreq(sig.size, 1 / fs), a / a.max()
 
-    fq, sq = spectrum(sol.y[0])
-    fd, sd = spectrum(sol.y[2] - sol.y[1])
+    fq, sq = spectrum(y_stiff)
+    fd, sd = spectrum(defl)
     v = {"period": float(period), "q_s_dominant": float(fq[np.argmax(sq)]),
          "q_s_highest_5pct": float(fq[sq > 0.05].max()), "defl_dominant": float(fd[np.argmax(sd)]),
          "defl_near_20": float(sd[(fd > 18) & (fd < 23)].max())}
     ok = abs(period - 0.1) < 1e-3 and abs(v["q_s_highest_5pct"] - 20) < 2
     rows = [("linearized period [s]", f"{period:.4f}"),
-            ("q_s: dominant / highest >= 5 % [Hz]", f"{v['q_s_dominant']:.2f} / {v['q_s_highest_5pct']:.2f}"),
-            ("q_m - q_e: dominant [Hz]; largest line near 20 Hz", f"{v['defl_dominant']:.2f}; {100 * v['defl_near_20']:.2f} % of peak")]
+            (f"{stiff}: dominant / highest >= 5 % [Hz]", f"{v['q_s_dominant']:.2f} / {v['q_s_highest_5pct']:.2f}"),
+            (f"{dname}: dominant [Hz]; largest line near 20 Hz", f"{v['defl_dominant']:.2f}; {100 * v['defl_near_20']:.2f} % of peak")]
     st = ("The 10 Hz mode dominates the deflection; the carriage q_s (fig. 3.5a) carries its second "
           f"harmonic at {v['q_s_dominant']:.1f} Hz, the highest significant frequency, as the thesis says. "
           "In q_m - q_e the lines near 20 Hz stay under 1 % of the 10 Hz peak.")
@@ -289,15 +335,15 @@ def free_response(exp, out, T=None):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(3, 1, figsize=(10, 8), constrained_layout=True)
-        for i, n in enumerate(["q_s", "q_e", "q_m"]):
+        for i, n in enumerate(coords):
             ax[0].plot(sol.t, sol.y[i], label=n)
-        ax[0].plot(sol.t, sol.y[2] - sol.y[1], label="q_m - q_e")
-        ax[0].set(xlim=(0, 3), xlabel="t [s]", title="free response from q_e = 1 rad")
-        ax[1].semilogy(fq, sq + 1e-12, label="q_s")
-        ax[1].semilogy(fd, sd + 1e-12, label="q_m - q_e")
+        ax[0].plot(sol.t, defl, label=dname)
+        ax[0].set(xlim=(0, 3), xlabel="t [s]", ylabel="[m], [rad]", title=f"{exp.title}: {spec['label']}")
+        ax[1].semilogy(fq, sq + 1e-12, label=stiff)
+        ax[1].semilogy(fd, sd + 1e-12, label=dname)
         ax[1].set(xlim=(0, 50), ylim=(1e-5, 2), xlabel="f [Hz]", ylabel="|FFT| / max")
-        ax[2].plot(sol.t, sol.y[2] - sol.y[1], label="q_m - q_e")
-        ax[2].set(xlim=(T - 1, T), xlabel="t [s]", ylabel="q_m - q_e, last second")
+        ax[2].plot(sol.t, defl, label=dname)
+        ax[2].set(xlim=(T - 1, T), xlabel="t [s]", ylabel=f"{dname} [rad], last second")
         for a in ax:
             a.grid(True, alpha=0.3)
             a.legend(fontsize=8)
@@ -310,22 +356,27 @@ def rigid_on_flexible(exp, out, T=None):
     import casadi as ca
     T = T or exp.T
     h = 1e-3
-    sm = _setup("mass", "exact", False, None, None)
-    tm = _setup(exp.plant, "exact", False, None, None)
+    tm = prepare(exp.plant, "exact", False)
     pp = tm.params
-    sm = _setup("mass", "exact", False, {"m": pp["m_1"] + pp["m_2"]}, None,
-                trajectory={k: tm.trajectory[k] for k in ("x_M", "r", "omega", "l_t")})
-    ctrl, dmass = sm.lib.function("ctrl_exact_fixed"), sm.lib.function("dyn_exact_fixed")
-    dtm = tm.lib.function("dyn_exact_fixed")
-    X = ca.MX.sym("X", 5)          # [q_e, q_m, qd_e, qd_m, x_r]
+    sm = prepare("mass", "exact", False, params={"m": pp["m_1"] + pp["m_2"]},
+                 trajectory={k: tm.trajectory[k] for k in ("x_M", "r", "omega", "l_t")})
+    ctrl, dmass = sm.lib.function(f"ctrl_{sm.name}"), sm.lib.function(f"dyn_{sm.name}")
+    dtm = tm.lib.function(f"dyn_{tm.name}")
+    ts, ms = tm.signature, sm.signature
+    n = ts.x["q"].size
+    link = tm.lib.meta["coordinates"].index(tm.lib.meta["links"][0])   # the mass law sees the link
+    nr = ms.x["q_lr"].size
+    X = ca.MX.sym("X", 2 * n + nr)          # [q, qd of the two masses, the mass law's x_r]
     t = ca.MX.sym("t")
-    xc = ca.vertcat(X[0], X[2], X[4])
-    u = ctrl(t, xc, ca.MX(0, 1), sm.theta, h)[0]
+
+    def mass_state(XX):
+        return ca.vertcat(XX[link], XX[n + link], XX[2 * n:])
+    u = ctrl(t, mass_state(X), ca.MX(0, 1), sm.theta, h)[0]
 
     def f(tt, XX):
-        xp = dtm(tt, ca.vertcat(XX[:4], 0), u, tm.theta)
-        xr = dmass(tt, ca.vertcat(XX[0], XX[2], XX[4]), u, sm.theta)[2]
-        return ca.vertcat(xp[:4], xr)
+        xp = dtm(tt, ca.vertcat(XX[:2 * n], ca.MX.zeros(ts.x["q_lr"].size)), u, tm.theta)
+        xr = dmass(tt, mass_state(XX), u, sm.theta)[ms.xdot["q_lr_dot"].slice]
+        return ca.vertcat(xp[:2 * n], xr)
     k1 = f(t, X)
     k2 = f(t + h / 2, X + h / 2 * k1)
     k3 = f(t + h / 2, X + h / 2 * k2)
@@ -333,12 +384,12 @@ def rigid_on_flexible(exp, out, T=None):
     step = ca.Function("step", [X, t], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), u])
     N = int(round(T / h))
     sim = step.mapaccum("sim", N, [0], [0])
-    xs, us = sim(np.zeros(5), np.arange(N) * h)
+    xs, us = sim(np.zeros(2 * n + nr), np.arange(N) * h)
     xs = np.array(xs).T
     tt = np.arange(1, N + 1) * h
     des = sm.lib.function("desired").map(N)(tt.reshape(1, -1), [sm.params["m"]],
                                             [sm.trajectory[k] for k in sm.lib.meta["trajectory"]])[0]
-    e = np.array(des).ravel() - xs[:, 0]
+    e = np.array(des).ravel() - xs[:, link]
     finite = np.isfinite(e)
     w = int(1.0 / h)
     env = [np.nanmax(np.abs(np.where(finite, e, np.nan)[i:i + w])) for i in range(w, N - w + 1, w)]
@@ -371,7 +422,7 @@ def rigid_on_flexible(exp, out, T=None):
 
 def two_mass_ctcrc(exp, out, T=None):
     runs = run_all(exp, T)
-    a, b = runs.values()
+    a, b = labelled(runs, "k_c = k", "k_c = 5 k")
     v = {"steady_true": steady(a), "steady_5k": steady(b)}
     ok = v["steady_true"] < 1e-4 and v["steady_5k"] < 1e-3
     rows = [("max |e|, last 10 s, k_c = k", f"{v['steady_true']:.2e}"),
@@ -384,7 +435,7 @@ def two_mass_ctcrc(exp, out, T=None):
 
 def ctcrc(exp, out, T=None):
     runs = run_all(exp, T)
-    (r,) = runs.values()
+    (r,) = runs.values()                 # the experiment has one run
     z = spring_torque(r)
     last = r.t >= r.t[-1] - 10
     v = {"steady": steady(r), "spring_peak": float(np.abs(z).max()),
@@ -405,7 +456,7 @@ def ctcrc(exp, out, T=None):
 
 def actcrc(exp, out, T=None):
     runs = run_all(exp, T)
-    (r,) = runs.values()
+    (r,) = runs.values()                 # the experiment has one run
     v = {"steady": steady(r), "p_err": rel_err(r.p_hat[-1], r.p_true), "p_hat": r.p_hat[-1].tolist()}
     ok = v["steady"] < 1e-4 and v["p_err"] < 1e-2
     rows = [("max |e|, last 10 s", f"{v['steady']:.2e}"),
@@ -417,7 +468,7 @@ def actcrc(exp, out, T=None):
 
 def lambda_influence(exp, out, T=None):
     runs = run_all(exp, T)
-    a, b = runs.values()
+    a, b = labelled(runs, "Lambda = 0.5 I", "Lambda = 8 I")
     v = {"settle_05": settle_time(a, 1e-3), "settle_8": settle_time(b, 1e-3)}
     ok = v["settle_05"] > v["settle_8"]
     rows = [("time until max |e| < 1e-3 for good, Lambda = 0.5 I [s]", f"{v['settle_05']:.2f}"),
@@ -432,7 +483,7 @@ def kappa_influence(exp, out, T=None):
     for label, r in runs.items():
         e = np.abs(ed_r(r, r.gains["Lambda"])).max(axis=1)
         out_v[label] = stays_below(r.t, e, 1e-2 * e[0])
-    (l10, t10), (l250, t250) = out_v.items()
+    t10, t250 = (out_v[lab] for lab in ("kappa = 10", "kappa = 250"))
     v = {"decay_10": t10, "decay_250": t250}
     ok = t250 < t10
     rows = [("time until max |ed_r| < 1 % of its start, kappa = 10 [s]", f"{t10:.3f}"),
@@ -444,9 +495,10 @@ def kappa_influence(exp, out, T=None):
 def soft_spring(exp, out, T=None):
     runs = run_all(exp, T)
     peaks = {lab: np.abs(r.u[r.t <= 0.5]).max(axis=0) for lab, r in runs.items()}
-    labs = list(runs)
+    labs = ["non-adaptive, k = 4980", "non-adaptive, k = 199.2", "adaptive, k = 4980", "adaptive, k = 199.2"]
+    labelled(runs, *labs)
     v = {f"peak_{i}": peaks[lab].tolist() for i, lab in enumerate(labs)}
-    v["steady"] = [steady(r) for r in runs.values()]
+    v["steady"] = [steady(runs[lab]) for lab in labs]
     ratio_fixed = peaks[labs[1]].max() / peaks[labs[0]].max()
     ratio_ad = peaks[labs[3]].max() / peaks[labs[2]].max()
     v["ratio_fixed"], v["ratio_adaptive"] = float(ratio_fixed), float(ratio_ad)
@@ -469,12 +521,12 @@ def soft_spring(exp, out, T=None):
 def varying_mass(exp, out, T=None):
     runs = run_all(exp, T)
     v, rows = {}, []
-    for (label, r), spec in zip(runs.items(), exp.runs):
-        a, w = spec["plant_variation"]["m_e1"]
-        p_true_t = true_p_of_t(r, "m_e1", a, w)
+    for label, r in runs.items():
+        (name, (a, w)), = spec_of(exp, label)["plant_variation"].items()
+        p_true_t = true_p_of_t(r, name, a, w)
         period = 2 * np.pi / w
         last = r.t >= r.t[-1] - period
-        swing = a * r.plant_params["m_e1"]          # amplitude of the variation of m3
+        swing = a * r.plant_params[name]            # amplitude of the variation of m3
         err = float(np.abs(r.p_hat[last, 2] - p_true_t[last, 2]).max() / swing)
         key = "slow" if w < 0.5 else "fast"
         v[f"{key}_m3_err"] = err
@@ -487,15 +539,17 @@ def varying_mass(exp, out, T=None):
           "fast one (it cannot follow: the error is as large as the variation).")
 
     def extra(fig, ax):
-        for r, spec in zip(runs.values(), exp.runs):
-            a, w = spec["plant_variation"]["m_e1"]
-            ax[1].plot(r.t, true_p_of_t(r, "m_e1", a, w)[:, 2], "k--", lw=0.6)
+        for label, r in runs.items():
+            (name, (a, w)), = spec_of(exp, label)["plant_variation"].items()
+            ax[1].plot(r.t, true_p_of_t(r, name, a, w)[:, 2], "k--", lw=0.6)
     return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp), extra=extra))
 
 
 def saturation(exp, out, T=None):
     runs = run_all(exp, T)
-    labs = list(runs)
+    labs = ["non-adaptive", "non-adaptive, saturated", "adaptive", "adaptive, saturated"]
+    labelled(runs, *labs)
+    limits = spec_of(exp, labs[3])["saturation"]
     st_t = {lab: settle_time(r, 1e-3) for lab, r in runs.items()}
     v = {"settle": st_t, "steady": {lab: steady(r) for lab, r in runs.items()},
          "u_peak_saturated": [float(np.abs(runs[labs[i]].u).max()) for i in (1, 3)]}
@@ -519,10 +573,10 @@ def saturation(exp, out, T=None):
     st = st[0].upper() + st[1:]
     if not tracked[labs[3]]:
         # does a smaller Gamma help? (the conventions' Gamma is large for the weak excitation)
-        gamma = _setup(exp.plant, "exact", True, None, None).gains["Gamma"]
+        gamma = prepare(exp.plant, "exact", True).gains["Gamma"]
         g10 = {"Gamma": [x / 10 for x in gamma]}
         T_ = runs[labs[3]].t[-1]
-        sat10 = simulate(exp.plant, "exact", True, T=T_, gains=g10, saturation={"u_s": 15.0, "u_e": 10.0})
+        sat10 = simulate(exp.plant, "exact", True, T=T_, gains=g10, saturation=limits)
         free10 = simulate(exp.plant, "exact", True, T=T_, gains=g10)
         v["steady_gamma10"] = {"saturated": steady(sat10), "unsaturated": steady(free10)}
         rows.append(("Gamma / 10: max |e|, last 10 s, saturated / unsaturated",
@@ -538,7 +592,7 @@ def saturation(exp, out, T=None):
 
 def stiffness_estimate(exp, out, T=None):
     runs = run_all(exp, T)
-    (r,) = runs.values()
+    (r,) = runs.values()                 # the experiment has one run
     z = spring_torque(r)
     v = {"steady": steady(r), "k_hat_final": float(r.p_hat[-1, 0]),
          "spring_last10": float(np.abs(z[r.t >= r.t[-1] - 10]).max())}

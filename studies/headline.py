@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulate import Run, simulate
+from runtime import Run, simulate
 
 PLANT = "flexible_tr"
 

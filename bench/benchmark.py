@@ -22,42 +22,13 @@ import numpy as np
 
 from codegen.config import ROOT
 
-from .library import get_library
-from .simulate import _setup, initial_state, pack_theta, simulate
+from codegen.csource import bench_driver
+from runtime import initial_state, prepare, simulate
+from runtime.library import get_library
 
 NS_PER_OP = 0.45                       # casadi-notes.md: generated C on this kind of machine
 OPT_LEVELS = {"-O0": ["-O0"], "-O1": ["-O1"], "-O2": ["-O2"], "-O3 -march=native": ["-O3", "-march=native"]}
 _dbl = ctypes.POINTER(ctypes.c_double)
-
-DRIVER = r"""
-#include <time.h>
-#include "{plant}.h"
-extern long long run_{step}(long long, double, const double*, const double*, const double*,
-                            double, double, double*, double*, double*, long long*);
-static double now(void) {{ struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);
-                           return t.tv_sec * 1e9 + t.tv_nsec; }}
-/* ns per call of {fn}, over reps calls (the state is nudged so nothing is cached) */
-double bench_{fn}(long long reps, double t, double* x, const double* z, const double* th,
-                  double h, double* out) {{
-  const casadi_real* arg[{sz_arg}]; casadi_real* res[{sz_res}];
-  casadi_int iw[{sz_iw}]; casadi_real w[{sz_w}];
-  double y[{ny}], zn[{nz}];
-  long long r; double t0;
-  arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = th; arg[4] = &h;
-  res[0] = out; res[1] = y; res[2] = zn;
-  t0 = now();
-  for (r = 0; r < reps; ++r) {{ {fn}(arg, res, iw, w, 0); x[0] += 1e-15 * out[0]; }}
-  return (now() - t0) / reps;
-}}
-/* ns for one whole run of the compiled loop */
-double bench_run_{step}(long long N, double h, const double* x0, const double* z0,
-                        const double* th, double* X, double* U, double* Y) {{
-  long long info[3]; double t0 = now();
-  run_{step}(N, h, x0, z0, th, 1e300, 1e300, X, U, Y, info);
-  return now() - t0;
-}}
-"""
-
 
 def _round_robin(cases, reps, rounds):
     """Median ns per call of each (driver, setup), measured in interleaved rounds, so that a
@@ -97,11 +68,9 @@ class Driver:
         fn, step = f"ctrl_{variant}", f"step_{variant}"
         f = lib.function(fn)
         self.fn, self.step = fn, step
-        src = DRIVER.format(plant=meta["plant"], fn=fn, step=step, sz_arg=max(f.sz_arg(), 5),
-                            sz_res=max(f.sz_res(), 3), sz_iw=max(f.sz_iw(), 1), sz_w=max(f.sz_w(), 1),
-                            ny=max(f.size1_out(1), 1), nz=max(f.size1_out(2), 1))
+        src = bench_driver(meta["plant"], f, step)
         d = Path(tempfile.mkdtemp(dir=workdir))
-        for name in (f"{meta['plant']}.c", f"{meta['plant']}.h", "loops.c"):
+        for name in (f"{meta['plant']}.c", f"{meta['plant']}.h", meta["header"], "loops.c"):
             shutil.copy(lib.dir / name, d / name)
         (d / "driver.c").write_text(src)
         t0 = time.perf_counter()
@@ -117,9 +86,10 @@ class Driver:
         fn = getattr(self.cdll, f"bench_{self.fn}")
         fn.restype = ctypes.c_double
         fn.argtypes = [ctypes.c_longlong, ctypes.c_double, _dbl, _dbl, _dbl, ctypes.c_double, _dbl]
-        x = np.zeros(len(setup.variant["state"]))
+        sig = setup.variant.signature
+        x = np.zeros(sig.x.size)
         x[:3] = [0.1, 0.2, 0.25] if x.size > 3 else x[:3]
-        z = np.zeros(max(len(setup.variant["memory"]), 1))
+        z = np.zeros(max(sig.z.size, 1))
         out = np.zeros(8)
         th = np.ascontiguousarray(setup.theta)
         ptr = lambda a: a.ctypes.data_as(_dbl)  # noqa: E731
@@ -129,10 +99,10 @@ class Driver:
         fn = getattr(self.cdll, f"bench_run_{self.step}")
         fn.restype = ctypes.c_double
         fn.argtypes = [ctypes.c_longlong, ctypes.c_double] + [_dbl] * 6
-        nx, nu, ny = len(setup.variant["state"]), len(self.lib.meta["inputs"]), len(setup.variant["y"])
-        X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, max(ny, 1)))
+        sig = setup.variant.signature
+        X, U, Y = (np.empty((N + 1, max(n, 1))) for n in (sig.x.size, sig.u.size, sig.y.size))
         x0 = initial_state(setup)
-        z0 = np.zeros(max(len(setup.variant["memory"]), 1))
+        z0 = np.zeros(max(sig.z.size, 1))
         ptr = lambda a: np.ascontiguousarray(a).ctypes.data_as(_dbl)  # noqa: E731
         return _median(lambda: fn(N, h, ptr(x0), ptr(z0), ptr(setup.theta), ptr(X), ptr(U), ptr(Y)),
                        repeat)
@@ -152,7 +122,7 @@ class Naive:
         model, _, par = derive_plant(cfg)
         v = next(v for v in variants(model, par) if v.name == f"{algorithm}_{'adaptive' if adaptive else 'fixed'}")
         d = Derivation(par, v)
-        self.setup = _setup(plant, algorithm, adaptive, None, None)
+        self.setup = prepare(plant, algorithm, adaptive)
         self.progs = (d.controller(), d.dynamics())
         self.compiled = []
         from codegen.program import total_derivative
@@ -232,7 +202,7 @@ def bench_eval(work, quick):
     for plant, var in cases:
         lib, _ = get_library(plant)
         alg, kind = var.split("_")
-        s = _setup(plant, alg, kind == "adaptive", None, None)
+        s = prepare(plant, alg, kind == "adaptive")
         prepared.append((plant, var, lib, s, Driver(lib, var, ["-O2"], work)))
     times = _round_robin([(d, s) for _, _, _, s, d in prepared], 2000 if quick else 200_000,
                          3 if quick else 9)
@@ -252,7 +222,7 @@ def bench_runs(work, quick):
     rows = []
     for alg in ("exact", "approximated"):
         lib, _ = get_library("flexible_tr")
-        s = _setup("flexible_tr", alg, True, None, None)
+        s = prepare("flexible_tr", alg, True)
         drv = Driver(lib, f"{alg}_adaptive", ["-O2"], work)
         c_s = drv.run_ns(s, N, h, repeat=3 if quick else 5) * 1e-9
         py_s = _median(lambda a=alg: _time(lambda: simulate("flexible_tr", a, True, T=T, h=h)),
@@ -288,7 +258,7 @@ def bench_generation(work, quick):
     out["cold_parts_s"] = dict(b.LAST_TIMINGS)
     out["unchanged_s"] = _median(lambda: _time(lambda: b.build_config(cfg, gen)), 3)
     lib, _ = get_library("flexible_tr")
-    s = _setup("flexible_tr", "exact", True, None, None)
+    s = prepare("flexible_tr", "exact", True)
     drivers = {name: Driver(lib, "exact_adaptive", flags, work) for name, flags in OPT_LEVELS.items()}
     times = _round_robin([(d, s) for d in drivers.values()], 2000 if quick else 100_000,
                          3 if quick else 9)
@@ -314,13 +284,13 @@ def bench_scaling(work, quick):
         meta = json.loads((d / "meta.json").read_text())
         ops = meta["variants"]["exact_adaptive"]["n_instructions"]["ctrl_exact_adaptive"]
         row = {"n": n, "total_s": total, **{k: v for k, v in b.LAST_TIMINGS.items()}, "ops": ops}
-        from .library import Library
+        from runtime.library import Library
         lib = Library(d)
         theta = _chain_theta(lib, cfg)
         drv = Driver(lib, "exact_adaptive", ["-O2"], work)
 
         class S:                          # the few fields eval_ns needs
-            variant = meta["variants"]["exact_adaptive"]
+            variant = lib.variants["exact_adaptive"]
         S.theta = theta
         row["eval_ns"] = drv.eval_ns(S, reps=1000 if quick else 20_000, repeat=3)
         rows.append(row)
@@ -335,10 +305,11 @@ def bench_scaling(work, quick):
 
 
 def _chain_theta(lib, cfg):
-    meta = lib.meta
-    p = cfg["parameters"]
-    return pack_theta(meta, meta["variants"]["exact_adaptive"], p, p, [], cfg["gains"]["adaptive"],
-                      cfg["trajectory"], {u: 1e300 for u in meta["inputs"]})
+    meta, p, g = lib.meta, cfg["parameters"], cfg["gains"]["adaptive"]
+    return lib.variants["exact_adaptive"].signature.theta.pack({
+        "ctrl": p, "plant": p, "vary_amp": [0.0] * len(meta["varying"]),
+        "vary_omega": [0.0] * len(meta["varying"]), "Lambda": g["Lambda"], "kappa": g["kappa"],
+        "Gamma": g["Gamma"], "traj": cfg["trajectory"], "umax": {u: 1e300 for u in meta["inputs"]}})
 
 
 def plot_scaling(rows, path: Path):
@@ -473,6 +444,3 @@ def markdown(res) -> str:
     return "\n".join(L)
 
 
-if __name__ == "__main__":
-    import sys
-    bench(quick="--quick" in sys.argv)

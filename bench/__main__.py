@@ -1,0 +1,5 @@
+import sys
+
+from .benchmark import bench
+
+bench(quick="--quick" in sys.argv)

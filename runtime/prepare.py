@@ -1,0 +1,181 @@
+"""Preparation of a run: resolve a :class:`RunSpec` against its plant's library.
+
+:func:`prepare` loads (building if needed) the library, merges the config's
+defaults with the overrides, validates them once and packs theta by the
+variant's signature. :func:`initial_state` gives x0 (docs/conventions.md).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from codegen.config import ConfigError, gain_sizes, number, validate_gains, validate_parameters, vector
+
+from .library import Library, Variant, library_for
+from .signature import Signature
+from .spec import RunSpec
+
+
+@dataclass
+class Prepared:
+    """Everything a run of one spec needs: library, variant, validated values and theta."""
+    spec: RunSpec
+    lib: Library
+    cfg: dict
+    variant: Variant
+    theta: np.ndarray
+    params: dict
+    plant_params: dict
+    p_model: np.ndarray
+    p_true: np.ndarray
+    gains: dict
+    trajectory: dict
+    saturation: dict
+
+    @property
+    def name(self) -> str:
+        return self.variant.name
+
+    @property
+    def signature(self) -> Signature:
+        return self.variant.signature
+
+    @property
+    def algorithm(self):
+        return self.spec.algorithm
+
+    @property
+    def adaptive(self):
+        return self.spec.adaptive
+
+    @property
+    def measurement(self):
+        return self.spec.measurement
+
+
+def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
+    """Resolve a run request (a :class:`RunSpec`, or its fields) against the plant's library."""
+    from codegen import config as cfgmod
+    spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
+    cfg = cfgmod.load(spec.plant, spec.config_dir)
+    lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
+                      measurement=spec.measurement)
+    meta = lib.meta
+    var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
+    names = meta["parameters"]
+    signed = cfg["model"].get("signed", [])
+    params = validate_parameters({**cfg.get("parameters", {}), **(spec.params or {})}, names,
+                                 "params", signed=signed)
+    plant_params = validate_parameters({**params, **(spec.plant_params or {})}, names,
+                                       "plant_params", signed=signed)
+    gains = _gains(cfg, meta, spec)
+    traj = validate_parameters({**cfg.get("trajectory", {}), **(spec.trajectory or {})},
+                               meta["trajectory"], "trajectory",
+                               signed=cfg["model"].get("trajectory", {}).get("signed", []))
+    umax = {u: math.inf for u in meta["inputs"]}
+    bad = set(spec.saturation or {}) - set(umax)
+    if bad:
+        raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {meta['inputs']}")
+    sat = {u: number(v, f"saturation {u}", positive=True) for u, v in (spec.saturation or {}).items()}
+    umax.update(sat)
+    variation = dict(spec.plant_variation or {})
+    bad = set(variation) - set(meta["varying"])
+    if bad:
+        raise ConfigError(f"plant_variation: {sorted(bad)} cannot vary in time; the generated code "
+                          f"lets {meta['varying']} vary (the plant's 'unknown' list)")
+    amp, omega = {}, {}
+    for n in meta["varying"]:
+        aw = variation.get(n, (0.0, 0.0))
+        a, w = vector(list(aw) if isinstance(aw, (list, tuple)) else aw, 2, f"plant_variation {n}")
+        amp[n], omega[n] = a, w
+    to_p = lib.function("to_p")
+    p_model = np.array(to_p([params[n] for n in names])).ravel()
+    p_true = np.array(to_p([plant_params[n] for n in names])).ravel()
+    values = {"ctrl": params, "model": p_model, "plant": plant_params, "vary_amp": amp,
+              "vary_omega": omega, "Lambda": gains["Lambda"], "kappa": gains["kappa"],
+              "Gamma": gains.get("Gamma"), "traj": traj, "umax": umax}
+    layout = var.signature.theta          # a fixed-parameter variant has "model", not "Gamma"
+    theta = layout.pack({b: v for b, v in values.items() if b in layout})
+    _check_inertia(lib, plant_params, "plant_params")
+    _check_inertia(lib, params, "params")
+    return Prepared(spec, lib, cfg, var, theta, params, plant_params, p_model, p_true, gains,
+                    traj, sat)
+
+
+def _gains(cfg, meta, spec: RunSpec) -> dict:
+    """The config's gains of the variant's kind, overridden by ``spec.gains``, validated once."""
+    kind = "adaptive" if spec.adaptive else "fixed"
+    where = cfg.get("path", cfg["name"])
+    base = dict(cfg.get("gains", {}).get(kind, {}))
+    sizes = gain_sizes(cfg["model"], len(meta["p"]))
+    if spec.gains is not None:
+        validate_gains(spec.gains, sizes, "gains", spec.adaptive, partial=True)
+    elif spec.estimate and spec.adaptive and len(base.get("Gamma", [])) != sizes["Gamma"]:
+        raise ConfigError(f"estimate={list(spec.estimate)}: {sizes['Gamma']} estimate(s) "
+                          f"{meta['p']}, but [gains.adaptive] Gamma of {where} has "
+                          f"{len(base.get('Gamma', []))} values; pass gains={{'Gamma': [...]}}")
+    return validate_gains({**base, **(spec.gains or {})}, sizes, f"gains ({where} [gains.{kind}] "
+                          "with overrides)", spec.adaptive)
+
+
+def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
+    """x0 of docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
+    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row."""
+    meta, sig = s.lib.meta, s.signature
+    coords = meta["coordinates"]
+    n = len(coords)
+    q0 = np.zeros(n) if q0 is None else np.array(vector(q0, n, "q0"))
+    qd0 = np.zeros(n) if qd0 is None else np.array(vector(qd0, n, "qd0"))
+    at = dict(zip(coords, q0))
+    blocks = {"q": q0, "qd": qd0, "q_lr": [at[c] for c in meta["links"]]}
+    if "p_hat" in sig.x:
+        if p_hat0 is None:
+            start = {**s.params, **s.cfg.get("estimate", {}).get("start", {})}
+            p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
+        blocks["p_hat"] = vector(np.ravel(p_hat0), sig.x["p_hat"].size, "p_hat0")
+    elif p_hat0 is not None:
+        raise ConfigError("p_hat0 is given, but the run is not adaptive")
+    if "q_mr" in sig.x:
+        blocks["q_mr"] = [at[c] for c in meta["motors"]]
+    x0 = sig.x.pack(blocks)
+    if "q_mr" in sig.x:
+        from .simulate import Controller
+        y0 = Controller(s).evaluate(0.0, x0, h=h)["q_mr_alg"]
+        x0[sig.x["q_mr"].slice] = y0
+    return x0
+
+
+def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
+    """Refuse parameters for which H(q) is not positive definite at sampled configurations."""
+    meta = lib.meta
+    n = len(meta["coordinates"])
+    qs = np.random.default_rng(0).uniform(-np.pi, np.pi, (samples, n))
+    qs[0] = 0.0
+    H = lib.mapped("model", samples)(qs.T, np.zeros((n, samples)),
+                                     [values[p] for p in meta["parameters"]])[0]
+    H = np.array(H).reshape(n, samples, n).transpose(1, 0, 2)
+    ev = np.linalg.eigvalsh(0.5 * (H + H.transpose(0, 2, 1)))
+    for qv, e in zip(qs, ev):
+        if not np.all(np.isfinite(e)) or e.min() <= 1e-12 * max(1.0, np.abs(e).max()):
+            raise ConfigError(f"{what}: the inertia matrix H of plant '{meta['plant']}' is not "
+                              f"positive definite at q = {np.round(qv, 3).tolist()} "
+                              f"(eigenvalues {np.round(e, 6).tolist()})")
+
+
+def check_trajectory(s: Prepared, T: float, points: int = 2001):
+    """Refuse a desired trajectory that leaves its domain (an unreachable circle) on a grid."""
+    meta = s.lib.meta
+    t = np.linspace(0.0, T, points)
+    des = s.lib.mapped("desired", t.size)
+    out = [np.array(a) for a in des(t.reshape(1, -1), [s.params[p] for p in meta["parameters"]],
+                                     [s.trajectory[p] for p in meta["trajectory"]])]
+    for k, a in enumerate(out):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            j, n = np.argwhere(bad)[0]
+            raise ConfigError(f"the desired trajectory of '{meta['links'][j]}' (derivative {k}) is "
+                              f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
+                              f"domain (can the arm reach the [trajectory] it is given?)")
+    return out
