@@ -95,17 +95,18 @@ class Driver:
         ptr = lambda a: a.ctypes.data_as(_dbl)  # noqa: E731
         return _median(lambda: fn(reps, 0.3, ptr(x), ptr(z), ptr(th), 1e-3, ptr(out)), repeat, warm)
 
-    def run_ns(self, setup, N, h, repeat=5):
+    def run_ns(self, setup, N, h, repeat=5, fresh=False):
+        """Median ns of one whole run in C; ``fresh``: into newly allocated result buffers."""
         fn = getattr(self.cdll, f"bench_run_{self.step}")
         fn.restype = ctypes.c_double
-        fn.argtypes = [ctypes.c_longlong, ctypes.c_double] + [_dbl] * 6
+        fn.argtypes = [ctypes.c_longlong, ctypes.c_double] + [_dbl] * 6 + [ctypes.c_int]
         sig = setup.variant.signature
         X, U, Y = (np.empty((N + 1, max(n, 1))) for n in (sig.x.size, sig.u.size, sig.y.size))
         x0 = initial_state(setup)
         z0 = np.zeros(max(sig.z.size, 1))
         ptr = lambda a: np.ascontiguousarray(a).ctypes.data_as(_dbl)  # noqa: E731
-        return _median(lambda: fn(N, h, ptr(x0), ptr(z0), ptr(setup.theta), ptr(X), ptr(U), ptr(Y)),
-                       repeat)
+        return _median(lambda: fn(N, h, ptr(x0), ptr(z0), ptr(setup.theta), ptr(X), ptr(U), ptr(Y),
+                                  int(fresh)), repeat)
 
 
 # -- the naive baseline ------------------------------------------------------------------
@@ -224,11 +225,21 @@ def bench_runs(work, quick):
         lib, _ = get_library("flexible_tr")
         s = prepare("flexible_tr", alg, True)
         drv = Driver(lib, f"{alg}_adaptive", ["-O2"], work)
-        c_s = drv.run_ns(s, N, h, repeat=3 if quick else 5) * 1e-9
-        py_s = _median(lambda a=alg: _time(lambda: simulate("flexible_tr", a, True, T=T, h=h)),
-                       3 if quick else 5)
-        rows.append({"algorithm": alg, "T": T, "h": h, "python_s": py_s, "c_loop_s": c_s,
-                     "ratio": py_s / c_s, "meets": py_s <= 2 * c_s})
+        cases = {"c_reused": lambda: drv.run_ns(s, N, h, repeat=1) * 1e-9,
+                 "c_fresh": lambda: drv.run_ns(s, N, h, repeat=1, fresh=True) * 1e-9,
+                 "python": lambda a=alg: _time(lambda: simulate("flexible_tr", a, True, T=T, h=h))}
+        samples = {k: [] for k in cases}
+        for f in cases.values():
+            f()                                       # warm-up
+        for _ in range(3 if quick else 9):            # interleaved rounds: load hits all alike
+            for k, f in cases.items():
+                samples[k].append(f())
+        med = {k: statistics.median(v) for k, v in samples.items()}
+        rows.append({"algorithm": alg, "T": T, "h": h, "python_s": med["python"],
+                     "c_loop_s": med["c_fresh"], "c_loop_reused_s": med["c_reused"],
+                     "ratio": med["python"] / med["c_fresh"],
+                     "ratio_reused": med["python"] / med["c_reused"],
+                     "meets": med["python"] <= 1.1 * med["c_fresh"]})
     return rows
 
 
@@ -381,11 +392,16 @@ def markdown(res) -> str:
     L.append("\nOperations: CasADi's instruction count of the generated controller function "
              "(`Function.n_instructions`, assignments included).")
     L += ["", "## Whole run: adaptive ACTCRC of the flexible TR-robot, h = 1 ms", "",
-          "| algorithm | simulated [s] | Python call to arrays [ms] | pure C loop [ms] | ratio | target <= 2 | ",
-          "|---|---|---|---|---|---|"]
+          "`simulate()` from its Python call to the result arrays, against the same run in a C "
+          "program: into result buffers it allocates per run (as `simulate()` does, so both pay "
+          "the first touch of every page) and into buffers reused from the previous run.", "",
+          "| algorithm | simulated [s] | simulate() [ms] | C, fresh buffers [ms] | ratio | target <= 1.1 | "
+          "C, reused buffers [ms] | ratio |",
+          "|---|---|---|---|---|---|---|---|"]
     for r in res["runs"]:
         L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['python_s']:.1f} | {1e3 * r['c_loop_s']:.1f} | "
-                 f"{r['ratio']:.2f} | {_yes(r['meets'])} |")
+                 f"{r['ratio']:.2f} | {_yes(r['meets'])} | {1e3 * r['c_loop_reused_s']:.1f} | "
+                 f"{r['ratio_reused']:.2f} |")
     nv = res["naive"]
     L += ["", f"## Against the naive baseline (SymPy lambdified to `math`, stepped from Python; "
           f"measured over {nv['simulated_s']:g} s of simulated time)", "",

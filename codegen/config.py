@@ -6,11 +6,11 @@ and the numbers users edit: ``[parameters]``, ``[trajectory]``,
 """
 from __future__ import annotations
 
-import copy
 import difflib
 import math
 import numbers
 import os
+import pickle
 import tomllib
 from functools import lru_cache
 from pathlib import Path
@@ -101,7 +101,13 @@ def load(plant: str, config_dir=None) -> dict:
     """Load and validate a plant config; returns the raw dict with ``name`` and ``path`` added."""
     path = config_path(plant, config_dir)
     st = path.stat()
-    return copy.deepcopy(_load(str(path.resolve()), st.st_mtime_ns, st.st_size))
+    return pickle.loads(_load_pickled(str(path.resolve()), st.st_mtime_ns, st.st_size))
+
+
+@lru_cache(maxsize=64)
+def _load_pickled(path: str, mtime_ns: int, size: int) -> bytes:
+    """The validated config, pickled: each caller gets its own copy, fast (no deepcopy)."""
+    return pickle.dumps(_load(path, mtime_ns, size))
 
 
 @lru_cache(maxsize=64)

@@ -64,6 +64,7 @@ def loops_header(plant: str, signatures: dict, steps: list[str]) -> str:
 def bench_driver(plant: str, ctrl, step_name: str) -> str:
     """Timing driver of ``make bench`` for controller function ``ctrl`` and loop ``step_name``."""
     return render("bench_driver.c", plant=plant, fn=ctrl.name(), step=step_name,
+                  nx=ctrl.size1_in(1), nu=ctrl.size1_out(0), ny_run=max(ctrl.size1_out(1), 1),
                   sz_arg=max(ctrl.sz_arg(), 5), sz_res=max(ctrl.sz_res(), 3),
                   sz_iw=max(ctrl.sz_iw(), 1), sz_w=max(ctrl.sz_w(), 1),
                   ny=max(ctrl.size1_out(1), 1), nz=max(ctrl.size1_out(2), 1))

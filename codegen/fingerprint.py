@@ -16,7 +16,15 @@ HERE = Path(__file__).resolve().parent
 
 
 def _sources() -> list[Path]:
-    """Every source of the generator: all of ``codegen/`` and its templates (no hand-kept list)."""
+    """Every source of the generator: all of ``codegen/`` and its templates (no hand-kept list).
+
+    The listing is re-read when a folder of ``codegen/`` changes (a file added or removed)."""
+    dirs = tuple(sorted((str(d), d.stat().st_mtime_ns) for d in (HERE, HERE / "templates") if d.is_dir()))
+    return _listing(dirs)
+
+
+@lru_cache(maxsize=8)
+def _listing(dirs) -> list[Path]:
     return sorted(p for p in HERE.rglob("*") if p.is_file() and "__pycache__" not in p.parts
                   and p.suffix in (".py", ".c", ".h", ".md", ".txt", ".in"))
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -147,35 +148,49 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
     return x0
 
 
-def _check_inertia(lib: Library, values: dict, what: str, samples: int = 16):
+def _check_inertia(lib: Library, values: dict, what: str):
     """Refuse parameters for which H(q) is not positive definite at sampled configurations."""
+    bad = _inertia_fault(lib, tuple(values[p] for p in lib.meta["parameters"]))
+    if bad:
+        raise ConfigError(f"{what}: the inertia matrix H of plant '{lib.meta['plant']}' {bad}")
+
+
+@lru_cache(maxsize=1024)
+def _inertia_fault(lib: Library, values: tuple, samples: int = 16) -> str:
+    """'' if H(q) > 0 at the sampled configurations, else what is wrong (cached per values)."""
     meta = lib.meta
     n = len(meta["coordinates"])
     qs = np.random.default_rng(0).uniform(-np.pi, np.pi, (samples, n))
     qs[0] = 0.0
-    H = lib.mapped("model", samples)(qs.T, np.zeros((n, samples)),
-                                     [values[p] for p in meta["parameters"]])[0]
+    H = lib.mapped("model", samples)(qs.T, np.zeros((n, samples)), list(values))[0]
     H = np.array(H).reshape(n, samples, n).transpose(1, 0, 2)
     ev = np.linalg.eigvalsh(0.5 * (H + H.transpose(0, 2, 1)))
     for qv, e in zip(qs, ev):
         if not np.all(np.isfinite(e)) or e.min() <= 1e-12 * max(1.0, np.abs(e).max()):
-            raise ConfigError(f"{what}: the inertia matrix H of plant '{meta['plant']}' is not "
-                              f"positive definite at q = {np.round(qv, 3).tolist()} "
-                              f"(eigenvalues {np.round(e, 6).tolist()})")
+            return (f"is not positive definite at q = {np.round(qv, 3).tolist()} "
+                    f"(eigenvalues {np.round(e, 6).tolist()})")
+    return ""
 
 
-def check_trajectory(s: Prepared, T: float, points: int = 2001):
+def check_trajectory(s: Prepared, T: float):
     """Refuse a desired trajectory that leaves its domain (an unreachable circle) on a grid."""
     meta = s.lib.meta
+    bad = _trajectory_fault(s.lib, tuple(s.params[p] for p in meta["parameters"]),
+                            tuple(s.trajectory[p] for p in meta["trajectory"]), float(T))
+    if bad:
+        raise ConfigError(bad)
+
+
+@lru_cache(maxsize=1024)
+def _trajectory_fault(lib: Library, params: tuple, traj: tuple, T: float, points: int = 2001) -> str:
+    """'' if q_ld and its first two derivatives are finite on a grid of [0, T], else why not."""
     t = np.linspace(0.0, T, points)
-    des = s.lib.mapped("desired", t.size)
-    out = [np.array(a) for a in des(t.reshape(1, -1), [s.params[p] for p in meta["parameters"]],
-                                     [s.trajectory[p] for p in meta["trajectory"]])]
-    for k, a in enumerate(out):
-        bad = ~np.isfinite(a)
+    des = lib.mapped("desired", t.size)
+    for k, a in enumerate(des(t.reshape(1, -1), list(params), list(traj))):
+        bad = ~np.isfinite(np.array(a))
         if bad.any():
             j, n = np.argwhere(bad)[0]
-            raise ConfigError(f"the desired trajectory of '{meta['links'][j]}' (derivative {k}) is "
-                              f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
-                              f"domain (can the arm reach the [trajectory] it is given?)")
-    return out
+            return (f"the desired trajectory of '{lib.meta['links'][j]}' (derivative {k}) is "
+                    f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
+                    f"domain (can the arm reach the [trajectory] it is given?)")
+    return ""

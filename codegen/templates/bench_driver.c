@@ -1,4 +1,5 @@
 /* Timing driver of the benchmark (make bench): controller calls and whole runs in C. */
+#include <stdlib.h>
 #include <time.h>
 #include "${plant}.h"
 #include "${plant}_loops.h"
@@ -23,10 +24,20 @@ double bench_${fn}(long long reps, double t, double* x, const double* z, const d
   return (now() - t0) / reps;
 }
 
-/* ns for one whole run of the compiled loop */
+/* ns for one whole run of the compiled loop, into the caller's buffers X, U, Y, or
+   (fresh != 0) into buffers allocated and freed inside the timing, as a program that
+   keeps each run's result must do (the first touch of every page is then counted) */
 double bench_run_${step}(long long N, double h, const double* x0, const double* z0,
-                         const double* th, double* X, double* U, double* Y) {
-  long long info[3]; double t0 = now();
+                         const double* th, double* X, double* U, double* Y, int fresh) {
+  long long info[3]; double t0 = now(), t1;
+  if (fresh) {
+    X = malloc(sizeof(double) * (size_t)(N + 1) * ${nx});
+    U = malloc(sizeof(double) * (size_t)(N + 1) * ${nu});
+    Y = malloc(sizeof(double) * (size_t)(N + 1) * ${ny_run});
+    if (!X || !U || !Y) { free(X); free(U); free(Y); return -1.0; }
+  }
   run_${step}(N, h, x0, z0, th, 1e300, 1e300, X, U, Y, info);
-  return now() - t0;
+  t1 = now();
+  if (fresh) { free(X); free(U); free(Y); }
+  return t1 - t0;
 }

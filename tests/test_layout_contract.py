@@ -1,0 +1,141 @@
+"""The layout contract: every vector is named blocks, read by name, the same in meta.json,
+the generated C header and the runtime; meta.json is covered by a checksum; the runtime
+stays thin."""
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from codegen import config
+from codegen.fingerprint import fingerprint, is_valid, library_dir
+from conftest import ALL_PLANTS
+from runtime.library import get_library
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _variants(plant):
+    lib, _ = get_library(plant)
+    return lib, sorted(lib.variants)
+
+
+@pytest.mark.parametrize("plant", ALL_PLANTS)
+def test_every_output_block_of_evaluate_has_the_length_its_names_say(plant):
+    lib, names = _variants(plant)
+    for vname in names:
+        algorithm, kind = vname.split("_")[:2]
+        c = runtime.load_controller(plant, algorithm, kind == "adaptive")
+        sig = c.signature
+        out = c.evaluate(0.1, runtime.initial_state(c.setup))
+        assert out["y"].size == sig.y.size == len(sig.y.names)
+        assert out["u"].size == sig.u.size and out["z_next"].size == sig.z.size
+        for b in sig.y:
+            assert out[b.name].shape == (b.size,) == (len(b.names),), (vname, b)
+        if kind == "adaptive":    # exactly the estimate rates, one per estimate
+            assert list(sig.y["p_hat_dot"].names) == [f"{p}_hat_dot" for p in lib.meta["p"]]
+            assert out["p_hat_dot"].size == len(lib.meta["p"])
+        else:
+            assert "p_hat_dot" not in out
+        offsets = [b.offset for b in sig.x]
+        assert offsets == sorted(offsets) and sum(b.size for b in sig.x) == sig.x.size
+
+
+def test_p_hat_dot_is_the_adaptation_law_and_not_the_desired_path():
+    c = runtime.load_controller("flexible_tr", "exact", True)
+    x = runtime.initial_state(c.setup)
+    out = c.evaluate(0.0, x)
+    assert out["p_hat_dot"].size == 3
+    # the record of the desired path is a block of its own
+    np.testing.assert_allclose(out["q_ld"], [0.75089, 0.48552], atol=1e-5)
+    # p_hat' = Gamma W_r^T ed_r is what the dynamics integrate: compare with xdot's p_hat block
+    dyn = c.setup.lib.function(f"dyn_{c.setup.name}")
+    xd = np.array(dyn(0.0, x, out["u"], c.setup.theta)).ravel()
+    np.testing.assert_allclose(c.signature.xdot.get(xd, "p_hat_dot"), out["p_hat_dot"], rtol=1e-12)
+
+
+def test_theta_is_packed_by_block_and_a_wrong_block_is_refused():
+    s = runtime.prepare("flexible_tr", "exact", True)
+    th = s.signature.theta
+    np.testing.assert_array_equal(th.get(s.theta, "Gamma"), s.gains["Gamma"])
+    np.testing.assert_array_equal(th.get(s.theta, "Lambda"), s.gains["Lambda"])
+    assert list(th["plant"].names) == s.lib.meta["parameters"]
+    with pytest.raises(runtime.ConfigError, match="block 'kappa'"):
+        th.pack({**th.unpack(s.theta), "kappa": [1.0, 2.0]})
+    with pytest.raises(runtime.ConfigError, match="no block"):
+        th.pack({**th.unpack(s.theta), "Gama": [1.0]})
+
+
+def test_the_generated_header_states_the_same_layout_and_compiles(tmp_path):
+    lib, names = _variants("flexible_tr")
+    header = lib.dir / lib.meta["header"]
+    text = header.read_text()
+    macros = dict(re.findall(r"#define (\w+) (\d+)", text))
+    for vname in names:
+        sig = lib.variants[vname].signature
+        for vec in ("x", "theta", "z", "u", "y"):
+            layout = getattr(sig, vec)
+            pre = f"FLEXIBLE_TR_{vname.upper()}_{vec.upper()}"
+            assert int(macros[f"{pre}_LEN"]) == layout.size
+            for b in layout:
+                assert int(macros[f"{pre}_{b.name.upper()}"]) == b.offset
+                assert int(macros[f"{pre}_{b.name.upper()}_LEN"]) == b.size
+    for name, code in lib.meta["status"].items():
+        assert f"FLEXIBLE_TR_{name.upper()} = {code}" in text
+    src = tmp_path / "use.c"
+    src.write_text(f'#include "{header}"\nint main(void) {{ return FLEXIBLE_TR_EXACT_ADAPTIVE_X_P_HAT '
+                   "== 6 && FLEXIBLE_TR_OK == 0 ? 0 : 1; }\n")
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-pedantic", "-o", str(tmp_path / "use"),
+                    str(src)], check=True)
+    assert subprocess.run([str(tmp_path / "use")]).returncode == 0
+
+
+def test_an_edited_meta_json_is_not_loaded(tmp_path):
+    out = tmp_path / "gen"
+    cfg = config.load("two_mass")
+    from codegen.build import build
+    d = build("two_mass", out_dir=out)
+    dest, fp = library_dir(cfg, out)
+    assert d == dest and is_valid(dest, fp)
+    meta = json.loads((d / "meta.json").read_text())
+    v = meta["variants"]["exact_adaptive"]["signature"]["x"]
+    v[0]["names"] = list(reversed(v[0]["names"]))          # valid JSON, wrong layout
+    (d / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True))
+    assert not is_valid(dest, fp)
+
+
+def test_every_file_of_codegen_enters_the_fingerprint():
+    model = config.load("two_mass")["model"]
+    before = fingerprint(model, {})
+    probe = ROOT / "codegen" / "templates" / "_fingerprint_probe.h"
+    try:
+        probe.write_text("/* probe */\n")
+        assert fingerprint(model, {}) != before
+    finally:
+        probe.unlink()
+    assert fingerprint(model, {}) == before
+
+
+def test_a_run_imports_neither_sympy_nor_scipy_nor_matplotlib():
+    get_library("flexible_tr")          # built beforehand
+    code = ("import sys, runtime\n"
+            "r = runtime.simulate('flexible_tr', 'approximated', True, T=0.1)\n"
+            "c = runtime.load_controller('flexible_tr', 'exact', True)\n"
+            "c.evaluate(0.0, r.x[0])\n"
+            "print(sorted(m for m in ('sympy', 'scipy', 'matplotlib') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_runtime_does_not_import_the_studies():
+    for f in (ROOT / "runtime").glob("*.py"):
+        text = f.read_text()
+        if f.name == "cli.py":          # the entry point reaches studies lazily, per command
+            continue
+        assert "studies" not in text and "bench" not in text.replace("benchmark", ""), f.name
