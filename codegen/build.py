@@ -78,9 +78,11 @@ def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
     if is_valid(dest, fp):
         return dest
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{dest.name}-", dir=dest.parent))
+    remove_stale_temporaries(dest.parent)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{os.getpid()}-{dest.name}-", dir=dest.parent))
     try:
         _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate, only, measurement))
+        _publishable(tmp)
         if dest.exists():          # stale or broken (hash matched, files did not), or a race
             if is_valid(dest, fp):
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -96,6 +98,31 @@ def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return dest
+
+
+def remove_stale_temporaries(folder: Path):
+    """Remove ``.tmp-<pid>-*`` build folders whose building process is gone (an interrupted build)."""
+    for d in Path(folder).glob(".tmp-*"):
+        pid = d.name.split("-")[1]
+        if not pid.isdigit() or not _alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _publishable(tmp: Path):
+    """Ordinary permissions for what is installed: folders 0755, files 0644 (libraries 0755)."""
+    os.chmod(tmp, 0o755)
+    for f in tmp.iterdir():
+        os.chmod(f, 0o755 if f.suffix == ".so" else 0o644)
 
 
 def _generate(cfg, tmp: Path, fp: str, log, options):

@@ -11,6 +11,7 @@ import math
 import numbers
 import os
 import pickle
+import re
 import tomllib
 from functools import lru_cache
 from pathlib import Path
@@ -23,7 +24,11 @@ CONFIG_DIR = ROOT / "configs" / "plants"
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation"}
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
           "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed"}
+_BODY = {"name", "mass", "position", "inertia", "angle"}
+_TRANSMISSION = {"link", "motor", "stiffness"}
+_TRAJECTORY = {"parameters", "signed", "define", "desired"}
 _GAINS = {"Lambda", "kappa", "Gamma"}
+NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _SIM = {"h", "T"}
 
 
@@ -82,13 +87,25 @@ def vector(value, n, where, positive=False):
     return [number(v, f"{where}[{i}]", positive=positive) for i, v in enumerate(value)]
 
 
+def check_name(value, what: str) -> str:
+    """A name that becomes part of a path or a C identifier: [A-Za-z][A-Za-z0-9_]*."""
+    if not isinstance(value, str) or not NAME.match(value):
+        raise ConfigError(f"{what}: {value!r} is not a name (letters, digits and _, starting "
+                          "with a letter)")
+    return value
+
+
 def config_path(plant: str, config_dir=None) -> Path:
     """Path of a plant's config: a file path, or a name looked up in the config dir."""
+    if not isinstance(plant, (str, os.PathLike)):
+        raise ConfigError(f"plant must be a name or a path to a TOML file, got {plant!r}")
     p = Path(plant)
     if p.suffix == ".toml":
+        check_name(p.stem, f"plant file {p}: its name, which names the generated library,")
         if not p.is_file():
             raise ConfigError(f"config file {p} does not exist")
         return p
+    check_name(str(plant), "plant")
     d = Path(config_dir or os.environ.get("ACTCRC_CONFIG_DIR") or CONFIG_DIR)
     path = d / f"{plant}.toml"
     if not path.is_file():
@@ -127,11 +144,15 @@ def _load(path: str, mtime_ns: int, size: int) -> dict:
     for key in ("coordinates", "parameters", "inputs"):
         if key not in model:
             raise ConfigError(f"{where} [model]: missing key '{key}'")
+    _check_model_tables(model, f"{where} [model]")
     params = model["parameters"]
     validate_parameters(cfg.get("parameters", {}), params, f"{where} [parameters]",
                         signed=model.get("signed", []))
     tpars = model.get("trajectory", {}).get("parameters", [])
     tr = cfg.get("trajectory", {})
+    if tr and not tpars:
+        raise ConfigError(f"{where} [trajectory]: values are given, but [model.trajectory] declares "
+                          "no trajectory parameters (is the desired trajectory missing?)")
     check_keys(tr, set(tpars), f"{where} [trajectory]")
     for p in tpars:
         if p not in tr:
@@ -157,6 +178,28 @@ def _load(path: str, mtime_ns: int, size: int) -> dict:
     cfg["name"] = path.stem
     cfg["path"] = str(path)
     return cfg
+
+
+def _check_model_tables(model: dict, where: str):
+    """Every table of ``[model]`` has the type it must have and refuses unknown keys."""
+    for key in ("coordinates", "parameters", "known", "unknown", "signed", "gravity"):
+        if key in model and not isinstance(model[key], list):
+            raise ConfigError(f"{where}: '{key}' must be a list, got {model[key]!r}")
+    for key in ("inputs", "lumped", "trajectory"):
+        if key in model and not isinstance(model[key], dict):
+            raise ConfigError(f"{where}: '{key}' must be a table, got {model[key]!r}")
+    for key, allowed, what in (("bodies", _BODY, "body"), ("transmissions", _TRANSMISSION,
+                                                            "transmission")):
+        items = model.get(key, [])
+        if not isinstance(items, list) or not all(isinstance(b, dict) for b in items):
+            raise ConfigError(f"{where}: '{key}' must be an array of tables ([[model.{key}]])")
+        for i, b in enumerate(items):
+            check_keys(b, allowed, f"{where} {what} {b.get('name', i)!s}")
+    traj = model.get("trajectory", {})
+    check_keys(traj, _TRAJECTORY, f"{where} [model.trajectory]")
+    for key in ("define", "desired"):
+        if key in traj and not isinstance(traj[key], dict):
+            raise ConfigError(f"{where} [model.trajectory]: '{key}' must be a table, got {traj[key]!r}")
 
 
 def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:

@@ -75,7 +75,16 @@ def library_options(cfg: dict, estimate=None, only=None, measurement="plant") ->
 
 
 def library_dir(cfg: dict, out_dir, estimate=None, only=None, measurement="plant") -> tuple[Path, str]:
-    """(directory, fingerprint) of the library a loaded config needs."""
+    """(directory, fingerprint) of the library a loaded config needs.
+
+    Every name that enters the path is checked first, so nothing outside ``out_dir`` is touched."""
+    from .config import check_name
+    check_name(cfg["name"], "plant")
+    for n in estimate or []:
+        check_name(n, "estimate")
+    if measurement not in ("plant", "model"):
+        from .errors import ConfigError
+        raise ConfigError(f"measurement must be 'plant' or 'model', got {measurement!r}")
     options = library_options(cfg, estimate, only, measurement)
     fp = fingerprint(cfg["model"], options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))

@@ -9,32 +9,12 @@ the desired link trajectory as expressions of time ``t``.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 
 import sympy as sp
 
 from .errors import ModelError
-
-_ALLOWED_FUNCS = {n: getattr(sp, n) for n in (
-    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sqrt", "exp", "log",
-    "sinh", "cosh", "tanh", "pi", "Rational")}
-
-
-_NUMBER = re.compile(r"(?<![A-Za-z_])\d+\.?\d*(?:[eE][+-]?\d+)?")
-_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_CHARS = re.compile(r"^[A-Za-z0-9_+\-*/(). ,]*$")
-
-
-def _check_tokens(text: str, allowed: set, where: str):
-    """Refuse anything but numbers, operators and declared names before SymPy evaluates it."""
-    if not _CHARS.match(text) or "__" in text:
-        raise ModelError(f"{where}: only numbers, + - * / ** ( ) and declared names may appear")
-    for name in _IDENT.findall(_NUMBER.sub("0", text)):
-        if name not in allowed and name not in _ALLOWED_FUNCS:
-            raise ModelError(f"{where}: uses undeclared symbol(s) ['{name}']; declare them in "
-                             "'coordinates' or 'parameters'")
-
+from .expr import name_problem, parse_expression
 
 def vel_name(c: str, order: int = 1) -> str:
     """Name of the ``order``-th time derivative symbol of coordinate ``c``."""
@@ -100,15 +80,56 @@ class PlantModel:
         return [self.syms[p] for p in (self.parameters if names is None else names)]
 
 
+# suffixes and prefixes of the names the generator derives from declared ones
+_DERIVED_SUFFIXES = ("_dot", "_ddot", "_dddot", "_r", "_r_dot", "_r_ddot", "_r_dddot", "_r_ddddot",
+                     "_hat", "_hat_dot", "_prev", "_applied", "_acc", "_jerk_rhs", "_alg",
+                     "_r_alg", "_dot_prev", "_r_dot_prev", "_applied_dot")
+_DERIVED_PREFIXES = ("Lambda_", "kappa_", "Gamma_", "umax_", "H_ll_")
+_GENERATED = {"h", "started", "params", "theta", "traj", "x", "z", "u", "q", "qd", "y"}
+
+
 def _names(table, key, where, required=True):
     v = table.get(key, [] if not required else None)
     if v is None:
         raise ModelError(f"{where}: missing key '{key}'")
-    if not isinstance(v, list) or not all(isinstance(s, str) and s.isidentifier() for s in v):
-        raise ModelError(f"{where}: '{key}' must be a list of identifiers, got {v!r}")
+    if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
+        raise ModelError(f"{where}: '{key}' must be a list of names, got {v!r}")
     if len(set(v)) != len(v):
         raise ModelError(f"{where}: '{key}' names a symbol twice: {v!r}")
     return v
+
+
+def _check_declared(declared: dict, coords, where):
+    """Refuse declared names that are not names, or that collide with each other, the time, a
+    coordinate's derived names, the generated names, Python keywords or SymPy's names."""
+    owner = {}
+    for kind, names in declared.items():
+        for n in names:
+            why = name_problem(n)
+            if why and not (kind == "input" and n in _GENERATED):
+                raise ModelError(f"{where}: {kind} name '{n}' {why}")
+            if n in owner:
+                raise ModelError(f"{where}: '{n}' is declared both as {owner[n]} and as {kind}")
+            owner[n] = kind
+    derived = {}
+    for c in coords:
+        for k in range(1, 6):
+            derived[vel_name(c, k)] = f"the {k}. time derivative of coordinate '{c}'"
+        for suf in ("_r", "_r_dot", "_r_ddot", "_r_dddot", "_r_ddddot", "_des", "_des_dot"):
+            derived[c + suf] = f"a reference the generator derives from coordinate '{c}'"
+        for k in range(5):
+            derived[f"{c}_des_{k}"] = f"the desired path of coordinate '{c}'"
+    for n, kind in owner.items():
+        if n in derived:
+            raise ModelError(f"{where}: {kind} name '{n}' collides with {derived[n]}")
+        if kind != "coordinate":
+            hit = next((s for s in _DERIVED_SUFFIXES if n.endswith(s)), None) or \
+                next((p for p in _DERIVED_PREFIXES if n.startswith(p)), None)
+            if hit:
+                raise ModelError(f"{where}: {kind} name '{n}' has the form of a generated name "
+                                 f"('{hit}'); choose another")
+            if n in _GENERATED and kind != "input":
+                raise ModelError(f"{where}: {kind} name '{n}' is a name the generator uses")
 
 
 def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
@@ -116,11 +137,13 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
     where = where or f"plant '{name}'"
     coords = _names(table, "coordinates", where)
     params = _names(table, "parameters", where)
-    tpars = _names(table.get("trajectory", {}), "parameters", f"{where} [model.trajectory]",
-                   required=False)
-    clash = set(coords) & set(params) | set(tpars) & (set(coords) | set(params))
-    if clash:
-        raise ModelError(f"{where}: symbol(s) {sorted(clash)} used both as coordinate and parameter")
+    traj = table.get("trajectory", {})
+    tpars = _names(traj, "parameters", f"{where} [model.trajectory]", required=False)
+    inputs = _inputs(table, coords, where)
+    defines = list(traj.get("define", {}))
+    _check_declared({"coordinate": coords, "parameter": params, "trajectory parameter": tpars,
+                     "lumped parameter": list(table.get("lumped", {})), "input": list(inputs),
+                     "trajectory helper": defines}, coords, where)
     syms = {"t": sp.Symbol("t", real=True)}
     for c in coords:
         for k in range(4):
@@ -129,36 +152,32 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
         syms[p] = sp.Symbol(p, real=True)
 
     def expr(text, what, allowed):
-        if isinstance(text, (int, float)):
-            return sp.nsimplify(text)
-        if not isinstance(text, str):
-            raise ModelError(f"{where}: {what} must be an expression string, got {text!r}")
-        _check_tokens(text, set(allowed), f"{where}: {what} = {text!r}")
-        local = {**_ALLOWED_FUNCS, **{n: syms[n] for n in allowed}}
-        try:
-            e = sp.sympify(text, locals=local, rational=True)
-        except (sp.SympifyError, SyntaxError, TypeError, ValueError, AttributeError,
-                ZeroDivisionError) as exc:
-            raise ModelError(f"{where}: cannot parse {what} = {text!r}: {exc}") from None
-        if not isinstance(e, sp.Expr):
-            raise ModelError(f"{where}: {what} = {text!r} is not an expression")
-        if e.has(sp.zoo, sp.oo, sp.nan, sp.I):
-            raise ModelError(f"{where}: {what} = {text!r} is not a finite real expression")
-        unknown = {s.name for s in e.free_symbols} - set(allowed)
-        if unknown:
-            raise ModelError(f"{where}: {what} = {text!r} uses undeclared symbol(s) "
-                             f"{sorted(unknown)}; declare them in 'coordinates' or 'parameters'")
-        return e
+        return parse_expression(text, {n: syms[n] for n in allowed}, f"{where}: {what}")
 
-    geo = coords + params
-    vel = [vel_name(c) for c in coords]
     known = _names(table, "known", where, required=False)
     unknown = _names(table, "unknown", where, required=False)
     for lst, key in ((known, "known"), (unknown, "unknown")):
         bad = [p for p in lst if p not in params]
         if bad:
             raise ModelError(f"{where}: '{key}' names {bad}, which are not parameters")
+    kinetic, potential = _energies(table, coords, params, syms, expr, where)
+    trans = _transmissions(table, coords, params, expr, where)
+    lumped = {k: expr(v, f"lumped {k}", params) for k, v in table.get("lumped", {}).items()}
+    for k in lumped:
+        syms[k] = sp.Symbol(k, real=True)
+    desired = _desired(traj, coords, params, tpars, syms, expr, where)
+    m = PlantModel(name, coords, params, known, unknown, dict(inputs), kinetic, potential,
+                   trans, lumped, tpars, desired, syms)
+    missing = [c for c in m.links if c not in desired]
+    if missing:
+        if not traj.get("desired"):
+            raise ModelError(f"{where}: no desired trajectory: add [model.trajectory] with "
+                             f"'desired' link positions for {missing}")
+        raise ModelError(f"{where}: no desired trajectory for link coordinate(s) {missing}")
+    return m
 
+
+def _inputs(table, coords, where) -> dict:
     inputs = table.get("inputs")
     if not isinstance(inputs, dict) or not inputs:
         raise ModelError(f"{where}: 'inputs' must be a table input name -> driven coordinate")
@@ -170,13 +189,20 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
         raise ModelError(f"{where}: two inputs drive the same coordinate")
     if len(inputs) > len(coords):
         raise ModelError(f"{where}: {len(inputs)} inputs for {len(coords)} coordinates")
+    return inputs
 
+
+def _energies(table, coords, params, syms, expr, where):
+    """(kinetic, potential) energy from the explicit energies and the bodies."""
+    geo = coords + params
+    vel = [vel_name(c) for c in coords]
     qd = [syms[v] for v in vel]
     kinetic = expr(table.get("kinetic", 0), "kinetic", geo + vel)
     potential = expr(table.get("potential", 0), "potential", geo)
-    grav = [expr(g, "gravity", params) for g in table.get("gravity", [0, 0])]
-    if len(grav) != 2:
+    gravity = table.get("gravity", [0, 0])
+    if not isinstance(gravity, list) or len(gravity) != 2:
         raise ModelError(f"{where}: 'gravity' must be a planar vector [g_x, g_y]")
+    grav = [expr(g, "gravity", params) for g in gravity]
     for i, body in enumerate(table.get("bodies", [])):
         bw = f"body {body.get('name', i)}"
         if "mass" in body:
@@ -197,7 +223,10 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
             kinetic += inertia * angd ** 2 / 2
         if "mass" not in body and "inertia" not in body:
             raise ModelError(f"{where}: {bw} has neither 'mass' nor 'inertia'")
+    return kinetic, potential
 
+
+def _transmissions(table, coords, params, expr, where):
     trans = []
     for tr in table.get("transmissions", []):
         for key in ("link", "motor", "stiffness"):
@@ -209,17 +238,14 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
                                  f"a coordinate (coordinates: {coords})")
         trans.append(Transmission(tr["link"], tr["motor"],
                                   expr(tr["stiffness"], "stiffness", params)))
-    lumped = {k: expr(v, f"lumped {k}", params) for k, v in table.get("lumped", {}).items()}
-    for k in lumped:
-        if k in syms:
-            raise ModelError(f"{where}: lumped parameter '{k}' clashes with a declared symbol")
-        syms[k] = sp.Symbol(k, real=True)
+    return trans
 
-    traj = table.get("trajectory", {})
-    defs = dict(traj.get("define", {}))
+
+def _desired(traj, coords, params, tpars, syms, expr, where):
+    """Link coordinate -> desired position q_ld(t), helpers of ``define`` substituted."""
     local_names = ["t"] + params + tpars
     defined = {}
-    for k, v in defs.items():
+    for k, v in dict(traj.get("define", {})).items():
         e = expr(v, f"trajectory {k}", local_names + list(defined))
         defined[k] = e.subs(defined)
         syms.setdefault(k, sp.Symbol(k, real=True))
@@ -229,10 +255,4 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
             raise ModelError(f"{where}: desired trajectory for '{c}', which is not a coordinate")
         e = expr(v, f"desired {c}", local_names + list(defined))
         desired[c] = e.subs({syms[k]: val for k, val in defined.items()})
-
-    m = PlantModel(name, coords, params, known, unknown, dict(inputs), kinetic, potential,
-                   trans, lumped, tpars, desired, syms)
-    missing = [c for c in m.links if c not in desired]
-    if missing:
-        raise ModelError(f"{where}: no desired trajectory for link coordinate(s) {missing}")
-    return m
+    return desired

@@ -82,9 +82,27 @@ def main(argv=None):
     try:
         args.func(args)
     except ToolchainError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(str(exc))
+    except OSError as exc:             # a read-only or full disk, a path that is a file, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"{where}{exc.strerror or exc}")
+    except MemoryError:
+        return _fail("out of memory (is T / h very large, or the plant very big?)")
+    except RecursionError:
+        return _fail("an expression or a model is nested too deeply")
+    except OverflowError as exc:
+        return _fail(f"a number is too large ({exc})")
+    except KeyboardInterrupt:
+        print("interrupted; no partial results were written", file=sys.stderr)
+        return 130
     return 0
+
+
+def _fail(message: str) -> int:
+    """One line on stderr, exit code 2: how every error a user can cause ends."""
+    lines = message.strip().splitlines() or ["failed"]
+    print(f"error: {lines[0]}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -6,25 +6,13 @@ checked once, in :func:`runtime.prepare.prepare`.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from codegen.config import ConfigError, is_real, number
+from codegen.config import ConfigError, check_name, is_real, number
 from codegen.names import ALGORITHMS, MEASUREMENTS
 
 MODES = ("sampled", "continuous")
-NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-
-
-def check_name(value, what: str) -> str:
-    """A name that may become part of a path or a C identifier: [A-Za-z][A-Za-z0-9_]*."""
-    if not isinstance(value, str) or not NAME.match(value):
-        raise ConfigError(f"{what}: {value!r} is not a name (letters, digits and _, starting "
-                          "with a letter)")
-    return value
-
-
 def _flag(value, what):
     if type(value).__name__ not in ("bool", "bool_"):
         raise ConfigError(f"{what} must be True or False, got {value!r}")

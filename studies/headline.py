@@ -4,13 +4,12 @@ Prints a table, writes the runs (NPZ) and PNG plots under ``results/``.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from runtime import Run, simulate
+from runtime.outputs import staged
 
 PLANT = "flexible_tr"
 
@@ -29,12 +28,9 @@ def summary(run: Run, window: float = 5.0) -> dict:
 
 
 def _save_npz(path: Path, run: Run):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-    os.close(fd)
-    np.savez_compressed(tmp, t=run.t, x=run.x, u=run.u, y=run.y, q_d=run.q_d,
+    np.savez_compressed(path, t=run.t, x=run.x, u=run.u, y=run.y, q_d=run.q_d,
                         state_names=run.state_names, y_names=run.y_names,
                         input_names=run.input_names, p_true=run.p_true)
-    os.replace(tmp, path)
 
 
 def plot_runs(runs: dict, out: Path, k: float):
@@ -65,19 +61,22 @@ def plot_runs(runs: dict, out: Path, k: float):
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8)
     path = out / "headline.png"
-    fig.savefig(out / ".headline.tmp.png", dpi=110)
-    os.replace(out / ".headline.tmp.png", path)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
 def headline(T=60.0, h=1e-3, out=Path("results"), config_dir=None):
     """Run the headline case and report it (prints; returns the runs)."""
-    out.mkdir(parents=True, exist_ok=True)
+    with staged(out) as tmp:
+        return _headline(T, h, Path(out), tmp, config_dir)
+
+
+def _headline(T, h, out: Path, tmp: Path, config_dir):
     runs = {}
     for alg in ("exact", "approximated"):
         runs[alg] = simulate(PLANT, alg, True, T=T, h=h, config_dir=config_dir)
-        _save_npz(out / f"headline_{alg}.npz", runs[alg])
+        _save_npz(tmp / f"headline_{alg}.npz", runs[alg])
     from codegen.config import load
     k = load(PLANT, config_dir)["parameters"]["k"]
     rows = []
@@ -95,7 +94,8 @@ def headline(T=60.0, h=1e-3, out=Path("results"), config_dir=None):
     text = (f"Adaptive ACTCRC, flexible TR-robot, m_e1_hat(0) = 0, T = {T:g} s, h = {h:g} s "
             f"(sampled, held input)\n" + "\n".join(rows) + f"\ntrue p = [{p_true}]\n")
     print(text, end="")
-    (out / "headline.txt").write_text(text)
-    png = plot_runs(runs, out, k)
-    print(f"wrote {out}/headline_exact.npz, {out}/headline_approximated.npz, {png}, {out}/headline.txt")
+    (tmp / "headline.txt").write_text(text)
+    plot_runs(runs, tmp, k)
+    print(f"wrote {out}/headline_exact.npz, {out}/headline_approximated.npz, {out}/headline.png, "
+          f"{out}/headline.txt")
     return runs
