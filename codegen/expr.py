@@ -94,6 +94,8 @@ class _Builder:
                  ast.Div: lambda: a / b}[type(node.op)]()
             return self.bounded(r)
         if isinstance(node, ast.Call):
+            if isinstance(node.func, ast.Attribute):
+                self.fail(f"attribute access may not appear; {ALLOWED}")
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 what = f"'{node.func.id}'" if isinstance(node.func, ast.Name) else "a non-name"
                 self.fail(f"calls {what}; {ALLOWED}")
