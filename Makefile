@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv generate simulate test bench figures clean
+.PHONY: venv generate simulate test bench figures clean export
 
 venv: $(STAMP)
 
@@ -32,3 +32,9 @@ figures: $(STAMP)
 
 clean:
 	rm -rf generated/*/ generated/.tmp-* results
+
+# a standalone C controller: make export PLANT=flexible_tr ARGS="--algorithm exact --adaptive"
+PLANT ?= flexible_tr
+ARGS ?= --algorithm exact --adaptive
+export: $(STAMP)
+	$(PY) -m runtime.cli export $(PLANT) $(ARGS)

@@ -21,6 +21,7 @@ import sympy as sp
 from . import config as cfgmod
 from .controller import Derivation, Variant
 from .csource import STATUS, loop_source, loops_header
+from .deploy import DeployedVariant
 from .emit import Translator, program_function, rk4_step
 from .errors import ToolchainError
 from .names import step_name
@@ -121,8 +122,8 @@ def _alive(pid: int) -> bool:
 def _publishable(tmp: Path):
     """Ordinary permissions for what is installed: folders 0755, files 0644 (libraries 0755)."""
     os.chmod(tmp, 0o755)
-    for f in tmp.iterdir():
-        os.chmod(f, 0o755 if f.suffix == ".so" else 0o644)
+    for f in tmp.rglob("*"):
+        os.chmod(f, 0o755 if f.is_dir() or f.suffix == ".so" else 0o644)
 
 
 def _generate(cfg, tmp: Path, fp: str, log, options):
@@ -132,6 +133,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
     t0 = time.perf_counter()
     model, dyn, par = derive_plant(cfg, options["parameterization"], options["unknown"])
     programs = _derive_variants(model, par, options)
+    deployed = _deployable(model, programs)
     timings["derive_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     funcs = _plant_functions(model, dyn, par)
@@ -143,13 +145,15 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         meta_variants[vname] = {
             "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
-            "loops": {("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
-                      for s in vsteps},
+            "loops": {**{("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
+                         for s in vsteps}, **({"deployed": f"run_deployed_{vname}"} if vname in deployed else {})},
+            "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
+                         "signature": _signature(deployed[vname].dprog)} if vname in deployed else None,
         }
-    _write_sources(tmp, name, funcs, steps, meta_variants)
+    sources = _write_sources(tmp, name, funcs, steps, meta_variants, deployed)
     timings["codegen_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
-    lib = _compile(tmp, name)
+    lib = _compile(tmp, name, sources)
     timings["compile_s"] = time.perf_counter() - t2
     log(f"{name}: derived in {timings['derive_s']:.1f} s, generated C in "
         f"{timings['codegen_s']:.1f} s, compiled in {timings['compile_s']:.1f} s")
@@ -176,6 +180,16 @@ def _derive_variants(model, par, options) -> dict:
         d = Derivation(par, v)
         programs[v.name] = (d, d.controller(), d.dynamics())
     return programs
+
+
+def _deployable(model, programs) -> dict:
+    """variant name -> DeployedVariant, for the variants with ideal (measurable) measurements."""
+    out = {}
+    for vname, (d, cprog, _) in programs.items():
+        if d.v.measurement == "plant":
+            out[vname] = DeployedVariant(model.name, vname, d, cprog, d.controller(deployed=True),
+                                         d.plant_dynamics())
+    return out
 
 
 def _plant_functions(model, dyn, par) -> list:
@@ -225,21 +239,28 @@ def _signature(prog) -> dict:
     return out
 
 
-def _write_sources(tmp: Path, name: str, funcs, steps, meta_variants):
-    """The CasADi C file and header, the loops and the layout header, into ``tmp``."""
+def _write_sources(tmp: Path, name: str, funcs, steps, meta_variants, deployed) -> list[str]:
+    """The CasADi C file and header, the loops, the layout header and the deployable C of
+    every variant (``deploy/<variant>/``) into ``tmp``; returns the C files to compile."""
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
     for f in funcs:
         cg.add(f)
     cg.generate(str(tmp) + os.sep)
     sigs = {v: {k: b for k, b in m["signature"].items() if k != "xdot"} for v, m in meta_variants.items()}
-    (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, [s.name() for s in steps]))
+    loop_names = [s.name() for s in steps] + [f"deployed_{v}" for v in deployed]
+    (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, loop_names))
     (tmp / "loops.c").write_text(f'#include <math.h>\n#include "{name}.h"\n#include "{name}_loops.h"\n\n'
                                  + "\n".join(loop_source(s, name) for s in steps))
+    sources = [f"{name}.c", "loops.c"]
+    for vname, dv in deployed.items():
+        folder = Path("deploy") / vname
+        sources += [str(folder / f) for f in dv.write(tmp / folder)]
+    return sources
 
 
-def _compile(tmp: Path, name: str) -> str:
+def _compile(tmp: Path, name: str, sources) -> str:
     lib = f"lib{name}.so"
-    cmd = ["gcc", *CFLAGS, "-o", lib, f"{name}.c", "loops.c", "-lm"]
+    cmd = ["gcc", *CFLAGS, "-o", lib, *sources, "-lm"]
     proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
     if proc.returncode != 0:
         raise ToolchainError(f"compiling the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")

@@ -22,6 +22,7 @@ import sympy as sp
 from .errors import ModelError
 from .limits import SINGULAR_REL_DET
 from .names import variant_name
+from .model import vel_name
 from .program import Program
 from .regressor import Parameterization
 
@@ -132,15 +133,23 @@ class Derivation:
         return r
 
     # -- pieces ----------------------------------------------------------------------
-    def theta_blocks(self):
-        """Blocks of the flat parameter vector theta: (block, element names, symbols)."""
+    def plant_blocks(self):
+        """Blocks of the true plant's parameters: values, and amplitude and frequency of variation."""
+        m = self.m
+        return [("plant", list(m.parameters), [self.plant[s] for s in m.param_symbols()]),
+                ("vary_amp", [s.name for s in self.varying], self.var_amp),
+                ("vary_omega", [s.name for s in self.varying], self.var_omega)]
+
+    def theta_blocks(self, deployed=False):
+        """Blocks of the flat parameter vector theta: (block, element names, symbols).
+
+        ``deployed``: the deployed controller's, without the true plant's parameters."""
         m, P = self.m, self.p
         b = [("ctrl", [s.name for s in self.par.known], list(self.par.known))]
         if not self.v.adaptive:
             b.append(("model", [s.name for s in P], list(P)))
-        b.append(("plant", list(m.parameters), [self.plant[s] for s in m.param_symbols()]))
-        b.append(("vary_amp", [s.name for s in self.varying], self.var_amp))
-        b.append(("vary_omega", [s.name for s in self.varying], self.var_omega))
+        if not deployed:
+            b += self.plant_blocks()
         b.append(("Lambda", list(self.L), self.Lam))
         b.append(("kappa", list(m.coordinates), self.kap))
         if self.v.adaptive:
@@ -180,10 +189,27 @@ class Derivation:
     def memory_symbols(self):
         return [s for _, _, syms in self.z_blocks() for s in syms]
 
-    def _common_inputs(self, prog: Program):
+    def meas_blocks(self):
+        """Blocks of the exact algorithm's measurements: link accelerations and jerks."""
+        if self.v.algorithm != "exact" or not self.m.elastic:
+            return []
+        return [("qdd_l", [vel_name(c, 2) for c in self.L], [self.qdd[i] for i in self.li]),
+                ("q3_l", [vel_name(c, 3) for c in self.L], [self.q3[i] for i in self.li])]
+
+    def own_rate_blocks(self):
+        """Rates of the controller's own states (p_hat, q_lr, q_mr): x' blocks past q, qd."""
+        b = []
+        if self.v.adaptive:
+            b.append(("p_hat_dot", [f"{s.name}_hat_dot" for s in self.p], self.pd))
+        b.append(("q_lr_dot", [ref_name(c, 1) for c in self.L], self.lr[1]))
+        if self.integrate_mr:
+            b.append(("q_mr_dot", [ref_name(c, 1) for c in self.M], self.mr[1]))
+        return b
+
+    def _common_inputs(self, prog: Program, deployed=False):
         prog.inputs["t"] = [self.t]
         prog.block_input("x", self.x_blocks())
-        prog.block_input("theta", self.theta_blocks())
+        prog.block_input("theta", self.theta_blocks(deployed))
 
     def _references(self, prog: Program, upto: int = 2):
         """Assign desired trajectory derivatives and qd_lr, qdd_lr."""
@@ -239,12 +265,24 @@ class Derivation:
         return self._plant_terms
 
     # -- programs ------------------------------------------------------------------
-    def controller(self) -> Program:
-        """Controller at (t, x, z): outputs u, y (named blocks), z_next."""
+    def controller(self, deployed=False) -> Program:
+        """Controller at (t, x, z): outputs u, y (named blocks), z_next.
+
+        ``deployed``: the discrete controller that runs on a target: the exact algorithm's
+        link accelerations and jerks are inputs ``meas`` (measured) instead of computed from
+        the true plant, theta holds no plant parameters, and an output ``xc_dot`` gives the
+        rates of its own states (p_hat, q_lr, q_mr) for their Euler step. Otherwise an
+        output ``meas`` gives the ideal measurements it computed.
+        """
         m, v = self.m, self.v
+        if deployed and v.measurement != "plant":
+            raise ModelError("the deployed controller takes measured accelerations and jerks; "
+                             "the model-based variant is not deployable")
         prog = Program(rates=self.rates)
-        self._common_inputs(prog)
+        self._common_inputs(prog, deployed)
         prog.block_input("z", self.z_blocks())
+        if deployed:
+            prog.block_input("meas", self.meas_blocks())
         prog.inputs["h"] = [self.h]
         self._references(prog, upto=4 if m.elastic else 2)
         Y = self.law()
@@ -261,7 +299,7 @@ class Derivation:
             prog.assign([self.u[j] for j in stiff_in], [u_expr[j] for j in stiff_in])
         y = []                          # blocks of the output y
         if m.elastic:
-            mr = self._elastic_chain(prog, Y, stiff_in)
+            mr = self._elastic_chain(prog, Y, stiff_in, measured=deployed)
             y += [(blk, [ref_name(c, k) for c in self.M], mr[k])
                   for k, blk in enumerate(("q_mr", "qd_mr", "qdd_mr"))]
             mot_in = [driven[i] for i in self.mi]
@@ -280,6 +318,10 @@ class Derivation:
                       self.det_syms + [self.pd_flag]))
         prog.block_output("u", self.u_blocks())
         prog.block_output("y", y)
+        if deployed:
+            prog.block_output("xc_dot", self.own_rate_blocks())
+        else:
+            prog.block_output("meas", self.meas_blocks())
         if v.algorithm == "approximated":
             z_next = [self.qd[i] for i in self.li] + self.mr[1] + [1]
             prog.block_output("z_next", [(blk, names, z_next[a:a + len(names)]) for (blk, names, _), a
@@ -306,14 +348,14 @@ class Derivation:
         P = self.par
         return P.H, P.C * sp.Matrix(self.qd) + P.g + P.K * sp.Matrix(self.q)
 
-    def _elastic_chain(self, prog, Y, stiff_in):
+    def _elastic_chain(self, prog, Y, stiff_in, measured=False):
         v = self.v
         exact = v.algorithm == "exact"
         H_p, n_p = self.measurement_terms()
         li = self.li
         Hll = H_p.extract(li, li)
         Dl = self.par.dyn.D.extract(li, list(range(len(self.u))))
-        if exact and stiff_in:
+        if exact and stiff_in and not measured:
             # the ideal sensors see the plant under the input the actuator applies (clipped)
             prog.assign([self.ua[j] for j in stiff_in],
                         [sp.Min(sp.Max(self.u[j], -self.umax[j]), self.umax[j]) for j in stiff_in])
@@ -322,7 +364,9 @@ class Derivation:
         qd_l = sp.Matrix([self.qd[i] for i in li])
         Lam = sp.diag(*self.Lam)
         # link accelerations: ideal (true plant) or two-point difference
-        if exact and v.measurement == "model":
+        if exact and measured:
+            pass                          # qdd_l are inputs: measured on the target
+        elif exact and v.measurement == "model":
             # never divide by a singular model inertia: guard, and report det through y
             if len(li) > 4:
                 raise ModelError("model-based measurements are generated for up to 4 links")
@@ -350,17 +394,18 @@ class Derivation:
         q_mr = self.q_mr_formula(Y)
         if exact:
             u_s = sp.Matrix([Y[i] for i in self.si])
-            if stiff_in:
+            if stiff_in and not measured:
                 prog.derivative([self.ud[j] for j in stiff_in], u_s)
                 prog.assign([self.uad[j] for j in stiff_in],     # a clipped input does not move
                             [sp.Piecewise((self.ud[j], sp.StrictLessThan(sp.Abs(self.u[j]), self.umax[j])),
                                           (0, True)) for j in stiff_in])
             # link jerks: d/dt (H_ll qdd_l + n_l - D_l u_s) = 0, solved for q3_l
-            F = Hll * sp.Matrix(qdd_l) + n_p.extract(li, [0]) - Dl * u_col
             q3_l = [self.q3[i] for i in li]
-            rest = _vec(f"{c}_jerk_rhs" for c in self.L)
-            prog.derivative(rest, F, zero=q3_l)
-            prog.solve(q3_l, Hll, -sp.Matrix(rest))
+            if not measured:
+                F = Hll * sp.Matrix(qdd_l) + n_p.extract(li, [0]) - Dl * u_col
+                rest = _vec(f"{c}_jerk_rhs" for c in self.L)
+                prog.derivative(rest, F, zero=q3_l)
+                prog.solve(q3_l, Hll, -sp.Matrix(rest))
             prog.assign(self.lr[4], sp.Matrix(self.des[4]) + Lam * (sp.Matrix(self.des[3]) - sp.Matrix(q3_l)))
             if v.adaptive and not self.integrate_mr:
                 prog.derivative(self.pdd, self.adaptation())
@@ -375,6 +420,20 @@ class Derivation:
             prog.derivative(self.mr[1], q_mr)
             prog.assign(self.mr[2], self.started * (sp.Matrix(self.mr[1]) - sp.Matrix(self.zm)) / self.h)
         return self.mr
+
+    def plant_dynamics(self) -> Program:
+        """The true plant alone: qdd(t, q, qd, u; plant parameters), for deployed runs."""
+        prog = Program(rates=self.rates)
+        prog.inputs["t"] = [self.t]
+        cs = self.m.coordinates
+        prog.block_input("q", [("q", list(cs), self.q)])
+        prog.block_input("qd", [("qd", [f"{c}_dot" for c in cs], self.qd)])
+        prog.block_input("u", self.u_blocks())
+        prog.block_input("pp", self.plant_blocks())
+        H_p, n_p = self.plant_terms()
+        qdd = prog.solve(_vec(f"{c}_acc" for c in cs), H_p, self.par.dyn.D * sp.Matrix(self.u) - n_p)
+        prog.block_output("qdd", [("qdd", [vel_name(c, 2) for c in cs], list(qdd))])
+        return prog
 
     def dynamics(self) -> Program:
         """Closed-loop state derivative for a given input u: x' = [qd, qdd, p_hat', qd_lr (, qd_mr)]."""

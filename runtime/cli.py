@@ -42,14 +42,29 @@ def cmd_gains(args):
     print(f"how: {g['how']}")
 
 
+def cmd_export(args):
+    from .export import export
+    d = export(args.plant, args.algorithm, args.adaptive, estimate=args.estimate or None,
+               out=args.out, config_dir=args.config_dir)
+    print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
+
+
 def cmd_show(args):
     from codegen.show import show
     print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
                config_dir=args.config_dir))
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors, too, end in one line and exit code 2 (``--help`` shows the usage)."""
+
+    def error(self, message):
+        print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="actcrc", description="ACTCRC toolchain: derive, generate, "
+    ap = _Parser(prog="actcrc", description="ACTCRC toolchain: derive, generate, "
                                  "compile and simulate controllers of robots with elastic joints.")
     ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -73,6 +88,13 @@ def main(argv=None):
     gn.add_argument("--r", type=float, default=1e-2, help="weight on inputs")
     gn.add_argument("--q0", type=float, nargs="+", help="operating point (default: q = 0)")
     gn.set_defaults(func=cmd_gains)
+    ex = sub.add_parser("export", help="write a standalone C99 folder of one controller")
+    ex.add_argument("plant", help="plant name (configs/plants) or path to a TOML file")
+    ex.add_argument("--algorithm", choices=["exact", "approximated"], default="exact")
+    ex.add_argument("--adaptive", action="store_true", help="the adaptive controller (default: fixed)")
+    ex.add_argument("--estimate", nargs="+", help="physical parameters to estimate instead of the default")
+    ex.add_argument("--out", help="folder to write (default exports/<plant>_<variant>)")
+    ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
     sh.add_argument("plant")
     sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")

@@ -164,7 +164,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
-    controller in every RK4 stage (exact algorithm only). ``p_hat0`` defaults to the
+    controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
+    controller (its own states advanced by Euler at the samples) against the plant. ``p_hat0`` defaults to the
     config's ``[estimate.start]`` (m_e1_hat = 0). Other arguments: :class:`RunSpec`.
     A state that becomes non-finite or exceeds ``bound`` (an input: ``input_bound``)
     raises :class:`SimulationError` naming time and signal, with the partial run attached.

@@ -12,7 +12,7 @@ from typing import Any
 from codegen.config import ConfigError, check_name, is_real, number
 from codegen.names import ALGORITHMS, MEASUREMENTS
 
-MODES = ("sampled", "continuous")
+MODES = ("sampled", "continuous", "deployed")
 def _flag(value, what):
     if type(value).__name__ not in ("bool", "bool_"):
         raise ConfigError(f"{what} must be True or False, got {value!r}")

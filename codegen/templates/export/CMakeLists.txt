@@ -1,0 +1,8 @@
+cmake_minimum_required(VERSION 3.10)
+project(${P} C)
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+add_library(${P} STATIC controller.c defaults.c ${P}_ctrl_casadi.c)
+target_link_libraries(${P} m)
+add_executable(example example.c plant.c ${P}_plant_casadi.c)
+target_link_libraries(example ${P} m)

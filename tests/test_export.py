@@ -1,0 +1,201 @@
+"""The exported C controller: self-contained C99, what runs there is what was simulated."""
+import ctypes
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from runtime.export import export
+
+ROOT = Path(__file__).resolve().parent.parent
+STRICT = "-std=c99 -O1 -Wall -Wextra -Werror -pedantic"
+CASES = [(p, a, ad) for p in ("flexible_tr", "rigid_tr", "mass", "two_mass", "rr_elastic")
+         for a in ("exact", "approximated") for ad in (False, True)
+         if not (p in ("rigid_tr", "mass") and a == "approximated")]
+
+
+def _csv(path):
+    with open(path) as fh:
+        header = fh.readline().strip().split(",")
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+@pytest.mark.parametrize("plant, algorithm, adaptive", CASES)
+def test_export_compiles_strictly_alone_and_its_example_equals_the_deployed_simulation(
+        tmp_path, plant, algorithm, adaptive):
+    d = export(plant, algorithm, adaptive, out=tmp_path / "c")
+    assert not any(f.suffix in (".so", ".py") for f in d.iterdir())
+    text = "".join(f.read_text() for f in d.glob("*.[ch]"))
+    assert "casadi/" not in text and "malloc" not in text and "Python.h" not in text
+    subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, check=True, capture_output=True)
+    assert (d / "example").exists() and list(d.glob("lib*.a"))
+    # every .c file compiled together gives the example too
+    subprocess.run("cc -std=c99 -o example2 *.c -lm", shell=True, cwd=d, check=True, capture_output=True)
+    T, h = 1.0, 1e-3
+    out = subprocess.run(["./example", str(T), str(h)], cwd=d, check=True, capture_output=True, text=True)
+    (tmp_path / "out.csv").write_text(out.stdout)
+    header, a = _csv(tmp_path / "out.csv")
+    r = runtime.simulate(plant, algorithm, adaptive, T=T, h=h, mode="deployed")
+    assert header == ["t"] + r.state_names + r.input_names
+    ref = np.column_stack([r.t, r.x, r.u])
+    assert a.shape == ref.shape
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)
+    assert (np.abs(a - ref) / scale).max() <= 1e-12
+
+
+def _shared(d: Path, tmp: Path):
+    """The export folder as a shared object (for calling init and step from the test)."""
+    so = tmp / "ctrl.so"
+    srcs = [str(f) for f in d.glob("*.c") if f.name != "example.c"]
+    subprocess.run(["cc", "-std=c99", "-O1", "-fPIC", "-shared", "-o", str(so), *srcs, "-lm"],
+                   check=True, capture_output=True)
+    return ctypes.CDLL(str(so))
+
+
+def _layout(s):
+    dep = s.lib.meta["variants"][s.name]["deployed"]["signature"]
+    n_par = sum(b["size"] for b in dep["theta"]) + (len(s.lib.meta["p"]) if s.adaptive else 0)
+    own = [b for b in s.signature.x if b.name not in ("q", "qd")]
+    n_state = 1 + sum(b.size for b in own) + s.signature.z.size
+    return dep, n_par, own, n_state
+
+
+P = ctypes.POINTER(ctypes.c_double)
+
+
+def _ptr(a):
+    return a.ctypes.data_as(P)
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_the_exported_step_equals_evaluate_at_random_states(tmp_path, algorithm):
+    d = export("flexible_tr", algorithm, True, out=tmp_path / "c")
+    lib = _shared(d, tmp_path)
+    c = runtime.load_controller("flexible_tr", algorithm, True)
+    s, sig = c.setup, c.signature
+    dep, n_par, own, n_state = _layout(s)
+    pre = s.lib.meta["variants"][s.name]["deployed"]["prefix"]
+    params = np.zeros(n_par)
+    getattr(lib, f"{pre}_default_params")(_ptr(params))
+    th = sig.theta.unpack(s.theta)
+    np.testing.assert_array_equal(params[:sum(b["size"] for b in dep["theta"])],
+                                  np.concatenate([th[b["block"]] for b in dep["theta"]]))
+    step = getattr(lib, f"{pre}_step_y")
+    rng = np.random.default_rng(3)
+    h = 1e-3
+    for _ in range(5):
+        x = runtime.initial_state(s) + rng.normal(0, 0.2, sig.x.size)
+        x[sig.x["p_hat"].slice] = s.p_true * rng.uniform(0.5, 1.5, 3)
+        t = rng.uniform(0, 10)
+        z = np.r_[rng.normal(0, 0.3, sig.z.size - 1), 1.0] if sig.z.size else np.zeros(0)
+        ref = c.evaluate(t, x, z if sig.z.size else None, h=h)
+        state = np.r_[h, np.concatenate([x[b.slice] for b in own]), z]
+        before = state.copy()
+        u, y = np.zeros(sig.u.size), np.zeros(sig.y.size)
+        q, qd = x[sig.x["q"].slice].copy(), x[sig.x["qd"].slice].copy()
+        args = [_ptr(params), _ptr(state), ctypes.c_double(t), _ptr(q), _ptr(qd)]
+        if algorithm == "exact":   # the measurements the sampled controller computed inside
+            prog_meas = _ideal_measurements(s, t, x, h)
+            args += [_ptr(prog_meas[0]), _ptr(prog_meas[1])]
+        rc = step(*args, _ptr(u), _ptr(y))
+        assert rc == 0
+        np.testing.assert_allclose(u, np.clip(ref["u"], -np.inf, np.inf), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(y, ref["y"], rtol=1e-12, atol=1e-9)
+        # the own states advanced by one Euler step of their rates at t
+        p_hat = state[1:1 + 3]
+        np.testing.assert_allclose(p_hat, before[1:4] + h * ref["p_hat_dot"], rtol=1e-12)
+        np.testing.assert_allclose(state[1 + own[0].size + own[1].size:], ref["z_next"], rtol=1e-12)
+
+
+def _ideal_measurements(s, t, x, h):
+    """qdd_l, q3_l as the sampled exact controller computes them (its program's 'meas')."""
+    from codegen.build import derive_plant, variants
+    from codegen.controller import Derivation
+    from codegen import config
+    _, _, par = derive_plant(config.load("flexible_tr"))
+    v = next(v for v in variants(par.dyn.model, par) if v.name == s.name)
+    ref = Derivation(par, v).controller().evaluate({"t": [t], "x": x, "z": [], "theta": s.theta, "h": [h]})
+    n = len(s.lib.meta["links"])
+    return ref["meas"][:n].copy(), ref["meas"][n:].copy()
+
+
+def test_two_instances_in_one_process_do_not_interfere_and_bad_input_leaves_the_state(tmp_path):
+    d = export("flexible_tr", "approximated", True, out=tmp_path / "c")
+    lib = _shared(d, tmp_path)
+    s = runtime.prepare("flexible_tr", "approximated", True)
+    dep, n_par, own, n_state = _layout(s)
+    pre = s.lib.meta["variants"][s.name]["deployed"]["prefix"]
+    init, step = getattr(lib, f"{pre}_init"), getattr(lib, f"{pre}_step")
+    init.argtypes = [P, P, ctypes.c_double, ctypes.c_double, P, P]
+    step.argtypes = [P, P, ctypes.c_double, P, P, P]
+    pa, pb = np.zeros(n_par), np.zeros(n_par)
+    getattr(lib, f"{pre}_default_params")(_ptr(pa))
+    getattr(lib, f"{pre}_default_params")(_ptr(pb))
+    pb[-3:] = [15.0, 3.5, 3.0]                       # the other instance starts at the true values
+
+    def trajectory(params, other=None):
+        st, q, qd = np.zeros(n_state), np.zeros(3), np.zeros(3)
+        assert init(_ptr(params), _ptr(st), 1e-3, 0.0, _ptr(q), _ptr(qd)) == 0
+        us = []
+        for n in range(50):
+            u = np.zeros(2)
+            assert step(_ptr(params), _ptr(st), n * 1e-3, _ptr(q + 1e-3 * n), _ptr(qd), _ptr(u)) == 0
+            if other is not None:
+                other()
+            us.append(u)
+        return np.array(us), st
+
+    alone_a, st_a = trajectory(pa)
+    alone_b, st_b = trajectory(pb)
+    sb, qb, qdb, k = np.zeros(n_state), np.zeros(3), np.zeros(3), [0]
+    init(_ptr(pb), _ptr(sb), 1e-3, 0.0, _ptr(qb), _ptr(qdb))
+    ub = []
+
+    def tick_b():
+        u = np.zeros(2)
+        step(_ptr(pb), _ptr(sb), k[0] * 1e-3, _ptr(qb + 1e-3 * k[0]), _ptr(qdb), _ptr(u))
+        ub.append(u)
+        k[0] += 1
+    both_a, _ = trajectory(pa, tick_b)
+    np.testing.assert_array_equal(both_a, alone_a)
+    np.testing.assert_array_equal(np.array(ub), alone_b)
+    # bad input: an error code, and the state is unchanged
+    saved = st_a.copy()
+    u = np.zeros(2)
+    bad = np.array([np.nan, 0, 0])
+    assert step(_ptr(pa), _ptr(st_a), 1.0, _ptr(bad), _ptr(np.zeros(3)), _ptr(u)) == 1
+    assert step(_ptr(pa), _ptr(st_a), np.inf, _ptr(np.zeros(3)), _ptr(np.zeros(3)), _ptr(u)) == 1
+    np.testing.assert_array_equal(st_a, saved)
+    st = np.zeros(n_state)
+    for h in (0.0, -1e-3, np.nan):
+        assert init(_ptr(pa), _ptr(st), h, 0.0, _ptr(np.zeros(3)), _ptr(np.zeros(3))) == 2
+
+
+def test_the_example_refuses_bad_arguments_with_a_message(tmp_path):
+    d = export("two_mass", "exact", False, out=tmp_path / "c")
+    subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
+    for args in (["1", "0"], ["1", "-1e-3"], ["x", "1e-3"], ["1", "3e-4"], []):
+        r = subprocess.run(["./example", *args], cwd=d, capture_output=True, text=True)
+        assert r.returncode != 0 and r.stderr.strip() and not r.stdout
+
+
+def test_export_cli_refuses_bad_requests_in_one_line_and_writes_atomically(tmp_path, monkeypatch):
+    cli = [sys.executable, "-m", "runtime.cli", "export"]
+    for args in (["no_such_plant"], ["flexible_tr", "--algorithm", "magic"],
+                 ["flexible_tr", "--estimate", "../x"], ["rigid_tr", "--algorithm", "approximated"]):
+        r = subprocess.run([*cli, *args, "--out", str(tmp_path / "x")], cwd=ROOT, capture_output=True,
+                           text=True)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "x").exists()
+    import runtime.export as ex
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(ex, "_write_generated", boom)
+    with pytest.raises(KeyboardInterrupt):
+        export("two_mass", "exact", False, out=tmp_path / "y")
+    assert list(tmp_path.iterdir()) == [] or not any(p.name.startswith(("y", ".tmp")) for p in tmp_path.iterdir())
