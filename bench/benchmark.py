@@ -165,7 +165,7 @@ class Naive:
         return self._call(1, {"t": [t], "x": x, "u": u, "theta": self.setup.theta})["xdot"]
 
     def rk4(self, T, h):
-        """Fixed-step loop as conventions.md (controller once per step, held input)."""
+        """Fixed-step loop as docs/conventions.md (controller once per step, held input)."""
         x = initial_state(self.setup)
         N = int(round(T / h))
         X = np.empty((N + 1, x.size))
@@ -240,6 +240,68 @@ def bench_runs(work, quick):
                      "ratio": med["python"] / med["c_fresh"],
                      "ratio_reused": med["python"] / med["c_reused"],
                      "meets": med["python"] <= 1.1 * med["c_fresh"]})
+    return rows
+
+
+def bench_deployed(work, quick):
+    """ns per exported step against the law alone; the example's closed loop against the C loops."""
+    from codegen.csource import render
+    from runtime.export import export
+    T, h = (2.0, 1e-3) if quick else (60.0, 1e-3)
+    N = int(round(T / h))
+    rows = []
+    for alg in ("exact", "approximated"):
+        s = prepare("flexible_tr", alg, True)
+        d = export("flexible_tr", alg, True, out=work / f"export_{alg}")
+        dep = s.lib.meta["variants"][s.name]["deployed"]
+        P, M = dep["prefix"], dep["prefix"].upper()
+        import casadi as ca
+        dl = ca.external(f"{P}_dctrl", str(s.lib.path))
+        exact = alg == "exact"
+        nth = sum(b["size"] for b in dep["signature"]["theta"])
+        meas_decl = ", qdd_l[16] = {0}, q3_l[16] = {0}" if exact else ""
+        src = render("bench_deployed.c", P=P, M=M, meas_decl=meas_decl,
+                     meas_call=", qdd_l, q3_l" if exact else "",
+                     sense0=f"  {P}_plant_sense(&pp, &p, &s, 0.3, q, qd, qdd_l, q3_l);" if exact else "",
+                     sense=f"    {P}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l);" if exact else "",
+                     sz_arg=max(dl.sz_arg(), 6), sz_res=max(dl.sz_res(), 4), sz_iw=max(dl.sz_iw(), 1),
+                     sz_w=max(dl.sz_w(), 1), nx=dl.size1_in(1), nz1=max(dl.size1_in(2), 1),
+                     nmeas1=max(dl.size1_in(3), 1), nth=nth, ny1=max(dl.size1_out(1), 1),
+                     nxc1=max(dl.size1_out(3), 1),
+                     fill_meas=(f"  {{ int i; for (i = 0; i < {len(s.lib.meta['links'])}; ++i) {{ meas[i] = qdd_l[i]; "
+                                f"meas[{len(s.lib.meta['links'])} + i] = q3_l[i]; }} }}" if exact else ""))
+        (d / "bench_deployed.c").write_text(src)
+        srcs = [str(f) for f in d.glob("*.c") if f.name not in ("example.c", "controller.c")]
+        proc = subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-o", "bench.so", *srcs, "-lm"],
+                              cwd=d, capture_output=True, text=True)
+        if proc.returncode:
+            raise RuntimeError(f"compiling the deployed bench driver failed:\n{proc.stderr[-3000:]}")
+        cd = ctypes.CDLL(str(d / "bench.so"))
+        for fn in ("bench_step", "bench_law"):
+            getattr(cd, fn).restype = ctypes.c_double
+            getattr(cd, fn).argtypes = [ctypes.c_longlong]
+        cd.bench_closed_loop.restype = ctypes.c_double
+        cd.bench_closed_loop.argtypes = [ctypes.c_longlong, ctypes.c_double, _dbl]
+        lib, _ = get_library("flexible_tr")
+        drv = Driver(lib, s.name, ["-O2"], work)
+        reps = 2000 if quick else 100_000
+        last = np.zeros(3)
+        cases = {"step": lambda: cd.bench_step(reps), "law": lambda: cd.bench_law(reps),
+                 "sampled_ctrl": lambda: drv.eval_ns(s, reps=reps, repeat=1, warm=False),
+                 "example_loop": lambda: cd.bench_closed_loop(N, h, last.ctypes.data_as(_dbl)) * 1e-9,
+                 "runtime_sampled_loop": lambda: drv.run_ns(s, N, h, repeat=1) * 1e-9,
+                 "runtime_deployed": lambda a=alg: _time(lambda: simulate("flexible_tr", a, True, T=T,
+                                                                          h=h, mode="deployed"))}
+        samples = {k: [] for k in cases}
+        for f in cases.values():
+            f()
+        for _ in range(3 if quick else 7):
+            for k, f in cases.items():
+                samples[k].append(f())
+        med = {k: statistics.median(v) for k, v in samples.items()}
+        rows.append({"algorithm": alg, "T": T, "h": h, **med,
+                     "step_over_law": med["step"] / med["law"],
+                     "meets": med["step"] <= 1.2 * med["law"]})
     return rows
 
 
@@ -357,6 +419,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["eval"] = bench_eval(work, quick)
         print("whole runs ...", flush=True)
         res["runs"] = bench_runs(work, quick)
+        print("deployed controllers ...", flush=True)
+        res["deployed"] = bench_deployed(work, quick)
         print("naive baselines ...", flush=True)
         res["naive"] = bench_naive(res["runs"], quick)
         print("generation ...", flush=True)
@@ -402,6 +466,19 @@ def markdown(res) -> str:
         L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['python_s']:.1f} | {1e3 * r['c_loop_s']:.1f} | "
                  f"{r['ratio']:.2f} | {_yes(r['meets'])} | {1e3 * r['c_loop_reused_s']:.1f} | "
                  f"{r['ratio_reused']:.2f} |")
+    L += ["", "## Deployed controller (the exported C of `actcrc export`, flexible TR-robot, adaptive)", "",
+          "`step`: one call of the exported `*_step` (packing, checks, the law, clipping, Euler "
+          "step of its states); `law`: the generated law it wraps, alone; `sampled ctrl`: the "
+          "simulator's controller, which also computes the ideal measurements. Closed loops over "
+          "the same run: the exported example's loop (ideal sensor, step, plant RK4; no output), "
+          "the simulator's sampled C loop, and `simulate(mode=\"deployed\")`.", "",
+          "| algorithm | step [ns] | law [ns] | step / law | target <= 1.2 | sampled ctrl [ns] | "
+          "example loop [ms] | sampled C loop [ms] | simulate deployed [ms] |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for r in res["deployed"]:
+        L.append(f"| {r['algorithm']} | {r['step']:.0f} | {r['law']:.0f} | {r['step_over_law']:.2f} | "
+                 f"{_yes(r['meets'])} | {r['sampled_ctrl']:.0f} | {1e3 * r['example_loop']:.1f} | "
+                 f"{1e3 * r['runtime_sampled_loop']:.1f} | {1e3 * r['runtime_deployed']:.1f} |")
     nv = res["naive"]
     L += ["", f"## Against the naive baseline (SymPy lambdified to `math`, stepped from Python; "
           f"measured over {nv['simulated_s']:g} s of simulated time)", "",

@@ -126,8 +126,9 @@ class DeployedVariant:
             z_of="\n".join(f"  z[{i}] = s->{n};" for i, n in enumerate(mem)) or "  z[0] = 0.0;",
             meas_of=(f"  for (i = 0; i < {nl}; ++i) {{ meas[i] = qdd_l[i]; meas[{nl} + i] = q3_l[i]; }}"
                      if self.exact else "  meas[0] = 0.0;"),
-            advance="\n".join([f"  s->{n} = x[{off}] + h * xc[{k}];" for k, (_, n, off) in enumerate(own)]
+            advance="\n".join([f"  s->{n} = xn[{k}];" for k, (_, n, _) in enumerate(own)]
                               + [f"  s->{n} = zn[{i}];" for i, n in enumerate(mem)]),
+            own_offsets=", ".join(str(off) for _, _, off in own) or "0",
             init=self._init_lines())
         return render("deploy/controller.c", **c, **lines, nx=sum(len(n) for _, n in self.sig["x"]),
                       nz=len(mem), nth=len(theta_rows), nmeas=2 * nl if self.exact else 0,

@@ -22,8 +22,44 @@ def cmd_generate(args):
 
 
 def cmd_simulate(args):
-    from studies.headline import headline
-    headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
+    if args.plant is None:
+        if args.algorithm != "both" or args.fixed or args.mode != "sampled" or args.csv:
+            raise ToolchainError("--algorithm, --fixed, --mode and --csv need a PLANT; without one "
+                                 "simulate runs the headline job")
+        from studies.headline import headline
+        headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
+        return
+    from .outputs import staged
+    from .simulate import simulate
+    algorithms = ["exact", "approximated"] if args.algorithm == "both" else [args.algorithm]
+    cfg = cfgmod.load(args.plant, args.config_dir)
+    if not cfg["model"].get("transmissions") and args.algorithm == "both":
+        algorithms = ["exact"]                  # a rigid plant has no approximated algorithm
+    runs = [simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode,
+                     config_dir=args.config_dir) for a in algorithms]
+    name = cfg["name"]
+    with staged(args.out) as tmp:
+        files = []
+        for r in runs:
+            stem = f"{name}_{r.algorithm}_{'adaptive' if r.adaptive else 'fixed'}_{r.mode}"
+            files += [p.name for p in r.save(tmp / f"{stem}.npz", csv=args.csv)]
+            r.plot(tmp / f"{stem}.png")
+            files.append(f"{stem}.png")
+    print(f"{'run':<40}{'max |e| last 10 %':>20}{'peak |u|':>28}  p_hat(T)")
+    for r in runs:
+        last = r.t >= 0.9 * r.T
+        e = float(abs(r.link_error[last]).max())
+        peak = ", ".join(f"{v:.3g}" for v in abs(r.u).max(axis=0))
+        ph = ", ".join(f"{v:.5g}" for v in r.p_hat[-1]) if r.adaptive else "-"
+        label = f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})"
+        print(f"{label:<40}{e:>20.3e}{peak:>28}  {ph}")
+    print(f"T = {runs[0].T:g} s, h = {runs[0].h:g} s; wrote " + ", ".join(f"{args.out}/{f}" for f in files))
+
+
+def cmd_clean(args):
+    from .library import clean
+    removed = clean(keep=max(args.keep, 1))
+    print(f"removed {len(removed)} superseded librar{'y' if len(removed) == 1 else 'ies'}")
 
 
 def cmd_figures(args):
@@ -37,9 +73,14 @@ def cmd_gains(args):
     from studies.gains import lqr_gains
     g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
                   q0=args.q0)
-    print(f"{args.plant}: Lambda = {[round(x, 4) for x in g['Lambda']]}, "
-          f"kappa = {[round(x, 4) for x in g['kappa']]}")
-    print(f"how: {g['how']}")
+    if not g["equilibrium"]:
+        print(f"note: q0 = {args.q0} is not an equilibrium: no input holds the plant at rest there "
+              f"(the undriven coordinates feel {g['residual']:.3g} N or Nm); the linearization is "
+              "about a point the plant does not stay at", file=sys.stderr)
+    print(f"# {args.plant}: {g['how']}")
+    print("# paste into [gains.fixed] or [gains.adaptive] of the plant's TOML")
+    print(f"Lambda = [{', '.join(f'{x:.6g}' for x in g['Lambda'])}]")
+    print(f"kappa = [{', '.join(f'{x:.6g}' for x in g['kappa'])}]")
 
 
 def cmd_export(args):
@@ -68,14 +109,26 @@ def main(argv=None):
                                  "compile and simulate controllers of robots with elastic joints.")
     ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
     sub = ap.add_subparsers(dest="cmd", required=True)
+    cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
+    cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
+    cl.set_defaults(func=cmd_clean)
     g = sub.add_parser("generate", help="derive, generate C and compile the plants' libraries")
     g.add_argument("plants", nargs="*", help="plant names (default: all configs)")
     g.set_defaults(func=cmd_generate)
-    s = sub.add_parser("simulate", help="the headline case: adaptive ACTCRC of the flexible "
-                       "TR-robot from m_e1_hat = 0, exact and approximated")
-    s.add_argument("--T", type=float, default=60.0, help="simulated time [s] (default 60)")
-    s.add_argument("--h", type=float, default=1e-3, help="step [s] (default 1e-3)")
+    s = sub.add_parser("simulate", help="simulate a plant (without PLANT: the headline job, adaptive "
+                       "ACTCRC of the flexible TR-robot from m_e1_hat = 0, exact and approximated)")
+    s.add_argument("plant", nargs="?", help="a plant name under configs/plants or a path to a TOML file")
+    s.add_argument("--algorithm", choices=["exact", "approximated", "both"], default="both")
+    kind = s.add_mutually_exclusive_group()
+    kind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")
+    kind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
+    s.add_argument("--mode", choices=["sampled", "continuous", "deployed"], default="sampled")
+    s.add_argument("--T", type=float, default=None, help="simulated time [s] (default: the TOML's [simulation])")
+    s.add_argument("--h", type=float, default=None, help="step [s] (default: the TOML's [simulation])")
     s.add_argument("--out", default="results", help="output folder (default results/)")
+    s.add_argument("--csv", action="store_true", help="also write each run as CSV")
+    s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
+                   help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
     f.add_argument("only", nargs="*", help="experiment ids (default: all)")

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import ctypes
 import os
+import re
+import shutil
+import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -131,14 +134,50 @@ def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=No
     return library_for(cfg, out_dir, log, estimate, measurement), cfg
 
 
+KEEP = 3          # libraries of one plant and options kept when a new one is built
+
+
 def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="plant") -> Library:
-    """The library of a loaded config, built first if missing or stale."""
+    """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
     dest, fp = library_dir(cfg, out, estimate, measurement=measurement)
     if not is_valid(dest, fp):
         from codegen.build import build_config      # SymPy only when something must be generated
+        stem = dest.name[:-17]
+        older = _siblings(out, stem)
+        why = ("library damaged" if dest.exists() else
+               "model, options or generator changed" if older else "no library yet")
+        print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
         dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement)
+        prune(out, stem, keep=KEEP)
     return _load(str(dest), fp)
+
+
+def _siblings(out: Path, stem: str) -> list[Path]:
+    pat = re.compile(re.escape(stem) + r"-[0-9a-f]{16}\Z")
+    try:
+        return [d for d in Path(out).iterdir() if d.is_dir() and pat.match(d.name)]
+    except OSError:
+        return []
+
+
+def prune(out, stem: str, keep: int = KEEP) -> list[Path]:
+    """Remove all but the ``keep`` newest libraries of one plant and options; returns the removed."""
+    dirs = sorted(_siblings(Path(out), stem), key=lambda d: d.stat().st_mtime_ns, reverse=True)
+    for d in dirs[keep:]:
+        shutil.rmtree(d, ignore_errors=True)
+    return dirs[keep:]
+
+
+def clean(out_dir=None, keep: int = 1) -> list[Path]:
+    """``actcrc clean``: keep the ``keep`` newest libraries of each plant and options."""
+    out = generated_dir(out_dir)
+    stems = {d.name[:-17] for d in out.iterdir() if d.is_dir() and re.search(r"-[0-9a-f]{16}\Z", d.name)} \
+        if out.is_dir() else set()
+    removed = []
+    for stem in sorted(stems):
+        removed += prune(out, stem, keep)
+    return removed
 
 
 @lru_cache(maxsize=None)

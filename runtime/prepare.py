@@ -122,7 +122,7 @@ def _gains(cfg, meta, spec: RunSpec) -> dict:
 
 
 def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
-    """x0 of docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
+    """x0 of docs/docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
     config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row."""
     meta, sig = s.lib.meta, s.signature
     coords = meta["coordinates"]

@@ -88,6 +88,21 @@ class Run:
     plant_params: dict = field(default_factory=dict)    # the true plant's
     gains: dict = field(default_factory=dict)
     saturation: dict = field(default_factory=dict)
+    lib_dir: str = ""
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    def plot(self, path=None):
+        """The run's figure (matplotlib): see :func:`runtime.plot.plot_run`."""
+        from .plot import plot_run
+        return plot_run(self, path)
+
+    def save(self, path, csv=False):
+        """Write the run as a self-describing compressed NPZ (and a CSV beside it)."""
+        from .results import save_run
+        return save_run(self, path, csv=csv)
 
     @property
     def state_names(self):
@@ -201,7 +216,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     rows = int(info[0])
     result = Run(spec.plant, spec.algorithm, spec.adaptive, opts.mode, h, np.arange(rows) * h,
                  X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
-                 s.plant_params, s.gains, s.saturation)
+                 s.plant_params, s.gains, s.saturation, str(s.lib.dir))
     status = s.lib.status[int(info[1])]
     if status != "ok":
         _raise_stop(s, opts, result, status, int(info[2]), rows, N, X, Y)

@@ -614,15 +614,21 @@ def exact_vs_approximated(exp, out, T=None):
     v = {"h": hs}
     rows = []
     algs = (("exact", "exact", "sampled"), ("approximated", "approximated", "sampled"),
-            ("continuous", "exact", "continuous"))
+            ("continuous", "exact", "continuous"), ("deployed exact", "exact", "deployed"),
+            ("deployed approximated", "approximated", "deployed"))
     for adaptive in (False, True):
         key = "adaptive" if adaptive else "fixed"
         res = {name: [] for name, _, _ in algs}
+        gap = {"exact": [], "approximated": []}     # max |q_l deployed - q_l sampled| over the run
         for h in hs:
+            runs_h = {}
             for name, alg, mode in algs:
-                r = simulate(exp.plant, alg, adaptive, T=T, h=h, mode=mode)
+                r = runs_h[name] = simulate(exp.plant, alg, adaptive, T=T, h=h, mode=mode)
                 links = r.meta["links"]
                 res[name].append(steady(r, per_link=True))
+            for alg in gap:
+                a, b = runs_h[alg], runs_h[f"deployed {alg}"]
+                gap[alg].append(np.abs(a.link_error - b.link_error).max(axis=0))
         lh = np.log(hs)
         d = {}
         for name in res:
@@ -632,6 +638,21 @@ def exact_vs_approximated(exp, out, T=None):
         ap, ex, co = (np.array(res[n]) for n in ("approximated", "exact", "continuous"))
         d["ratio"] = (ap / ex).tolist()
         d["ratio_to_continuous"] = (ap / co).tolist()
+        for alg, G in gap.items():
+            G = np.array(G)
+            d[f"deployed_gap_{alg}"] = G.tolist()
+            d[f"order_deployed_gap_{alg}"] = [            # None: round-off, no order to fit
+                float(np.polyfit(lh, np.log(G[:, j]), 1)[0]) if G[:, j].min() > 1e-12 else None
+                for j in range(G.shape[1])]
+            dep = np.array(res[f"deployed {alg}"])
+            for i, h in enumerate(hs):
+                rows.append((f"{key}, {alg}, h = {h * 1e3:g} ms: max |q_l deployed - q_l sampled| "
+                             "over the run, per link; steady error deployed",
+                             " / ".join(f"{x:.2e}" for x in G[i]) + "; " +
+                             " / ".join(f"{x:.2e}" for x in dep[i])))
+            rows.append((f"{key}, {alg}: order in h of the deployed - sampled difference",
+                         " / ".join("round-off" if x is None else f"{x:.2f}"
+                                    for x in d[f"order_deployed_gap_{alg}"])))
         v[key] = d
         for i, h in enumerate(hs):
             for j, c in enumerate(links):
@@ -656,7 +677,12 @@ def exact_vs_approximated(exp, out, T=None):
           f"{np.mean(f['order_continuous']):.1f} in h (non-adaptive); against it the sampled "
           f"approximated error is {np.array(f['ratio_to_continuous'])[i1].min():.1e} times larger or more. "
           "In the adaptive runs the continuous error no longer falls with h: the estimates are still "
-          "converging at T.")
+          "converging at T. The deployed controller (its own states advanced by Euler at the "
+          "samples, as exported to C) moves the links exactly as the sampled mode does in the "
+          f"non-adaptive runs (at most {np.max(f['deployed_gap_exact']):.0e} apart: the integrated "
+          "link references q_lr cancel from u, since q_mr - q_er does not contain q_er), and by "
+          f"an amount of order {np.mean(v['adaptive']['order_deployed_gap_exact']):.2f} in h in the "
+          "adaptive ones, where the Euler step of p_hat is what differs.")
 
     def draw(path):
         import matplotlib
@@ -664,7 +690,8 @@ def exact_vs_approximated(exp, out, T=None):
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
         for a, key in zip(ax, ("fixed", "adaptive")):
-            for name, mk in (("exact", "o-"), ("approximated", "s--"), ("continuous", "^:")):
+            for name, mk in (("exact", "o-"), ("approximated", "s--"), ("continuous", "^:"),
+                             ("deployed exact", "x-."), ("deployed approximated", "+-.")):
                 E = np.array(v[key][name])
                 for j, c in enumerate(links):
                     a.loglog(hs, E[:, j], mk, label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
@@ -714,7 +741,7 @@ def model_based(exp, out, T=None):
     st = ("With the true parameters the model-based measurements equal the ideal ones; from "
           f"m_e1_hat = 0 the adaptive model-based loop diverges at t = {diverged_at:.3f} s ({msg[:80]}...), "
           "while the ideal one converges: qd_mr must be the true derivative of q_mr for the Lyapunov "
-          "argument, as conventions.md says.")
+          "argument, as docs/conventions.md says.")
     return Outcome(exp, v, rows, _verdict(ok), st, _figure({"ideal": ideal, "model-based, fixed": fixed},
                                                          _fig_path(out, exp)))
 

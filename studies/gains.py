@@ -36,13 +36,14 @@ def linearize(plant: str, q0=None, config_dir=None):
     pt = {**at, **dict(zip(u, u0))}
     A = np.array(f.jacobian(x).subs(pt), dtype=float)
     B = np.array(f.jacobian(u).subs(pt), dtype=float)
-    return A, B, model
+    residual = float(np.abs(D @ u0 - g0).max())     # > 0: no input holds the plant at rest there
+    return A, B, model, residual
 
 
 def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None) -> dict:
     """Lambda (per link) and kappa (per coordinate) from an LQR design of the linearization."""
     import control
-    A, B, model = linearize(plant, q0=q0, config_dir=config_dir)
+    A, B, model, residual = linearize(plant, q0=q0, config_dir=config_dir)
     n = len(model.coordinates)
     Q = np.diag([q_weight if c in model.links else 1.0 for c in model.coordinates] + [1.0] * n)
     R = r_weight * np.eye(B.shape[1])
@@ -55,7 +56,8 @@ def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None)
         kappa.append(float(abs(L[j, n + i])))
         if c in model.links:
             Lam.append(float(abs(L[j, i]) / max(abs(L[j, n + i]), 1e-12)))
-    return {"Lambda": Lam, "kappa": kappa, "L": L, "A": A, "B": B,
+    return {"Lambda": Lam, "kappa": kappa, "L": L, "A": A, "B": B, "residual": residual,
+            "equilibrium": residual <= 1e-9 * max(1.0, float(np.abs(A).max())),
             "how": f"LQR of the plant linearized at rest at q0 = {list(q0) if q0 is not None else 0}, Q = diag({q_weight:g} on link positions, "
                    f"1 elsewhere), R = {r_weight:g} I; kappa = velocity gain, "
                    "Lambda = position gain / velocity gain of the coordinate's input row"}

@@ -28,9 +28,7 @@ def summary(run: Run, window: float = 5.0) -> dict:
 
 
 def _save_npz(path: Path, run: Run):
-    np.savez_compressed(path, t=run.t, x=run.x, u=run.u, y=run.y, q_d=run.q_d,
-                        state_names=run.state_names, y_names=run.y_names,
-                        input_names=run.input_names, p_true=run.p_true)
+    run.save(path)
 
 
 def plot_runs(runs: dict, out: Path, k: float):
@@ -66,7 +64,7 @@ def plot_runs(runs: dict, out: Path, k: float):
     return path
 
 
-def headline(T=60.0, h=1e-3, out=Path("results"), config_dir=None):
+def headline(T=None, h=None, out=Path("results"), config_dir=None):
     """Run the headline case and report it (prints; returns the runs)."""
     with staged(out) as tmp:
         return _headline(T, h, Path(out), tmp, config_dir)
@@ -91,6 +89,7 @@ def _headline(T, h, out: Path, tmp: Path, config_dir):
                     f"{s['e_last_max'].max():>17.3e}{ph:>28}{k * s['spring_defl_peak']:>17.2f}"
                     f"{s['u_peak'][0]:>16.2f}{s['u_peak'][1]:>17.2f}{1e3 * s['wall']:>11.1f}")
     p_true = " ".join(f"{v:.4f}" for v in runs["exact"].p_true)
+    T, h = runs["exact"].T, runs["exact"].h
     text = (f"Adaptive ACTCRC, flexible TR-robot, m_e1_hat(0) = 0, T = {T:g} s, h = {h:g} s "
             f"(sampled, held input)\n" + "\n".join(rows) + f"\ntrue p = [{p_true}]\n")
     print(text, end="")

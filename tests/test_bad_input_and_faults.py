@@ -109,7 +109,7 @@ def test_bound_violation_stops_with_time_signal_and_partial_run():
 
 
 def test_diverging_run_is_reported_not_returned():
-    """Lambda = 8 with the adaptive Gamma overflows at 1 ms (conventions.md)."""
+    """Lambda = 8 with the adaptive Gamma overflows at 1 ms (docs/conventions.md)."""
     with pytest.raises(SimulationError, match="at t = ") as exc:
         runtime.simulate("flexible_tr", "exact", True, T=20.0,
                          gains={"Lambda": [8.0, 8.0], "Gamma": [1e5, 1e5, 1e5]})

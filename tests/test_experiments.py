@@ -119,6 +119,11 @@ def test_4_7_to_4_10_orders_and_ratios(tmp_path_factory):
     assert np.all((0.8 < ratio[:, 0]) & (ratio[:, 0] < 1.25))   # q_s: same error
     assert np.all(ratio[:, 1] < 0.5)                            # q_e: approximated smaller
     assert np.min(f["ratio_to_continuous"]) > 1e3
+    for alg in ("exact", "approximated"):
+        # non-adaptive: q_lr cancels from u, so the Euler step of the deployed controller
+        # changes nothing but round-off; adaptive: the Euler step of p_hat, first order in h
+        assert np.max(f[f"deployed_gap_{alg}"]) < 1e-12
+        assert all(0.8 < o < 1.2 for o in v["adaptive"][f"order_deployed_gap_{alg}"]), alg
 
 
 def test_report_lists_every_experiment(tmp_path, tmp_path_factory):

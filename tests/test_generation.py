@@ -24,8 +24,10 @@ def test_generation_is_byte_identical_across_processes(tmp_path):
                        cwd=ROOT, env=env, check=True)
     (da,), (db,) = list(a.iterdir()), list(b.iterdir())
     assert da.name == db.name
-    names = sorted(p.name for p in da.iterdir())
-    assert {"flexible_tr.c", "flexible_tr.h", "loops.c", "meta.json", "libflexible_tr.so"} <= set(names)
+    names = sorted(str(p.relative_to(da)) for p in da.rglob("*") if p.is_file())
+    assert names == sorted(str(p.relative_to(db)) for p in db.rglob("*") if p.is_file())
+    assert {"flexible_tr.c", "flexible_tr.h", "loops.c", "meta.json", "libflexible_tr.so",
+            "deploy/exact_adaptive/controller.c"} <= set(names)
     for n in names:
         assert filecmp.cmp(da / n, db / n, shallow=False), n
 

@@ -1,4 +1,4 @@
-"""The four plants of the thesis come out term by term as in conventions.md."""
+"""The four plants of the thesis come out term by term as in docs/conventions.md."""
 import sympy as sp
 
 from conftest import derived
