@@ -220,11 +220,14 @@ def _variant_functions(vname, d, cprog, dprog):
     """(functions, step functions) of one variant: controller, dynamics and RK4 steps."""
     ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
     dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
+    extra = []
+    if "WtW" in cprog.outputs:         # the regressor's excitation along a run (identifiability)
+        extra.append(program_function(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"]))
     steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False)]
     if d.v.algorithm == "exact":     # four controllers per step: inline only while small
         steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,
                               inline=ctrl.n_instructions() < INLINE_LIMIT))
-    return [ctrl, dynf] + steps, steps
+    return [ctrl, dynf] + extra + steps, steps
 
 
 def _signature(prog) -> dict:

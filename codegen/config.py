@@ -195,6 +195,12 @@ def _check_model_tables(model: dict, where: str):
             raise ConfigError(f"{where}: '{key}' must be an array of tables ([[model.{key}]])")
         for i, b in enumerate(items):
             check_keys(b, allowed, f"{where} {what} {b.get('name', i)!s}")
+    driven = set(model.get("inputs", {}).values())
+    elastic = {tr.get("link") for tr in model.get("transmissions", [])}
+    undriven = [c for c in model.get("coordinates", []) if c not in driven and c not in elastic]
+    if undriven:
+        raise ConfigError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
+                          "no input drives them and no transmission ends on them")
     traj = model.get("trajectory", {})
     check_keys(traj, _TRAJECTORY, f"{where} [model.trajectory]")
     for key in ("define", "desired"):

@@ -322,6 +322,10 @@ class Derivation:
             prog.block_output("xc_dot", self.own_rate_blocks())
         else:
             prog.block_output("meas", self.meas_blocks())
+            if v.adaptive:            # the excitation of the estimates: W_r^T W_r at (t, x)
+                q_r, qd_r, qdd_r = self._full_refs()
+                W, _ = self.par.regressor(qd_r, qdd_r, q_r)
+                prog.outputs["WtW"] = W.T * W
         if v.algorithm == "approximated":
             z_next = [self.qd[i] for i in self.li] + self.mr[1] + [1]
             prog.block_output("z_next", [(blk, names, z_next[a:a + len(names)]) for (blk, names, _), a

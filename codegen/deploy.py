@@ -38,6 +38,11 @@ def _doc(block, name):
     return _DOC[block].format(n=name)
 
 
+def _finite_sum(terms) -> str:
+    """A C expression that is 0 if every term is finite and NaN otherwise (straight-line)."""
+    return " + ".join(f"({v} - {v})" for v in terms) or "0.0"
+
+
 def _fields(rows):
     return "\n".join(f"  double {f};{' ' * max(1, 22 - len(f))}/* {d} */" for f, d in rows)
 
@@ -128,7 +133,11 @@ class DeployedVariant:
                      if self.exact else "  meas[0] = 0.0;"),
             advance="\n".join([f"  s->{n} = xn[{k}];" for k, (_, n, _) in enumerate(own)]
                               + [f"  s->{n} = zn[{i}];" for i, n in enumerate(mem)]),
-            own_offsets=", ".join(str(off) for _, _, off in own) or "0",
+            advance_xn="\n".join(f"  xn[{k}] = x[{off}] + h * xc[{k}];" for k, (_, _, off) in enumerate(own)),
+            check_in=_finite_sum(["t"] + [f"q[{i}]" for i in range(c["nq"])] + [f"qd[{i}]" for i in range(c["nq"])]
+                                 + ([f"meas[{i}]" for i in range(2 * nl)] if self.exact else [])),
+            check_out=_finite_sum([f"uu[{i}]" for i in range(nu)] + [f"zn[{i}]" for i in range(len(mem))]
+                                  + [f"xn[{i}]" for i in range(len(own))]),
             init=self._init_lines())
         return render("deploy/controller.c", **c, **lines, nx=sum(len(n) for _, n in self.sig["x"]),
                       nz=len(mem), nth=len(theta_rows), nmeas=2 * nl if self.exact else 0,

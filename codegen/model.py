@@ -168,6 +168,10 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
     desired = _desired(traj, coords, params, tpars, syms, expr, where)
     m = PlantModel(name, coords, params, known, unknown, dict(inputs), kinetic, potential,
                    trans, lumped, tpars, desired, syms)
+    undriven = [c for c in m.links if c not in m.elastic_links and c not in inputs.values()]
+    if undriven:
+        raise ModelError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
+                         "no input drives them and no transmission ends on them")
     missing = [c for c in m.links if c not in desired]
     if missing:
         if not traj.get("desired"):

@@ -54,6 +54,25 @@ def cmd_simulate(args):
         label = f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})"
         print(f"{label:<40}{e:>20.3e}{peak:>28}  {ph}")
     print(f"T = {runs[0].T:g} s, h = {runs[0].h:g} s; wrote " + ", ".join(f"{args.out}/{f}" for f in files))
+    for r in runs:
+        if r.adaptive:
+            ex = r.excitation()
+            print(f"excitation of the estimates ({r.algorithm}): eigenvalues of sum W_r^T W_r h = "
+                  f"[{', '.join(f'{v:.3g}' for v in ex['eigenvalues'])}], condition {ex['condition']:.3g}")
+            for d in ex["unexcited"]:
+                print(f"warning: the run does not excite the estimate direction {d}: that combination "
+                      "of parameters is not identifiable from this motion (its estimate wanders)",
+                      file=sys.stderr)
+
+
+def cmd_sweep(args):
+    from studies.sweep import load_sweep, run_sweep, summarize
+    s = load_sweep(args.file)
+    print(f"{len(s.runs)} runs of {s.plant} ({', '.join(s.variables) or 'no variables'})", flush=True)
+    rows = run_sweep(s, args.out, scheduler=args.scheduler, workers=args.workers)
+    path = summarize(s, rows, args.out)
+    ok = sum(r["status"] == "ok" for r in rows)
+    print(f"{ok} of {len(rows)} runs ok; wrote {Path(args.out) / 'runs.parquet'} and {path}")
 
 
 def cmd_clean(args):
@@ -109,6 +128,12 @@ def main(argv=None):
                                  "compile and simulate controllers of robots with elastic joints.")
     ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
     sub = ap.add_subparsers(dest="cmd", required=True)
+    sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
+    sw.add_argument("file", help="sweep file (TOML)")
+    sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")
+    sw.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    sw.set_defaults(func=cmd_sweep)
     cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
     cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
     cl.set_defaults(func=cmd_clean)

@@ -89,6 +89,30 @@ class Run:
     gains: dict = field(default_factory=dict)
     saturation: dict = field(default_factory=dict)
     lib_dir: str = ""
+    variant: str = ""
+    theta: np.ndarray = field(default=None, repr=False)
+
+    def excitation(self, rel: float = 1e-6) -> dict:
+        """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples
+        (the regressor along the run). Returns M, its eigenvalues (ascending), condition
+        number, and ``unexcited``: eigen-directions (as {estimate: weight}) whose eigenvalue is
+        below ``rel`` times the largest, i.e. combinations of parameters the run cannot learn."""
+        from .library import _load
+        if not self.adaptive:
+            raise ConfigError("excitation() is for adaptive runs (they have estimates)")
+        lib = _load(self.lib_dir, self.meta["fingerprint"])
+        n, r = len(self.t), len(self.meta["p"])
+        f = lib.mapped(f"wtw_{self.variant}", n)
+        z = np.zeros((self.signature.z.size, n))
+        WtW = np.array(f(self.t.reshape(1, -1), self.x.T, z, self.theta, self.h)).reshape(r, n, r)
+        M = WtW.sum(axis=1) * self.h
+        ev, vec = np.linalg.eigh(0.5 * (M + M.T))
+        top = max(float(ev[-1]), 1e-300)
+        names = self.meta["p"]
+        weak = [{nm: round(float(w), 4) for nm, w in zip(names, vec[:, k]) if abs(w) > 1e-3}
+                for k in range(r) if ev[k] < rel * top]
+        return {"M": M, "eigenvalues": ev, "condition": top / max(float(ev[0]), 1e-300),
+                "unexcited": weak}
 
     @property
     def T(self) -> float:
@@ -216,7 +240,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     rows = int(info[0])
     result = Run(spec.plant, spec.algorithm, spec.adaptive, opts.mode, h, np.arange(rows) * h,
                  X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
-                 s.plant_params, s.gains, s.saturation, str(s.lib.dir))
+                 s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta)
     status = s.lib.status[int(info[1])]
     if status != "ok":
         _raise_stop(s, opts, result, status, int(info[2]), rows, N, X, Y)
@@ -251,4 +275,23 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
     reason = {"non_finite": "became non-finite", "bound": f"exceeded the bound {limit:g}",
               "eval_error": "could not be evaluated"}[status]
     raise SimulationError(f"{where}: {what} {reason} at t = {rows * h:.6g} s; the run before it is "
-                          "kept in .result", result)
+                          "kept in .result" + _step_hint(s, h), result)
+
+
+def _step_hint(s: Prepared, h: float) -> str:
+    """A sentence if h is longer than a tenth of the plant's fastest elastic period (at rest)."""
+    meta = s.lib.meta
+    n = len(meta["coordinates"])
+    H, _, _, K = (np.array(a) for a in s.lib.function("model")(
+        np.zeros(n), np.zeros(n), [s.plant_params[p] for p in meta["parameters"]]))
+    try:
+        w2 = np.linalg.eigvals(np.linalg.solve(H, K)).real
+    except np.linalg.LinAlgError:
+        return ""
+    if w2.max() <= 0:
+        return ""
+    period = 2 * np.pi / np.sqrt(w2.max())
+    if h > period / 10:
+        return (f". The step h = {h:g} s is longer than a tenth of the fastest elastic period "
+                f"({period:.3g} s at rest): the step is likely too large")
+    return ""

@@ -164,41 +164,75 @@ def rel_err(a, b):
 
 # -- figures ---------------------------------------------------------------------------
 
-def _figure(runs: dict, path: Path, spring=False, extra=None):
+def _robust_ylim(ax, arrays, t, include=()):
+    """y-limits of the run after its first tenth, so a start transient does not flatten the rest."""
+    late = t >= t[0] + 0.1 * (t[-1] - t[0])
+    vals = np.concatenate([np.ravel(a[late]) for a in arrays] + [np.ravel(include)])
+    vals = vals[np.isfinite(vals)]
+    if vals.size:
+        lo, hi = np.percentile(vals, [0.5, 99.5])
+        pad = 0.15 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
+        ax.set_ylim(lo - pad, hi + pad)
+
+
+def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
+    """The catalog's figure of an experiment: one colour per run, one line style per signal."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    path = _fig_path(out, exp)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    styles = ["-", "--", ":", "-."]
     any_adaptive = any(r.adaptive for r in runs.values())
     n = 2 + any_adaptive + bool(spring)
     fig, ax = plt.subplots(n, 1, figsize=(10, 2.6 * n), sharex=True, constrained_layout=True)
-    k = 0
+    col = {label: colors[i % len(colors)] for i, label in enumerate(runs)}
     for label, r in runs.items():
-        ax[0].semilogy(r.t, np.abs(r.link_error).max(axis=1) + 1e-16, label=label)
-    ax[0].set(ylabel="max |q_ld - q_l|", title=path.stem)
+        ax[0].semilogy(r.t, np.abs(r.link_error).max(axis=1) + 1e-16, color=col[label], label=label)
+    ax[0].set(ylabel="max |q_ld - q_l|\n[m] or [rad]")
     k = 1
     if any_adaptive:
+        est = []
         for label, r in runs.items():
             if r.adaptive:
                 for j, p in enumerate(r.meta["p"]):
-                    ax[k].plot(r.t, r.p_hat[:, j], label=f"{p}_hat, {label}")
+                    ax[k].plot(r.t, r.p_hat[:, j], color=col[label], ls=styles[j % 4],
+                               label=label if j == 0 else None)
                     ax[k].axhline(r.p_true[j], color="k", lw=0.5, ls=":")
-        ax[k].set(ylabel="estimates")
+                est.append(r.p_hat)
+                names = r.meta["p"]
+        true = np.concatenate([r.p_true for r in runs.values() if r.adaptive])
+        big = max(float(np.nanmax(np.abs(e))) for e in est)
+        if big > 20 * np.abs(true).max():        # wound-up estimates: log beyond twice the truth
+            ax[k].set_yscale("symlog", linthresh=2 * float(np.abs(true).max()))
+        else:
+            _robust_ylim(ax[k], est, next(iter(runs.values())).t, true)
+        for j, p in enumerate(names):                  # the line styles' key
+            ax[k].plot([], [], color="k", ls=styles[j % 4], label=f"{p}_hat")
+        ax[k].plot([], [], color="k", ls=":", lw=0.5, label="true values")
+        ax[k].set(ylabel="estimates\n(units of p)")
         k += 1
     for label, r in runs.items():
         for j, u in enumerate(r.input_names):
-            ax[k].plot(r.t, r.u[:, j], label=f"{u}, {label}")
-    ax[k].set(ylabel="inputs")
-    ax[k].set_yscale("symlog", linthresh=10)
+            ax[k].plot(r.t, r.u[:, j], color=col[label], ls=styles[j % 4], lw=1.0,
+                       label=label if j == 0 else None)
+    inputs = next(iter(runs.values())).input_names
+    _robust_ylim(ax[k], [r.u for r in runs.values()], next(iter(runs.values())).t)
+    ax[k].set(ylabel="inputs (held)\n[N] or [Nm]")
+    for j, u in enumerate(inputs):
+        ax[k].plot([], [], color="k", ls=styles[j % 4], label=u)
+    ax[k].set_title("the axis shows the run after its first tenth", fontsize=8, loc="left")
     k += 1
     if spring:
         for label, r in runs.items():
-            ax[k].plot(r.t, spring_torque(r), label=label)
-        ax[k].set(ylabel="z_e = k (q_m - q_e) [Nm]")
+            ax[k].plot(r.t, spring_torque(r), color=col[label], label=label)
+        ax[k].set(ylabel=spring_label(next(iter(runs.values()))).replace(" (", "\n("))
         ax[k].set_yscale("symlog", linthresh=1)
     ax[-1].set_xlabel("t [s]")
     for a in ax:
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7, loc="upper right")
+        a.legend(fontsize=7, loc="upper right", ncol=2)
+    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
     if extra:
         extra(fig, ax)
     return _save(fig, path)
@@ -236,7 +270,7 @@ def rigid_adaptive(exp, out, T=None):
             ("true p", np.array2string(ad.p_true, precision=4))]
     st = (f"True m_e1 {v['steady_true']:.1e}, 5 m_e1 {v['steady_5m']:.1e} (far above 1e-4), "
           f"adaptive {v['steady_adaptive']:.1e} with estimates within {100 * v['p_err_adaptive']:.2f} %.")
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp)))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out))
 
 
 def mass_gamma(exp, out, T=None):
@@ -274,7 +308,7 @@ def mass_gamma(exp, out, T=None):
           f"|e| within {max(pt) - min(pt):.3f} s; proper ends at {v['proper_final']:.3f}; too low at "
           f"{v['low_final']:.2f}. Not PE: the error goes to {v['nonpe_error']:.0e} while m_hat stops at "
           f"{v['nonpe_final']:.2f} (the thesis's 8.3 depends on its unknown trajectory and gains).")
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp)))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out))
 
 
 def free_response(exp, out, T=None):
@@ -410,7 +444,7 @@ def rigid_on_flexible(exp, out, T=None):
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(2, 1, figsize=(10, 5), sharex=True, constrained_layout=True)
         ax[0].semilogy(tt, np.abs(e) + 1e-16)
-        ax[0].set(ylabel="|q_ed - q_e|", title="rigid control law on two masses and a spring")
+        ax[0].set(ylabel="|q_ed - q_e| [m]", title=f"{exp.id}: {exp.title}")
         ax[1].plot(tt, np.array(us).ravel())
         ax[1].set(ylabel="u [N]", xlabel="t [s]")
         ax[1].set_yscale("symlog", linthresh=10)
@@ -430,7 +464,7 @@ def two_mass_ctcrc(exp, out, T=None):
     st = (f"True k: {v['steady_true']:.1e}; 5 k: {v['steady_5k']:.1e}, larger but small "
           "(of the order of the thesis's tolerance 1e-4).")
     return Outcome(exp, v, rows, _verdict(ok, v["steady_5k"] < 1e-2), st,
-                   _figure(runs, _fig_path(out, exp), spring=True))
+                   _figure(runs, exp, out, spring=True))
 
 
 def ctcrc(exp, out, T=None):
@@ -451,7 +485,7 @@ def ctcrc(exp, out, T=None):
         ins.set_title("last 10 s", fontsize=7)
         ins.tick_params(labelsize=6)
     return Outcome(exp, v, rows, _verdict(ok), st,
-                   _figure(runs, _fig_path(out, exp), spring=True, extra=extra))
+                   _figure(runs, exp, out, spring=True, extra=extra))
 
 
 def actcrc(exp, out, T=None):
@@ -463,7 +497,7 @@ def actcrc(exp, out, T=None):
             ("p_hat(T)", np.array2string(r.p_hat[-1], precision=4)),
             ("max relative estimate error", f"{v['p_err']:.2e}")]
     st = f"p_hat(T) within {100 * v['p_err']:.2f} % of [15, 3.5, 3]; tracking error {v['steady']:.1e}."
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp), spring=True))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out, spring=True))
 
 
 def lambda_influence(exp, out, T=None):
@@ -474,7 +508,7 @@ def lambda_influence(exp, out, T=None):
     rows = [("time until max |e| < 1e-3 for good, Lambda = 0.5 I [s]", f"{v['settle_05']:.2f}"),
             ("the same, Lambda = 8 I [s]", f"{v['settle_8']:.2f}")]
     st = f"Convergence below 1e-3 takes {v['settle_05']:.1f} s with 0.5 I against {v['settle_8']:.1f} s with 8 I."
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp)))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out))
 
 
 def kappa_influence(exp, out, T=None):
@@ -489,7 +523,7 @@ def kappa_influence(exp, out, T=None):
     rows = [("time until max |ed_r| < 1 % of its start, kappa = 10 [s]", f"{t10:.3f}"),
             ("the same, kappa = 250 [s]", f"{t250:.3f}")]
     st = f"ed_r decays to 1 % in {t250:.2f} s with kappa = 250 against {t10:.2f} s with kappa = 10."
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp)))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out))
 
 
 def soft_spring(exp, out, T=None):
@@ -515,7 +549,7 @@ def soft_spring(exp, out, T=None):
            f"t = 0, {peaks[labs[0]][0]:.0f} N in both runs, which k does not enter"
            if same_us and not ok_f else "") + ".")
     return Outcome(exp, v, rows, _verdict(ok_f and ok_a, ok_f or ok_a), st,
-                   _figure(runs, _fig_path(out, exp), spring=True))
+                   _figure(runs, exp, out, spring=True))
 
 
 def varying_mass(exp, out, T=None):
@@ -542,7 +576,7 @@ def varying_mass(exp, out, T=None):
         for label, r in runs.items():
             (name, (a, w)), = spec_of(exp, label)["plant_variation"].items()
             ax[1].plot(r.t, true_p_of_t(r, name, a, w)[:, 2], "k--", lw=0.6)
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp), extra=extra))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out, extra=extra))
 
 
 def saturation(exp, out, T=None):
@@ -587,7 +621,7 @@ def saturation(exp, out, T=None):
                f"{steady(sat10):.1e} saturated, and {steady(free10):.1e} even unsaturated (too slow "
                "for the weak excitation of the circle).")
     return Outcome(exp, v, rows, _verdict(ok, any(tracked.values())), st,
-                   _figure(runs, _fig_path(out, exp)))
+                   _figure(runs, exp, out))
 
 
 def stiffness_estimate(exp, out, T=None):
@@ -603,7 +637,7 @@ def stiffness_estimate(exp, out, T=None):
             ("max |z_e| in the last 10 s [Nm]", f"{v['spring_last10']:.2f}")]
     st = (f"Tracking to {v['steady']:.1e} with limited flexibility, while k_hat ends at "
           f"{v['k_hat_final']:.0f}, not {k:g} (not persistently exciting).")
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, _fig_path(out, exp), spring=True))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out, spring=True))
 
 
 def exact_vs_approximated(exp, out, T=None):
@@ -695,7 +729,8 @@ def exact_vs_approximated(exp, out, T=None):
                 E = np.array(v[key][name])
                 for j, c in enumerate(links):
                     a.loglog(hs, E[:, j], mk, label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
-            a.set(xlabel="h [s]", ylabel="max |e|, last 10 s", title=key)
+            a.set(xlabel="h [s]", ylabel="max |e|, last 10 s [m] or [rad]",
+                  title=f"{exp.id}: {'non-adaptive' if key == 'fixed' else 'adaptive'}")
             a.grid(True, which="both", alpha=0.3)
             a.legend(fontsize=7)
         return _save(fig, path)
@@ -718,7 +753,7 @@ def lqr_gains(exp, out, T=None):
     st = (f"The LQR-derived gains track to {v['steady']:.1e}: a usable starting point, "
           "as the thesis says; the thesis's hand-tuned gains do better.")
     return Outcome(exp, v, rows, _verdict(ok, True), st,
-                   _figure({"LQR gains": r}, _fig_path(out, exp), spring=True))
+                   _figure({"LQR gains": r}, exp, out, spring=True))
 
 
 def model_based(exp, out, T=None):
@@ -743,7 +778,7 @@ def model_based(exp, out, T=None):
           "while the ideal one converges: qd_mr must be the true derivative of q_mr for the Lyapunov "
           "argument, as docs/conventions.md says.")
     return Outcome(exp, v, rows, _verdict(ok), st, _figure({"ideal": ideal, "model-based, fixed": fixed},
-                                                         _fig_path(out, exp)))
+                                                         exp, out))
 
 
 ANALYSES = {f.__name__: f for f in (model_based, 

@@ -45,8 +45,7 @@ int ${P}_step_y(const ${P}_params* p, ${P}_state* s, double t,
   casadi_int iw[${sz_iw}];
   casadi_real w[${sz_w}];
   double th[NTH], x[NX], z[NZ + 1], zn[NZ + 1], meas[NMEAS + 1], uu[${M}_NU], yy[${M}_NY + 1],
-         xc[NXC + 1], xn[NXC + 1], h = s->h;
-  static const int own[NXC + 1] = {${own_offsets}};
+         xc[NXC + 1], xn[NXC + 1], h = s->h, chk;
   int i;
   if (!(h > 0.0) || !isfinite(h)) return ${M}_BAD_SAMPLE_PERIOD;
   theta_of(p, th);
@@ -55,15 +54,14 @@ ${z_of}
 ${meas_of}
   /* the measurements; the own states are finite (checked when committed), and a non-finite
      parameter shows in the results */
-  if (!isfinite(t) || !all_finite(q, ${M}_NQ) || !all_finite(qd, ${M}_NQ) || !all_finite(meas, NMEAS))
-    return ${M}_NON_FINITE_INPUT;
+  chk = ${check_in};              /* v - v: 0 if v is finite, NaN for NaN and inf */
+  if (chk != chk) return ${M}_NON_FINITE_INPUT;
   arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = meas; arg[4] = th; arg[5] = &h;
   res[0] = uu; res[1] = yy; res[2] = zn; res[3] = xc;
   if (${P}_dctrl(arg, res, iw, w, 0)) return ${M}_NON_FINITE_RESULT;
-  if (!all_finite(uu, ${M}_NU) || !all_finite(zn, NZ) || !all_finite(xc, NXC))
-    return ${M}_NON_FINITE_RESULT;
-  for (i = 0; i < NXC; ++i) xn[i] = x[own[i]] + h * xc[i];
-  if (!all_finite(xn, NXC)) return ${M}_NON_FINITE_RESULT;
+${advance_xn}
+  chk = ${check_out};
+  if (chk != chk) return ${M}_NON_FINITE_RESULT;
   /* commit: the held input, clipped to the actuator limits, and the Euler step of the states */
   for (i = 0; i < ${M}_NU; ++i) {
     double m = th[NTH - ${M}_NU + i];

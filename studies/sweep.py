@@ -1,0 +1,421 @@
+"""Sweeps and Monte Carlo studies of ``simulate()``, on a local or an existing Dask cluster.
+
+A sweep file (TOML) names a plant, the algorithms and adaptive flags, ``T`` and ``h``,
+fixed overrides (``[set]``), a full-factorial ``[grid]`` and seeded ``[random]`` draws of
+any argument of :func:`runtime.simulate`, addressed by dotted names (``plant_params.k``,
+``gains.Gamma``, ``saturation.u_s``, ``h``, ``p_hat0``). Runs are the product
+algorithm x adaptive x grid x draws; every run is validated before any runs.
+
+Results go to ``DIR/runs.parquet``, one row per run keyed by a hash of its arguments and
+the library; a sweep that is interrupted resumes (finished runs are kept). ``summary.md``
+and plots are written beside it.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from codegen.config import ConfigError, check_keys, config_path, is_real
+
+_TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random"}
+_MAPPINGS = {"params", "plant_params", "gains", "saturation", "trajectory", "plant_variation"}
+_SCALARS = {"T", "h", "bound", "input_bound"}
+_VECTORS = {"p_hat0", "q0", "qd0"}
+_DISTRIBUTIONS = {"uniform", "normal", "lognormal", "choice"}
+
+
+@dataclass
+class Sweep:
+    """A validated sweep: the plant, its config's text, and the runs as simulate() arguments."""
+    plant: str
+    config_text: str
+    seed: int | None
+    variables: list[str]                 # dotted names that vary (grid, then random)
+    grid: list[str] = field(default_factory=list)
+    runs: list[dict] = field(default_factory=list)     # {"key", "algorithm", "adaptive", "vars", "kw"}
+    path: Path | None = None
+
+
+def _where(path, key):
+    return f"{path} [{key}]" if key else str(path)
+
+
+def _variable(name: str, where: str):
+    """Split and check a dotted name: (argument, element or None)."""
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}: variable names must be strings, got {name!r}")
+    head, _, tail = name.partition(".")
+    if head in _MAPPINGS and tail and "." not in tail:
+        return head, tail
+    if not tail and (head in _SCALARS or head in _VECTORS or head == "mode"):
+        return head, None
+    raise ConfigError(f"{where}: unknown variable {name!r}; use one of {sorted(_SCALARS | _VECTORS)}, "
+                      f"'mode' or '<{'|'.join(sorted(_MAPPINGS))}>.<name>'")
+
+
+def _values(v, where):
+    if not isinstance(v, list) or not v:
+        raise ConfigError(f"{where}: expected a non-empty list of values, got {v!r}")
+    return v
+
+
+def _draw(rng, spec, n, where):
+    if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in _DISTRIBUTIONS:
+        raise ConfigError(f"{where}: expected one of {{ {', '.join(sorted(_DISTRIBUTIONS))} = [...] }}, "
+                          f"got {spec!r}")
+    (kind, args), = spec.items()
+    if kind == "choice":
+        opts = _values(args, f"{where} choice")
+        return [opts[i] for i in rng.integers(0, len(opts), n)]
+    if not isinstance(args, list) or len(args) != 2 or not all(is_real(a) for a in args):
+        raise ConfigError(f"{where}: {kind} needs two numbers, got {args!r}")
+    a, b = map(float, args)
+    if kind == "uniform":
+        if not a < b:
+            raise ConfigError(f"{where}: uniform needs [low, high] with low < high, got {args!r}")
+        return rng.uniform(a, b, n).tolist()
+    if b <= 0:
+        raise ConfigError(f"{where}: {kind} needs a positive spread, got {args!r}")
+    return (rng.normal(a, b, n) if kind == "normal" else rng.lognormal(a, b, n)).tolist()
+
+
+def _apply(kw: dict, name: str, value):
+    head, tail = name.partition(".")[0], name.partition(".")[2]
+    if tail:
+        kw.setdefault(head, {})[tail] = value
+    else:
+        kw[head] = value
+
+
+def load_sweep(path) -> Sweep:
+    """Parse and validate a sweep file; every run is checked against the plant before any runs."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"sweep file {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return make_sweep(data, path)
+
+
+def make_sweep(data: dict, path="sweep") -> Sweep:
+    """A :class:`Sweep` from the parsed table of a sweep file."""
+    check_keys(data, _TOP, str(path))
+    if "plant" not in data:
+        raise ConfigError(f"{path}: missing key 'plant'")
+    cfg_file = config_path(data["plant"])
+    algorithms = data.get("algorithm", ["exact"])
+    algorithms = [algorithms] if isinstance(algorithms, str) else _values(algorithms, _where(path, "algorithm"))
+    adaptive = data.get("adaptive", [False])
+    adaptive = [adaptive] if isinstance(adaptive, bool) else _values(adaptive, _where(path, "adaptive"))
+    for a in adaptive:
+        if not isinstance(a, bool):
+            raise ConfigError(f"{path}: adaptive must be true or false, got {a!r}")
+    base = {k: data[k] for k in ("T", "h", "mode") if k in data}
+    for name, v in data.get("set", {}).items():
+        _variable(name, _where(path, "set"))
+        _apply(base, name, v)
+    grid = data.get("grid", {})
+    if not isinstance(grid, dict):
+        raise ConfigError(f"{path} [grid]: must be a table")
+    if "grid" in data and not grid:
+        raise ConfigError(f"{path} [grid]: is empty; give each variable a list of values")
+    for name, vals in grid.items():
+        _variable(name, _where(path, "grid"))
+        _values(vals, f"{_where(path, 'grid')} {name!r}")
+    rnd = dict(data.get("random", {}))
+    seed = None
+    draws = [{}]
+    if rnd:
+        n, seed = rnd.pop("n", None), rnd.pop("seed", None)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise ConfigError(f"{path} [random]: 'n' must be a positive integer, got {n!r}")
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise ConfigError(f"{path} [random]: 'seed' must be an integer, got {seed!r}")
+        if not rnd:
+            raise ConfigError(f"{path} [random]: no variables to draw")
+        rng = np.random.default_rng(seed)
+        cols = {}
+        for name, spec in rnd.items():
+            _variable(name, _where(path, "random"))
+            cols[name] = _draw(rng, spec, n, f"{_where(path, 'random')} {name!r}")
+        draws = [{name: cols[name][k] for name in cols} for k in range(n)]
+    names = list(grid) + list(rnd)
+    sweep = Sweep(Path(cfg_file).stem, Path(cfg_file).read_text(), seed, names, list(grid),
+                  path=Path(cfg_file))
+    combos = list(itertools.product(*grid.values())) if grid else [()]
+    for alg, ad, combo, draw in itertools.product(algorithms, adaptive, combos, draws):
+        vars_ = {**dict(zip(grid, combo)), **draw}
+        kw = json.loads(json.dumps(base))
+        for name, v in vars_.items():
+            _apply(kw, name, v)
+        sweep.runs.append({"algorithm": alg, "adaptive": ad, "vars": vars_, "kw": kw})
+    _validate(sweep)
+    return sweep
+
+
+def _validate(sweep: Sweep):
+    """Prepare every run in the client (builds the library once): bad values end here."""
+    import runtime
+    from runtime.simulate import steps_of
+    for r in sweep.runs:
+        kw = dict(r["kw"])
+        opts = {k: kw.pop(k) for k in ("T", "h", "mode", "p_hat0", "q0", "qd0", "bound", "input_bound")
+                if k in kw}
+        try:
+            s = runtime.prepare(str(sweep.path), r["algorithm"], r["adaptive"], **kw)
+            o = runtime.SimOptions(**opts)
+            sim = s.cfg.get("simulation", {})
+            steps_of(o.T if o.T is not None else sim.get("T", 10.0), o.h if o.h is not None else sim.get("h", 1e-3))
+            runtime.initial_state(s, o.q0, o.qd0, o.p_hat0)
+            from runtime.prepare import check_trajectory
+            check_trajectory(s, o.T if o.T is not None else sim.get("T", 10.0))
+        except runtime.ToolchainError as exc:
+            raise ConfigError(f"sweep run {r['algorithm']}/{'adaptive' if r['adaptive'] else 'fixed'} "
+                              f"{r['vars']}: {exc}") from None
+        except TypeError as exc:
+            raise ConfigError(f"sweep run {r['vars']}: {exc}") from None
+        r["key"] = hashlib.sha256(json.dumps(
+            {"fp": s.lib.meta["fingerprint"], "alg": r["algorithm"], "ad": r["adaptive"], "kw": r["kw"]},
+            sort_keys=True).encode()).hexdigest()[:20]
+
+
+# -- running ------------------------------------------------------------------------------
+
+def _config_dir_for(name: str, text: str) -> str:
+    """A worker-local folder holding the sweep's plant file (workers may be on other machines)."""
+    import tempfile
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    d = Path(tempfile.gettempdir()) / f"actcrc-sweep-configs-{os.getuid()}" / digest
+    f = d / f"{name}.toml"
+    if not f.exists() or f.read_text() != text:
+        d.mkdir(parents=True, exist_ok=True)
+        tmp = d / f".{name}.{os.getpid()}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, f)
+    return str(d)
+
+
+def run_batch(plant: str, config_text: str, runs: list[dict]) -> list[dict]:
+    """Simulate a batch of runs (in a worker); returns one result row per run."""
+    import runtime
+    cdir = _config_dir_for(plant, config_text)
+    rows = []
+    for r in runs:
+        kw = dict(r["kw"])
+        t0 = time.perf_counter()
+        row = {"key": r["key"], "algorithm": r["algorithm"], "adaptive": r["adaptive"], **r["vars"]}
+        try:
+            run = runtime.simulate(plant, r["algorithm"], r["adaptive"], config_dir=cdir, **kw)
+            row["status"] = "ok"
+        except runtime.SimulationError as err:
+            run = err.result
+            row["status"] = str(err).split(": ", 1)[-1].split("; the run before")[0]
+        except runtime.ToolchainError as err:
+            run = None
+            row["status"] = f"error: {err}"
+        row.update(_measures(run))
+        row["wall_s"] = time.perf_counter() - t0
+        rows.append(row)
+    return rows
+
+
+def _measures(run) -> dict:
+    out = {}
+    if run is None or len(run.t) == 0:
+        return {"final_error": math.nan}
+    last = run.t >= 0.9 * run.T
+    e = np.abs(run.link_error[last])
+    out["final_error"] = float(np.nanmax(e)) if e.size else math.nan
+    for j, u in enumerate(run.input_names):
+        out[f"peak_{u}"] = float(np.nanmax(np.abs(run.u[:, j])))
+    for j, p in enumerate(run.meta["p"]):
+        out[f"p_hat.{p}"] = float(run.p_hat[-1, j]) if run.adaptive else math.nan
+    return out
+
+
+def _client(scheduler=None, workers=None):
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler, timeout="20s"), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _read_table(path: Path):
+    import pyarrow.parquet as pq
+    return pq.read_table(path).to_pylist() if path.exists() else []
+
+
+def _write_table(path: Path, rows: list[dict], seed):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    cols = sorted({k for r in rows for k in r}, key=lambda c: (c not in ("key", "algorithm", "adaptive"), c))
+    table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
+    table = table.append_column("seed", pa.array([seed] * len(rows), pa.int64())) \
+        if "seed" not in cols else table
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progress=True) -> list[dict]:
+    """Run the missing runs of ``sweep`` on Dask; write ``out/runs.parquet``; returns all rows."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "runs.parquet"
+    done = {r["key"]: r for r in _read_table(path)}
+    todo = [r for r in sweep.runs if r["key"] not in done]
+    rows = [done[r["key"]] for r in sweep.runs if r["key"] in done]
+    if todo:
+        client, cluster = _client(scheduler, workers)
+        try:
+            nw = max(len(client.scheduler_info()["workers"]), 1)
+            size = batch or max(1, min(50, math.ceil(len(todo) / (4 * nw))))
+            batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+            from dask.distributed import as_completed
+            futures = [client.submit(run_batch, sweep.plant, sweep.config_text, b, pure=False)
+                       for b in batches]
+            bar = _progress(len(todo), progress)
+            last_flush = time.monotonic()
+            try:
+                for fut in as_completed(futures):
+                    new = fut.result()
+                    rows += new
+                    bar(len(new))
+                    if time.monotonic() - last_flush > 0.5:
+                        _write_table(path, _strip(rows), sweep.seed)
+                        last_flush = time.monotonic()
+            finally:
+                _write_table(path, _strip(rows), sweep.seed)
+                bar(0, close=True)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    order = {r["key"]: i for i, r in enumerate(sweep.runs)}
+    rows.sort(key=lambda r: order.get(r["key"], len(order)))
+    _write_table(path, _strip(rows), sweep.seed)
+    return _read_table(path)
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k != "seed"} for r in rows]
+
+
+def _progress(total, enabled):
+    from tqdm import tqdm
+    tty = sys.stderr.isatty()
+    bar = tqdm(total=total, unit="run", disable=not (enabled and tty))
+    state = {"n": 0, "next": 0.0}
+
+    def step(k, close=False):
+        state["n"] += k
+        bar.update(k)
+        if enabled and not tty and (close or time.monotonic() > state["next"]):
+            print(f"{state['n']}/{total} runs", file=sys.stderr, flush=True)
+            state["next"] = time.monotonic() + 5.0
+        if close:
+            bar.close()
+    return step
+
+
+# -- reporting ------------------------------------------------------------------------------
+
+def summarize(sweep: Sweep, rows: list[dict], out) -> Path:
+    """``summary.md`` and plots: final_error against each swept variable; its distribution."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    figs = []
+    groups = sorted({(r["algorithm"], r["adaptive"]) for r in rows})
+    scalar_vars = [v for v in sweep.variables if all(is_real(r.get(v)) for r in rows)]
+    for v in scalar_vars:
+        fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+        for g in groups:
+            pts = [(r[v], r["final_error"]) for r in rows if (r["algorithm"], r["adaptive"]) == g
+                   and r["status"] == "ok"]
+            if pts:
+                x, y = zip(*pts)
+                ax.scatter(x, y, s=14, label=f"{g[0]}, {'adaptive' if g[1] else 'fixed'}")
+        ax.set(xlabel=v, ylabel="final error [m] or [rad]\n(max |q_ld - q_l|, last 10 % of T)", yscale="log",
+               title=f"{sweep.plant}: final error against {v}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        name = f"final_error_vs_{v.replace('.', '_')}.png"
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        figs.append(name)
+    if len(sweep.variables) == 2 and sweep.seed is None and len(scalar_vars) == 2:
+        a, b = scalar_vars
+        for g in groups:
+            sub = [r for r in rows if (r["algorithm"], r["adaptive"]) == g]
+            xa, xb = sorted({r[a] for r in sub}), sorted({r[b] for r in sub})
+            if len(xa) * len(xb) > len(sub):
+                continue
+            Z = np.full((len(xb), len(xa)), np.nan)
+            for r in sub:
+                Z[xb.index(r[b]), xa.index(r[a])] = np.log10(r["final_error"]) if r["status"] == "ok" else np.nan
+            fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+            im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(len(xa)), [f"{x:g}" for x in xa])
+            ax.set_yticks(range(len(xb)), [f"{x:g}" for x in xb])
+            ax.set(xlabel=a, ylabel=b, title=f"log10 final error, {g[0]} {'adaptive' if g[1] else 'fixed'}")
+            fig.colorbar(im, ax=ax, label="log10 final error [m] or [rad]")
+            name = f"heatmap_{g[0]}_{'adaptive' if g[1] else 'fixed'}.png"
+            fig.savefig(out / name, dpi=90)
+            plt.close(fig)
+            figs.append(name)
+    if sweep.seed is not None:
+        fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+        for g in groups:
+            e = [r["final_error"] for r in rows if (r["algorithm"], r["adaptive"]) == g and r["status"] == "ok"]
+            if e:
+                ax.hist(np.log10(e), bins=20, alpha=0.6, label=f"{g[0]}, {'adaptive' if g[1] else 'fixed'}")
+        ax.set(xlabel="log10 final error [m] or [rad]", ylabel="runs",
+               title=f"{sweep.plant}: distribution of the final error (Monte Carlo, seed {sweep.seed})")
+        ax.legend(fontsize=8)
+        fig.savefig(out / "final_error_distribution.png", dpi=90)
+        plt.close(fig)
+        figs.append("final_error_distribution.png")
+    ok = [r for r in rows if r["status"] == "ok"]
+    lines = [f"# Sweep of `{sweep.plant}`", "",
+             f"{len(rows)} runs ({len(ok)} ok, {len(rows) - len(ok)} stopped); variables: "
+             f"{', '.join(f'`{v}`' for v in sweep.variables) or 'none'}"
+             + (f"; Monte Carlo seed {sweep.seed}" if sweep.seed is not None else "") + ".", "",
+             "| algorithm | adaptive | runs | ok | median final error | worst final error |", "|---|---|---|---|---|---|"]
+    for g in groups:
+        sub = [r for r in rows if (r["algorithm"], r["adaptive"]) == g]
+        e = [r["final_error"] for r in sub if r["status"] == "ok"]
+        lines.append(f"| {g[0]} | {g[1]} | {len(sub)} | {len(e)} | "
+                     f"{np.median(e) if e else math.nan:.3e} | {max(e) if e else math.nan:.3e} |")
+    bad = [r for r in rows if r["status"] != "ok"]
+    if bad:
+        lines += ["", "Stopped runs:", ""] + [f"- {r['algorithm']} {r['adaptive']} "
+                                              f"{ {v: r.get(v) for v in sweep.variables} }: {r['status']}"
+                                              for r in bad[:20]]
+    lines += [""] + [f"![{f}]({f})" for f in figs]
+    path = out / "summary.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def sweep(file, out="results/sweep", scheduler=None, workers=None, progress=True):
+    """Load, run (resuming) and summarize a sweep file; returns the rows of runs.parquet."""
+    s = load_sweep(file)
+    rows = run_sweep(s, out, scheduler=scheduler, workers=workers, progress=progress)
+    summarize(s, rows, out)
+    return rows

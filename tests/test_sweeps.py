@@ -1,0 +1,126 @@
+"""Sweeps and Monte Carlo on Dask: the same table locally and on a real cluster, resumption,
+diverging points as rows, bad sweep files refused in one line."""
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from studies.sweep import load_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+SMALL = '''plant = "flexible_tr"
+algorithm = ["exact", "approximated"]
+adaptive = [true]
+T = 0.5
+h = 1e-3
+[grid]
+"plant_params.m_e1" = [1.0, 3.0]
+[random]
+n = 2
+seed = 11
+"plant_params.k" = { uniform = [4000.0, 6000.0] }
+'''
+
+
+def _table(rows):
+    return sorted(({k: v for k, v in r.items() if k != "wall_s"} for r in rows), key=lambda r: r["key"])
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_sweep_on_a_real_cluster_gives_exactly_the_local_table(tmp_path):
+    f = _write(tmp_path / "s.toml", SMALL)
+    sweep = load_sweep(f)
+    assert len(sweep.runs) == 2 * 2 * 2
+    local = run_sweep(sweep, tmp_path / "local", workers=1, progress=False)
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
+    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], cwd=tmp_path, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(1.0)
+        for _ in range(2):
+            procs.append(subprocess.Popen([str(BIN / "dask"), "worker", addr, "--nworkers", "1",
+                                           "--nthreads", "1", "--no-dashboard"], cwd=ROOT, env=env,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from dask.distributed import Client
+        with Client(addr, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        remote = run_sweep(load_sweep(f), tmp_path / "remote", scheduler=addr, progress=False)
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+    assert _table(remote) == _table(local)
+    assert all(r["status"] == "ok" and r["seed"] == 11 for r in local)
+    assert {"final_error", "peak_u_s", "peak_u_e", "p_hat.m1", "plant_params.m_e1",
+            "plant_params.k", "algorithm", "adaptive", "status", "wall_s", "seed"} <= set(local[0])
+
+
+def test_a_killed_sweep_resumes_with_only_the_missing_runs(tmp_path):
+    f = _write(tmp_path / "s.toml", SMALL.replace("T = 0.5", "T = 30.0").replace("n = 2", "n = 10"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "sweep", str(f), "--out", str(out),
+                             "--workers", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "runs.parquet").exists():
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    import pyarrow.parquet as pq
+    first = pq.read_table(out / "runs.parquet").to_pylist()
+    total = len(load_sweep(f).runs)
+    assert 0 < len(first) < total
+    rows = run_sweep(load_sweep(f), out, workers=1, progress=False)
+    assert len(rows) == total and len({r["key"] for r in rows}) == total
+    kept = {r["key"]: r["wall_s"] for r in rows}
+    assert all(kept[r["key"]] == r["wall_s"] for r in first)       # finished runs were not rerun
+
+
+def test_a_diverging_point_is_a_row_not_an_exception(tmp_path):
+    f = _write(tmp_path / "s.toml", 'plant = "flexible_tr"\nadaptive = true\nT = 1.0\n[grid]\nh = [1e-3, 2e-2]\n')
+    rows = run_sweep(load_sweep(f), tmp_path / "o", workers=1, progress=False)
+    by_h = {r["h"]: r for r in rows}
+    assert by_h[1e-3]["status"] == "ok"
+    assert "exceeded the bound" in by_h[2e-2]["status"] and "at t =" in by_h[2e-2]["status"]
+
+
+@pytest.mark.parametrize("text, message", [
+    ('plant = "flexible_tr"\n[grid]\n"params.m_e1x" = [1.0]\n', "unknown key 'm_e1x'"),
+    ('plant = "flexible_tr"\n[grid]\n"masses.m_e1" = [1.0]\n', "unknown variable 'masses.m_e1'"),
+    ('plant = "flexible_tr"\n[grid]\n', "[grid]: is empty"),
+    ('plant = "flexible_tr"\n[grid]\n"plant_params.k" = []\n', "'plant_params.k': expected a non-empty list"),
+    ('plant = "flexible_tr"\n[random]\nn = 2\nseed = 1\n"plant_params.k" = { gauss = [1, 2] }\n',
+     "'plant_params.k': expected one of"),
+    ('plant = "flexible_tr"\n[random]\nn = 2\nseed = 1\n"plant_params.k" = { uniform = [2, 1] }\n',
+     "low < high"),
+    ('plant = "flexible_tr"\nalgorithms = ["exact"]\n', "unknown key 'algorithms'"),
+    ('plant = "flexible_tr"\n[grid]\n"plant_params.m_e1" = [-1.0]\n', "must be positive"),
+])
+def test_bad_sweep_files_are_refused_in_one_line_naming_the_key(tmp_path, text, message):
+    f = _write(tmp_path / "bad.toml", text)
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
