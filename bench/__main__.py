@@ -2,4 +2,5 @@ import sys
 
 from .benchmark import bench
 
-bench(quick="--quick" in sys.argv)
+if __name__ == "__main__":          # Dask's worker processes import this module again
+    bench(quick="--quick" in sys.argv)

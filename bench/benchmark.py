@@ -305,6 +305,36 @@ def bench_deployed(work, quick):
     return rows
 
 
+def bench_sweep(work, quick):
+    """A Monte Carlo sweep of the 10 s adaptive case on 1 and 2 local workers, against simulate()."""
+    from dask.distributed import Client, LocalCluster
+
+    from studies.sweep import make_sweep, run_sweep
+    n = 40 if quick else 1000
+    data = {"plant": "flexible_tr", "algorithm": "exact", "adaptive": True, "T": 10.0, "h": 1e-3,
+            "random": {"n": n, "seed": 1, "plant_params.m_e1": {"uniform": [1.0, 4.0]}}}
+    warm = {**data, "random": {**data["random"], "n": 4, "seed": 99}}
+    res = {"runs": n}
+    singles = []
+    for nw in (1, 2):
+        with LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+                Client(cl) as c:
+            run_sweep(make_sweep(warm), work / f"warm{nw}", client=c, progress=False)   # libraries loaded
+            sw = make_sweep(data)
+            # the plain run, measured beside the sweep (the cluster idle), so load hits both alike
+            singles.append(_median(lambda: _time(lambda: simulate("flexible_tr", "exact", True, T=10.0)),
+                                   3 if quick else 9))
+            t0 = time.perf_counter()
+            run_sweep(sw, work / f"sweep{nw}", client=c, progress=False)
+            res[f"workers_{nw}_s"] = time.perf_counter() - t0
+    single = res["simulate_s"] = statistics.median(singles)
+    res["per_run_1_s"] = res["workers_1_s"] / n
+    res["per_run_over_simulate"] = res["per_run_1_s"] / single
+    res["speedup_2"] = res["workers_1_s"] / res["workers_2_s"]
+    res["meets"] = res["per_run_over_simulate"] <= 1.2 and res["speedup_2"] >= 1.8
+    return res
+
+
 def bench_naive(runs, quick):
     Tn = 0.05 if quick else 1.0
     naive = Naive("flexible_tr", "exact", True)
@@ -421,6 +451,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["runs"] = bench_runs(work, quick)
         print("deployed controllers ...", flush=True)
         res["deployed"] = bench_deployed(work, quick)
+        print("sweeps ...", flush=True)
+        res["sweep"] = bench_sweep(work, quick)
         print("naive baselines ...", flush=True)
         res["naive"] = bench_naive(res["runs"], quick)
         print("generation ...", flush=True)
@@ -479,6 +511,15 @@ def markdown(res) -> str:
         L.append(f"| {r['algorithm']} | {r['step']:.0f} | {r['law']:.0f} | {r['step_over_law']:.2f} | "
                  f"{_yes(r['meets'])} | {r['sampled_ctrl']:.0f} | {1e3 * r['example_loop']:.1f} | "
                  f"{1e3 * r['runtime_sampled_loop']:.1f} | {1e3 * r['runtime_deployed']:.1f} |")
+    sw = res["sweep"]
+    L += ["", f"## Sweeps on Dask ({sw['runs']} Monte Carlo runs of the 10 s adaptive case, local cluster)", "",
+          "Wall time of `run_sweep` on a running local cluster whose workers have loaded the library "
+          "(cluster start-up, about 2 s, not included), against one plain `simulate()` of the same case.", "",
+          "| simulate() [ms] | 1 worker [s] | per run [ms] | per run / simulate() | target <= 1.2 | "
+          "2 workers [s] | speed-up | target >= 1.8 |", "|---|---|---|---|---|---|---|---|",
+          f"| {1e3 * sw['simulate_s']:.1f} | {sw['workers_1_s']:.2f} | {1e3 * sw['per_run_1_s']:.1f} | "
+          f"{sw['per_run_over_simulate']:.2f} | {_yes(sw['per_run_over_simulate'] <= 1.2)} | "
+          f"{sw['workers_2_s']:.2f} | {sw['speedup_2']:.2f} | {_yes(sw['speedup_2'] >= 1.8)} |"]
     nv = res["naive"]
     L += ["", f"## Against the naive baseline (SymPy lambdified to `math`, stepped from Python; "
           f"measured over {nv['simulated_s']:g} s of simulated time)", "",

@@ -197,8 +197,10 @@ def _check_model_tables(model: dict, where: str):
             check_keys(b, allowed, f"{where} {what} {b.get('name', i)!s}")
     driven = set(model.get("inputs", {}).values())
     elastic = {tr.get("link") for tr in model.get("transmissions", [])}
-    undriven = [c for c in model.get("coordinates", []) if c not in driven and c not in elastic]
-    if undriven:
+    coords = model.get("coordinates", [])
+    named = all(tr.get(k) in coords for tr in model.get("transmissions", []) for k in ("link", "motor"))
+    undriven = [c for c in coords if c not in driven and c not in elastic]
+    if undriven and named:              # (a transmission naming a non-coordinate: the model says so)
         raise ConfigError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
                           "no input drives them and no transmission ends on them")
     traj = model.get("trajectory", {})

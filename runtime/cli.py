@@ -75,6 +75,15 @@ def cmd_sweep(args):
     print(f"{ok} of {len(rows)} runs ok; wrote {Path(args.out) / 'runs.parquet'} and {path}")
 
 
+def cmd_tune(args):
+    from studies.tune import toml_snippet, tune
+    res = tune(args.file, args.out, scheduler=args.scheduler, workers=args.workers)
+    print(f"best J = {res['J']:.6g} (config's gains: {res['default_J']:.6g}) after {res['trials']} trials")
+    print("# tuned gains: paste into the plant's [gains.fixed] or [gains.adaptive]")
+    print(toml_snippet(res["gains"]))
+    print(f"wrote {res['report']}")
+
+
 def cmd_clean(args):
     from .library import clean
     removed = clean(keep=max(args.keep, 1))
@@ -134,6 +143,12 @@ def main(argv=None):
     sw.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
     sw.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
     sw.set_defaults(func=cmd_sweep)
+    tu = sub.add_parser("tune", help="tune Lambda, kappa, Gamma with Optuna (CMA-ES) on the sweep engine")
+    tu.add_argument("file", help="tune file (TOML)")
+    tu.add_argument("--out", default="results/tune", help="output folder; the study resumes from its study.db")
+    tu.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    tu.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    tu.set_defaults(func=cmd_tune)
     cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
     cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
     cl.set_defaults(func=cmd_clean)

@@ -271,8 +271,12 @@ def _write_table(path: Path, rows: list[dict], seed):
     os.replace(tmp, path)
 
 
-def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progress=True) -> list[dict]:
-    """Run the missing runs of ``sweep`` on Dask; write ``out/runs.parquet``; returns all rows."""
+def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progress=True,
+              client=None) -> list[dict]:
+    """Run the missing runs of ``sweep`` on Dask; write ``out/runs.parquet``; returns all rows.
+
+    ``client``: an existing ``dask.distributed.Client`` (else one is made: ``scheduler`` or a
+    local cluster of ``workers`` processes)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "runs.parquet"
@@ -280,7 +284,8 @@ def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progr
     todo = [r for r in sweep.runs if r["key"] not in done]
     rows = [done[r["key"]] for r in sweep.runs if r["key"] in done]
     if todo:
-        client, cluster = _client(scheduler, workers)
+        own = client is None
+        client, cluster = _client(scheduler, workers) if own else (client, None)
         try:
             nw = max(len(client.scheduler_info()["workers"]), 1)
             size = batch or max(1, min(50, math.ceil(len(todo) / (4 * nw))))
@@ -302,7 +307,8 @@ def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progr
                 _write_table(path, _strip(rows), sweep.seed)
                 bar(0, close=True)
         finally:
-            client.close()
+            if own:
+                client.close()
             if cluster is not None:
                 cluster.close()
     order = {r["key"]: i for i, r in enumerate(sweep.runs)}

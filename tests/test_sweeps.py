@@ -124,3 +124,53 @@ def test_bad_sweep_files_are_refused_in_one_line_naming_the_key(tmp_path, text, 
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
+
+
+TUNE = '''plant = "flexible_tr"
+algorithm = "exact"
+adaptive = true
+T = 2.0
+trials = TRIALS
+seed = 1
+[set]
+"saturation.u_s" = 15.0
+[[scenario]]
+"plant_params.m_e1" = 2.0
+[[scenario]]
+"plant_params.m_e1" = 3.0
+[bounds]
+Lambda = [0.5, 8.0]
+Gamma = [10.0, 5000.0]
+'''
+
+
+def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path):
+    f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "4"))
+    out = tmp_path / "tune"
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(out), "--workers", "1"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "Lambda = [" in r.stdout and "Gamma = [" in r.stdout and "kappa = [250, 250, 250]" in r.stdout
+    import optuna
+    study = optuna.load_study(study_name="flexible_tr-exact-adaptive", storage=f"sqlite:///{out / 'study.db'}")
+    assert len(study.trials) == 4
+    from studies.tune import tune
+    res = tune(_write(tmp_path / "t.toml", TUNE.replace("TRIALS", "6")), out, workers=1, progress=False)
+    assert res["trials"] == 6                     # resumed: two more, not six
+    best = min(t.value for t in optuna.load_study(study_name="flexible_tr-exact-adaptive",
+                                                  storage=f"sqlite:///{out / 'study.db'}").trials)
+    assert res["J"] == best and (out / "tune.md").read_text().count("| tuned |") == 2
+    for p in res["gains"]["Lambda"]:
+        assert 0.5 <= p <= 8.0
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("Lambda = [0.5, 8.0]", "Lambda = [8.0, 0.5]", "0 < low < high"),
+    ("Lambda = [0.5, 8.0]", "Lambdaa = [0.5, 8.0]", "unknown key 'Lambdaa'"),
+    ('"plant_params.m_e1" = 3.0', '"plant_param.m_e1" = 3.0', "unknown variable"),
+])
+def test_bad_tune_files_are_refused_in_one_line(tmp_path, old, new, message):
+    f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "2").replace(old, new))
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(tmp_path / "o")],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
