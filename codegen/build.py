@@ -7,7 +7,6 @@ leaves nothing that loads and two concurrent builds cannot corrupt each other.
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -25,6 +24,7 @@ from .deploy import DeployedVariant
 from .emit import Translator, program_function, rk4_step
 from .errors import ToolchainError
 from .names import step_name
+from .processes import pid_alive
 from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir,
                           library_options, write_meta)
 from .lagrange import derive
@@ -105,18 +105,8 @@ def remove_stale_temporaries(folder: Path):
     """Remove ``.tmp-<pid>-*`` build folders whose building process is gone (an interrupted build)."""
     for d in Path(folder).glob(".tmp-*"):
         pid = d.name.split("-")[1]
-        if not pid.isdigit() or not _alive(int(pid)):
+        if not pid.isdigit() or not pid_alive(int(pid)):
             shutil.rmtree(d, ignore_errors=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _publishable(tmp: Path):

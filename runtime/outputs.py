@@ -13,16 +13,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from codegen.errors import ConfigError
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+from codegen.processes import pid_alive
 
 
 def prepare_folder(out) -> Path:
@@ -36,7 +27,7 @@ def prepare_folder(out) -> Path:
         raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
     for d in out.glob(".staging-*"):
         pid = d.name.split("-")[1]
-        if not pid.isdigit() or not _alive(int(pid)):
+        if not pid.isdigit() or not pid_alive(int(pid)):
             shutil.rmtree(d, ignore_errors=True)
     return out
 

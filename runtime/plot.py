@@ -8,7 +8,7 @@ import numpy as np
 
 def spring_forces(run):
     """(N+1, n_transmissions) spring force on each motor, (K_k q)_motor, of the true plant."""
-    from .library import Library, _load
+    from .library import _load
     meta = run.meta
     if not meta.get("transmissions"):
         return None
@@ -23,7 +23,7 @@ def spring_forces(run):
     return q @ K[rows].T
 
 
-def _robust_ylim(ax, series, t, true=()):
+def robust_ylim(ax, series, t, true=()):
     """y-limits from the run after its first tenth (so a start transient does not squash it)."""
     late = t >= t[0] + 0.1 * (t[-1] - t[0])
     vals = np.concatenate([np.ravel(s[late]) for s in series] + [np.ravel(true)])
@@ -65,7 +65,7 @@ def plot_run(run, path=None):
                 ax["u"].axhline(sgn * run.saturation[u], color=col, ls=":", lw=0.8,
                                 label=f"limit of {u}" if sgn > 0 else None)
     ax["u"].set(ylabel="input (held)\n[N] or [Nm]")
-    _robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +
+    robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +
                  [-v for v in run.saturation.values()])
     if "p" in ax:
         for j, name in enumerate(meta["p"]):
@@ -73,7 +73,7 @@ def plot_run(run, path=None):
             ax["p"].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
             ax["p"].axhline(run.p_true[j], color=col, ls=":", lw=1.0, label=f"{name} true = {run.p_true[j]:.4g}")
         ax["p"].set(ylabel="estimates\n(units of p)")
-        _robust_ylim(ax["p"], [run.p_hat], t, run.p_true)
+        robust_ylim(ax["p"], [run.p_hat], t, run.p_true)
     if "spring" in ax:
         for j, (link, motor) in enumerate(meta["transmissions"]):
             ax["spring"].plot(t, springs[:, j], color=colors[j % len(colors)], lw=1.0,

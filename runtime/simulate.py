@@ -249,7 +249,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
 
 def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
     """The SimulationError (or ConfigError) that says why the compiled loop stopped."""
-    spec, sig, meta = s.spec, s.signature, s.lib.meta
+    spec, sig = s.spec, s.signature
     h, where = result.h, f"{spec.plant} {s.name} ({opts.mode})"
     if rows <= N:
         des = np.r_[sig.y.get(Y[rows], "q_ld"), sig.y.get(Y[rows], "qd_ld")]

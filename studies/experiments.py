@@ -17,6 +17,7 @@ from codegen.config import ROOT, ConfigError, check_keys
 
 from runtime import Run, initial_state, prepare, simulate
 from runtime.library import get_library
+from runtime.plot import robust_ylim as _robust_ylim
 
 CATALOG = ROOT / "configs" / "experiments.toml"
 _RUN_KEYS = {"label", "algorithm", "adaptive", "params", "plant_params", "gains", "saturation",
@@ -163,17 +164,6 @@ def rel_err(a, b):
 
 
 # -- figures ---------------------------------------------------------------------------
-
-def _robust_ylim(ax, arrays, t, include=()):
-    """y-limits of the run after its first tenth, so a start transient does not flatten the rest."""
-    late = t >= t[0] + 0.1 * (t[-1] - t[0])
-    vals = np.concatenate([np.ravel(a[late]) for a in arrays] + [np.ravel(include)])
-    vals = vals[np.isfinite(vals)]
-    if vals.size:
-        lo, hi = np.percentile(vals, [0.5, 99.5])
-        pad = 0.15 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
-        ax.set_ylim(lo - pad, hi + pad)
-
 
 def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
     """The catalog's figure of an experiment: one colour per run, one line style per signal."""

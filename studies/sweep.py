@@ -97,16 +97,20 @@ def _apply(kw: dict, name: str, value):
         kw[head] = value
 
 
-def load_sweep(path) -> Sweep:
-    """Parse and validate a sweep file; every run is checked against the plant before any runs."""
+def read_toml(path, what: str) -> dict:
+    """The table of a TOML file, or one clear error."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except OSError as exc:
-        raise ConfigError(f"sweep file {path}: {exc.strerror}") from None
+        raise ConfigError(f"{what} {path}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return make_sweep(data, path)
+
+
+def load_sweep(path) -> Sweep:
+    """Parse and validate a sweep file; every run is checked against the plant before any runs."""
+    return make_sweep(read_toml(path, "sweep file"), Path(path))
 
 
 def make_sweep(data: dict, path="sweep") -> Sweep:

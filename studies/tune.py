@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from codegen.config import ConfigError, check_keys, config_path, is_real
 
-from .sweep import _apply, _client, _config_dir_for, _variable
+from .sweep import _apply, _client, _config_dir_for, _variable, read_toml
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "trials", "seed", "set", "scenario", "bounds", "cost",
         "batch"}
@@ -31,12 +30,7 @@ _COST = {"error_weight", "input_weight", "penalty"}
 def load_tune(path) -> dict:
     """A validated tune file as a dict (plant file text, base kwargs, scenarios, bounds, cost)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"tune file {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "tune file")
     check_keys(data, _TOP, str(path))
     if "plant" not in data:
         raise ConfigError(f"{path}: missing key 'plant'")

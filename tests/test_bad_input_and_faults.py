@@ -1,6 +1,5 @@
 """Bad input gets the project's own error naming the problem; faults stop runs cleanly."""
 import math
-import shutil
 import subprocess
 import sys
 import time
@@ -10,25 +9,12 @@ import numpy as np
 import pytest
 
 import runtime
+from conftest import edit
 from codegen import config
 from codegen.errors import ConfigError, ModelError, SimulationError
 from codegen.fingerprint import is_valid, library_dir
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture
-def cfg_dir(tmp_path):
-    d = tmp_path / "configs"
-    shutil.copytree(ROOT / "configs" / "plants", d)
-    return d
-
-
-def edit(cfg_dir, plant, old, new):
-    p = cfg_dir / f"{plant}.toml"
-    text = p.read_text()
-    assert old in text
-    p.write_text(text.replace(old, new, 1))
 
 
 @pytest.mark.parametrize("old, new, message", [

@@ -1,6 +1,5 @@
 """The exported C controller: self-contained C99, what runs there is what was simulated."""
 import ctypes
-import shutil
 import subprocess
 import sys
 from pathlib import Path

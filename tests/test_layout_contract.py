@@ -3,7 +3,6 @@ the generated C header and the runtime; meta.json is covered by a checksum; the 
 stays thin."""
 import json
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path

@@ -1,7 +1,6 @@
 """Plant files and API values are data: parsed by the project's own grammar, never run;
 every bad input ends in one clear error (issue: plant files are data, never code)."""
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -15,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import runtime
+from conftest import edit
 from codegen import config
 from codegen.build import derive_plant
 from codegen.errors import ConfigError, ModelError
@@ -23,20 +23,6 @@ from runtime.outputs import staged
 
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "runtime.cli"]
-
-
-@pytest.fixture
-def cfg_dir(tmp_path):
-    d = tmp_path / "configs"
-    shutil.copytree(ROOT / "configs" / "plants", d)
-    return d
-
-
-def edit(cfg_dir, plant, old, new):
-    p = cfg_dir / f"{plant}.toml"
-    text = p.read_text()
-    assert old in text, old
-    p.write_text(text.replace(old, new, 1))
 
 
 def derive(cfg_dir, plant="flexible_tr"):
