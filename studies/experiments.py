@@ -712,17 +712,19 @@ def exact_vs_approximated(exp, out, T=None):
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+        fig, ax = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
+        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         for a, key in zip(ax, ("fixed", "adaptive")):
-            for name, mk in (("exact", "o-"), ("approximated", "s--"), ("continuous", "^:"),
-                             ("deployed exact", "x-."), ("deployed approximated", "+-.")):
+            for i, (name, mk) in enumerate((("exact", "o-"), ("approximated", "s--"), ("continuous", "^:"),
+                                            ("deployed exact", "x-."), ("deployed approximated", "+-."))):
                 E = np.array(v[key][name])
                 for j, c in enumerate(links):
-                    a.loglog(hs, E[:, j], mk, label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
+                    a.loglog(hs, E[:, j], mk, color=colors[2 * i + j],
+                             label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
             a.set(xlabel="h [s]", ylabel="max |e|, last 10 s [m] or [rad]",
                   title=f"{exp.id}: {'non-adaptive' if key == 'fixed' else 'adaptive'}")
             a.grid(True, which="both", alpha=0.3)
-            a.legend(fontsize=7)
+            a.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))
         return _save(fig, path)
     agrees = bool(np.all(np.array(f["ratio"]) > 3))
     return Outcome(exp, v, rows, _verdict(agrees, True), st, draw(_fig_path(out, exp)))
