@@ -126,9 +126,8 @@ def settle_time(run: Run, thr: float):
 
 def ed_r(run: Run, Lambda):
     """(N+1, n_links) reference velocity errors qd_lr - qd_l."""
-    n = len(run.meta["coordinates"])
     li = [run.meta["coordinates"].index(c) for c in run.meta["links"]]
-    q, qd = run.x[:, li], run.x[:, [n + i for i in li]]
+    q, qd = (run.signature.x.get(run.x, b)[:, li] for b in ("q", "qd"))
     return run.qd_d + np.asarray(Lambda) * (run.q_d - q) - qd
 
 
