@@ -1,6 +1,6 @@
-"""Command line: ``python -m runtime.cli {generate,simulate,show} ...``.
+"""Command line: ``python -m runtime.cli {generate,simulate,export,sweep,tune,figures,gains,show,clean}``.
 
-Errors of the project's own kind print one readable line and exit with code 2.
+Every error a user can cause prints one readable line and exits with code 2.
 """
 from __future__ import annotations
 
@@ -10,9 +10,6 @@ from pathlib import Path
 
 from codegen import config as cfgmod
 from codegen.errors import ToolchainError
-
-PLANTS = ["flexible_tr", "rigid_tr", "mass", "two_mass", "rr_elastic"]
-
 
 def cmd_generate(args):
     from codegen.build import build
@@ -137,21 +134,6 @@ def main(argv=None):
                                  "compile and simulate controllers of robots with elastic joints.")
     ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
-    sw.add_argument("file", help="sweep file (TOML)")
-    sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")
-    sw.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
-    sw.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
-    sw.set_defaults(func=cmd_sweep)
-    tu = sub.add_parser("tune", help="tune Lambda, kappa, Gamma with Optuna (CMA-ES) on the sweep engine")
-    tu.add_argument("file", help="tune file (TOML)")
-    tu.add_argument("--out", default="results/tune", help="output folder; the study resumes from its study.db")
-    tu.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
-    tu.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
-    tu.set_defaults(func=cmd_tune)
-    cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
-    cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
-    cl.set_defaults(func=cmd_clean)
     g = sub.add_parser("generate", help="derive, generate C and compile the plants' libraries")
     g.add_argument("plants", nargs="*", help="plant names (default: all configs)")
     g.set_defaults(func=cmd_generate)
@@ -193,6 +175,21 @@ def main(argv=None):
     sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
     sh.add_argument("--parameterization", choices=["lumped", "physical"], default=None)
     sh.set_defaults(func=cmd_show)
+    sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
+    sw.add_argument("file", help="sweep file (TOML)")
+    sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")
+    sw.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    sw.set_defaults(func=cmd_sweep)
+    tu = sub.add_parser("tune", help="tune Lambda, kappa, Gamma with Optuna (CMA-ES) on the sweep engine")
+    tu.add_argument("file", help="tune file (TOML)")
+    tu.add_argument("--out", default="results/tune", help="output folder; the study resumes from its study.db")
+    tu.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    tu.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    tu.set_defaults(func=cmd_tune)
+    cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
+    cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
+    cl.set_defaults(func=cmd_clean)
     args = ap.parse_args(argv)
     try:
         args.func(args)
