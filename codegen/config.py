@@ -45,14 +45,9 @@ def check_keys(table, allowed, where):
 
 
 def is_real(value) -> bool:
-    """A real number (Python or numpy integer or float), not a bool, a complex or a string."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, _np_bool()))
-
-
-def _np_bool():
-    import sys
-    np = sys.modules.get("numpy")
-    return np.bool_ if np is not None else bool
+    """A real number (Python or numpy integer or float), not a bool, a complex or a string
+    (numpy's bool_ is not a numbers.Real)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def number(value, where, positive=False, nonnegative=False):

@@ -171,7 +171,7 @@ class DeployedVariant:
             out.append("  }")
         return "\n".join(out)
 
-    def plant_sources(self, plant_dyn):
+    def plant_sources(self, plant_dyn, sense=None):
         c = self.common()
         P, M = self.P, self.M
         pp_rows = [(b, n) for b, names, _ in self._blocks("pp", self.pprog.signature) for n in names]
@@ -191,7 +191,6 @@ class DeployedVariant:
             src = {b: "pp" if b in ("plant", "vary_amp", "vary_omega") else "p" for b, _ in full}
             th = "\n".join(f"  th[{i}] = {src[b]}->{field(b, n)};" for i, (b, n) in enumerate(full))
             xs = "\n".join(f"  x[{off}] = s->{n};" for _, n, off in self.own_state())
-            sense = self.functions_cache[1][1]
             nx = sum(len(n) for _, n in self.sig["x"])
             sense_def = render("deploy/sense.c", P=P, M=M, nth=len(full), nx=nx, theta_of=th, x_of=xs,
                                nl=c["nl"], sz_arg=max(sense.sz_arg(), 5), sz_res=max(sense.sz_res(), 1),
@@ -227,7 +226,7 @@ class DeployedVariant:
     def write(self, folder: Path) -> list[str]:
         """Write the variant's deployable sources (and its loop) into ``folder``; returns the .c files."""
         folder.mkdir(parents=True, exist_ok=True)
-        ctrl_funcs, plant_funcs = self.functions_cache = self.functions()
+        ctrl_funcs, plant_funcs = self.functions()
         for name, funcs in ((f"{self.P}_ctrl_casadi", ctrl_funcs), (f"{self.P}_plant_casadi", plant_funcs)):
             cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
             for f in funcs:
@@ -238,7 +237,7 @@ class DeployedVariant:
         (folder / "controller.h").write_text(self.controller_h())
         (folder / "controller.c").write_text(
             self.controller_c(ctrl_funcs[0]).replace('"casadi_functions.h"', f'"{self.P}_ctrl_casadi.h"'))
-        h, c = self.plant_sources(plant_funcs[0])
+        h, c = self.plant_sources(*plant_funcs)
         (folder / "plant.h").write_text(h)
         (folder / "plant.c").write_text(c.replace('"casadi_functions.h"', f'"{self.P}_plant_casadi.h"'))
         (folder / "deployed_loop.c").write_text(self.loop_c())

@@ -121,6 +121,12 @@ def cmd_show(args):
                config_dir=args.config_dir))
 
 
+def _engine_args(parser):
+    """Where sweeps and tuning trials run: an existing Dask scheduler, or local workers."""
+    parser.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    parser.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+
+
 class _Parser(argparse.ArgumentParser):
     """Usage errors, too, end in one line and exit code 2 (``--help`` shows the usage)."""
 
@@ -178,14 +184,12 @@ def main(argv=None):
     sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
     sw.add_argument("file", help="sweep file (TOML)")
     sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")
-    sw.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
-    sw.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    _engine_args(sw)
     sw.set_defaults(func=cmd_sweep)
     tu = sub.add_parser("tune", help="tune Lambda, kappa, Gamma with Optuna (CMA-ES) on the sweep engine")
     tu.add_argument("file", help="tune file (TOML)")
     tu.add_argument("--out", default="results/tune", help="output folder; the study resumes from its study.db")
-    tu.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
-    tu.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    _engine_args(tu)
     tu.set_defaults(func=cmd_tune)
     cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
     cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
