@@ -25,13 +25,12 @@ from .emit import Translator, program_function, rk4_step, stage_rhs
 from .errors import ToolchainError
 from .names import step_name
 from .processes import pid_alive
-from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir,
+from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir, same_content,
                           library_options, write_meta)
 from .lagrange import derive
 from .model import parse_model
 from .regressor import parameterize
 
-GENERATED = cfgmod.ROOT / "generated"
 INLINE_LIMIT = 5000         # controller operations above which the continuous step calls it
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
@@ -75,9 +74,12 @@ def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
 
     ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
     """
-    dest, fp = library_dir(cfg, out_dir or GENERATED, estimate, only, measurement)
+    dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement)
     if is_valid(dest, fp):
         return dest
+    same = same_content(dest.parent, fp)          # the same model under another file name
+    if same is not None:
+        return same
     dest.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(dest.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{os.getpid()}-{dest.name}-", dir=dest.parent))
@@ -154,7 +156,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         "parameterization": par.kind, "p": par.names, "varying": model.unknown,
         "coordinates": model.coordinates, "links": model.links, "motors": model.motors,
         "transmissions": [[tr.link, tr.motor] for tr in model.transmissions],
-        "inputs": list(model.inputs), "parameters": model.parameters,
+        "inputs": list(model.inputs), "parameters": model.parameters, "units": model.units,
         "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
         "status": {k.lower(): v for k, v in STATUS.items()}, "header": f"{name}_loops.h",
     }

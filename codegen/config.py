@@ -21,9 +21,16 @@ from .errors import ConfigError
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = ROOT / "configs" / "plants"
 
+
+def generated_dir(out_dir=None) -> Path:
+    """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else generated/ (the one
+    place build and runtime read it from)."""
+    return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or ROOT / "generated")
+
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation"}
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
-          "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed"}
+          "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed", "units"}
+UNIT = re.compile(r"[A-Za-z0-9 ^*/.()_-]{1,24}\Z")      # a unit label: data, shown in figures
 _BODY = {"name", "mass", "position", "inertia", "angle"}
 _TRANSMISSION = {"link", "motor", "stiffness"}
 _TRAJECTORY = {"parameters", "signed", "define", "desired"}
@@ -32,7 +39,8 @@ NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _SIM = {"h", "T"}
 
 
-def _suggest(key, allowed):
+def suggest(key, allowed) -> str:
+    """" (did you mean 'x'?)" for the closest of ``allowed``, or ''."""
     close = difflib.get_close_matches(key, sorted(allowed), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
@@ -40,7 +48,7 @@ def _suggest(key, allowed):
 def check_keys(table, allowed, where):
     for key in table:
         if key not in allowed:
-            raise ConfigError(f"{where}: unknown key '{key}'{_suggest(key, allowed)}; "
+            raise ConfigError(f"{where}: unknown key '{key}'{suggest(key, allowed)}; "
                               f"allowed: {sorted(allowed)}")
 
 
@@ -105,7 +113,7 @@ def config_path(plant: str, config_dir=None) -> Path:
     path = d / f"{plant}.toml"
     if not path.is_file():
         names = sorted(f.stem for f in d.glob("*.toml"))
-        raise ConfigError(f"no plant '{plant}' in {d}{_suggest(plant, names)}; plants: {names}")
+        raise ConfigError(f"no plant '{plant}' in {d}{suggest(plant, names)}; plants: {names}")
     return path
 
 
@@ -168,7 +176,7 @@ def _load(path: str, mtime_ns: int, size: int) -> dict:
     check_keys(est, {"start"}, f"{where} [estimate]")
     for k, v in est.get("start", {}).items():
         if k not in params:
-            raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{_suggest(k, params)}")
+            raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{suggest(k, params)}")
         number(v, f"{where} [estimate.start] {k}", nonnegative=True)
     cfg["name"] = path.stem
     cfg["path"] = str(path)
@@ -180,7 +188,7 @@ def _check_model_tables(model: dict, where: str):
     for key in ("coordinates", "parameters", "known", "unknown", "signed", "gravity"):
         if key in model and not isinstance(model[key], list):
             raise ConfigError(f"{where}: '{key}' must be a list, got {model[key]!r}")
-    for key in ("inputs", "lumped", "trajectory"):
+    for key in ("inputs", "lumped", "trajectory", "units"):
         if key in model and not isinstance(model[key], dict):
             raise ConfigError(f"{where}: '{key}' must be a table, got {model[key]!r}")
     for key, allowed, what in (("bodies", _BODY, "body"), ("transmissions", _TRANSMISSION,
@@ -190,19 +198,53 @@ def _check_model_tables(model: dict, where: str):
             raise ConfigError(f"{where}: '{key}' must be an array of tables ([[model.{key}]])")
         for i, b in enumerate(items):
             check_keys(b, allowed, f"{where} {what} {b.get('name', i)!s}")
-    driven = set(model.get("inputs", {}).values())
-    elastic = {tr.get("link") for tr in model.get("transmissions", [])}
-    coords = model.get("coordinates", [])
-    named = all(tr.get(k) in coords for tr in model.get("transmissions", []) for k in ("link", "motor"))
-    undriven = [c for c in coords if c not in driven and c not in elastic]
-    if undriven and named:              # (a transmission naming a non-coordinate: the model says so)
-        raise ConfigError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
-                          "no input drives them and no transmission ends on them")
     traj = model.get("trajectory", {})
     check_keys(traj, _TRAJECTORY, f"{where} [model.trajectory]")
     for key in ("define", "desired"):
         if key in traj and not isinstance(traj[key], dict):
             raise ConfigError(f"{where} [model.trajectory]: '{key}' must be a table, got {traj[key]!r}")
+    _check_references(model, where)
+    driven = set(model.get("inputs", {}).values())
+    elastic = {tr.get("link") for tr in model.get("transmissions", [])}
+    undriven = [c for c in model.get("coordinates", []) if c not in driven and c not in elastic]
+    if undriven:
+        raise ConfigError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
+                          "no input drives them and no transmission ends on them")
+
+
+def _check_references(model: dict, where: str):
+    """The model's structure before anything derived from it (gain sizes, estimates): every
+    name a table refers to is declared, named with its key and value."""
+    coords, params = model.get("coordinates", []), model.get("parameters", [])
+    for key, names in (("coordinates", coords), ("parameters", params)):
+        if not all(isinstance(n, str) for n in names):
+            raise ConfigError(f"{where}: '{key}' must be a list of names, got {names!r}")
+    for u, c in model.get("inputs", {}).items():
+        if c not in coords:
+            raise ConfigError(f"{where} inputs: input '{u}' = {c!r} is not a coordinate"
+                              f"{suggest(str(c), coords)}; coordinates: {coords}")
+    for i, tr in enumerate(model.get("transmissions", [])):
+        for key in ("link", "motor"):
+            if key in tr and tr[key] not in coords:
+                raise ConfigError(f"{where} transmission {i + 1}: {key} = {tr[key]!r} is not a "
+                                  f"coordinate{suggest(str(tr[key]), coords)}; coordinates: {coords}")
+    for key in ("known", "unknown", "signed"):
+        for p in model.get(key, []):
+            if p not in params:
+                raise ConfigError(f"{where}: '{key}' names {p!r}, which is not a parameter"
+                                  f"{suggest(str(p), params)}; parameters: {params}")
+    named = set(coords) | set(params) | set(model.get("lumped", {})) | set(model.get("inputs", {}))
+    for n, u in model.get("units", {}).items():
+        if n not in named:
+            raise ConfigError(f"{where} units: {n!r} is not a coordinate, parameter, lumped parameter "
+                              f"or input{suggest(n, sorted(named))}")
+        if not isinstance(u, str) or not UNIT.match(u):
+            raise ConfigError(f"{where} units: {n} = {u!r} is not a unit label (up to 24 letters, "
+                              "digits, spaces and ^*/.()_-)")
+    for c in model.get("trajectory", {}).get("desired", {}):
+        if c not in coords:
+            raise ConfigError(f"{where} [model.trajectory] desired: {c!r} is not a coordinate"
+                              f"{suggest(c, coords)}; coordinates: {coords}")
 
 
 def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:

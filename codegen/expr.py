@@ -36,12 +36,17 @@ MAX_RATIONAL_DIGITS = 60  # digits of a folded rational's numerator and denomina
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
-def _sympy_names():
-    return {n for n in dir(sp) if not n.startswith("_")}
+# names become C identifiers of the exported controller (struct fields): C's keywords are refused
+C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern
+float for goto if inline int long register restrict return short signed sizeof static struct
+switch typedef union unsigned void volatile while""".split())
 
 
 def name_problem(name: str) -> str:
-    """Why ``name`` cannot be declared in a plant file ('' if it can)."""
+    """Why ``name`` cannot be declared in a plant file ('' if it can).
+
+    The grammar builds its own symbols and never looks a name up in SymPy, so SymPy's own
+    names (``I``, ``E``, ``N``, ``beta``, ...) are ordinary names here."""
     if not isinstance(name, str) or not NAME.match(name):
         return "is not a name (letters, digits and _, starting with a letter)"
     if "__" in name:
@@ -52,8 +57,8 @@ def name_problem(name: str) -> str:
         return "is the time"
     if name in FUNCTIONS or name in CONSTANTS:
         return "is a function or constant of the expression language"
-    if name in _sympy_names():
-        return "is one of SymPy's built-in names"
+    if name in C_KEYWORDS:
+        return "is a C keyword (names become identifiers of the generated C)"
     return ""
 
 

@@ -141,3 +141,13 @@ def is_valid(dest: Path, fp: str) -> bool:
 def _checksum_ok(lib, mtime_ns, size, expected) -> bool:
     """Checksum of a library file, cached while its size and times are unchanged."""
     return file_sha256(lib) == expected
+
+
+def same_content(out: Path, fp: str) -> Path | None:
+    """A valid library of fingerprint ``fp`` under any name: libraries are keyed by the model's
+    content (the fingerprint); the plant file's name only names them."""
+    try:
+        hits = sorted(d for d in Path(out).glob(f"*-{fp[:16]}") if d.is_dir())
+    except OSError:
+        return None
+    return next((d for d in hits if is_valid(d, fp)), None)

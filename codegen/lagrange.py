@@ -127,7 +127,7 @@ def check_positive_definite(dyn: Dynamics, values: dict, samples: int = 20, seed
     import numpy as np
     m = dyn.model
     rng = np.random.default_rng(seed)
-    Hf = sp.lambdify([m.q, m.param_symbols()], dyn.H, "numpy")
+    Hf = sp.lambdify([m.q, m.param_symbols()], dyn.H, "numpy", dummify=True)  # user names are data
     pv = [values[p] for p in m.parameters]
     for _ in range(samples):
         qv = rng.uniform(-np.pi, np.pi, len(m.coordinates))

@@ -44,6 +44,7 @@ class PlantModel:
     traj_parameters: list[str]
     desired: dict[str, sp.Expr]             # link coordinate -> q_ld(t)
     syms: dict[str, sp.Symbol] = field(repr=False, default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)   # coordinate/input/parameter -> unit label
 
     @property
     def q(self):
@@ -160,7 +161,7 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
         bad = [p for p in lst if p not in params]
         if bad:
             raise ModelError(f"{where}: '{key}' names {bad}, which are not parameters")
-    kinetic, potential = _energies(table, coords, params, syms, expr, where)
+    kinetic, potential, angles = _energies(table, coords, params, syms, expr, where)
     trans = _transmissions(table, coords, params, expr, where)
     lumped = {k: expr(v, f"lumped {k}", params) for k, v in table.get("lumped", {}).items()}
     for k in lumped:
@@ -168,6 +169,7 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
     desired = _desired(traj, coords, params, tpars, syms, expr, where)
     m = PlantModel(name, coords, params, known, unknown, dict(inputs), kinetic, potential,
                    trans, lumped, tpars, desired, syms)
+    m.units = _units(m, table, angles)
     undriven = [c for c in m.links if c not in m.elastic_links and c not in inputs.values()]
     if undriven:
         raise ModelError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
@@ -179,6 +181,29 @@ def parse_model(name: str, table: dict, where: str = "") -> PlantModel:
                              f"'desired' link positions for {missing}")
         raise ModelError(f"{where}: no desired trajectory for link coordinate(s) {missing}")
     return m
+
+
+def _units(m: PlantModel, table: dict, angles: set) -> dict:
+    """Unit labels: declared in ``[model] units``, else inferred. A coordinate is an angle [rad]
+    if it is a body's angle or appears inside sin, cos or tan of the energies, else a length [m];
+    a motor has its link's unit; an input N or Nm by the coordinate it drives; a body's mass kg,
+    a stiffness N/m or Nm/rad; other parameters only as declared."""
+    trig = m.kinetic.atoms(sp.sin, sp.cos, sp.tan) | m.potential.atoms(sp.sin, sp.cos, sp.tan)
+    inside = {s.name for f in trig for s in f.free_symbols}
+    unit = {c: "rad" if c in angles or c in inside else "m" for c in m.coordinates}
+    for tr in m.transmissions:
+        unit[tr.motor] = unit[tr.link]
+        if tr.stiffness.is_Symbol:
+            unit[tr.stiffness.name] = "Nm/rad" if unit[tr.link] == "rad" else "N/m"
+    for b in table.get("bodies", []):
+        if isinstance(b.get("mass"), str) and b["mass"] in m.parameters:
+            unit[b["mass"]] = "kg"
+    declared = dict(table.get("units", {}))
+    unit.update({c: declared[c] for c in m.coordinates if c in declared})
+    for u, c in m.inputs.items():
+        unit[u] = {"rad": "Nm", "m": "N"}.get(unit[c], "")
+    unit.update(declared)
+    return unit
 
 
 def _inputs(table, coords, where) -> dict:
@@ -207,6 +232,7 @@ def _energies(table, coords, params, syms, expr, where):
     if not isinstance(gravity, list) or len(gravity) != 2:
         raise ModelError(f"{where}: 'gravity' must be a planar vector [g_x, g_y]")
     grav = [expr(g, "gravity", params) for g in gravity]
+    angles = set()
     for i, body in enumerate(table.get("bodies", [])):
         bw = f"body {body.get('name', i)}"
         if "mass" in body:
@@ -223,11 +249,12 @@ def _energies(table, coords, params, syms, expr, where):
             if "angle" not in body:
                 raise ModelError(f"{where}: {bw} has an inertia but no 'angle'")
             ang = expr(body["angle"], f"{bw} angle", geo)
+            angles |= {s.name for s in ang.free_symbols} & set(coords)
             angd = sum(sp.diff(ang, syms[c]) * syms[vel_name(c)] for c in coords)
             kinetic += inertia * angd ** 2 / 2
         if "mass" not in body and "inertia" not in body:
             raise ModelError(f"{where}: {bw} has neither 'mass' nor 'inertia'")
-    return kinetic, potential
+    return kinetic, potential, angles
 
 
 def _transmissions(table, coords, params, expr, where):

@@ -5,6 +5,7 @@ Every error a user can cause prints one readable line and exits with code 2.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -21,29 +22,47 @@ def cmd_generate(args):
 def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode != "sampled" or args.csv
-                or args.rtol is not None):
-            raise ToolchainError("--algorithm, --fixed, --mode, --rtol and --csv need a PLANT; "
+                or args.rtol is not None or args.no_plot):
+            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv and --no-plot need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
         headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
         return
     from .outputs import staged
     from .simulate import simulate
+    from codegen.errors import SimulationError
     algorithms = ["exact", "approximated"] if args.algorithm == "both" else [args.algorithm]
     cfg = cfgmod.load(args.plant, args.config_dir)
     if not cfg["model"].get("transmissions") and args.algorithm == "both":
         algorithms = ["exact"]                  # a rigid plant has no approximated algorithm
     tol = {"rtol": args.rtol} if args.rtol is not None else {}
-    runs = [simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode,
-                     config_dir=args.config_dir, **tol) for a in algorithms]
+    runs, failed = [], []
+    for a in algorithms:                        # one algorithm failing does not stop the other
+        try:
+            runs.append(simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode,
+                                 config_dir=args.config_dir, **tol))
+        except SimulationError as exc:
+            failed.append(str(exc).splitlines()[0])
+            print(f"error: {failed[-1]}", file=sys.stderr)
     name = cfg["name"]
+    if runs:
+        _write_runs(runs, name, args)
+    if failed:
+        raise ToolchainError(f"{len(failed)} of {len(algorithms)} run(s) failed (see above)"
+                             + ("; the others were written" if runs else ""))
+
+
+def _write_runs(runs, name, args):
+    """Save, plot and print the table of the runs of ``simulate PLANT``."""
+    from .outputs import staged
     with staged(args.out) as tmp:
         files = []
         for r in runs:
             stem = f"{name}_{r.algorithm}_{'adaptive' if r.adaptive else 'fixed'}_{r.mode}"
             files += [p.name for p in r.save(tmp / f"{stem}.npz", csv=args.csv)]
-            r.plot(tmp / f"{stem}.png")
-            files.append(f"{stem}.png")
+            if not args.no_plot:
+                r.plot(tmp / f"{stem}.png")
+                files.append(f"{stem}.png")
     print(f"{'run':<40}{'max |e| last 10 %':>20}{'peak |u|':>28}  p_hat(T)")
     for r in runs:
         last = r.t >= 0.9 * r.T
@@ -66,7 +85,7 @@ def cmd_simulate(args):
 
 def cmd_sweep(args):
     from studies.sweep import load_sweep, run_sweep, summarize
-    s = load_sweep(args.file)
+    s = load_sweep(args.file, max_runs=args.max_runs)
     print(f"{len(s.runs)} runs of {s.plant} ({', '.join(s.variables) or 'no variables'})", flush=True)
     rows = run_sweep(s, args.out, scheduler=args.scheduler, workers=args.workers)
     path = summarize(s, rows, args.out)
@@ -76,9 +95,9 @@ def cmd_sweep(args):
 
 def cmd_tune(args):
     from studies.tune import toml_snippet, tune
-    res = tune(args.file, args.out, scheduler=args.scheduler, workers=args.workers)
+    res = tune(args.file, args.out, scheduler=args.scheduler, workers=args.workers, trials=args.trials)
     print(f"best J = {res['J']:.6g} (config's gains: {res['default_J']:.6g}) after {res['trials']} trials")
-    print("# tuned gains: paste into the plant's [gains.fixed] or [gains.adaptive]")
+    print(f"# tuned gains: paste into the plant's [gains.{'adaptive' if res['adaptive'] else 'fixed'}]")
     print(toml_snippet(res["gains"]))
     print(f"wrote {res['report']}")
 
@@ -101,7 +120,8 @@ def cmd_gains(args):
     g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
                   q0=args.q0)
     if not g["equilibrium"]:
-        print(f"note: q0 = {args.q0} is not an equilibrium: no input holds the plant at rest there "
+        at = f"q0 = {args.q0}" if args.q0 is not None else "q = 0"
+        print(f"note: {at} is not an equilibrium: no input holds the plant at rest there "
               f"(the undriven coordinates feel {g['residual']:.3g} N or Nm); the linearization is "
               "about a point the plant does not stay at", file=sys.stderr)
     print(f"# {args.plant}: {g['how']}")
@@ -112,7 +132,7 @@ def cmd_gains(args):
 
 def cmd_export(args):
     from .export import export
-    d = export(args.plant, args.algorithm, args.adaptive, estimate=args.estimate or None,
+    d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
@@ -132,6 +152,11 @@ def _engine_args(parser):
 class _Parser(argparse.ArgumentParser):
     """Usage errors, too, end in one line and exit code 2 (``--help`` shows the usage)."""
 
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        # "--h -1e-3" is a negative number, not an option (argparse only knows -1 and -.5)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
     def error(self, message):
         print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
@@ -148,7 +173,8 @@ def main(argv=None):
     s = sub.add_parser("simulate", help="simulate a plant (without PLANT: the headline job, adaptive "
                        "ACTCRC of the flexible TR-robot from m_e1_hat = 0, exact and approximated)")
     s.add_argument("plant", nargs="?", help="a plant name under configs/plants or a path to a TOML file")
-    s.add_argument("--algorithm", choices=["exact", "approximated", "both"], default="both")
+    s.add_argument("--algorithm", choices=["exact", "approximated", "both"], default="both",
+                   help="default: both (a rigid plant has the exact one only)")
     kind = s.add_mutually_exclusive_group()
     kind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")
     kind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
@@ -159,6 +185,7 @@ def main(argv=None):
     s.add_argument("--h", type=float, default=None, help="step [s] (default: the TOML's [simulation])")
     s.add_argument("--out", default="results", help="output folder (default results/)")
     s.add_argument("--csv", action="store_true", help="also write each run as CSV")
+    s.add_argument("--no-plot", action="store_true", help="write no figure (faster)")
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)
@@ -175,8 +202,11 @@ def main(argv=None):
     gn.set_defaults(func=cmd_gains)
     ex = sub.add_parser("export", help="write a standalone C99 folder of one controller")
     ex.add_argument("plant", help="plant name (configs/plants) or path to a TOML file")
-    ex.add_argument("--algorithm", choices=["exact", "approximated"], default="exact")
-    ex.add_argument("--adaptive", action="store_true", help="the adaptive controller (default: fixed)")
+    ex.add_argument("--algorithm", choices=["exact", "approximated"], default="exact",
+                    help="default: exact")
+    ekind = ex.add_mutually_exclusive_group()
+    ekind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")
+    ekind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
     ex.add_argument("--estimate", nargs="+", help="physical parameters to estimate instead of the default")
     ex.add_argument("--out", help="folder to write (default exports/<plant>_<variant>)")
     ex.set_defaults(func=cmd_export)
@@ -188,11 +218,14 @@ def main(argv=None):
     sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
     sw.add_argument("file", help="sweep file (TOML)")
     sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")
+    sw.add_argument("--max-runs", type=int, default=10_000,
+                    help="refuse a sweep of more runs than this (default 10000)")
     _engine_args(sw)
     sw.set_defaults(func=cmd_sweep)
     tu = sub.add_parser("tune", help="tune Lambda, kappa, Gamma with Optuna (CMA-ES) on the sweep engine")
     tu.add_argument("file", help="tune file (TOML)")
     tu.add_argument("--out", default="results/tune", help="output folder; the study resumes from its study.db")
+    tu.add_argument("--trials", type=int, help="trials in all, resumed ones included (default: the file's)")
     _engine_args(tu)
     tu.set_defaults(func=cmd_tune)
     cl = sub.add_parser("clean", help="remove superseded libraries under generated/")

@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from codegen import config as cfgmod
+from codegen.config import generated_dir
 from codegen.errors import ConfigError
-from codegen.fingerprint import is_valid, library_dir, read_meta
+from codegen.fingerprint import is_valid, library_dir, read_meta, same_content
 from codegen.names import variant_name
 
 from .signature import Signature
 
-GENERATED = cfgmod.ROOT / "generated"
 
 _dbl = ctypes.POINTER(ctypes.c_double)
 _ll = ctypes.c_longlong
@@ -32,11 +32,6 @@ _ll = ctypes.c_longlong
 # codegen/csource.py LOOP_ARGS
 LOOP_ARGTYPES = [_ll, ctypes.c_double, _dbl, _dbl, _dbl, ctypes.c_double, ctypes.c_double,
                  _dbl, _dbl, _dbl, ctypes.POINTER(_ll), _dbl, _dbl, _ll]
-
-
-def generated_dir(out_dir=None) -> Path:
-    """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else generated/."""
-    return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or GENERATED)
 
 
 @dataclass(frozen=True)
@@ -155,6 +150,8 @@ def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="p
     """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
     dest, fp = library_dir(cfg, out, estimate, measurement=measurement)
+    if not is_valid(dest, fp):
+        dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
         from codegen.build import build_config      # SymPy only when something must be generated
         stem = dest.name[:-17]

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from codegen.config import ConfigError, gain_sizes, number, validate_gains, validate_parameters, vector
+from codegen.config import ConfigError, gain_sizes, suggest, number, validate_gains, validate_parameters, vector
 
 from .library import Library, Variant, library_for
 from .signature import Signature
@@ -61,6 +61,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     from codegen import config as cfgmod
     spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
     cfg = cfgmod.load(spec.plant, spec.config_dir)
+    precheck(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
                       measurement=spec.measurement)
     meta = lib.meta
@@ -109,6 +110,37 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
                     traj, sat)
 
 
+def precheck(spec: RunSpec, cfg: dict):
+    """What a spec can get wrong that needs no library: names of parameters, estimates,
+    inputs and trajectory values, gain sizes, the variant's existence. Runs before a build,
+    so a typo is refused at once instead of after compiling."""
+    model = cfg["model"]
+    where = cfg.get("path", cfg["name"])
+    params, signed = model["parameters"], model.get("signed", [])
+    for p in spec.estimate or ():
+        if p not in params:
+            raise ConfigError(f"estimate: {p!r} is not a parameter of {where}"
+                              f"{suggest(p, params)}; parameters: {params}")
+    validate_parameters(spec.params or {}, params, "params", partial=True, signed=signed)
+    validate_parameters(spec.plant_params or {}, params, "plant_params", partial=True, signed=signed)
+    tpars = model.get("trajectory", {}).get("parameters", [])
+    validate_parameters(spec.trajectory or {}, tpars, "trajectory", partial=True,
+                        signed=model.get("trajectory", {}).get("signed", []))
+    bad = set(spec.saturation or {}) - set(model["inputs"])
+    if bad:
+        raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {list(model['inputs'])}")
+    if spec.gains is not None:
+        n_est = len(spec.estimate) if spec.estimate else None
+        validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True)
+    if not model.get("transmissions") and (spec.algorithm == "approximated" or spec.measurement == "model"):
+        raise ConfigError(f"{cfg['name']} is rigid (no elastic transmission): it has only the exact "
+                          "algorithm with ideal measurements (Slotine-Li)")
+    est = list(spec.estimate) if spec.estimate else list(model.get("lumped") or model.get("unknown", []))
+    bad = set(spec.projection or {}) - set(est)
+    if bad:
+        raise ConfigError(f"projection: unknown estimate(s) {sorted(bad)}; estimates: {est}")
+
+
 def plain_law(meta: dict) -> dict:
     """Theta blocks of an adaptive law's remedies set to the plain law: no box, no freezing
     (for a theta packed by hand, as the benchmark's chains are)."""
@@ -152,8 +184,10 @@ def _gains(cfg, meta, spec: RunSpec) -> dict:
 
 
 def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
-    """x0 of docs/docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
-    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row."""
+    """x0 of docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
+    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row.
+    ``s``: a :class:`Prepared` or a loaded controller."""
+    s = getattr(s, "setup", s)
     meta, sig = s.lib.meta, s.signature
     coords = meta["coordinates"]
     n = len(coords)

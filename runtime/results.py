@@ -1,4 +1,8 @@
-"""Run files: self-describing compressed NPZ (arrays, names and the run's metadata), CSV."""
+"""Run files: self-describing compressed NPZ (arrays, names and the run's metadata), CSV.
+
+A saved run holds what a fresh :class:`runtime.simulate.Run` holds (its layout, the
+library's description, every number), so :func:`load_run` gives back a ``Run`` with the
+same fields and methods (``plot()``; ``excitation()`` while its library exists)."""
 from __future__ import annotations
 
 import json
@@ -15,7 +19,18 @@ def metadata(run) -> dict:
             "gains": {k: list(map(float, v)) for k, v in run.gains.items()},
             "saturation": run.saturation, "p_true": run.p_true.tolist(),
             "estimates": list(run.meta.get("p", [])), "fingerprint": run.meta.get("fingerprint"),
-            "wall_time_s": run.wall_time, "step_stats": run.stats}
+            "wall_time_s": run.wall_time, "step_stats": run.stats, "p_model": run.p_model.tolist(),
+            "p_hat0": run.p_hat[0].tolist() if run.adaptive and len(run.t) else None,
+            "variant": run.variant, "lib_dir": run.lib_dir,
+            "theta": None if run.theta is None else [float(v) for v in run.theta],
+            "signature": run.meta["variants"][run.variant]["signature"] if run.variant in
+            run.meta.get("variants", {}) else None,
+            "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}}
+
+
+# what of the library's meta.json a run needs (layout of links and estimates, names)
+_LIBRARY_KEYS = ("plant", "coordinates", "links", "motors", "inputs", "parameters", "p", "transmissions",
+                 "fingerprint", "trajectory", "varying", "parameterization", "units")
 
 
 def save_run(run, path, csv=False) -> list[Path]:
@@ -36,11 +51,25 @@ def save_run(run, path, csv=False) -> list[Path]:
     return out
 
 
-def load_run(path) -> dict:
-    """The arrays and metadata of a saved run (a dict; ``metadata`` decoded)."""
-    with np.load(path) as z:
-        d = {k: z[k] for k in z.files}
-    d["metadata"] = json.loads(str(d["metadata"]))
-    for k in ("state_names", "input_names", "y_names", "estimate_names"):
-        d[k] = [str(v) for v in d[k]]
-    return d
+def load_run(path):
+    """The saved run at ``path`` as a :class:`runtime.simulate.Run` (same fields and methods
+    as a fresh one; ``run.metadata`` is the saved metadata)."""
+    from .signature import Signature
+    from .simulate import Run
+    from codegen.errors import ConfigError
+    try:
+        with np.load(path) as z:
+            d = {k: z[k] for k in z.files}
+        m = json.loads(str(d["metadata"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"{path}: not a saved run ({exc})") from None
+    if m.get("signature") is None:
+        raise ConfigError(f"{path}: saved by an older version (no layout); simulate it again")
+    meta = {**m["library"], "variants": {m["variant"]: {"signature": m["signature"]}}}
+    theta = None if m.get("theta") is None else np.array(m["theta"])
+    run = Run(m["plant"], m["algorithm"], m["adaptive"], m["mode"], m["h"], d["t"], d["x"], d["u"],
+              d["y"], Signature(m["variant"], m["signature"]), np.array(m["p_true"]),
+              np.array(m["p_model"]), m["wall_time_s"], meta, m["params"], m["plant_params"],
+              m["gains"], m["saturation"], m["lib_dir"],
+              m["variant"], theta, d.get("steps"), m["step_stats"])
+    return run

@@ -17,7 +17,7 @@ from codegen.errors import SimulationError
 
 from .prepare import Prepared, check_trajectory, initial_state, prepare
 from .signature import Signature
-from .spec import RunSpec, SimOptions
+from .spec import RunSpec, SimOptions, check_combination
 
 
 def _real_vector(a, n, what):
@@ -38,6 +38,10 @@ class Controller:
         self._f = prepared.lib.function(f"ctrl_{prepared.name}")
         self.state_names = self.signature.x.names
         self.y_names = self.signature.y.names
+
+    def initial_state(self, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
+        """x0 of a run (docs/conventions.md): rest at q0 (default 0), the config's estimates."""
+        return initial_state(self.setup, q0, qd0, p_hat0, h)
 
     def initial_memory(self):
         return np.zeros(self.signature.z.size)
@@ -116,6 +120,12 @@ class Run:
                 for k in range(r) if ev[k] < rel * top]
         return {"M": M, "eigenvalues": ev, "condition": top / max(float(ev[0]), 1e-300),
                 "unexcited": weak}
+
+    @property
+    def metadata(self) -> dict:
+        """What says what the run was (plant, variant, mode, h, T, every number), as saved."""
+        from .results import metadata
+        return metadata(self)
 
     @property
     def T(self) -> float:
@@ -215,21 +225,20 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     ``.stats``). ``p_hat0`` defaults to the config's ``[estimate.start]`` (m_e1_hat = 0).
     Other arguments: :class:`RunSpec`.
     A state that becomes non-finite or exceeds ``bound`` (an input: ``input_bound``)
-    raises :class:`SimulationError` naming time and signal, with the partial run attached.
+    raises :class:`SimulationError` naming time and signal; its ``.result`` is the run up to there.
     """
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors)
+    check_combination(spec, opts)
     return run(prepare(spec), opts)
 
 
 def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     """Simulate a prepared spec with the given options (see :func:`simulate`)."""
     spec, sig, meta = s.spec, s.signature, s.lib.meta
-    if opts.mode == "continuous" and spec.algorithm != "exact":
-        raise ConfigError("continuous mode evaluates the exact algorithm in every RK4 stage; "
-                          "the approximated algorithm is defined on samples only")
+    check_combination(spec, opts)
     sim = s.cfg.get("simulation", {})
     T = opts.T if opts.T is not None else float(sim.get("T", 10.0))
     h = opts.h if opts.h is not None else float(sim.get("h", 1e-3))
@@ -289,12 +298,13 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
                  "tight tolerance (docs/conventions.md, 'The thesis's own integration setting'); "
                  "loosen rtol" if spec.algorithm == "approximated" else
                  "a stiff or diverging closed loop?")
-        why = (f"its step size fell below the smallest step at t ~ {rows * h:.6g} s ({cause})"
-               if status == "step_size" else
-               f"it needed more than {opts.max_steps} steps before t = {rows * h:.6g} s")
+        t_acc = float(np.sum(result.steps)) if result.steps is not None else 0.0
+        why = (f"its step size fell below the smallest step after t = {t_acc:.6g} s, the last "
+               f"accepted step ({cause})" if status == "step_size" else
+               f"it needed more than {opts.max_steps} steps before t = {t_acc:.6g} s")
         raise SimulationError(f"{where}: the variable-step integrator stopped: {why}; "
                               f"{st.get('accepted', 0)} steps accepted, {st.get('rejected', 0)} "
-                              f"rejected at rtol = {opts.rtol:g}. The run before it is kept in .result",
+                              f"rejected at rtol = {opts.rtol:g}",
                               result)
     if rows <= N:
         des = np.r_[sig.y.get(Y[rows], "q_ld"), sig.y.get(Y[rows], "qd_ld")]
@@ -311,16 +321,15 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
             raise SimulationError(
                 f"{where}: at t = {rows * h:.6g} s the estimates p_hat = {np.round(p_hat, 6).tolist()} "
                 f"make the model's link inertia matrix singular or indefinite ({rel}); the "
-                "model-based accelerations are not computed. The run before it is kept in .result",
-                result)
+                "model-based accelerations are not computed", result)
     nx = sig.x.size
     what = (sig.x.names[sig_index] if 0 <= sig_index < nx else
             sig.u.names[sig_index - nx] if sig_index >= nx else "?")
     limit = opts.bound if 0 <= sig_index < nx else opts.input_bound
     reason = {"non_finite": "became non-finite", "bound": f"exceeded the bound {limit:g}",
               "eval_error": "could not be evaluated"}[status]
-    raise SimulationError(f"{where}: {what} {reason} at t = {rows * h:.6g} s; the run before it is "
-                          "kept in .result" + _step_hint(s, h), result)
+    raise SimulationError(f"{where}: {what} {reason} at t = {rows * h:.6g} s" + _step_hint(s, h),
+                          result)
 
 
 def _step_hint(s: Prepared, h: float) -> str:

@@ -147,3 +147,15 @@ class SimOptions:
             v = getattr(self, key)
             if v is not None and (isinstance(v, (str, bytes, dict)) or is_real(v)):
                 raise ConfigError(f"{key} must be a list of numbers, got {v!r}")
+
+
+def check_combination(spec: RunSpec, opts: SimOptions):
+    """A spec and options that cannot run together, refused before anything is built."""
+    if opts.mode == "continuous" and spec.algorithm != "exact":
+        raise ConfigError("continuous mode evaluates the exact algorithm in every RK4 stage; "
+                          "the approximated algorithm is defined on samples only")
+    if opts.mode == "deployed" and spec.measurement != "plant":
+        raise ConfigError("the deployed controller reads measured accelerations (measurement="
+                          "'plant'); the model-based variant is not deployed")
+    if opts.p_hat0 is not None and not spec.adaptive:
+        raise ConfigError("p_hat0 is given, but the run is not adaptive")

@@ -113,13 +113,16 @@ def read_toml(path, what: str) -> dict:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
 
 
-def load_sweep(path) -> Sweep:
+MAX_RUNS = 10_000       # runs a sweep file may ask for (--max-runs raises it)
+
+
+def load_sweep(path, max_runs: int = MAX_RUNS) -> Sweep:
     """Parse and validate a sweep file; every run is checked against the plant before any runs."""
-    return make_sweep(read_toml(path, "sweep file"), Path(path))
+    return make_sweep(read_toml(path, "sweep file"), Path(path), max_runs)
 
 
-def make_sweep(data: dict, path="sweep") -> Sweep:
-    """A :class:`Sweep` from the parsed table of a sweep file."""
+def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
+    """A :class:`Sweep` from the parsed table of a sweep file (at most ``max_runs`` runs)."""
     check_keys(data, _TOP, str(path))
     if "plant" not in data:
         raise ConfigError(f"{path}: missing key 'plant'")
@@ -146,10 +149,15 @@ def make_sweep(data: dict, path="sweep") -> Sweep:
     rnd = dict(data.get("random", {}))
     seed = None
     draws = [{}]
+    n = rnd.get("n", 1) if rnd else 1
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ConfigError(f"{path} [random]: 'n' must be a positive integer, got {n!r}")
+    count = len(algorithms) * len(adaptive) * math.prod(len(v) for v in grid.values()) * n
+    if count > max_runs:
+        raise ConfigError(f"{path}: the sweep asks for {count} runs, more than the limit of {max_runs} "
+                          "(shrink the grid or [random] n, or raise the limit with --max-runs)")
     if rnd:
         n, seed = rnd.pop("n", None), rnd.pop("seed", None)
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise ConfigError(f"{path} [random]: 'n' must be a positive integer, got {n!r}")
         if not isinstance(seed, int) or isinstance(seed, bool):
             raise ConfigError(f"{path} [random]: 'seed' must be an integer, got {seed!r}")
         if not rnd:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.config import ConfigError, check_keys, config_path, is_real
+from codegen.config import ConfigError, check_keys, config_path, is_real, number
 
 from .sweep import _apply, _client, _config_dir_for, _variable, read_toml
 
@@ -63,8 +63,10 @@ def load_tune(path) -> dict:
             raise ConfigError(f"{path} [bounds] {g}: expected [low, high] with 0 < low < high, got {b!r}")
     cost = {"error_weight": 1.0, "input_weight": 0.0, "penalty": 1e6, **data.get("cost", {})}
     check_keys(cost, _COST, f"{path} [cost]")
+    for k, v in cost.items():
+        number(v, f"{path} [cost] {k}", nonnegative=True)
     trials = data.get("trials", 50)
-    if not isinstance(trials, int) or trials < 1:
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise ConfigError(f"{path}: 'trials' must be a positive integer, got {trials!r}")
     return {"plant": Path(cfg_file).stem, "config_text": Path(cfg_file).read_text(), "path": str(cfg_file),
             "algorithm": algorithm, "adaptive": adaptive, "runs": runs, "bounds": bounds,
@@ -102,10 +104,16 @@ def _suggest(trial, spec):
     return gains
 
 
-def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, progress=True) -> dict:
-    """Run (or resume) the study of a tune file; write ``out/tune.md``; returns the best gains."""
+def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, progress=True,
+         trials=None) -> dict:
+    """Run (or resume) the study of a tune file; write ``out/tune.md``; returns the best gains.
+    ``trials``: how many trials in all (default: the file's ``trials``)."""
     import optuna
     spec = load_tune(file)
+    if trials is not None:
+        if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+            raise ConfigError(f"trials must be a positive whole number, got {trials!r}")
+        spec["trials"] = trials
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
@@ -139,7 +147,7 @@ def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, p
     tuned = {g: [best.params[f"{g}[{i}]"] for i in range(spec["sizes"][g])] for g in spec["bounds"]}
     report = _report(spec, study, tuned, default, best, out)
     return {"gains": {**spec["defaults"], **tuned}, "J": best.value, "default_J": default["J"],
-            "report": report, "trials": len(study.trials)}
+            "report": report, "trials": len(study.trials), "adaptive": spec["adaptive"]}
 
 
 def toml_snippet(gains: dict) -> str:

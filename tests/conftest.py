@@ -1,12 +1,37 @@
 """Shared fixtures: derived plants (cached per session) and default configs."""
 import functools
+import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+# The suite never writes into the user's generated/: every library it builds goes to a
+# temporary folder (ACTCRC_TEST_GENERATED_DIR names a folder to reuse between local runs).
+TEST_GENERATED = Path(os.environ.get("ACTCRC_TEST_GENERATED_DIR")
+                      or tempfile.mkdtemp(prefix="actcrc-test-generated-"))
+os.environ["ACTCRC_GENERATED_DIR"] = str(TEST_GENERATED)
+_USER_GENERATED = Path(__file__).resolve().parent.parent / "generated"
+
+
+def _listing(d: Path):
+    return sorted(p.name for p in d.iterdir()) if d.is_dir() else []
+
+
+_USER_BEFORE = _listing(_USER_GENERATED)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Fail the run if any test wrote into the user's generated/ folder."""
+    after = _listing(_USER_GENERATED)
+    if after != _USER_BEFORE:
+        print(f"\nerror: the test suite changed {_USER_GENERATED}: {sorted(set(after) ^ set(_USER_BEFORE))}",
+              file=sys.stderr)
+        session.exitstatus = 1
 
 from codegen import config  # noqa: E402
 

@@ -58,9 +58,7 @@ def test_the_reported_exploit_runs_nothing(cfg_dir, tmp_path):
     ("m_hat", "has the form of a generated name ('_hat')"),
     ("Lambda_x", "has the form of a generated name ('Lambda_')"),
     ("lambda", "is a Python keyword"),
-    ("I", "SymPy's built-in names"),
-    ("E", "SymPy's built-in names"),
-    ("N", "SymPy's built-in names"),
+    ("double", "is a C keyword"),
     ("h", "a name the generator uses"),
     ("sin", "function or constant of the expression language"),
     ("pi", "function or constant of the expression language"),
@@ -310,3 +308,43 @@ def test_random_python_like_expressions_are_a_model_or_a_model_error_and_never_r
     else:
         assert isinstance(e, sp.Expr) and e.free_symbols <= set(syms.values())
     assert not _MARKER.exists()
+
+
+# 2b. SymPy's own names are ordinary names: the grammar never looks a name up in SymPy
+def _sympy_identifiers():
+    from codegen.expr import CONSTANTS, FUNCTIONS, NAME
+    import keyword
+    return sorted(n for n in dir(sp) if NAME.match(n) and n not in FUNCTIONS and n not in CONSTANTS
+                  and not keyword.iskeyword(n) and not keyword.issoftkeyword(n))
+
+
+def test_every_sympy_name_is_a_valid_parameter_name():
+    from codegen.model import parse_model
+    from codegen.lagrange import derive
+    names = _sympy_identifiers()
+    assert len(names) > 800 and {"I", "E", "N", "S", "Q", "beta", "gamma", "Lambda"} <= set(names)
+    table = {"coordinates": ["x"], "parameters": ["m"] + names, "inputs": {"u": "x"},
+             "bodies": [{"name": "mass", "mass": "m", "position": ["x", "0"]}],
+             # every name enters the model, as a spring stiffness
+             "potential": "(" + " + ".join(names) + ")*x**2/2",
+             "trajectory": {"desired": {"x": "sin(t)"}}}
+    m = parse_model("many", table)
+    dyn = derive(m)
+    k = sp.diff(dyn.g[0], m.syms["x"])
+    assert sp.expand(k - sum(m.syms[n] for n in names)) == 0
+    assert all(m.syms[n].name == n and m.syms[n] != getattr(sp, n) for n in names)
+
+
+def test_a_plant_with_parameters_I_E_N_builds_and_runs(tmp_path):
+    text = (ROOT / "configs" / "plants" / "mass.toml").read_text()
+    text = text.replace('parameters = ["m"]', 'parameters = ["I", "E", "N"]') \
+        .replace('unknown = ["m"]', 'unknown = ["I"]').replace('mass = "m"', 'mass = "I + E*N"') \
+        .replace("m = 15.0", "I = 10.0\nE = 2.5\nN = 2.0").replace("start = { m = 0.0 }", "start = { I = 0.0 }")
+    f = tmp_path / "mass_I.toml"
+    f.write_text(text)
+    run = runtime.simulate(str(f), "exact", True, T=2.0)       # I_hat(0) = 0: mass estimate 5
+    # the same plant as `mass` (m = I + E N = 15) with m_hat(0) = 5
+    ref = runtime.simulate("mass", "exact", True, T=2.0, p_hat0=[5.0])
+    q = run.signature.x.get(run.x, "q")
+    np.testing.assert_allclose(q, ref.signature.x.get(ref.x, "q"), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.p_hat + 5.0, ref.p_hat, rtol=0, atol=1e-9)

@@ -30,14 +30,14 @@ def test_simulate_any_plant_from_the_cli_with_the_tomls_T_and_h(tmp_path):
                      "two_mass_approximated_fixed_sampled.png", "two_mass_exact_fixed_sampled.csv",
                      "two_mass_exact_fixed_sampled.npz", "two_mass_exact_fixed_sampled.png"]
     d = load_run(out / "two_mass_exact_fixed_sampled.npz")
-    m = d["metadata"]
+    m = d.metadata
     assert m["plant"] == "two_mass" and m["algorithm"] == "exact" and m["adaptive"] is False
     assert m["mode"] == "sampled" and m["h"] == 1e-3 and m["T"] == 1.0 and m["fingerprint"]
     assert set(m["params"]) == {"m_1", "m_2", "k"} and set(m["gains"]) == {"Lambda", "kappa"}
-    assert d["x"].shape == (1001, 5) and d["state_names"] == ["q_e", "q_m", "q_e_dot", "q_m_dot", "q_e_r"]
+    assert d.x.shape == (1001, 5) and d.state_names == ["q_e", "q_m", "q_e_dot", "q_m_dot", "q_e_r"]
     assert (out / "two_mass_exact_fixed_sampled.npz").stat().st_mode & 0o777 == 0o644
     csv = np.loadtxt(out / "two_mass_exact_fixed_sampled.csv", delimiter=",", skiprows=1)
-    np.testing.assert_array_equal(csv[:, 1:6], d["x"])
+    np.testing.assert_array_equal(csv[:, 1:6], d.x)
     # without --T the TOML's [simulation] decides (mass.toml: T = 30 s would be long; a file of ours)
     cfg = tmp_path / "cfg"
     shutil.copytree(ROOT / "configs" / "plants", cfg)
@@ -46,9 +46,9 @@ def test_simulate_any_plant_from_the_cli_with_the_tomls_T_and_h(tmp_path):
     p = cli("simulate", str(path), "--algorithm", "exact", "--out", str(tmp_path / "m"))
     assert p.returncode == 0, p.stderr
     d = load_run(tmp_path / "m" / "mass_exact_adaptive_sampled.npz")
-    assert d["metadata"]["h"] == 2e-3 and d["metadata"]["T"] == 0.5 and d["x"].shape[0] == 251
+    assert d.metadata["h"] == 2e-3 and d.metadata["T"] == 0.5 and d.x.shape[0] == 251
     p = cli("simulate", "mass", "--config-dir", str(cfg), "--algorithm", "exact", "--out", str(tmp_path / "m2"))
-    assert p.returncode == 0 and load_run(tmp_path / "m2" / "mass_exact_adaptive_sampled.npz")["metadata"]["T"] == 0.5
+    assert p.returncode == 0 and load_run(tmp_path / "m2" / "mass_exact_adaptive_sampled.npz").metadata["T"] == 0.5
 
 
 def test_simulate_cli_refusals_are_one_line():

@@ -165,8 +165,8 @@ def test_a_saved_variable_run_keeps_its_accepted_steps(tmp_path, exact_runs):
     _, loose, _, _, _ = exact_runs
     loose.save(tmp_path / "v.npz")
     d = load_run(tmp_path / "v.npz")
-    assert np.array_equal(d["steps"], loose.steps) and d["metadata"]["mode"] == "variable"
-    assert d["metadata"]["step_stats"]["accepted"] == loose.stats["accepted"]
+    assert np.array_equal(d.steps, loose.steps) and d.metadata["mode"] == "variable"
+    assert d.metadata["step_stats"]["accepted"] == loose.stats["accepted"]
 
 
 def test_the_called_stage_function_of_large_plants_equals_the_inlined_one():
