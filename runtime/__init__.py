@@ -3,9 +3,9 @@ from codegen.errors import ConfigError, ModelError, SimulationError, ToolchainEr
 
 from .prepare import Prepared, initial_state, prepare
 from .signature import Signature
-from .simulate import Controller, Run, load_controller, run, simulate
+from .simulate import Controller, Run, StepSizeWarning, load_controller, run, simulate
 from .spec import RunSpec, SimOptions
 
 __all__ = ["load_controller", "simulate", "prepare", "run", "initial_state", "Controller", "Run",
            "Prepared", "RunSpec", "SimOptions", "Signature", "ToolchainError", "ConfigError",
-           "ModelError", "SimulationError"]
+           "ModelError", "SimulationError", "StepSizeWarning"]

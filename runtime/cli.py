@@ -232,6 +232,8 @@ def main(argv=None):
     cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
     cl.set_defaults(func=cmd_clean)
     args = ap.parse_args(argv)
+    import warnings
+    warnings.showwarning = _warning_line
     try:
         try:
             args.func(args)
@@ -266,6 +268,11 @@ def _interrupted(exc: BaseException) -> bool:
         seen.add(id(exc))
         exc = exc.__context__ or exc.__cause__
     return False
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None):
+    """A warning of ours is one line on stderr, not a source location."""
+    print(f"warning: {message}", file=sys.stderr)
 
 
 def _fail(message: str) -> int:

@@ -17,6 +17,8 @@ from codegen.errors import SimulationError
 
 from .prepare import Prepared, check_trajectory, initial_state, prepare
 from .signature import Signature
+from codegen.names import step_name
+
 from .spec import RunSpec, SimOptions, check_combination
 
 
@@ -250,6 +252,8 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
                           f"more than half of this machine's memory; shorten T or lengthen h")
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
+    if opts.mode != "variable":
+        _warn_step(s, x0, opts, h)
     opt, out = _mode_options(s, opts, h)
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
     t0 = time.perf_counter()
@@ -270,6 +274,25 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     if status != "ok":
         _raise_stop(s, opts, result, status, int(info[2]), rows, N, X, Y)
     return result
+
+
+class StepSizeWarning(UserWarning):
+    """A fixed step h beyond the integrator's stability for the closed loop's fastest mode."""
+
+
+def _warn_step(s: Prepared, x0, opts: SimOptions, h: float):
+    """Warn (the run still goes ahead) when the step h makes the sampled closed loop,
+    linearized at its start, unstable (:mod:`runtime.stability`); say the largest safe h."""
+    import warnings
+    from .stability import largest_safe_step, step_too_large
+    step = step_name(s.name, "continuous" if opts.mode == "continuous" else "sampled")
+    if not step_too_large(s.lib, step, s.theta, x0, h):
+        return
+    h_safe = largest_safe_step(s.lib, step, s.theta, x0, h)
+    warnings.warn(f"{s.spec.plant} {s.name}: the step h = {h:g} s is likely too large for this "
+                  f"closed loop (linearized at its start with these gains, one step of h makes it "
+                  f"grow where steps of h/10 do not); the largest safe step is about {h_safe:.2g} s",
+                  StepSizeWarning, stacklevel=3)
 
 
 STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (the first ones)
