@@ -139,7 +139,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
             "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "loops": {**{("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
-                         for s in vsteps}, "variable": f"run_{vvar[2]}",
+                         for s in vsteps}, "variable": f"run_{vvar[3]}",
                       **({"deployed": f"run_deployed_{vname}"} if vname in deployed else {})},
             "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
                          "signature": _signature(deployed[vname].dprog)} if vname in deployed else None,
@@ -211,7 +211,8 @@ def _plant_functions(model, dyn, par) -> list:
 
 
 def _variant_functions(vname, d, cprog, dprog):
-    """(functions, RK4 step functions, (stage rhs, projection, variable loop name)) of one
+    """(functions, RK4 step functions, (stage rhs, held stage rhs, projection, variable loop
+    name)) of one
     variant: controller, dynamics, the estimates' projection, steps and stage right-hand side."""
     ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
     dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
@@ -224,8 +225,16 @@ def _variant_functions(vname, d, cprog, dprog):
     if d.v.algorithm == "exact":     # four controllers per step: inline only while small
         steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,
                               inline=ctrl.n_instructions() < INLINE_LIMIT, project=project))
-    rhs = stage_rhs(f"rhs_{vname}", ctrl, dynf, inline=ctrl.n_instructions() < INLINE_LIMIT)
-    return [ctrl, dynf, proj, rhs] + extra + steps, steps, (rhs, proj, step_name(vname, "variable"))
+    inline = ctrl.n_instructions() < INLINE_LIMIT
+    rhs = stage_rhs(f"rhs_{vname}", ctrl, dynf, inline=inline)
+    rhsh = rhs
+    if d.v.algorithm == "approximated":     # stages with the differences held (variable mode)
+        ctrlh = program_function(f"ctrlh_{vname}", d.controller(hold=True), ["t", "x", "z", "theta", "h"],
+                                 ["u", "y", "z_next"])
+        rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dynf, inline=inline)
+        extra.append(rhsh)
+    return ([ctrl, dynf, proj, rhs] + extra + steps, steps,
+            (rhs, rhsh, proj, step_name(vname, "variable")))
 
 
 def _signature(prog) -> dict:
@@ -248,10 +257,11 @@ def _write_sources(tmp: Path, name: str, funcs, steps, variable, meta_variants, 
         cg.add(f)
     cg.generate(str(tmp) + os.sep)
     sigs = {v: {k: b for k, b in m["signature"].items() if k != "xdot"} for v, m in meta_variants.items()}
-    loop_names = [s.name() for s in steps] + [v[2] for v in variable] + [f"deployed_{v}" for v in deployed]
+    loop_names = [s.name() for s in steps] + [v[3] for v in variable] + [f"deployed_{v}" for v in deployed]
     (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, loop_names))
     loops = [loop_source(s, name) for s in steps]
-    loops += [variable_source(rhs, proj, step, step[len("stepv_"):], name) for rhs, proj, step in variable]
+    loops += [variable_source(rhs, rhsh, proj, step, step[len("stepv_"):], name)
+              for rhs, rhsh, proj, step in variable]
     (tmp / "loops.c").write_text(loops_source(name, loops, bool(variable)))
     sources = [f"{name}.c", "loops.c"]
     for vname, dv in deployed.items():

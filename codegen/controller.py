@@ -336,8 +336,12 @@ class Derivation:
         return self._plant_terms
 
     # -- programs ------------------------------------------------------------------
-    def controller(self, deployed=False) -> Program:
+    def controller(self, deployed=False, hold=False) -> Program:
         """Controller at (t, x, z): outputs u, y (named blocks), z_next.
+
+        ``hold`` (approximated algorithm): the two-point differences are not formed but read
+        from the memory (its ``qdd_l_filt``, ``qdd_mr_filt``: those of the last accepted step),
+        the sampled-memory semantics of the variable-step mode's stages.
 
         ``deployed``: the discrete controller that runs on a target: the exact algorithm's
         link accelerations and jerks are inputs ``meas`` (measured) instead of computed from
@@ -370,7 +374,7 @@ class Derivation:
             prog.assign([self.u[j] for j in stiff_in], [u_expr[j] for j in stiff_in])
         y = []                          # blocks of the output y
         if m.elastic:
-            mr = self._elastic_chain(prog, Y, stiff_in, measured=deployed)
+            mr = self._elastic_chain(prog, Y, stiff_in, measured=deployed, hold=hold)
             y += [(blk, [ref_name(c, k) for c in self.M], mr[k])
                   for k, blk in enumerate(("q_mr", "qd_mr", "qdd_mr"))]
             mot_in = [driven[i] for i in self.mi]
@@ -425,7 +429,7 @@ class Derivation:
         P = self.par
         return P.H, P.C * sp.Matrix(self.qd) + P.g + P.K * sp.Matrix(self.q)
 
-    def _elastic_chain(self, prog, Y, stiff_in, measured=False):
+    def _elastic_chain(self, prog, Y, stiff_in, measured=False, hold=False):
         v = self.v
         exact = v.algorithm == "exact"
         H_p, n_p = self.measurement_terms()
@@ -463,6 +467,8 @@ class Derivation:
             prog.solve(qdd_l, A, b)
         elif exact:
             prog.solve(qdd_l, Hll, Dl * u_col - n_p.extract(li, [0]))
+        elif hold:
+            prog.assign(qdd_l, self.zqf)
         else:
             prog.assign(self.dq, self.started * (qd_l - sp.Matrix(self.zq)) / self.h)
             prog.assign([self.lp_a], [self.h / (self.h + self.tau_f)])
@@ -500,8 +506,11 @@ class Derivation:
         else:
             prog.assign(self.mr[0], q_mr)
             prog.derivative(self.mr[1], q_mr)
-            prog.assign(self.dm, self.started * (sp.Matrix(self.mr[1]) - sp.Matrix(self.zm)) / self.h)
-            prog.assign(self.mr[2], self._lowpass(self.dm, self.zmf))
+            if hold:
+                prog.assign(self.mr[2], self.zmf)
+            else:
+                prog.assign(self.dm, self.started * (sp.Matrix(self.mr[1]) - sp.Matrix(self.zm)) / self.h)
+                prog.assign(self.mr[2], self._lowpass(self.dm, self.zmf))
         return self.mr
 
     def _lowpass(self, raw, prev):

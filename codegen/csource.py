@@ -39,13 +39,15 @@ def loop_source(step, plant: str) -> str:
                   nz=nz, nz1=max(nz, 1), nu=step.size1_out(1), ny=ny, ny1=max(ny, 1))
 
 
-def variable_source(rhs, project, step: str, variant: str, plant: str) -> str:
-    """C source of the variable-step (Dormand-Prince 5(4)) loop over a stage right-hand side."""
+def variable_source(rhs, rhsh, project, step: str, variant: str, plant: str) -> str:
+    """C source of the variable-step (Dormand-Prince 5(4)) loop over a stage right-hand side
+    ``rhs`` and the one with the differences held, ``rhsh`` (the same for the exact algorithm)."""
     nz, ny = rhs.size1_in(2), rhs.size1_out(2)
+    fs = (rhs, rhsh)
     return render("variable.c", args=LOOP_ARGS, step=step, variant=variant, rhs=rhs.name(),
-                  project=project.name(), PREFIX=c_prefix(plant),
-                  sz_arg=max(rhs.sz_arg(), 5), sz_res=max(rhs.sz_res(), 4),
-                  sz_iw=max(rhs.sz_iw(), 1), sz_w=max(rhs.sz_w(), 1),
+                  rhsh=rhsh.name(), project=project.name(), PREFIX=c_prefix(plant),
+                  sz_arg=max(max(f.sz_arg() for f in fs), 5), sz_res=max(max(f.sz_res() for f in fs), 4),
+                  sz_iw=max(max(f.sz_iw() for f in fs), 1), sz_w=max(max(f.sz_w() for f in fs), 1),
                   p_sz_arg=max(project.sz_arg(), 2), p_sz_res=max(project.sz_res(), 1),
                   p_sz_iw=max(project.sz_iw(), 1), p_sz_w=max(project.sz_w(), 1),
                   nx=rhs.size1_in(1), nz=nz, nz1=max(nz, 1), nu=rhs.size1_out(1), ny=ny,

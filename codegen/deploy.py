@@ -42,9 +42,41 @@ def _doc(block, name):
     return _DOC[block].format(n=name)
 
 
-def _finite_sum(terms) -> str:
-    """A C expression that is 0 if every term is finite and NaN otherwise (straight-line)."""
-    return " + ".join(f"({v} - {v})" for v in terms) or "0.0"
+def _all_finite(arrays) -> str:
+    """A C expression that is 1 if every element of the (array, length) pairs is finite
+    (length None: a scalar)."""
+    return " && ".join(f"finite_bits({a})" if n is None else f"all_finite({a}, {n})"
+                       for a, n in arrays if n != 0) or "1"
+
+
+# what a parameter of each theta block may be (p: the field); the rest must be finite
+_PARAM_RULES = {"Lambda": "!finite_bits({v}) || !({v} > 0.0)", "kappa": "!finite_bits({v}) || !({v} > 0.0)",
+                "Gamma": "!finite_bits({v}) || !({v} > 0.0)",
+                "umax": "nan_bits({v}) || !({v} > 0.0)",              # +HUGE_VAL: no limit
+                "p_min": "nan_bits({v}) || inf_bits({v}, 0)",          # -HUGE_VAL: open below
+                "p_max": "nan_bits({v}) || inf_bits({v}, 1)",          # +HUGE_VAL: open above
+                "lowpass": "!finite_bits({v}) || {v} < 0.0"}
+
+
+def _param_checks(rows, M: str) -> str:
+    """C lines of the params check: each field by its block's rule, then the projection boxes."""
+    out = []
+    for b, n, f in rows:
+        if b == "p_hat0":
+            continue
+        cond = _PARAM_RULES.get(b, "!finite_bits({v})").format(v=f"p->{f}")
+        out.append(f"  if ({cond}) return {M}_BAD_PARAMETER;")
+    for b, n, f in rows:
+        if b == "p_min":
+            out.append(f"  if (!(p->p_min_{n} < p->p_max_{n})) return {M}_BAD_PARAMETER;")
+    return "\n".join(out)
+
+
+def _p_hat0_checks(rows, M: str) -> str:
+    """C lines of init's check of the initial estimates: finite and inside the box."""
+    out = [f"  if (!finite_bits(p->{f}) || p->{f} < p->p_min_{n} || p->{f} > p->p_max_{n}) "
+           f"return {M}_BAD_PARAMETER;" for b, n, f in rows if b == "p_hat0"]
+    return "\n".join(out)
 
 
 def _advance(k, block, name, off):
@@ -148,10 +180,11 @@ class DeployedVariant:
             advance="\n".join([f"  s->{n} = xn[{k}];" for k, (_, n, _) in enumerate(own)]
                               + [f"  s->{n} = zn[{i}];" for i, n in enumerate(mem)]),
             advance_xn="\n".join(_advance(k, b, n, off) for k, (b, n, off) in enumerate(own)),
-            check_in=_finite_sum(["t"] + [f"q[{i}]" for i in range(c["nq"])] + [f"qd[{i}]" for i in range(c["nq"])]
-                                 + ([f"meas[{i}]" for i in range(2 * nl)] if self.exact else [])),
-            check_out=_finite_sum([f"uu[{i}]" for i in range(nu)] + [f"zn[{i}]" for i in range(len(mem))]
-                                  + [f"xn[{i}]" for i in range(len(own))]),
+            check_in=_all_finite([("t", None), ("q", f"{self.M}_NQ"), ("qd", f"{self.M}_NQ")]
+                                 + ([("meas", 2 * nl)] if self.exact else [])),
+            check_out=_all_finite([("uu", f"{self.M}_NU"), ("zn", len(mem)), ("xn", len(own))]),
+            check_params=_param_checks(self.param_rows(), self.M),
+            check_p_hat0=_p_hat0_checks(self.param_rows(), self.M),
             init=self._init_lines())
         return render("deploy/controller.c", **c, **lines, nx=sum(len(n) for _, n in self.sig["x"]),
                       nz=len(mem), nth=len(theta_rows), nmeas=2 * nl if self.exact else 0,

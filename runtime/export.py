@@ -38,6 +38,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None)
     dest = Path(out) if out else ROOT / "exports" / P
     if dest.exists() and not dest.is_dir():
         raise ConfigError(f"--out {dest}: is a file, not a folder")
+    previous = _previous_export(dest, P)
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-export-{os.getpid()}-", dir=dest.parent))
     try:
@@ -45,20 +46,51 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None)
             if f.name != "deployed_loop.c":
                 shutil.copy(f, tmp / f.name)
         _write_generated(tmp, s, P, M)
+        written = sorted(f.name for f in tmp.iterdir())
+        (tmp / MARKER).write_text(f"{P}\n" + "\n".join(written) + "\n")
         for f in tmp.iterdir():
             os.chmod(f, 0o644)
         os.chmod(tmp, 0o755)
-        if dest.exists():
-            old = dest.with_name(f".old-{dest.name}-{os.getpid()}")
-            os.rename(dest, old)
+        if previous is None:
             os.rename(tmp, dest)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, dest)
+        else:                 # a previous export of this controller: replace only its own files
+            for name in written + [MARKER]:
+                os.replace(tmp / name, dest / name)
+            for name in set(previous) - set(written):
+                (dest / name).unlink(missing_ok=True)
+            shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return dest
+
+
+MARKER = ".actcrc-export"          # in an exported folder: the controller's prefix, then its files
+
+
+def _previous_export(dest: Path, P: str):
+    """None for a folder to create (absent or empty); the files of a previous export of the
+    same controller ``P`` to replace; anything else is refused (nothing of the user's is deleted)."""
+    if not dest.exists() or not any(dest.iterdir()):
+        if dest.exists():
+            dest.rmdir()
+        return None
+    marker = dest / MARKER
+    lines = marker.read_text().split() if marker.is_file() else []
+    if not lines:
+        raise ConfigError(f"--out {dest}: the folder is not empty and is not an export; choose "
+                          "an empty or new folder (nothing was written)")
+    if lines[0] != P:
+        raise ConfigError(f"--out {dest}: holds the export of another controller ({lines[0]}); "
+                          f"choose another folder for {P} (nothing was written)")
+    return [n for n in lines[1:] if "/" not in n and n not in (".", "..")]
+
+
+def _source(cfg: dict) -> str:
+    """The plant file as given, with its SHA-256: what the defaults were taken from."""
+    from codegen.fingerprint import file_sha256
+    path = cfg.get("path")
+    return f"{path} (sha256 {file_sha256(path)[:16]})" if path else cfg["name"]
 
 
 def _write_generated(tmp: Path, s, P: str, M: str):
@@ -67,7 +99,8 @@ def _write_generated(tmp: Path, s, P: str, M: str):
     th = sig.theta.unpack(s.theta)
     dsig = s.lib.meta["variants"][s.name]["deployed"]["signature"]
     exact = "meas" in dsig and any(b["size"] for b in dsig["meas"])
-    lines = [f"/* {P}: defaults from {s.cfg.get('path', s.cfg['name'])} at export time. */",
+    source = _source(s.cfg)
+    lines = [f"/* {P}: defaults from {source} at export time. */",
              "#include <math.h>", '#include "controller.h"', '#include "plant.h"', "",
              f"void {P}_default_params({P}_params* p) {{"]
     for b in dsig["theta"]:
@@ -116,9 +149,10 @@ def _write_generated(tmp: Path, s, P: str, M: str):
                  if exact else
                  "\n\nThat is all this controller reads: it needs no accelerations or jerks.")
     (tmp / "README.md").write_text(render(
-        "export/README.md", P=P, M=M, plant=meta["plant"], algorithm=s.spec.algorithm,
+        "export/README.md", P=P, M=M, plant=s.cfg["name"], source=source, algorithm=s.spec.algorithm,
+        plant_arg=s.spec.plant,
         kind="adaptive" if s.spec.adaptive else "non-adaptive",
-        adaptive_flag=" --adaptive" if s.spec.adaptive else "", fingerprint=meta["fingerprint"][:16],
+        adaptive_flag="" if s.spec.adaptive else " --fixed", fingerprint=meta["fingerprint"][:16],
         meas_read=", qdd_l, q3_l" if exact else "", meas_call=meas_call,
         mr_note=" (and the integrated motor reference `q_mr`)" if "q_mr" in sig.x else "",
         coords=", ".join(f"`{c}`" for c in meta["coordinates"]), meas_text=meas_text,

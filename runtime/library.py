@@ -97,13 +97,14 @@ class Library:
 
         Every array is checked against the variant's signature first: the C loop reads
         exactly ``x0``, ``z0``, ``theta`` and writes exactly ``N + 1`` rows of X, U, Y.
-        ``opt``: the mode's options (variable: [rtol, atol, max step, first step, max steps];
+        ``opt``: the mode's options (variable: [rtol, atol, max step, first step, max steps,
+        per-stage differences (1) or held (0)];
         deployed: the sensors, :func:`runtime.sensors.options`); ``out``: a float64 array the
         loop may write (variable: statistics and accepted steps; deployed: the delay line).
         """
         opt = np.zeros(1) if opt is None else np.ascontiguousarray(opt, dtype=np.float64)
-        if mode == "variable" and opt.size != 5:
-            raise ConfigError(f"the variable-step loop takes 5 options, got {opt.size}")
+        if mode == "variable" and opt.size != 6:
+            raise ConfigError(f"the variable-step loop takes 6 options, got {opt.size}")
         if out is None:
             out = np.zeros(5 if mode == "variable" else 1)
         if (not isinstance(out, np.ndarray) or out.dtype != np.float64 or out.ndim != 1

@@ -215,7 +215,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              plant_params=None, p_hat0=None, saturation=None, trajectory=None, q0=None, qd0=None,
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
-             sensors=None, projection=None, freeze=False, lowpass=None) -> Run:
+             sensors=None, projection=None, freeze=False, lowpass=None, differences=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
@@ -224,7 +224,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     measurements degraded by ``sensors`` (:mod:`runtime.sensors`); ``"variable"``: the
     Dormand-Prince 5(4) pair at ``rtol``, ``atol`` (``max_step``), the controller in every
     stage, output on the grid of step h (the accepted steps in ``.steps``, counts in
-    ``.stats``). ``p_hat0`` defaults to the config's ``[estimate.start]`` (m_e1_hat = 0).
+    ``.stats``); the approximated algorithm's differences there ``differences="held"``
+    (default) or ``"stage"`` (:class:`SimOptions`). ``p_hat0`` defaults to the config's ``[estimate.start]`` (m_e1_hat = 0).
     Other arguments: :class:`RunSpec`.
     A state that becomes non-finite or exceeds ``bound`` (an input: ``input_bound``)
     raises :class:`SimulationError` naming time and signal; its ``.result`` is the run up to there.
@@ -232,7 +233,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
-                      max_step=max_step, sensors=sensors)
+                      max_step=max_step, sensors=sensors, differences=differences)
     check_combination(spec, opts)
     return run(prepare(spec), opts)
 
@@ -302,7 +303,8 @@ def _mode_options(s: Prepared, opts: SimOptions, h: float):
     """(opt, out) arrays of the compiled loop of ``opts.mode`` (see Library.run)."""
     if opts.mode == "variable":
         hmax = math.inf if opts.max_step is None else opts.max_step
-        opt = np.array([opts.rtol, opts.atol, hmax, min(h, hmax), float(opts.max_steps)])
+        per_stage = 1.0 if opts.differences == "stage" else 0.0
+        opt = np.array([opts.rtol, opts.atol, hmax, min(h, hmax), float(opts.max_steps), per_stage])
         return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD))
     if opts.mode == "deployed":
         from .sensors import options
@@ -317,9 +319,10 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
     h, where = result.h, f"{spec.plant} {s.name} ({opts.mode})"
     if status in ("step_size", "max_steps"):
         st = result.stats
-        cause = ("the approximated algorithm's differences between accepted steps cannot meet a "
+        cause = ("the approximated algorithm's differences formed in every stage cannot meet a "
                  "tight tolerance (docs/conventions.md, 'The thesis's own integration setting'); "
-                 "loosen rtol" if spec.algorithm == "approximated" else
+                 "loosen rtol or hold the differences (differences='held')"
+                 if spec.algorithm == "approximated" and opts.differences == "stage" else
                  "a stiff or diverging closed loop?")
         t_acc = float(np.sum(result.steps)) if result.steps is not None else 0.0
         why = (f"its step size fell below the smallest step after t = {t_acc:.6g} s, the last "

@@ -13,6 +13,8 @@ from codegen.config import ConfigError, check_name, is_real, number
 from codegen.names import ALGORITHMS, MEASUREMENTS
 
 MODES = ("sampled", "continuous", "deployed", "variable")
+DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
+
 def _flag(value, what):
     if type(value).__name__ not in ("bool", "bool_"):
         raise ConfigError(f"{what} must be True or False, got {value!r}")
@@ -98,7 +100,10 @@ class SimOptions:
     """How to run: length ``T`` [s] and step ``h`` [s] (None: the config's ``[simulation]``),
     ``mode``, the initial state and the stop bounds. Mode "variable": ``rtol``, ``atol``
     (default 1e-3 rtol), ``max_step`` [s] (default none) and ``max_steps``; ``h`` is then the
-    output grid. ``sensors``: see :mod:`runtime.sensors` (mode "deployed")."""
+    output grid; ``differences``: how the approximated algorithm's stages see its two-point
+    differences, "held" (default: formed at accepted steps and held through the next, a
+    sampled memory block) or "stage" (formed anew in every stage, dividing by the stage's time
+    since the last accepted step). ``sensors``: see :mod:`runtime.sensors` (mode "deployed")."""
     T: float | None = None
     h: float | None = None
     mode: str = "sampled"
@@ -113,6 +118,7 @@ class SimOptions:
     max_step: float | None = None
     max_steps: int = 10_000_000
     sensors: dict | None = None
+    differences: str | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -124,6 +130,9 @@ class SimOptions:
         object.__setattr__(self, "bound", number(self.bound, "bound", positive=True))
         object.__setattr__(self, "input_bound", number(self.input_bound, "input_bound", positive=True))
         tol = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
+        if self.differences is not None and self.differences not in DIFFERENCES:
+            raise ConfigError(f"differences must be one of {list(DIFFERENCES)}, got {self.differences!r}")
+        tol["differences"] = self.differences
         if self.mode != "variable" and any(v is not None for v in tol.values()):
             given = [k for k, v in tol.items() if v is not None]
             raise ConfigError(f"{', '.join(given)}: options of mode='variable' (the run's mode is "

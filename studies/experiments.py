@@ -749,12 +749,14 @@ def exact_vs_approximated(exp, out, T=None):
     return Outcome(exp, v, rows, _verdict(agrees, True), st, draw(_fig_path(out, exp)))
 
 
-def _variable_run(exp, alg, adaptive, rtol, T):
-    """(run or None, time it stopped at or None) of one variable-step run."""
+def _variable_run(exp, alg, adaptive, rtol, T, differences=None):
+    """(run or None, time it stopped at or None, why it stopped or None) of one variable-step run."""
     try:
-        return simulate(exp.plant, alg, adaptive, T=T, mode="variable", rtol=rtol), None
+        return simulate(exp.plant, alg, adaptive, T=T, mode="variable", rtol=rtol,
+                        differences=differences), None, None
     except SimulationError as e:
-        return None, float(e.result.t[-1]) if len(e.result.t) else 0.0
+        why = "step size collapsed" if "step size fell" in str(e) else "diverged"
+        return None, float(e.result.t[-1]) if len(e.result.t) else 0.0, why
 
 
 def _late_steps(r: Run, last=10.0):
@@ -763,115 +765,138 @@ def _late_steps(r: Run, last=10.0):
     return r.steps[ends >= ends[-1] - last]
 
 
-def tolerance_sweep(exp, out, T=None):
-    """Steady errors of both algorithms against the variable-step integrator's tolerance."""
-    T = T or exp.T
-    tols = list(exp.steps)
-    v = {"rtol": tols}
-    rows = []
-    links = None
+# the variable-step runs of 4.7-4.10-variable: label -> (algorithm, differences)
+VARIABLE_ALGS = {"exact": ("exact", None), "approximated": ("approximated", "held"),
+                 "approximated_stage": ("approximated", "stage")}
+_VLABEL = {"exact": "exact", "approximated": "approximated, held differences",
+           "approximated_stage": "approximated, per-stage differences"}
+
+
+def _tolerance_runs(exp, T, tols):
+    """v[kind][label]: steady errors, stops and steps of every variable-step run."""
+    v = {"rtol": tols, "links": None}
     for adaptive in (False, True):
-        key = "adaptive" if adaptive else "fixed"
         d = {}
-        for alg in ("exact", "approximated"):
-            err, stop, med, hmin, acc = [], [], [], [], []
+        for label, (alg, dif) in VARIABLE_ALGS.items():
+            dd = {k: [] for k in ("steady", "stopped_at", "stop_reason", "median_step", "min_step",
+                                  "accepted")}
             for rtol in tols:
-                r, stopped = _variable_run(exp, alg, adaptive, rtol, T)
-                stop.append(stopped)
+                r, stopped, why = _variable_run(exp, alg, adaptive, rtol, T, dif)
+                dd["stopped_at"].append(stopped)
+                dd["stop_reason"].append(why)
                 if r is None:
-                    err.append(None), med.append(None), hmin.append(None), acc.append(None)
+                    for k in ("steady", "median_step", "min_step", "accepted"):
+                        dd[k].append(None)
                     continue
-                links = r.meta["links"]
+                v["links"] = r.meta["links"]
                 late = _late_steps(r)
-                err.append(steady(r, per_link=True).tolist())
-                med.append(float(np.median(late)))
-                hmin.append(float(late.min()))
-                acc.append(r.stats["accepted"])
-            d[alg] = {"steady": err, "stopped_at": stop, "median_step": med, "min_step": hmin,
-                      "accepted": acc}
-        ex, ap = d["exact"]["steady"], d["approximated"]["steady"]
-        d["ratio"] = [None if a is None or e is None else (np.array(a) / np.array(e)).tolist()
-                      for a, e in zip(ap, ex)]
-        v[key] = d
+                dd["steady"].append(steady(r, per_link=True).tolist())
+                dd["median_step"].append(float(np.median(late)))
+                dd["min_step"].append(float(late.min()))
+                dd["accepted"].append(r.stats["accepted"])
+            d[label] = dd
+        ex = d["exact"]["steady"]
+        for label in ("approximated", "approximated_stage"):
+            d["ratio" + label[len("approximated"):]] = [
+                None if a is None or e is None else (np.array(a) / np.array(e)).tolist()
+                for a, e in zip(d[label]["steady"], ex)]
+        v["adaptive" if adaptive else "fixed"] = d
+    return v
+
+
+def _tolerance_rows(v, tols):
+    rows = []
+    for key in ("fixed", "adaptive"):
+        d = v[key]
         for i, rtol in enumerate(tols):
-            def cell(alg):
-                dd = d[alg]
-                if dd["steady"][i] is None:
-                    return f"stopped at t = {dd['stopped_at'][i]:.3g} s (step size collapsed)"
-                return (" / ".join(f"{x:.2e}" for x in dd["steady"][i]) +
-                        f" (median step {dd['median_step'][i] * 1e3:.3g} ms)")
-            rows.append((f"{key}, rtol = {rtol:g}: max |e| last 10 s per link, exact", cell("exact")))
-            rows.append((f"{key}, rtol = {rtol:g}: approximated", cell("approximated")))
-            if d["ratio"][i] is not None:
-                rows.append((f"{key}, rtol = {rtol:g}: approximated / exact per link",
-                             " / ".join(f"{x:.2f}" for x in d["ratio"][i])))
-    v["links"] = links
-    ran = [(k, i) for k in ("fixed", "adaptive") for i in range(len(tols)) if v[k]["ratio"][i] is not None]
-    five = [(k, tols[i]) for k, i in ran if any(3 <= x <= 8 for x in v[k]["ratio"][i])]
-    stopped = {k: [tols[i] for i in range(len(tols)) if v[k]["approximated"]["steady"][i] is None]
-               for k in ("fixed", "adaptive")}
+            for label in VARIABLE_ALGS:
+                dd = d[label]
+                cell = (f"stopped at t = {dd['stopped_at'][i]:.3g} s ({dd['stop_reason'][i]})"
+                        if dd["steady"][i] is None else
+                        " / ".join(f"{x:.2e}" for x in dd["steady"][i])
+                        + f" (median step {dd['median_step'][i] * 1e3:.3g} ms)")
+                rows.append((f"{key}, rtol = {rtol:g}: max |e| last 10 s per link, {_VLABEL[label]}", cell))
+            for rk, label in (("ratio", "held"), ("ratio_stage", "per-stage")):
+                if d[rk][i] is not None:
+                    rows.append((f"{key}, rtol = {rtol:g}: approximated ({label}) / exact per link",
+                                 " / ".join(f"{x:.2f}" for x in d[rk][i])))
+    return rows
+
+
+def _tolerance_statement(v, tols):
+    links = v["links"]
     f = v["fixed"]
-    exact_tracks_tol = all(max(e) < 10 * t for e, t in zip(f["exact"]["steady"], tols) if e is not None)
+    kinds = (("fixed", "non-adaptive"), ("adaptive", "adaptive"))
     st = ("Under the Dormand-Prince 5(4) integrator the exact algorithm's steady error follows the "
           "tolerance: " + ", ".join(f"{max(e):.1e} at {t:g}" for e, t in zip(f["exact"]["steady"], tols)
                                     if e is not None) + " (non-adaptive, worst link). ")
     ad_floor = min(max(e) for e in v["adaptive"]["exact"]["steady"] if e is not None)
     st += (f"In the adaptive runs it stops falling at {ad_floor:.1e}: the estimates are still "
-           "converging at T. ")
-    if v["fixed"]["ratio"][0] is not None:
-        st += (f"At rtol = {tols[0]:g} (MATLAB's default, the likeliest setting of the thesis) the "
-               "approximated / exact ratio is " + " and ".join(
-                   f"{x:.1f} for {c}" for x, c in zip(v["fixed"]["ratio"][0], links))
-               + " (non-adaptive): the same order as the thesis's 5, not 5. ")
-    if five:
-        st += ("An approximated / exact ratio between 3 and 8 appears at "
-               + ", ".join(f"rtol = {t:g} ({'non-adaptive' if k == 'fixed' else 'adaptive'})" for k, t in five)
-               + ". ")
-    else:
-        st += "No approximated / exact ratio near 5 appears at any tolerance. "
-    st += ("The ratios where both ran: " + "; ".join(
-        f"{'non-adaptive' if k == 'fixed' else 'adaptive'} {tols[i]:g}: "
-        + "/".join(f"{x:.2g}" for x in v[k]["ratio"][i]) for k, i in ran) + ". ")
-    if stopped["fixed"] or stopped["adaptive"]:
-        st += ("At tighter tolerances the approximated run cannot be integrated (rtol "
-               + "; ".join(f"{', '.join(f'{t:g}' for t in stopped[k])} {kind}" for k, kind in
-                           (("fixed", "non-adaptive"), ("adaptive", "adaptive")) if stopped[k])
-               + "): its step size collapses, and the run stops saying so. Inside a step its "
-               "differences divide by c_i dt, the time since the last accepted step, while the "
-               "remembered qd_mr holds a link acceleration differenced over the previous step (at "
-               "t = 0: none, the first-sample convention): the stages see a jump of order "
-               "dt_prev / (c_i dt) that does not shrink with dt, so the error estimate cannot meet "
-               "a tight tolerance. ")
-    med_a = [m for m in v["fixed"]["approximated"]["median_step"] if m is not None]
-    if med_a:
-        st += (f"Where it runs, the integrator lets it difference over long steps (median "
-               f"{med_a[0] * 1e3:.2g} ms in the last 10 s at rtol {tols[0]:g}, against the 1 ms of the "
-               "fixed-step catalog), and its error is that of differences over those steps; the exact "
-               "algorithm's error is the integrator's, and falls with the tolerance.")
+           "converging at T. The approximated algorithm runs in two semantics: its differences "
+           "formed at accepted steps and held through the next (a sampled memory block, the "
+           "default) or formed anew in every stage, dividing by the stage's time since the last "
+           "accepted step. ")
+    for rk, name in (("ratio", "held"), ("ratio_stage", "per-stage")):
+        ran = [(k, i) for k, _ in kinds for i in range(len(tols)) if v[k][rk][i] is not None]
+        five = [(k, tols[i]) for k, i in ran if any(3 <= x <= 8 for x in v[k][rk][i])]
+        st += (f"{name.capitalize()}: the ratios approximated / exact where both ran: " + ("; ".join(
+            f"{'non-adaptive' if k == 'fixed' else 'adaptive'} {tols[i]:g}: "
+            + "/".join(f"{x:.2g}" for x in v[k][rk][i]) for k, i in ran) or "none") + ". ")
+        st += ((f"A ratio between 3 and 8 (the thesis's about 5) appears at "
+                + ", ".join(f"rtol {t:g} ({'non-adaptive' if k == 'fixed' else 'adaptive'})" for k, t in five)
+                + ". ") if five else "No ratio near 5 appears. ")
+        label = "approximated" if rk == "ratio" else "approximated_stage"
+        stops = [(kind, tols[i], v[k][label]["stop_reason"][i]) for k, kind in kinds
+                 for i in range(len(tols)) if v[k][label]["steady"][i] is None]
+        if stops:
+            st += "It stopped at " + ", ".join(f"rtol {t:g} {kind} ({why})" for kind, t, why in stops) + ". "
+    st += ("Per stage, the stages see a jump of order dt_prev / (c_i dt) that does not shrink with "
+           "dt, so the error estimate cannot meet a tight tolerance and the step collapses. Held, "
+           "the right-hand side is smooth inside a step and any tolerance can be met, but the "
+           "differences act as a sampled loop over the accepted step: where the integrator takes "
+           "steps beyond that loop's stability (loose tolerances), the run diverges; max_step "
+           "bounds them.")
+    return st
+
+
+def tolerance_sweep(exp, out, T=None):
+    """Steady errors of both algorithms (the approximated in both semantics of its differences)
+    against the variable-step integrator's tolerance."""
+    T = T or exp.T
+    tols = list(exp.steps)
+    v = _tolerance_runs(exp, T, tols)
+    links = v["links"]
+    rows = _tolerance_rows(v, tols)
+    st = _tolerance_statement(v, tols)
+    five = [(k, rk) for k in ("fixed", "adaptive") for rk in ("ratio", "ratio_stage")
+            for r in v[k][rk] if r is not None and any(3 <= x <= 8 for x in r)]
+    exact_tracks_tol = all(max(e) < 10 * t for e, t in zip(v["fixed"]["exact"]["steady"], tols)
+                           if e is not None)
 
     def draw(path):
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
+        fig, ax = plt.subplots(2, 2, figsize=(12, 9))
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        marks = {"exact": "o-", "approximated": "s--", "approximated_stage": "^-."}
         for c, key in enumerate(("fixed", "adaptive")):
             a, b = ax[0, c], ax[1, c]
-            for i, (alg, mk) in enumerate((("exact", "o-"), ("approximated", "s--"))):
-                dd = v[key][alg]
+            for i, label in enumerate(VARIABLE_ALGS):
+                dd, mk = v[key][label], marks[label]
                 okk = [k for k in range(len(tols)) if dd["steady"][k] is not None]
                 for j, lk in enumerate(links):
                     a.loglog([tols[k] for k in okk], [dd["steady"][k][j] for k in okk], mk,
-                             color=colors[2 * i + j], label=f"{alg}, {lk}")
+                             color=colors[(2 * i + j) % len(colors)], label=f"{_VLABEL[label]}, {lk}")
                 b.loglog([tols[k] for k in okk], [dd["median_step"][k] for k in okk], mk,
-                         color=colors[2 * i], label=f"{alg}, median")
+                         color=colors[2 * i], label=f"{_VLABEL[label]}, median")
                 b.loglog([tols[k] for k in okk], [dd["min_step"][k] for k in okk], mk, alpha=0.4,
-                         color=colors[2 * i], label=f"{alg}, smallest")
+                         color=colors[2 * i], label=f"{_VLABEL[label]}, smallest")
                 for k in range(len(tols)):
                     if dd["steady"][k] is None:
                         a.axvline(tols[k], color=colors[2 * i], ls=":", lw=1)
             a.loglog(tols, tols, "k:", lw=0.8, label="rtol")
-            a.plot([], [], ":", color=colors[2], label="approximated: step collapsed")
+            a.plot([], [], ":", color="0.5", label="a run stopped (colour of its algorithm)")
             kind = "non-adaptive" if key == "fixed" else "adaptive"
             a.set(xlabel="relative tolerance rtol", ylabel="max |e|, last 10 s [m] or [rad]",
                   title=f"{exp.id}: {kind}, steady error")
@@ -880,7 +905,8 @@ def tolerance_sweep(exp, out, T=None):
             for x in (a, b):
                 x.invert_xaxis()
                 x.grid(True, which="both", alpha=0.3)
-                x.legend(fontsize=7)
+                x.legend(fontsize=6)
+        fig.tight_layout()
         return _save(fig, path)
     agrees = exact_tracks_tol and bool(five)
     return Outcome(exp, v, rows, _verdict(agrees, exact_tracks_tol or bool(five)), st,

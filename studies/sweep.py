@@ -241,7 +241,7 @@ def run_batch(plant: str, config_text: str, runs: list[dict]) -> list[dict]:
             row["status"] = "ok"
         except runtime.SimulationError as err:
             run = err.result
-            row["status"] = str(err).split(": ", 1)[-1].split("; the run before")[0]
+            row["status"] = str(err).split(": ", 1)[-1]
         except runtime.ToolchainError as err:
             run = None
             row["status"] = f"error: {err}"
@@ -362,83 +362,199 @@ def _progress(total, enabled):
 
 # -- reporting ------------------------------------------------------------------------------
 
+COLUMNS = {
+    "key": "hash of the run's arguments and its library (resuming skips keys already present)",
+    "algorithm": "exact or approximated", "adaptive": "true: the adaptive controller",
+    "status": "ok, or why the run stopped (a bound, a non-finite value, a step-size collapse)",
+    "final_error": "max abs(q_ld - q_l) over the links in the last 10 % of T [m or rad, per link]",
+    "peak_<u>": "max abs(u) of input u over the run [N or Nm]",
+    "activity_<u>": "RMS of the increments u_n+1 - u_n of input u in the last 10 % of T (input "
+                    "chatter) [N or Nm]",
+    "p_hat.<p>": "estimate of p at T (adaptive runs; NaN otherwise)",
+    "wall_s": "wall time of the run [s]", "seed": "the [random] seed (null without draws)",
+    "<variable>": "the value of each swept variable (grid and random)",
+}
+
+
+def _label(v) -> str:
+    return f"{v:g}" if is_real(v) else json.dumps(v)
+
+
+def _levels(rows, var):
+    """The distinct values of a variable in order of first appearance, and a short label each:
+    the number itself for a scalar, '#k' for a vector (listed in the summary)."""
+    vals = []
+    for r in rows:
+        if r.get(var) not in vals:
+            vals.append(r.get(var))
+    scalar = all(is_real(v) for v in vals)
+    if scalar:
+        vals = sorted(vals)
+    return vals, {json.dumps(v): (_label(v) if scalar else f"#{k + 1}") for k, v in enumerate(vals)}, scalar
+
+
+def _unit(var: str, units: dict) -> str:
+    """The unit of a swept variable, where the plant file or the argument tells it."""
+    head, _, tail = var.partition(".")
+    u = {"T": "s", "h": "s", "max_step": "s", "lowpass": "Hz"}.get(var) or (
+        units.get(tail, "") if head in ("plant_params", "params", "saturation") else "")
+    return f" [{u}]" if u else ""
+
+
+def _error_label(units, links) -> str:
+    us = sorted({units.get(c, "") for c in links} - {""})
+    return f"final error [{', '.join(us)}]" if us else "final error"
+
+
 def summarize(sweep: Sweep, rows: list[dict], out) -> Path:
-    """``summary.md`` and plots: final_error against each swept variable; its distribution."""
+    """``summary.md`` and plots: final_error against each swept variable (coloured by the other
+    grid variable), a heat map of two grid variables, the spread over the random draws per grid
+    point; every column of runs.parquet described."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import runtime
     out = Path(out)
-    figs = []
+    meta = runtime.prepare(str(sweep.path), sweep.runs[0]["algorithm"], sweep.runs[0]["adaptive"]).lib.meta \
+        if sweep.runs else {"units": {}, "links": []}
+    units, ylab = meta.get("units", {}), _error_label(meta.get("units", {}), meta.get("links", []))
     groups = sorted({(r["algorithm"], r["adaptive"]) for r in rows})
-    scalar_vars = [v for v in sweep.variables if all(is_real(r.get(v)) for r in rows)]
-    for v in scalar_vars:
-        fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-        for g in groups:
-            pts = [(r[v], r["final_error"]) for r in rows if (r["algorithm"], r["adaptive"]) == g
-                   and r["status"] == "ok"]
+    levels = {v: _levels(rows, v) for v in sweep.variables}
+    figs = [_plot_against(plt, sweep, rows, groups, levels, v, units, ylab, out) for v in sweep.variables]
+    if len(sweep.grid) == 2:
+        figs += _heatmaps(plt, sweep, rows, groups, levels, units, out, meta.get("links", []))
+    if sweep.seed is not None:
+        figs.append(_draws_histogram(plt, sweep, rows, groups, levels, ylab, out))
+    path = out / "summary.md"
+    path.write_text(_summary_text(sweep, rows, groups, levels, figs))
+    return path
+
+
+def _group_label(g):
+    return f"{g[0]}, {'adaptive' if g[1] else 'fixed'}"
+
+
+def _plot_against(plt, sweep, rows, groups, levels, v, units, ylab, out) -> str:
+    from matplotlib.ticker import FixedLocator
+    vals, labels, scalar = levels[v]
+    other = next((g for g in sweep.grid if g != v), None)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    marks = "osD^v<>"
+    ov, olab, _ = levels[other] if other else ([None], {json.dumps(None): ""}, True)
+    for gi, g in enumerate(groups):
+        for oi, o in enumerate(ov):
+            pts = [(r[v] if scalar else vals.index(r[v]), r["final_error"]) for r in rows
+                   if (r["algorithm"], r["adaptive"]) == g and r["status"] == "ok"
+                   and (other is None or r.get(other) == o)]
             if pts:
                 x, y = zip(*pts)
-                ax.scatter(x, y, s=14, label=f"{g[0]}, {'adaptive' if g[1] else 'fixed'}")
-        ax.set(xlabel=v, ylabel="final error [m] or [rad]\n(max |q_ld - q_l|, last 10 % of T)", yscale="log",
-               title=f"{sweep.plant}: final error against {v}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-        name = f"final_error_vs_{v.replace('.', '_')}.png"
+                lab = _group_label(g) + (f", {other} = {olab[json.dumps(o)]}" if other else "")
+                ax.scatter(x, y, s=16, marker=marks[gi % len(marks)], color=colors[oi % len(colors)],
+                           label=lab)
+    if not scalar:
+        ax.xaxis.set_major_locator(FixedLocator(range(len(vals))))
+        ax.set_xticklabels([labels[json.dumps(x)] for x in vals])
+    ax.set(xlabel=v + _unit(v, units) + ("" if scalar else " (values listed in summary.md)"),
+           ylabel=f"{ylab}\n(max |q_ld - q_l|, last 10 % of T)", yscale="log",
+           title=f"{sweep.plant}: final error against {v}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    name = f"final_error_vs_{v.replace('.', '_')}.png"
+    fig.savefig(out / name, dpi=90)
+    plt.close(fig)
+    return name
+
+
+def _heatmaps(plt, sweep, rows, groups, levels, units, out, meta_links=()) -> list[str]:
+    """log10 of the final error over the two grid variables (the median over random draws)."""
+    a, b = sweep.grid
+    (xa, la, _), (xb, lb, _) = levels[a], levels[b]
+    names = []
+    for g in groups:
+        sub = [r for r in rows if (r["algorithm"], r["adaptive"]) == g]
+        Z = np.full((len(xb), len(xa)), np.nan)
+        for i, vb in enumerate(xb):
+            for j, va in enumerate(xa):
+                e = [r["final_error"] for r in sub if r.get(a) == va and r.get(b) == vb and r["status"] == "ok"]
+                if e:
+                    Z[i, j] = np.log10(np.median(e))
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(xa)), [la[json.dumps(x)] for x in xa])
+        ax.set_yticks(range(len(xb)), [lb[json.dumps(x)] for x in xb])
+        med = "\n(median over the random draws)" if sweep.seed is not None else ""
+        ax.set(xlabel=a + _unit(a, units), ylabel=b + _unit(b, units),
+               title=f"{sweep.plant}, {_group_label(g)}: log10 final error{med}")
+        fig.colorbar(im, ax=ax, label=f"log10 {_error_label(units, meta_links)}")
+        fig.tight_layout()
+        name = f"heatmap_{g[0]}_{'adaptive' if g[1] else 'fixed'}.png"
         fig.savefig(out / name, dpi=90)
         plt.close(fig)
-        figs.append(name)
-    if len(sweep.variables) == 2 and sweep.seed is None and len(scalar_vars) == 2:
-        a, b = scalar_vars
-        for g in groups:
-            sub = [r for r in rows if (r["algorithm"], r["adaptive"]) == g]
-            xa, xb = sorted({r[a] for r in sub}), sorted({r[b] for r in sub})
-            if len(xa) * len(xb) > len(sub):
-                continue
-            Z = np.full((len(xb), len(xa)), np.nan)
-            for r in sub:
-                Z[xb.index(r[b]), xa.index(r[a])] = np.log10(r["final_error"]) if r["status"] == "ok" else np.nan
-            fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
-            im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis")
-            ax.set_xticks(range(len(xa)), [f"{x:g}" for x in xa])
-            ax.set_yticks(range(len(xb)), [f"{x:g}" for x in xb])
-            ax.set(xlabel=a, ylabel=b, title=f"log10 final error, {g[0]} {'adaptive' if g[1] else 'fixed'}")
-            fig.colorbar(im, ax=ax, label="log10 final error [m] or [rad]")
-            name = f"heatmap_{g[0]}_{'adaptive' if g[1] else 'fixed'}.png"
-            fig.savefig(out / name, dpi=90)
-            plt.close(fig)
-            figs.append(name)
-    if sweep.seed is not None:
-        fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-        for g in groups:
-            e = [r["final_error"] for r in rows if (r["algorithm"], r["adaptive"]) == g and r["status"] == "ok"]
-            if e:
-                ax.hist(np.log10(e), bins=20, alpha=0.6, label=f"{g[0]}, {'adaptive' if g[1] else 'fixed'}")
-        ax.set(xlabel="log10 final error [m] or [rad]", ylabel="runs",
-               title=f"{sweep.plant}: distribution of the final error (Monte Carlo, seed {sweep.seed})")
-        ax.legend(fontsize=8)
-        fig.savefig(out / "final_error_distribution.png", dpi=90)
-        plt.close(fig)
-        figs.append("final_error_distribution.png")
+        names.append(name)
+    return names
+
+
+def _draws_histogram(plt, sweep, rows, groups, levels, ylab, out) -> str:
+    """The spread of the final error over the random draws: one row per grid point, a dot per
+    draw, one colour per algorithm."""
+    cells = sorted({json.dumps([r.get(g) for g in sweep.grid]) for r in rows})
+    fig, ax = plt.subplots(figsize=(9, 1.2 + 0.45 * len(cells) * max(len(groups), 1)))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ticks, names = [], []
+    for ci, c in enumerate(cells):
+        vals = json.loads(c)
+        for gi, g in enumerate(groups):
+            e = [r["final_error"] for r in rows if (r["algorithm"], r["adaptive"]) == g and r["status"] == "ok"
+                 and [r.get(k) for k in sweep.grid] == vals]
+            y = ci * (len(groups) + 0.5) + gi
+            ax.scatter(e, [y] * len(e), s=18, color=colors[gi % len(colors)],
+                       label=_group_label(g) if ci == 0 else None)
+        ticks.append(ci * (len(groups) + 0.5) + (len(groups) - 1) / 2)
+        names.append(", ".join(f"{k} = {levels[k][1][json.dumps(x)]}" for k, x in zip(sweep.grid, vals))
+                     or "all draws")
+    n = max(sum(1 for r in rows if [r.get(k) for k in sweep.grid] == json.loads(c)) for c in cells) \
+        // max(len(groups), 1)
+    ax.set_yticks(ticks, names, fontsize=8)
+    ax.set_xscale("log")
+    ax.set(xlabel=ylab, title=f"{sweep.plant}: final error over {n} random draws per grid point\n"
+                              f"(seed {sweep.seed}; one row per grid point and algorithm)")
+    ax.grid(True, axis="x", which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "final_error_distribution.png", dpi=90)
+    plt.close(fig)
+    return "final_error_distribution.png"
+
+
+def _summary_text(sweep, rows, groups, levels, figs) -> str:
     ok = [r for r in rows if r["status"] == "ok"]
     lines = [f"# Sweep of `{sweep.plant}`", "",
-             f"{len(rows)} runs ({len(ok)} ok, {len(rows) - len(ok)} stopped); variables: "
-             f"{', '.join(f'`{v}`' for v in sweep.variables) or 'none'}"
-             + (f"; Monte Carlo seed {sweep.seed}" if sweep.seed is not None else "") + ".", "",
+             f"{len(rows)} runs ({len(ok)} ok, {len(rows) - len(ok)} stopped); grid variables: "
+             f"{', '.join(f'`{v}`' for v in sweep.grid) or 'none'}; random variables: "
+             f"{', '.join(f'`{v}`' for v in sweep.variables if v not in sweep.grid) or 'none'}"
+             + (f" (seed {sweep.seed})" if sweep.seed is not None else "") + ".", "",
              "| algorithm | adaptive | runs | ok | median final error | worst final error |", "|---|---|---|---|---|---|"]
     for g in groups:
         sub = [r for r in rows if (r["algorithm"], r["adaptive"]) == g]
         e = [r["final_error"] for r in sub if r["status"] == "ok"]
         lines.append(f"| {g[0]} | {g[1]} | {len(sub)} | {len(e)} | "
                      f"{np.median(e) if e else math.nan:.3e} | {max(e) if e else math.nan:.3e} |")
+    vec = [v for v in sweep.grid if not levels[v][2]]
+    for v in vec:
+        lines += ["", f"Values of `{v}` in the figures:", ""] + [
+            f"- {levels[v][1][json.dumps(x)]}: `{json.dumps(x)}`" for x in levels[v][0]]
     bad = [r for r in rows if r["status"] != "ok"]
     if bad:
         lines += ["", "Stopped runs:", ""] + [f"- {r['algorithm']} {r['adaptive']} "
                                               f"{ {v: r.get(v) for v in sweep.variables} }: {r['status']}"
                                               for r in bad[:20]]
+    lines += ["", "## runs.parquet", "",
+              "One row per run (read it with `pandas.read_parquet` or `pyarrow.parquet.read_table`):", "",
+              "| column | meaning |", "|---|---|"] + [f"| `{k}` | {v} |" for k, v in COLUMNS.items()]
     lines += [""] + [f"![{f}]({f})" for f in figs]
-    path = out / "summary.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return "\n".join(lines) + "\n"
 
 
 def sweep(file, out="results/sweep", scheduler=None, workers=None, progress=True):

@@ -85,7 +85,7 @@ def evaluate(plant: str, config_text: str, algorithm: str, adaptive: bool, runs:
         try:
             r = runtime.simulate(plant, algorithm, adaptive, config_dir=cdir, **kw)
         except runtime.SimulationError as err:
-            parts.append({"status": str(err).split(": ", 1)[-1].split("; the run before")[0],
+            parts.append({"status": str(err).split(": ", 1)[-1],
                           "J": cost["penalty"]})
             continue
         e2 = float(np.sum(r.link_error[:-1] ** 2) * r.h)

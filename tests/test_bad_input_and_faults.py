@@ -46,12 +46,11 @@ def test_api_argument_errors():
         runtime.simulate("flexible_tr", "approximated", False, T=1.0, mode="continuous")
     with pytest.raises(ConfigError, match="unknown input"):
         runtime.simulate("flexible_tr", "exact", False, T=1.0, saturation={"u_x": 1.0})
-    with pytest.raises(ConfigError, match="no variant 'approximated_fixed'"):
+    with pytest.raises(ConfigError, match="rigid_tr is rigid .no elastic transmission.: it has only the exact"):
         runtime.simulate("rigid_tr", "approximated", False, T=1.0)
 
 
 @pytest.mark.parametrize("old, new, message", [
-    ('link = "q_e"', 'link = "q_x"', "transmission names link 'q_x', which is not a coordinate"),
     ('inputs = { u_s = "q_s", u_e = "q_m" }', 'inputs = { u_s = "q_s", u_e = "q_m", u_x = "q_e" }',
      "elastic link 'q_e' is also driven directly"),
     ('mass = "m_e1"', 'mass = "m_e1*w"', "undeclared symbol(s) ['w']"),
@@ -160,3 +159,67 @@ def test_expressions_are_never_evaluated_as_python(cfg_dir, tmp_path):
     with pytest.raises(ModelError, match="only numbers"):
         derive_plant(config.load("flexible_tr", cfg_dir))
     assert not marker.exists()
+
+
+# -- cheap checks run before a build ----------------------------------------------------------
+@pytest.mark.parametrize("kw, message", [
+    (dict(estimate=["m_e3"]), "estimate: 'm_e3' is not a parameter"),
+    (dict(saturation={"u_x": 1.0}), "saturation: unknown input"),
+    (dict(params={"m_e9": 1.0}), "unknown key 'm_e9'"),
+    (dict(gains={"Lambda": [1.0, 2.0, 3.0]}), "Lambda: expected 2 values, got 3"),
+    (dict(mode="continuous", algorithm="approximated"), "continuous mode evaluates the exact"),
+    (dict(p_hat0=[1.0, 2.0, 3.0], adaptive=False), "p_hat0 is given, but the run is not adaptive"),
+    (dict(projection={"m9": (0, 1)}), "projection: unknown estimate"),
+])
+def test_mistakes_that_need_no_library_are_refused_before_a_build(tmp_path, monkeypatch, kw, message):
+    gen = tmp_path / "gen"
+    monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(gen))          # nothing built there yet
+    kw = {"algorithm": "exact", "adaptive": True, **kw}
+    t0 = time.perf_counter()
+    with pytest.raises(runtime.ConfigError, match=message):
+        runtime.simulate("flexible_tr", kw.pop("algorithm"), kw.pop("adaptive"), T=1.0, **kw)
+    assert not gen.exists() or not any(gen.iterdir())                # no build was started
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_a_rigid_plant_refuses_the_approximated_algorithm_before_a_build(tmp_path, monkeypatch):
+    monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(tmp_path / "gen"))
+    with pytest.raises(runtime.ConfigError, match="rigid"):
+        runtime.simulate("rigid_tr", "approximated", False, T=1.0)
+    assert not (tmp_path / "gen").exists()
+
+
+# -- a step beyond the loop's stability is said before the run --------------------------------
+def test_a_step_that_makes_the_loop_diverge_is_warned_with_the_largest_safe_step():
+    import warnings
+    with pytest.warns(runtime.StepSizeWarning, match=r"largest safe step is about (0\.001[0-9]|0\.0009)"):
+        with pytest.raises(runtime.SimulationError, match="exceeded the bound"):
+            runtime.simulate("rr_elastic", "exact", True, T=1.0, h=2e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", runtime.StepSizeWarning)     # the default step: no warning
+        runtime.simulate("rr_elastic", "exact", True, T=1.0, h=1e-3)
+        runtime.simulate("flexible_tr", "approximated", True, T=1.0)
+
+
+def test_the_stability_estimate_of_a_known_loop():
+    """The criterion on a loop whose answer is known: x' = -a x (a = 1000/s) in RK4 is stable
+    for h a <= 2.785; the compiled step's map is 1 + z + z^2/2 + z^3/6 + z^4/24, z = -h a."""
+    from runtime.stability import largest_safe_step, step_too_large
+
+    class Lib:                       # a stand-in library with one step function
+        def __init__(self, a):
+            import casadi as ca
+            t, x, z, th, h = (ca.SX.sym(n) for n in ("t", "x", "z", "th", "h"))
+            k1 = -a * x
+            k2 = -a * (x + h / 2 * k1)
+            k3 = -a * (x + h / 2 * k2)
+            k4 = -a * (x + h * k3)
+            self.f = ca.Function("s", [t, x, ca.SX.sym("z", 0), th, h],
+                                 [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), ca.SX(0), ca.SX(0), ca.SX.zeros(0)])
+
+        def function(self, name):
+            return self.f
+    lib = Lib(1000.0)
+    assert not step_too_large(lib, "s", [0.0], [1.0], 2.7e-3)
+    assert step_too_large(lib, "s", [0.0], [1.0], 2.9e-3)
+    assert abs(largest_safe_step(lib, "s", [0.0], [1.0], 1e-2) - 2.785e-3) < 0.15e-3

@@ -48,3 +48,43 @@ def test_gains_command_prints_lqr_gains_and_refuses_a_bad_point():
     assert p.returncode == 0 and "Lambda = [" in p.stdout and "kappa = [" in p.stdout and "LQR" in p.stdout
     p = cli("gains", "flexible_tr", "--q0", "1", "2")
     assert p.returncode == 2 and "q0: expected 3 values, got 2" in p.stderr
+
+
+def test_negative_numbers_parse_and_are_refused_by_the_check_that_owns_them(tmp_path):
+    p = cli("simulate", "mass", "--h", "-1e-3", "--T", "1", "--out", str(tmp_path))
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    assert "h: must be positive, got -0.001" in p.stderr and "expected one argument" not in p.stderr
+
+
+def test_the_gains_note_names_the_operating_point_it_used():
+    p = cli("gains", "rr_elastic")               # q = 0 is no equilibrium under gravity
+    assert p.returncode == 0 and "note: q = 0 is not an equilibrium" in p.stderr and "None" not in p.stderr
+
+
+def test_one_failing_algorithm_does_not_stop_the_other(tmp_path, monkeypatch, capsys):
+    import importlib
+    rs = importlib.import_module("runtime.simulate")      # the module (runtime.simulate is the function)
+    from runtime import cli as cmd
+    real = rs.simulate
+
+    def flaky(plant, algorithm, *a, **k):
+        if algorithm == "approximated":
+            raise rs.SimulationError("flexible_tr approximated_adaptive (sampled): u_e exceeded the "
+                                     "bound 1e+09 at t = 0.5 s", None)
+        return real(plant, algorithm, *a, **k)
+    monkeypatch.setattr(rs, "simulate", flaky)
+    code = cmd.main(["simulate", "flexible_tr", "--T", "1", "--out", str(tmp_path), "--no-plot"])
+    err = capsys.readouterr().err
+    assert code == 2 and "u_e exceeded the bound" in err and "1 of 2 run(s) failed" in err
+    assert ".result" not in err
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["flexible_tr_exact_adaptive_sampled.npz"]
+
+
+def test_simulate_and_export_default_to_the_adaptive_controller(tmp_path):
+    p = cli("simulate", "--help")
+    assert "the adaptive controller (default)" in p.stdout and "default: both" in p.stdout
+    p = cli("export", "--help")
+    assert "the adaptive controller (default)" in p.stdout and "--fixed" in p.stdout
+    p = cli("export", "two_mass", "--out", str(tmp_path / "c"))
+    assert p.returncode == 0, p.stderr
+    assert "two_mass_exact_adaptive" in (tmp_path / "c" / "controller.h").read_text()

@@ -198,3 +198,99 @@ def test_export_cli_refuses_bad_requests_in_one_line_and_writes_atomically(tmp_p
     with pytest.raises(KeyboardInterrupt):
         export("two_mass", "exact", False, out=tmp_path / "y")
     assert list(tmp_path.iterdir()) == [] or not any(p.name.startswith(("y", ".tmp")) for p in tmp_path.iterdir())
+
+
+# -- what a new user hit (issue: extern "C", CMake, out-of-tree plants, bad parameters,
+#    fast-math, refused samples, the user's own files) ---------------------------------
+
+C_TESTS = ROOT / "tests" / "c"
+
+
+def _names(s):
+    pre = s.lib.meta["variants"][s.name]["deployed"]["prefix"]
+    from codegen.csource import c_prefix
+    return pre, c_prefix(pre)
+
+
+def _built(tmp_path, algorithm, cflags="-std=c99 -O2 -Wall -Wextra -Werror -pedantic"):
+    d = export("flexible_tr", algorithm, True, out=tmp_path / f"c_{algorithm}")
+    subprocess.run(["make", "-s", f"CFLAGS={cflags}"], cwd=d, check=True, capture_output=True)
+    s = runtime.prepare("flexible_tr", algorithm, True)
+    P, M = _names(s)
+    defs = [f"-DPFX={P}", f"-DMFX={M}"] + (["-DEXACT"] if algorithm == "exact" else [])
+    return d, P, defs
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_a_cpp_program_includes_the_headers_and_links_the_library(tmp_path, algorithm):
+    d, P, defs = _built(tmp_path, algorithm)
+    subprocess.run(["g++", "-std=c++11", "-Wall", "-Wextra", "-Werror", "-I", str(d), *defs, "-o", "cpp",
+                    str(C_TESTS / "uses_controller.cpp"), "plant.o", f"{P}_plant_casadi.o", f"lib{P}.a",
+                    "-lm"], cwd=d, check=True, capture_output=True)
+    r = subprocess.run(["./cpp"], cwd=d, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("ok "), r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+@pytest.mark.parametrize("cflags", ["-std=c99 -O2 -Wall -Wextra -Werror -pedantic",
+                                    "-std=c99 -O3 -ffast-math -Wall -Wextra -Werror -pedantic"])
+def test_a_refused_sample_or_parameter_leaves_the_state_as_it_was(tmp_path, algorithm, cflags):
+    """One NaN (or inf) measurement, a negative input limit, an infinite gain in the middle of
+    a run: the step refuses it with its status and the state is bit for bit unchanged, so the
+    run goes on as a clean one; also under -O3 -ffast-math (the checks test bits)."""
+    d, P, defs = _built(tmp_path, algorithm, cflags)
+    subprocess.run(["cc", *cflags.split(), "-I", str(d), *defs, "-DUMAX=umax_u_s", "-DGAIN=Lambda_q_s",
+                    "-o", "refused", str(C_TESTS / "refused_sample.c"), "plant.o", f"{P}_plant_casadi.o",
+                    f"lib{P}.a", "-lm"], cwd=d, check=True, capture_output=True)
+    r = subprocess.run(["./refused"], cwd=d, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
+
+
+def test_cmake_builds_as_the_makefile_does(tmp_path):
+    d = export("flexible_tr", "approximated", True, out=tmp_path / "c")
+    b = tmp_path / "build"
+    subprocess.run(["cmake", "-S", str(d), "-B", str(b)], check=True, capture_output=True)
+    cache = (b / "CMakeCache.txt").read_text()
+    assert "CMAKE_BUILD_TYPE:STRING=Release" in cache
+    flags = (b / "CMakeFiles" / "example.dir" / "flags.make").read_text()
+    for f in ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"):
+        assert f in flags, (f, flags)
+    assert "gnu99" not in flags
+    subprocess.run(["cmake", "--build", str(b)], check=True, capture_output=True)
+    subprocess.run(["make", "-s"], cwd=d, check=True, capture_output=True)
+    a = subprocess.run([str(b / "example"), "1", "1e-3"], check=True, capture_output=True, text=True).stdout
+    m = subprocess.run(["./example", "1", "1e-3"], cwd=d, check=True, capture_output=True, text=True).stdout
+    assert a == m
+
+
+def test_an_out_of_tree_plant_is_named_by_its_path_and_hash(tmp_path):
+    import hashlib
+    f = tmp_path / "my_arm.toml"
+    f.write_text((ROOT / "configs" / "plants" / "two_mass.toml").read_text())
+    d = export(str(f), "exact", False, out=tmp_path / "c")
+    digest = hashlib.sha256(f.read_bytes()).hexdigest()[:16]
+    for name in ("README.md", "defaults.c"):
+        text = (d / name).read_text()
+        assert str(f) in text and digest in text, name
+        assert "configs/plants/" not in text, name
+    assert "configs/plants/" not in (d / "controller.h").read_text()
+
+
+def test_an_export_never_deletes_what_it_did_not_write(tmp_path):
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("my notes")
+    with pytest.raises(runtime.ConfigError, match="not empty and is not an export"):
+        export("two_mass", "exact", False, out=user)
+    assert sorted(p.name for p in user.iterdir()) == ["notes.txt"]
+    d = export("two_mass", "exact", False, out=tmp_path / "c")
+    subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
+    (d / "my_main.c").write_text("/* the user's own */\n")
+    with pytest.raises(runtime.ConfigError, match="export of another controller"):
+        export("two_mass", "exact", True, out=d)
+    export("two_mass", "exact", False, out=d)            # the same controller again: in place
+    assert (d / "my_main.c").read_text() == "/* the user's own */\n" and (d / "example").exists()
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "export", "two_mass", "--out", str(user)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not an export" in r.stderr
+    assert sorted(p.name for p in user.iterdir()) == ["notes.txt"]

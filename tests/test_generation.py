@@ -74,3 +74,21 @@ def test_unchanged_rebuild_is_a_no_op(tmp_path):
     mtime = (d / "meta.json").stat().st_mtime_ns
     assert build("mass", out_dir=tmp_path) == d
     assert (d / "meta.json").stat().st_mtime_ns == mtime
+
+
+def test_the_same_model_under_another_file_name_reuses_its_library(tmp_path):
+    """Libraries are keyed by the model's content: a copy of a plant file under another name
+    builds nothing."""
+    first = runtime.prepare("two_mass", "exact", False).lib.dir
+    f = tmp_path / "my_two_mass.toml"
+    f.write_text((ROOT / "configs" / "plants" / "two_mass.toml").read_text().replace("m_1 = ", "m_1 =  "))
+    r = subprocess.run([sys.executable, "-c", f"import runtime; print(runtime.prepare({str(f)!r}).lib.dir)"],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0 and "building" not in r.stderr, r.stderr
+    assert r.stdout.strip() == str(first)
+
+
+def test_the_suite_builds_into_a_temporary_folder_not_the_users():
+    from codegen.config import ROOT as root, generated_dir
+    assert generated_dir().resolve() != (root / "generated").resolve()
+    assert runtime.prepare("mass", "exact", False).lib.dir.parent == generated_dir()

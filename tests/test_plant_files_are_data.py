@@ -323,16 +323,16 @@ def test_every_sympy_name_is_a_valid_parameter_name():
     from codegen.lagrange import derive
     names = _sympy_identifiers()
     assert len(names) > 800 and {"I", "E", "N", "S", "Q", "beta", "gamma", "Lambda"} <= set(names)
+    chunks = [names[i:i + 50] for i in range(0, len(names), 50)]     # within the nesting bound
     table = {"coordinates": ["x"], "parameters": ["m"] + names, "inputs": {"u": "x"},
-             "bodies": [{"name": "mass", "mass": "m", "position": ["x", "0"]}],
-             # every name enters the model, as a spring stiffness
-             "potential": "(" + " + ".join(names) + ")*x**2/2",
+             # every name enters the model, as a mass of one of the bodies
+             "bodies": [{"name": f"b{i}", "mass": " + ".join(c), "position": ["x", "0"]}
+                        for i, c in enumerate(chunks)],
              "trajectory": {"desired": {"x": "sin(t)"}}}
     m = parse_model("many", table)
     dyn = derive(m)
-    k = sp.diff(dyn.g[0], m.syms["x"])
-    assert sp.expand(k - sum(m.syms[n] for n in names)) == 0
-    assert all(m.syms[n].name == n and m.syms[n] != getattr(sp, n) for n in names)
+    assert sp.expand(dyn.H[0, 0] - sum(m.syms[n] for n in names)) == 0
+    assert all(isinstance(m.syms[n], sp.Symbol) and m.syms[n].name == n for n in names)
 
 
 def test_a_plant_with_parameters_I_E_N_builds_and_runs(tmp_path):
@@ -348,3 +348,30 @@ def test_a_plant_with_parameters_I_E_N_builds_and_runs(tmp_path):
     q = run.signature.x.get(run.x, "q")
     np.testing.assert_allclose(q, ref.signature.x.get(ref.x, "q"), rtol=0, atol=1e-12)
     np.testing.assert_allclose(run.p_hat + 5.0, ref.p_hat, rtol=0, atol=1e-9)
+
+
+# 2c. a typo in the model's structure is named, before anything derived from it
+@pytest.mark.parametrize("old, new, message", [
+    ('motor = "q_m"', 'motor = "q_mm"', "transmission 1: motor = 'q_mm' is not a coordinate (did you mean 'q_m'?)"),
+    ('link = "q_e"', 'link = "q_x"', "transmission 1: link = 'q_x' is not a coordinate"),
+    ('inputs = { u_s = "q_s", u_e = "q_m" }', 'inputs = { u_s = "q_s", u_e = "q_x" }',
+     "inputs: input 'u_e' = 'q_x' is not a coordinate"),
+    ('unknown = ["m_e1"]', 'unknown = ["m_e3"]', "'unknown' names 'm_e3', which is not a parameter"),
+    ('desired = { q_s =', 'desired = { q_ss =', "desired: 'q_ss' is not a coordinate"),
+])
+def test_a_structure_typo_is_named_before_the_gains_are_checked(cfg_dir, old, new, message):
+    edit(cfg_dir, "flexible_tr", old, new)
+    with pytest.raises(ConfigError) as exc:
+        config.load("flexible_tr", cfg_dir)
+    assert message in str(exc.value) and "gains" not in str(exc.value)
+
+
+def test_unit_labels_are_declared_or_inferred(cfg_dir):
+    from codegen.model import parse_model
+    cfg = config.load("flexible_tr")
+    m = parse_model("flexible_tr", cfg["model"])
+    assert (m.units["q_s"], m.units["q_e"], m.units["q_m"]) == ("m", "rad", "rad")
+    assert (m.units["u_s"], m.units["u_e"], m.units["m1"], m.units["k"]) == ("N", "Nm", "kg", "Nm/rad")
+    edit(cfg_dir, "flexible_tr", 'units = { m1 = "kg"', 'units = { q_x = "m", m1 = "kg"')
+    with pytest.raises(ConfigError, match="units: 'q_x' is not a coordinate, parameter"):
+        config.load("flexible_tr", cfg_dir)

@@ -68,7 +68,17 @@ def test_a_run_plots_itself_with_title_labels_and_legends(tmp_path):
     assert all("[" in lab or "units" in lab for lab in labels), labels
     assert axes[-1].get_xlabel() == "t [s]"
     legend = [t.get_text() for t in axes[3].get_legend().get_texts()]
-    assert "m1_hat" in legend and "m1 true = 15" in legend
+    assert "m1_hat" in legend and "m1 true = 15 kg" in legend
+    # units by the coordinates' kinds and the plant file's labels
+    assert labels[:4] == ["link position\n[m, rad]", "tracking error\n[m, rad]", "input (held)\n[N, Nm]",
+                          "estimates\n[kg]"], labels
+    # the estimates' axis shows the whole convergence from the start values
+    lo, hi = axes[3].get_ylim()
+    assert lo <= r.p_hat.min() and hi >= r.p_hat.max()
+    # the error's log axis is not stretched to 1e-16 by the exact zero at t = 0
+    assert axes[1].get_ylim()[0] > 1e-12
+    # a clipped input axis says so
+    assert any("axis clipped" in t.get_text() for t in axes[2].texts)
     assert "limit of u_s" in [t.get_text() for t in axes[2].get_legend().get_texts()]
     r.plot(tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 20_000
@@ -137,3 +147,36 @@ def test_errors_point_at_the_cause(tmp_path, cut, message):
         derive_plant(config.load("flexible_tr", cfg))
     with pytest.raises(runtime.SimulationError, match="the step is likely too large"):
         runtime.simulate("flexible_tr", "exact", True, T=10.0, h=2e-2)
+
+
+def test_the_figure_says_held_only_where_the_input_is_held_and_names_the_plant_not_its_path(tmp_path):
+    import matplotlib.pyplot as plt
+    f = tmp_path / "my_mass.toml"
+    f.write_text((ROOT / "configs" / "plants" / "mass.toml").read_text())
+    r = runtime.simulate(str(f), "exact", True, T=1.0, mode="continuous")
+    fig = r.plot()
+    assert fig._suptitle.get_text().startswith("my_mass: exact adaptive, continuous")
+    assert fig.axes[2].get_ylabel() == "input\n[N]" and fig.axes[0].get_ylabel() == "link position\n[m]"
+    plt.close(fig)
+
+
+def test_a_loaded_run_is_a_run(tmp_path):
+    r = runtime.simulate("flexible_tr", "approximated", True, T=1.0)
+    r.save(tmp_path / "r.npz")
+    d = load_run(tmp_path / "r.npz")
+    assert isinstance(d, runtime.Run)
+    for name in ("t", "x", "u", "y", "p_true", "p_model", "theta", "p_hat", "link_error", "q_d"):
+        np.testing.assert_array_equal(getattr(d, name), getattr(r, name), err_msg=name)
+    assert (d.plant, d.algorithm, d.adaptive, d.mode, d.h, d.T, d.variant) == \
+        (r.plant, r.algorithm, r.adaptive, r.mode, r.h, r.T, r.variant)
+    assert d.metadata == r.metadata and d.metadata["p_hat0"] == [13.0, 1.5, 1.0]
+    np.testing.assert_array_equal(d["m1_hat"], r["m1_hat"])
+    np.testing.assert_array_equal(d.excitation()["M"], r.excitation()["M"])
+    d.plot(tmp_path / "d.png")
+    assert (tmp_path / "d.png").stat().st_size > 20_000
+
+
+def test_simulate_no_plot_writes_no_figure(tmp_path):
+    p = cli("simulate", "mass", "--T", "1", "--out", str(tmp_path), "--no-plot")
+    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["mass_exact_adaptive_sampled.npz"]

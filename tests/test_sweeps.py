@@ -174,12 +174,14 @@ Gamma = [10.0, 5000.0]
 
 
 def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path):
-    f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "4"))
+    f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "50"))     # --trials 4 overrides it
     out = tmp_path / "tune"
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(out), "--workers", "1"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(out), "--workers", "1",
+                        "--trials", "4"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "Lambda = [" in r.stdout and "Gamma = [" in r.stdout and "kappa = [250, 250, 250]" in r.stdout
+    # the snippet holds Gamma: it names the table that takes it, [gains.adaptive]
+    assert "[gains.adaptive]" in r.stdout and "[gains.fixed]" not in r.stdout
     import optuna
     study = optuna.load_study(study_name="flexible_tr-exact-adaptive", storage=f"sqlite:///{out / 'study.db'}")
     assert len(study.trials) == 4
@@ -197,9 +199,48 @@ def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path)
     ("Lambda = [0.5, 8.0]", "Lambda = [8.0, 0.5]", "0 < low < high"),
     ("Lambda = [0.5, 8.0]", "Lambdaa = [0.5, 8.0]", "unknown key 'Lambdaa'"),
     ('"plant_params.m_e1" = 3.0', '"plant_param.m_e1" = 3.0', "unknown variable"),
+    ("[bounds]", "[cost]\ninput_weight = nan\n\n[bounds]", "input_weight: must be finite"),
+    ("[bounds]", "[cost]\npenalty = inf\n\n[bounds]", "penalty: must be finite"),
 ])
 def test_bad_tune_files_are_refused_in_one_line(tmp_path, old, new, message):
     f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "2").replace(old, new))
     r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(tmp_path / "o")],
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
+
+
+def test_a_sweep_that_asks_for_too_many_runs_is_refused_before_anything_runs(tmp_path):
+    f = _write(tmp_path / "big.toml", 'plant = "flexible_tr"\nT = 0.1\n[grid]\n'
+               '"plant_params.m_e1" = [1.0, 2.0, 3.0, 4.0]\n"plant_params.k" = [4000.0, 5000.0]\n'
+               '[random]\nn = 2000\nseed = 1\n"plant_params.m_s" = { uniform = [9.0, 11.0] }\n')
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "asks for 16000 runs, more than the limit of 10000" in r.stderr and "--max-runs" in r.stderr
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(ConfigError, match="asks for 16000 runs"):
+        load_sweep(f, max_runs=100)
+
+
+def test_a_sweep_report_labels_vector_values_and_splits_grid_from_draws(tmp_path):
+    import pandas as pd
+    from studies.sweep import COLUMNS, summarize
+    f = _write(tmp_path / "s.toml", 'plant = "flexible_tr"\nadaptive = [true]\nT = 0.2\n[grid]\n'
+               '"plant_params.m_e1" = [1.0, 2.0]\n"gains.Gamma" = [[1000.0, 4500.0, 4000.0], [500.0, 2250.0, 2000.0]]\n'
+               '[random]\nn = 2\nseed = 3\n"plant_params.k" = { uniform = [4500.0, 5500.0] }\n')
+    s = load_sweep(f)
+    rows = run_sweep(s, tmp_path / "o", workers=1, progress=False)
+    path = summarize(s, rows, tmp_path / "o")
+    text = path.read_text()
+    assert "- #1: `[1000.0, 4500.0, 4000.0]`" in text and "- #2: `[500.0, 2250.0, 2000.0]`" in text
+    for name in ("final_error_vs_gains_Gamma.png", "final_error_vs_plant_params_m_e1.png",
+                 "heatmap_exact_adaptive.png", "final_error_distribution.png"):
+        assert (tmp_path / "o" / name).exists() and f"({name})" in text, name
+    df = pd.read_parquet(tmp_path / "o" / "runs.parquet")
+    assert len(df) == 8 and set(df["status"]) == {"ok"}
+
+    def documented(col):
+        return col in COLUMNS or col in s.variables or any(
+            "<" in c and col.startswith(c.split("<")[0]) for c in COLUMNS)
+    assert all(documented(c) for c in df.columns), list(df.columns)   # every column is described
+    assert all(f"`{c}`" in text for c in COLUMNS)

@@ -79,28 +79,31 @@ def test_grid_outputs_are_the_law_at_the_grid_state(exact_runs):
 
 # -- the approximated algorithm's memory: an independent Python Dormand-Prince --------
 
-def _python_dopri(s, T, h, rtol, atol, memory_on_rejected=False):
-    """The documented semantics, written again in Python over the library's stage rhs."""
+def _python_dopri(s, T, h, rtol, atol, memory_on_rejected=False, held=False, max_tries=20000):
+    """The documented semantics, written again in Python over the library's stage rhs
+    (``held``: the stages on the held-difference rhs, the major output at each accepted point
+    on the differencing one)."""
     f = s.lib.function(f"rhs_{s.name}")
+    fs = s.lib.function(f"rhsh_{s.name}") if held else f
     A = [[float(a) for a in row] for row in dopri.A]
     C = [float(c) for c in dopri.C]
     E = np.array([float(e) for e in dopri.E])
     x = np.array(initial_state(s))
     z = np.zeros(s.signature.z.size)
 
-    def ev(t, x, z, hd):
-        xd, u, y, zn = f(t, x, z, s.theta, hd)
+    def ev(t, x, z, hd, fn=f):
+        xd, u, y, zn = fn(t, x, z, s.theta, hd)
         return np.array(xd).ravel(), np.array(zn).ravel()
     k0, z = ev(0.0, x, z, h)                 # major output at 0; memory of t = 0
     t, dt, acc, rej, rejected = 0.0, h, [], 0, False
     xs_out = {0.0: x.copy()}
-    while t < T:
+    while t < T and len(acc) + rej < max_tries:
         if t + dt >= T or T - (t + dt) < 1e-12 * dt:
             dt = T - t
         K = [k0]
         for i in range(1, 7):
             xi = x + dt * sum(A[i][j] * K[j] for j in range(i))
-            ki, zi = ev(t + C[i] * dt, xi, z, C[i] * dt)
+            ki, zi = ev(t + C[i] * dt, xi, z, C[i] * dt, fs)
             K.append(ki)
         xn = xi
         sc = atol + rtol * np.maximum(np.abs(x), np.abs(xn))
@@ -114,7 +117,7 @@ def _python_dopri(s, T, h, rtol, atol, memory_on_rejected=False):
             continue
         t = T if dt == T - t else t + dt
         acc.append(dt)
-        x, k0, z = xn, K[6], zi
+        x, k0, z = (xn, *ev(t, xn, z, dt)) if held else (xn, K[6], zi)
         xs_out[t] = x.copy()
         fac = 10.0 if err == 0 else min(10.0, 0.9 * err ** -0.2)
         if rejected:
@@ -128,7 +131,8 @@ def _python_dopri(s, T, h, rtol, atol, memory_on_rejected=False):
 def test_memory_moves_only_at_accepted_steps(adaptive):
     T, rtol = 0.2, 1e-3
     s = prepare("flexible_tr", "approximated", adaptive)
-    r = simulate("flexible_tr", "approximated", adaptive, T=T, mode="variable", rtol=rtol)
+    r = simulate("flexible_tr", "approximated", adaptive, T=T, mode="variable", rtol=rtol,
+                 differences="stage")
     acc, rej, xT = _python_dopri(s, T, 1e-3, rtol, 1e-3 * rtol)
     assert rej >= 1 and r.stats["rejected"] == rej          # the run has rejected steps
     assert r.stats["accepted"] == acc.size
@@ -141,12 +145,37 @@ def test_memory_moves_only_at_accepted_steps(adaptive):
     assert np.max(np.abs(xT_w - xT)) > 1e-6 or acc_w.size != acc.size
 
 
-def test_approximated_collapses_its_step_at_tight_tolerance():
-    # the motor reference's difference quotient differentiates a quantity that itself holds a
-    # difference over the previous step: the stages' right-hand side varies like
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_held_differences_follow_the_documented_semantics(adaptive):
+    """Held (the default): stages on the held-difference rhs, the major output at every
+    accepted point formed anew; an independent Python loop gives the same steps and state."""
+    T, rtol = 0.3, 1e-6
+    s = prepare("flexible_tr", "approximated", adaptive)
+    r = simulate("flexible_tr", "approximated", adaptive, T=T, mode="variable", rtol=rtol)
+    acc, rej, xT = _python_dopri(s, T, 1e-3, rtol, 1e-3 * rtol, held=True)
+    assert r.stats["accepted"] == acc.size and r.stats["rejected"] == rej
+    np.testing.assert_allclose(r.steps, acc, rtol=1e-9)
+    assert np.max(np.abs(r.x[-1] - xT)) < 1e-9
+    # the per-stage semantics is another run (at this tolerance its step collapses): the test
+    # can tell them apart
+    acc_s, rej_s, xT_s = _python_dopri(s, T, 1e-3, rtol, 1e-3 * rtol, max_tries=2000)
+    assert acc_s.size != acc.size or rej_s != rej or np.max(np.abs(xT_s - xT)) > 1e-6
+
+
+def test_approximated_collapses_its_step_at_tight_tolerance_per_stage_not_held():
+    # per stage, the motor reference's difference quotient differentiates a quantity that itself
+    # holds a difference over the previous step: the stages' right-hand side varies like
     # dt_prev / (c_i dt), the error estimate cannot fall with dt, and the step collapses
-    with pytest.raises(SimulationError, match="step size fell below"):
-        simulate("flexible_tr", "approximated", False, T=1.0, mode="variable", rtol=1e-5)
+    with pytest.raises(SimulationError, match="step size fell below the smallest step after t = "):
+        simulate("flexible_tr", "approximated", False, T=1.0, mode="variable", rtol=1e-5,
+                 differences="stage")
+    # held, the right-hand side is smooth inside a step: the same tolerance is met
+    r = simulate("flexible_tr", "approximated", False, T=1.0, mode="variable", rtol=1e-5)
+    assert r.stats["accepted"] > 0 and np.all(np.isfinite(r.x))
+    with pytest.raises(ConfigError, match="differences must be one of"):
+        simulate("flexible_tr", "approximated", False, T=1.0, mode="variable", differences="mid")
+    with pytest.raises(ConfigError, match="options of mode='variable'"):
+        simulate("flexible_tr", "approximated", False, T=1.0, differences="held")
 
 
 def test_variable_mode_options_are_checked():

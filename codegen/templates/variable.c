@@ -1,14 +1,19 @@
 /* Variable-step loop of ${variant} (mode "variable"): Dormand-Prince 5(4) with step-size
    control and dense output on the grid t_g = g h, g = 0..N (X, U, Y as in the fixed-step
-   loops). The controller is evaluated in every stage (${rhs}: x', the clipped u, y, z_next).
+   loops). The controller is evaluated in every stage (x', the clipped u, y, z_next).
    Its memory z (the approximated algorithm's) changes only at accepted steps: at an accepted
    point t_n the law is evaluated with the memory of t_n-1 and the divisor t_n - t_n-1 (the
-   major output, whose z_next becomes the memory), and every stage of the step from t_n
-   divides by its time since t_n; a rejected step changes nothing.
-   opt = [rtol, atol, max step, first step, max steps]; out[0..4] = accepted steps, rejected
-   steps, right-hand-side evaluations, smallest and largest accepted step; out[5..nout-1]: the
-   accepted step sizes, as many as fit. info as in the other loops. */
-static int stage_${variant}(double t, const double* x, const double* z, const double* theta,
+   major output, ${rhs}, whose z_next becomes the memory). In the stages of the step from t_n
+   the differences are, by opt[5]:
+     held (opt[5] = 0, default): those of the major output at t_n, held through the step
+       (${rhsh}; a sampled memory block: the right-hand side is smooth inside a step);
+     per stage (opt[5] = 1): formed anew in every stage, dividing by its time since t_n
+       (${rhs}; first same as last: the step's last stage is the next major output).
+   A rejected step changes nothing.
+   opt = [rtol, atol, max step, first step, max steps, per-stage]; out[0..4] = accepted steps,
+   rejected steps, right-hand-side evaluations, smallest and largest accepted step;
+   out[5..nout-1]: the accepted step sizes, as many as fit. info as in the other loops. */
+static int stage_${variant}(int held, double t, const double* x, const double* z, const double* theta,
                           double hdiv, double* xdot, double* u, double* y, double* zn) {
   const casadi_real* arg[${sz_arg}];
   casadi_real* res[${sz_res}];
@@ -16,7 +21,7 @@ static int stage_${variant}(double t, const double* x, const double* z, const do
   casadi_real w[${sz_w}];
   arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = theta; arg[4] = &hdiv;
   res[0] = xdot; res[1] = u; res[2] = y; res[3] = zn;
-  return ${rhs}(arg, res, iw, w, 0);
+  return held ? ${rhsh}(arg, res, iw, w, 0) : ${rhs}(arg, res, iw, w, 0);
 }
 
 static int clip_${variant}(double* x, const double* theta) {
@@ -46,13 +51,13 @@ long long run_${step}(${args}) {
   double us[${nu}], ys[${ny1}], tn = 0.0, dt, T = (double)N * h;
   double rtol = opt[0], atol = opt[1], hmax = opt[2], maxsteps = opt[4];
   long long g = 0, acc = 0, rej = 0, evals = 0;
-  int i, j, s, rejected = 0;
+  int i, j, s, rejected = 0, held = ${nz} > 0 && opt[5] == 0.0;
   for (i = 0; i < 5; ++i) out[i] = 0.0;
   out[3] = HUGE_VAL;
   for (i = 0; i < ${nx}; ++i) x[i] = x0[i];
   for (i = 0; i < ${nz}; ++i) z[i] = z0[i];
   /* the major output at t = 0: a memory that has not started, so any divisor */
-  if (clip_${variant}(x, theta) || stage_${variant}(0.0, x, z, theta, h, K[0], U, ${ny} ? Y : ys, zm)) {
+  if (clip_${variant}(x, theta) || stage_${variant}(0, 0.0, x, z, theta, h, K[0], U, ${ny} ? Y : ys, zm)) {
     info[0] = 0; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return 0;
   }
   evals = 1;
@@ -75,7 +80,7 @@ long long run_${step}(${args}) {
         for (j = 0; j < s; ++j) a += DP_A[s][j] * K[j][i];
         xs[i] = x[i] + dt * a;
       }
-      if (stage_${variant}(tn + DP_C[s] * dt, xs, z, theta, DP_C[s] * dt, K[s], us, ys, zs)) {
+      if (stage_${variant}(held, tn + DP_C[s] * dt, xs, z, theta, DP_C[s] * dt, K[s], us, ys, zs)) {
         info[0] = g; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return g;
       }
     }
@@ -96,16 +101,18 @@ long long run_${step}(${args}) {
       ++rej;
       continue;
     }
-    /* accepted: the last stage is the major output at t_n+1 (first same as last), unless
-       the projection moves the estimates; the dense output keeps the stages' K[6] */
+    /* accepted: per stage, the last stage is the major output at t_n+1 (first same as last),
+       unless the projection moves the estimates; held, the major output is evaluated (its
+       slope is the held right-hand side at t_n+1 with the new memory). The dense output
+       keeps the stages' K[6] */
     {
       double tnew = (dt == T - tn) ? T : tn + dt;
       int moved = 0;
       for (i = 0; i < ${nx}; ++i) { xs[i] = xn[i]; Kn[i] = K[6][i]; }
       if (clip_${variant}(xn, theta)) { info[0] = g; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return g; }
       for (i = 0; i < ${nx}; ++i) moved |= (xs[i] != xn[i]);
-      if (moved) {
-        if (stage_${variant}(tnew, xn, z, theta, dt, Kn, us, ys, zs)) {
+      if (moved || held) {
+        if (stage_${variant}(0, tnew, xn, z, theta, dt, Kn, us, ys, zs)) {
           info[0] = g; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return g;
         }
         ++evals;
@@ -127,7 +134,7 @@ long long run_${step}(${args}) {
             xg[i] = x[i] + dt * a;
           }
           if (clip_${variant}(xg, theta) ||
-              stage_${variant}(tg, xg, z, theta, tg - tn, xs, U + g * ${nu}, ${ny} ? Y + g * ${ny} : ys, zm)) {
+              stage_${variant}(held, tg, xg, z, theta, tg - tn, xs, U + g * ${nu}, ${ny} ? Y + g * ${ny} : ys, zm)) {
             info[0] = g; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return g;
           }
           ++evals;

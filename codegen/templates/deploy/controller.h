@@ -18,6 +18,10 @@ ${meas_doc}
 #ifndef ${M}_CONTROLLER_H
 #define ${M}_CONTROLLER_H
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define ${M}_NQ ${nq}        /* coordinates */
 #define ${M}_NL ${nl}        /* links */
 #define ${M}_NU ${nu}        /* inputs */
@@ -26,9 +30,12 @@ ${meas_doc}
 /* return codes of ${P}_init and ${P}_step; on any error the state is unchanged */
 enum ${P}_status {
   ${M}_OK = 0,
-  ${M}_NON_FINITE_INPUT = 1,    /* a measurement, t, or a parameter is NaN or infinite */
+  ${M}_NON_FINITE_INPUT = 1,    /* a measurement or t is NaN or infinite */
   ${M}_BAD_SAMPLE_PERIOD = 2,   /* h is not a positive finite number */
-  ${M}_NON_FINITE_RESULT = 3    /* the law gave NaN or inf (a singular model solve, overflow) */
+  ${M}_NON_FINITE_RESULT = 3,   /* the law gave NaN or inf (a singular model solve, overflow) */
+  ${M}_BAD_PARAMETER = 4        /* a parameter is NaN, infinite where it must be finite, or out
+                                   of its range: a gain or an input limit not positive, a
+                                   projection box empty, p_hat0 outside it (see controller.c) */
 };
 
 /* Parameters: change them at any time between steps, no regeneration needed. */
@@ -42,7 +49,7 @@ typedef struct {
 ${state_fields}
 } ${P}_state;
 
-/* Defaults from configs/plants/${plant}.toml at export time (defaults.c). */
+/* Defaults from the plant file at export time (defaults.c names it). */
 void ${P}_default_params(${P}_params* p);
 
 /* Start from the first measurement at t0 [s]: estimates from p->p_hat0_*, integrated link
@@ -55,6 +62,9 @@ int ${P}_step(const ${P}_params* p, ${P}_state* s, double t,
               const double q[${M}_NQ], const double qd[${M}_NQ]${meas_args},
               double u[${M}_NU]);
 
+/* Why ${P}_check_params refuses p (0: it does not); init and step check it themselves. */
+int ${P}_check_params(const ${P}_params* p);
+
 /* ${P}_step that also returns the controller's outputs y[${M}_NY] (for logging): ${y_names} */
 int ${P}_step_y(const ${P}_params* p, ${P}_state* s, double t,
                 const double q[${M}_NQ], const double qd[${M}_NQ]${meas_args},
@@ -62,5 +72,9 @@ int ${P}_step_y(const ${P}_params* p, ${P}_state* s, double t,
 
 /* A sentence for a return code. */
 const char* ${P}_status_message(int status);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

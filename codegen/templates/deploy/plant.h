@@ -4,6 +4,10 @@
 #define ${M}_PLANT_H
 #include "controller.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /* The true plant's parameters (defaults from the TOML at export time, defaults.c); a
    parameter P listed with vary_* is P (1 + vary_amp_P cos(vary_omega_P t)). */
 typedef struct {
@@ -16,4 +20,8 @@ void ${P}_plant_default_params(${P}_plant_params* pp);
 int ${P}_plant_rk4(const ${P}_plant_params* pp, double t, double h, double q[${M}_NQ],
                    double qd[${M}_NQ], const double u[${M}_NU]);
 ${sense_decl}
+#ifdef __cplusplus
+}
+#endif
+
 #endif
