@@ -22,7 +22,7 @@ simulate: $(STAMP)
 	$(PY) -m runtime.cli simulate
 
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q --durations=20
 
 bench: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m bench

@@ -122,13 +122,20 @@ def test_4_7_to_4_10_under_the_variable_step_integrator(tmp_path_factory):
     assert all(e < 10 * t for e, t in zip(ex, tols)) and ex[-1] < 1e-3 * ex[0]
     # adaptive: the estimates still converging at T set a floor (measured 2.5e-6)
     assert 1e-6 < min(max(e) for e in a["exact"]["steady"]) < 5e-6
-    # measured at rtol = 1e-3: approximated / exact = 8.8 (q_s), 22 (q_e); not the thesis's 5
-    r = f["ratio"][0]
+    # per stage, measured at rtol = 1e-3: approximated / exact = 8.8 (q_s), 22 (q_e); not 5
+    r = f["ratio_stage"][0]
     assert 5 < r[0] < 15 and 12 < r[1] < 40
-    # tighter, the approximated run's step collapses: it stops, and says so
-    assert all(x is None for x in f["approximated"]["steady"][2:])
-    assert all(x is None for x in a["approximated"]["steady"][2:])
-    assert f["approximated"]["median_step"][0] < f["exact"]["median_step"][0]
+    # tighter, the per-stage run's step collapses: it stops, and says so
+    assert all(x is None for x in f["approximated_stage"]["steady"][1:])
+    assert all(x is None for x in a["approximated_stage"]["steady"][2:])
+    assert set(f["approximated_stage"]["stop_reason"][1:]) == {"step size collapsed"}
+    assert f["approximated_stage"]["median_step"][0] < f["exact"]["median_step"][0]
+    # held, every tolerance from 1e-5 on is met (the right-hand side is smooth inside a step)
+    assert all(x is not None for x in f["approximated"]["steady"][2:] + a["approximated"]["steady"][2:])
+    # ... but its loop over the accepted steps diverges where they are long (adaptive, loose)
+    assert a["approximated"]["stop_reason"][:2] == ["diverged", "diverged"]
+    # held at rtol 1e-9, adaptive: measured 3.4e-6 (q_s), 1.5e-5 (q_e); ratios 1.3 and 26
+    assert 1 < a["ratio"][-1][0] < 3 and 10 < a["ratio"][-1][1] < 60
 
 
 def test_extra_sensors_exact_against_approximated(tmp_path_factory):
