@@ -16,10 +16,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 generate: $(STAMP)
-	$(PY) -m runtime.cli generate
+	$(PY) -m actcrc generate
 
 simulate: $(STAMP)
-	$(PY) -m runtime.cli simulate
+	$(PY) -m actcrc simulate
 
 test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q --durations=20
@@ -28,7 +28,7 @@ bench: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m bench
 
 figures: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m runtime.cli figures --docs
+	OPENBLAS_NUM_THREADS=1 $(PY) -m actcrc figures --docs
 
 clean:
 	rm -rf generated/*/ generated/.tmp-* results
@@ -37,4 +37,4 @@ clean:
 PLANT ?= flexible_tr
 ARGS ?= --algorithm exact --adaptive
 export: $(STAMP)
-	$(PY) -m runtime.cli export $(PLANT) $(ARGS)
+	$(PY) -m actcrc export $(PLANT) $(ARGS)

@@ -250,6 +250,17 @@ def bench_runs(work, quick):
     return rows
 
 
+def bench_figure(work, quick):
+    """Seconds to draw and save the figure of one run (the CLI's per-run PNG), after a warm-up
+    (matplotlib's import and font cache excluded): a 60 s adaptive run of the flexible TR-robot."""
+    import matplotlib
+    matplotlib.use("Agg")
+    r = simulate("flexible_tr", "exact", True, T=2.0 if quick else 60.0)
+    path = Path(work) / "figure.png"
+    return {"T": r.T, "seconds": _median(lambda: _time(lambda: r.plot(path)), 1 if quick else 5),
+            "target_s": 1.0}
+
+
 def bench_modes(work, quick):
     """Cost and accuracy of the integration modes (exact adaptive, 60 s), and the sensors' cost.
 
@@ -484,6 +495,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["deployed"] = bench_deployed(work, quick)
         print("integration modes and sensors ...", flush=True)
         res["modes"] = bench_modes(work, quick)
+        print("figures ...", flush=True)
+        res["figure"] = bench_figure(work, quick)
         print("sweeps ...", flush=True)
         res["sweep"] = bench_sweep(work, quick)
         print("naive baselines ...", flush=True)
@@ -557,6 +570,11 @@ def markdown(res) -> str:
         rel = f"{r['wall_s'] / dep:.2f} (of deployed)" if deployed else f"{r['wall_s'] / base:.2f}"
         err = "" if r["error"] is None else f"{r['error']:.1e}"
         L.append(f"| {r['case']} | {1e3 * r['wall_s']:.1f} | {rel} | {err} | {r['steps'] or ''} |")
+    fg = res["figure"]
+    L += ["", "## The figure of a run", "",
+          f"`Run.plot(path)` of a {fg['T']:g} s adaptive run (five panels, PNG at 100 dpi; the CLI "
+          f"draws one per run unless `--no-plot`): {fg['seconds']:.2f} s, target under "
+          f"{fg['target_s']:g} s: {_yes(fg['seconds'] < fg['target_s'])}."]
     sw = res["sweep"]
     L += ["", f"## Sweeps on Dask ({sw['runs']} Monte Carlo runs of the 10 s adaptive case, local cluster)", "",
           "Wall time of `run_sweep` on a running local cluster whose workers have loaded the library "

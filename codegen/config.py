@@ -18,14 +18,26 @@ from pathlib import Path
 
 from .errors import ConfigError
 
-ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = ROOT / "configs" / "plants"
+ROOT = Path(__file__).resolve().parent.parent      # the source checkout (or site-packages)
+
+
+def data_dir() -> Path:
+    """The shipped configs (plants, experiments, sweeps, tuning): the ``configs/`` folder,
+    installed as the package data ``actcrc_data`` (a source checkout has it in place)."""
+    try:
+        import actcrc_data
+        return Path(actcrc_data.__file__).resolve().parent
+    except ImportError:
+        return ROOT / "configs"
+
+
+CONFIG_DIR = data_dir() / "plants"
 
 
 def generated_dir(out_dir=None) -> Path:
-    """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else generated/ (the one
-    place build and runtime read it from)."""
-    return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or ROOT / "generated")
+    """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else ``generated/`` of
+    the working directory (the one place build and runtime read it from)."""
+    return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation"}
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",

@@ -13,10 +13,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from codegen.config import ROOT, ConfigError
+from codegen.config import ConfigError
 from codegen.csource import c_prefix, render
 
-from .prepare import initial_state, prepare
+from .controller import initial_state
+from .prepare import prepare
 from .spec import RunSpec
 
 
@@ -27,7 +28,8 @@ def _c(v: float) -> str:
 
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None) -> Path:
-    """Write the C folder of one controller variant; returns its path (default ``exports/<P>``)."""
+    """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
+    of the working directory)."""
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir))
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep:
@@ -35,7 +37,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None)
                           "not exported)")
     P, M = dep["prefix"], c_prefix(dep["prefix"])
     src = s.lib.dir / dep["folder"]
-    dest = Path(out) if out else ROOT / "exports" / P
+    dest = Path(out) if out else Path("exports") / P
     if dest.exists() and not dest.is_dir():
         raise ConfigError(f"--out {dest}: is a file, not a folder")
     previous = _previous_export(dest, P)

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from codegen.config import ConfigError, gain_sizes, suggest, number, validate_gains, validate_parameters, vector
+from codegen.config import ConfigError, gain_sizes, number, suggest, validate_gains, validate_parameters, vector
 
 from .library import Library, Variant, library_for
 from .signature import Signature
@@ -181,39 +181,6 @@ def _gains(cfg, meta, spec: RunSpec) -> dict:
                           f"{len(base.get('Gamma', []))} values; pass gains={{'Gamma': [...]}}")
     return validate_gains({**base, **(spec.gains or {})}, sizes, f"gains ({where} [gains.{kind}] "
                           "with overrides)", spec.adaptive)
-
-
-def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
-    """x0 of docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
-    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row.
-    ``s``: a :class:`Prepared` or a loaded controller."""
-    s = getattr(s, "setup", s)
-    meta, sig = s.lib.meta, s.signature
-    coords = meta["coordinates"]
-    n = len(coords)
-    q0 = np.zeros(n) if q0 is None else np.array(vector(q0, n, "q0"))
-    qd0 = np.zeros(n) if qd0 is None else np.array(vector(qd0, n, "qd0"))
-    at = dict(zip(coords, q0))
-    blocks = {"q": q0, "qd": qd0, "q_lr": [at[c] for c in meta["links"]]}
-    if "p_hat" in sig.x:
-        if p_hat0 is None:
-            start = {**s.params, **s.cfg.get("estimate", {}).get("start", {})}
-            p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
-        blocks["p_hat"] = vector(np.ravel(p_hat0), sig.x["p_hat"].size, "p_hat0")
-        lo, hi = sig.theta.get(s.theta, "p_min"), sig.theta.get(s.theta, "p_max")
-        out = [n for n, p, a, b in zip(meta["p"], blocks["p_hat"], lo, hi) if not a <= p <= b]
-        if out:
-            raise ConfigError(f"p_hat0: the estimates of {out} start outside their projection box")
-    elif p_hat0 is not None:
-        raise ConfigError("p_hat0 is given, but the run is not adaptive")
-    if "q_mr" in sig.x:
-        blocks["q_mr"] = [at[c] for c in meta["motors"]]
-    x0 = sig.x.pack(blocks)
-    if "q_mr" in sig.x:
-        from .simulate import Controller
-        y0 = Controller(s).evaluate(0.0, x0, h=h)["q_mr_alg"]
-        x0[sig.x["q_mr"].slice] = y0
-    return x0
 
 
 def _check_inertia(lib: Library, values: dict, what: str):

@@ -6,9 +6,129 @@ same fields and methods (``plot()``; ``excitation()`` while its library exists).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from codegen.config import ConfigError
+
+from .signature import Signature
+
+
+@dataclass
+class Run:
+    """A simulated run: arrays with one row per sample t_n = n h."""
+    plant: str
+    algorithm: str
+    adaptive: bool
+    mode: str
+    h: float
+    t: np.ndarray              # (N+1,) [s]
+    x: np.ndarray              # (N+1, nx) states, signature.x
+    u: np.ndarray              # (N+1, nu) inputs held over [t_n, t_n+1)
+    y: np.ndarray              # (N+1, ny) controller outputs, signature.y
+    signature: Signature
+    p_true: np.ndarray
+    p_model: np.ndarray
+    wall_time: float
+    meta: dict = field(repr=False, default_factory=dict)
+    params: dict = field(default_factory=dict)          # the controller model's
+    plant_params: dict = field(default_factory=dict)    # the true plant's
+    gains: dict = field(default_factory=dict)
+    saturation: dict = field(default_factory=dict)
+    lib_dir: str = ""
+    variant: str = ""
+    theta: np.ndarray = field(default=None, repr=False)
+    steps: np.ndarray | None = field(default=None, repr=False)   # variable mode: accepted steps [s]
+    stats: dict = field(default_factory=dict)                     # variable mode: step counts
+
+    def excitation(self, rel: float = 1e-6) -> dict:
+        """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples
+        (the regressor along the run). Returns M, its eigenvalues (ascending), condition
+        number, and ``unexcited``: eigen-directions (as {estimate: weight}) whose eigenvalue is
+        below ``rel`` times the largest, i.e. combinations of parameters the run cannot learn."""
+        from .library import _load
+        if not self.adaptive:
+            raise ConfigError("excitation() is for adaptive runs (they have estimates)")
+        lib = _load(self.lib_dir, self.meta["fingerprint"])
+        n, r = len(self.t), len(self.meta["p"])
+        f = lib.mapped(f"wtw_{self.variant}", n)
+        z = np.zeros((self.signature.z.size, n))
+        WtW = np.array(f(self.t.reshape(1, -1), self.x.T, z, self.theta, self.h)).reshape(r, n, r)
+        M = WtW.sum(axis=1) * self.h
+        ev, vec = np.linalg.eigh(0.5 * (M + M.T))
+        top = max(float(ev[-1]), 1e-300)
+        names = self.meta["p"]
+        weak = [{nm: round(float(w), 4) for nm, w in zip(names, vec[:, k]) if abs(w) > 1e-3}
+                for k in range(r) if ev[k] < rel * top]
+        return {"M": M, "eigenvalues": ev, "condition": top / max(float(ev[0]), 1e-300),
+                "unexcited": weak}
+
+    @property
+    def metadata(self) -> dict:
+        """What says what the run was (plant, variant, mode, h, T, every number), as saved."""
+        return metadata(self)
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    def plot(self, path=None):
+        """The run's figure (matplotlib): see :func:`runtime.plot.plot_run`."""
+        from .plot import plot_run
+        return plot_run(self, path)
+
+    def save(self, path, csv=False):
+        """Write the run as a self-describing compressed NPZ (and a CSV beside it)."""
+        return save_run(self, path, csv=csv)
+
+    @property
+    def state_names(self):
+        return self.signature.x.names
+
+    @property
+    def y_names(self):
+        return self.signature.y.names
+
+    @property
+    def input_names(self):
+        return self.signature.u.names
+
+    @property
+    def q_d(self):
+        """(N+1, n_links) desired link positions."""
+        return self.signature.y.get(self.y, "q_ld")
+
+    @property
+    def qd_d(self):
+        """(N+1, n_links) desired link velocities."""
+        return self.signature.y.get(self.y, "qd_ld")
+
+    def __getitem__(self, name):
+        """A signal by name: a state, an input, a y entry or ``e_<link>`` (desired - actual)."""
+        sig = self.signature
+        for layout, arr in ((sig.x, self.x), (sig.u, self.u), (sig.y, self.y)):
+            if name in layout.names:
+                return arr[:, layout.index(name)]
+        links = self.meta["links"]
+        if name.startswith("e_") and name[2:] in links:
+            i = links.index(name[2:])
+            return self.q_d[:, i] - self.x[:, sig.x.index(name[2:])]
+        raise KeyError(name)
+
+    @property
+    def p_hat(self):
+        """(N+1, r) estimates (the model's values, held, in a non-adaptive run)."""
+        p = self.signature.x.get(self.x, "p_hat")
+        return p if p is not None else np.tile(self.p_model, (len(self.t), 1))
+
+    @property
+    def link_error(self):
+        """(N+1, n_links) q_ld - q_l."""
+        q = self.signature.x.get(self.x, "q")
+        idx = [self.meta["coordinates"].index(c) for c in self.meta["links"]]
+        return self.q_d - q[:, idx]
 
 
 def metadata(run) -> dict:
@@ -54,9 +174,6 @@ def save_run(run, path, csv=False) -> list[Path]:
 def load_run(path):
     """The saved run at ``path`` as a :class:`runtime.simulate.Run` (same fields and methods
     as a fresh one; ``run.metadata`` is the saved metadata)."""
-    from .signature import Signature
-    from .simulate import Run
-    from codegen.errors import ConfigError
     try:
         with np.load(path) as z:
             d = {k: z[k] for k in z.files}

@@ -13,14 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.config import ROOT, ConfigError, check_keys
+from codegen.config import ConfigError, check_keys, data_dir
 from codegen.errors import SimulationError
 
 from runtime import Run, initial_state, prepare, simulate
 from runtime.library import get_library
 from runtime.plot import robust_ylim as _robust_ylim
 
-CATALOG = ROOT / "configs" / "experiments.toml"
+CATALOG = data_dir() / "experiments.toml"
 _RUN_KEYS = {"label", "algorithm", "adaptive", "params", "plant_params", "gains", "saturation",
              "trajectory", "q0", "p_hat0", "estimate", "plant_variation", "mode", "h", "T",
              "projection", "freeze", "lowpass", "sensors", "rtol", "atol"}
@@ -1109,6 +1109,6 @@ ANALYSES = {f.__name__: f for f in (model_based,
     exact_vs_approximated, tolerance_sweep, sensor_study, lqr_gains)}
 
 
-def run_experiment(exp: Experiment, out=ROOT / "results" / "figures", T=None) -> Outcome:
+def run_experiment(exp: Experiment, out=Path("results") / "figures", T=None) -> Outcome:
     """Run and analyze one experiment; ``T`` shortens it (tests)."""
     return ANALYSES[exp.analysis](exp, Path(out), T)

@@ -71,7 +71,7 @@ def test_plant_description_errors(cfg_dir, old, new, message):
 
 def test_cli_bad_config_is_one_line_exit_2(cfg_dir):
     edit(cfg_dir, "flexible_tr", "m_e1 = 2.0", "m_e1 = 0.0")
-    p = subprocess.run([sys.executable, "-m", "runtime.cli", "--config-dir", str(cfg_dir),
+    p = subprocess.run([sys.executable, "-m", "actcrc", "--config-dir", str(cfg_dir),
                         "simulate", "--T", "1"], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "m_e1: must be positive" in p.stderr

@@ -7,7 +7,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "runtime.cli", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "actcrc", *args], cwd=ROOT,
                           capture_output=True, text=True)
 
 
@@ -64,7 +64,7 @@ def test_the_gains_note_names_the_operating_point_it_used():
 def test_one_failing_algorithm_does_not_stop_the_other(tmp_path, monkeypatch, capsys):
     import importlib
     rs = importlib.import_module("runtime.simulate")      # the module (runtime.simulate is the function)
-    from runtime import cli as cmd
+    from actcrc import cli as cmd
     real = rs.simulate
 
     def flaky(plant, algorithm, *a, **k):

@@ -183,7 +183,7 @@ def test_the_example_refuses_bad_arguments_with_a_message(tmp_path):
 
 
 def test_export_cli_refuses_bad_requests_in_one_line_and_writes_atomically(tmp_path, monkeypatch):
-    cli = [sys.executable, "-m", "runtime.cli", "export"]
+    cli = [sys.executable, "-m", "actcrc", "export"]
     for args in (["no_such_plant"], ["flexible_tr", "--algorithm", "magic"],
                  ["flexible_tr", "--estimate", "../x"], ["rigid_tr", "--algorithm", "approximated"]):
         r = subprocess.run([*cli, *args, "--out", str(tmp_path / "x")], cwd=ROOT, capture_output=True,
@@ -290,7 +290,7 @@ def test_an_export_never_deletes_what_it_did_not_write(tmp_path):
         export("two_mass", "exact", True, out=d)
     export("two_mass", "exact", False, out=d)            # the same controller again: in place
     assert (d / "my_main.c").read_text() == "/* the user's own */\n" and (d / "example").exists()
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "export", "two_mass", "--out", str(user)],
+    r = subprocess.run([sys.executable, "-m", "actcrc", "export", "two_mass", "--out", str(user)],
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not an export" in r.stderr
     assert sorted(p.name for p in user.iterdir()) == ["notes.txt"]

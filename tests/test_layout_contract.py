@@ -132,9 +132,41 @@ def test_a_run_imports_neither_sympy_nor_scipy_nor_matplotlib():
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
-def test_the_runtime_does_not_import_the_studies():
-    for f in (ROOT / "runtime").glob("*.py"):
-        text = f.read_text()
-        if f.name == "cli.py":          # the entry point reaches studies lazily, per command
-            continue
-        assert "studies" not in text and "bench" not in text.replace("benchmark", ""), f.name
+LAYERS = ["codegen", "runtime", "studies", "bench", "actcrc"]     # each may import only those before it
+RANK = {n: i for i, n in enumerate(LAYERS)}      # bench times the studies' sweep engine
+
+
+def _imports(path):
+    """The project modules a source file imports (at any depth of its code), as dotted names."""
+    import ast
+    tree = ast.parse(path.read_text())
+    pkg = path.parent.name
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = pkg + ("." + base if base else "")
+            out.add(base)
+            out |= {f"{base}.{a.name}" for a in node.names}
+    return {m for m in out if m.split(".")[0] in RANK}
+
+
+def test_layers_run_one_way_and_modules_import_no_circle():
+    """codegen <- runtime <- studies, bench <- actcrc: no import (not even a lazy one) runs back
+    up, with no exemption; within a package no two modules import each other."""
+    graph = {}
+    for pkg in LAYERS:
+        for f in sorted((ROOT / pkg).glob("*.py")):
+            mod = f"{pkg}.{f.stem}"
+            graph[mod] = _imports(f)
+            for m in graph[mod]:
+                top = m.split(".")[0]
+                assert RANK[top] <= RANK[pkg], (mod, m)
+    mods = set(graph)
+    for a, deps in graph.items():
+        for b in deps & mods:
+            if b != a and not b.endswith("__init__"):
+                assert a not in graph.get(b, set()), f"{a} and {b} import each other"

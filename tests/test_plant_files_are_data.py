@@ -22,7 +22,7 @@ from codegen.expr import parse_expression
 from runtime.outputs import staged
 
 ROOT = Path(__file__).resolve().parent.parent
-CLI = [sys.executable, "-m", "runtime.cli"]
+CLI = [sys.executable, "-m", "actcrc"]
 
 
 def derive(cfg_dir, plant="flexible_tr"):
@@ -236,7 +236,7 @@ def test_an_error_raised_while_cleaning_up_an_interrupt_still_ends_as_interrupte
                                                                                  tmp_path):
     """Ctrl-C in the middle of a library's write (zipfile closing a half-written archive
     raises ValueError while handling it) ends like any interrupt: exit 130, one line."""
-    from runtime import cli as climod
+    from actcrc import cli as climod
 
     def interrupted_half_way(*a, **k):
         try:

@@ -14,7 +14,7 @@ from runtime.library import clean, prune
 from runtime.results import load_run
 
 ROOT = Path(__file__).resolve().parent.parent
-CLI = [sys.executable, "-m", "runtime.cli"]
+CLI = [sys.executable, "-m", "actcrc"]
 
 
 def cli(*args):

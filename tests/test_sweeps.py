@@ -84,7 +84,7 @@ def test_a_sweep_on_a_real_cluster_gives_exactly_the_local_table(tmp_path):
 def test_a_killed_sweep_resumes_with_only_the_missing_runs(tmp_path):
     f = _write(tmp_path / "s.toml", SMALL.replace("T = 0.5", "T = 30.0").replace("n = 2", "n = 10"))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "sweep", str(f), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "actcrc", "sweep", str(f), "--out", str(out),
                              "--workers", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
@@ -149,7 +149,7 @@ def test_sensors_and_tolerances_are_sweep_variables(tmp_path):
 ])
 def test_bad_sweep_files_are_refused_in_one_line_naming_the_key(tmp_path, text, message):
     f = _write(tmp_path / "bad.toml", text)
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
+    r = subprocess.run([sys.executable, "-m", "actcrc", "sweep", str(f), "--out", str(tmp_path / "o")],
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
@@ -176,7 +176,7 @@ Gamma = [10.0, 5000.0]
 def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path):
     f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "50"))     # --trials 4 overrides it
     out = tmp_path / "tune"
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(out), "--workers", "1",
+    r = subprocess.run([sys.executable, "-m", "actcrc", "tune", str(f), "--out", str(out), "--workers", "1",
                         "--trials", "4"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "Lambda = [" in r.stdout and "Gamma = [" in r.stdout and "kappa = [250, 250, 250]" in r.stdout
@@ -204,7 +204,7 @@ def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path)
 ])
 def test_bad_tune_files_are_refused_in_one_line(tmp_path, old, new, message):
     f = _write(tmp_path / "t.toml", TUNE.replace("TRIALS", "2").replace(old, new))
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "tune", str(f), "--out", str(tmp_path / "o")],
+    r = subprocess.run([sys.executable, "-m", "actcrc", "tune", str(f), "--out", str(tmp_path / "o")],
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
 
@@ -213,7 +213,7 @@ def test_a_sweep_that_asks_for_too_many_runs_is_refused_before_anything_runs(tmp
     f = _write(tmp_path / "big.toml", 'plant = "flexible_tr"\nT = 0.1\n[grid]\n'
                '"plant_params.m_e1" = [1.0, 2.0, 3.0, 4.0]\n"plant_params.k" = [4000.0, 5000.0]\n'
                '[random]\nn = 2000\nseed = 1\n"plant_params.m_s" = { uniform = [9.0, 11.0] }\n')
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "sweep", str(f), "--out", str(tmp_path / "o")],
+    r = subprocess.run([sys.executable, "-m", "actcrc", "sweep", str(f), "--out", str(tmp_path / "o")],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "asks for 16000 runs, more than the limit of 10000" in r.stderr and "--max-runs" in r.stderr

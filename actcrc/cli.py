@@ -1,4 +1,4 @@
-"""Command line: ``python -m runtime.cli {generate,simulate,export,sweep,tune,figures,gains,show,clean}``.
+"""Command line: ``python -m actcrc {generate,simulate,export,sweep,tune,figures,gains,show,clean}``.
 
 Every error a user can cause prints one readable line and exits with code 2.
 """
@@ -28,8 +28,7 @@ def cmd_simulate(args):
         from studies.headline import headline
         headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
         return
-    from .outputs import staged
-    from .simulate import simulate
+    from runtime.simulate import simulate
     from codegen.errors import SimulationError
     algorithms = ["exact", "approximated"] if args.algorithm == "both" else [args.algorithm]
     cfg = cfgmod.load(args.plant, args.config_dir)
@@ -54,7 +53,7 @@ def cmd_simulate(args):
 
 def _write_runs(runs, name, args):
     """Save, plot and print the table of the runs of ``simulate PLANT``."""
-    from .outputs import staged
+    from runtime.outputs import staged
     with staged(args.out) as tmp:
         files = []
         for r in runs:
@@ -103,7 +102,7 @@ def cmd_tune(args):
 
 
 def cmd_clean(args):
-    from .library import clean
+    from runtime.library import clean
     removed = clean(keep=max(args.keep, 1))
     print(f"removed {len(removed)} superseded librar{'y' if len(removed) == 1 else 'ies'}")
 
@@ -131,7 +130,7 @@ def cmd_gains(args):
 
 
 def cmd_export(args):
-    from .export import export
+    from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")

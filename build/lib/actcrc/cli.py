@@ -1,0 +1,285 @@
+"""Command line: ``python -m actcrc {generate,simulate,export,sweep,tune,figures,gains,show,clean}``.
+
+Every error a user can cause prints one readable line and exits with code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from codegen import config as cfgmod
+from codegen.errors import ToolchainError
+
+def cmd_generate(args):
+    from codegen.build import build
+    for p in args.plants or sorted(f.stem for f in Path(args.config_dir or cfgmod.CONFIG_DIR).glob("*.toml")):
+        d = build(p, config_dir=args.config_dir, log=lambda s: print("  " + s))
+        print(f"{p}: {d}")
+
+
+def cmd_simulate(args):
+    if args.plant is None:
+        if (args.algorithm != "both" or args.fixed or args.mode != "sampled" or args.csv
+                or args.rtol is not None or args.no_plot):
+            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv and --no-plot need a PLANT; "
+                                 "without one simulate runs the headline job")
+        from studies.headline import headline
+        headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
+        return
+    from runtime.simulate import simulate
+    from codegen.errors import SimulationError
+    algorithms = ["exact", "approximated"] if args.algorithm == "both" else [args.algorithm]
+    cfg = cfgmod.load(args.plant, args.config_dir)
+    if not cfg["model"].get("transmissions") and args.algorithm == "both":
+        algorithms = ["exact"]                  # a rigid plant has no approximated algorithm
+    tol = {"rtol": args.rtol} if args.rtol is not None else {}
+    runs, failed = [], []
+    for a in algorithms:                        # one algorithm failing does not stop the other
+        try:
+            runs.append(simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode,
+                                 config_dir=args.config_dir, **tol))
+        except SimulationError as exc:
+            failed.append(str(exc).splitlines()[0])
+            print(f"error: {failed[-1]}", file=sys.stderr)
+    name = cfg["name"]
+    if runs:
+        _write_runs(runs, name, args)
+    if failed:
+        raise ToolchainError(f"{len(failed)} of {len(algorithms)} run(s) failed (see above)"
+                             + ("; the others were written" if runs else ""))
+
+
+def _write_runs(runs, name, args):
+    """Save, plot and print the table of the runs of ``simulate PLANT``."""
+    from runtime.outputs import staged
+    with staged(args.out) as tmp:
+        files = []
+        for r in runs:
+            stem = f"{name}_{r.algorithm}_{'adaptive' if r.adaptive else 'fixed'}_{r.mode}"
+            files += [p.name for p in r.save(tmp / f"{stem}.npz", csv=args.csv)]
+            if not args.no_plot:
+                r.plot(tmp / f"{stem}.png")
+                files.append(f"{stem}.png")
+    print(f"{'run':<40}{'max |e| last 10 %':>20}{'peak |u|':>28}  p_hat(T)")
+    for r in runs:
+        last = r.t >= 0.9 * r.T
+        e = float(abs(r.link_error[last]).max())
+        peak = ", ".join(f"{v:.3g}" for v in abs(r.u).max(axis=0))
+        ph = ", ".join(f"{v:.5g}" for v in r.p_hat[-1]) if r.adaptive else "-"
+        label = f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})"
+        print(f"{label:<40}{e:>20.3e}{peak:>28}  {ph}")
+    print(f"T = {runs[0].T:g} s, h = {runs[0].h:g} s; wrote " + ", ".join(f"{args.out}/{f}" for f in files))
+    for r in runs:
+        if r.adaptive:
+            ex = r.excitation()
+            print(f"excitation of the estimates ({r.algorithm}): eigenvalues of sum W_r^T W_r h = "
+                  f"[{', '.join(f'{v:.3g}' for v in ex['eigenvalues'])}], condition {ex['condition']:.3g}")
+            for d in ex["unexcited"]:
+                print(f"warning: the run does not excite the estimate direction {d}: that combination "
+                      "of parameters is not identifiable from this motion (its estimate wanders)",
+                      file=sys.stderr)
+
+
+def cmd_sweep(args):
+    from studies.sweep import load_sweep, run_sweep, summarize
+    s = load_sweep(args.file, max_runs=args.max_runs)
+    print(f"{len(s.runs)} runs of {s.plant} ({', '.join(s.variables) or 'no variables'})", flush=True)
+    rows = run_sweep(s, args.out, scheduler=args.scheduler, workers=args.workers)
+    path = summarize(s, rows, args.out)
+    ok = sum(r["status"] == "ok" for r in rows)
+    print(f"{ok} of {len(rows)} runs ok; wrote {Path(args.out) / 'runs.parquet'} and {path}")
+
+
+def cmd_tune(args):
+    from studies.tune import toml_snippet, tune
+    res = tune(args.file, args.out, scheduler=args.scheduler, workers=args.workers, trials=args.trials)
+    print(f"best J = {res['J']:.6g} (config's gains: {res['default_J']:.6g}) after {res['trials']} trials")
+    print(f"# tuned gains: paste into the plant's [gains.{'adaptive' if res['adaptive'] else 'fixed'}]")
+    print(toml_snippet(res["gains"]))
+    print(f"wrote {res['report']}")
+
+
+def cmd_clean(args):
+    from runtime.library import clean
+    removed = clean(keep=max(args.keep, 1))
+    print(f"removed {len(removed)} superseded librar{'y' if len(removed) == 1 else 'ies'}")
+
+
+def cmd_figures(args):
+    from studies.report import figures
+    from codegen.config import ROOT
+    figures(Path(args.out), only=args.only or None,
+            docs=ROOT / "docs" / "experiments" if args.docs else None)
+
+
+def cmd_gains(args):
+    from studies.gains import lqr_gains
+    g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
+                  q0=args.q0)
+    if not g["equilibrium"]:
+        at = f"q0 = {args.q0}" if args.q0 is not None else "q = 0"
+        print(f"note: {at} is not an equilibrium: no input holds the plant at rest there "
+              f"(the undriven coordinates feel {g['residual']:.3g} N or Nm); the linearization is "
+              "about a point the plant does not stay at", file=sys.stderr)
+    print(f"# {args.plant}: {g['how']}")
+    print("# paste into [gains.fixed] or [gains.adaptive] of the plant's TOML")
+    print(f"Lambda = [{', '.join(f'{x:.6g}' for x in g['Lambda'])}]")
+    print(f"kappa = [{', '.join(f'{x:.6g}' for x in g['kappa'])}]")
+
+
+def cmd_export(args):
+    from runtime.export import export
+    d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
+               out=args.out, config_dir=args.config_dir)
+    print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
+
+
+def cmd_show(args):
+    from codegen.show import show
+    print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
+               config_dir=args.config_dir))
+
+
+def _engine_args(parser):
+    """Where sweeps and tuning trials run: an existing Dask scheduler, or local workers."""
+    parser.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    parser.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors, too, end in one line and exit code 2 (``--help`` shows the usage)."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        # "--h -1e-3" is a negative number, not an option (argparse only knows -1 and -.5)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+    def error(self, message):
+        print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+def main(argv=None):
+    ap = _Parser(prog="actcrc", description="ACTCRC toolchain: derive, generate, "
+                                 "compile and simulate controllers of robots with elastic joints.")
+    ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    g = sub.add_parser("generate", help="derive, generate C and compile the plants' libraries")
+    g.add_argument("plants", nargs="*", help="plant names (default: all configs)")
+    g.set_defaults(func=cmd_generate)
+    s = sub.add_parser("simulate", help="simulate a plant (without PLANT: the headline job, adaptive "
+                       "ACTCRC of the flexible TR-robot from m_e1_hat = 0, exact and approximated)")
+    s.add_argument("plant", nargs="?", help="a plant name under configs/plants or a path to a TOML file")
+    s.add_argument("--algorithm", choices=["exact", "approximated", "both"], default="both",
+                   help="default: both (a rigid plant has the exact one only)")
+    kind = s.add_mutually_exclusive_group()
+    kind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")
+    kind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
+    s.add_argument("--mode", choices=["sampled", "continuous", "deployed", "variable"], default="sampled")
+    s.add_argument("--rtol", type=float, default=None,
+                   help="relative tolerance of --mode variable (default 1e-6; atol = 1e-3 rtol)")
+    s.add_argument("--T", type=float, default=None, help="simulated time [s] (default: the TOML's [simulation])")
+    s.add_argument("--h", type=float, default=None, help="step [s] (default: the TOML's [simulation])")
+    s.add_argument("--out", default="results", help="output folder (default results/)")
+    s.add_argument("--csv", action="store_true", help="also write each run as CSV")
+    s.add_argument("--no-plot", action="store_true", help="write no figure (faster)")
+    s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
+                   help="folder of plant configs (also accepted before the subcommand)")
+    s.set_defaults(func=cmd_simulate)
+    f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
+    f.add_argument("only", nargs="*", help="experiment ids (default: all)")
+    f.add_argument("--out", default="results")
+    f.add_argument("--docs", action="store_true", help="also copy report and figures to docs/experiments")
+    f.set_defaults(func=cmd_figures)
+    gn = sub.add_parser("gains", help="starting kappa and Lambda from an LQR of the linearization")
+    gn.add_argument("plant")
+    gn.add_argument("--q", type=float, default=1e4, help="weight on link positions")
+    gn.add_argument("--r", type=float, default=1e-2, help="weight on inputs")
+    gn.add_argument("--q0", type=float, nargs="+", help="operating point (default: q = 0)")
+    gn.set_defaults(func=cmd_gains)
+    ex = sub.add_parser("export", help="write a standalone C99 folder of one controller")
+    ex.add_argument("plant", help="plant name (configs/plants) or path to a TOML file")
+    ex.add_argument("--algorithm", choices=["exact", "approximated"], default="exact",
+                    help="default: exact")
+    ekind = ex.add_mutually_exclusive_group()
+    ekind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")
+    ekind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
+    ex.add_argument("--estimate", nargs="+", help="physical parameters to estimate instead of the default")
+    ex.add_argument("--out", help="folder to write (default exports/<plant>_<variant>)")
+    ex.set_defaults(func=cmd_export)
+    sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
+    sh.add_argument("plant")
+    sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
+    sh.add_argument("--parameterization", choices=["lumped", "physical"], default=None)
+    sh.set_defaults(func=cmd_show)
+    sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
+    sw.add_argument("file", help="sweep file (TOML)")
+    sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")
+    sw.add_argument("--max-runs", type=int, default=10_000,
+                    help="refuse a sweep of more runs than this (default 10000)")
+    _engine_args(sw)
+    sw.set_defaults(func=cmd_sweep)
+    tu = sub.add_parser("tune", help="tune Lambda, kappa, Gamma with Optuna (CMA-ES) on the sweep engine")
+    tu.add_argument("file", help="tune file (TOML)")
+    tu.add_argument("--out", default="results/tune", help="output folder; the study resumes from its study.db")
+    tu.add_argument("--trials", type=int, help="trials in all, resumed ones included (default: the file's)")
+    _engine_args(tu)
+    tu.set_defaults(func=cmd_tune)
+    cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
+    cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
+    cl.set_defaults(func=cmd_clean)
+    args = ap.parse_args(argv)
+    import warnings
+    warnings.showwarning = _warning_line
+    try:
+        try:
+            args.func(args)
+        except BaseException as exc:
+            if not isinstance(exc, KeyboardInterrupt) and _interrupted(exc):
+                raise KeyboardInterrupt from None
+            raise
+    except ToolchainError as exc:
+        return _fail(str(exc))
+    except OSError as exc:             # a read-only or full disk, a path that is a file, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"{where}{exc.strerror or exc}")
+    except MemoryError:
+        return _fail("out of memory (is T / h very large, or the plant very big?)")
+    except RecursionError:
+        return _fail("an expression or a model is nested too deeply")
+    except OverflowError as exc:
+        return _fail(f"a number is too large ({exc})")
+    except KeyboardInterrupt:
+        print("interrupted; no partial results were written", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` arose while handling an interrupt (an error a library's cleanup raised
+    when Ctrl-C hit it half-way, e.g. zipfile closing a half-written archive)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__context__ or exc.__cause__
+    return False
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None):
+    """A warning of ours is one line on stderr, not a source location."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def _fail(message: str) -> int:
+    """One line on stderr, exit code 2: how every error a user can cause ends."""
+    lines = message.strip().splitlines() or ["failed"]
+    print(f"error: {lines[0]}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,18 @@
+cmake_minimum_required(VERSION 3.10)
+project(${P} C)
+# built as the Makefile builds it: C99 without extensions, -O2 (Release, the default), the
+# same warnings as errors
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type (default Release)" FORCE)
+endif()
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+set(CMAKE_C_FLAGS_RELEASE "-O2")
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  add_compile_options(-Wall -Wextra -Werror -pedantic)
+endif()
+add_library(${P} STATIC controller.c defaults.c ${P}_ctrl_casadi.c)
+target_link_libraries(${P} m)
+add_executable(example example.c plant.c ${P}_plant_casadi.c)
+target_link_libraries(example ${P} m)

@@ -1,0 +1,13 @@
+"""Run-time side: load compiled controllers and simulate (no SymPy, SciPy or matplotlib here)."""
+from codegen.errors import ConfigError, ModelError, SimulationError, ToolchainError
+
+from .controller import Controller, initial_state, load_controller
+from .prepare import Prepared, prepare
+from .signature import Signature
+from .results import Run
+from .simulate import StepSizeWarning, run, simulate
+from .spec import RunSpec, SimOptions
+
+__all__ = ["load_controller", "simulate", "prepare", "run", "initial_state", "Controller", "Run",
+           "Prepared", "RunSpec", "SimOptions", "Signature", "ToolchainError", "ConfigError",
+           "ModelError", "SimulationError", "StepSizeWarning"]

@@ -1,0 +1,94 @@
+"""A compiled controller called from Python (for checks and single evaluations, not loops),
+and the initial state x0 of a run (docs/conventions.md)."""
+from __future__ import annotations
+
+import numpy as np
+
+from codegen.config import ConfigError, vector
+
+from .prepare import Prepared, prepare
+from .spec import RunSpec
+
+
+def _real_vector(a, n, what):
+    a = np.asarray(a)
+    if a.dtype.kind == "c":
+        raise ConfigError(f"{what}: complex values are not accepted")
+    if a.dtype.kind not in "fiu" or a.size != n:
+        raise ConfigError(f"{what} has {a.size} entries of {a.dtype}, expected {n} real numbers")
+    return np.ascontiguousarray(a, dtype=float).ravel()
+
+
+class Controller:
+    """A compiled controller; ``evaluate`` calls it once (for checks, not for loops)."""
+
+    def __init__(self, prepared: Prepared):
+        self.setup = prepared
+        self.signature = prepared.signature
+        self._f = prepared.lib.function(f"ctrl_{prepared.name}")
+        self.state_names = self.signature.x.names
+        self.y_names = self.signature.y.names
+
+    def initial_state(self, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
+        """x0 of a run (docs/conventions.md): rest at q0 (default 0), the config's estimates."""
+        return initial_state(self.setup, q0, qd0, p_hat0, h)
+
+    def initial_memory(self):
+        return np.zeros(self.signature.z.size)
+
+    def evaluate(self, t, x, z=None, h=1e-3) -> dict:
+        """Controller output at time t [s], state x (the signature's x), memory z.
+
+        Returns ``u``, ``y``, ``z_next`` and every block of y by name: ``q_mr``, ``qd_mr``,
+        ``qdd_mr`` (elastic plants), ``p_hat_dot`` (adaptive), ``q_ld``, ``qd_ld``, ...
+        """
+        sig = self.signature
+        x = _real_vector(x, sig.x.size, f"state x {sig.x.names}")
+        z = self.initial_memory() if z is None else _real_vector(z, sig.z.size, f"memory z {sig.z.names}")
+        for what, v in (("t", t), ("h", h)):
+            if np.iscomplexobj(v):
+                raise ConfigError(f"{what}: complex values are not accepted")
+        u, y, zn = self._f(float(t), x, z, self.setup.theta, float(h))
+        y = np.array(y).ravel()
+        out = {"u": np.array(u).ravel(), "z_next": np.array(zn).ravel(), "y": y}
+        out.update(sig.y.unpack(y))
+        return out
+
+
+def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_params=None,
+                    trajectory=None, config_dir=None, estimate=None, measurement="plant") -> Controller:
+    """Load (generating if needed) a compiled controller of ``plant`` (see :class:`RunSpec`)."""
+    return Controller(prepare(RunSpec(plant, algorithm, adaptive, params, plant_params, gains,
+                                      trajectory, None, estimate, None, measurement, config_dir)))
+
+
+def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
+    """x0 of docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
+    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row.
+    ``s``: a :class:`Prepared` or a loaded controller."""
+    s = getattr(s, "setup", s)
+    meta, sig = s.lib.meta, s.signature
+    coords = meta["coordinates"]
+    n = len(coords)
+    q0 = np.zeros(n) if q0 is None else np.array(vector(q0, n, "q0"))
+    qd0 = np.zeros(n) if qd0 is None else np.array(vector(qd0, n, "qd0"))
+    at = dict(zip(coords, q0))
+    blocks = {"q": q0, "qd": qd0, "q_lr": [at[c] for c in meta["links"]]}
+    if "p_hat" in sig.x:
+        if p_hat0 is None:
+            start = {**s.params, **s.cfg.get("estimate", {}).get("start", {})}
+            p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
+        blocks["p_hat"] = vector(np.ravel(p_hat0), sig.x["p_hat"].size, "p_hat0")
+        lo, hi = sig.theta.get(s.theta, "p_min"), sig.theta.get(s.theta, "p_max")
+        out = [n for n, p, a, b in zip(meta["p"], blocks["p_hat"], lo, hi) if not a <= p <= b]
+        if out:
+            raise ConfigError(f"p_hat0: the estimates of {out} start outside their projection box")
+    elif p_hat0 is not None:
+        raise ConfigError("p_hat0 is given, but the run is not adaptive")
+    if "q_mr" in sig.x:
+        blocks["q_mr"] = [at[c] for c in meta["motors"]]
+    x0 = sig.x.pack(blocks)
+    if "q_mr" in sig.x:
+        y0 = Controller(s).evaluate(0.0, x0, h=h)["q_mr_alg"]
+        x0[sig.x["q_mr"].slice] = y0
+    return x0

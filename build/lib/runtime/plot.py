@@ -1,0 +1,141 @@
+"""The figure of one run: desired and actual link positions, tracking errors, inputs,
+estimates against their true values, spring torques. matplotlib is imported only here,
+only when a figure is asked for."""
+from __future__ import annotations
+
+import numpy as np
+
+from codegen.errors import ToolchainError
+
+
+def spring_forces(run):
+    """(N+1, n_transmissions) spring force on each motor, (K_k q)_motor, of the true plant."""
+    from .library import _load
+    meta = run.meta
+    if not meta.get("transmissions"):
+        return None
+    try:                       # a loaded run whose library was removed draws no spring panel
+        lib = _load(run.lib_dir, meta["fingerprint"]) if run.lib_dir else None
+    except (OSError, ToolchainError):
+        return None
+    if lib is None:
+        return None
+    n = len(meta["coordinates"])
+    K = np.array(lib.function("model")(np.zeros(n), np.zeros(n),
+                                       [run.plant_params[p] for p in meta["parameters"]])[3])
+    q = run.signature.x.get(run.x, "q")
+    rows = [meta["coordinates"].index(m) for _, m in meta["transmissions"]]
+    return q @ K[rows].T
+
+
+def robust_ylim(ax, series, t, true=()):
+    """y-limits from the run after its first tenth (so a start transient does not squash it).
+    Returns (low, high) of the values left off the axes, or None if nothing is clipped."""
+    late = t >= t[0] + 0.1 * (t[-1] - t[0])
+    vals = np.concatenate([np.ravel(s[late]) for s in series] + [np.ravel(true)])
+    vals = vals[np.isfinite(vals)]
+    if not vals.size:
+        return None
+    lo, hi = np.percentile(vals, [0.5, 99.5])
+    pad = 0.15 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
+    lo, hi = lo - pad, hi + pad
+    ax.set_ylim(lo, hi)
+    every = np.concatenate([np.ravel(s) for s in series])
+    every = every[np.isfinite(every)]
+    if every.size and (every.min() < lo or every.max() > hi):
+        return float(every.min()), float(every.max())
+    return None
+
+
+def _note_clipped(ax, clipped, unit=""):
+    """Say on the axes that values are off them (with their range)."""
+    if clipped:
+        u = f" {unit}" if unit else ""
+        ax.text(0.01, 0.04, f"axis clipped: values from {clipped[0]:.4g} to {clipped[1]:.4g}{u} "
+                "(start transient)", transform=ax.transAxes, fontsize=7, color="0.3",
+                bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1))
+
+
+def _units(names, units):
+    """'[m]', '[m, rad]' or '' for the unit labels of ``names``."""
+    us = list(dict.fromkeys(units.get(n, "") for n in names))
+    return f"[{', '.join(u or '-' for u in us)}]" if any(us) else ""
+
+
+def _log_ylim(ax, err, t):
+    """A log axis that shows the error's range after its start (the error is exactly 0 at t = 0)."""
+    late = err[t > t[0]]
+    pos = late[np.isfinite(late) & (late > 0)]
+    if pos.size:
+        ax.set_ylim(max(np.percentile(pos, 0.5) / 3, 1e-300), pos.max() * 3)
+
+
+def plot_run(run, path=None):
+    """One figure per run, titled with the case; saved to ``path`` if given. Returns the Figure."""
+    import matplotlib
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+    meta, t = run.meta, run.t
+    units = meta.get("units", {})
+    springs = spring_forces(run)
+    panels = ["pos", "err", "u"] + (["p"] if run.adaptive else []) + (["spring"] if springs is not None else [])
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.3 * len(panels) + 0.6), sharex=True)
+    ax = dict(zip(panels, np.atleast_1d(axes)))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    links = meta["links"]
+    q = run.signature.x.get(run.x, "q")
+    err = np.abs(run.link_error)
+    for j, c in enumerate(links):
+        col = colors[j % len(colors)]
+        u = f" [{units[c]}]" if units.get(c) else ""
+        ax["pos"].plot(t, run.q_d[:, j], "--", color=col, lw=1.0, label=f"{c} desired")
+        ax["pos"].plot(t, q[:, meta["coordinates"].index(c)], color=col, lw=1.2, label=f"{c}{u}")
+        ax["err"].semilogy(t, err[:, j], color=col, lw=1.0, label=f"|{c}_d - {c}|{u}")
+    _log_ylim(ax["err"], err, t)
+    ax["pos"].set(ylabel=f"link position\n{_units(links, units)}")
+    ax["err"].set(ylabel=f"tracking error\n{_units(links, units)}")
+    for j, u in enumerate(run.input_names):
+        col = colors[j % len(colors)]
+        ax["u"].plot(t, run.u[:, j], color=col, lw=1.0, label=f"{u} [{units[u]}]" if units.get(u) else u)
+        if u in run.saturation:
+            for sgn in (1, -1):
+                ax["u"].axhline(sgn * run.saturation[u], color=col, ls=":", lw=0.8,
+                                label=f"limit of {u}" if sgn > 0 else None)
+    held = " (held)" if run.mode in ("sampled", "deployed") else ""
+    ax["u"].set(ylabel=f"input{held}\n{_units(run.input_names, units)}")
+    iu = list(dict.fromkeys(units.get(u, "") for u in run.input_names))
+    _note_clipped(ax["u"], robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +
+                                       [-v for v in run.saturation.values()]), iu[0] if len(iu) == 1 else "")
+    if "p" in ax:
+        for j, name in enumerate(meta["p"]):
+            col = colors[j % len(colors)]
+            u = f" {units[name]}" if units.get(name) else ""
+            ax["p"].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
+            ax["p"].axhline(run.p_true[j], color=col, ls=":", lw=1.0, label=f"{name} true = {run.p_true[j]:.4g}{u}")
+        lo = min(float(np.nanmin(run.p_hat)), float(run.p_true.min()))     # the whole convergence
+        hi = max(float(np.nanmax(run.p_hat)), float(run.p_true.max()))
+        pad = 0.08 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
+        ax["p"].set_ylim(lo - pad, hi + pad)
+        ax["p"].set(ylabel=f"estimates\n{_units(meta['p'], units)}")
+    if "spring" in ax:
+        for j, (link, motor) in enumerate(meta["transmissions"]):
+            ax["spring"].plot(t, springs[:, j], color=colors[j % len(colors)], lw=1.0,
+                              label=f"spring on {motor} (K_k q)")
+        su = ["Nm" if units.get(m) == "rad" else "N" for _, m in meta["transmissions"]]
+        ax["spring"].set(ylabel=f"spring force\n[{', '.join(dict.fromkeys(su))}]")
+    ax[panels[-1]].set_xlabel("t [s]")
+    for a in ax.values():
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, loc="upper right", ncol=2)
+    kind = "adaptive" if run.adaptive else "non-adaptive"
+    name = Path(run.plant).stem if str(run.plant).endswith(".toml") else run.plant
+    fig.suptitle(f"{name}: {run.algorithm} {kind}, {run.mode}, h = {run.h:g} s, T = {run.T:g} s")
+    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.5 / fig.get_figheight(),
+                        bottom=0.45 / fig.get_figheight(), hspace=0.12)
+    fig.align_ylabels()
+    if path is not None:
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+    return fig

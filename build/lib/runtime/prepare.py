@@ -1,0 +1,231 @@
+"""Preparation of a run: resolve a :class:`RunSpec` against its plant's library.
+
+:func:`prepare` loads (building if needed) the library, merges the config's
+defaults with the overrides, validates them once and packs theta by the
+variant's signature. :func:`initial_state` gives x0 (docs/conventions.md).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from codegen.config import ConfigError, gain_sizes, number, suggest, validate_gains, validate_parameters, vector
+
+from .library import Library, Variant, library_for
+from .signature import Signature
+from .spec import RunSpec
+
+
+@dataclass
+class Prepared:
+    """Everything a run of one spec needs: library, variant, validated values and theta."""
+    spec: RunSpec
+    lib: Library
+    cfg: dict
+    variant: Variant
+    theta: np.ndarray
+    params: dict
+    plant_params: dict
+    p_model: np.ndarray
+    p_true: np.ndarray
+    gains: dict
+    trajectory: dict
+    saturation: dict
+
+    @property
+    def name(self) -> str:
+        return self.variant.name
+
+    @property
+    def signature(self) -> Signature:
+        return self.variant.signature
+
+    @property
+    def algorithm(self):
+        return self.spec.algorithm
+
+    @property
+    def adaptive(self):
+        return self.spec.adaptive
+
+    @property
+    def measurement(self):
+        return self.spec.measurement
+
+
+def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
+    """Resolve a run request (a :class:`RunSpec`, or its fields) against the plant's library."""
+    from codegen import config as cfgmod
+    spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
+    cfg = cfgmod.load(spec.plant, spec.config_dir)
+    precheck(spec, cfg)
+    lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
+                      measurement=spec.measurement)
+    meta = lib.meta
+    var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
+    names = meta["parameters"]
+    signed = cfg["model"].get("signed", [])
+    params = validate_parameters({**cfg.get("parameters", {}), **(spec.params or {})}, names,
+                                 "params", signed=signed)
+    plant_params = validate_parameters({**params, **(spec.plant_params or {})}, names,
+                                       "plant_params", signed=signed)
+    gains = _gains(cfg, meta, spec)
+    traj = validate_parameters({**cfg.get("trajectory", {}), **(spec.trajectory or {})},
+                               meta["trajectory"], "trajectory",
+                               signed=cfg["model"].get("trajectory", {}).get("signed", []))
+    umax = {u: math.inf for u in meta["inputs"]}
+    bad = set(spec.saturation or {}) - set(umax)
+    if bad:
+        raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {meta['inputs']}")
+    sat = {u: number(v, f"saturation {u}", positive=True) for u, v in (spec.saturation or {}).items()}
+    umax.update(sat)
+    variation = dict(spec.plant_variation or {})
+    bad = set(variation) - set(meta["varying"])
+    if bad:
+        raise ConfigError(f"plant_variation: {sorted(bad)} cannot vary in time; the generated code "
+                          f"lets {meta['varying']} vary (the plant's 'unknown' list)")
+    amp, omega = {}, {}
+    for n in meta["varying"]:
+        aw = variation.get(n, (0.0, 0.0))
+        a, w = vector(list(aw) if isinstance(aw, (list, tuple)) else aw, 2, f"plant_variation {n}")
+        amp[n], omega[n] = a, w
+    to_p = lib.function("to_p")
+    p_model = np.array(to_p([params[n] for n in names])).ravel()
+    p_true = np.array(to_p([plant_params[n] for n in names])).ravel()
+    lo, hi = _box(spec, meta["p"])
+    values = {"ctrl": params, "model": p_model, "plant": plant_params, "vary_amp": amp,
+              "vary_omega": omega, "Lambda": gains["Lambda"], "kappa": gains["kappa"],
+              "Gamma": gains.get("Gamma"), "p_min": lo, "p_max": hi,
+              "freeze": [1.0 if spec.freeze else 0.0],
+              "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
+              "traj": traj, "umax": umax}
+    layout = var.signature.theta          # a fixed-parameter variant has "model", not "Gamma"
+    theta = layout.pack({b: v for b, v in values.items() if b in layout})
+    _check_inertia(lib, plant_params, "plant_params")
+    _check_inertia(lib, params, "params")
+    return Prepared(spec, lib, cfg, var, theta, params, plant_params, p_model, p_true, gains,
+                    traj, sat)
+
+
+def precheck(spec: RunSpec, cfg: dict):
+    """What a spec can get wrong that needs no library: names of parameters, estimates,
+    inputs and trajectory values, gain sizes, the variant's existence. Runs before a build,
+    so a typo is refused at once instead of after compiling."""
+    model = cfg["model"]
+    where = cfg.get("path", cfg["name"])
+    params, signed = model["parameters"], model.get("signed", [])
+    for p in spec.estimate or ():
+        if p not in params:
+            raise ConfigError(f"estimate: {p!r} is not a parameter of {where}"
+                              f"{suggest(p, params)}; parameters: {params}")
+    validate_parameters(spec.params or {}, params, "params", partial=True, signed=signed)
+    validate_parameters(spec.plant_params or {}, params, "plant_params", partial=True, signed=signed)
+    tpars = model.get("trajectory", {}).get("parameters", [])
+    validate_parameters(spec.trajectory or {}, tpars, "trajectory", partial=True,
+                        signed=model.get("trajectory", {}).get("signed", []))
+    bad = set(spec.saturation or {}) - set(model["inputs"])
+    if bad:
+        raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {list(model['inputs'])}")
+    if spec.gains is not None:
+        n_est = len(spec.estimate) if spec.estimate else None
+        validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True)
+    if not model.get("transmissions") and (spec.algorithm == "approximated" or spec.measurement == "model"):
+        raise ConfigError(f"{cfg['name']} is rigid (no elastic transmission): it has only the exact "
+                          "algorithm with ideal measurements (Slotine-Li)")
+    est = list(spec.estimate) if spec.estimate else list(model.get("lumped") or model.get("unknown", []))
+    bad = set(spec.projection or {}) - set(est)
+    if bad:
+        raise ConfigError(f"projection: unknown estimate(s) {sorted(bad)}; estimates: {est}")
+
+
+def plain_law(meta: dict) -> dict:
+    """Theta blocks of an adaptive law's remedies set to the plain law: no box, no freezing
+    (for a theta packed by hand, as the benchmark's chains are)."""
+    n = len(meta["p"])
+    return {"p_min": [-math.inf] * n, "p_max": [math.inf] * n, "freeze": [0.0]}
+
+
+def _box(spec: RunSpec, names) -> tuple[list, list]:
+    """The projection's bounds per estimate: (low, high), None for an open side (-inf, inf)."""
+    box = spec.projection or {}
+    bad = set(box) - set(names)
+    if bad:
+        raise ConfigError(f"projection: unknown estimate(s) {sorted(bad)}; estimates: {list(names)}")
+    lo, hi = [], []
+    for n in names:
+        pair = box.get(n, (None, None))
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise ConfigError(f"projection {n}: expected (low, high), got {pair!r}")
+        a, b = (d if v is None else number(v, f"projection {n}") for v, d in zip(pair, (-math.inf, math.inf)))
+        if not a < b:
+            raise ConfigError(f"projection {n}: the low bound {a:g} must be below the high bound {b:g}")
+        lo.append(a)
+        hi.append(b)
+    return lo, hi
+
+
+def _gains(cfg, meta, spec: RunSpec) -> dict:
+    """The config's gains of the variant's kind, overridden by ``spec.gains``, validated once."""
+    kind = "adaptive" if spec.adaptive else "fixed"
+    where = cfg.get("path", cfg["name"])
+    base = dict(cfg.get("gains", {}).get(kind, {}))
+    sizes = gain_sizes(cfg["model"], len(meta["p"]))
+    if spec.gains is not None:
+        validate_gains(spec.gains, sizes, "gains", spec.adaptive, partial=True)
+    elif spec.estimate and spec.adaptive and len(base.get("Gamma", [])) != sizes["Gamma"]:
+        raise ConfigError(f"estimate={list(spec.estimate)}: {sizes['Gamma']} estimate(s) "
+                          f"{meta['p']}, but [gains.adaptive] Gamma of {where} has "
+                          f"{len(base.get('Gamma', []))} values; pass gains={{'Gamma': [...]}}")
+    return validate_gains({**base, **(spec.gains or {})}, sizes, f"gains ({where} [gains.{kind}] "
+                          "with overrides)", spec.adaptive)
+
+
+def _check_inertia(lib: Library, values: dict, what: str):
+    """Refuse parameters for which H(q) is not positive definite at sampled configurations."""
+    bad = _inertia_fault(lib, tuple(values[p] for p in lib.meta["parameters"]))
+    if bad:
+        raise ConfigError(f"{what}: the inertia matrix H of plant '{lib.meta['plant']}' {bad}")
+
+
+@lru_cache(maxsize=1024)
+def _inertia_fault(lib: Library, values: tuple, samples: int = 16) -> str:
+    """'' if H(q) > 0 at the sampled configurations, else what is wrong (cached per values)."""
+    meta = lib.meta
+    n = len(meta["coordinates"])
+    qs = np.random.default_rng(0).uniform(-np.pi, np.pi, (samples, n))
+    qs[0] = 0.0
+    H = lib.mapped("model", samples)(qs.T, np.zeros((n, samples)), list(values))[0]
+    H = np.array(H).reshape(n, samples, n).transpose(1, 0, 2)
+    ev = np.linalg.eigvalsh(0.5 * (H + H.transpose(0, 2, 1)))
+    for qv, e in zip(qs, ev):
+        if not np.all(np.isfinite(e)) or e.min() <= 1e-12 * max(1.0, np.abs(e).max()):
+            return (f"is not positive definite at q = {np.round(qv, 3).tolist()} "
+                    f"(eigenvalues {np.round(e, 6).tolist()})")
+    return ""
+
+
+def check_trajectory(s: Prepared, T: float):
+    """Refuse a desired trajectory that leaves its domain (an unreachable circle) on a grid."""
+    meta = s.lib.meta
+    bad = _trajectory_fault(s.lib, tuple(s.params[p] for p in meta["parameters"]),
+                            tuple(s.trajectory[p] for p in meta["trajectory"]), float(T))
+    if bad:
+        raise ConfigError(bad)
+
+
+@lru_cache(maxsize=1024)
+def _trajectory_fault(lib: Library, params: tuple, traj: tuple, T: float, points: int = 2001) -> str:
+    """'' if q_ld and its first two derivatives are finite on a grid of [0, T], else why not."""
+    t = np.linspace(0.0, T, points)
+    des = lib.mapped("desired", t.size)
+    for k, a in enumerate(des(t.reshape(1, -1), list(params), list(traj))):
+        bad = ~np.isfinite(np.array(a))
+        if bad.any():
+            j, n = np.argwhere(bad)[0]
+            return (f"the desired trajectory of '{lib.meta['links'][j]}' (derivative {k}) is "
+                    f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
+                    f"domain (can the arm reach the [trajectory] it is given?)")
+    return ""

@@ -1,0 +1,192 @@
+"""Run files: self-describing compressed NPZ (arrays, names and the run's metadata), CSV.
+
+A saved run holds what a fresh :class:`runtime.simulate.Run` holds (its layout, the
+library's description, every number), so :func:`load_run` gives back a ``Run`` with the
+same fields and methods (``plot()``; ``excitation()`` while its library exists)."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from codegen.config import ConfigError
+
+from .signature import Signature
+
+
+@dataclass
+class Run:
+    """A simulated run: arrays with one row per sample t_n = n h."""
+    plant: str
+    algorithm: str
+    adaptive: bool
+    mode: str
+    h: float
+    t: np.ndarray              # (N+1,) [s]
+    x: np.ndarray              # (N+1, nx) states, signature.x
+    u: np.ndarray              # (N+1, nu) inputs held over [t_n, t_n+1)
+    y: np.ndarray              # (N+1, ny) controller outputs, signature.y
+    signature: Signature
+    p_true: np.ndarray
+    p_model: np.ndarray
+    wall_time: float
+    meta: dict = field(repr=False, default_factory=dict)
+    params: dict = field(default_factory=dict)          # the controller model's
+    plant_params: dict = field(default_factory=dict)    # the true plant's
+    gains: dict = field(default_factory=dict)
+    saturation: dict = field(default_factory=dict)
+    lib_dir: str = ""
+    variant: str = ""
+    theta: np.ndarray = field(default=None, repr=False)
+    steps: np.ndarray | None = field(default=None, repr=False)   # variable mode: accepted steps [s]
+    stats: dict = field(default_factory=dict)                     # variable mode: step counts
+
+    def excitation(self, rel: float = 1e-6) -> dict:
+        """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples
+        (the regressor along the run). Returns M, its eigenvalues (ascending), condition
+        number, and ``unexcited``: eigen-directions (as {estimate: weight}) whose eigenvalue is
+        below ``rel`` times the largest, i.e. combinations of parameters the run cannot learn."""
+        from .library import _load
+        if not self.adaptive:
+            raise ConfigError("excitation() is for adaptive runs (they have estimates)")
+        lib = _load(self.lib_dir, self.meta["fingerprint"])
+        n, r = len(self.t), len(self.meta["p"])
+        f = lib.mapped(f"wtw_{self.variant}", n)
+        z = np.zeros((self.signature.z.size, n))
+        WtW = np.array(f(self.t.reshape(1, -1), self.x.T, z, self.theta, self.h)).reshape(r, n, r)
+        M = WtW.sum(axis=1) * self.h
+        ev, vec = np.linalg.eigh(0.5 * (M + M.T))
+        top = max(float(ev[-1]), 1e-300)
+        names = self.meta["p"]
+        weak = [{nm: round(float(w), 4) for nm, w in zip(names, vec[:, k]) if abs(w) > 1e-3}
+                for k in range(r) if ev[k] < rel * top]
+        return {"M": M, "eigenvalues": ev, "condition": top / max(float(ev[0]), 1e-300),
+                "unexcited": weak}
+
+    @property
+    def metadata(self) -> dict:
+        """What says what the run was (plant, variant, mode, h, T, every number), as saved."""
+        return metadata(self)
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    def plot(self, path=None):
+        """The run's figure (matplotlib): see :func:`runtime.plot.plot_run`."""
+        from .plot import plot_run
+        return plot_run(self, path)
+
+    def save(self, path, csv=False):
+        """Write the run as a self-describing compressed NPZ (and a CSV beside it)."""
+        return save_run(self, path, csv=csv)
+
+    @property
+    def state_names(self):
+        return self.signature.x.names
+
+    @property
+    def y_names(self):
+        return self.signature.y.names
+
+    @property
+    def input_names(self):
+        return self.signature.u.names
+
+    @property
+    def q_d(self):
+        """(N+1, n_links) desired link positions."""
+        return self.signature.y.get(self.y, "q_ld")
+
+    @property
+    def qd_d(self):
+        """(N+1, n_links) desired link velocities."""
+        return self.signature.y.get(self.y, "qd_ld")
+
+    def __getitem__(self, name):
+        """A signal by name: a state, an input, a y entry or ``e_<link>`` (desired - actual)."""
+        sig = self.signature
+        for layout, arr in ((sig.x, self.x), (sig.u, self.u), (sig.y, self.y)):
+            if name in layout.names:
+                return arr[:, layout.index(name)]
+        links = self.meta["links"]
+        if name.startswith("e_") and name[2:] in links:
+            i = links.index(name[2:])
+            return self.q_d[:, i] - self.x[:, sig.x.index(name[2:])]
+        raise KeyError(name)
+
+    @property
+    def p_hat(self):
+        """(N+1, r) estimates (the model's values, held, in a non-adaptive run)."""
+        p = self.signature.x.get(self.x, "p_hat")
+        return p if p is not None else np.tile(self.p_model, (len(self.t), 1))
+
+    @property
+    def link_error(self):
+        """(N+1, n_links) q_ld - q_l."""
+        q = self.signature.x.get(self.x, "q")
+        idx = [self.meta["coordinates"].index(c) for c in self.meta["links"]]
+        return self.q_d - q[:, idx]
+
+
+def metadata(run) -> dict:
+    """Everything that says what a run was: plant, variant, mode, step, length, every number."""
+    return {"plant": run.plant, "algorithm": run.algorithm, "adaptive": run.adaptive,
+            "mode": run.mode, "h": run.h, "T": run.T, "params": run.params,
+            "plant_params": run.plant_params,
+            "gains": {k: list(map(float, v)) for k, v in run.gains.items()},
+            "saturation": run.saturation, "p_true": run.p_true.tolist(),
+            "estimates": list(run.meta.get("p", [])), "fingerprint": run.meta.get("fingerprint"),
+            "wall_time_s": run.wall_time, "step_stats": run.stats, "p_model": run.p_model.tolist(),
+            "p_hat0": run.p_hat[0].tolist() if run.adaptive and len(run.t) else None,
+            "variant": run.variant, "lib_dir": run.lib_dir,
+            "theta": None if run.theta is None else [float(v) for v in run.theta],
+            "signature": run.meta["variants"][run.variant]["signature"] if run.variant in
+            run.meta.get("variants", {}) else None,
+            "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}}
+
+
+# what of the library's meta.json a run needs (layout of links and estimates, names)
+_LIBRARY_KEYS = ("plant", "coordinates", "links", "motors", "inputs", "parameters", "p", "transmissions",
+                 "fingerprint", "trajectory", "varying", "parameterization", "units")
+
+
+def save_run(run, path, csv=False) -> list[Path]:
+    """Write ``path`` (.npz) and, with ``csv``, the same path with .csv; returns the files."""
+    path = Path(path)
+    np.savez_compressed(path, t=run.t, x=run.x, u=run.u, y=run.y,
+                        state_names=np.array(run.state_names), input_names=np.array(run.input_names),
+                        y_names=np.array(run.y_names), estimate_names=np.array(run.meta.get("p", [])),
+                        metadata=np.array(json.dumps(metadata(run), sort_keys=True)),
+                        **({"steps": run.steps} if run.steps is not None else {}))
+    out = [path]
+    if csv:
+        c = path.with_suffix(".csv")
+        header = ",".join(["t"] + run.state_names + run.input_names)
+        np.savetxt(c, np.column_stack([run.t, run.x, run.u]), delimiter=",", header=header,
+                   comments="", fmt="%.17g")
+        out.append(c)
+    return out
+
+
+def load_run(path):
+    """The saved run at ``path`` as a :class:`runtime.simulate.Run` (same fields and methods
+    as a fresh one; ``run.metadata`` is the saved metadata)."""
+    try:
+        with np.load(path) as z:
+            d = {k: z[k] for k in z.files}
+        m = json.loads(str(d["metadata"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"{path}: not a saved run ({exc})") from None
+    if m.get("signature") is None:
+        raise ConfigError(f"{path}: saved by an older version (no layout); simulate it again")
+    meta = {**m["library"], "variants": {m["variant"]: {"signature": m["signature"]}}}
+    theta = None if m.get("theta") is None else np.array(m["theta"])
+    run = Run(m["plant"], m["algorithm"], m["adaptive"], m["mode"], m["h"], d["t"], d["x"], d["u"],
+              d["y"], Signature(m["variant"], m["signature"]), np.array(m["p_true"]),
+              np.array(m["p_model"]), m["wall_time_s"], meta, m["params"], m["plant_params"],
+              m["gains"], m["saturation"], m["lib_dir"],
+              m["variant"], theta, d.get("steps"), m["step_stats"])
+    return run

@@ -1,0 +1,208 @@
+"""The Python API: ``load_controller`` and ``simulate`` over the compiled library.
+
+State layout (docs/conventions.md): x = [q, qd, p_hat (adaptive only), q_lr (, q_mr)], as
+the variant's signature names it.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+
+from codegen.config import ConfigError
+from codegen.errors import SimulationError
+
+from codegen.names import step_name
+
+from .controller import initial_state
+from .prepare import Prepared, check_trajectory, prepare
+from .results import Run
+from .spec import RunSpec, SimOptions, check_combination
+
+
+def _memory_limit() -> int:
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def steps_of(T: float, h: float) -> int:
+    """Number of steps N = T / h, refusing what is not a whole number or is absurdly many."""
+    ratio = T / h
+    if not np.isfinite(ratio) or ratio > 1e12:
+        raise ConfigError(f"T / h = {T:g} / {h:g} is too many steps")
+    N = round(ratio)
+    if N < 1:
+        raise ConfigError(f"the step h = {h:g} s is longer than the run T = {T:g} s")
+    if abs(N * h - T) > 1e-9 * max(T, 1.0):
+        raise ConfigError(f"T = {T} s is not a whole number of steps h = {h} s")
+    return N
+
+
+def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None, mode="sampled",
+             plant_params=None, p_hat0=None, saturation=None, trajectory=None, q0=None, qd0=None,
+             bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
+             plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
+             sensors=None, projection=None, freeze=False, lowpass=None, differences=None) -> Run:
+    """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
+
+    ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
+    controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
+    controller (its own states advanced by Euler at the samples) against the plant, its
+    measurements degraded by ``sensors`` (:mod:`runtime.sensors`); ``"variable"``: the
+    Dormand-Prince 5(4) pair at ``rtol``, ``atol`` (``max_step``), the controller in every
+    stage, output on the grid of step h (the accepted steps in ``.steps``, counts in
+    ``.stats``); the approximated algorithm's differences there ``differences="held"``
+    (default) or ``"stage"`` (:class:`SimOptions`). ``p_hat0`` defaults to the config's ``[estimate.start]`` (m_e1_hat = 0).
+    Other arguments: :class:`RunSpec`.
+    A state that becomes non-finite or exceeds ``bound`` (an input: ``input_bound``)
+    raises :class:`SimulationError` naming time and signal; its ``.result`` is the run up to there.
+    """
+    spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
+                   estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass)
+    opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
+                      max_step=max_step, sensors=sensors, differences=differences)
+    check_combination(spec, opts)
+    return run(prepare(spec), opts)
+
+
+def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
+    """Simulate a prepared spec with the given options (see :func:`simulate`)."""
+    spec, sig, meta = s.spec, s.signature, s.lib.meta
+    check_combination(spec, opts)
+    sim = s.cfg.get("simulation", {})
+    T = opts.T if opts.T is not None else float(sim.get("T", 10.0))
+    h = opts.h if opts.h is not None else float(sim.get("h", 1e-3))
+    N = steps_of(T, h)
+    nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
+    need = (N + 1) * (nx + nu + ny) * 8
+    if need > _memory_limit():
+        raise ConfigError(f"a run of {N + 1} samples needs {need / 2**30:.1f} GiB for its results, "
+                          f"more than half of this machine's memory; shorten T or lengthen h")
+    x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
+    check_trajectory(s, T)
+    if opts.mode != "variable":
+        _warn_step(s, x0, opts, h)
+    opt, out = _mode_options(s, opts, h)
+    X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
+    t0 = time.perf_counter()
+    info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,
+                     opts.bound, opts.input_bound, opt, out)
+    wall = time.perf_counter() - t0
+    rows = int(info[0])
+    result = Run(spec.plant, spec.algorithm, spec.adaptive, opts.mode, h, np.arange(rows) * h,
+                 X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
+                 s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta)
+    if opts.mode == "variable":
+        acc = int(out[0])
+        result.steps = out[5:5 + min(acc, out.size - 5)].copy()
+        result.stats = {"accepted": acc, "rejected": int(out[1]), "evaluations": int(out[2]),
+                        "h_min": float(out[3]) if acc else math.nan,
+                        "h_max": float(out[4]) if acc else math.nan}
+    status = s.lib.status[int(info[1])]
+    if status != "ok":
+        _raise_stop(s, opts, result, status, int(info[2]), rows, N, X, Y)
+    return result
+
+
+class StepSizeWarning(UserWarning):
+    """A fixed step h beyond the integrator's stability for the closed loop's fastest mode."""
+
+
+def _warn_step(s: Prepared, x0, opts: SimOptions, h: float):
+    """Warn (the run still goes ahead) when the step h makes the sampled closed loop,
+    linearized at its start, unstable (:mod:`runtime.stability`); say the largest safe h."""
+    import warnings
+    from .stability import largest_safe_step, step_too_large
+    step = step_name(s.name, "continuous" if opts.mode == "continuous" else "sampled")
+    if not step_too_large(s.lib, step, s.theta, x0, h):
+        return
+    h_safe = largest_safe_step(s.lib, step, s.theta, x0, h)
+    warnings.warn(f"{s.spec.plant} {s.name}: the step h = {h:g} s is likely too large for this "
+                  f"closed loop (linearized at its start with these gains, one step of h makes it "
+                  f"grow where steps of h/10 do not); the largest safe step is about {h_safe:.2g} s",
+                  StepSizeWarning, stacklevel=3)
+
+
+STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (the first ones)
+
+
+def _mode_options(s: Prepared, opts: SimOptions, h: float):
+    """(opt, out) arrays of the compiled loop of ``opts.mode`` (see Library.run)."""
+    if opts.mode == "variable":
+        hmax = math.inf if opts.max_step is None else opts.max_step
+        per_stage = 1.0 if opts.differences == "stage" else 0.0
+        opt = np.array([opts.rtol, opts.atol, hmax, min(h, hmax), float(opts.max_steps), per_stage])
+        return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD))
+    if opts.mode == "deployed":
+        from .sensors import options
+        opt, ring = options(opts.sensors, s.lib.meta, s.spec.algorithm == "exact")
+        return opt, np.zeros(ring)
+    return None, None
+
+
+def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
+    """The SimulationError (or ConfigError) that says why the compiled loop stopped."""
+    spec, sig = s.spec, s.signature
+    h, where = result.h, f"{spec.plant} {s.name} ({opts.mode})"
+    if status in ("step_size", "max_steps"):
+        st = result.stats
+        cause = ("the approximated algorithm's differences formed in every stage cannot meet a "
+                 "tight tolerance (docs/conventions.md, 'The thesis's own integration setting'); "
+                 "loosen rtol or hold the differences (differences='held')"
+                 if spec.algorithm == "approximated" and opts.differences == "stage" else
+                 "a stiff or diverging closed loop?")
+        t_acc = float(np.sum(result.steps)) if result.steps is not None else 0.0
+        why = (f"its step size fell below the smallest step after t = {t_acc:.6g} s, the last "
+               f"accepted step ({cause})" if status == "step_size" else
+               f"it needed more than {opts.max_steps} steps before t = {t_acc:.6g} s")
+        raise SimulationError(f"{where}: the variable-step integrator stopped: {why}; "
+                              f"{st.get('accepted', 0)} steps accepted, {st.get('rejected', 0)} "
+                              f"rejected at rtol = {opts.rtol:g}",
+                              result)
+    if rows <= N:
+        des = np.r_[sig.y.get(Y[rows], "q_ld"), sig.y.get(Y[rows], "qd_ld")]
+        if not np.all(np.isfinite(des)):
+            raise ConfigError(f"the desired trajectory is not defined at t = {rows * h:.6g} s: the "
+                              "inverse kinematics leaves its domain (can the arm reach the "
+                              "[trajectory] it is given?)")
+        check = sig.y.get(Y[rows], "model_check")
+        if check is not None and check[2] != 1.0:
+            det, scale = check[0], check[1]
+            rel = f"det / product of diagonal = {det / scale:.3g}" if scale > 0 else f"det = {det:.3g}"
+            p = sig.x.get(X[rows], "p_hat")
+            p_hat = p if p is not None else s.p_model
+            raise SimulationError(
+                f"{where}: at t = {rows * h:.6g} s the estimates p_hat = {np.round(p_hat, 6).tolist()} "
+                f"make the model's link inertia matrix singular or indefinite ({rel}); the "
+                "model-based accelerations are not computed", result)
+    nx = sig.x.size
+    what = (sig.x.names[sig_index] if 0 <= sig_index < nx else
+            sig.u.names[sig_index - nx] if sig_index >= nx else "?")
+    limit = opts.bound if 0 <= sig_index < nx else opts.input_bound
+    reason = {"non_finite": "became non-finite", "bound": f"exceeded the bound {limit:g}",
+              "eval_error": "could not be evaluated"}[status]
+    raise SimulationError(f"{where}: {what} {reason} at t = {rows * h:.6g} s" + _step_hint(s, h),
+                          result)
+
+
+def _step_hint(s: Prepared, h: float) -> str:
+    """A sentence if h is longer than a tenth of the plant's fastest elastic period (at rest)."""
+    meta = s.lib.meta
+    n = len(meta["coordinates"])
+    H, _, _, K = (np.array(a) for a in s.lib.function("model")(
+        np.zeros(n), np.zeros(n), [s.plant_params[p] for p in meta["parameters"]]))
+    try:
+        w2 = np.linalg.eigvals(np.linalg.solve(H, K)).real
+    except np.linalg.LinAlgError:
+        return ""
+    if w2.max() <= 0:
+        return ""
+    period = 2 * np.pi / np.sqrt(w2.max())
+    if h > period / 10:
+        return (f". The step h = {h:g} s is longer than a tenth of the fastest elastic period "
+                f"({period:.3g} s at rest): the step is likely too large")
+    return ""

@@ -1,0 +1,170 @@
+"""A run request as objects: what to run (:class:`RunSpec`) and how (:class:`SimOptions`).
+
+Both validate themselves on construction (types, names, enums, numbers); what
+needs the plant's library (lengths of gains and vectors, parameter names) is
+checked once, in :func:`runtime.prepare.prepare`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from codegen.config import ConfigError, check_name, is_real, number
+from codegen.names import ALGORITHMS, MEASUREMENTS
+
+MODES = ("sampled", "continuous", "deployed", "variable")
+DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
+
+def _flag(value, what):
+    if type(value).__name__ not in ("bool", "bool_"):
+        raise ConfigError(f"{what} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _mapping(value, what):
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ConfigError(f"{what} must be a mapping (name -> value), got {type(value).__name__}")
+    for k in value:
+        if not isinstance(k, str):
+            raise ConfigError(f"{what}: keys must be names, got {k!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What to run: plant, controller variant and every number that overrides the config.
+
+    ``params``: the controller model's physical parameters; ``plant_params``: the true
+    plant's (default ``params``); ``gains``: Lambda (per link), kappa (per coordinate),
+    Gamma (per estimate); ``saturation``: input name -> limit; ``estimate``: physical
+    parameters to estimate instead of the default parameterization; ``plant_variation``:
+    {name: (a, omega)}, a true parameter P (1 + a cos(omega t)); ``measurement``:
+    "plant" (ideal) or "model" (qdd_l, q3_l from p_hat). Remedies of the adaptive law:
+    ``projection``: {estimate: (low, high)}, a box the estimates stay in; ``freeze``: hold the
+    estimates while an input is clipped. ``lowpass``: cut-off [Hz] of a first-order low-pass
+    on the approximated algorithm's two-point differences.
+    """
+    plant: str
+    algorithm: str = "exact"
+    adaptive: bool = False
+    params: dict | None = None
+    plant_params: dict | None = None
+    gains: dict | None = None
+    trajectory: dict | None = None
+    saturation: dict | None = None
+    estimate: tuple | None = None
+    plant_variation: dict | None = None
+    measurement: str = "plant"
+    config_dir: Any = None
+    projection: dict | None = None
+    freeze: bool = False
+    lowpass: float | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.plant, str) or not self.plant:
+            raise ConfigError(f"plant must be a name or a path to a TOML file, got {self.plant!r}")
+        if self.algorithm not in ALGORITHMS:
+            raise ConfigError(f"algorithm must be 'exact' or 'approximated', got {self.algorithm!r}")
+        object.__setattr__(self, "adaptive", _flag(self.adaptive, "adaptive"))
+        if self.measurement not in MEASUREMENTS:
+            raise ConfigError(f"measurement must be 'plant' or 'model', got {self.measurement!r}")
+        if self.measurement == "model" and self.algorithm != "exact":
+            raise ConfigError("model-based measurements belong to the exact algorithm")
+        for key in ("params", "plant_params", "gains", "trajectory", "saturation", "plant_variation",
+                    "projection"):
+            _mapping(getattr(self, key), key)
+        object.__setattr__(self, "freeze", _flag(self.freeze, "freeze"))
+        if (self.projection or self.freeze) and not self.adaptive:
+            raise ConfigError("projection and freeze are remedies of the adaptive law; the run is "
+                              "not adaptive")
+        if self.lowpass is not None:
+            if self.algorithm != "approximated":
+                raise ConfigError("lowpass filters the approximated algorithm's two-point "
+                                  "differences; the exact algorithm has none")
+            object.__setattr__(self, "lowpass", number(self.lowpass, "lowpass (cut-off, Hz)",
+                                                       positive=True))
+        if self.estimate is not None:
+            if not isinstance(self.estimate, (list, tuple)) or not self.estimate:
+                raise ConfigError(f"estimate must be a non-empty list of parameter names, got "
+                                  f"{self.estimate!r}")
+            est = tuple(check_name(n, "estimate") for n in self.estimate)
+            if len(set(est)) != len(est):
+                raise ConfigError(f"estimate names a parameter twice: {list(est)}")
+            object.__setattr__(self, "estimate", est)
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """How to run: length ``T`` [s] and step ``h`` [s] (None: the config's ``[simulation]``),
+    ``mode``, the initial state and the stop bounds. Mode "variable": ``rtol``, ``atol``
+    (default 1e-3 rtol), ``max_step`` [s] (default none) and ``max_steps``; ``h`` is then the
+    output grid; ``differences``: how the approximated algorithm's stages see its two-point
+    differences, "held" (default: formed at accepted steps and held through the next, a
+    sampled memory block) or "stage" (formed anew in every stage, dividing by the stage's time
+    since the last accepted step). ``sensors``: see :mod:`runtime.sensors` (mode "deployed")."""
+    T: float | None = None
+    h: float | None = None
+    mode: str = "sampled"
+    q0: Any = None
+    qd0: Any = None
+    p_hat0: Any = None
+    bound: float = 1e6
+    input_bound: float = 1e9
+    extra: dict = field(default_factory=dict)
+    rtol: float | None = None
+    atol: float | None = None
+    max_step: float | None = None
+    max_steps: int = 10_000_000
+    sensors: dict | None = None
+    differences: str | None = None
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ConfigError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
+        for key in ("T", "h"):
+            v = getattr(self, key)
+            if v is not None:
+                object.__setattr__(self, key, number(v, key, positive=True))
+        object.__setattr__(self, "bound", number(self.bound, "bound", positive=True))
+        object.__setattr__(self, "input_bound", number(self.input_bound, "input_bound", positive=True))
+        tol = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step)
+        if self.differences is not None and self.differences not in DIFFERENCES:
+            raise ConfigError(f"differences must be one of {list(DIFFERENCES)}, got {self.differences!r}")
+        tol["differences"] = self.differences
+        if self.mode != "variable" and any(v is not None for v in tol.values()):
+            given = [k for k, v in tol.items() if v is not None]
+            raise ConfigError(f"{', '.join(given)}: options of mode='variable' (the run's mode is "
+                              f"{self.mode!r})")
+        if self.mode == "variable":
+            rtol = 1e-6 if self.rtol is None else number(self.rtol, "rtol", positive=True)
+            atol = 1e-3 * rtol if self.atol is None else number(self.atol, "atol", positive=True)
+            if not 1e-14 <= rtol <= 0.1:
+                raise ConfigError(f"rtol must be between 1e-14 and 0.1, got {rtol:g}")
+            object.__setattr__(self, "rtol", rtol)
+            object.__setattr__(self, "atol", atol)
+            if self.max_step is not None:
+                object.__setattr__(self, "max_step", number(self.max_step, "max_step", positive=True))
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ConfigError(f"max_steps must be a positive whole number, got {self.max_steps!r}")
+        if self.sensors is not None and self.mode != "deployed":
+            raise ConfigError("sensors degrade what the deployed controller reads: use "
+                              f"mode='deployed' (the run's mode is {self.mode!r})")
+        _mapping(self.sensors, "sensors")
+        for key in ("q0", "qd0", "p_hat0"):
+            v = getattr(self, key)
+            if v is not None and (isinstance(v, (str, bytes, dict)) or is_real(v)):
+                raise ConfigError(f"{key} must be a list of numbers, got {v!r}")
+
+
+def check_combination(spec: RunSpec, opts: SimOptions):
+    """A spec and options that cannot run together, refused before anything is built."""
+    if opts.mode == "continuous" and spec.algorithm != "exact":
+        raise ConfigError("continuous mode evaluates the exact algorithm in every RK4 stage; "
+                          "the approximated algorithm is defined on samples only")
+    if opts.mode == "deployed" and spec.measurement != "plant":
+        raise ConfigError("the deployed controller reads measured accelerations (measurement="
+                          "'plant'); the model-based variant is not deployed")
+    if opts.p_hat0 is not None and not spec.adaptive:
+        raise ConfigError("p_hat0 is given, but the run is not adaptive")
