@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv generate simulate test bench figures clean export
+.PHONY: venv generate simulate test test-fast bench figures clean export
 
 venv: $(STAMP)
 
@@ -23,6 +23,10 @@ simulate: $(STAMP)
 
 test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q --durations=20
+
+# the contributor's quick loop: no cold builds of large plants, no exports compiled, no catalog
+test-fast: $(STAMP)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -m "not slow" --durations=10
 
 bench: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m bench

@@ -63,10 +63,10 @@ def _write_runs(runs, name, args):
                 r.plot(tmp / f"{stem}.png")
                 files.append(f"{stem}.png")
     print(f"{'run':<40}{'max |e| last 10 %':>20}{'peak |u|':>28}  p_hat(T)")
+    from runtime.metrics import final_error, peak_inputs
     for r in runs:
-        last = r.t >= 0.9 * r.T
-        e = float(abs(r.link_error[last]).max())
-        peak = ", ".join(f"{v:.3g}" for v in abs(r.u).max(axis=0))
+        e = final_error(r)
+        peak = ", ".join(f"{v:.3g}" for v in peak_inputs(r))
         ph = ", ".join(f"{v:.5g}" for v in r.p_hat[-1]) if r.adaptive else "-"
         label = f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})"
         print(f"{label:<40}{e:>20.3e}{peak:>28}  {ph}")

@@ -1,6 +1,7 @@
 """Run-time side: load compiled controllers and simulate (no SymPy, SciPy or matplotlib here)."""
 from codegen.errors import ConfigError, ModelError, SimulationError, ToolchainError
 
+from . import metrics
 from .controller import Controller, initial_state, load_controller
 from .prepare import Prepared, prepare
 from .signature import Signature

@@ -5,27 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from codegen.errors import ToolchainError
-
-
-def spring_forces(run):
-    """(N+1, n_transmissions) spring force on each motor, (K_k q)_motor, of the true plant."""
-    from .library import _load
-    meta = run.meta
-    if not meta.get("transmissions"):
-        return None
-    try:                       # a loaded run whose library was removed draws no spring panel
-        lib = _load(run.lib_dir, meta["fingerprint"]) if run.lib_dir else None
-    except (OSError, ToolchainError):
-        return None
-    if lib is None:
-        return None
-    n = len(meta["coordinates"])
-    K = np.array(lib.function("model")(np.zeros(n), np.zeros(n),
-                                       [run.plant_params[p] for p in meta["parameters"]])[3])
-    q = run.signature.x.get(run.x, "q")
-    rows = [meta["coordinates"].index(m) for _, m in meta["transmissions"]]
-    return q @ K[rows].T
+from .metrics import spring_forces
 
 
 def robust_ylim(ax, series, t, true=()):

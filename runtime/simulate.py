@@ -191,17 +191,8 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
 
 def _step_hint(s: Prepared, h: float) -> str:
     """A sentence if h is longer than a tenth of the plant's fastest elastic period (at rest)."""
-    meta = s.lib.meta
-    n = len(meta["coordinates"])
-    H, _, _, K = (np.array(a) for a in s.lib.function("model")(
-        np.zeros(n), np.zeros(n), [s.plant_params[p] for p in meta["parameters"]]))
-    try:
-        w2 = np.linalg.eigvals(np.linalg.solve(H, K)).real
-    except np.linalg.LinAlgError:
-        return ""
-    if w2.max() <= 0:
-        return ""
-    period = 2 * np.pi / np.sqrt(w2.max())
+    from .metrics import elastic_period
+    period = elastic_period(s.lib, s.plant_params)
     if h > period / 10:
         return (f". The step h = {h:g} s is longer than a tenth of the fastest elastic period "
                 f"({period:.3g} s at rest): the step is likely too large")

@@ -16,7 +16,7 @@ import numpy as np
 from codegen.config import ConfigError, check_keys, data_dir
 from codegen.errors import SimulationError
 
-from runtime import Run, initial_state, prepare, simulate
+from runtime import Run, initial_state, metrics, prepare, simulate
 from runtime.library import get_library
 from runtime.plot import robust_ylim as _robust_ylim
 
@@ -109,23 +109,9 @@ def run_all(exp: Experiment, T=None, h=None) -> dict[str, Run]:
 
 # -- measures ------------------------------------------------------------------------
 
-def steady(run: Run, last=10.0, per_link=False):
-    """Max |q_ld - q_l| over the last ``last`` seconds (over all links, or per link)."""
-    e = np.abs(run.link_error[run.t >= run.t[-1] - last]).max(axis=0)
-    return e if per_link else float(e.max())
-
-
-def stays_below(t, signal, thr):
-    """First time after which ``signal`` stays below ``thr`` (inf if it never does)."""
-    bad = np.nonzero(signal >= thr)[0]
-    if bad.size == 0:
-        return 0.0
-    return float(t[bad[-1] + 1]) if bad[-1] + 1 < t.size else math.inf
-
-
-def settle_time(run: Run, thr: float):
-    """First time after which max |q_ld - q_l| stays below ``thr`` (inf if never)."""
-    return stays_below(run.t, np.abs(run.link_error).max(axis=1), thr)
+steady = metrics.steady_error          # the catalog's names for the shared measures
+stays_below = metrics.stays_below
+settle_time = metrics.settle_time
 
 
 def ed_r(run: Run, Lambda):
@@ -138,13 +124,7 @@ def ed_r(run: Run, Lambda):
 def spring_torque(run: Run):
     """(N+1,) the first transmission's spring force on its motor, (K_k q)_motor, of the true
     plant (k (q_m - q_e) for the TR-robot) [Nm or N]."""
-    meta = run.meta
-    lib, _ = get_library(run.plant)
-    n = len(meta["coordinates"])
-    K = np.array(lib.function("model")(np.zeros(n), np.zeros(n),
-                                       [run.plant_params[p] for p in meta["parameters"]])[3])
-    q = run.signature.x.get(run.x, "q")
-    return q @ K[meta["coordinates"].index(meta["motors"][0])]
+    return metrics.spring_forces(run, get_library(run.plant)[0])[:, 0]
 
 
 def spring_label(run: Run) -> str:
@@ -919,14 +899,10 @@ ALGS = (("exact", "exact", None), ("approximated", "approximated", None),
 
 def _activity(r: Run, last=10.0):
     """RMS of the input's increments u_n+1 - u_n over the last ``last`` seconds, per input."""
-    du = np.diff(r.u[r.t >= r.t[-1] - last], axis=0)
-    return np.sqrt(np.mean(du ** 2, axis=0))
+    return metrics.activity(r, metrics.last_seconds(r, last))
 
 
-def _rms_error(r: Run, last=10.0):
-    """RMS of q_ld - q_l over the last ``last`` seconds, the worst link."""
-    e = r.link_error[r.t >= r.t[-1] - last]
-    return float(np.sqrt(np.mean(e ** 2, axis=0)).max())
+_rms_error = metrics.rms_error
 
 
 def sensor_study(exp, out, T=None):

@@ -252,16 +252,15 @@ def run_batch(plant: str, config_text: str, runs: list[dict]) -> list[dict]:
 
 
 def _measures(run) -> dict:
-    out = {}
+    """The row's measures of a run (runtime.metrics; the columns of runs.parquet)."""
+    from runtime import metrics
     if run is None or len(run.t) == 0:
         return {"final_error": math.nan}
-    last = run.t >= 0.9 * run.T
-    e = np.abs(run.link_error[last])
-    out["final_error"] = float(np.nanmax(e)) if e.size else math.nan
+    out = {"final_error": metrics.final_error(run)}
+    peak, act = metrics.peak_inputs(run), metrics.activity(run)
     for j, u in enumerate(run.input_names):
-        out[f"peak_{u}"] = float(np.nanmax(np.abs(run.u[:, j])))
-        du = np.diff(run.u[last, j])         # input activity: RMS of the increments per step
-        out[f"activity_{u}"] = float(np.sqrt(np.mean(du ** 2))) if du.size else math.nan
+        out[f"peak_{u}"] = float(peak[j])
+        out[f"activity_{u}"] = float(act[j])
     for j, p in enumerate(run.meta["p"]):
         out[f"p_hat.{p}"] = float(run.p_hat[-1, j]) if run.adaptive else math.nan
     return out

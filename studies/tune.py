@@ -78,6 +78,7 @@ def evaluate(plant: str, config_text: str, algorithm: str, adaptive: bool, runs:
              cost: dict) -> dict:
     """Cost of one gain set over the scenarios (in a worker): J and the per-scenario measures."""
     import runtime
+    from runtime import metrics
     cdir = _config_dir_for(plant, config_text)
     parts = []
     for kw in runs:
@@ -88,11 +89,9 @@ def evaluate(plant: str, config_text: str, algorithm: str, adaptive: bool, runs:
             parts.append({"status": str(err).split(": ", 1)[-1],
                           "J": cost["penalty"]})
             continue
-        e2 = float(np.sum(r.link_error[:-1] ** 2) * r.h)
-        peak = float(np.abs(r.u).max(axis=0).sum())
-        last = r.t >= 0.9 * r.T
-        parts.append({"status": "ok", "ise": e2, "peak_u": peak,
-                      "final_error": float(np.abs(r.link_error[last]).max()),
+        e2 = metrics.integral_squared_error(r)
+        peak = float(metrics.peak_inputs(r).sum())
+        parts.append({"status": "ok", "ise": e2, "peak_u": peak, "final_error": metrics.final_error(r),
                       "J": cost["error_weight"] * e2 + cost["input_weight"] * peak})
     return {"J": float(np.mean([p["J"] for p in parts])), "scenarios": parts}
 

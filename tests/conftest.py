@@ -37,6 +37,8 @@ from codegen import config  # noqa: E402
 
 THESIS_PLANTS = ["flexible_tr", "rigid_tr", "mass", "two_mass"]
 ALL_PLANTS = THESIS_PLANTS + ["rr_elastic"]
+# for tests that build each plant's library: rr_elastic's cold build is the long one (make test-fast skips it)
+BUILT_PLANTS = THESIS_PLANTS + [pytest.param("rr_elastic", marks=pytest.mark.slow)]
 
 
 @functools.lru_cache(maxsize=None)

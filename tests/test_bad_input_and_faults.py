@@ -101,6 +101,7 @@ def test_diverging_run_is_reported_not_returned():
     assert np.all(np.isfinite(exc.value.result.x))
 
 
+@pytest.mark.slow                   # an interrupted and a full cold build
 def test_interrupted_generation_leaves_nothing_that_loads(tmp_path):
     out = tmp_path / "gen"
     code = f"from codegen.build import build; build('flexible_tr', out_dir='{out}')"
@@ -118,6 +119,7 @@ def test_interrupted_generation_leaves_nothing_that_loads(tmp_path):
     assert is_valid(build("flexible_tr", out_dir=out), fp)
 
 
+@pytest.mark.slow                   # cold builds in two processes
 def test_two_generations_at_once_do_not_corrupt_each_other(tmp_path):
     out = tmp_path / "gen"
     code = f"from codegen.build import build; print(build('two_mass', out_dir='{out}'))"
@@ -190,6 +192,7 @@ def test_a_rigid_plant_refuses_the_approximated_algorithm_before_a_build(tmp_pat
 
 
 # -- a step beyond the loop's stability is said before the run --------------------------------
+@pytest.mark.slow                   # builds rr_elastic
 def test_a_step_that_makes_the_loop_diverge_is_warned_with_the_largest_safe_step():
     import warnings
     with pytest.warns(runtime.StepSizeWarning, match=r"largest safe step is about (0\.001[0-9]|0\.0009)"):

@@ -1,7 +1,11 @@
 """The benchmark runs and writes its table (quick mode; no timing is asserted)."""
 import json
 
+import pytest
+
 from bench.benchmark import Naive, bench
+
+pytestmark = pytest.mark.slow     # the whole benchmark in quick mode (make test-fast skips it)
 
 
 def test_bench_runs_and_writes_json_and_markdown(tmp_path):

@@ -3,6 +3,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -56,6 +58,7 @@ def test_negative_numbers_parse_and_are_refused_by_the_check_that_owns_them(tmp_
     assert "h: must be positive, got -0.001" in p.stderr and "expected one argument" not in p.stderr
 
 
+@pytest.mark.slow                   # rr_elastic
 def test_the_gains_note_names_the_operating_point_it_used():
     p = cli("gains", "rr_elastic")               # q = 0 is no equilibrium under gravity
     assert p.returncode == 0 and "note: q = 0 is not an equilibrium" in p.stderr and "None" not in p.stderr

@@ -11,6 +11,8 @@ import pytest
 from studies.experiments import get, load_catalog, run_experiment
 from studies.report import write_report
 
+pytestmark = pytest.mark.slow     # runs the thesis's catalog (make test-fast skips it)
+
 _cache = {}
 
 

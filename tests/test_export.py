@@ -10,6 +10,8 @@ import pytest
 import runtime
 from runtime.export import export
 
+pytestmark = pytest.mark.slow     # compiles every export (make test-fast skips it)
+
 ROOT = Path(__file__).resolve().parent.parent
 STRICT = "-std=c99 -O1 -Wall -Wextra -Werror -pedantic"
 CASES = [(p, a, ad) for p in ("flexible_tr", "rigid_tr", "mass", "two_mass", "rr_elastic")

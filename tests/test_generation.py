@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import runtime
 from codegen import config
@@ -16,6 +17,7 @@ from codegen.fingerprint import is_valid, library_dir
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow                   # two cold builds
 def test_generation_is_byte_identical_across_processes(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for out, seed in ((a, "1"), (b, "2")):

@@ -13,7 +13,7 @@ import pytest
 import runtime
 from codegen import config
 from codegen.fingerprint import fingerprint, is_valid, library_dir
-from conftest import ALL_PLANTS
+from conftest import BUILT_PLANTS
 from runtime.library import get_library
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -24,7 +24,7 @@ def _variants(plant):
     return lib, sorted(lib.variants)
 
 
-@pytest.mark.parametrize("plant", ALL_PLANTS)
+@pytest.mark.parametrize("plant", BUILT_PLANTS)
 def test_every_output_block_of_evaluate_has_the_length_its_names_say(plant):
     lib, names = _variants(plant)
     for vname in names:

@@ -86,6 +86,7 @@ def test_a_run_plots_itself_with_title_labels_and_legends(tmp_path):
     plt.close(fig)
 
 
+@pytest.mark.slow                   # several cold builds
 def test_a_rebuild_says_so_and_superseded_libraries_are_removed(tmp_path):
     cfg = tmp_path / "cfg"
     shutil.copytree(ROOT / "configs" / "plants", cfg)

@@ -16,6 +16,8 @@ from codegen.config import ConfigError
 
 from studies.sweep import load_sweep, run_sweep
 
+pytestmark = pytest.mark.slow     # local and real Dask clusters (make test-fast skips it)
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 

@@ -12,7 +12,7 @@ from codegen import dopri
 from codegen.config import ConfigError
 from codegen.errors import SimulationError
 from runtime import initial_state, prepare, simulate
-from runtime.simulate import Controller
+from runtime.controller import Controller
 
 
 def test_tables_satisfy_the_order_conditions_and_equal_scipys():
