@@ -6,9 +6,9 @@ from .controller import Controller, initial_state, load_controller
 from .prepare import Prepared, prepare
 from .signature import Signature
 from .results import Run
-from .simulate import StepSizeWarning, run, simulate
+from .simulate import Plan, StepSizeWarning, preflight, run, simulate
 from .spec import RunSpec, SimOptions
 
 __all__ = ["load_controller", "simulate", "prepare", "run", "initial_state", "Controller", "Run",
            "Prepared", "RunSpec", "SimOptions", "Signature", "ToolchainError", "ConfigError",
-           "ModelError", "SimulationError", "StepSizeWarning"]
+           "ModelError", "SimulationError", "StepSizeWarning", "preflight", "Plan", "metrics"]

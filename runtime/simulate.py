@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -69,24 +70,47 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     return run(prepare(spec), opts)
 
 
-def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
-    """Simulate a prepared spec with the given options (see :func:`simulate`)."""
-    spec, sig, meta = s.spec, s.signature, s.lib.meta
+@dataclass(frozen=True)
+class Plan:
+    """What a run is, checked before it starts: length T and step h [s], N steps, x0, and the
+    compiled loop's mode options (``opt``, ``out``)."""
+    T: float
+    h: float
+    N: int
+    x0: np.ndarray
+    opt: np.ndarray | None
+    out: np.ndarray | None
+
+
+def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
+    """Every check a run makes before its loop starts (the combination of spec and options,
+    the step count, the memory the results need, x0, the trajectory's domain, the mode's
+    options); raises the project's error, or returns the :class:`Plan`. Sweeps validate
+    their runs with it."""
+    spec, sig = s.spec, s.signature
     check_combination(spec, opts)
     sim = s.cfg.get("simulation", {})
     T = opts.T if opts.T is not None else float(sim.get("T", 10.0))
     h = opts.h if opts.h is not None else float(sim.get("h", 1e-3))
     N = steps_of(T, h)
-    nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
-    need = (N + 1) * (nx + nu + ny) * 8
+    need = (N + 1) * (sig.x.size + sig.u.size + sig.y.size) * 8
     if need > _memory_limit():
         raise ConfigError(f"a run of {N + 1} samples needs {need / 2**30:.1f} GiB for its results, "
                           f"more than half of this machine's memory; shorten T or lengthen h")
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
+    opt, out = _mode_options(s, opts, h)
+    return Plan(T, h, N, x0, opt, out)
+
+
+def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
+    """Simulate a prepared spec with the given options (see :func:`simulate`)."""
+    spec, sig, meta = s.spec, s.signature, s.lib.meta
+    p = preflight(s, opts)
+    T, h, N, x0, opt, out = p.T, p.h, p.N, p.x0, p.opt, p.out
     if opts.mode != "variable":
         _warn_step(s, x0, opts, h)
-    opt, out = _mode_options(s, opts, h)
+    nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
     t0 = time.perf_counter()
     info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,

@@ -52,20 +52,20 @@ def _where(path, key):
     return f"{path} [{key}]" if key else str(path)
 
 
-def _variable(name: str, where: str):
+def check_variable(name: str, where: str):
     """Split and check a dotted name: (argument, element or None)."""
     if not isinstance(name, str):
         raise ConfigError(f"{where}: variable names must be strings, got {name!r}")
     head, _, tail = name.partition(".")
     if head in _MAPPINGS and tail and "." not in tail:
         return head, tail
-    if not tail and (head in _SCALARS or head in _VECTORS or head == "mode"):
+    if not tail and (head in _SCALARS or head in _VECTORS or head in ("mode", "differences")):
         return head, None
     key, _, group = tail.partition(".")
     if head == "sensors" and key in _SENSORS and bool(group) == bool(_SENSORS[key]) and "." not in group:
         return head, tail
     raise ConfigError(f"{where}: unknown variable {name!r}; use one of {sorted(_SCALARS | _VECTORS)}, "
-                      f"'mode', '<{'|'.join(sorted(_MAPPINGS))}>.<name>', 'sensors.seed', "
+                      f"'mode', 'differences', '<{'|'.join(sorted(_MAPPINGS))}>.<name>', 'sensors.seed', "
                       "'sensors.delay' or 'sensors.<noise|quantum>.<q|qd|qdd|q3>'")
 
 
@@ -95,7 +95,7 @@ def _draw(rng, spec, n, where):
     return (rng.normal(a, b, n) if kind == "normal" else rng.lognormal(a, b, n)).tolist()
 
 
-def _apply(kw: dict, name: str, value):
+def apply_variable(kw: dict, name: str, value):
     *path, last = name.split(".")
     for key in path:
         kw = kw.setdefault(key, {})
@@ -136,15 +136,15 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
             raise ConfigError(f"{path}: adaptive must be true or false, got {a!r}")
     base = {k: data[k] for k in ("T", "h", "mode") if k in data}
     for name, v in data.get("set", {}).items():
-        _variable(name, _where(path, "set"))
-        _apply(base, name, v)
+        check_variable(name, _where(path, "set"))
+        apply_variable(base, name, v)
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise ConfigError(f"{path} [grid]: must be a table")
     if "grid" in data and not grid:
         raise ConfigError(f"{path} [grid]: is empty; give each variable a list of values")
     for name, vals in grid.items():
-        _variable(name, _where(path, "grid"))
+        check_variable(name, _where(path, "grid"))
         _values(vals, f"{_where(path, 'grid')} {name!r}")
     rnd = dict(data.get("random", {}))
     seed = None
@@ -165,7 +165,7 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         rng = np.random.default_rng(seed)
         cols = {}
         for name, spec in rnd.items():
-            _variable(name, _where(path, "random"))
+            check_variable(name, _where(path, "random"))
             cols[name] = _draw(rng, spec, n, f"{_where(path, 'random')} {name!r}")
         draws = [{name: cols[name][k] for name in cols} for k in range(n)]
     names = list(grid) + list(rnd)
@@ -176,31 +176,23 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         vars_ = {**dict(zip(grid, combo)), **draw}
         kw = json.loads(json.dumps(base))
         for name, v in vars_.items():
-            _apply(kw, name, v)
+            apply_variable(kw, name, v)
         sweep.runs.append({"algorithm": alg, "adaptive": ad, "vars": vars_, "kw": kw})
     _validate(sweep)
     return sweep
 
 
 def _validate(sweep: Sweep):
-    """Prepare every run in the client (builds the library once): bad values end here."""
+    """Prepare every run in the client (builds the library once) and make the runtime's own
+    pre-flight checks (runtime.preflight): bad values end here, before anything runs."""
     import runtime
-    from runtime.simulate import steps_of
     for r in sweep.runs:
         kw = dict(r["kw"])
         opts = {k: kw.pop(k) for k in ("T", "h", "mode", "p_hat0", "q0", "qd0", "bound", "input_bound",
-                                       "rtol", "atol", "max_step", "sensors") if k in kw}
+                                       "rtol", "atol", "max_step", "sensors", "differences") if k in kw}
         try:
             s = runtime.prepare(str(sweep.path), r["algorithm"], r["adaptive"], **kw)
-            o = runtime.SimOptions(**opts)
-            sim = s.cfg.get("simulation", {})
-            steps_of(o.T if o.T is not None else sim.get("T", 10.0), o.h if o.h is not None else sim.get("h", 1e-3))
-            runtime.initial_state(s, o.q0, o.qd0, o.p_hat0)
-            if o.sensors is not None:
-                from runtime.sensors import options
-                options(o.sensors, s.lib.meta, r["algorithm"] == "exact")
-            from runtime.prepare import check_trajectory
-            check_trajectory(s, o.T if o.T is not None else sim.get("T", 10.0))
+            runtime.preflight(s, runtime.SimOptions(**opts))
         except runtime.ToolchainError as exc:
             raise ConfigError(f"sweep run {r['algorithm']}/{'adaptive' if r['adaptive'] else 'fixed'} "
                               f"{r['vars']}: {exc}") from None
@@ -213,7 +205,7 @@ def _validate(sweep: Sweep):
 
 # -- running ------------------------------------------------------------------------------
 
-def _config_dir_for(name: str, text: str) -> str:
+def config_dir_for(name: str, text: str) -> str:
     """A worker-local folder holding the sweep's plant file (workers may be on other machines)."""
     import tempfile
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -230,7 +222,7 @@ def _config_dir_for(name: str, text: str) -> str:
 def run_batch(plant: str, config_text: str, runs: list[dict]) -> list[dict]:
     """Simulate a batch of runs (in a worker); returns one result row per run."""
     import runtime
-    cdir = _config_dir_for(plant, config_text)
+    cdir = config_dir_for(plant, config_text)
     rows = []
     for r in runs:
         kw = dict(r["kw"])
@@ -266,7 +258,7 @@ def _measures(run) -> dict:
     return out
 
 
-def _client(scheduler=None, workers=None):
+def dask_client(scheduler=None, workers=None):
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout="20s"), None
@@ -306,7 +298,7 @@ def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progr
     rows = [done[r["key"]] for r in sweep.runs if r["key"] in done]
     if todo:
         own = client is None
-        client, cluster = _client(scheduler, workers) if own else (client, None)
+        client, cluster = dask_client(scheduler, workers) if own else (client, None)
         try:
             nw = max(len(client.scheduler_info()["workers"]), 1)
             size = batch or max(1, min(50, math.ceil(len(todo) / (4 * nw))))

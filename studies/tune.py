@@ -20,7 +20,7 @@ import numpy as np
 
 from codegen.config import ConfigError, check_keys, config_path, is_real, number
 
-from .sweep import _apply, _client, _config_dir_for, _variable, read_toml
+from .sweep import apply_variable, check_variable, config_dir_for, dask_client, read_toml
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "trials", "seed", "set", "scenario", "bounds", "cost",
         "batch"}
@@ -39,8 +39,8 @@ def load_tune(path) -> dict:
     algorithm, adaptive = data.get("algorithm", "exact"), data.get("adaptive", True)
     base = {k: data[k] for k in ("T", "h") if k in data}
     for name, v in data.get("set", {}).items():
-        _variable(name, f"{path} [set]")
-        _apply(base, name, v)
+        check_variable(name, f"{path} [set]")
+        apply_variable(base, name, v)
     scenarios = data.get("scenario", [{}])
     if not isinstance(scenarios, list) or not scenarios:
         raise ConfigError(f"{path}: [[scenario]] must be one or more tables")
@@ -48,8 +48,8 @@ def load_tune(path) -> dict:
     for i, sc in enumerate(scenarios):
         kw = json.loads(json.dumps(base))
         for name, v in sc.items():
-            _variable(name, f"{path} scenario {i}")
-            _apply(kw, name, v)
+            check_variable(name, f"{path} scenario {i}")
+            apply_variable(kw, name, v)
         runs.append(kw)
     s = runtime.prepare(str(cfg_file), algorithm, adaptive,
                         **{k: v for k, v in runs[0].items() if k not in ("T", "h")})
@@ -79,7 +79,7 @@ def evaluate(plant: str, config_text: str, algorithm: str, adaptive: bool, runs:
     """Cost of one gain set over the scenarios (in a worker): J and the per-scenario measures."""
     import runtime
     from runtime import metrics
-    cdir = _config_dir_for(plant, config_text)
+    cdir = config_dir_for(plant, config_text)
     parts = []
     for kw in runs:
         kw = {**kw, "gains": {**kw.get("gains", {}), **gains}}
@@ -121,7 +121,7 @@ def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, p
     study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="minimize",
                                 sampler=optuna.samplers.CmaEsSampler(seed=spec["seed"], warn_independent_sampling=False))
     done = len([t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE])
-    client, cluster = _client(scheduler, workers)
+    client, cluster = dask_client(scheduler, workers)
     try:
         k = spec["batch"] or max(len(client.scheduler_info()["workers"]), 1)
         args = (spec["plant"], spec["config_text"], spec["algorithm"], spec["adaptive"], spec["runs"])

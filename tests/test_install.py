@@ -2,6 +2,7 @@
 run from an empty folder; libraries in ./generated or $ACTCRC_GENERATED_DIR, results in
 ./results, the shipped plant files from the package data."""
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -17,7 +18,10 @@ pytestmark = pytest.mark.slow
 def installed(tmp_path_factory):
     """(the venv's bin folder, an environment for it) with the project's wheel installed."""
     tmp = tmp_path_factory.mktemp("install")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(ROOT)],
+    src = tmp / "src"                 # built from a copy: the build writes build/ and egg-info
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "generated", "results", "exports", "build", "*.egg-info", "__pycache__"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(src)],
                    check=True, capture_output=True, timeout=600)
     wheel = next((tmp / "dist").glob("actcrc-*.whl"))
     subprocess.run([sys.executable, "-m", "venv", str(tmp / "venv")], check=True, capture_output=True)

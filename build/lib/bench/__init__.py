@@ -1,1 +1,0 @@
-"""``make bench``: the project's benchmarks (see :mod:`bench.benchmark`)."""
