@@ -55,8 +55,10 @@ def activity(run, mask=None) -> np.ndarray:
     """(n_inputs,) RMS of the input's increments u_n+1 - u_n over the samples of ``mask``
     (default the last 10 % of T): how much the input chatters [N or Nm per step]."""
     mask = last_fraction(run) if mask is None else mask
-    du = np.diff(run.u[mask], axis=0)
-    return np.sqrt(np.mean(du ** 2, axis=0)) if du.shape[0] else np.full(run.u.shape[1], math.nan)
+    u = run.u[mask]
+    if u.shape[0] < 2:
+        return np.full(run.u.shape[1], math.nan)
+    return np.array([np.sqrt(np.mean(np.diff(u[:, j]) ** 2)) for j in range(u.shape[1])])
 
 
 def stays_below(t, signal, thr) -> float:
