@@ -306,17 +306,11 @@ def bench_deployed(work, quick):
         dl = ca.external(f"{P}_dctrl", str(s.lib.path))
         exact = alg == "exact"
         nth = sum(b["size"] for b in dep["signature"]["theta"])
-        meas_decl = ", qdd_l[16] = {0}, q3_l[16] = {0}" if exact else ""
-        src = render("bench_deployed.c", P=P, M=M, meas_decl=meas_decl,
-                     meas_call=", qdd_l, q3_l" if exact else "",
-                     sense0=f"  {P}_plant_sense(&pp, &p, &s, 0.3, q, qd, qdd_l, q3_l);" if exact else "",
-                     sense=f"    {P}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l);" if exact else "",
+        src = render("bench_deployed.c", P=P, M=M, exact=exact, nl=len(s.lib.meta["links"]),
                      sz_arg=max(dl.sz_arg(), 6), sz_res=max(dl.sz_res(), 4), sz_iw=max(dl.sz_iw(), 1),
                      sz_w=max(dl.sz_w(), 1), nx=dl.size1_in(1), nz1=max(dl.size1_in(2), 1),
                      nmeas1=max(dl.size1_in(3), 1), nth=nth, ny1=max(dl.size1_out(1), 1),
-                     nxc1=max(dl.size1_out(3), 1),
-                     fill_meas=(f"  {{ int i; for (i = 0; i < {len(s.lib.meta['links'])}; ++i) {{ meas[i] = qdd_l[i]; "
-                                f"meas[{len(s.lib.meta['links'])} + i] = q3_l[i]; }} }}" if exact else ""))
+                     nxc1=max(dl.size1_out(3), 1))
         (d / "bench_deployed.c").write_text(src)
         srcs = [str(f) for f in d.glob("*.c") if f.name not in ("example.c", "controller.c")]
         proc = subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-o", "bench.so", *srcs, "-lm"],

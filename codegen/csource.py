@@ -1,13 +1,17 @@
 """C sources from the template files in ``codegen/templates``: the whole-run loops, the
 library's header (layout contract, run status codes, prototypes) and the bench driver.
 
-Templates use ``string.Template`` placeholders (``${name}``), so C braces need no escaping.
+Templates are Jinja2 (``{{ name }}``, loops and conditions in the template), rendered with
+StrictUndefined: a value the template names but the caller does not give is an error, never
+an empty string. No C is written in Python strings.
 """
 from __future__ import annotations
 
 import re
 from pathlib import Path
-from string import Template
+from functools import lru_cache
+
+import jinja2
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
@@ -21,9 +25,16 @@ LOOP_ARGS = ("long long N, double h, const double* x0, const double* z0, const d
              "const double* opt, double* out, long long nout")
 
 
+@lru_cache(maxsize=1)
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), undefined=jinja2.StrictUndefined,
+                              keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True,
+                              autoescape=False)
+
+
 def render(name: str, **values) -> str:
-    """Template file ``name`` with its placeholders filled (every one must be given)."""
-    return Template((TEMPLATES / name).read_text()).substitute(values)
+    """Template file ``name`` rendered over ``values`` (every name it uses must be given)."""
+    return _environment().get_template(name).render(**values)
 
 
 def c_prefix(plant: str) -> str:
@@ -56,10 +67,8 @@ def variable_source(rhs, rhsh, project, step: str, variant: str, plant: str) -> 
 
 def loops_source(plant: str, sources: list[str], variable: bool) -> str:
     """loops.c: includes, the sensors' noise generator, the Dormand-Prince tables, the loops."""
-    from .dopri import c_tables
-    head = (f'#include <float.h>\n#include <math.h>\n#include "{plant}.h"\n#include "{plant}_loops.h"\n\n'
-            + render("noise.c"))
-    return head + (c_tables() + "\n\n" if variable else "") + "\n".join(sources)
+    from .dopri import tables
+    return render("loops_head.c", plant=plant, tables=tables() if variable else None, loops=sources)
 
 
 def loops_header(plant: str, signatures: dict, steps: list[str]) -> str:
@@ -67,26 +76,9 @@ def loops_header(plant: str, signatures: dict, steps: list[str]) -> str:
 
     ``signatures``: variant name -> {vector: [{"block", "offset", "size", "names"}]}.
     """
-    P = c_prefix(plant)
-    status = ",\n".join(f"  {P}_{k} = {v}" for k, v in STATUS.items())
-    lines = []
-    for vname, sig in signatures.items():
-        V = f"{P}_{vname.upper()}"
-        lines.append(f"/* variant {vname} */")
-        for vec, blocks in sig.items():
-            W = f"{V}_{vec.upper()}"
-            size = sum(b["size"] for b in blocks)
-            lines.append(f"#define {W}_LEN {size}")
-            for b in blocks:
-                lines.append(f"#define {W}_{b['block'].upper()} {b['offset']}   "
-                             f"/* {', '.join(b['names'])} */")
-                lines.append(f"#define {W}_{b['block'].upper()}_LEN {b['size']}")
-        lines.append("")
-    protos = "\n".join(f"long long run_{s}({LOOP_ARGS});" for s in steps)
-    protos += ("\n\n/* a standard normal number from the counter-based generator of the sensors */\n"
-               "double actcrc_normal(unsigned long long seed, unsigned long long counter);")
-    return render("loops.h", plant=plant, PREFIX=P, status=status, layout="\n".join(lines),
-                  prototypes=protos)
+    return render("loops.h", plant=plant, PREFIX=c_prefix(plant), status=list(STATUS.items()),
+                  signatures=[(v, list(sig.items())) for v, sig in signatures.items()], steps=steps,
+                  args=LOOP_ARGS)
 
 
 def bench_driver(plant: str, ctrl, step_name: str) -> str:

@@ -1,7 +1,7 @@
 """The Dormand-Prince 5(4) pair (Dormand and Prince 1980; Hairer, Norsett and Wanner, Solving
 ODEs I, II.5) with its continuous extension of order 4, as exact rationals.
 
-The C of the variable-step loops is rendered from these tables; a test checks them against
+The C of the variable-step loops is rendered from these tables (templates/loops_head.c); a test checks them against
 the order conditions and SciPy's RK45.
 """
 from __future__ import annotations
@@ -29,17 +29,10 @@ P = [[F(1), F(-8048581381, 2820520608), F(8663915743, 2820520608), F(-1271510507
      [F(0), F(40617522, 29380423), F(-110615467, 29380423), F(69997945, 29380423)]]
 
 
-def c_tables() -> str:
-    """The tables as C static arrays (17 significant digits: the nearest doubles)."""
-    def num(x):
-        return repr(float(x))
-
-    def row(xs):
-        return "{" + ", ".join(num(x) for x in xs) + "}"
-    a = [list(r) + [F(0)] * (6 - len(r)) for r in A]
-    return "\n".join([
-        f"static const double DP_C[7] = {row(C)};",
-        "static const double DP_A[7][6] = {" + ",\n  ".join(row(r) for r in a) + "};",
-        f"static const double DP_B[7] = {row(B)};",
-        f"static const double DP_E[7] = {row(E)};",
-        "static const double DP_P[7][4] = {" + ",\n  ".join(row(r) for r in P) + "};"])
+def tables() -> dict:
+    """The tables as numbers for the C template (17 significant digits: the nearest doubles);
+    A padded to 7 x 6."""
+    def num(xs):
+        return [repr(float(x)) for x in xs]
+    return {"C": num(C), "A": [num(list(r) + [F(0)] * (6 - len(r))) for r in A], "B": num(B),
+            "E": num(E), "P": [num(r) for r in P]}

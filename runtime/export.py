@@ -102,65 +102,23 @@ def _write_generated(tmp: Path, s, P: str, M: str):
     dsig = s.lib.meta["variants"][s.name]["deployed"]["signature"]
     exact = "meas" in dsig and any(b["size"] for b in dsig["meas"])
     source = _source(s.cfg)
-    lines = [f"/* {P}: defaults from {source} at export time. */",
-             "#include <math.h>", '#include "controller.h"', '#include "plant.h"', "",
-             f"void {P}_default_params({P}_params* p) {{"]
-    for b in dsig["theta"]:
-        vals = th[b["block"]]
-        lines += [f"  p->{field(b['block'], n)} = {_c(v)};" for n, v in zip(b["names"], vals)]
-    x0 = initial_state(s)
-    p_hat0 = sig.x.get(x0, "p_hat")
+    params = [(field(b["block"], n), _c(v)) for b in dsig["theta"]
+              for n, v in zip(b["names"], th[b["block"]])]
+    p_hat0 = sig.x.get(initial_state(s), "p_hat")
     if p_hat0 is not None:
-        lines += [f"  p->p_hat0_{n} = {_c(v)};" for n, v in zip(meta["p"], p_hat0)]
-    lines += ["}", "", f"void {P}_plant_default_params({P}_plant_params* pp) {{"]
-    for blk in ("plant", "vary_amp", "vary_omega"):
-        b = sig.theta[blk]
-        lines += [f"  pp->{field(blk, n)} = {_c(v)};" for n, v in zip(b.names, th[blk])]
-    lines.append("}")
-    (tmp / "defaults.c").write_text("\n".join(lines) + "\n")
-    nl = len(meta["links"])
-    meas_decl = f", qdd_l[{nl}], q3_l[{nl}]" if exact else ""
-    meas_call = ", qdd_l, q3_l" if exact else ""
-    own = [(b.name, n, b.offset + i) for b in sig.x if b.name not in ("q", "qd")
-           for i, n in enumerate(b.names)]
-    nq = len(meta["coordinates"])
-    row = [f"    double row[{sig.x.size}];"]
-    row += [f"    for (i = 0; i < {nq}; ++i) {{ row[i] = q[i]; row[{nq} + i] = qd[i]; }}"]
-    row += [f"    row[{off}] = s.{n};" for _, n, off in own]
-    if exact:
-        sense = (f"    rc = {P}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l);\n"
-                 f"    if (rc) {{\n      fprintf(stderr, \"error: sensor at t = %.17g s: %s\\n\", t, "
-                 f"{P}_status_message(rc));\n      return 1;\n    }}")
-    else:
-        sense = ""
-    init = f"  rc = {P}_init(&p, &s, h, 0.0, q, qd);"
-    header = ",".join(["t"] + sig.x.names + sig.u.names)
-    (tmp / "example.c").write_text(render("export/example.c", P=P, M=M, meas_decl=meas_decl,
-                                          meas_call=meas_call, init_call=init, header=header,
-                                          row_state="\n".join(row), sense_call=sense, nx=sig.x.size))
+        params += [(f"p_hat0_{n}", _c(v)) for n, v in zip(meta["p"], p_hat0)]
+    plant = [(field(blk, n), _c(v)) for blk in ("plant", "vary_amp", "vary_omega")
+             for n, v in zip(sig.theta[blk].names, th[blk])]
+    (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
+                                           plant_params=plant))
+    own = [(n, b.offset + i) for b in sig.x if b.name not in ("q", "qd") for i, n in enumerate(b.names)]
+    (tmp / "example.c").write_text(render(
+        "export/example.c", P=P, M=M, exact=exact, nl=len(meta["links"]), nq=len(meta["coordinates"]),
+        nx=sig.x.size, own=own, header=["t"] + sig.x.names + sig.u.names))
     (tmp / "Makefile").write_text(render("export/Makefile", P=P))
     (tmp / "CMakeLists.txt").write_text(render("export/CMakeLists.txt", P=P))
-    meas_text = ("\n\nThe exact algorithm also needs `qdd_l` and `q3_l`: the accelerations of the links "
-                 f"{', '.join(meta['links'])} and their time derivatives (jerks), at `t`. The thesis's "
-                 "Lyapunov argument needs them to be the true ones; on real hardware they come from "
-                 "accelerometers (and a differentiated or model-observed jerk) or an observer, and "
-                 "their noise and delay enter the law directly. In the example they are ideal: "
-                 f"`{P}_plant_sense` computes them from the plant model. The approximated algorithm "
-                 "(`--algorithm approximated`) needs only `q` and `qd`: it differentiates the link "
-                 "velocities and the motor reference velocity over `h` itself."
-                 if exact else
-                 "\n\nThat is all this controller reads: it needs no accelerations or jerks.")
     (tmp / "README.md").write_text(render(
         "export/README.md", P=P, M=M, plant=s.cfg["name"], source=source, algorithm=s.spec.algorithm,
-        plant_arg=s.spec.plant,
-        kind="adaptive" if s.spec.adaptive else "non-adaptive",
-        adaptive_flag="" if s.spec.adaptive else " --fixed", fingerprint=meta["fingerprint"][:16],
-        meas_read=", qdd_l, q3_l" if exact else "", meas_call=meas_call,
-        mr_note=" (and the integrated motor reference `q_mr`)" if "q_mr" in sig.x else "",
-        coords=", ".join(f"`{c}`" for c in meta["coordinates"]), meas_text=meas_text,
-        gamma_note=((", `Gamma_*`, the projection box `p_min_*`, `p_max_*` (`-HUGE_VAL`, `HUGE_VAL`: "
-                     "none) and `freeze` (nonzero: hold the estimates while an input is clipped)"
-                     if s.spec.adaptive else "")
-                    + (", the low-pass time constant `lowpass_tau_f` of the two-point differences "
-                       "(0: none)" if s.spec.algorithm == "approximated" else "")),
-        p_hat0_note=" and the initial estimates `p_hat0_*` (read by init)" if s.spec.adaptive else ""))
+        plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
+        adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
+        integrated_mr="q_mr" in sig.x, coords=meta["coordinates"], links=meta["links"]))

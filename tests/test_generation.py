@@ -94,3 +94,19 @@ def test_the_suite_builds_into_a_temporary_folder_not_the_users():
     from codegen.config import ROOT as root, generated_dir
     assert generated_dir().resolve() != (root / "generated").resolve()
     assert runtime.prepare("mass", "exact", False).lib.dir.parent == generated_dir()
+
+
+def test_c_lives_in_template_files_only():
+    """Every C file is rendered from codegen/templates by Jinja2 with StrictUndefined: the
+    Python sources hold no C statements, and a template missing a value is an error."""
+    import re
+    import jinja2
+    from codegen.csource import render
+    c_like = re.compile(r'#include|#pragma|for \(i = 0|casadi_real\*|double [a-z_]+\[|->\{|\);\\n|'
+                        r'static (int|double|void) ')
+    for pkg in ("codegen", "runtime", "studies", "bench", "actcrc"):
+        for f in (ROOT / pkg).glob("*.py"):
+            hits = [ln for ln in f.read_text().splitlines() if c_like.search(ln)]
+            assert not hits, (f.name, hits[:3])
+    with pytest.raises(jinja2.UndefinedError):
+        render("export/defaults.c", P="x", source="y", params=[])      # plant_params missing

@@ -1,19 +1,19 @@
-/* The deployed loop of ${P} (runtime mode "deployed"): the exported controller's init and
+/* The deployed loop of {{ P }} (runtime mode "deployed"): the exported controller's init and
    step against the plant (RK4, input held), measurements from the plant at t_n.
    Same signature and status codes as the other whole-run loops (../../loop.c).
-   Sensors: opt = [on, seed, delay k, sigma[${nm}], quantum[${nm}]] over the measured signals
-   m = [q, qd${meas_names}]: each is rounded to its quantum (if > 0), gets Gaussian noise of
-   its sigma (if > 0; counter seed, n ${nm} + j) and reaches the controller k samples late
-   (the first reading before that). out: the delay line, (k + 1) ${nm} doubles. With on = 0
+   Sensors: opt = [on, seed, delay k, sigma[{{ nm }}], quantum[{{ nm }}]] over the measured signals
+   m = [q, qd{{ ", qdd_l, q3_l" if exact else "" }}]: each is rounded to its quantum (if > 0), gets Gaussian noise of
+   its sigma (if > 0; counter seed, n {{ nm }} + j) and reaches the controller k samples late
+   (the first reading before that). out: the delay line, (k + 1) {{ nm }} doubles. With on = 0
    the controller reads the plant's values themselves. */
 #include <math.h>
 #include "controller.h"
 #include "plant.h"
-#include "../../${plant}_loops.h"
+#include "../../{{ plant }}_loops.h"
 
-#define NM ${nm}
+#define NM {{ nm }}
 
-static void sensed_${variant}(const double* opt, double* ring, long long n, double* m) {
+static void sensed_{{ variant }}(const double* opt, double* ring, long long n, double* m) {
   const double *sigma = opt + 3, *quantum = opt + 3 + NM;
   unsigned long long seed = (unsigned long long)opt[1];
   long long k = (long long)opt[2];
@@ -29,48 +29,70 @@ static void sensed_${variant}(const double* opt, double* ring, long long n, doub
   for (j = 0; j < NM; ++j) m[j] = slot[j];
 }
 
-long long run_deployed_${variant}(${args}) {
-  ${P}_params p;
-  ${P}_plant_params pp;
-  ${P}_state s;
-  double q[${M}_NQ], qd[${M}_NQ], ys[${M}_NY + 1]${meas_decl};
-  double m[NM], *qm = m, *qdm = m + ${M}_NQ;
+long long run_deployed_{{ variant }}({{ args }}) {
+  {{ P }}_params p;
+  {{ P }}_plant_params pp;
+  {{ P }}_state s;
+  double q[{{ M }}_NQ], qd[{{ M }}_NQ], ys[{{ M }}_NY + 1]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
+  double m[NM], *qm = m, *qdm = m + {{ M }}_NQ;
   long long n;
   int i, rc, on = opt[0] != 0.0;
   (void)z0; (void)nout;
-${from_theta}
-${state_from_x0}
+{% for target, f, i in from_theta %}
+  {{ target }}.{{ f }} = theta[{{ i }}];
+{% endfor %}
+{% for e in p_hat0 %}
+  p.p_hat0_{{ e }} = 0.0;   /* unused: the state starts from x0 */
+{% endfor %}
+{% for n, off in own %}
+  s.{{ n }} = x0[{{ off }}];
+{% endfor %}
+{% for n in memory %}
+  s.{{ n }} = 0.0;
+{% endfor %}
   s.h = h;
-  for (i = 0; i < ${nx}; ++i) X[i] = x0[i];
-  for (i = 0; i < ${M}_NQ; ++i) { q[i] = x0[i]; qd[i] = x0[${M}_NQ + i]; }
+  for (i = 0; i < {{ nx }}; ++i) X[i] = x0[i];
+  for (i = 0; i < {{ M }}_NQ; ++i) { q[i] = x0[i]; qd[i] = x0[{{ M }}_NQ + i]; }
   for (n = 0; n <= N; ++n) {
     double t = (double)n * h;
-${sense_call}
-    for (i = 0; i < ${M}_NQ; ++i) { m[i] = q[i]; m[${M}_NQ + i] = qd[i]; }
-${meas_pack}
-    if (on) sensed_${variant}(opt, out, n, m);
-    rc = ${P}_step_y(&p, &s, t, on ? qm : q, on ? qdm : qd${meas_call_m}, U + n * ${M}_NU, ${ny} ? Y + n * ${ny} : ys);
-    if (rc == ${M}_NON_FINITE_INPUT) { info[0] = n; info[1] = ${PREFIX}_NON_FINITE; info[2] = -1; return n; }
-    if (rc) { info[0] = n; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return n; }
-    for (i = 0; i < ${M}_NU; ++i) {
-      double v = U[n * ${M}_NU + i];
-      if (!isfinite(v)) { info[0] = n; info[1] = ${PREFIX}_NON_FINITE; info[2] = ${nx} + i; return n; }
-      if (fabs(v) > bound_u) { info[0] = n; info[1] = ${PREFIX}_BOUND; info[2] = ${nx} + i; return n; }
+{% if exact %}
+    if ({{ P }}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l)) {
+      info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n;
+    }
+{% else %}
+
+{% endif %}
+    for (i = 0; i < {{ M }}_NQ; ++i) { m[i] = q[i]; m[{{ M }}_NQ + i] = qd[i]; }
+{% if exact %}
+    for (i = 0; i < {{ nl }}; ++i) { m[{{ 2 * nq }} + i] = qdd_l[i]; m[{{ 2 * nq + nl }} + i] = q3_l[i]; }
+{% else %}
+
+{% endif %}
+    if (on) sensed_{{ variant }}(opt, out, n, m);
+    rc = {{ P }}_step_y(&p, &s, t, on ? qm : q, on ? qdm : qd{% if exact %}, on ? m + {{ 2 * nq }} : qdd_l, on ? m + {{ 2 * nq + nl }} : q3_l{% endif %}, U + n * {{ M }}_NU, {{ ny }} ? Y + n * {{ ny }} : ys);
+    if (rc == {{ M }}_NON_FINITE_INPUT) { info[0] = n; info[1] = {{ PREFIX }}_NON_FINITE; info[2] = -1; return n; }
+    if (rc) { info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n; }
+    for (i = 0; i < {{ M }}_NU; ++i) {
+      double v = U[n * {{ M }}_NU + i];
+      if (!isfinite(v)) { info[0] = n; info[1] = {{ PREFIX }}_NON_FINITE; info[2] = {{ nx }} + i; return n; }
+      if (fabs(v) > bound_u) { info[0] = n; info[1] = {{ PREFIX }}_BOUND; info[2] = {{ nx }} + i; return n; }
     }
     if (n == N) break;
-    if (${P}_plant_rk4(&pp, t, h, q, qd, U + n * ${M}_NU)) {
-      info[0] = n; info[1] = ${PREFIX}_EVAL_ERROR; info[2] = -1; return n;
+    if ({{ P }}_plant_rk4(&pp, t, h, q, qd, U + n * {{ M }}_NU)) {
+      info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n;
     }
     {
-      double* x = X + (n + 1) * ${nx};
-      for (i = 0; i < ${M}_NQ; ++i) { x[i] = q[i]; x[${M}_NQ + i] = qd[i]; }
-${x_from_state}
-      for (i = 0; i < ${nx}; ++i) {
-        if (!isfinite(x[i])) { info[0] = n + 1; info[1] = ${PREFIX}_NON_FINITE; info[2] = i; return n + 1; }
-        if (fabs(x[i]) > bound_x) { info[0] = n + 1; info[1] = ${PREFIX}_BOUND; info[2] = i; return n + 1; }
+      double* x = X + (n + 1) * {{ nx }};
+      for (i = 0; i < {{ M }}_NQ; ++i) { x[i] = q[i]; x[{{ M }}_NQ + i] = qd[i]; }
+{% for n, off in own %}
+      x[{{ off }}] = s.{{ n }};
+{% endfor %}
+      for (i = 0; i < {{ nx }}; ++i) {
+        if (!isfinite(x[i])) { info[0] = n + 1; info[1] = {{ PREFIX }}_NON_FINITE; info[2] = i; return n + 1; }
+        if (fabs(x[i]) > bound_x) { info[0] = n + 1; info[1] = {{ PREFIX }}_BOUND; info[2] = i; return n + 1; }
       }
     }
   }
-  info[0] = N + 1; info[1] = ${PREFIX}_OK; info[2] = -1;
+  info[0] = N + 1; info[1] = {{ PREFIX }}_OK; info[2] = -1;
   return N + 1;
 }

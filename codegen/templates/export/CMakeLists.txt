@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.10)
-project(${P} C)
+project({{ P }} C)
 # built as the Makefile builds it: C99 without extensions, -O2 (Release, the default), the
 # same warnings as errors
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -12,7 +12,7 @@ set(CMAKE_C_FLAGS_RELEASE "-O2")
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   add_compile_options(-Wall -Wextra -Werror -pedantic)
 endif()
-add_library(${P} STATIC controller.c defaults.c ${P}_ctrl_casadi.c)
-target_link_libraries(${P} m)
-add_executable(example example.c plant.c ${P}_plant_casadi.c)
-target_link_libraries(example ${P} m)
+add_library({{ P }} STATIC controller.c defaults.c {{ P }}_ctrl_casadi.c)
+target_link_libraries({{ P }} m)
+add_executable(example example.c plant.c {{ P }}_plant_casadi.c)
+target_link_libraries(example {{ P }} m)

@@ -1,4 +1,4 @@
-/* ./example T h: the closed loop of the exported controller ${P} against the exported plant,
+/* ./example T h: the closed loop of the exported controller {{ P }} against the exported plant,
    from rest at q = 0, for T seconds with sample period h; CSV on stdout: a header, then one
    row per sample t_n = n h, n = 0..N: t, the state in the runtime's layout, the input u. */
 #include <math.h>
@@ -14,10 +14,10 @@ static int number(const char* s, double* v) {
 }
 
 int main(int argc, char** argv) {
-  ${P}_params p;
-  ${P}_plant_params pp;
-  ${P}_state s;
-  double T, h, t, q[${M}_NQ] = {0}, qd[${M}_NQ] = {0}, u[${M}_NU]${meas_decl};
+  {{ P }}_params p;
+  {{ P }}_plant_params pp;
+  {{ P }}_state s;
+  double T, h, t, q[{{ M }}_NQ] = {0}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
   long long n, N;
   int i, rc;
   if (argc != 3 || !number(argv[1], &T) || !number(argv[2], &h)) {
@@ -29,31 +29,43 @@ int main(int argc, char** argv) {
     fprintf(stderr, "error: T = %g s is not a whole number (1 to 1e9) of steps h = %g s\n", T, h);
     return 2;
   }
-  ${P}_default_params(&p);
-  ${P}_plant_default_params(&pp);
-${init_call}
+  {{ P }}_default_params(&p);
+  {{ P }}_plant_default_params(&pp);
+  rc = {{ P }}_init(&p, &s, h, 0.0, q, qd);
   if (rc) {
-    fprintf(stderr, "error: init: %s\n", ${P}_status_message(rc));
+    fprintf(stderr, "error: init: %s\n", {{ P }}_status_message(rc));
     return 1;
   }
-  printf("${header}\n");
+  printf("{{ header | join(",") }}\n");
   for (n = 0; n <= N; ++n) {
     t = (double)n * h;
-${row_state}
-${sense_call}
-    rc = ${P}_step(&p, &s, t, q, qd${meas_call}, u);
+    double row[{{ nx }}];
+    for (i = 0; i < {{ nq }}; ++i) { row[i] = q[i]; row[{{ nq }} + i] = qd[i]; }
+{% for n, off in own %}
+    row[{{ off }}] = s.{{ n }};
+{% endfor %}
+{% if exact %}
+    rc = {{ P }}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l);
     if (rc) {
-      fprintf(stderr, "error: step at t = %.17g s: %s\n", t, ${P}_status_message(rc));
+      fprintf(stderr, "error: sensor at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
+      return 1;
+    }
+{% else %}
+
+{% endif %}
+    rc = {{ P }}_step(&p, &s, t, q, qd{{ ", qdd_l, q3_l" if exact else "" }}, u);
+    if (rc) {
+      fprintf(stderr, "error: step at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
       return 1;
     }
     printf("%.17g", t);
-    for (i = 0; i < ${nx}; ++i) printf(",%.17g", row[i]);
-    for (i = 0; i < ${M}_NU; ++i) printf(",%.17g", u[i]);
+    for (i = 0; i < {{ nx }}; ++i) printf(",%.17g", row[i]);
+    for (i = 0; i < {{ M }}_NU; ++i) printf(",%.17g", u[i]);
     printf("\n");
     if (n == N) break;
-    rc = ${P}_plant_rk4(&pp, t, h, q, qd, u);
+    rc = {{ P }}_plant_rk4(&pp, t, h, q, qd, u);
     if (rc) {
-      fprintf(stderr, "error: plant step at t = %.17g s: %s\n", t, ${P}_status_message(rc));
+      fprintf(stderr, "error: plant step at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
       return 1;
     }
   }
