@@ -304,7 +304,7 @@ def bench_deployed(work, quick):
         P, M = dep["prefix"], dep["prefix"].upper()
         import casadi as ca
         dl = ca.external(f"{P}_dctrl", str(s.lib.path))
-        exact = alg == "exact"
+        exact = s.variant.capabilities["takes_measurements"]
         nth = sum(b["size"] for b in dep["signature"]["theta"])
         src = render("bench_deployed.c", P=P, M=M, exact=exact, nl=len(s.lib.meta["links"]),
                      sz_arg=max(dl.sz_arg(), 6), sz_res=max(dl.sz_res(), 4), sz_iw=max(dl.sz_iw(), 1),

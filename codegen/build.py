@@ -23,7 +23,7 @@ from .csource import STATUS, loop_source, loops_header, loops_source, variable_s
 from .deploy import DeployedVariant
 from .emit import Translator, program_function, rk4_step, stage_rhs
 from .errors import ToolchainError
-from .names import step_name
+from .names import algorithm, algorithms_for, step_name
 from .processes import pid_alive
 from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir, same_content,
                           library_options, write_meta)
@@ -48,10 +48,9 @@ def variants(model, par=None, measurement="plant"):
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model.
     """
-    algos = ["exact", "approximated"] if model.elastic else ["exact"]
     k_est = bool(par and par.stiffness_estimates)
-    out = [Variant(a, ad) for a in algos for ad in (False, True)
-           if not (k_est and ad and a == "approximated")]
+    out = [Variant(a, ad) for a in algorithms_for(model.elastic) for ad in (False, True)
+           if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
         out += [Variant("exact", ad, "model") for ad in (False, True)]
     return out
@@ -136,6 +135,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         steps += vsteps
         variable.append(vvar)
         meta_variants[vname] = {
+            "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement),
             "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "loops": {**{("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
@@ -222,13 +222,13 @@ def _variant_functions(vname, d, cprog, dprog):
     proj = program_function(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])
     project = proj if d.v.adaptive else None
     steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False, project=project)]
-    if d.v.algorithm == "exact":     # four controllers per step: inline only while small
+    if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
         steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,
                               inline=ctrl.n_instructions() < INLINE_LIMIT, project=project))
     inline = ctrl.n_instructions() < INLINE_LIMIT
     rhs = stage_rhs(f"rhs_{vname}", ctrl, dynf, inline=inline)
     rhsh = rhs
-    if d.v.algorithm == "approximated":     # stages with the differences held (variable mode)
+    if d.v.differences:     # stages with the differences held (variable mode)
         ctrlh = program_function(f"ctrlh_{vname}", d.controller(hold=True), ["t", "x", "z", "theta", "h"],
                                  ["u", "y", "z_next"])
         rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dynf, inline=inline)

@@ -24,7 +24,7 @@ import sympy as sp
 
 from .errors import ModelError
 from .limits import SINGULAR_REL_DET
-from .names import variant_name
+from .names import REGISTRY, algorithm as algorithm_of, variant_name
 from .model import vel_name
 from .program import Program
 from .regressor import Parameterization
@@ -54,6 +54,11 @@ class Variant:
     def name(self):
         return variant_name(self.algorithm, self.adaptive, self.measurement)
 
+    @property
+    def differences(self) -> bool:
+        """The registry's word: two-point differences instead of measured accelerations."""
+        return algorithm_of(self.algorithm).differences
+
 
 class Derivation:
     """Symbols and shared expressions of one (parameterization, variant)."""
@@ -66,20 +71,20 @@ class Derivation:
         # estimating a stiffness: q_mr becomes an integrated state and the estimates'
         # rates are dropped from its derivatives (thesis 4.5, docs/conventions.md)
         self.integrate_mr = variant.adaptive and bool(par.stiffness_estimates)
-        if self.integrate_mr and variant.algorithm != "exact":
+        if self.integrate_mr and variant.differences:
             raise ModelError(f"plant '{self.m.name}': estimating a stiffness is supported by the exact "
                              "algorithm only")
         self.rates = self._rates()
 
     def _check_variant(self):
         m, variant = self.m, self.v
-        if variant.algorithm not in ("exact", "approximated"):
-            raise ModelError(f"algorithm must be 'exact' or 'approximated', got {variant.algorithm!r}")
+        if variant.algorithm not in REGISTRY:
+            raise ModelError(f"algorithm must be one of {list(REGISTRY)}, got {variant.algorithm!r}")
         if variant.measurement not in ("plant", "model"):
             raise ModelError(f"measurement must be 'plant' or 'model', got {variant.measurement!r}")
-        if variant.measurement == "model" and (variant.algorithm != "exact" or not m.elastic):
+        if variant.measurement == "model" and (variant.differences or not m.elastic):
             raise ModelError("model-based measurements belong to the exact algorithm of an elastic plant")
-        if variant.algorithm == "approximated" and not m.elastic:
+        if algorithm_of(variant.algorithm).needs_elastic and not m.elastic:
             raise ModelError(f"plant '{m.name}' is rigid: the approximated algorithm differentiates "
                              "the motor reference, which a rigid plant does not have")
 
@@ -174,7 +179,7 @@ class Derivation:
             b.append(("p_min", [s.name for s in P], self.pmin))
             b.append(("p_max", [s.name for s in P], self.pmax))
             b.append(("freeze", ["freeze"], [self.freeze]))
-        if self.v.algorithm == "approximated":
+        if self.v.differences:
             b.append(("lowpass", ["tau_f"], [self.tau_f]))
         b.append(("traj", list(m.traj_parameters), [m.syms[n] for n in m.traj_parameters]))
         b.append(("umax", list(m.inputs), self.umax))
@@ -193,7 +198,7 @@ class Derivation:
 
     def z_blocks(self):
         """Blocks of the approximated algorithm's memory (empty for the exact one)."""
-        if self.v.algorithm != "approximated":
+        if not self.v.differences:
             return []
         return [("qd_l_prev", [s.name for s in self.zq], self.zq),
                 ("qd_mr_prev", [s.name for s in self.zm], self.zm),
@@ -215,7 +220,7 @@ class Derivation:
 
     def meas_blocks(self):
         """Blocks of the exact algorithm's measurements: link accelerations and jerks."""
-        if self.v.algorithm != "exact" or not self.m.elastic:
+        if self.v.differences or not self.m.elastic:
             return []
         return [("qdd_l", [vel_name(c, 2) for c in self.L], [self.qdd[i] for i in self.li]),
                 ("q3_l", [vel_name(c, 3) for c in self.L], [self.q3[i] for i in self.li])]
@@ -402,7 +407,7 @@ class Derivation:
                 q_r, qd_r, qdd_r = self._full_refs()
                 W, _ = self.par.regressor(qd_r, qdd_r, q_r)
                 prog.outputs["WtW"] = W.T * W
-        if v.algorithm == "approximated":
+        if v.differences:
             nxt = {"qd_l_prev": [self.qd[i] for i in self.li], "qd_mr_prev": self.mr[1],
                    "started": [1], "qdd_l_filt": [self.qdd[i] for i in self.li],
                    "qdd_mr_filt": self.mr[2]}
@@ -431,7 +436,7 @@ class Derivation:
 
     def _elastic_chain(self, prog, Y, stiff_in, measured=False, hold=False):
         v = self.v
-        exact = v.algorithm == "exact"
+        exact = not v.differences
         H_p, n_p = self.measurement_terms()
         li = self.li
         Hll = H_p.extract(li, li)

@@ -16,6 +16,7 @@ import casadi as ca
 
 from .csource import c_prefix, render
 from .emit import program_function
+from .names import algorithm
 
 
 _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed controller's model value",
@@ -46,7 +47,7 @@ class DeployedVariant:
         self.plant, self.vname, self.d = plant, vname, d
         self.P = f"{plant}_{vname}"
         self.M = c_prefix(self.P)
-        self.exact = d.v.algorithm == "exact" and d.m.elastic
+        self.exact = algorithm(d.v.algorithm).takes_measurements(d.m.elastic)   # reads qdd_l, q3_l
         self.cprog, self.dprog, self.pprog = cprog, dprog, pprog
         self.sig_full = {k: v for k, v in cprog.signature.items()}
         self.sig = dprog.signature

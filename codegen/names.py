@@ -1,7 +1,57 @@
-"""Names shared by the generator and the runtime (no SymPy, no CasADi)."""
+"""Names shared by the generator and the runtime (no SymPy, no CasADi), and the one registry
+that says what each algorithm is and can do: nothing else compares an algorithm's name.
+"""
+from __future__ import annotations
 
-ALGORITHMS = ("exact", "approximated")
+from dataclasses import dataclass
+
 MEASUREMENTS = ("plant", "model")
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """An acceleration source of the law (thesis 3.3 against 4.6).
+
+    ``differences``: the link accelerations and the motor reference's acceleration come from
+    two-point differences over the sample period (a memory z, optionally low-passed); else
+    they are measured (ideal, from the true plant, or from the controller's model).
+    ``modes``: the integration modes the variant runs in; ``needs_elastic``: it exists only
+    for a plant with elastic transmissions."""
+    name: str
+    differences: bool
+    modes: tuple
+    needs_elastic: bool
+
+    def takes_measurements(self, elastic: bool, measurement: str = "plant") -> bool:
+        """Whether the deployed controller reads measured qdd_l, q3_l (beside q, qd)."""
+        return not self.differences and elastic and measurement == "plant"
+
+    def capabilities(self, adaptive: bool, elastic: bool, measurement: str = "plant") -> dict:
+        """What a variant of this algorithm declares in meta.json (read by every consumer)."""
+        modes = [m for m in self.modes if m != "deployed" or measurement == "plant"]
+        return {"algorithm": self.name, "adaptive": bool(adaptive), "measurement": measurement,
+                "takes_measurements": self.takes_measurements(elastic, measurement),
+                "differences": self.differences, "modes": modes,
+                "deployable": measurement == "plant"}
+
+
+REGISTRY = {
+    "exact": Algorithm("exact", differences=False,
+                       modes=("sampled", "continuous", "deployed", "variable"), needs_elastic=False),
+    "approximated": Algorithm("approximated", differences=True,
+                              modes=("sampled", "deployed", "variable"), needs_elastic=True),
+}
+ALGORITHMS = tuple(REGISTRY)
+
+
+def algorithm(name: str) -> Algorithm:
+    """The registry's entry of an algorithm name (KeyError for an unknown one)."""
+    return REGISTRY[name]
+
+
+def algorithms_for(elastic: bool) -> list[str]:
+    """The algorithms a plant has: every one for an elastic plant, the measured ones for a rigid."""
+    return [n for n, a in REGISTRY.items() if elastic or not a.needs_elastic]
 
 
 def variant_name(algorithm: str, adaptive: bool, measurement: str = "plant") -> str:

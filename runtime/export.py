@@ -32,7 +32,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None)
     of the working directory)."""
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir))
     dep = s.lib.meta["variants"][s.name].get("deployed")
-    if not dep:
+    if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "
                           "not exported)")
     P, M = dep["prefix"], c_prefix(dep["prefix"])
@@ -100,7 +100,7 @@ def _write_generated(tmp: Path, s, P: str, M: str):
     sig, meta = s.signature, s.lib.meta
     th = sig.theta.unpack(s.theta)
     dsig = s.lib.meta["variants"][s.name]["deployed"]["signature"]
-    exact = "meas" in dsig and any(b["size"] for b in dsig["meas"])
+    exact = s.variant.capabilities["takes_measurements"]
     source = _source(s.cfg)
     params = [(field(b["block"], n), _c(v)) for b in dsig["theta"]
               for n, v in zip(b["names"], th[b["block"]])]
@@ -121,4 +121,5 @@ def _write_generated(tmp: Path, s, P: str, M: str):
         "export/README.md", P=P, M=M, plant=s.cfg["name"], source=source, algorithm=s.spec.algorithm,
         plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
         adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
+        differences=s.variant.capabilities["differences"],
         integrated_mr="q_mr" in sig.x, coords=meta["coordinates"], links=meta["links"]))

@@ -41,6 +41,7 @@ class Variant:
     signature: Signature
     loops: dict                   # mode -> C loop symbol
     n_instructions: dict
+    capabilities: dict            # the registry's declaration (codegen.names): takes_measurements, modes, ...
 
 
 class Library:
@@ -56,7 +57,8 @@ class Library:
         self._funcs = {}
         self._loops = {}
         self.status = {v: k for k, v in self.meta["status"].items()}     # code -> name
-        self.variants = {n: Variant(n, Signature(n, v["signature"]), v["loops"], v["n_instructions"])
+        self.variants = {n: Variant(n, Signature(n, v["signature"]), v["loops"], v["n_instructions"],
+                                    v["capabilities"])
                          for n, v in self.meta["variants"].items()}
 
     def function(self, name):

@@ -14,6 +14,8 @@ import numpy as np
 
 from codegen.config import ConfigError, gain_sizes, number, suggest, validate_gains, validate_parameters, vector
 
+from codegen.names import algorithm as algorithm_of
+
 from .library import Library, Variant, library_for
 from .signature import Signature
 from .spec import RunSpec
@@ -132,7 +134,7 @@ def precheck(spec: RunSpec, cfg: dict):
     if spec.gains is not None:
         n_est = len(spec.estimate) if spec.estimate else None
         validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True)
-    if not model.get("transmissions") and (spec.algorithm == "approximated" or spec.measurement == "model"):
+    if not model.get("transmissions") and (algorithm_of(spec.algorithm).needs_elastic or spec.measurement == "model"):
         raise ConfigError(f"{cfg['name']} is rigid (no elastic transmission): it has only the exact "
                           "algorithm with ideal measurements (Slotine-Li)")
     est = list(spec.estimate) if spec.estimate else list(model.get("lumped") or model.get("unknown", []))

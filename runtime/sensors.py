@@ -26,10 +26,11 @@ def _int(v, what, lo, hi):
     return v
 
 
-def groups(meta: dict, exact: bool) -> dict:
-    """Signal group -> its coordinate names, in the order of the measured vector m."""
+def groups(meta: dict, takes_measurements: bool) -> dict:
+    """Signal group -> its coordinate names, in the order of the measured vector m
+    (``takes_measurements``: the variant's capability, it also reads qdd_l and q3_l)."""
     g = {"q": list(meta["coordinates"]), "qd": list(meta["coordinates"])}
-    if exact and meta["motors"]:
+    if takes_measurements:
         g["qdd"] = list(meta["links"])
         g["q3"] = list(meta["links"])
     return g
@@ -60,9 +61,9 @@ def _per_signal(table, what, grp: dict) -> np.ndarray:
     return np.concatenate(out)
 
 
-def options(sensors, meta: dict, exact: bool):
+def options(sensors, meta: dict, takes_measurements: bool):
     """(opt, ring size) for the deployed loop: opt = [on, seed, delay, sigma..., quantum...]."""
-    grp = groups(meta, exact)
+    grp = groups(meta, takes_measurements)
     nm = sum(len(c) for c in grp.values())
     if sensors is None:
         return np.zeros(3 + 2 * nm), 1

@@ -163,7 +163,7 @@ def _mode_options(s: Prepared, opts: SimOptions, h: float):
         return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD))
     if opts.mode == "deployed":
         from .sensors import options
-        opt, ring = options(opts.sensors, s.lib.meta, s.spec.algorithm == "exact")
+        opt, ring = options(opts.sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
         return opt, np.zeros(ring)
     return None, None
 
@@ -177,7 +177,7 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
         cause = ("the approximated algorithm's differences formed in every stage cannot meet a "
                  "tight tolerance (docs/conventions.md, 'The thesis's own integration setting'); "
                  "loosen rtol or hold the differences (differences='held')"
-                 if spec.algorithm == "approximated" and opts.differences == "stage" else
+                 if s.variant.capabilities["differences"] and opts.differences == "stage" else
                  "a stiff or diverging closed loop?")
         t_acc = float(np.sum(result.steps)) if result.steps is not None else 0.0
         why = (f"its step size fell below the smallest step after t = {t_acc:.6g} s, the last "

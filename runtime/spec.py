@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from codegen.config import ConfigError, check_name, is_real, number
-from codegen.names import ALGORITHMS, MEASUREMENTS
+from codegen.names import ALGORITHMS, MEASUREMENTS, algorithm as algorithm_of
 
 MODES = ("sampled", "continuous", "deployed", "variable")
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
@@ -66,11 +66,11 @@ class RunSpec:
         if not isinstance(self.plant, str) or not self.plant:
             raise ConfigError(f"plant must be a name or a path to a TOML file, got {self.plant!r}")
         if self.algorithm not in ALGORITHMS:
-            raise ConfigError(f"algorithm must be 'exact' or 'approximated', got {self.algorithm!r}")
+            raise ConfigError(f"algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
         object.__setattr__(self, "adaptive", _flag(self.adaptive, "adaptive"))
         if self.measurement not in MEASUREMENTS:
             raise ConfigError(f"measurement must be 'plant' or 'model', got {self.measurement!r}")
-        if self.measurement == "model" and self.algorithm != "exact":
+        if self.measurement == "model" and algorithm_of(self.algorithm).differences:
             raise ConfigError("model-based measurements belong to the exact algorithm")
         for key in ("params", "plant_params", "gains", "trajectory", "saturation", "plant_variation",
                     "projection"):
@@ -80,7 +80,7 @@ class RunSpec:
             raise ConfigError("projection and freeze are remedies of the adaptive law; the run is "
                               "not adaptive")
         if self.lowpass is not None:
-            if self.algorithm != "approximated":
+            if not algorithm_of(self.algorithm).differences:
                 raise ConfigError("lowpass filters the approximated algorithm's two-point "
                                   "differences; the exact algorithm has none")
             object.__setattr__(self, "lowpass", number(self.lowpass, "lowpass (cut-off, Hz)",
@@ -160,9 +160,12 @@ class SimOptions:
 
 def check_combination(spec: RunSpec, opts: SimOptions):
     """A spec and options that cannot run together, refused before anything is built."""
-    if opts.mode == "continuous" and spec.algorithm != "exact":
-        raise ConfigError("continuous mode evaluates the exact algorithm in every RK4 stage; "
-                          "the approximated algorithm is defined on samples only")
+    modes = algorithm_of(spec.algorithm).modes
+    if opts.mode not in modes:
+        why = ("continuous mode evaluates the exact algorithm in every RK4 stage; the approximated "
+               "algorithm is defined on samples only" if opts.mode == "continuous" else
+               f"the {spec.algorithm} algorithm runs in the modes {list(modes)}")
+        raise ConfigError(why)
     if opts.mode == "deployed" and spec.measurement != "plant":
         raise ConfigError("the deployed controller reads measured accelerations (measurement="
                           "'plant'); the model-based variant is not deployed")

@@ -925,7 +925,8 @@ def sensor_study(exp, out, T=None):
         key = "adaptive" if adaptive else "fixed"
         res = {}
         for name, alg, extra in ALGS:
-            cond = conditions + (accel if alg == "exact" else [])
+            reads_accel = prepare(exp.plant, alg, adaptive).variant.capabilities["takes_measurements"]
+            cond = conditions + (accel if reads_accel else [])
             res[name] = {}
             for cname, sens in cond:
                 kw = dict(T=T, h=h, mode="deployed")

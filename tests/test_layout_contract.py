@@ -170,3 +170,19 @@ def test_layers_run_one_way_and_modules_import_no_circle():
         for b in deps & mods:
             if b != a and not b.endswith("__init__"):
                 assert a not in graph.get(b, set()), f"{a} and {b} import each other"
+
+
+def test_every_variant_declares_its_capabilities_from_the_one_registry():
+    """meta.json carries each variant's capabilities, as codegen.names.REGISTRY declares them;
+    the consumers (sensors, export, modes) read these, not the algorithm's name."""
+    from codegen.names import REGISTRY
+    for plant in ("flexible_tr", "rigid_tr"):
+        s = runtime.prepare(plant, "exact", True)
+        elastic = bool(s.lib.meta["transmissions"])
+        for name, v in s.lib.meta["variants"].items():
+            cap = v["capabilities"]
+            a = REGISTRY[cap["algorithm"]]
+            assert cap == a.capabilities(cap["adaptive"], elastic, cap["measurement"]), name
+            assert set(v["loops"]) == set(cap["modes"]), (name, v["loops"], cap["modes"])
+            assert cap["takes_measurements"] == (cap["algorithm"] == "exact" and elastic
+                                                 and cap["measurement"] == "plant")
