@@ -13,18 +13,20 @@ class Algorithm:
     """An acceleration source of the law (thesis 3.3 against 4.6).
 
     ``differences``: the link accelerations and the motor reference's acceleration come from
-    two-point differences over the sample period (a memory z, optionally low-passed); else
-    they are measured (ideal, from the true plant, or from the controller's model).
-    ``modes``: the integration modes the variant runs in; ``needs_elastic``: it exists only
-    for a plant with elastic transmissions."""
+    two-point differences over the sample period (a memory z, optionally low-passed);
+    ``measured``: they are measured (ideal, from the true plant, or from the controller's
+    model), so the deployed controller reads qdd_l, q3_l. ``modes``: the integration modes the
+    variant runs in; ``needs_elastic``: it exists only for a plant with elastic transmissions.
+    The derivation's part of each algorithm is its acceleration source (codegen/sources.py)."""
     name: str
     differences: bool
+    measured: bool
     modes: tuple
     needs_elastic: bool
 
     def takes_measurements(self, elastic: bool, measurement: str = "plant") -> bool:
         """Whether the deployed controller reads measured qdd_l, q3_l (beside q, qd)."""
-        return not self.differences and elastic and measurement == "plant"
+        return self.measured and elastic and measurement == "plant"
 
     def capabilities(self, adaptive: bool, elastic: bool, measurement: str = "plant") -> dict:
         """What a variant of this algorithm declares in meta.json (read by every consumer)."""
@@ -36,12 +38,12 @@ class Algorithm:
 
 
 REGISTRY = {
-    "exact": Algorithm("exact", differences=False,
+    "exact": Algorithm("exact", differences=False, measured=True,
                        modes=("sampled", "continuous", "deployed", "variable"), needs_elastic=False),
-    "approximated": Algorithm("approximated", differences=True,
+    "approximated": Algorithm("approximated", differences=True, measured=False,
                               modes=("sampled", "deployed", "variable"), needs_elastic=True),
 }
-ALGORITHMS = tuple(REGISTRY)
+ALGORITHMS = tuple(REGISTRY)     # the shipped ones (a registered algorithm is in REGISTRY)
 
 
 def algorithm(name: str) -> Algorithm:

@@ -7,7 +7,6 @@ shared object match; anything else is rebuilt first (one call into codegen).
 from __future__ import annotations
 
 import ctypes
-import os
 import re
 import shutil
 import sys

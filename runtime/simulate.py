@@ -107,7 +107,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     """Simulate a prepared spec with the given options (see :func:`simulate`)."""
     spec, sig, meta = s.spec, s.signature, s.lib.meta
     p = preflight(s, opts)
-    T, h, N, x0, opt, out = p.T, p.h, p.N, p.x0, p.opt, p.out
+    h, N, x0, opt, out = p.h, p.N, p.x0, p.opt, p.out
     if opts.mode != "variable":
         _warn_step(s, x0, opts, h)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from codegen.config import ConfigError, check_name, is_real, number
-from codegen.names import ALGORITHMS, MEASUREMENTS, algorithm as algorithm_of
+from codegen.names import MEASUREMENTS, REGISTRY, algorithm as algorithm_of
 
 MODES = ("sampled", "continuous", "deployed", "variable")
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
@@ -65,12 +65,12 @@ class RunSpec:
     def __post_init__(self):
         if not isinstance(self.plant, str) or not self.plant:
             raise ConfigError(f"plant must be a name or a path to a TOML file, got {self.plant!r}")
-        if self.algorithm not in ALGORITHMS:
-            raise ConfigError(f"algorithm must be one of {list(ALGORITHMS)}, got {self.algorithm!r}")
+        if self.algorithm not in REGISTRY:
+            raise ConfigError(f"algorithm must be one of {list(REGISTRY)}, got {self.algorithm!r}")
         object.__setattr__(self, "adaptive", _flag(self.adaptive, "adaptive"))
         if self.measurement not in MEASUREMENTS:
             raise ConfigError(f"measurement must be 'plant' or 'model', got {self.measurement!r}")
-        if self.measurement == "model" and algorithm_of(self.algorithm).differences:
+        if self.measurement == "model" and not algorithm_of(self.algorithm).measured:
             raise ConfigError("model-based measurements belong to the exact algorithm")
         for key in ("params", "plant_params", "gains", "trajectory", "saturation", "plant_variation",
                     "projection"):

@@ -804,7 +804,6 @@ def _tolerance_rows(v, tols):
 
 
 def _tolerance_statement(v, tols):
-    links = v["links"]
     f = v["fixed"]
     kinds = (("fixed", "non-adaptive"), ("adaptive", "adaptive"))
     st = ("Under the Dormand-Prince 5(4) integrator the exact algorithm's steady error follows the "
@@ -822,7 +821,7 @@ def _tolerance_statement(v, tols):
         st += (f"{name.capitalize()}: the ratios approximated / exact where both ran: " + ("; ".join(
             f"{'non-adaptive' if k == 'fixed' else 'adaptive'} {tols[i]:g}: "
             + "/".join(f"{x:.2g}" for x in v[k][rk][i]) for k, i in ran) or "none") + ". ")
-        st += ((f"A ratio between 3 and 8 (the thesis's about 5) appears at "
+        st += (("A ratio between 3 and 8 (the thesis's about 5) appears at "
                 + ", ".join(f"rtol {t:g} ({'non-adaptive' if k == 'fixed' else 'adaptive'})" for k, t in five)
                 + ". ") if five else "No ratio near 5 appears. ")
         label = "approximated" if rk == "ratio" else "approximated_stage"
