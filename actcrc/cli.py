@@ -161,7 +161,8 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def main(argv=None):
+def _parser():
+    """The command line's parser: every subcommand with its options."""
     ap = _Parser(prog="actcrc", description="ACTCRC toolchain: derive, generate, "
                                  "compile and simulate controllers of robots with elastic joints.")
     ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
@@ -188,6 +189,12 @@ def main(argv=None):
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)
+    _more_commands(sub)
+    return ap
+
+
+def _more_commands(sub):
+    """figures, gains, export, show, sweep, tune, clean."""
     f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
     f.add_argument("only", nargs="*", help="experiment ids (default: all)")
     f.add_argument("--out", default="results")
@@ -230,6 +237,10 @@ def main(argv=None):
     cl = sub.add_parser("clean", help="remove superseded libraries under generated/")
     cl.add_argument("--keep", type=int, default=1, help="libraries kept per plant and options (default 1)")
     cl.set_defaults(func=cmd_clean)
+
+
+def main(argv=None):
+    ap = _parser()
     args = ap.parse_args(argv)
     import warnings
     warnings.showwarning = _warning_line

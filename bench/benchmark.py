@@ -513,20 +513,8 @@ def _yes(ok):
     return "yes" if ok else "**no**"
 
 
-def markdown(res) -> str:
-    L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
-         "invocation of `make bench`; medians after a warm-up (controller timings: medians of "
-         "interleaved rounds); ratios pair by pair."
-         + (" QUICK MODE (tests): tiny repetitions, not representative." if res["quick"] else ""), "",
-         "## Controller evaluation (compiled C, timing loop in C, -O2)", "",
-         "| controller | ns / call | CasADi operations | ns / op | target 1.5 x ops x 0.45 ns | met |",
-         "|---|---|---|---|---|---|"]
-    for r in res["eval"]:
-        miss = "" if r["meets"] else f" (missed by {r['ns'] / r['target_ns']:.2f}x)"
-        L.append(f"| {r['label']} ({r['plant']}) | {r['ns']:.0f} | {r['ops']} | {r['ns_per_op']:.2f} | "
-                 f"{r['target_ns']:.0f} | {_yes(r['meets'])}{miss} |")
-    L.append("\nOperations: CasADi's instruction count of the generated controller function "
-             "(`Function.n_instructions`, assignments included).")
+def _md_runs(res) -> list:
+    L = []
     L += ["", "## Whole run: adaptive ACTCRC of the flexible TR-robot, h = 1 ms", "",
           "`simulate()` from its Python call to the result arrays, against the same run in a C "
           "program: into result buffers it allocates per run (as `simulate()` does, so both pay "
@@ -538,6 +526,11 @@ def markdown(res) -> str:
         L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['python_s']:.1f} | {1e3 * r['c_loop_s']:.1f} | "
                  f"{r['ratio']:.2f} | {_yes(r['meets'])} | {1e3 * r['c_loop_reused_s']:.1f} | "
                  f"{r['ratio_reused']:.2f} |")
+    return L
+
+
+def _md_deployed(res) -> list:
+    L = []
     L += ["", "## Deployed controller (the exported C of `actcrc export`, flexible TR-robot, adaptive)", "",
           "`step`: one call of the exported `*_step` (packing, checks, the law, clipping, Euler "
           "step of its states); `law`: the generated law it wraps, alone; `sampled ctrl`: the "
@@ -551,6 +544,11 @@ def markdown(res) -> str:
         L.append(f"| {r['algorithm']} | {r['step']:.0f} | {r['law']:.0f} | {r['step_over_law']:.2f} | "
                  f"{_yes(r['meets'])} | {r['sampled_ctrl']:.0f} | {1e3 * r['example_loop']:.1f} | "
                  f"{1e3 * r['runtime_sampled_loop']:.1f} | {1e3 * r['runtime_deployed']:.1f} |")
+    return L
+
+
+def _md_modes(res) -> list:
+    L = []
     L += ["", "## Integration modes and sensors (adaptive, flexible TR-robot, 60 s)", "",
           "`simulate()` wall time, medians of interleaved rounds; error: max |q_l - q_l,ref| over "
           "the run against a variable-step run at rtol 1e-11 (exact algorithm). The sampled mode's "
@@ -564,11 +562,21 @@ def markdown(res) -> str:
         rel = f"{r['wall_s'] / dep:.2f} (of deployed)" if deployed else f"{r['wall_s'] / base:.2f}"
         err = "" if r["error"] is None else f"{r['error']:.1e}"
         L.append(f"| {r['case']} | {1e3 * r['wall_s']:.1f} | {rel} | {err} | {r['steps'] or ''} |")
+    return L
+
+
+def _md_figure(res) -> list:
+    L = []
     fg = res["figure"]
     L += ["", "## The figure of a run", "",
           f"`Run.plot(path)` of a {fg['T']:g} s adaptive run (five panels, PNG at 100 dpi; the CLI "
           f"draws one per run unless `--no-plot`): {fg['seconds']:.2f} s, target under "
           f"{fg['target_s']:g} s: {_yes(fg['seconds'] < fg['target_s'])}."]
+    return L
+
+
+def _md_sweeps(res) -> list:
+    L = []
     sw = res["sweep"]
     L += ["", f"## Sweeps on Dask ({sw['runs']} Monte Carlo runs of the 10 s adaptive case, local cluster)", "",
           "Wall time of `run_sweep` on a running local cluster whose workers have loaded the library "
@@ -578,6 +586,11 @@ def markdown(res) -> str:
           f"| {1e3 * sw['simulate_s']:.1f} | {sw['workers_1_s']:.2f} | {1e3 * sw['per_run_1_s']:.1f} | "
           f"{sw['per_run_over_simulate']:.2f} | {_yes(sw['per_run_over_simulate'] <= 1.2)} | "
           f"{sw['workers_2_s']:.2f} | {sw['speedup_2']:.2f} | {_yes(sw['speedup_2'] >= 1.8)} |"]
+    return L
+
+
+def _md_naive(res) -> list:
+    L = []
     nv = res["naive"]
     L += ["", f"## Against the naive baseline (SymPy lambdified to `math`, stepped from Python; "
           f"measured over {nv['simulated_s']:g} s of simulated time)", "",
@@ -587,6 +600,11 @@ def markdown(res) -> str:
     for k, v in nv["speedups"].items():
         L.append(f"| {k} | {v['over_rk4']:.0f} | {v['over_solve_ivp']:.0f} |")
     L.append(f"\nTarget: at least 300 times faster than the naive fixed-step loop: {_yes(nv['meets'])}.")
+    return L
+
+
+def _md_generation(res) -> list:
+    L = []
     g = res["generation"]
     L += ["", "## Generation (flexible TR-robot, all variants)", "",
           f"Cold: {g['cold_s']:.2f} s (derive {g['cold_parts_s'].get('derive_s', 0):.2f} s, generate C "
@@ -601,6 +619,11 @@ def markdown(res) -> str:
         L.append(f"\nThe -O2 row and the exact adaptive row of the first table time the same function "
                  f"in the same run: {a:.0f} against {b:.0f} ns ({abs(a - b) / min(a, b) * 100:.0f} % "
                  "apart), a measure of this shared machine's run-to-run spread.")
+    return L
+
+
+def _md_scaling(res) -> list:
+    L = []
     L += ["", "## Scaling: planar chains of n links, all joints elastic, under gravity (exact adaptive)", "",
           "| n | derive [s] | generate C [s] | compile [s] | total [s] | operations | ns / call |",
           "|---|---|---|---|---|---|---|"]
@@ -633,6 +656,31 @@ def markdown(res) -> str:
               "straight-line C of the large controllers is megabytes, more than the instruction "
               "caches hold."]
     L += ["", "![scaling](bench_scaling.png)", ""]
+    return L
+
+
+def markdown(res) -> str:
+    L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
+         "invocation of `make bench`; medians after a warm-up (controller timings: medians of "
+         "interleaved rounds); ratios pair by pair."
+         + (" QUICK MODE (tests): tiny repetitions, not representative." if res["quick"] else ""), "",
+         "## Controller evaluation (compiled C, timing loop in C, -O2)", "",
+         "| controller | ns / call | CasADi operations | ns / op | target 1.5 x ops x 0.45 ns | met |",
+         "|---|---|---|---|---|---|"]
+    for r in res["eval"]:
+        miss = "" if r["meets"] else f" (missed by {r['ns'] / r['target_ns']:.2f}x)"
+        L.append(f"| {r['label']} ({r['plant']}) | {r['ns']:.0f} | {r['ops']} | {r['ns_per_op']:.2f} | "
+                 f"{r['target_ns']:.0f} | {_yes(r['meets'])}{miss} |")
+    L.append("\nOperations: CasADi's instruction count of the generated controller function "
+             "(`Function.n_instructions`, assignments included).")
+    L += _md_runs(res)
+    L += _md_deployed(res)
+    L += _md_modes(res)
+    L += _md_figure(res)
+    L += _md_sweeps(res)
+    L += _md_naive(res)
+    L += _md_generation(res)
+    L += _md_scaling(res)
     return "\n".join(L)
 
 

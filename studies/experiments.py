@@ -688,9 +688,17 @@ def exact_vs_approximated(exp, out, T=None):
                          ", ".join(f"{x:.2f}" for x in (ap / ex)[:, j])))
     v["links"] = links
     f = v["fixed"]
+    st = _orders_statement(v, hs, links)
+    agrees = bool(np.all(np.array(f["ratio"]) > 3))
+    return Outcome(exp, v, rows, _verdict(agrees, True), st, _draw_orders(exp, v, hs, links, _fig_path(out, exp)))
+
+
+def _orders_statement(v, hs, links) -> str:
+    """The measured sentence of 4.7-4.10 (orders in h, ratios, the deployed gap)."""
+    f = v["fixed"]
     i1 = hs.index(1e-3) if 1e-3 in hs else 0
     rat = np.array(f["ratio"])[i1]
-    st = (f"Under the held input both sampled algorithms leave a residual error of order "
+    return (f"Under the held input both sampled algorithms leave a residual error of order "
           f"{np.mean(f['order_exact']):.1f} in h (exact) and {np.mean(f['order_approximated']):.1f} "
           f"(approximated). At 1 ms the ratio approximated / exact is "
           + ", ".join(f"{r:.2f} for {c}" for r, c in zip(rat, links)) +
@@ -707,26 +715,26 @@ def exact_vs_approximated(exp, out, T=None):
           f"an amount of order {np.mean(v['adaptive']['order_deployed_gap_exact']):.2f} in h in the "
           "adaptive ones, where the Euler step of p_hat is what differs.")
 
-    def draw(path):
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
-        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        for a, key in zip(ax, ("fixed", "adaptive")):
-            for i, (name, mk) in enumerate((("exact", "o-"), ("approximated", "s--"), ("continuous", "^:"),
-                                            ("deployed exact", "x-."), ("deployed approximated", "+-."))):
-                E = np.array(v[key][name])
-                for j, c in enumerate(links):
-                    a.loglog(hs, E[:, j], mk, color=colors[2 * i + j],
-                             label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
-            a.set(xlabel="h [s]", ylabel="max |e|, last 10 s [m] or [rad]",
-                  title=f"{exp.id}: {'non-adaptive' if key == 'fixed' else 'adaptive'}")
-            a.grid(True, which="both", alpha=0.3)
-            a.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))
-        return _save(fig, path)
-    agrees = bool(np.all(np.array(f["ratio"]) > 3))
-    return Outcome(exp, v, rows, _verdict(agrees, True), st, draw(_fig_path(out, exp)))
+
+def _draw_orders(exp, v, hs, links, path):
+    """The figure of 4.7-4.10: steady error against h, per algorithm, mode and link."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for a, key in zip(ax, ("fixed", "adaptive")):
+        for i, (name, mk) in enumerate((("exact", "o-"), ("approximated", "s--"), ("continuous", "^:"),
+                                        ("deployed exact", "x-."), ("deployed approximated", "+-."))):
+            E = np.array(v[key][name])
+            for j, c in enumerate(links):
+                a.loglog(hs, E[:, j], mk, color=colors[2 * i + j],
+                         label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
+        a.set(xlabel="h [s]", ylabel="max |e|, last 10 s [m] or [rad]",
+              title=f"{exp.id}: {'non-adaptive' if key == 'fixed' else 'adaptive'}")
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))
+    return _save(fig, path)
 
 
 def _variable_run(exp, alg, adaptive, rtol, T, differences=None):
@@ -961,6 +969,12 @@ def sensor_study(exp, out, T=None):
             rows.append((f"{key}, {cname}: RMS error [m or rad] / RMS input increment per input "
                          "[N, Nm]", "; ".join(cells)))
     v["inputs"] = ["u_s", "u_e"]
+    st = _sensor_statement(v, o)
+    return Outcome(exp, v, rows, "measured", st, _draw_sensors(exp, v, o, _fig_path(out, exp)))
+
+
+def _sensor_statement(v, o) -> str:
+    """The measured sentence of the sensor study (winners, input activity, accelerometers)."""
     f, a = v["fixed"], v["adaptive"]
 
     def wins(d):
@@ -992,48 +1006,50 @@ def sensor_study(exp, out, T=None):
                f"{max(lp[worst]['activity']):.2g} (largest input, per step; exact "
                f"{max(ex[worst]['activity']):.2g}), while its phase lag doubles the error with ideal "
                f"sensors ({lp['ideal']['rms_error']:.1e} against {ap['ideal']['rms_error']:.1e}).")
+    return st
 
-    def draw(path):
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
-        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-        groups = (("encoder resolution [bits per turn]", [c for c in v["conditions"] if c.endswith("bits")],
-                   o["bits"], False),
-                  ("velocity noise sigma [m/s or rad/s]", [c for c in v["conditions"] if c.startswith("qd")],
-                   o["qd_noise"], True),
-                  ("exact: accelerometer noise sigma [m/s^2 or rad/s^2]", v["accel_conditions"],
-                   o["accel_noise"], True))
-        for col, (xlabel, conds, xs, logx) in enumerate(groups):
-            for i, (n, _, _) in enumerate(ALGS):
-                for key, ls, mk in (("fixed", "-", "o"), ("adaptive", "--", "s")):
-                    res = v[key]["results"][n]
-                    if conds[0] not in res:
-                        continue
-                    ys = [res[c]["rms_error"] for c in conds]
-                    acts = [max(res[c]["activity"]) if res[c]["activity"] else None for c in conds]
-                    lab = f"{n}, {'non-adaptive' if key == 'fixed' else 'adaptive'}"
-                    for axx, vals in ((ax[0, col], ys), (ax[1, col], acts)):
-                        pts = [(x, y) for x, y in zip(xs, vals) if y is not None]
-                        if pts:
-                            axx.plot(*zip(*pts), ls=ls, marker=mk, color=colors[i], label=lab)
-                    ideal = res["ideal"]
-                    if ideal["rms_error"] is not None:
-                        ax[0, col].axhline(ideal["rms_error"], color=colors[i], ls=ls, lw=0.6, alpha=0.5)
-            for r_, ylabel in ((0, "RMS |e|, last 10 s [m] or [rad]"),
-                               (1, "RMS input increment per step,\nlargest input [N] or [Nm]")):
-                a_ = ax[r_, col]
-                a_.set_yscale("log")
-                if logx:
-                    a_.set_xscale("log")
-                a_.set(xlabel=xlabel, ylabel=ylabel)
-                a_.grid(True, which="both", alpha=0.3)
-            ax[0, col].set_title(f"{exp.id}: tracking (thin lines: ideal sensors)", fontsize=9)
-            ax[1, col].set_title("input activity", fontsize=9)
-        ax[0, 0].legend(fontsize=7)
-        return _save(fig, path)
-    return Outcome(exp, v, rows, "measured", st, draw(_fig_path(out, exp)))
+
+def _draw_sensors(exp, v, o, path):
+    """The figure of the sensor study: tracking and input activity against each degradation."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    groups = (("encoder resolution [bits per turn]", [c for c in v["conditions"] if c.endswith("bits")],
+               o["bits"], False),
+              ("velocity noise sigma [m/s or rad/s]", [c for c in v["conditions"] if c.startswith("qd")],
+               o["qd_noise"], True),
+              ("exact: accelerometer noise sigma [m/s^2 or rad/s^2]", v["accel_conditions"],
+               o["accel_noise"], True))
+    for col, (xlabel, conds, xs, logx) in enumerate(groups):
+        for i, (n, _, _) in enumerate(ALGS):
+            for key, ls, mk in (("fixed", "-", "o"), ("adaptive", "--", "s")):
+                res = v[key]["results"][n]
+                if conds[0] not in res:
+                    continue
+                ys = [res[c]["rms_error"] for c in conds]
+                acts = [max(res[c]["activity"]) if res[c]["activity"] else None for c in conds]
+                lab = f"{n}, {'non-adaptive' if key == 'fixed' else 'adaptive'}"
+                for axx, vals in ((ax[0, col], ys), (ax[1, col], acts)):
+                    pts = [(x, y) for x, y in zip(xs, vals) if y is not None]
+                    if pts:
+                        axx.plot(*zip(*pts), ls=ls, marker=mk, color=colors[i], label=lab)
+                ideal = res["ideal"]
+                if ideal["rms_error"] is not None:
+                    ax[0, col].axhline(ideal["rms_error"], color=colors[i], ls=ls, lw=0.6, alpha=0.5)
+        for r_, ylabel in ((0, "RMS |e|, last 10 s [m] or [rad]"),
+                           (1, "RMS input increment per step,\nlargest input [N] or [Nm]")):
+            a_ = ax[r_, col]
+            a_.set_yscale("log")
+            if logx:
+                a_.set_xscale("log")
+            a_.set(xlabel=xlabel, ylabel=ylabel)
+            a_.grid(True, which="both", alpha=0.3)
+        ax[0, col].set_title(f"{exp.id}: tracking (thin lines: ideal sensors)", fontsize=9)
+        ax[1, col].set_title("input activity", fontsize=9)
+    ax[0, 0].legend(fontsize=7)
+    return _save(fig, path)
 
 
 def lqr_gains(exp, out, T=None):

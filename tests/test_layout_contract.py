@@ -186,3 +186,17 @@ def test_every_variant_declares_its_capabilities_from_the_one_registry():
             assert set(v["loops"]) == set(cap["modes"]), (name, v["loops"], cap["modes"])
             assert cap["takes_measurements"] == (cap["algorithm"] == "exact" and elastic
                                                  and cap["measurement"] == "plant")
+
+
+def test_no_function_longer_than_80_lines_and_no_class_longer_than_250():
+    import ast
+    long = []
+    for pkg in LAYERS:
+        for f in sorted((ROOT / pkg).glob("*.py")):
+            for node in ast.walk(ast.parse(f.read_text())):
+                n = getattr(node, "end_lineno", 0) - getattr(node, "lineno", 0) + 1
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and n > 80:
+                    long.append(f"{pkg}/{f.name}: def {node.name} ({n} lines)")
+                if isinstance(node, ast.ClassDef) and n > 250:
+                    long.append(f"{pkg}/{f.name}: class {node.name} ({n} lines)")
+    assert not long, long
