@@ -32,21 +32,18 @@ def _radius(lib, step, theta, x0, h):
     f = lib.function(step)
     th, x0 = np.frombuffer(theta), np.frombuffer(x0)
     nx, nz = x0.size, f.size1_in(2)
-
-    def F(t, v):
-        r = f(t, v[:nx], v[nx:], th, h)
-        return np.r_[np.array(r[0]).ravel(), np.array(r[3]).ravel()]
-
-    v = F(0.0, np.r_[x0, np.zeros(nz)])
+    r = f(0.0, x0, np.zeros(nz), th, h)
+    v = np.r_[np.array(r[0]).ravel(), np.array(r[3]).ravel()]
     if not np.all(np.isfinite(v)):
         return math.inf
-    J = np.empty((v.size, v.size))
-    for j in range(v.size):
-        d = 1e-6 * max(1.0, abs(v[j]))
-        vp, vm = v.copy(), v.copy()
-        vp[j] += d
-        vm[j] -= d
-        J[:, j] = (F(h, vp) - F(h, vm)) / (2 * d)
+    n = v.size
+    d = 1e-6 * np.maximum(1.0, np.abs(v))
+    V = np.tile(v[:, None], (1, 2 * n))               # columns: v + d_j e_j, then v - d_j e_j
+    V[np.arange(n), np.arange(n)] += d
+    V[np.arange(n), n + np.arange(n)] -= d
+    out = lib.mapped(step, 2 * n)(h, V[:nx], V[nx:] if nz else np.zeros((0, 2 * n)), th, h)
+    F = np.vstack([np.array(out[0]), np.array(out[3])]) if nz else np.array(out[0])
+    J = (F[:, :n] - F[:, n:]) / (2 * d)
     if not np.all(np.isfinite(J)):
         return math.inf
     return float(np.abs(np.linalg.eigvals(J)).max())
