@@ -222,6 +222,9 @@ def test_the_stability_estimate_of_a_known_loop():
 
         def function(self, name):
             return self.f
+
+        def mapped(self, name, n):
+            return self.f.map(n)
     lib = Lib(1000.0)
     assert not step_too_large(lib, "s", [0.0], [1.0], 2.7e-3)
     assert step_too_large(lib, "s", [0.0], [1.0], 2.9e-3)
