@@ -1,3 +1,10 @@
+{% macro start() %}
+  {{ P }}_default_params(&p); {{ P }}_plant_default_params(&pp);
+  {{ P }}_init(&p, &s, 1e-3, 0.0, q, qd);
+{% if exact %}
+  {{ P }}_plant_sense(&pp, &p, &s, 0.3, q, qd, qdd_l, q3_l);
+{% endif %}
+{% endmacro %}
 /* Timing driver of make bench for an exported controller {{ P }} (compiled with its folder). */
 #include <time.h>
 #include "controller.c"      /* its static packing helpers, to time the law at the same inputs */
@@ -14,14 +21,7 @@ double bench_step(long long reps) {
   {{ P }}_params p; {{ P }}_plant_params pp; {{ P }}_state s, s0;
   double q[{{ M }}_NQ] = {0}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[16] = {0}, q3_l[16] = {0}{% endif %}, t0;
   long long r;
-  {{ P }}_default_params(&p); {{ P }}_plant_default_params(&pp);
-  {{ P }}_init(&p, &s, 1e-3, 0.0, q, qd);
-{% if exact %}
-  {{ P }}_plant_sense(&pp, &p, &s, 0.3, q, qd, qdd_l, q3_l);
-{% else %}
-
-{% endif %}
-  s0 = s;
+{{ start() }}  s0 = s;
   t0 = now();
   for (r = 0; r < reps; ++r) {
     s = s0;
@@ -39,14 +39,7 @@ double bench_law(long long reps) {
   double t = 0.3, h = 1e-3, x[{{ nx }}], z[{{ nz1 }}] = {0}, meas[{{ nmeas1 }}] = {0}, th[{{ nth }}],
          q[{{ M }}_NQ] = {0}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU], y[{{ ny1 }}], zn[{{ nz1 }}], xc[{{ nxc1 }}], t0{% if exact %}, qdd_l[16] = {0}, q3_l[16] = {0}{% endif %};
   long long r;
-  {{ P }}_default_params(&p); {{ P }}_plant_default_params(&pp);
-  {{ P }}_init(&p, &s, 1e-3, 0.0, q, qd);
-{% if exact %}
-  {{ P }}_plant_sense(&pp, &p, &s, 0.3, q, qd, qdd_l, q3_l);
-{% else %}
-
-{% endif %}
-{% if exact %}
+{{ start() }}{% if exact %}
   { int i; for (i = 0; i < {{ nl }}; ++i) { meas[i] = qdd_l[i]; meas[{{ nl }} + i] = q3_l[i]; } }
 {% else %}
 
