@@ -452,22 +452,27 @@ def _chain_theta(lib, cfg):
 
 
 def plot_scaling(rows, path: Path):
+    """Operations, evaluation time and generation time of the exact adaptive controller of
+    planar chains of n elastic links (log-log)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     n = np.array([r["n"] for r in rows])
-    fig, ax = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
-    ax[0].loglog(n, [r["ops"] for r in rows], "o-", label="operations (ctrl)")
-    ax[0].loglog(n, rows[1]["ops"] * (n / 2.0) ** 3, "k:", label="n^3")
-    ax[1].loglog(n, [r["eval_ns"] for r in rows], "o-", label="ns per evaluation")
-    for key in ("derive_s", "codegen_s", "compile_s", "total_s"):
-        ax[2].loglog(n, [r[key] for r in rows], "o-", label=key)
-    for a, t in zip(ax, ("operation count", "evaluation time", "generation time [s]")):
-        a.set(xlabel="links n", title=t)
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4.3), constrained_layout=True)
+    ax[0].loglog(n, [r["ops"] for r in rows], "o-", label="controller operations")
+    ax[0].loglog(n, rows[1]["ops"] * (n / 2.0) ** 3, "k:", label="n^3 (through n = 2)")
+    ax[1].loglog(n, [r["eval_ns"] for r in rows], "o-", label="one controller evaluation")
+    for key, lab in (("derive_s", "derive (SymPy)"), ("codegen_s", "generate C (CasADi)"),
+                     ("compile_s", "compile (gcc)"), ("total_s", "total")):
+        ax[2].loglog(n, [r[key] for r in rows], "o-", label=lab)
+    for a, t, y in zip(ax, ("operation count", "evaluation time", "generation time"),
+                       ("CasADi operations", "time per evaluation [ns]", "time [s]")):
+        a.set(xlabel="elastic links n", ylabel=y, title=t)
         a.set_xticks(n, [str(k) for k in n])
         a.minorticks_off()
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=8)
+    fig.suptitle("Scaling of planar chains, all joints elastic, exact adaptive ACTCRC (make bench)")
     fig.savefig(path, dpi=90)
     plt.close(fig)
 

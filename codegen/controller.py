@@ -31,7 +31,7 @@ from .names import REGISTRY, algorithm as algorithm_of, variant_name
 from .program import Program
 from .regressor import Parameterization
 from .sources import source_of
-from .symbols import Symbols, _vec, ref_name  # noqa: F401 (ref_name: the naming of the references)
+from .symbols import Symbols, _vec, ref_name
 
 
 @dataclass

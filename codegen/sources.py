@@ -19,6 +19,7 @@ from .symbols import _vec
 
 class AccelerationSource:
     """The base: no memory, no parameters, no measured inputs."""
+    applies_input = False          # True: the law sees the clipped input (ideal sensors)
 
     def z_blocks(self, d) -> list:
         """Blocks of the memory z: (block, names, symbols)."""
@@ -121,7 +122,6 @@ class TwoPointDifferences(AccelerationSource):
     qd_l and qd_mr over the sample period h, optionally low-passed (theta ``lowpass``: tau_f),
     with a memory z of the previous sample. Held (``hold``), the differences are read from the
     memory: the variable-step mode's stages."""
-    applies_input = False
 
     def z_blocks(self, d):
         return [("qd_l_prev", [s.name for s in d.zq], d.zq),

@@ -124,7 +124,7 @@ def ed_r(run: Run, Lambda):
 def spring_torque(run: Run):
     """(N+1,) the first transmission's spring force on its motor, (K_k q)_motor, of the true
     plant (k (q_m - q_e) for the TR-robot) [Nm or N]."""
-    return metrics.spring_forces(run, get_library(run.plant)[0])[:, 0]
+    return metrics.spring_forces(run)[:, 0]
 
 
 def spring_label(run: Run) -> str:

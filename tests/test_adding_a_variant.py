@@ -11,7 +11,6 @@ from codegen import names, sources
 
 class ZeroAcceleration(sources.AccelerationSource):
     """Toy: qdd_l = 0, qdd_mr = 0; no memory, no measured inputs."""
-    applies_input = False
 
     def link_accelerations(self, d, prog, c, measured, hold):
         prog.assign(c["qdd_l"], [0] * len(c["qdd_l"]))
