@@ -132,7 +132,7 @@ def cmd_gains(args):
 def cmd_export(args):
     from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
-               out=args.out, config_dir=args.config_dir)
+               out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
@@ -215,6 +215,8 @@ def _more_commands(sub):
     ekind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
     ex.add_argument("--estimate", nargs="+", help="physical parameters to estimate instead of the default")
     ex.add_argument("--out", help="folder to write (default exports/<plant>_<variant>)")
+    ex.add_argument("--no-remedies", action="store_true",
+                    help="the plain law: no projection box, freezing or low-pass fields")
     ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
     sh.add_argument("plant")

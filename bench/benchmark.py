@@ -27,6 +27,7 @@ from runtime import initial_state, prepare, simulate
 from runtime.library import get_library
 from runtime.prepare import plain_law
 
+PLAIN_OPS = {"exact": 545, "approximated": 260}   # the adaptive laws' operations before the remedies
 NS_PER_OP = 0.45                       # casadi-notes.md: generated C on this kind of machine
 OPT_LEVELS = {"-O0": ["-O0"], "-O1": ["-O1"], "-O2": ["-O2"], "-O3 -march=native": ["-O3", "-march=native"]}
 _dbl = ctypes.POINTER(ctypes.c_double)
@@ -250,6 +251,26 @@ def bench_runs(work, quick):
     return rows
 
 
+def bench_remedies(work, quick):
+    """The remedies' cost: the 60 s adaptive run of the flexible TR-robot and its controller's
+    operations, plain (no projection, freezing or low-pass generated) against the variant
+    generated with them, switched off; interleaved in one run."""
+    T = 2.0 if quick else 60.0
+    rows = []
+    for alg in ("exact", "approximated"):
+        var = f"{alg}_adaptive"
+        libs = {k: get_library("flexible_tr", remedies=k == "remedies")[0] for k in ("plain", "remedies")}
+        cases = {k: (lambda a=alg, r=k == "remedies": _time(lambda: simulate("flexible_tr", a, True, T=T,
+                                                                          remedies=r)))
+                 for k in libs}
+        med = _interleaved(cases, 3 if quick else 9)
+        ops = {k: {f: lib.meta["variants"][var]["n_instructions"][f"{f}_{var}"] for f in ("ctrl", "step")}
+               for k, lib in libs.items()}
+        rows.append({"algorithm": alg, "T": T, "plain_s": med["plain"], "remedies_s": med["remedies"],
+                     "ops": ops, "meets": ops["plain"]["ctrl"] <= 1.05 * PLAIN_OPS[alg]})
+    return rows
+
+
 def bench_figure(work, quick):
     """Seconds to draw and save the figure of one run (the CLI's per-run PNG), after a warm-up
     (matplotlib's import and font cache excluded): a 60 s adaptive run of the flexible TR-robot."""
@@ -444,11 +465,12 @@ def bench_scaling(work, quick):
 
 def _chain_theta(lib, cfg):
     meta, p, g = lib.meta, cfg["parameters"], cfg["gains"]["adaptive"]
-    return lib.variants["exact_adaptive"].signature.theta.pack({
+    layout = lib.variants["exact_adaptive"].signature.theta
+    return layout.pack({
         "ctrl": p, "plant": p, "vary_amp": [0.0] * len(meta["varying"]),
         "vary_omega": [0.0] * len(meta["varying"]), "Lambda": g["Lambda"], "kappa": g["kappa"],
         "Gamma": g["Gamma"], "traj": cfg["trajectory"], "umax": {u: 1e300 for u in meta["inputs"]},
-        **plain_law(meta)})
+        **plain_law(meta, layout)})
 
 
 def plot_scaling(rows, path: Path):
@@ -490,6 +512,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["eval"] = bench_eval(work, quick)
         print("whole runs ...", flush=True)
         res["runs"] = bench_runs(work, quick)
+        print("remedies ...", flush=True)
+        res["remedies"] = bench_remedies(work, quick)
         print("deployed controllers ...", flush=True)
         res["deployed"] = bench_deployed(work, quick)
         print("integration modes and sensors ...", flush=True)
@@ -531,6 +555,23 @@ def _md_runs(res) -> list:
         L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['python_s']:.1f} | {1e3 * r['c_loop_s']:.1f} | "
                  f"{r['ratio']:.2f} | {_yes(r['meets'])} | {1e3 * r['c_loop_reused_s']:.1f} | "
                  f"{r['ratio_reused']:.2f} |")
+    return L
+
+
+def _md_remedies(res) -> list:
+    L = ["", "## What the remedies cost (adaptive, flexible TR-robot, h = 1 ms)", "",
+         "The plain variant has no projection, freezing or low-pass; the other is generated with "
+         "them and runs with them switched off (the same closed loop to the bit). `simulate()` of "
+         "the whole run, interleaved; CasADi operations of the controller and of one sampled step. "
+         "Target: the plain controller within 5 % of its operations before the remedies were added "
+         f"({PLAIN_OPS['exact']} exact, {PLAIN_OPS['approximated']} approximated).", "",
+         "| algorithm | simulated [s] | plain [ms] | with remedies [ms] | ratio | controller ops plain / with | "
+         "step ops plain / with | within 5 % |", "|---|---|---|---|---|---|---|---|"]
+    for r in res.get("remedies", []):
+        o = r["ops"]
+        L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['plain_s']:.1f} | {1e3 * r['remedies_s']:.1f} | "
+                 f"{r['remedies_s'] / r['plain_s']:.2f} | {o['plain']['ctrl']} / {o['remedies']['ctrl']} | "
+                 f"{o['plain']['step']} / {o['remedies']['step']} | {_yes(r['meets'])} |")
     return L
 
 
@@ -679,6 +720,7 @@ def markdown(res) -> str:
     L.append("\nOperations: CasADi's instruction count of the generated controller function "
              "(`Function.n_instructions`, assignments included).")
     L += _md_runs(res)
+    L += _md_remedies(res)
     L += _md_deployed(res)
     L += _md_modes(res)
     L += _md_figure(res)

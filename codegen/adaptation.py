@@ -1,5 +1,8 @@
 """The adaptive law (thesis 2.2, 3.4): p_hat' = Gamma W_r^T ed_r, with its remedies under
-saturation (projection onto a box of the estimates, freezing while an input is clipped)."""
+saturation (projection onto a box of the estimates, freezing while an input is clipped).
+
+The remedies are generated only for a variant that asks for them (``Variant.remedies``,
+a library built with them); the plain law carries none of their operations."""
 from __future__ import annotations
 
 import sympy as sp
@@ -9,7 +12,10 @@ from .program import Program
 
 
 class GradientAdaptation:
-    """The gradient law and its remedies (theta blocks Gamma, p_min, p_max, freeze)."""
+    """The gradient law (theta block Gamma) and, with ``self.v.remedies``, its remedies
+    (theta blocks p_min, p_max, freeze)."""
+
+    REMEDIES = ("projection", "freeze")
 
     def adaptation(self):
         """p_hat' = Gamma W_r^T ed_r (link rows only; the motor rows of W_r are zero)."""
@@ -42,29 +48,39 @@ class GradientAdaptation:
     def assign_rates(self, prog, clipped=sp.false):
         """p_hat' into ``prog``: the adaptation law's rate, zero where :meth:`_stop` holds.
         With the default infinite box and freeze = 0 it is the plain law's, to the bit."""
+        if not self.v.remedies:
+            prog.assign(self.pd, self.adaptation())
+            return
         prog.assign(self.praw, self.adaptation())
         prog.assign(self.pd, [sp.Piecewise((0, self._stop(i, r, clipped)), (r, True))
                               for i, r in enumerate(self.praw)])
 
     def assign_second_rates(self, prog, clipped=sp.false):
         """p_hat'': the law's time derivative, zero where :meth:`_stop` holds (after q3_lr)."""
+        if not self.v.remedies:
+            prog.derivative(self.pdd, self.adaptation())
+            return
         prog.derivative(self.prawd, self.adaptation())
         prog.assign(self.pdd, [sp.Piecewise((0, self._stop(i, r, clipped)), (rd, True))
                                for i, (r, rd) in enumerate(zip(self.praw, self.prawd))])
 
     def assign_applied_rates(self, prog):
         """The rate p_hat actually moves with: p_hat', zero while freezing and an input clips."""
+        if not self.v.remedies:
+            prog.assign(self.pda, self.pd)
+            return
         stop = sp.And(sp.StrictGreaterThan(self.freeze, 0), self.clipped())
         prog.assign(self.pda, [sp.Piecewise((0, stop), (r, True)) for r in self.pd])
 
     def projection(self) -> Program:
-        """x with the estimates clipped to their box [p_min, p_max] (after each integration step)."""
+        """x with the estimates clipped to their box [p_min, p_max] (after each integration step;
+        x itself without the remedies)."""
         prog = Program(rates=self.rates)
         prog.block_input("x", self.x_blocks())
         prog.block_input("theta", self.theta_blocks())
         out = []
         for blk, names, syms in self.x_blocks():
-            if blk == "p_hat":
+            if blk == "p_hat" and self.v.remedies:
                 syms = [sp.Min(sp.Max(p, lo), hi) for p, lo, hi in zip(self.p, self.pmin, self.pmax)]
             out.append((blk, names, syms))
         prog.block_output("x_proj", out)

@@ -36,44 +36,51 @@ LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compilin
 
 
 def derive_plant(cfg: dict, parameterization: str | None = None, unknown=None):
-    """(model, dynamics, parameterization) of a loaded config."""
+    """(model, dynamics, parameterization) of a loaded config (a URDF plant's: codegen.spatial_model)."""
+    from .spatial import is_spatial
+    if is_spatial(cfg["model"]):
+        from .spatial_model import derive_spatial
+        return derive_spatial(cfg, unknown)
     model = parse_model(cfg["name"], cfg["model"], where=cfg.get("path", cfg["name"]))
     dyn = derive(model)
     par = parameterize(dyn, parameterization or default_parameterization(cfg["model"]), unknown)
     return model, dyn, par
 
 
-def variants(model, par=None, measurement="plant"):
+def variants(model, par=None, measurement="plant", remedies=False):
     """Controller variants generated for a plant (no approximated k estimation).
 
-    ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model.
+    ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
+    ``remedies``: every variant with its remedies (projection, freezing, low-pass).
     """
     k_est = bool(par and par.stiffness_estimates)
-    out = [Variant(a, ad) for a in algorithms_for(model.elastic) for ad in (False, True)
+    out = [Variant(a, ad, remedies=remedies) for a in algorithms_for(model.elastic) for ad in (False, True)
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
-        out += [Variant("exact", ad, "model") for ad in (False, True)]
+        out += [Variant("exact", ad, "model", remedies) for ad in (False, True)]
     return out
 
 
 def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-          measurement="plant") -> Path:
+          measurement="plant", remedies=False) -> Path:
     """Generate and compile the library of ``plant`` if needed; returns its directory.
 
     ``estimate``: names of physical parameters to estimate instead of the plant's
-    default parameterization (for example ``["k"]``).
+    default parameterization (for example ``["k"]``); ``remedies``: the variants with their
+    remedies (a separate library; the plain one carries none).
     """
     return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate,
-                        measurement=measurement)
+                        measurement=measurement, remedies=remedies)
 
 
 def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
-                 measurement="plant") -> Path:
+                 measurement="plant", remedies=False) -> Path:
     """:func:`build` for a config already loaded (or made, as the benchmark chains are).
 
     ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
     """
-    dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement)
+    opts = library_options(cfg, estimate, only, measurement, remedies)
+    dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement, remedies)
     if is_valid(dest, fp):
         return dest
     same = same_content(dest.parent, fp)          # the same model under another file name
@@ -83,7 +90,7 @@ def build_config(cfg: dict, out_dir=None, log=None, estimate=None, only=None,
     remove_stale_temporaries(dest.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{os.getpid()}-{dest.name}-", dir=dest.parent))
     try:
-        _generate(cfg, tmp, fp, log or (lambda s: None), library_options(cfg, estimate, only, measurement))
+        _generate(cfg, tmp, fp, log or (lambda s: None), opts)
         _publishable(tmp)
         if dest.exists():          # stale or broken (hash matched, files did not), or a race
             if is_valid(dest, fp):
@@ -135,7 +142,8 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         steps += vsteps
         variable.append(vvar)
         meta_variants[vname] = {
-            "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement),
+            "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
+                                                                  d.v.remedy_names()),
             "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "loops": {**{("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
@@ -168,7 +176,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
 def _derive_variants(model, par, options) -> dict:
     """variant name -> (derivation, controller program, dynamics program)."""
     programs = {}
-    for v in variants(model, par, options.get("measurement", "plant")):
+    for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False)):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)
@@ -220,7 +228,7 @@ def _variant_functions(vname, d, cprog, dprog):
     if "WtW" in cprog.outputs:         # the regressor's excitation along a run (identifiability)
         extra.append(program_function(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"]))
     proj = program_function(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])
-    project = proj if d.v.adaptive else None
+    project = proj if d.v.adaptive and d.v.remedies else None
     steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False, project=project)]
     if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
         steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,

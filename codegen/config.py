@@ -6,9 +6,6 @@ and the numbers users edit: ``[parameters]``, ``[trajectory]``,
 """
 from __future__ import annotations
 
-import difflib
-import math
-import numbers
 import os
 import pickle
 import re
@@ -16,6 +13,7 @@ import tomllib
 from functools import lru_cache
 from pathlib import Path
 
+from .values import check_keys, is_real, number, suggest, vector  # noqa: F401 (re-exported: callers import them from here)
 from .errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent      # the source checkout (or site-packages)
@@ -49,57 +47,6 @@ _TRAJECTORY = {"parameters", "signed", "define", "desired"}
 _GAINS = {"Lambda", "kappa", "Gamma"}
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _SIM = {"h", "T"}
-
-
-def suggest(key, allowed) -> str:
-    """" (did you mean 'x'?)" for the closest of ``allowed``, or ''."""
-    close = difflib.get_close_matches(key, sorted(allowed), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
-
-
-def check_keys(table, allowed, where):
-    for key in table:
-        if key not in allowed:
-            raise ConfigError(f"{where}: unknown key '{key}'{suggest(key, allowed)}; "
-                              f"allowed: {sorted(allowed)}")
-
-
-def is_real(value) -> bool:
-    """A real number (Python or numpy integer or float), not a bool, a complex or a string
-    (numpy's bool_ is not a numbers.Real)."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def number(value, where, positive=False, nonnegative=False):
-    """A finite float from a config value, with the project's error otherwise."""
-    if not is_real(value):
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except (OverflowError, ValueError):
-        raise ConfigError(f"{where}: {value!r} is too large") from None
-    if not math.isfinite(v):
-        raise ConfigError(f"{where}: must be finite, got {v}")
-    if positive and v <= 0:
-        raise ConfigError(f"{where}: must be positive, got {v}")
-    if nonnegative and v < 0:
-        raise ConfigError(f"{where}: must not be negative, got {v}")
-    return v
-
-
-def vector(value, n, where, positive=False):
-    """A list of ``n`` finite floats (a single number stands for all ``n``)."""
-    if is_real(value):
-        value = [value] * n
-    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        value = value.tolist()           # numpy arrays
-    if isinstance(value, tuple):
-        value = list(value)
-    if not isinstance(value, list):
-        raise ConfigError(f"{where}: expected a list of {n} numbers, got {value!r}")
-    if len(value) != n:
-        raise ConfigError(f"{where}: expected {n} values, got {len(value)}")
-    return [number(v, f"{where}[{i}]", positive=positive) for i, v in enumerate(value)]
 
 
 def check_name(value, what: str) -> str:
@@ -155,7 +102,14 @@ def _load(path: str, mtime_ns: int, size: int) -> dict:
     model = cfg.get("model")
     if not isinstance(model, dict):
         raise ConfigError(f"{where}: missing [model] table")
-    check_keys(model, _MODEL, f"{where} [model]")
+    from . import spatial
+    if spatial.is_spatial(model):    # a URDF arm: its own keys, then the table they imply
+        cfg["name"] = path.stem
+        sp = spatial.check(cfg, path)
+        model.update(spatial.energy_table(sp, model))
+        cfg["parameters"] = {**{n: 0.0 for n in model["parameters"]}, **cfg.get("parameters", {})}
+    else:
+        check_keys(model, _MODEL, f"{where} [model]")
     for key in ("coordinates", "parameters", "inputs"):
         if key not in model:
             raise ConfigError(f"{where} [model]: missing key '{key}'")

@@ -12,9 +12,10 @@ accelerations and jerks from the true plant and ``p_hat' = Gamma W_r^T ed_r``.
 For a rigid plant (no transmissions) the same law is Slotine and Li's basic
 algorithm. The approximated algorithm replaces qdd_l and qdd_mr by two-point
 differences over the sample period h (optionally low-passed), with a memory
-z = [qd_l, qd_mr, started, filtered differences]. The adaptive law's rate can be
-projected onto a box of the estimates and frozen while an input is clipped (theta
-blocks p_min, p_max, freeze; inactive by default).
+z = [qd_l, qd_mr, started, filtered differences]. A variant with remedies
+(``Variant.remedies``) also projects the adaptive law's rate onto a box of the estimates
+and freezes it while an input is clipped (theta blocks p_min, p_max, freeze), and low-passes
+the differences (theta block lowpass); a plain variant carries none of them.
 """
 from __future__ import annotations
 
@@ -40,10 +41,17 @@ class Variant:
     algorithm: str      # "exact" or "approximated"
     adaptive: bool
     measurement: str = "plant"   # qdd_l, q3_l from the true plant, or "model" (from p_hat)
+    remedies: bool = False       # generate the adaptation's and the source's remedies
 
     @property
     def name(self):
         return variant_name(self.algorithm, self.adaptive, self.measurement)
+
+    def remedy_names(self) -> list[str]:
+        """The remedies this variant carries (theta blocks that switch them on), in order."""
+        if not self.remedies:
+            return []
+        return (list(GradientAdaptation.REMEDIES) if self.adaptive else []) + list(source_of(self).REMEDIES)
 
     @property
     def differences(self) -> bool:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import sympy as sp
 
+from . import opaque
 from .errors import ModelError
 from .program import Program
 
@@ -24,6 +25,7 @@ class Translator:
     def __init__(self, env):
         self.env = dict(env)
         self.memo = {}
+        self.calls = {}          # (opaque function, arguments) -> its CasADi result
 
     def __call__(self, e):
         hit = self.memo.get(e)
@@ -92,6 +94,9 @@ class Translator:
             ops = {sp.StrictGreaterThan: lambda x, y: x > y, sp.StrictLessThan: lambda x, y: x < y,
                    sp.GreaterThan: lambda x, y: x >= y, sp.LessThan: lambda x, y: x <= y}
             return ops[type(e)](self(e.lhs), self(e.rhs))
+        hit = opaque.entry(e)
+        if hit is not None:                          # a registered CasADi function, inlined
+            return self._opaque(e, *hit)
         if e.func is sp.atan2:
             return ca.atan2(self(e.args[0]), self(e.args[1]))
         if e.func is sp.Abs:
@@ -106,6 +111,15 @@ class Translator:
         if f is not None:
             return f(self(e.args[0]))
         raise NotImplementedError(f"cannot translate {e.func} to CasADi")
+
+    def _opaque(self, e, name, i, j):
+        """Entry (i, j) of a registered CasADi function at ``e``'s arguments (one call per
+        distinct argument list)."""
+        key = (name, e.args)
+        res = self.calls.get(key)
+        if res is None:
+            res = self.calls[key] = opaque.REGISTRY[name](ca.vertcat(*[self(a) for a in e.args]))
+        return res[i, j]
 
     def matrix(self, M):
         M = sp.Matrix(M)

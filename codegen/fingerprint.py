@@ -61,7 +61,7 @@ def default_parameterization(model_table) -> str:
     return "lumped" if model_table.get("lumped") else "physical"
 
 
-def library_options(cfg: dict, estimate=None, only=None, measurement="plant") -> dict:
+def library_options(cfg: dict, estimate=None, only=None, measurement="plant", remedies=False) -> dict:
     """Parameterization of a library: the plant's default, or physical with ``estimate``."""
     if estimate:
         opts = {"parameterization": "physical", "unknown": sorted(estimate)}
@@ -71,10 +71,13 @@ def library_options(cfg: dict, estimate=None, only=None, measurement="plant") ->
         opts["only"] = sorted(only)
     if measurement != "plant":
         opts["measurement"] = measurement
+    if remedies:
+        opts["remedies"] = True
     return opts
 
 
-def library_dir(cfg: dict, out_dir, estimate=None, only=None, measurement="plant") -> tuple[Path, str]:
+def library_dir(cfg: dict, out_dir, estimate=None, only=None, measurement="plant",
+                remedies=False) -> tuple[Path, str]:
     """(directory, fingerprint) of the library a loaded config needs.
 
     Every name that enters the path is checked first, so nothing outside ``out_dir`` is touched."""
@@ -85,10 +88,11 @@ def library_dir(cfg: dict, out_dir, estimate=None, only=None, measurement="plant
     if measurement not in ("plant", "model"):
         from .errors import ConfigError
         raise ConfigError(f"measurement must be 'plant' or 'model', got {measurement!r}")
-    options = library_options(cfg, estimate, only, measurement)
+    options = library_options(cfg, estimate, only, measurement, remedies)
     fp = fingerprint(cfg["model"], options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
     tag += "" if measurement == "plant" else f"-{measurement}"
+    tag += "-remedies" if remedies else ""
     return Path(out_dir) / f"{cfg['name']}{tag}-{fp[:16]}", fp
 
 

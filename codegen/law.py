@@ -40,7 +40,7 @@ class Law:
         q_r, qd_r, qdd_r = self._full_refs()
         P = self.par
         ed_r = qd_r - sp.Matrix(self.qd)
-        return P.H * qdd_r + P.C * qd_r + P.g + P.K * q_r + sp.diag(*self.kap) * ed_r
+        return P.rigid_rows(qd_r, qdd_r) + P.K * q_r + sp.diag(*self.kap) * ed_r
 
     def q_mr_formula(self, Y):
         """q_mr solved from the elastic-link rows of the law (column of expressions)."""
@@ -67,5 +67,4 @@ class Law:
         """H and n of the model that gives qdd_l and q3_l: the true plant, or the controller's."""
         if self.v.measurement == "plant":
             return self.plant_terms()
-        P = self.par
-        return P.H, P.C * sp.Matrix(self.qd) + P.g + P.K * sp.Matrix(self.q)
+        return self.par.H, self.par.model_n_vec()

@@ -31,6 +31,7 @@ class Blocks:
         b.append(("kappa", list(m.coordinates), self.kap))
         if self.v.adaptive:
             b.append(("Gamma", [s.name for s in P], self.Gam))
+        if self.v.adaptive and self.v.remedies:
             b.append(("p_min", [s.name for s in P], self.pmin))
             b.append(("p_max", [s.name for s in P], self.pmax))
             b.append(("freeze", ["freeze"], [self.freeze]))

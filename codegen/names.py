@@ -28,13 +28,15 @@ class Algorithm:
         """Whether the deployed controller reads measured qdd_l, q3_l (beside q, qd)."""
         return self.measured and elastic and measurement == "plant"
 
-    def capabilities(self, adaptive: bool, elastic: bool, measurement: str = "plant") -> dict:
-        """What a variant of this algorithm declares in meta.json (read by every consumer)."""
+    def capabilities(self, adaptive: bool, elastic: bool, measurement: str = "plant",
+                     remedies=()) -> dict:
+        """What a variant of this algorithm declares in meta.json (read by every consumer);
+        ``remedies``: the remedies it was generated with (projection, freeze, lowpass)."""
         modes = [m for m in self.modes if m != "deployed" or measurement == "plant"]
         return {"algorithm": self.name, "adaptive": bool(adaptive), "measurement": measurement,
                 "takes_measurements": self.takes_measurements(elastic, measurement),
                 "differences": self.differences, "modes": modes,
-                "deployable": measurement == "plant"}
+                "deployable": measurement == "plant", "remedies": list(remedies)}
 
 
 REGISTRY = {

@@ -45,6 +45,15 @@ class Parameterization:
         stiff = {s for tr in self.dyn.model.transmissions for s in tr.stiffness.free_symbols}
         return [s for s in self.p if s in stiff]
 
+    def rigid_rows(self, qd_r, qdd_r):
+        """H(q, p) qdd_r + C(q, qd, p) qd_r + g(q, p): the law's rigid-body part, one row per coordinate."""
+        return self.H * qdd_r + self.C * qd_r + self.g
+
+    def model_n_vec(self):
+        """n(q, qd, p) = C qd + g + K q of the controller's model."""
+        m = self.dyn.model
+        return self.C * m.deriv(1) + self.g + self.K * m.q
+
     def regressor(self, qd_r=None, qdd_r=None, q_r=None):
         """(W_r, Y_0): W_r is n x len(p), Y_0 the known part, both SymPy matrices."""
         if qd_r is None:

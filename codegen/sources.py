@@ -20,6 +20,7 @@ from .symbols import _vec
 class AccelerationSource:
     """The base: no memory, no parameters, no measured inputs."""
     applies_input = False          # True: the law sees the clipped input (ideal sensors)
+    REMEDIES = ()                  # what it generates only for a variant with remedies
 
     def z_blocks(self, d) -> list:
         """Blocks of the memory z: (block, names, symbols)."""
@@ -130,8 +131,10 @@ class TwoPointDifferences(AccelerationSource):
                 ("qdd_l_filt", [s.name for s in d.zqf], d.zqf),
                 ("qdd_mr_filt", [s.name for s in d.zmf], d.zmf)]
 
+    REMEDIES = ("lowpass",)
+
     def theta_blocks(self, d):
-        return [("lowpass", ["tau_f"], [d.tau_f])]
+        return [("lowpass", ["tau_f"], [d.tau_f])] if d.v.remedies else []
 
     def z_next(self, d):
         return {"qd_l_prev": [d.qd[i] for i in d.li], "qd_mr_prev": d.mr[1], "started": [1],
@@ -140,7 +143,10 @@ class TwoPointDifferences(AccelerationSource):
     @staticmethod
     def lowpass(d, raw, prev):
         """First-order low-pass of two-point differences: a raw + (1 - a) prev, a = h / (h + tau_f);
-        tau_f = 0 gives a = 1, the differences themselves (to the bit)."""
+        tau_f = 0 gives a = 1, the differences themselves (to the bit); without the remedies
+        the differences themselves."""
+        if not d.v.remedies:
+            return list(raw)
         a = d.lp_a
         return [a * r + (1 - a) * z for r, z in zip(raw, prev)]
 
@@ -150,7 +156,8 @@ class TwoPointDifferences(AccelerationSource):
             return
         qd_l = sp.Matrix([d.qd[i] for i in d.li])
         prog.assign(d.dq, d.started * (qd_l - sp.Matrix(d.zq)) / d.h)
-        prog.assign([d.lp_a], [d.h / (d.h + d.tau_f)])
+        if d.v.remedies:
+            prog.assign([d.lp_a], [d.h / (d.h + d.tau_f)])
         prog.assign(c["qdd_l"], self.lowpass(d, d.dq, d.zqf))
 
     def motor_reference(self, d, prog, c, q_mr, clip_s, measured, hold):

@@ -56,10 +56,13 @@ class Controller:
 
 
 def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_params=None,
-                    trajectory=None, config_dir=None, estimate=None, measurement="plant") -> Controller:
-    """Load (generating if needed) a compiled controller of ``plant`` (see :class:`RunSpec`)."""
+                    trajectory=None, config_dir=None, estimate=None, measurement="plant",
+                    remedies=False) -> Controller:
+    """Load (generating if needed) a compiled controller of ``plant`` (see :class:`RunSpec`;
+    ``remedies``: the variant generated with them, as ``actcrc export`` writes it)."""
     return Controller(prepare(RunSpec(plant, algorithm, adaptive, params, plant_params, gains,
-                                      trajectory, None, estimate, None, measurement, config_dir)))
+                                      trajectory, None, estimate, None, measurement, config_dir,
+                                      remedies=remedies)))
 
 
 def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
@@ -79,7 +82,9 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
             start = {**s.params, **s.cfg.get("estimate", {}).get("start", {})}
             p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
         blocks["p_hat"] = vector(np.ravel(p_hat0), sig.x["p_hat"].size, "p_hat0")
-        lo, hi = sig.theta.get(s.theta, "p_min"), sig.theta.get(s.theta, "p_max")
+        n_p = sig.x["p_hat"].size
+        lo, hi = ((sig.theta.get(s.theta, "p_min"), sig.theta.get(s.theta, "p_max")) if "p_min" in sig.theta
+                  else ([-np.inf] * n_p, [np.inf] * n_p))
         out = [n for n, p, a, b in zip(meta["p"], blocks["p_hat"], lo, hi) if not a <= p <= b]
         if out:
             raise ConfigError(f"p_hat0: the estimates of {out} start outside their projection box")

@@ -27,10 +27,13 @@ def _c(v: float) -> str:
     return repr(float(v))
 
 
-def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None) -> Path:
+def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True) -> Path:
     """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
-    of the working directory)."""
-    s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir))
+    of the working directory). ``remedies``: the controller carries the projection box,
+    freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
+    False: the plain law, without their operations or fields."""
+    s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
+                        remedies=remedies))
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "
@@ -121,5 +124,5 @@ def _write_generated(tmp: Path, s, P: str, M: str):
         "export/README.md", P=P, M=M, plant=s.cfg["name"], source=source, algorithm=s.spec.algorithm,
         plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
         adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
-        differences=s.variant.capabilities["differences"],
+        differences=s.variant.capabilities["differences"], remedies=bool(s.variant.capabilities["remedies"]),
         integrated_mr="q_mr" in sig.x, coords=meta["coordinates"], links=meta["links"]))

@@ -139,19 +139,21 @@ class Library:
 
 
 def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-                measurement="plant"):
-    """(library, config) of ``plant``; generates and compiles it first if missing or stale."""
+                measurement="plant", remedies=False):
+    """(library, config) of ``plant``; generates and compiles it first if missing or stale.
+    ``remedies``: the library whose variants carry projection, freezing and low-pass."""
     cfg = cfgmod.load(plant, config_dir)
-    return library_for(cfg, out_dir, log, estimate, measurement), cfg
+    return library_for(cfg, out_dir, log, estimate, measurement, remedies), cfg
 
 
 KEEP = 3          # libraries of one plant and options kept when a new one is built
 
 
-def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="plant") -> Library:
+def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="plant",
+                remedies=False) -> Library:
     """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
-    dest, fp = library_dir(cfg, out, estimate, measurement=measurement)
+    dest, fp = library_dir(cfg, out, estimate, measurement=measurement, remedies=remedies)
     if not is_valid(dest, fp):
         dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
@@ -161,7 +163,8 @@ def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="p
         why = ("library damaged" if dest.exists() else
                "model, options or generator changed" if older else "no library yet")
         print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
-        dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement)
+        dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement,
+                            remedies=remedies)
         prune(out, stem, keep=KEEP)
     return _load(str(dest), fp)
 

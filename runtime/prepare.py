@@ -65,7 +65,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     cfg = cfgmod.load(spec.plant, spec.config_dir)
     precheck(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
-                      measurement=spec.measurement)
+                      measurement=spec.measurement, remedies=spec.guarded)
     meta = lib.meta
     var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
     names = meta["parameters"]
@@ -143,11 +143,12 @@ def precheck(spec: RunSpec, cfg: dict):
         raise ConfigError(f"projection: unknown estimate(s) {sorted(bad)}; estimates: {est}")
 
 
-def plain_law(meta: dict) -> dict:
-    """Theta blocks of an adaptive law's remedies set to the plain law: no box, no freezing
-    (for a theta packed by hand, as the benchmark's chains are)."""
+def plain_law(meta: dict, layout) -> dict:
+    """The remedies' theta blocks of ``layout`` set to the plain law: no box, no freezing, no
+    low-pass (for a theta packed by hand, as the benchmark's chains are; a plain variant has none)."""
     n = len(meta["p"])
-    return {"p_min": [-math.inf] * n, "p_max": [math.inf] * n, "freeze": [0.0]}
+    off = {"p_min": [-math.inf] * n, "p_max": [math.inf] * n, "freeze": [0.0], "lowpass": [0.0]}
+    return {b: v for b, v in off.items() if b in layout}
 
 
 def _box(spec: RunSpec, names) -> tuple[list, list]:

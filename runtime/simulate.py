@@ -47,7 +47,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              plant_params=None, p_hat0=None, saturation=None, trajectory=None, q0=None, qd0=None,
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
-             sensors=None, projection=None, freeze=False, lowpass=None, differences=None) -> Run:
+             sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
+             remedies=False) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
@@ -63,7 +64,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     raises :class:`SimulationError` naming time and signal; its ``.result`` is the run up to there.
     """
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
-                   estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass)
+                   estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass,
+                   remedies)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences)
     check_combination(spec, opts)

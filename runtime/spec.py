@@ -44,7 +44,9 @@ class RunSpec:
     "plant" (ideal) or "model" (qdd_l, q3_l from p_hat). Remedies of the adaptive law:
     ``projection``: {estimate: (low, high)}, a box the estimates stay in; ``freeze``: hold the
     estimates while an input is clipped. ``lowpass``: cut-off [Hz] of a first-order low-pass
-    on the approximated algorithm's two-point differences.
+    on the approximated algorithm's two-point differences. ``remedies``: run the variant
+    generated with the remedies even when none is switched on (as the export does); a run that
+    asks for one runs it anyway (:attr:`guarded`), and a run that asks for none the plain one.
     """
     plant: str
     algorithm: str = "exact"
@@ -61,6 +63,12 @@ class RunSpec:
     projection: dict | None = None
     freeze: bool = False
     lowpass: float | None = None
+    remedies: bool = False
+
+    @property
+    def guarded(self) -> bool:
+        """Whether the run needs the variant generated with its remedies."""
+        return bool(self.remedies or self.projection or self.freeze or self.lowpass is not None)
 
     def __post_init__(self):
         if not isinstance(self.plant, str) or not self.plant:
@@ -76,6 +84,7 @@ class RunSpec:
                     "projection"):
             _mapping(getattr(self, key), key)
         object.__setattr__(self, "freeze", _flag(self.freeze, "freeze"))
+        object.__setattr__(self, "remedies", _flag(self.remedies, "remedies"))
         if (self.projection or self.freeze) and not self.adaptive:
             raise ConfigError("projection and freeze are remedies of the adaptive law; the run is "
                               "not adaptive")

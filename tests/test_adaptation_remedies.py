@@ -54,6 +54,36 @@ def test_inactive_remedies_change_nothing_to_the_bit():
     assert np.array_equal(plain.x, wide.x) and np.array_equal(plain.u, wide.u)
 
 
+MODES = {"exact": ("sampled", "continuous", "deployed", "variable"),
+         "approximated": ("sampled", "deployed", "variable")}
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_a_run_without_remedies_does_not_pay_for_them(algorithm):
+    """Without projection, freezing or low-pass a run uses the plain variant: no remedy blocks
+    in theta, fewer operations, and the same closed loop to the bit as the variant generated
+    with the remedies switched off, in every mode."""
+    plain = prepare("flexible_tr", algorithm, True)
+    guarded = prepare("flexible_tr", algorithm, True, remedies=True)
+    assert plain.variant.capabilities["remedies"] == []
+    assert guarded.variant.capabilities["remedies"] == (
+        ["projection", "freeze"] + (["lowpass"] if algorithm == "approximated" else []))
+    for b in ("p_min", "p_max", "freeze", "lowpass"):
+        assert b not in plain.signature.theta
+    assert ("lowpass" in guarded.signature.theta) == (algorithm == "approximated")
+    ops = {k: plain.variant.n_instructions[k] for k in plain.variant.n_instructions}
+    more = {k: guarded.variant.n_instructions[k] for k in ops}
+    ctrl = f"ctrl_{algorithm}_adaptive"
+    assert ops[ctrl] < more[ctrl]
+    if algorithm == "exact":
+        assert ops[ctrl] <= 545 * 1.05     # the law's cost before the remedies were added
+    for mode in MODES[algorithm]:
+        kw = dict(rtol=1e-6) if mode == "variable" else {}
+        a = simulate("flexible_tr", algorithm, True, T=1.0, mode=mode, **kw)
+        b = simulate("flexible_tr", algorithm, True, T=1.0, mode=mode, remedies=True, **kw)
+        assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u), mode
+
+
 def test_projection_keeps_the_lyapunov_function_from_rising():
     """With the true p inside the box, projecting only removes energy: V never rises."""
     h = 1e-4

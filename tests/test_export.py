@@ -76,7 +76,7 @@ def _ptr(a):
 def test_the_exported_step_equals_evaluate_at_random_states(tmp_path, algorithm):
     d = export("flexible_tr", algorithm, True, out=tmp_path / "c")
     lib = _shared(d, tmp_path)
-    c = runtime.load_controller("flexible_tr", algorithm, True)
+    c = runtime.load_controller("flexible_tr", algorithm, True, remedies=True)
     s, sig = c.setup, c.signature
     dep, n_par, own, n_state = _layout(s)
     pre = s.lib.meta["variants"][s.name]["deployed"]["prefix"]
@@ -118,7 +118,8 @@ def _ideal_measurements(s, t, x, h):
     from codegen.controller import Derivation
     from codegen import config
     _, _, par = derive_plant(config.load("flexible_tr"))
-    v = next(v for v in variants(par.dyn.model, par) if v.name == s.name)
+    v = next(v for v in variants(par.dyn.model, par, remedies=bool(s.variant.capabilities["remedies"]))
+             if v.name == s.name)
     ref = Derivation(par, v).controller().evaluate({"t": [t], "x": x, "z": [], "theta": s.theta, "h": [h]})
     n = len(s.lib.meta["links"])
     return ref["meas"][:n].copy(), ref["meas"][n:].copy()
@@ -127,7 +128,7 @@ def _ideal_measurements(s, t, x, h):
 def test_two_instances_in_one_process_do_not_interfere_and_bad_input_leaves_the_state(tmp_path):
     d = export("flexible_tr", "approximated", True, out=tmp_path / "c")
     lib = _shared(d, tmp_path)
-    s = runtime.prepare("flexible_tr", "approximated", True)
+    s = runtime.prepare("flexible_tr", "approximated", True, remedies=True)
     dep, n_par, own, n_state = _layout(s)
     pre = s.lib.meta["variants"][s.name]["deployed"]["prefix"]
     init, step = getattr(lib, f"{pre}_init"), getattr(lib, f"{pre}_step")
@@ -217,7 +218,7 @@ def _names(s):
 def _built(tmp_path, algorithm, cflags="-std=c99 -O2 -Wall -Wextra -Werror -pedantic"):
     d = export("flexible_tr", algorithm, True, out=tmp_path / f"c_{algorithm}")
     subprocess.run(["make", "-s", f"CFLAGS={cflags}"], cwd=d, check=True, capture_output=True)
-    s = runtime.prepare("flexible_tr", algorithm, True)
+    s = runtime.prepare("flexible_tr", algorithm, True, remedies=True)
     P, M = _names(s)
     defs = [f"-DPFX={P}", f"-DMFX={M}"] + (["-DEXACT"] if algorithm == "exact" else [])
     return d, P, defs

@@ -106,7 +106,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, double t,
   if ({{ P }}_dctrl(arg, res, iw, w, 0)) return {{ M }}_NON_FINITE_RESULT;
 {% for b, n, off in own_blocks %}
   xn[{{ loop.index0 }}] = x[{{ off }}] + h * xc[{{ loop.index0 }}];
-{%- if b == "p_hat" %}
+{%- if b == "p_hat" and boxes %}
 
   if (xn[{{ loop.index0 }}] < p->p_min_{{ n[:-4] }}) xn[{{ loop.index0 }}] = p->p_min_{{ n[:-4] }}; else if (xn[{{ loop.index0 }}] > p->p_max_{{ n[:-4] }}) xn[{{ loop.index0 }}] = p->p_max_{{ n[:-4] }};
 {%- endif %}
@@ -143,7 +143,7 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, double h, double t0,
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
 {% for e in p_hat0 %}
-  if (!finite_bits(p->p_hat0_{{ e }}) || p->p_hat0_{{ e }} < p->p_min_{{ e }} || p->p_hat0_{{ e }} > p->p_max_{{ e }}) return {{ M }}_BAD_PARAMETER;
+  if (!finite_bits(p->p_hat0_{{ e }}){% if boxes %} || p->p_hat0_{{ e }} < p->p_min_{{ e }} || p->p_hat0_{{ e }} > p->p_max_{{ e }}{% endif %}) return {{ M }}_BAD_PARAMETER;
 {% else %}
 
 {% endfor %}

@@ -1,0 +1,192 @@
+"""The dynamics and parameterization of a URDF plant, for the controller derivation.
+
+The rotors, springs and inputs come from the energy path (codegen.lagrange on the table that
+codegen.spatial implies); the arm's rigid-body terms are the recursive CasADi ones
+(codegen.rnea), entering the SymPy programs as opaque entries (codegen.opaque). The inertial
+parameters of the arm are affine in the estimates p:
+
+    phi = phi_0 + A p      payload: phi_0 the URDF's, A the payload's place in its body;
+                           base:    phi_0 = 0, A selects the base columns (the dependent ones 0,
+                                    so W phi = W_base p_base); inertial: phi_0 = 0, A = identity.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from . import opaque, rnea, urdf
+from .lagrange import Dynamics, derive
+from .regressor import Parameterization
+from .spatial import check, plant_table
+
+
+@dataclass
+class Terms:
+    """The registered opaque functions of one arm and parameterization (names into
+    codegen.opaque.REGISTRY), and the affine map phi = phi0 + A p."""
+    tau: str
+    Y: str
+    H: str
+    C: str
+    g: str
+    bias: str
+    phi0: np.ndarray
+    A: np.ndarray
+    names: list
+    base: object = None
+
+
+def _terms(sp_plant, key: str) -> Terms:
+    arm, n = sp_plant.arm, len(sp_plant.arm.bodies)
+    F = rnea.functions(arm, sp_plant.gravity)
+    phi_urdf = rnea.phi_values(arm)
+    full = [f"{p}_{b.joint}" for b in arm.bodies for p in urdf.PHI]
+    base = None
+    if sp_plant.estimate == "payload":
+        k = arm.body_of(sp_plant.payload)
+        A = np.zeros((10 * n, 10))
+        A[10 * k:10 * k + 10] = urdf.transform_matrix(*arm.bodies[k].pose[sp_plant.payload])
+        phi0, names = phi_urdf, [f"payload_{p}" for p in urdf.PHI]
+    elif sp_plant.estimate == "base":
+        from .base_parameters import base_parameters
+        base = base_parameters(lambda *a: np.array(F["Y"](*a)), n, full)
+        A = np.zeros((10 * n, len(base.index)))
+        A[base.index, np.arange(len(base.index))] = 1.0
+        phi0, names = np.zeros(10 * n), base.names
+    else:
+        A, phi0, names = np.eye(10 * n), np.zeros(10 * n), full
+    m = A.shape[1]
+    q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
+    p = ca.SX.sym("p", m)
+    phi = ca.DM(phi0) + ca.DM(A) @ p
+    tau = rnea.passive_rnea(arm, q, qd, qd_r, qdd_r, phi, sp_plant.gravity)
+    tau0 = rnea.passive_rnea(arm, q, qd, qd_r, qdd_r, phi, [0.0, 0.0, 0.0])
+    zero = ca.SX.zeros(n, 1)
+    H = ca.substitute(ca.jacobian(tau0, qdd_r), ca.vertcat(qd, qd_r), ca.vertcat(zero, zero))
+    C = ca.jacobian(tau0, qd_r)
+    g = ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(zero, zero))
+    bias = ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(qd, zero))
+    Y = ca.jacobian(tau, p)
+    fns = {"tau": ([q, qd, qd_r, qdd_r, p], tau), "Y": ([q, qd, qd_r, qdd_r], Y), "H": ([q, p], H),
+           "C": ([q, qd, p], C), "g": ([q, p], g), "bias": ([q, qd, p], bias)}
+    reg = {}
+    for k, (ins, out) in fns.items():
+        x = ca.vertcat(*ins)
+        reg[k] = opaque.register(f"{key}_{k}", ca.Function(f"{key}_{k}", [x], [out]))
+    return Terms(**reg, phi0=phi0, A=A, names=names, base=base)
+
+
+@dataclass
+class SpatialDynamics(Dynamics):
+    """Dynamics whose link block is the recursive arm's (opaque entries), plus the rotors and
+    springs."""
+    bias: sp.Matrix = field(default=None)       # C qd + g + K q, full coordinates
+
+    def n_vec(self):
+        return self.bias
+
+
+@dataclass
+class SpatialParameterization(Parameterization):
+    """The controller's model of a URDF plant: rigid rows by the recursive Newton-Euler
+    algorithm in its passivity form, the regressor as its Jacobian in p."""
+    terms: Terms = field(default=None)
+    spatial: object = field(default=None)
+    rotors: sp.Matrix = field(default=None)      # the rotors' inertia J_m (the motor block)
+
+    def _link_args(self, q, qd, qd_r, qdd_r):
+        li = self.dyn.model.index(self.dyn.model.links)
+        return [q[i] for i in li] + [qd[i] for i in li] + [qd_r[i] for i in li] + [qdd_r[i] for i in li]
+
+    def _embed(self, link_col, motor_col):
+        li = self.dyn.model.index(self.dyn.model.links)
+        out = sp.Matrix(motor_col)
+        for k, i in enumerate(li):
+            out[i] = out[i] + link_col[k]
+        return out
+
+    def rigid_rows(self, qd_r, qdd_r):
+        m = self.dyn.model
+        tau = opaque.matrix(self.terms.tau, self._link_args(m.q, m.deriv(1), qd_r, qdd_r) + list(self.p))
+        return self._embed(tau, self.rotors * sp.Matrix(qdd_r))
+
+    def model_n_vec(self):
+        m = self.dyn.model
+        li = m.index(m.links)
+        bias = opaque.matrix(self.terms.bias, [m.q[i] for i in li] + [m.deriv(1)[i] for i in li] + list(self.p))
+        return self._embed(bias, self.K * m.q)
+
+    def _regressor(self, qd_r, qdd_r, q_r):
+        m = self.dyn.model
+        W_l = opaque.matrix(self.terms.Y, self._link_args(m.q, m.deriv(1), qd_r, qdd_r))
+        W = sp.zeros(len(m.coordinates), len(self.p))
+        for k, i in enumerate(m.index(m.links)):
+            W[i, :] = W_l[k, :]
+        Y = self.rigid_rows(qd_r, qdd_r)
+        return W, Y.xreplace({s: sp.Integer(0) for s in self.p})
+
+
+def derive_spatial(cfg: dict, unknown=None):
+    """(model, dynamics, parameterization) of a loaded URDF plant config."""
+    from .errors import ModelError
+    from .model import parse_model
+    if unknown:
+        raise ModelError(f"{cfg['name']}: a URDF plant estimates what its [model] estimate says "
+                         f"(payload, base or inertial), not named parameters")
+    sp_plant = check(cfg, Path(cfg["path"]), strict=False)
+    model = parse_model(cfg["name"], plant_table(cfg["model"]), where=cfg.get("path", cfg["name"]))
+    rot = derive(model)                 # rotors, springs, inputs; the arm's terms are added below
+    key = f"arm{len(opaque.REGISTRY)}"
+    T = _terms(sp_plant, key)
+    li = model.index(model.links)
+    ql, qdl = [model.q[i] for i in li], [model.deriv(1)[i] for i in li]
+    p_model = [sp.Symbol(n, real=True) for n in T.names]
+    if sp_plant.estimate == "payload":
+        p_model = [model.syms[n] for n in T.names]       # physical: the plant's own payload
+        p_plant, to_p = list(p_model), list(p_model)
+    else:                                                 # the URDF's numbers
+        phi = rnea.phi_values(sp_plant.arm)
+        p_plant = to_p = [sp.Float(float(v)) for v in (T.base.values(phi) if T.base is not None else phi)]
+
+    def full(link_block, motor):
+        out = sp.Matrix(motor)
+        for a, i in enumerate(li):
+            for b, j in enumerate(li):
+                out[i, j] = out[i, j] + link_block[a, b]
+        return out
+
+    H_l, C_l = opaque.matrix(T.H, ql + p_plant), opaque.matrix(T.C, ql + qdl + p_plant)
+    g_l = opaque.matrix(T.g, ql + p_plant)
+    n = len(model.coordinates)
+    g = sp.zeros(n, 1)
+    for a, i in enumerate(li):
+        g[i] = g_l[a]
+    bias_l = opaque.matrix(T.bias, ql + qdl + p_plant)
+    bias = rot.K * model.q
+    for a, i in enumerate(li):
+        bias[i] = bias[i] + bias_l[a]
+    dyn = SpatialDynamics(model, full(H_l, rot.H), full(C_l, rot.C), g, rot.K, rot.D, bias=bias)
+    H_m = full(opaque.matrix(T.H, ql + p_model), rot.H)
+    C_m = full(opaque.matrix(T.C, ql + qdl + p_model), rot.C)
+    g_m = sp.zeros(n, 1)
+    for a, i in enumerate(li):
+        g_m[i] = opaque.matrix(T.g, ql + p_model)[a]
+    known = [s for s in model.param_symbols() if s not in p_model]
+    par = SpatialParameterization(dyn, sp_plant.estimate, p_model, known, to_p, H_m, C_m, g_m, rot.K,
+                                  terms=T, spatial=sp_plant, rotors=rot.H)
+    return model, dyn, par
+
+
+def load(plant: str, config_dir=None):
+    """(the checked URDF plant, its config) of a plant name or TOML path."""
+    from .config import load as load_config
+    from .errors import ConfigError
+    from .spatial import is_spatial
+    cfg = load_config(plant, config_dir)
+    if not is_spatial(cfg["model"]):
+        raise ConfigError(f"{cfg['path']}: not a URDF plant (its [model] names no urdf)")
+    return check(cfg, Path(cfg["path"]), strict=False), cfg

@@ -1,0 +1,137 @@
+"""Rigid-body dynamics of a plant as a public API, numpy in and out (link-side coordinates):
+
+    d = runtime.dynamics("panda_elastic")
+    d.regressor(q, qd, qd_r, qdd_r) @ d.values == d.H(q) @ qdd_r + d.C(q, qd) @ qd_r + d.g(q)
+
+For a URDF plant the terms are the recursive ones (codegen.rnea, CasADi); for a TOML plant
+the Lagrange derivation's (codegen.lagrange, SymPy, translated to CasADi once). ``parameters``
+names the regressor's columns; a column ``known`` (value 1) holds what the estimated
+parameters do not explain (an affine parameterization).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from codegen.errors import ConfigError
+
+
+@dataclass
+class Dynamics:
+    """H(q) (n, n), C(q, qd) (n, n), g(q) (n,), regressor(q, qd, qd_r, qdd_r) (n, len(values)),
+    over the n link coordinates ``coordinates`` [rad or m]; ``parameters``, ``values`` (the
+    plant's); ``base``: the base parameters' report (URDF plants)."""
+    plant: str
+    coordinates: list[str]
+    parameters: list[str]
+    values: np.ndarray
+    _H: object = field(repr=False)
+    _C: object = field(repr=False)
+    _g: object = field(repr=False)
+    _W: object = field(repr=False)
+    base: str | None = None
+
+    def _vec(self, x, what):
+        a = np.asarray(x, float).ravel()
+        if a.size != len(self.coordinates):
+            raise ConfigError(f"{what}: expected {len(self.coordinates)} values "
+                              f"({', '.join(self.coordinates)}), got {a.size}")
+        return a
+
+    def H(self, q) -> np.ndarray:
+        return np.array(self._H(self._vec(q, "q")))
+
+    def C(self, q, qd) -> np.ndarray:
+        return np.array(self._C(self._vec(q, "q"), self._vec(qd, "qd")))
+
+    def g(self, q) -> np.ndarray:
+        return np.array(self._g(self._vec(q, "q"))).ravel()
+
+    def regressor(self, q, qd, qd_r, qdd_r) -> np.ndarray:
+        return np.array(self._W(self._vec(q, "q"), self._vec(qd, "qd"), self._vec(qd_r, "qd_r"),
+                                self._vec(qdd_r, "qdd_r")))
+
+
+def dynamics(plant: str, params: dict | None = None, config_dir=None) -> Dynamics:
+    """The dynamics of ``plant`` (a name or TOML path) at its parameters (``params`` override
+    the plant file's, TOML plants only)."""
+    from codegen import config as cfgmod
+    cfg = cfgmod.load(plant, config_dir)
+    from codegen.spatial import check, is_spatial
+    if is_spatial(cfg["model"]):
+        if params:
+            raise ConfigError("params: a URDF plant's inertial parameters come from its URDF")
+        return _spatial(check(cfg, Path(cfg["path"]), strict=False), cfg)
+    return _lagrange(cfg, params)
+
+
+def _spatial(sp, cfg) -> Dynamics:
+    import casadi as ca
+    from codegen import opaque
+    from codegen.spatial_model import _terms
+    T = _terms(sp, f"dyn{len(opaque.REGISTRY)}")
+    F = {k: opaque.REGISTRY[getattr(T, k)] for k in ("tau", "Y", "H", "C", "g")}
+    if sp.estimate == "payload":
+        p = np.array([float(cfg["parameters"][n]) for n in T.names])
+    else:
+        from codegen import rnea
+        phi = rnea.phi_values(sp.arm)
+        p = T.base.values(phi) if T.base is not None else phi
+    n = len(sp.joints)
+    q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
+    x = ca.vertcat(q, qd, qd_r, qdd_r)
+    W = F["Y"](x)
+    names, values = list(T.names), p
+    if sp.estimate == "payload":         # the arm's own terms: a known column
+        W = ca.horzcat(W, F["tau"](ca.vertcat(x, ca.DM.zeros(len(p)))))
+        names, values = names + ["known"], np.concatenate([p, [1.0]])
+    Wf = ca.Function("W", [q, qd, qd_r, qdd_r], [W], {"cse": True})
+    return Dynamics(sp.name, sp.joints, names, np.asarray(values, float),
+                    lambda q: F["H"](np.concatenate([q, p])),
+                    lambda q, qd: F["C"](np.concatenate([q, qd, p])),
+                    lambda q: F["g"](np.concatenate([q, p])), Wf, T.base.report() if T.base else None)
+
+
+def _lagrange(cfg, params) -> Dynamics:
+    import casadi as ca
+    import sympy as sp
+    from codegen.build import derive_plant
+    from codegen.config import validate_parameters
+    from codegen.emit import Translator
+    model, dyn, par = derive_plant(cfg)
+    values = validate_parameters({**cfg.get("parameters", {}), **(params or {})}, model.parameters, "params",
+                                 signed=cfg["model"].get("signed", []))
+    li = model.index(model.links)
+    n = len(li)
+    q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
+    full = len(model.coordinates)
+    env = {s: ca.SX(float(values[s.name])) for s in model.param_symbols()}
+    zeros = [ca.SX(0)] * full
+    qs, qds = list(zeros), list(zeros)
+    for j, i in enumerate(li):
+        qs[i], qds[i] = q[j], qd[j]
+    env.update(zip(model.q, qs))
+    env.update(zip(model.deriv(1), qds))
+    R_qd, R_qdd, R_q = par.reference_symbols()
+    for j, i in enumerate(li):
+        env[R_qd[i]], env[R_qdd[i]] = qd_r[j], qdd_r[j]
+    for i in range(full):
+        if i not in li:
+            env[R_qd[i]] = env[R_qdd[i]] = env[R_q[i]] = ca.SX(0)
+    for j, i in enumerate(li):
+        env[R_q[i]] = q[j]
+    W, Y0 = par.regressor()
+    rows = lambda M, cols: ca.vertcat(*[ca.horzcat(*[tr(sp.sympify(M[i, k])) for k in cols]) for i in li])
+    p_vals = np.array([float(sp.sympify(e).xreplace({s: values[s.name] for s in model.param_symbols()}))
+                       for e in par.to_p])
+    # H, C, g at the plant's own parameters (the estimates take their values through to_p)
+    env.update({s: ca.SX(v) for s, v in zip(par.p, p_vals)})
+    tr = Translator(env)
+    H = ca.Function("H", [q], [rows(dyn.H, li)])
+    C = ca.Function("C", [q, qd], [rows(dyn.C, li)])
+    g = ca.Function("g", [q], [rows(dyn.g, [0])])
+    Wf = ca.Function("W", [q, qd, qd_r, qdd_r], [ca.horzcat(rows(W, range(W.shape[1])), rows(Y0, [0]))])
+    return Dynamics(cfg["name"], list(model.links), par.names + ["known"],
+                    np.concatenate([p_vals, [1.0]]), H, C, g, Wf)
