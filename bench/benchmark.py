@@ -72,12 +72,13 @@ class Driver:
         self.fn, self.step = fn, step
         src = bench_driver(meta["plant"], f, step)
         d = Path(tempfile.mkdtemp(dir=workdir))
-        for name in (f"{meta['plant']}.c", f"{meta['plant']}.h", meta["header"], "loops.c"):
+        csrc = meta["casadi_sources"]
+        for name in [*csrc, *(c[:-2] + ".h" for c in csrc), f"{meta['plant']}.h", meta["header"], "loops.c"]:
             shutil.copy(lib.dir / name, d / name)
         (d / "driver.c").write_text(src)
         t0 = time.perf_counter()
         subprocess.run(["gcc", *flags, "-fPIC", "-shared", "-fno-semantic-interposition", "-o",
-                        "bench.so", f"{meta['plant']}.c", "loops.c", "driver.c", "-lm"],
+                        "bench.so", *csrc, "loops.c", "driver.c", "-lm"],
                        cwd=d, check=True, capture_output=True)
         self.compile_s = time.perf_counter() - t0
         self.cdll = ctypes.CDLL(str(d / "bench.so"))

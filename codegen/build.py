@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 import subprocess
 import tempfile
 import time
@@ -19,7 +20,7 @@ import sympy as sp
 
 from . import config as cfgmod
 from .controller import Derivation, Variant
-from .csource import STATUS, loop_source, loops_header, loops_source, variable_source
+from .csource import STATUS, c_prefix, loop_source, loops_header, loops_source, render, variable_source
 from .deploy import DeployedVariant
 from .emit import Translator, program_function, rk4_step, stage_rhs
 from .errors import ToolchainError
@@ -134,11 +135,11 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
     deployed = _deployable(model, programs)
     timings["derive_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    funcs = _plant_functions(model, dyn, par)
+    groups = {"plant": _plant_functions(model, dyn, par)}     # one C file each, compiled in parallel
     steps, variable, meta_variants = [], [], {}
     for vname, (d, cprog, dprog) in programs.items():
         vfuncs, vsteps, vvar = _variant_functions(vname, d, cprog, dprog)
-        funcs += vfuncs
+        groups[vname] = vfuncs
         steps += vsteps
         variable.append(vvar)
         meta_variants[vname] = {
@@ -152,7 +153,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
             "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
                          "signature": _signature(deployed[vname].dprog)} if vname in deployed else None,
         }
-    sources = _write_sources(tmp, name, funcs, steps, variable, meta_variants, deployed)
+    sources = _write_sources(tmp, name, groups, steps, variable, meta_variants, deployed)
     timings["codegen_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     lib = _compile(tmp, name, sources)
@@ -167,6 +168,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         "inputs": list(model.inputs), "parameters": model.parameters, "units": model.units,
         "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
         "status": {k.lower(): v for k, v in STATUS.items()}, "header": f"{name}_loops.h",
+        "casadi_sources": [f"{name}_{g}.c" for g in groups],
     }
     LAST_TIMINGS.clear()
     LAST_TIMINGS.update(timings)
@@ -257,13 +259,18 @@ def _signature(prog) -> dict:
     return out
 
 
-def _write_sources(tmp: Path, name: str, funcs, steps, variable, meta_variants, deployed) -> list[str]:
-    """The CasADi C file and header, the loops, the layout header and the deployable C of
-    every variant (``deploy/<variant>/``) into ``tmp``; returns the C files to compile."""
-    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
-    for f in funcs:
-        cg.add(f)
-    cg.generate(str(tmp) + os.sep)
+def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_variants, deployed) -> list[str]:
+    """The CasADi C files (one per group: the plant's functions, each variant's) with their
+    headers and ``<name>.h`` including them all, the loops, the layout header and the
+    deployable C of every variant (``deploy/<variant>/``) into ``tmp``; returns the C files
+    to compile."""
+    for g, funcs in groups.items():
+        cg = ca.CodeGenerator(f"{name}_{g}.c", {"with_header": True})
+        for f in funcs:
+            cg.add(f)
+        cg.generate(str(tmp) + os.sep)
+    (tmp / f"{name}.h").write_text(render("casadi_all.h", plant=name, PREFIX=c_prefix(name),
+                                           headers=[f"{name}_{g}.h" for g in groups]))
     sigs = {v: {k: b for k, b in m["signature"].items() if k != "xdot"} for v, m in meta_variants.items()}
     loop_names = [s.name() for s in steps] + [v[3] for v in variable] + [f"deployed_{v}" for v in deployed]
     (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, loop_names))
@@ -271,7 +278,7 @@ def _write_sources(tmp: Path, name: str, funcs, steps, variable, meta_variants, 
     loops += [variable_source(rhs, rhsh, proj, step, step[len("stepv_"):], name)
               for rhs, rhsh, proj, step in variable]
     (tmp / "loops.c").write_text(loops_source(name, loops, bool(variable)))
-    sources = [f"{name}.c", "loops.c"]
+    sources = [f"{name}_{g}.c" for g in groups] + ["loops.c"]
     for vname, dv in deployed.items():
         folder = Path("deploy") / vname
         sources += [str(folder / f) for f in dv.write(tmp / folder)]
@@ -279,9 +286,22 @@ def _write_sources(tmp: Path, name: str, funcs, steps, variable, meta_variants, 
 
 
 def _compile(tmp: Path, name: str, sources) -> str:
+    """Compile every source to an object, as many at once as there are cores, then link the
+    shared library (the sources in the order given, so the result is the same each time)."""
     lib = f"lib{name}.so"
-    cmd = ["gcc", *CFLAGS, "-o", lib, *sources, "-lm"]
-    proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+    flags = [f for f in CFLAGS if f != "-shared"]
+    objs = [str(Path(src).with_suffix(".o")) for src in sources]
+    jobs = max(1, min(len(sources), os.cpu_count() or 1))
+    with ThreadPoolExecutor(jobs) as pool:          # largest first: the others fill the other cores
+        order = sorted(zip(sources, objs), key=lambda so: -(tmp / so[0]).stat().st_size)
+        done = list(pool.map(lambda so: (so[0], subprocess.run(["gcc", *flags, "-c", "-o", so[1], so[0]], cwd=tmp,
+                                                                 capture_output=True, text=True)), order))
+    for src, proc in done:
+        if proc.returncode != 0:
+            raise ToolchainError(f"compiling the generated code of '{name}' failed ({src}):\n{proc.stderr[-2000:]}")
+    proc = subprocess.run(["gcc", *CFLAGS, "-o", lib, *objs, "-lm"], cwd=tmp, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise ToolchainError(f"compiling the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
+        raise ToolchainError(f"linking the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
+    for obj in objs:
+        (tmp / obj).unlink()
     return lib

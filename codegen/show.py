@@ -1,6 +1,7 @@
 """Print a plant's derived matrices, plain or as LaTeX."""
 from __future__ import annotations
 
+import numpy as np
 import sympy as sp
 
 from . import config as cfgmod
@@ -20,6 +21,9 @@ def _latex_names(model):
 def show(plant: str, latex: bool = False, parameterization=None, config_dir=None) -> str:
     """Text (or LaTeX) of H, C, g, K_k, D and W_r (with its known part Y_0)."""
     cfg = cfgmod.load(plant, config_dir)
+    from .spatial import is_spatial
+    if is_spatial(cfg["model"]):
+        return show_spatial(cfg)
     model, dyn, par = derive_plant(cfg, parameterization)
     W, Y0 = par.regressor()
     items = [("H", dyn.H), ("C", dyn.C), ("g", dyn.g), ("K_k", dyn.K), ("D", dyn.D),
@@ -33,3 +37,23 @@ def show(plant: str, latex: bool = False, parameterization=None, config_dir=None
         else:
             parts.append(f"{title} =\n{sp.pretty(M, use_unicode=False)}")
     return "\n\n".join(parts)
+
+
+def show_spatial(cfg: dict) -> str:
+    """A URDF plant: its chain, what is elastic, what is estimated (and, for the base
+    parameters, what was regrouped into what); its H, C, g are recursive, not printed."""
+    from .spatial_model import derive_spatial
+    model, dyn, par = derive_spatial(cfg)
+    sp_plant, T = par.spatial, par.terms
+    lines = [f"plant {cfg['name']}: URDF {sp_plant.arm.path}",
+             f"  joints (base to tip): {', '.join(sp_plant.joints)}",
+             f"  elastic: {', '.join(sp_plant.elastic) or 'none'}; gravity {sp_plant.gravity.tolist()} m/s^2",
+             f"  q = [{', '.join(model.coordinates)}]", f"  u = [{', '.join(model.inputs)}]"]
+    for b in sp_plant.arm.bodies:
+        lines.append(f"  body of {b.joint} ({b.kind}, axis {np.round(b.axis, 6).tolist()}): "
+                     f"m = {b.phi[0]:.6g} kg, links {', '.join(b.links)}")
+    lines.append(f"H, C, g: recursive Newton-Euler (passivity form) in CasADi; estimates p = "
+                 f"[{', '.join(par.names)}] ({par.kind})")
+    if T.base is not None:
+        lines.append(T.base.report())
+    return "\n".join(lines)

@@ -1095,10 +1095,104 @@ def model_based(exp, out, T=None):
                                                          exp, out))
 
 
+def _rigid_law_on_elastic(rigid: str, elastic: str, T: float, h: float = 1e-3) -> dict:
+    """The rigid arm's adaptive Slotine-Li law (plant ``rigid``) on the elastic arm ``elastic``:
+    its torques are the elastic arm's motor inputs, its q, qd the elastic arm's links; sampled
+    at h, RK4 with the input held (the thesis's setting). Returns t, link error, the payload
+    mass estimate and where the run stopped being finite."""
+    import casadi as ca
+    el, rg = prepare(elastic, "exact", False), prepare(rigid, "exact", True)
+    ctrl, drg = rg.lib.function(f"ctrl_{rg.name}"), rg.lib.function(f"dyn_{rg.name}")
+    dela = el.lib.function(f"dyn_{el.name}")
+    es, rs = el.signature, rg.signature
+    n, nl = es.x["q"].size, rs.x["q"].size
+    links = [el.lib.meta["coordinates"].index(c) for c in el.lib.meta["links"]]
+    own = slice(rs.x["p_hat"].slice.start, rs.x.size)        # p_hat, q_lr: the law's own states
+    X = ca.MX.sym("X", 2 * n + (own.stop - own.start))
+    t = ca.MX.sym("t")
+
+    def law_state(XX):
+        return ca.vertcat(*[XX[i] for i in links], *[XX[n + i] for i in links], XX[2 * n:])
+    u = ctrl(t, law_state(X), ca.MX(0, 1), rg.theta, h)[0]
+
+    def f(tt, XX):
+        xp = dela(tt, ca.vertcat(XX[:2 * n], ca.MX.zeros(es.x["q_lr"].size)), u, el.theta)[:2 * n]
+        return ca.vertcat(xp, drg(tt, law_state(XX), u, rg.theta)[own])
+    k1 = f(t, X)
+    k2 = f(t + h / 2, X + h / 2 * k1)
+    k3 = f(t + h / 2, X + h / 2 * k2)
+    k4 = f(t + h, X + h * k3)
+    N = int(round(T / h))
+    sim = ca.Function("step", [X, t], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)]).mapaccum("sim", N, [0], [0])
+    x0 = np.concatenate([np.zeros(2 * n), initial_state(rg)[own]])
+    xs = np.vstack([x0, np.array(sim(x0, np.arange(N) * h)).T])
+    tt = np.arange(N + 1) * h
+    des = np.array(rg.lib.function("desired").map(N + 1)(tt.reshape(1, -1), [rg.params[k] for k in rg.lib.meta["parameters"]],
+                                                           [rg.trajectory[k] for k in rg.lib.meta["trajectory"]])[0]).T
+    e = des - xs[:, links]
+    bad = ~np.all(np.isfinite(xs), axis=1) | (np.abs(xs).max(axis=1) > 1e6)
+    stop = int(np.argmax(bad)) if bad.any() else None
+    m_hat = xs[:, 2 * n + rs.x["p_hat"].names.index("payload_m_hat")]
+    if stop is not None:
+        e[stop:], m_hat = np.nan, np.where(np.arange(N + 1) >= stop, np.nan, m_hat)
+    return {"t": tt, "e": e, "m_hat": m_hat, "diverged_at": None if stop is None else float(tt[stop])}
+
+
+def arm_payload(exp, out, T=None):
+    """The elastic arm with an unknown payload: the two ACTCRC algorithms against the rigid
+    Slotine-Li law on the same arm; payload mass estimates and tracking errors."""
+    T = T or exp.T
+    runs = run_all(exp, T)
+    sl = _rigid_law_on_elastic(exp.options["rigid"], exp.plant, T)
+    true_m = next(iter(runs.values())).p_true[0]
+    v, rows = {"true_mass": float(true_m)}, []
+    for label, r in runs.items():
+        key = r.algorithm
+        v[f"steady_{key}"], v[f"m_hat_{key}"] = steady(r, last=min(2.0, T / 2)), float(r.p_hat[-1, 0])
+        rows += [(f"{label}: max |q_ld - q_l|, last {min(2.0, T / 2):g} s [rad]", f"{v[f'steady_{key}']:.2e}"),
+                 (f"{label}: payload mass estimate at T [kg]", f"{v[f'm_hat_{key}']:.4f}")]
+    tail = sl["t"] >= sl["t"][-1] - min(2.0, T / 2)
+    v["steady_rigid"] = float(np.nanmax(np.abs(sl["e"][tail]))) if sl["diverged_at"] is None else float("inf")
+    v["rigid_diverged_at"] = sl["diverged_at"]
+    rows.append(("rigid Slotine-Li law on the elastic arm",
+                 f"diverges at t = {sl['diverged_at']:.3f} s" if sl["diverged_at"] is not None else
+                 f"max |e| last 2 s {v['steady_rigid']:.2e} rad, m_hat(T) = {sl['m_hat'][-1]:.4f} kg"))
+    ok = all(v[f"steady_{a}"] < 1e-2 and abs(v[f"m_hat_{a}"] - true_m) < 0.1 * true_m for a in ("exact", "approximated"))
+    st = (f"Both ACTCRC algorithms track (steady errors {v['steady_exact']:.1e} and {v['steady_approximated']:.1e} rad) "
+          f"and estimate the {true_m:g} kg payload ({v['m_hat_exact']:.3f} and {v['m_hat_approximated']:.3f} kg); "
+          + (f"the rigid law diverges at t = {sl['diverged_at']:.3f} s." if sl["diverged_at"] is not None else
+             f"the rigid law keeps an error of {v['steady_rigid']:.1e} rad."))
+    return Outcome(exp, v, rows, "measured" if ok else "disagrees", st,
+                   _draw_arm(exp, runs, sl, true_m, _fig_path(out, exp)))
+
+
+def _draw_arm(exp, runs, sl, true_m, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    for (label, r), ls in zip(runs.items(), ("-", "--")):
+        ax[0].plot(r.t, r.p_hat[:, 0], ls=ls, label=label)
+        ax[1].semilogy(r.t, np.abs(r.link_error).max(axis=1), ls=ls, label=label)
+    gone = "" if sl["diverged_at"] is None else f" (diverges at t = {sl['diverged_at']:.2f} s)"
+    ax[0].plot(sl["t"], sl["m_hat"], color="C2", label="rigid Slotine-Li law" + gone)
+    ax[1].semilogy(sl["t"], np.abs(sl["e"]).max(axis=1), color="C2", label="rigid Slotine-Li law" + gone)
+    ax[0].axhline(true_m, color="k", ls=":", lw=0.8, label=f"true payload mass ({true_m:g} kg)")
+    ax[0].set(ylabel="payload mass estimate [kg]", ylim=(-0.5 * true_m, 2.5 * true_m))
+    ax[1].set(ylabel="max over joints |q_ld - q_l| [rad]", xlabel="t [s]", ylim=(1e-6, 10.0))
+    if sl["diverged_at"] is not None:
+        for a in ax:
+            a.axvline(sl["diverged_at"], color="C2", ls=":", lw=0.8)
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+    return _save(fig, path)
+
 ANALYSES = {f.__name__: f for f in (model_based, 
     rigid_adaptive, mass_gamma, free_response, rigid_on_flexible, two_mass_ctcrc, ctcrc, actcrc,
     lambda_influence, kappa_influence, soft_spring, varying_mass, saturation, stiffness_estimate,
-    exact_vs_approximated, tolerance_sweep, sensor_study, lqr_gains)}
+    exact_vs_approximated, tolerance_sweep, sensor_study, lqr_gains, arm_payload)}
 
 
 def run_experiment(exp: Experiment, out=Path("results") / "figures", T=None) -> Outcome:

@@ -28,7 +28,7 @@ def test_catalog_is_valid_and_complete():
     ids = [e.id for e in load_catalog()]
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
-                "extra-sensors"]:
+                "extra-sensors", "extra-panda"]:
         assert eid in ids
 
 
@@ -205,3 +205,12 @@ def test_4_5_smaller_gamma_does_not_rescue_the_saturated_adaptive_run(tmp_path_f
     v = outcome("4.5", tmp_path_factory)
     assert v["steady_gamma10"]["saturated"] > 1e-3
     assert v["steady_gamma10"]["unsaturated"] > 1e-4     # too slow within the run even unsaturated
+
+
+def test_extra_panda_both_actcrc_algorithms_track_and_estimate_the_payload(tmp_path_factory):
+    """The elastic Panda from its URDF (issue 19): measured, 20 s at 1 ms."""
+    v = outcome("extra-panda", tmp_path_factory)
+    for alg in ("exact", "approximated"):
+        assert v[f"steady_{alg}"] < 1e-3                     # measured 2.6e-4 rad
+        assert abs(v[f"m_hat_{alg}"] - v["true_mass"]) < 0.01 * v["true_mass"]     # measured 0.9989 kg
+    assert v["rigid_diverged_at"] is not None and v["rigid_diverged_at"] < 2.0     # measured 0.52 s

@@ -28,7 +28,8 @@ def test_generation_is_byte_identical_across_processes(tmp_path):
     assert da.name == db.name
     names = sorted(str(p.relative_to(da)) for p in da.rglob("*") if p.is_file())
     assert names == sorted(str(p.relative_to(db)) for p in db.rglob("*") if p.is_file())
-    assert {"flexible_tr.c", "flexible_tr.h", "loops.c", "meta.json", "libflexible_tr.so",
+    assert {"flexible_tr_plant.c", "flexible_tr_exact_adaptive.c", "flexible_tr.h", "loops.c", "meta.json",
+            "libflexible_tr.so", "deploy/exact_adaptive/single/controller.c",
             "deploy/exact_adaptive/controller.c"} <= set(names)
     for n in names:
         assert filecmp.cmp(da / n, db / n, shallow=False), n
