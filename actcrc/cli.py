@@ -132,7 +132,8 @@ def cmd_gains(args):
 def cmd_export(args):
     from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
-               out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies)
+               out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
+               precision=args.precision)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
@@ -215,6 +216,8 @@ def _more_commands(sub):
     ekind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
     ex.add_argument("--estimate", nargs="+", help="physical parameters to estimate instead of the default")
     ex.add_argument("--out", help="folder to write (default exports/<plant>_<variant>)")
+    ex.add_argument("--precision", default="double", metavar="{double,single}",
+                    help="the controller's floating-point type (default double; single: float throughout)")
     ex.add_argument("--no-remedies", action="store_true",
                     help="the plain law: no projection box, freezing or low-pass fields")
     ex.set_defaults(func=cmd_export)

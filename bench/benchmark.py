@@ -362,6 +362,60 @@ def bench_deployed(work, quick):
     return rows
 
 
+def _example_errors(d: Path, s, T: float):
+    """(max |q_ld - q_l| over the last 10 s, max relative estimate error at T) of ``./example``."""
+    out = subprocess.run(["./example", f"{T:g}", "1e-3"], cwd=d, check=True, capture_output=True, text=True).stdout
+    X = np.loadtxt(out.splitlines()[1:], delimiter=",")
+    meta, t = s.lib.meta, X[:, 0]
+    des = np.array(s.lib.function("desired").map(len(t))(
+        t.reshape(1, -1), [s.params[k] for k in meta["parameters"]],
+        [s.trajectory[k] for k in meta["trajectory"]])[0]).T
+    li = [meta["coordinates"].index(c) for c in meta["links"]]
+    e = float(np.abs(des - X[:, 1:][:, li])[t >= T - min(10.0, T / 2)].max())
+    p_hat = X[-1, 1:][s.signature.x["p_hat"].slice]
+    return e, float(np.abs(p_hat - s.p_true).max() / np.abs(s.p_true).max())
+
+
+def bench_targets(work, quick):
+    """The exported controllers on their targets: ``./example --bench`` (median and maximum
+    step) in double and single precision with their 60 s closed loops' errors, and the
+    Cortex-M4F / M7 builds (code size, stack of init and step) of every shipped plant's
+    adaptive controllers (quick: the flexible TR-robot only)."""
+    import re
+    from codegen.config import data_dir
+    from runtime.export import export
+    T = 4.0 if quick else 60.0
+    rows, arm = [], []
+    for alg in ("exact", "approximated"):
+        s = prepare("flexible_tr", alg, True)
+        for precision in ("double", "single"):
+            d = export("flexible_tr", alg, True, out=work / f"target_{alg}_{precision}", precision=precision)
+            subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
+            r = subprocess.run(["./example", "--bench", str(2000 if quick else 100_000)], cwd=d, check=True,
+                               capture_output=True, text=True).stdout
+            med, mx = (float(x) for x in re.search(r"median (\d+) ns, max (\d+) ns", r).groups())
+            e, p_err = _example_errors(d, s, T)
+            rows.append({"algorithm": alg, "precision": precision, "median_ns": med, "max_ns": mx,
+                         "steady": e, "p_err": p_err, "T": T})
+    plants = ["flexible_tr"] if quick else sorted(p.stem for p in (data_dir() / "plants").glob("*.toml"))
+    if shutil.which("arm-none-eabi-gcc"):
+        for plant in plants:
+            algs = ["exact", "approximated"] if prepare(plant, "exact", True).cfg["model"].get("transmissions") else ["exact"]
+            for alg in algs:
+                for precision in ("double", "single"):
+                    d = export(plant, alg, True, out=work / f"arm_{plant}_{alg}_{precision}", remedies=False,
+                               precision=precision)
+                    for cpu in ("cortex-m4", "cortex-m7"):
+                        out = subprocess.run(["make", "-s", cpu], cwd=d, check=True, capture_output=True,
+                                             text=True).stdout
+                        text, data = re.search(r"^\s*(\d+)\s+(\d+)\s+\d+\s+\d+\s+\w+\s+\(TOTALS\)", out, re.M).groups()
+                        st = dict(re.findall(r"stack of \w+_(init|step): (\d+) bytes", out))
+                        arm.append({"plant": plant, "algorithm": alg, "precision": precision, "cpu": cpu,
+                                    "text": int(text), "data": int(data), "stack_init": int(st["init"]),
+                                    "stack_step": int(st["step"])})
+    return {"example": rows, "arm": arm}
+
+
 def bench_sweep(work, quick):
     """A Monte Carlo sweep of the 10 s adaptive case on 1 and 2 local workers, against simulate()."""
     from dask.distributed import Client, LocalCluster
@@ -517,6 +571,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["remedies"] = bench_remedies(work, quick)
         print("deployed controllers ...", flush=True)
         res["deployed"] = bench_deployed(work, quick)
+        print("targets (example --bench, single precision, Cortex-M) ...", flush=True)
+        res["targets"] = bench_targets(work, quick)
         print("integration modes and sensors ...", flush=True)
         res["modes"] = bench_modes(work, quick)
         print("figures ...", flush=True)
@@ -591,6 +647,39 @@ def _md_deployed(res) -> list:
         L.append(f"| {r['algorithm']} | {r['step']:.0f} | {r['law']:.0f} | {r['step_over_law']:.2f} | "
                  f"{_yes(r['meets'])} | {r['sampled_ctrl']:.0f} | {1e3 * r['example_loop']:.1f} | "
                  f"{1e3 * r['runtime_sampled_loop']:.1f} | {1e3 * r['runtime_deployed']:.1f} |")
+    return L
+
+
+def _md_targets(res) -> list:
+    t = res.get("targets")
+    if not t:
+        return []
+    law = {r["algorithm"]: r["law"] for r in res.get("deployed", [])}
+    L = ["", "## The exported controller on its targets (flexible TR-robot, adaptive)", "",
+         "`./example --bench`: each call of `step` timed over the closed loop (1e5 samples at 1 ms; "
+         "host), beside the law inside it (`law`, the deployed section's). Steady error: max |q_ld - q_l| "
+         "over the last 10 s of the example's closed loop (float controller, double plant for the "
+         "single build); estimate error: max relative |p_hat - p| at T.", "",
+         "| algorithm | precision | step median [ns] | step max [ns] | law [ns] | steady error | estimate error |",
+         "|---|---|---|---|---|---|---|"]
+    for r in t["example"]:
+        L.append(f"| {r['algorithm']} | {r['precision']} | {r['median_ns']:.0f} | {r['max_ns']:.0f} | "
+                 f"{law.get(r['algorithm'], float('nan')):.0f} | {r['steady']:.2e} | {r['p_err']:.2e} |")
+    by = {(r["algorithm"], r["precision"]): r for r in t["example"]}
+    for alg in ("exact", "approximated"):
+        if (alg, "double") in by and (alg, "single") in by:
+            L.append(f"\nSingle precision, {alg}: steady error {by[alg, 'single']['steady'] / by[alg, 'double']['steady']:.3f} "
+                     "times the double build's.")
+    if t["arm"]:
+        L += ["", "### Cortex-M builds (`make cortex-m4`, `make cortex-m7` of the export; -O2 -mthumb)", "",
+              "Code and data of the controller library (`arm-none-eabi-size`), stack depth of init and step "
+              "summed along the call tree (`-fcallgraph-info=su`; libgcc's soft-float helpers and libm "
+              "counted 0). A Cortex-M4F has no double-precision FPU: its double build calls soft-float.", "",
+              "| plant | algorithm | precision | target | code [bytes] | data [bytes] | stack init [bytes] | stack step [bytes] |",
+              "|---|---|---|---|---|---|---|---|"]
+        for r in t["arm"]:
+            L.append(f"| {r['plant']} | {r['algorithm']} | {r['precision']} | {r['cpu']} | {r['text']} | {r['data']} | "
+                     f"{r['stack_init']} | {r['stack_step']} |")
     return L
 
 
@@ -723,6 +812,7 @@ def markdown(res) -> str:
     L += _md_runs(res)
     L += _md_remedies(res)
     L += _md_deployed(res)
+    L += _md_targets(res)
     L += _md_modes(res)
     L += _md_figure(res)
     L += _md_sweeps(res)

@@ -31,6 +31,15 @@ _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed cont
         "lowpass": "time constant of the low-pass on the differences [s] (0: none)"}
 
 
+# the libm functions CasADi's generated code may call, and their float parameters
+FLOAT_MATH = [(f, "float") for f in ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh",
+                                      "asinh", "acosh", "atanh", "exp", "expm1", "log", "log1p", "log10",
+                                      "sqrt", "cbrt", "fabs", "floor", "ceil", "erf", "erfc", "round",
+                                      "trunc")] + \
+    [(f, "float, float") for f in ("pow", "atan2", "fmin", "fmax", "fmod", "copysign", "hypot",
+                                   "remainder")]
+
+
 def field(block: str, name: str) -> str:
     """C field name of a parameter element: model parameters by name, the rest prefixed."""
     return name if block in ("ctrl", "model", "plant") else f"{block}_{name}"
@@ -97,24 +106,25 @@ class DeployedVariant:
         """(element name, offset in x) of the controller's own states."""
         return [(n, off) for _, n, off in self.own_state()]
 
-    def controller_h(self):
+    def controller_h(self, real="double"):
         d, m = self.d, self.d.m
         state = [(n, f"{b} (x[{off}] of the runtime's state)") for b, n, off in self.own_state()]
         state += [(n, "memory of the two-point differences" if n != "started" else
                    "0 before the first step, then 1") for n in self.memory()]
-        return render("deploy/controller.h", **self.common(),
+        return render("deploy/controller.h", **self.common(), real=real,
                       algorithm=d.v.algorithm, kind="adaptive" if d.v.adaptive else "non-adaptive",
                       coords=m.coordinates, links=d.L, inputs=list(m.inputs),
                       own_layout=[(b, n) for b, n, _ in self._blocks("x") if b not in ("q", "qd")],
                       param_fields=[(f, _doc(b, n)) for b, n, f in self.param_rows()],
                       state_fields=state, y_names=[n for _, names in self.sig["y"] for n in names])
 
-    def controller_c(self, dctrl):
+    def controller_c(self, dctrl, real="double"):
         d, m = self.d, self.d.m
         rows = self.param_rows()
         theta_rows = [r for r in rows if r[0] != "p_hat0"]
         y_off = {b: off for b, _, off in self._blocks("y")}
         return render("deploy/controller.c", **self.common(), casadi_header=f"{self.P}_ctrl_casadi.h",
+                      real=real, zero="0.0f" if real == "float" else "0.0",
                       nx=sum(len(n) for _, n in self.sig["x"]), nz=len(self.memory()),
                       nth=len(theta_rows), nmeas=2 * len(d.L) if self.exact else 0, nxc=len(self.own()),
                       theta_fields=[f for _, _, f in theta_rows], own=self.own(),
@@ -157,21 +167,37 @@ class DeployedVariant:
         return 2 * len(self.d.m.coordinates) + (2 * len(self.d.L) if self.exact else 0)
 
     def write(self, folder: Path) -> list[str]:
-        """Write the variant's deployable sources (and its loop) into ``folder``; returns the .c files."""
+        """Write the variant's deployable sources (and its loop) into ``folder``, and the
+        controller in single precision into ``folder/single`` (its CasADi code generated with
+        ``casadi_real`` float and without <math.h>, its sin, sqrt, ... standing for sinf,
+        sqrtf, ...: :data:`FLOAT_MATH`; the plant stays in double). Returns the .c files the
+        library compiles (the double ones)."""
         folder.mkdir(parents=True, exist_ok=True)
         ctrl_funcs, plant_funcs = self.functions()
         for name, funcs in ((f"{self.P}_ctrl_casadi", ctrl_funcs), (f"{self.P}_plant_casadi", plant_funcs)):
-            cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
-            for f in funcs:
-                cg.add(f)
-            cg.generate(str(folder) + os.sep)
-            src = folder / f"{name}.c"      # CasADi leaves work arguments unused (-Wextra): a pragma
-            src.write_text(render("deploy/casadi_pragma.c") + src.read_text())
+            _casadi_file(folder, name, funcs, render("deploy/casadi_pragma.c"))
         (folder / "controller.h").write_text(self.controller_h())
         (folder / "controller.c").write_text(self.controller_c(ctrl_funcs[0]))
+        single = folder / "single"
+        single.mkdir()
+        _casadi_file(single, f"{self.P}_ctrl_casadi", ctrl_funcs, render("deploy/casadi_float.c", functions=FLOAT_MATH),
+                     {"casadi_real": "float", "include_math": False})
+        (single / "controller.h").write_text(self.controller_h("float"))
+        (single / "controller.c").write_text(self.controller_c(ctrl_funcs[0], "float"))
         h, c = self.plant_sources(*plant_funcs)
         (folder / "plant.h").write_text(h)
         (folder / "plant.c").write_text(c)
         (folder / "deployed_loop.c").write_text(self.loop_c())
         return [f"{self.P}_ctrl_casadi.c", "controller.c", f"{self.P}_plant_casadi.c", "plant.c",
                 "deployed_loop.c"]
+
+
+def _casadi_file(folder: Path, name: str, funcs, head: str, opts=None):
+    """CasADi's C of ``funcs`` as ``folder/name.c`` (and its header), ``head`` (rendered from
+    a template) before it."""
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, **(opts or {})})
+    for f in funcs:
+        cg.add(f)
+    cg.generate(str(folder) + os.sep)
+    src = folder / f"{name}.c"      # CasADi leaves work arguments unused (-Wextra): a pragma
+    src.write_text(head + src.read_text())

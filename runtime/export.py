@@ -21,17 +21,25 @@ from .prepare import prepare
 from .spec import RunSpec
 
 
-def _c(v: float) -> str:
+PRECISIONS = ("double", "single")
+
+
+def _c(v: float, single: bool = False) -> str:
+    """A C literal of ``v``: double, or with ``single`` float (suffix f, HUGE_VALF)."""
     if math.isinf(v):
-        return "HUGE_VAL" if v > 0 else "-HUGE_VAL"
-    return repr(float(v))
+        return ("HUGE_VALF" if single else "HUGE_VAL") if v > 0 else ("-HUGE_VALF" if single else "-HUGE_VAL")
+    return repr(float(v)) + ("f" if single else "")
 
 
-def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True) -> Path:
+def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
+           precision="double") -> Path:
     """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
     of the working directory). ``remedies``: the controller carries the projection box,
     freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
-    False: the plain law, without their operations or fields."""
+    False: the plain law, without their operations or fields. ``precision``: "double", or
+    "single" (the controller computes in float; the example's plant stays in double)."""
+    if precision not in PRECISIONS:
+        raise ConfigError(f"precision must be 'single' or 'double', got {precision!r}")
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
                         remedies=remedies))
     dep = s.lib.meta["variants"][s.name].get("deployed")
@@ -47,10 +55,12 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-export-{os.getpid()}-", dir=dest.parent))
     try:
+        single = precision == "single"
         for f in sorted(src.iterdir()):
-            if f.name != "deployed_loop.c":
-                shutil.copy(f, tmp / f.name)
-        _write_generated(tmp, s, P, M)
+            if f.is_file() and f.name != "deployed_loop.c":
+                shutil.copy(src / "single" / f.name if single and (src / "single" / f.name).exists() else f,
+                            tmp / f.name)
+        _write_generated(tmp, s, P, M, single)
         written = sorted(f.name for f in tmp.iterdir())
         (tmp / MARKER).write_text(f"{P}\n" + "\n".join(written) + "\n")
         for f in tmp.iterdir():
@@ -70,6 +80,8 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     return dest
 
 
+CORTEX = {"cortex-m4": "-mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard -mthumb",
+          "cortex-m7": "-mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb"}
 MARKER = ".actcrc-export"          # in an exported folder: the controller's prefix, then its files
 
 
@@ -98,31 +110,34 @@ def _source(cfg: dict) -> str:
     return f"{path} (sha256 {file_sha256(path)[:16]})" if path else cfg["name"]
 
 
-def _write_generated(tmp: Path, s, P: str, M: str):
+def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
     from codegen.deploy import field      # no SymPy: the deploy module's naming helper only
     sig, meta = s.signature, s.lib.meta
     th = sig.theta.unpack(s.theta)
     dsig = s.lib.meta["variants"][s.name]["deployed"]["signature"]
     exact = s.variant.capabilities["takes_measurements"]
     source = _source(s.cfg)
-    params = [(field(b["block"], n), _c(v)) for b in dsig["theta"]
+    params = [(field(b["block"], n), _c(v, single)) for b in dsig["theta"]
               for n, v in zip(b["names"], th[b["block"]])]
     p_hat0 = sig.x.get(initial_state(s), "p_hat")
     if p_hat0 is not None:
-        params += [(f"p_hat0_{n}", _c(v)) for n, v in zip(meta["p"], p_hat0)]
+        params += [(f"p_hat0_{n}", _c(v, single)) for n, v in zip(meta["p"], p_hat0)]
     plant = [(field(blk, n), _c(v)) for blk in ("plant", "vary_amp", "vary_omega")
              for n, v in zip(sig.theta[blk].names, th[blk])]
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
                                            plant_params=plant))
     own = [(n, b.offset + i) for b in sig.x if b.name not in ("q", "qd") for i, n in enumerate(b.names)]
     (tmp / "example.c").write_text(render(
-        "export/example.c", P=P, M=M, exact=exact, nl=len(meta["links"]), nq=len(meta["coordinates"]),
+        "export/example.c", P=P, M=M, exact=exact, real="float" if single else "double", nl=len(meta["links"]), nq=len(meta["coordinates"]),
         nx=sig.x.size, own=own, header=["t"] + sig.x.names + sig.u.names))
     (tmp / "Makefile").write_text(render("export/Makefile", P=P))
+    (tmp / "stack.awk").write_text(render("export/stack.awk"))
     (tmp / "CMakeLists.txt").write_text(render("export/CMakeLists.txt", P=P))
+    for cpu, flags in CORTEX.items():
+        (tmp / f"toolchain-{cpu}.cmake").write_text(render("export/toolchain.cmake", cpu=cpu, flags=flags))
     (tmp / "README.md").write_text(render(
         "export/README.md", P=P, M=M, plant=s.cfg["name"], source=source, algorithm=s.spec.algorithm,
         plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
         adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
-        differences=s.variant.capabilities["differences"], remedies=bool(s.variant.capabilities["remedies"]),
+        differences=s.variant.capabilities["differences"], single=single, remedies=bool(s.variant.capabilities["remedies"]),
         integrated_mr="q_mr" in sig.x, coords=meta["coordinates"], links=meta["links"]))

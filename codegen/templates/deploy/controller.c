@@ -12,13 +12,13 @@
 #define NMEAS {{ nmeas }}
 #define NXC {{ nxc }}
 
-static void theta_of(const {{ P }}_params* p, double th[]) {
+static void theta_of(const {{ P }}_params* p, {{ real }} th[]) {
 {% for f in theta_fields %}
   th[{{ loop.index0 }}] = p->{{ f }};
 {% endfor %}
 }
 
-static void x_of(const {{ P }}_state* s, const double q[], const double qd[], double x[]) {
+static void x_of(const {{ P }}_state* s, const {{ real }} q[], const {{ real }} qd[], {{ real }} x[]) {
   int i;
   for (i = 0; i < {{ M }}_NQ; ++i) { x[i] = q[i]; x[{{ M }}_NQ + i] = qd[i]; }
 {% for n, off in own %}
@@ -28,21 +28,37 @@ static void x_of(const {{ P }}_state* s, const double q[], const double qd[], do
 
 /* Non-finite values are told by their bits, not by arithmetic (v - v, isfinite), which
    -ffast-math and -ffinite-math-only let the compiler assume away. */
-static uint64_t bits_of(double v) {
+{% if real == "float" %}
+static uint32_t bits_of(float v) {
+  uint32_t b;
+  memcpy(&b, &v, sizeof b);
+  return b;
+}
+
+static int finite_bits(float v) { return ((bits_of(v) >> 23) & 0xffu) != 0xffu; }
+
+static int nan_bits(float v) { return (bits_of(v) & 0x7fffffffu) > 0x7f800000u; }
+
+static int inf_bits(float v, int negative) {
+  return bits_of(v) == (negative ? 0xff800000u : 0x7f800000u);
+}
+{% else %}
+static uint64_t bits_of({{ real }} v) {
   uint64_t b;
   memcpy(&b, &v, sizeof b);
   return b;
 }
 
-static int finite_bits(double v) { return ((bits_of(v) >> 52) & 0x7ffu) != 0x7ffu; }
+static int finite_bits({{ real }} v) { return ((bits_of(v) >> 52) & 0x7ffu) != 0x7ffu; }
 
-static int nan_bits(double v) { return (bits_of(v) & 0x7fffffffffffffffULL) > 0x7ff0000000000000ULL; }
+static int nan_bits({{ real }} v) { return (bits_of(v) & 0x7fffffffffffffffULL) > 0x7ff0000000000000ULL; }
 
-static int inf_bits(double v, int negative) {
+static int inf_bits({{ real }} v, int negative) {
   return bits_of(v) == (negative ? 0xfff0000000000000ULL : 0x7ff0000000000000ULL);
 }
+{% endif %}
 
-static int all_finite(const double* v, int n) {
+static int all_finite(const {{ real }}* v, int n) {
   int i;
   for (i = 0; i < n; ++i)
     if (!finite_bits(v[i])) return 0;
@@ -52,7 +68,7 @@ static int all_finite(const double* v, int n) {
 int {{ P }}_check_params(const {{ P }}_params* p) {
 {% for b, f in param_rows %}
 {% set v = "p->" ~ f %}
-  if ({% if b in ("Lambda", "kappa", "Gamma") %}!finite_bits({{ v }}) || !({{ v }} > 0.0){% elif b == "umax" %}nan_bits({{ v }}) || !({{ v }} > 0.0){% elif b == "p_min" %}nan_bits({{ v }}) || inf_bits({{ v }}, 0){% elif b == "p_max" %}nan_bits({{ v }}) || inf_bits({{ v }}, 1){% elif b == "lowpass" %}!finite_bits({{ v }}) || {{ v }} < 0.0{% else %}!finite_bits({{ v }}){% endif %}) return {{ M }}_BAD_PARAMETER;
+  if ({% if b in ("Lambda", "kappa", "Gamma") %}!finite_bits({{ v }}) || !({{ v }} > {{ zero }}){% elif b == "umax" %}nan_bits({{ v }}) || !({{ v }} > {{ zero }}){% elif b == "p_min" %}nan_bits({{ v }}) || inf_bits({{ v }}, 0){% elif b == "p_max" %}nan_bits({{ v }}) || inf_bits({{ v }}, 1){% elif b == "lowpass" %}!finite_bits({{ v }}) || {{ v }} < {{ zero }}{% else %}!finite_bits({{ v }}){% endif %}) return {{ M }}_BAD_PARAMETER;
 {% endfor %}
 {% for e in boxes %}
   if (!(p->p_min_{{ e }} < p->p_max_{{ e }})) return {{ M }}_BAD_PARAMETER;
@@ -73,18 +89,18 @@ const char* {{ P }}_status_message(int status) {
   }
 }
 
-int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, double t,
-                const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ]{% if exact %},
-              const double qdd_l[{{ M }}_NL], const double q3_l[{{ M }}_NL]{% endif %},
-                double u[{{ M }}_NU], double y[]) {
+int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
+                const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+              const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
+                {{ real }} u[{{ M }}_NU], {{ real }} y[]) {
   const casadi_real* arg[{{ sz_arg }}];
   casadi_real* res[{{ sz_res }}];
   casadi_int iw[{{ sz_iw }}];
   casadi_real w[{{ sz_w }}];
-  double th[NTH], x[NX], z[NZ + 1], zn[NZ + 1], meas[NMEAS + 1], uu[{{ M }}_NU], yy[{{ M }}_NY + 1],
+  {{ real }} th[NTH], x[NX], z[NZ + 1], zn[NZ + 1], meas[NMEAS + 1], uu[{{ M }}_NU], yy[{{ M }}_NY + 1],
          xc[NXC + 1], xn[NXC + 1], h = s->h;
   int i, rc;
-  if (!finite_bits(h) || !(h > 0.0)) return {{ M }}_BAD_SAMPLE_PERIOD;
+  if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
   theta_of(p, th);
@@ -92,12 +108,12 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, double t,
 {% for n in memory %}
   z[{{ loop.index0 }}] = s->{{ n }};
 {% else %}
-  z[0] = 0.0;
+  z[0] = {{ zero }};
 {% endfor %}
 {% if exact %}
   for (i = 0; i < {{ nl }}; ++i) { meas[i] = qdd_l[i]; meas[{{ nl }} + i] = q3_l[i]; }
 {% else %}
-  meas[0] = 0.0;
+  meas[0] = {{ zero }};
 {% endif %}
   /* the measurements; the own states are finite (checked when committed) */
   if (!(finite_bits(t) && all_finite(q, {{ M }}_NQ) && all_finite(qd, {{ M }}_NQ){% if exact %} && all_finite(meas, {{ 2 * nl }}){% endif %})) return {{ M }}_NON_FINITE_INPUT;
@@ -115,7 +131,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, double t,
   if (!(all_finite(uu, {{ M }}_NU){% if memory %} && all_finite(zn, {{ memory | length }}){% endif %}{% if own %} && all_finite(xn, {{ own | length }}){% endif %})) return {{ M }}_NON_FINITE_RESULT;
   /* commit: the held input, clipped to the actuator limits, and the Euler step of the states */
   for (i = 0; i < {{ M }}_NU; ++i) {
-    double m = th[NTH - {{ M }}_NU + i];
+    {{ real }} m = th[NTH - {{ M }}_NU + i];
     u[i] = uu[i] > m ? m : (uu[i] < -m ? -m : uu[i]);
   }
   if (y) for (i = 0; i < {{ M }}_NY; ++i) y[i] = yy[i];
@@ -128,18 +144,18 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, double t,
   return {{ M }}_OK;
 }
 
-int {{ P }}_step(const {{ P }}_params* p, {{ P }}_state* s, double t,
-              const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ]{% if exact %},
-              const double qdd_l[{{ M }}_NL], const double q3_l[{{ M }}_NL]{% endif %},
-              double u[{{ M }}_NU]) {
+int {{ P }}_step(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+              const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
+              {{ real }} u[{{ M }}_NU]) {
   return {{ P }}_step_y(p, s, t, q, qd{{ ", qdd_l, q3_l" if exact else "" }}, u, NULL);
 }
 
-int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, double h, double t0,
-              const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ]) {
+int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ real }} t0,
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]) {
   {{ P }}_state n;
-  int i, rc;
-  if (!finite_bits(h) || !(h > 0.0)) return {{ M }}_BAD_SAMPLE_PERIOD;
+  int rc;
+  if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
 {% for e in p_hat0 %}
@@ -159,11 +175,11 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, double h, double t0,
 {% endif %}
 {% endfor %}
 {% for n in memory %}
-  n.{{ n }} = 0.0;
+  n.{{ n }} = {{ zero }};
 {% endfor %}
 {% if integrate_mr %}
   {   /* q_mr_alg does not depend on the measurements: zeros stand in */
-    double u0[{{ M }}_NU], y0[{{ M }}_NY + 1], zero[{{ M }}_NL + 1] = {0};
+    {{ real }} u0[{{ M }}_NU], y0[{{ M }}_NY + 1], zero[{{ M }}_NL + 1] = {0};
     int rc;
     {{ P }}_state tmp = n;
     rc = {{ P }}_step_y(p, &tmp, t0, q, qd{{ ", zero, zero" if exact else "" }}, u0, y0);
@@ -173,7 +189,6 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, double h, double t0,
 {% endfor %}
   }
 {% endif %}
-  (void)i;
   (void)rc;
   *s = n;
   return {{ M }}_OK;

@@ -46,15 +46,15 @@ enum {{ P }}_status {
 /* Parameters: change them at any time between steps, no regeneration needed. */
 typedef struct {
 {% for f, d in param_fields %}
-  double {{ f }};{{ " " * ([1, 22 - f|length]|max) }}/* {{ d }} */
+  {{ real }} {{ f }};{{ " " * ([1, 22 - f|length]|max) }}/* {{ d }} */
 {% endfor %}
 } {{ P }}_params;
 
 /* The controller's own states (layout of the runtime's x past q, qd: {% for b, names in own_layout %}{{ b }}: {{ names | join(", ") }}{{ "; " if not loop.last else "" }}{% endfor %}). */
 typedef struct {
-  double h;                     /* sample period [s], set by init */
+  {{ real }} h;                     /* sample period [s], set by init */
 {% for f, d in state_fields %}
-  double {{ f }};{{ " " * ([1, 22 - f|length]|max) }}/* {{ d }} */
+  {{ real }} {{ f }};{{ " " * ([1, 22 - f|length]|max) }}/* {{ d }} */
 {% endfor %}
 } {{ P }}_state;
 
@@ -63,23 +63,23 @@ void {{ P }}_default_params({{ P }}_params* p);
 
 /* Start from the first measurement at t0 [s]: estimates from p->p_hat0_*, integrated link
    references at the measured link positions, memory cleared. */
-int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, double h, double t0,
-              const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ]);
+int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ real }} t0,
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]);
 
 /* One sample at t [s]: u[{{ M }}_NU] from the measurements, then the states advance by h. */
-int {{ P }}_step(const {{ P }}_params* p, {{ P }}_state* s, double t,
-              const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ]{% if exact %},
-              const double qdd_l[{{ M }}_NL], const double q3_l[{{ M }}_NL]{% endif %},
-              double u[{{ M }}_NU]);
+int {{ P }}_step(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+              const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
+              {{ real }} u[{{ M }}_NU]);
 
 /* Why {{ P }}_check_params refuses p (0: it does not); init and step check it themselves. */
 int {{ P }}_check_params(const {{ P }}_params* p);
 
 /* {{ P }}_step that also returns the controller's outputs y[{{ M }}_NY] (for logging): {{ y_names | join(", ") }} */
-int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, double t,
-                const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ]{% if exact %},
-              const double qdd_l[{{ M }}_NL], const double q3_l[{{ M }}_NL]{% endif %},
-                double u[{{ M }}_NU], double y[]);
+int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
+                const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+              const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
+                {{ real }} u[{{ M }}_NU], {{ real }} y[]);
 
 /* A sentence for a return code. */
 const char* {{ P }}_status_message(int status);

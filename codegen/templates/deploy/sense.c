@@ -6,7 +6,7 @@ int {{ P }}_plant_sense(const {{ P }}_plant_params* pp, const {{ P }}_params* p,
   casadi_real* res[{{ s_sz_res }}];
   casadi_int iw[{{ s_sz_iw }}];
   casadi_real w[{{ s_sz_w }}];
-  double th[{{ sense_theta | length }}], x[{{ nx }}], z[1], meas[2 * {{ M }}_NL], h = s->h;
+  double th[{{ sense_theta | length }}], x[{{ nx }}], z[1], meas[2 * {{ M }}_NL] = {0}, h = s->h;
   int i;
   for (i = 0; i < {{ M }}_NQ; ++i) { x[i] = q[i]; x[{{ M }}_NQ + i] = qd[i]; }
 {% for n, off in own %}

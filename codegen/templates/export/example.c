@@ -1,9 +1,15 @@
 /* ./example T h: the closed loop of the exported controller {{ P }} against the exported plant,
    from rest at q = 0, for T seconds with sample period h; CSV on stdout: a header, then one
-   row per sample t_n = n h, n = 0..N: t, the state in the runtime's layout, the input u. */
+   row per sample t_n = n h, n = 0..N: t, the state in the runtime's layout, the input u.
+   ./example --bench [N]: the same loop, N samples (default 100000) at h = 1 ms, timing each
+   call of step; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
+   The controller computes in float, the plant in double: the example converts at the interface.{% endif %} */
+#define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
+#include <time.h>
 #include "controller.h"
 #include "plant.h"
 
@@ -13,33 +19,44 @@ static int number(const char* s, double* v) {
   return end != s && *end == '\0' && isfinite(*v) && *v > 0.0;
 }
 
-int main(int argc, char** argv) {
+static double now_ns(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
+
+static int by_value(const void* a, const void* b) {
+  double x = *(const double*)a, y = *(const double*)b;
+  return (x > y) - (x < y);
+}
+
+/* The closed loop over N + 1 samples; prints the CSV unless ``times`` is given, where it
+   stores the duration of each step [ns] instead. Returns 0, or 1 after a message. */
+static int closed_loop(double h, long long N, double* times) {
   {{ P }}_params p;
   {{ P }}_plant_params pp;
   {{ P }}_state s;
-  double T, h, t, q[{{ M }}_NQ] = {0}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
-  long long n, N;
+  double q[{{ M }}_NQ] = {0}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
+{% if real == "float" %}
+  float qc[{{ M }}_NQ], qdc[{{ M }}_NQ], uc[{{ M }}_NU]{% if exact %}, qdd_lc[{{ nl }}], q3_lc[{{ nl }}]{% endif %};
+{% endif %}
+  long long n;
   int i, rc;
-  if (argc != 3 || !number(argv[1], &T) || !number(argv[2], &h)) {
-    fprintf(stderr, "usage: %s T h   (run length and sample period [s], positive numbers)\n", argv[0]);
-    return 2;
-  }
-  N = llround(T / h);
-  if (N < 1 || fabs((double)N * h - T) > 1e-9 * fmax(T, 1.0) || N > 1000000000LL) {
-    fprintf(stderr, "error: T = %g s is not a whole number (1 to 1e9) of steps h = %g s\n", T, h);
-    return 2;
-  }
   {{ P }}_default_params(&p);
   {{ P }}_plant_default_params(&pp);
+{% if real == "float" %}
+  for (i = 0; i < {{ M }}_NQ; ++i) { qc[i] = (float)q[i]; qdc[i] = (float)qd[i]; }
+  rc = {{ P }}_init(&p, &s, (float)h, 0.0f, qc, qdc);
+{% else %}
   rc = {{ P }}_init(&p, &s, h, 0.0, q, qd);
+{% endif %}
   if (rc) {
     fprintf(stderr, "error: init: %s\n", {{ P }}_status_message(rc));
     return 1;
   }
-  printf("{{ header | join(",") }}\n");
+  if (!times) printf("{{ header | join(",") }}\n");
   for (n = 0; n <= N; ++n) {
-    t = (double)n * h;
-    double row[{{ nx }}];
+    double row[{{ nx }}], t0, t = (double)n * h;
     for (i = 0; i < {{ nq }}; ++i) { row[i] = q[i]; row[{{ nq }} + i] = qd[i]; }
 {% for n, off in own %}
     row[{{ off }}] = s.{{ n }};
@@ -53,15 +70,30 @@ int main(int argc, char** argv) {
 {% else %}
 
 {% endif %}
+{% if real == "float" %}
+    for (i = 0; i < {{ M }}_NQ; ++i) { qc[i] = (float)q[i]; qdc[i] = (float)qd[i]; }
+{% if exact %}
+    for (i = 0; i < {{ nl }}; ++i) { qdd_lc[i] = (float)qdd_l[i]; q3_lc[i] = (float)q3_l[i]; }
+{% endif %}
+    t0 = times ? now_ns() : 0.0;
+    rc = {{ P }}_step(&p, &s, (float)t, qc, qdc{{ ", qdd_lc, q3_lc" if exact else "" }}, uc);
+    if (times) times[n] = now_ns() - t0;
+    for (i = 0; i < {{ M }}_NU; ++i) u[i] = (double)uc[i];
+{% else %}
+    t0 = times ? now_ns() : 0.0;
     rc = {{ P }}_step(&p, &s, t, q, qd{{ ", qdd_l, q3_l" if exact else "" }}, u);
+    if (times) times[n] = now_ns() - t0;
+{% endif %}
     if (rc) {
       fprintf(stderr, "error: step at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
       return 1;
     }
-    printf("%.17g", t);
-    for (i = 0; i < {{ nx }}; ++i) printf(",%.17g", row[i]);
-    for (i = 0; i < {{ M }}_NU; ++i) printf(",%.17g", u[i]);
-    printf("\n");
+    if (!times) {
+      printf("%.17g", t);
+      for (i = 0; i < {{ nx }}; ++i) printf(",%.17g", row[i]);
+      for (i = 0; i < {{ M }}_NU; ++i) printf(",%.17g", u[i]);
+      printf("\n");
+    }
     if (n == N) break;
     rc = {{ P }}_plant_rk4(&pp, t, h, q, qd, u);
     if (rc) {
@@ -70,4 +102,47 @@ int main(int argc, char** argv) {
     }
   }
   return 0;
+}
+
+static int bench(long long N) {
+  double* times = malloc((size_t)(N + 1) * sizeof *times);
+  int rc;
+  if (!times) {
+    fprintf(stderr, "error: no memory for %lld timings\n", N + 1);
+    return 1;
+  }
+  rc = closed_loop(1e-3, N, times);
+  if (!rc) {
+    double worst = 0.0;
+    long long n;
+    for (n = 0; n <= N; ++n) worst = times[n] > worst ? times[n] : worst;
+    qsort(times, (size_t)(N + 1), sizeof *times, by_value);
+    printf("step of {{ P }}: median %.0f ns, max %.0f ns over %lld samples (h = 1 ms)\n",
+           times[(N + 1) / 2], worst, N + 1);
+  }
+  free(times);
+  return rc;
+}
+
+int main(int argc, char** argv) {
+  double T, h, n_bench = 100000.0;
+  long long N;
+  if (argc >= 2 && strcmp(argv[1], "--bench") == 0) {
+    if (argc > 3 || (argc == 3 && (!number(argv[2], &n_bench) || n_bench != floor(n_bench) || n_bench > 1e9))) {
+      fprintf(stderr, "usage: %s --bench [N]   (N samples, a whole number up to 1e9)\n", argv[0]);
+      return 2;
+    }
+    return bench((long long)n_bench);
+  }
+  if (argc != 3 || !number(argv[1], &T) || !number(argv[2], &h)) {
+    fprintf(stderr, "usage: %s T h   (run length and sample period [s], positive numbers)\n"
+                    "       %s --bench [N]\n", argv[0], argv[0]);
+    return 2;
+  }
+  N = llround(T / h);
+  if (N < 1 || fabs((double)N * h - T) > 1e-9 * fmax(T, 1.0) || N > 1000000000LL) {
+    fprintf(stderr, "error: T = %g s is not a whole number (1 to 1e9) of steps h = %g s\n", T, h);
+    return 2;
+  }
+  return closed_loop(h, N, NULL);
 }
