@@ -671,7 +671,7 @@ def _md_targets(res) -> list:
             L.append(f"\nSingle precision, {alg}: steady error {by[alg, 'single']['steady'] / by[alg, 'double']['steady']:.3f} "
                      "times the double build's.")
     if t["arm"]:
-        L += ["", "### Cortex-M builds (`make cortex-m4`, `make cortex-m7` of the export; -O2 -mthumb)", "",
+        L += ["", "### Cortex-M builds (`make cortex-m4`, `make cortex-m7` of `actcrc export --no-remedies`; -O2 -mthumb)", "",
               "Code and data of the controller library (`arm-none-eabi-size`), stack depth of init and step "
               "summed along the call tree (`-fcallgraph-info=su`; libgcc's soft-float helpers and libm "
               "counted 0). A Cortex-M4F has no double-precision FPU: its double build calls soft-float.", "",
