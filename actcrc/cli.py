@@ -11,6 +11,7 @@ from pathlib import Path
 
 from codegen import config as cfgmod
 from codegen.errors import ToolchainError
+from codegen.names import ALGORITHMS, MODES, algorithms_for
 
 def cmd_generate(args):
     from codegen.build import build
@@ -21,7 +22,7 @@ def cmd_generate(args):
 
 def cmd_simulate(args):
     if args.plant is None:
-        if (args.algorithm != "both" or args.fixed or args.mode != "sampled" or args.csv
+        if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot):
             raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv and --no-plot need a PLANT; "
                                  "without one simulate runs the headline job")
@@ -30,15 +31,15 @@ def cmd_simulate(args):
         return
     from runtime.simulate import simulate
     from codegen.errors import SimulationError
-    algorithms = ["exact", "approximated"] if args.algorithm == "both" else [args.algorithm]
     cfg = cfgmod.load(args.plant, args.config_dir)
-    if not cfg["model"].get("transmissions") and args.algorithm == "both":
-        algorithms = ["exact"]                  # a rigid plant has no approximated algorithm
+    # every algorithm the plant has (a rigid plant has no approximated algorithm), or the one asked
+    algorithms = algorithms_for(bool(cfg["model"].get("transmissions"))) if args.algorithm == "both" \
+        else [args.algorithm]
     tol = {"rtol": args.rtol} if args.rtol is not None else {}
     runs, failed = [], []
     for a in algorithms:                        # one algorithm failing does not stop the other
         try:
-            runs.append(simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode,
+            runs.append(simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode or "sampled",
                                  config_dir=args.config_dir, **tol))
         except SimulationError as exc:
             failed.append(str(exc).splitlines()[0])
@@ -174,12 +175,12 @@ def _parser():
     s = sub.add_parser("simulate", help="simulate a plant (without PLANT: the headline job, adaptive "
                        "ACTCRC of the flexible TR-robot from m_e1_hat = 0, exact and approximated)")
     s.add_argument("plant", nargs="?", help="a plant name under configs/plants or a path to a TOML file")
-    s.add_argument("--algorithm", choices=["exact", "approximated", "both"], default="both",
+    s.add_argument("--algorithm", choices=list(ALGORITHMS) + ["both"], default="both",
                    help="default: both (a rigid plant has the exact one only)")
     kind = s.add_mutually_exclusive_group()
     kind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")
     kind.add_argument("--fixed", action="store_true", help="the non-adaptive controller")
-    s.add_argument("--mode", choices=["sampled", "continuous", "deployed", "variable"], default="sampled")
+    s.add_argument("--mode", choices=list(MODES), default=None, help="default: sampled")
     s.add_argument("--rtol", type=float, default=None,
                    help="relative tolerance of --mode variable (default 1e-6; atol = 1e-3 rtol)")
     s.add_argument("--T", type=float, default=None, help="simulated time [s] (default: the TOML's [simulation])")
@@ -209,7 +210,7 @@ def _more_commands(sub):
     gn.set_defaults(func=cmd_gains)
     ex = sub.add_parser("export", help="write a standalone C99 folder of one controller")
     ex.add_argument("plant", help="plant name (configs/plants) or path to a TOML file")
-    ex.add_argument("--algorithm", choices=["exact", "approximated"], default="exact",
+    ex.add_argument("--algorithm", choices=list(ALGORITHMS), default="exact",
                     help="default: exact")
     ekind = ex.add_mutually_exclusive_group()
     ekind.add_argument("--adaptive", action="store_true", help="the adaptive controller (default)")

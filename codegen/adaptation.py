@@ -85,3 +85,48 @@ class GradientAdaptation:
             out.append((blk, names, syms))
         prog.block_output("x_proj", out)
         return prog
+
+
+class NoAdaptation:
+    """The fixed law (CTCRC, thesis 3.2): the model's parameters are theta's block "model"; no
+    states, no rates, no gains of its own."""
+    adaptive = False
+    REMEDIES = ()
+
+    def model_blocks(self, d) -> list:
+        return [("model", [s.name for s in d.p], list(d.p))]
+
+    def gain_blocks(self, d) -> list:
+        return []
+
+    def x_blocks(self, d) -> list:
+        return []
+
+    def rate_blocks(self, d) -> list:
+        return []
+
+
+class Gradient(NoAdaptation):
+    """The gradient law p_hat' = Gamma W_r^T ed_r (thesis 2.2, 3.4): the estimates are states,
+    Gamma its gain, and with the variant's remedies the box and the freezing flag."""
+    adaptive = True
+    REMEDIES = GradientAdaptation.REMEDIES
+
+    def model_blocks(self, d):
+        return []
+
+    def gain_blocks(self, d):
+        names = [s.name for s in d.p]
+        b = [("Gamma", names, d.Gam)]
+        if d.v.remedies:
+            b += [("p_min", names, d.pmin), ("p_max", names, d.pmax), ("freeze", ["freeze"], [d.freeze])]
+        return b
+
+    def x_blocks(self, d):
+        return [("p_hat", [f"{s.name}_hat" for s in d.p], d.p)]
+
+    def rate_blocks(self, d):
+        return [("p_hat_dot", [f"{s.name}_hat_dot" for s in d.p], d.pda)]
+
+
+ADAPTATIONS = {False: NoAdaptation(), True: Gradient()}     # by the variant's ``adaptive``

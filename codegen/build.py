@@ -24,7 +24,7 @@ from .csource import STATUS, c_prefix, loop_source, loops_header, loops_source, 
 from .deploy import DeployedVariant
 from .emit import Translator, program_function, rk4_step, stage_rhs
 from .errors import ToolchainError
-from .names import algorithm, algorithms_for, step_name
+from .names import MODES, algorithm, algorithms_for, step_name
 from .processes import pid_alive
 from .fingerprint import (CFLAGS, default_parameterization, file_sha256, is_valid, library_dir, same_content,
                           library_options, write_meta)
@@ -147,8 +147,9 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
                                                                   d.v.remedy_names()),
             "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
-            "loops": {**{("continuous" if s.name().startswith("stepc_") else "sampled"): f"run_{s.name()}"
-                         for s in vsteps}, "variable": f"run_{vvar[3]}",
+            "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES
+                         if step_name(vname, m) in {s.name() for s in vsteps} and not MODES[m].deployed},
+                      "variable": f"run_{vvar[3]}",
                       **({"deployed": f"run_deployed_{vname}"} if vname in deployed else {})},
             "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
                          "signature": _signature(deployed[vname].dprog)} if vname in deployed else None,

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .adaptation import GradientAdaptation
+from .adaptation import ADAPTATIONS, GradientAdaptation
 from .errors import ModelError
 from .law import Law
 from .layout import Blocks
@@ -51,7 +51,7 @@ class Variant:
         """The remedies this variant carries (theta blocks that switch them on), in order."""
         if not self.remedies:
             return []
-        return (list(GradientAdaptation.REMEDIES) if self.adaptive else []) + list(source_of(self).REMEDIES)
+        return list(ADAPTATIONS[self.adaptive].REMEDIES) + list(source_of(self).REMEDIES)
 
     @property
     def differences(self) -> bool:
@@ -68,6 +68,7 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         self.m = par.dyn.model
         self._check_variant()
         self.source = source_of(variant)
+        self.adapter = ADAPTATIONS[variant.adaptive]      # none or gradient: its blocks
         self._symbols()
         # estimating a stiffness: q_mr becomes an integrated state and the estimates'
         # rates are dropped from its derivatives (thesis 4.5, docs/conventions.md)
@@ -136,7 +137,7 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
             self.assign_rates(prog, self.clipped())
         if v.adaptive:
             self.assign_applied_rates(prog)
-            y.append(("p_hat_dot", [f"{s.name}_hat_dot" for s in self.p], self.pda))
+        y += self.adapter.rate_blocks(self)
         if self.integrate_mr:           # the algebraic q_mr, to start the integrated one on it
             y.append(("q_mr_alg", [f"{c}_r_alg" for c in self.M], list(self.q_mr_formula(Y))))
         # desired link positions and velocities, for the record

@@ -21,20 +21,14 @@ class Blocks:
         """Blocks of the flat parameter vector theta: (block, element names, symbols).
 
         ``deployed``: the deployed controller's, without the true plant's parameters."""
-        m, P = self.m, self.p
+        m = self.m
         b = [("ctrl", [s.name for s in self.par.known], list(self.par.known))]
-        if not self.v.adaptive:
-            b.append(("model", [s.name for s in P], list(P)))
+        b += self.adapter.model_blocks(self)
         if not deployed:
             b += self.plant_blocks()
         b.append(("Lambda", list(self.L), self.Lam))
         b.append(("kappa", list(m.coordinates), self.kap))
-        if self.v.adaptive:
-            b.append(("Gamma", [s.name for s in P], self.Gam))
-        if self.v.adaptive and self.v.remedies:
-            b.append(("p_min", [s.name for s in P], self.pmin))
-            b.append(("p_max", [s.name for s in P], self.pmax))
-            b.append(("freeze", ["freeze"], [self.freeze]))
+        b += self.adapter.gain_blocks(self)
         b += self.source.theta_blocks(self)
         b.append(("traj", list(m.traj_parameters), [m.syms[n] for n in m.traj_parameters]))
         b.append(("umax", list(m.inputs), self.umax))
@@ -44,8 +38,7 @@ class Blocks:
         """Blocks of the closed-loop state: positions, velocities, estimates, integrated references."""
         cs = self.m.coordinates
         b = [("q", list(cs), self.q), ("qd", [f"{c}_dot" for c in cs], self.qd)]
-        if self.v.adaptive:
-            b.append(("p_hat", [f"{s.name}_hat" for s in self.p], self.p))
+        b += self.adapter.x_blocks(self)
         b.append(("q_lr", [ref_name(c) for c in self.L], self.lr[0]))
         if self.integrate_mr:
             b.append(("q_mr", [ref_name(c) for c in self.M], self.mr[0]))
@@ -73,9 +66,7 @@ class Blocks:
 
     def own_rate_blocks(self):
         """Rates of the controller's own states (p_hat, q_lr, q_mr): x' blocks past q, qd."""
-        b = []
-        if self.v.adaptive:
-            b.append(("p_hat_dot", [f"{s.name}_hat_dot" for s in self.p], self.pda))
+        b = list(self.adapter.rate_blocks(self))
         b.append(("q_lr_dot", [ref_name(c, 1) for c in self.L], self.lr[1]))
         if self.integrate_mr:
             b.append(("q_mr_dot", [ref_name(c, 1) for c in self.M], self.mr[1]))

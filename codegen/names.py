@@ -9,6 +9,34 @@ MEASUREMENTS = ("plant", "model")
 
 
 @dataclass(frozen=True)
+class Mode:
+    """An integration mode of the closed loop: what its compiled loop does, declared once.
+
+    ``held_input``: the controller runs at the samples and its input is held over the step;
+    ``variable_step``: Dormand-Prince 5(4) at a tolerance (rtol, atol, max_step; the run keeps
+    its accepted steps and counts); ``deployed``: the exported controller with its own Euler
+    step, whose measurements sensors may degrade; ``step``: the prefix of the compiled step
+    (and of its loop ``run_<step>_<variant>``) of the mode, or of the fixed step its step-size
+    check linearizes."""
+    name: str
+    held_input: bool
+    variable_step: bool
+    deployed: bool
+    step: str
+
+
+MODES = {"sampled": Mode("sampled", held_input=True, variable_step=False, deployed=False, step="step"),
+         "continuous": Mode("continuous", held_input=False, variable_step=False, deployed=False, step="stepc"),
+         "deployed": Mode("deployed", held_input=True, variable_step=False, deployed=True, step="step"),
+         "variable": Mode("variable", held_input=False, variable_step=True, deployed=False, step="stepv")}
+
+
+def mode(name: str) -> Mode:
+    """The registry's entry of a mode name (KeyError for an unknown one)."""
+    return MODES[name]
+
+
+@dataclass(frozen=True)
 class Algorithm:
     """An acceleration source of the law (thesis 3.3 against 4.6).
 
@@ -32,7 +60,7 @@ class Algorithm:
                      remedies=()) -> dict:
         """What a variant of this algorithm declares in meta.json (read by every consumer);
         ``remedies``: the remedies it was generated with (projection, freeze, lowpass)."""
-        modes = [m for m in self.modes if m != "deployed" or measurement == "plant"]
+        modes = [m for m in self.modes if not MODES[m].deployed or measurement == "plant"]
         return {"algorithm": self.name, "adaptive": bool(adaptive), "measurement": measurement,
                 "takes_measurements": self.takes_measurements(elastic, measurement),
                 "differences": self.differences, "modes": modes,
@@ -64,7 +92,7 @@ def variant_name(algorithm: str, adaptive: bool, measurement: str = "plant") -> 
     return base + ("_model" if measurement == "model" else "")
 
 
-def step_name(variant: str, mode: str) -> str:
+def step_name(variant: str, mode_name: str) -> str:
     """Name of the compiled step of a variant in a mode (and of its loop ``run_<name>``;
-    the variable-step mode has a loop only)."""
-    return f"{ {'continuous': 'stepc', 'variable': 'stepv'}.get(mode, 'step')}_{variant}"
+    the variable-step mode has a loop only; the deployed mode's step check uses the sampled one)."""
+    return f"{MODES[mode_name].step}_{variant}"

@@ -20,7 +20,7 @@ from codegen import config as cfgmod
 from codegen.config import generated_dir
 from codegen.errors import ConfigError
 from codegen.fingerprint import is_valid, library_dir, read_meta, same_content
-from codegen.names import variant_name
+from codegen.names import mode as mode_of, variant_name
 
 from .signature import Signature
 
@@ -104,13 +104,14 @@ class Library:
         loop may write (variable: statistics and accepted steps; deployed: the delay line).
         """
         opt = np.zeros(1) if opt is None else np.ascontiguousarray(opt, dtype=np.float64)
-        if mode == "variable" and opt.size != 6:
+        variable = mode_of(mode).variable_step
+        if variable and opt.size != 6:
             raise ConfigError(f"the variable-step loop takes 6 options, got {opt.size}")
         if out is None:
-            out = np.zeros(5 if mode == "variable" else 1)
+            out = np.zeros(5 if variable else 1)
         if (not isinstance(out, np.ndarray) or out.dtype != np.float64 or out.ndim != 1
                 or not out.flags.c_contiguous or not out.flags.writeable
-                or (mode == "variable" and out.size < 5)):
+                or (variable and out.size < 5)):
             raise ConfigError("out: expected a writeable contiguous float64 vector")
         sig = variant.signature
         if mode not in variant.loops:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from codegen.names import mode as mode_of
+
 from .metrics import spring_forces
 
 
@@ -83,7 +85,7 @@ def plot_run(run, path=None):
             for sgn in (1, -1):
                 ax["u"].axhline(sgn * run.saturation[u], color=col, ls=":", lw=0.8,
                                 label=f"limit of {u}" if sgn > 0 else None)
-    held = " (held)" if run.mode in ("sampled", "deployed") else ""
+    held = " (held)" if mode_of(run.mode).held_input else ""
     ax["u"].set(ylabel=f"input{held}\n{_units(run.input_names, units)}")
     iu = list(dict.fromkeys(units.get(u, "") for u in run.input_names))
     _note_clipped(ax["u"], robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +

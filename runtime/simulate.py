@@ -15,7 +15,7 @@ import numpy as np
 from codegen.config import ConfigError
 from codegen.errors import SimulationError
 
-from codegen.names import step_name
+from codegen.names import mode as mode_of, step_name
 
 from .controller import initial_state
 from .prepare import Prepared, check_trajectory, prepare
@@ -110,7 +110,8 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     spec, sig, meta = s.spec, s.signature, s.lib.meta
     p = preflight(s, opts)
     h, N, x0, opt, out = p.h, p.N, p.x0, p.opt, p.out
-    if opts.mode != "variable":
+    mode = mode_of(opts.mode)
+    if not mode.variable_step:
         _warn_step(s, x0, opts, h)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
@@ -122,7 +123,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
     result = Run(spec.plant, spec.algorithm, spec.adaptive, opts.mode, h, np.arange(rows) * h,
                  X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
                  s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta)
-    if opts.mode == "variable":
+    if mode.variable_step:
         acc = int(out[0])
         result.steps = out[5:5 + min(acc, out.size - 5)].copy()
         result.stats = {"accepted": acc, "rejected": int(out[1]), "evaluations": int(out[2]),
@@ -143,7 +144,7 @@ def _warn_step(s: Prepared, x0, opts: SimOptions, h: float):
     linearized at its start, unstable (:mod:`runtime.stability`); say the largest safe h."""
     import warnings
     from .stability import largest_safe_step, step_too_large
-    step = step_name(s.name, "continuous" if opts.mode == "continuous" else "sampled")
+    step = step_name(s.name, opts.mode)
     if not step_too_large(s.lib, step, s.theta, x0, h):
         return
     h_safe = largest_safe_step(s.lib, step, s.theta, x0, h)
@@ -158,12 +159,12 @@ STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (th
 
 def _mode_options(s: Prepared, opts: SimOptions, h: float):
     """(opt, out) arrays of the compiled loop of ``opts.mode`` (see Library.run)."""
-    if opts.mode == "variable":
+    if mode_of(opts.mode).variable_step:
         hmax = math.inf if opts.max_step is None else opts.max_step
         per_stage = 1.0 if opts.differences == "stage" else 0.0
         opt = np.array([opts.rtol, opts.atol, hmax, min(h, hmax), float(opts.max_steps), per_stage])
         return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD))
-    if opts.mode == "deployed":
+    if mode_of(opts.mode).deployed:
         from .sensors import options
         opt, ring = options(opts.sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
         return opt, np.zeros(ring)

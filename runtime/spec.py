@@ -10,9 +10,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from codegen.config import ConfigError, check_name, is_real, number
-from codegen.names import MEASUREMENTS, REGISTRY, algorithm as algorithm_of
+from codegen.names import MEASUREMENTS, MODES, REGISTRY, algorithm as algorithm_of, mode as mode_of
 
-MODES = ("sampled", "continuous", "deployed", "variable")
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
 
 def _flag(value, what):
@@ -142,11 +141,12 @@ class SimOptions:
         if self.differences is not None and self.differences not in DIFFERENCES:
             raise ConfigError(f"differences must be one of {list(DIFFERENCES)}, got {self.differences!r}")
         tol["differences"] = self.differences
-        if self.mode != "variable" and any(v is not None for v in tol.values()):
+        variable = mode_of(self.mode).variable_step
+        if not variable and any(v is not None for v in tol.values()):
             given = [k for k, v in tol.items() if v is not None]
             raise ConfigError(f"{', '.join(given)}: options of mode='variable' (the run's mode is "
                               f"{self.mode!r})")
-        if self.mode == "variable":
+        if variable:
             rtol = 1e-6 if self.rtol is None else number(self.rtol, "rtol", positive=True)
             atol = 1e-3 * rtol if self.atol is None else number(self.atol, "atol", positive=True)
             if not 1e-14 <= rtol <= 0.1:
@@ -157,7 +157,7 @@ class SimOptions:
                 object.__setattr__(self, "max_step", number(self.max_step, "max_step", positive=True))
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ConfigError(f"max_steps must be a positive whole number, got {self.max_steps!r}")
-        if self.sensors is not None and self.mode != "deployed":
+        if self.sensors is not None and not mode_of(self.mode).deployed:
             raise ConfigError("sensors degrade what the deployed controller reads: use "
                               f"mode='deployed' (the run's mode is {self.mode!r})")
         _mapping(self.sensors, "sensors")
@@ -171,11 +171,12 @@ def check_combination(spec: RunSpec, opts: SimOptions):
     """A spec and options that cannot run together, refused before anything is built."""
     modes = algorithm_of(spec.algorithm).modes
     if opts.mode not in modes:
-        why = ("continuous mode evaluates the exact algorithm in every RK4 stage; the approximated "
-               "algorithm is defined on samples only" if opts.mode == "continuous" else
+        why = (f"{opts.mode} mode evaluates the exact algorithm in every RK4 stage; the {spec.algorithm} "
+               "algorithm is defined on samples only" if algorithm_of(spec.algorithm).differences
+               and not mode_of(opts.mode).held_input else
                f"the {spec.algorithm} algorithm runs in the modes {list(modes)}")
         raise ConfigError(why)
-    if opts.mode == "deployed" and spec.measurement != "plant":
+    if mode_of(opts.mode).deployed and spec.measurement != "plant":
         raise ConfigError("the deployed controller reads measured accelerations (measurement="
                           "'plant'); the model-based variant is not deployed")
     if opts.p_hat0 is not None and not spec.adaptive:
