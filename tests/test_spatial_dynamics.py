@@ -222,3 +222,32 @@ def test_a_chain_out_of_order_and_missing_numbers_are_refused(tmp_path):
                        .replace("urdf_x = 1\n", ""))
     with pytest.raises(ConfigError, match="package 'no-such-dist' is not installed"):
         runtime.dynamics(p)
+
+
+def test_a_prismatic_joint_and_a_tilted_axis_equal_pinocchio(tmp_path):
+    """rr_elastic.urdf with its second joint prismatic along a tilted axis, and its first joint's
+    origin rotated: H, C, g against Pinocchio at 100 random states."""
+    text = (DATA / "rr_elastic.urdf").read_text()
+    text = text.replace('<joint name="q_e2" type="revolute">', '<joint name="q_e2" type="prismatic">')
+    text = text.replace('<origin xyz="0.6 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>',
+                        '<origin xyz="0.6 0 0" rpy="0.3 -0.2 0.1"/>\n    <axis xyz="0.6 0 0.8"/>')
+    text = text.replace('<origin xyz="0 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>',
+                        '<origin xyz="0 0 0.1" rpy="0.5 0 0"/>\n    <axis xyz="0 0 1"/>', 1)
+    assert text.count('type="prismatic"') == 1 and 'axis xyz="0.6 0 0.8"' in text
+    path = tmp_path / "rp.urdf"
+    path.write_text(text)
+    arm = urdf.load(path, ["q_e1", "q_e2"])
+    assert [b.kind for b in arm.bodies] == ["revolute", "prismatic"]
+    model = pin.buildModelFromUrdf(str(path))
+    model.gravity.linear = np.array([0.0, -9.81, 0.0])
+    data = model.createData()
+    F = rnea.functions(arm, [0.0, -9.81, 0.0])
+    phi = rnea.phi_values(arm)
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        q, qd = rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2)
+        Hp = pin.crba(model, data, q)
+        Hp = np.triu(Hp) + np.triu(Hp, 1).T
+        assert _rel(np.array(F["H"](q, phi)), Hp) < 1e-10
+        assert _rel(np.array(F["C"](q, qd, phi)), pin.computeCoriolisMatrix(model, data, q, qd)) < 1e-10
+        assert _rel(np.array(F["g"](q, phi)).ravel(), pin.computeGeneralizedGravity(model, data, q)) < 1e-10

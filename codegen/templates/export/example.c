@@ -1,8 +1,8 @@
 /* ./example T h: the closed loop of the exported controller {{ P }} against the exported plant,
    from rest at q = 0, for T seconds with sample period h; CSV on stdout: a header, then one
    row per sample t_n = n h, n = 0..N: t, the state in the runtime's layout, the input u.
-   ./example --bench [N]: the same loop, N samples (default 100000) at h = 1 ms, timing each
-   call of step; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
+   ./example --bench [N]: the same loop, N samples (default 100000, at most 1000000) at h = 1 ms,
+   timing each call of step; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
    The controller computes in float, the plant in double: the example converts at the interface.{% endif %} */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -104,23 +104,19 @@ static int closed_loop(double h, long long N, double* times) {
   return 0;
 }
 
+#define BENCH_MAX 1000000LL
+static double step_ns[BENCH_MAX + 1];   /* static, as everything here: no heap */
+
 static int bench(long long N) {
-  double* times = malloc((size_t)(N + 1) * sizeof *times);
-  int rc;
-  if (!times) {
-    fprintf(stderr, "error: no memory for %lld timings\n", N + 1);
-    return 1;
-  }
-  rc = closed_loop(1e-3, N, times);
+  int rc = closed_loop(1e-3, N, step_ns);
   if (!rc) {
     double worst = 0.0;
     long long n;
-    for (n = 0; n <= N; ++n) worst = times[n] > worst ? times[n] : worst;
-    qsort(times, (size_t)(N + 1), sizeof *times, by_value);
+    for (n = 0; n <= N; ++n) worst = step_ns[n] > worst ? step_ns[n] : worst;
+    qsort(step_ns, (size_t)(N + 1), sizeof *step_ns, by_value);
     printf("step of {{ P }}: median %.0f ns, max %.0f ns over %lld samples (h = 1 ms)\n",
-           times[(N + 1) / 2], worst, N + 1);
+           step_ns[(N + 1) / 2], worst, N + 1);
   }
-  free(times);
   return rc;
 }
 
@@ -128,8 +124,9 @@ int main(int argc, char** argv) {
   double T, h, n_bench = 100000.0;
   long long N;
   if (argc >= 2 && strcmp(argv[1], "--bench") == 0) {
-    if (argc > 3 || (argc == 3 && (!number(argv[2], &n_bench) || n_bench != floor(n_bench) || n_bench > 1e9))) {
-      fprintf(stderr, "usage: %s --bench [N]   (N samples, a whole number up to 1e9)\n", argv[0]);
+    if (argc > 3 || (argc == 3 && (!number(argv[2], &n_bench) || n_bench != floor(n_bench)
+                                   || n_bench > (double)BENCH_MAX))) {
+      fprintf(stderr, "usage: %s --bench [N]   (N samples, a whole number up to %lld)\n", argv[0], BENCH_MAX);
       return 2;
     }
     return bench((long long)n_bench);
