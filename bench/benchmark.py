@@ -380,7 +380,7 @@ def bench_targets(work, quick):
     """The exported controllers on their targets: ``./example --bench`` (median and maximum
     step) in double and single precision with their 60 s closed loops' errors, and the
     Cortex-M4F / M7 builds (code size, stack of init and step) of every shipped plant's
-    adaptive controllers (quick: the flexible TR-robot only)."""
+    adaptive controllers (not in quick mode)."""
     import re
     from codegen.config import data_dir
     from runtime.export import export
@@ -397,8 +397,8 @@ def bench_targets(work, quick):
             e, p_err = _example_errors(d, s, T)
             rows.append({"algorithm": alg, "precision": precision, "median_ns": med, "max_ns": mx,
                          "steady": e, "p_err": p_err, "T": T})
-    plants = ["flexible_tr"] if quick else sorted(p.stem for p in (data_dir() / "plants").glob("*.toml"))
-    if shutil.which("arm-none-eabi-gcc"):
+    plants = [] if quick else sorted(p.stem for p in (data_dir() / "plants").glob("*.toml"))
+    if shutil.which("arm-none-eabi-gcc"):          # quick (the tests): tests/test_targets.py builds them
         for plant in plants:
             algs = ["exact", "approximated"] if prepare(plant, "exact", True).cfg["model"].get("transmissions") else ["exact"]
             for alg in algs:
