@@ -19,9 +19,6 @@ pytestmark = pytest.mark.slow          # cross compiles every shipped plant's co
 TOOLS = {"arm-none-eabi-gcc": "gcc-arm-none-eabi", "aarch64-linux-gnu-gcc": "gcc-aarch64-linux-gnu",
          "qemu-aarch64": "qemu-user", "cppcheck": "cppcheck"}
 SHIPPED = sorted(p.stem for p in (data_dir() / "plants").glob("*.toml"))
-# the one shipped plant no other test builds: its library alone takes about a minute, which the
-# suite's 10-minute budget cannot spare; `make bench` builds it for both targets (docs/benchmarks.md)
-NOT_IN_CI = {"ur5_elastic"}
 
 
 def _need(*tools):
@@ -38,7 +35,7 @@ def _algorithms(plant):
 def test_every_shipped_plants_adaptive_controllers_build_for_cortex_m4_and_m7(tmp_path):
     _need("arm-none-eabi-gcc")
     folders = [export(p, a, True, out=tmp_path / f"{p}_{a}", remedies=False)
-               for p in SHIPPED if p not in NOT_IN_CI for a in _algorithms(p)]
+               for p in SHIPPED for a in _algorithms(p)]
 
     def build(job):
         d, target = job
