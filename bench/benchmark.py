@@ -362,7 +362,7 @@ def bench_deployed(work, quick):
     return rows
 
 
-def _example_errors(d: Path, s, T: float):
+def example_errors(d: Path, s, T: float):
     """(max |q_ld - q_l| over the last 10 s, max relative estimate error at T) of ``./example``."""
     out = subprocess.run(["./example", f"{T:g}", "1e-3"], cwd=d, check=True, capture_output=True, text=True).stdout
     X = np.loadtxt(out.splitlines()[1:], delimiter=",")
@@ -394,7 +394,7 @@ def bench_targets(work, quick):
             r = subprocess.run(["./example", "--bench", str(2000 if quick else 100_000)], cwd=d, check=True,
                                capture_output=True, text=True).stdout
             med, mx = (float(x) for x in re.search(r"median (\d+) ns, max (\d+) ns", r).groups())
-            e, p_err = _example_errors(d, s, T)
+            e, p_err = example_errors(d, s, T)
             rows.append({"algorithm": alg, "precision": precision, "median_ns": med, "max_ns": mx,
                          "steady": e, "p_err": p_err, "T": T})
     plants = [] if quick else sorted(p.stem for p in (data_dir() / "plants").glob("*.toml"))

@@ -101,25 +101,34 @@ def passive_rnea(arm: Arm, q, qd, qd_r, qdd_r, phi, gravity):
     return ca.vertcat(*tau)
 
 
+def rigid_terms(arm: Arm, phi, gravity) -> dict:
+    """SX of the arm's terms in the inertial parameters ``phi`` (10 n, any SX expression, e.g.
+    affine in estimates): the symbols ``q, qd, qd_r, qdd_r`` (n each) and ``tau`` (the
+    passivity RNEA), ``H`` (q), ``C`` (q, qd), ``g`` (q) and ``bias`` = C qd + g (q, qd)."""
+    n = len(arm.bodies)
+    q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
+    tau = passive_rnea(arm, q, qd, qd_r, qdd_r, phi, gravity)
+    tau0 = passive_rnea(arm, q, qd, qd_r, qdd_r, phi, [0.0, 0.0, 0.0])
+    zero = ca.SX.zeros(n, 1)
+    return {"q": q, "qd": qd, "qd_r": qd_r, "qdd_r": qdd_r, "tau": tau,
+            "H": ca.substitute(ca.jacobian(tau0, qdd_r), ca.vertcat(qd, qd_r), ca.vertcat(zero, zero)),
+            "C": ca.jacobian(tau0, qd_r),
+            "g": ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(zero, zero)),
+            "bias": ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(qd, zero))}
+
+
 def functions(arm: Arm, gravity) -> dict:
     """CasADi Functions of the arm: ``tau_r`` (q, qd, qd_r, qdd_r, phi) -> tau; ``H`` (q, phi);
     ``C`` (q, qd, phi); ``g`` (q, phi); ``Y`` (q, qd, qd_r, qdd_r) -> dtau/dphi (n x 10 n)."""
-    n = len(arm.bodies)
-    q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
-    phi = ca.SX.sym("phi", 10 * n)
-    tau = passive_rnea(arm, q, qd, qd_r, qdd_r, phi, gravity)
-    tau0 = passive_rnea(arm, q, qd, qd_r, qdd_r, phi, [0.0, 0.0, 0.0])
-    H = ca.jacobian(tau0, qdd_r)
-    C = ca.jacobian(tau0, qd_r)
-    g = ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.SX.zeros(2 * n, 1))
-    H = ca.substitute(H, ca.vertcat(qd, qd_r), ca.SX.zeros(2 * n, 1))
-    Y = ca.jacobian(tau, phi)
+    phi = ca.SX.sym("phi", 10 * len(arm.bodies))
+    t = rigid_terms(arm, phi, gravity)
+    q, qd, qd_r, qdd_r = t["q"], t["qd"], t["qd_r"], t["qdd_r"]
     opts = {"cse": True}
-    return {"tau_r": ca.Function("tau_r", [q, qd, qd_r, qdd_r, phi], [tau], opts),
-            "H": ca.Function("H", [q, phi], [H], opts),
-            "C": ca.Function("C", [q, qd, phi], [C], opts),
-            "g": ca.Function("g", [q, phi], [g], opts),
-            "Y": ca.Function("Y", [q, qd, qd_r, qdd_r], [Y], opts)}
+    return {"tau_r": ca.Function("tau_r", [q, qd, qd_r, qdd_r, phi], [t["tau"]], opts),
+            "H": ca.Function("H", [q, phi], [t["H"]], opts),
+            "C": ca.Function("C", [q, qd, phi], [t["C"]], opts),
+            "g": ca.Function("g", [q, phi], [t["g"]], opts),
+            "Y": ca.Function("Y", [q, qd, qd_r, qdd_r], [ca.jacobian(t["tau"], phi)], opts)}
 
 
 def phi_values(arm: Arm) -> np.ndarray:

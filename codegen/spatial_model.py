@@ -40,9 +40,9 @@ class Terms:
     base: object = None
 
 
-def _terms(sp_plant, key: str) -> Terms:
+def terms(sp_plant, key: str) -> Terms:
+    """The arm's opaque functions (registered under ``key``) for its parameterization."""
     arm, n = sp_plant.arm, len(sp_plant.arm.bodies)
-    F = rnea.functions(arm, sp_plant.gravity)
     phi_urdf = rnea.phi_values(arm)
     full = [f"{p}_{b.joint}" for b in arm.bodies for p in urdf.PHI]
     base = None
@@ -53,26 +53,18 @@ def _terms(sp_plant, key: str) -> Terms:
         phi0, names = phi_urdf, [f"payload_{p}" for p in urdf.PHI]
     elif sp_plant.estimate == "base":
         from .base_parameters import base_parameters
-        base = base_parameters(lambda *a: np.array(F["Y"](*a)), n, full)
+        Y = rnea.functions(arm, sp_plant.gravity)["Y"]
+        base = base_parameters(lambda *a: np.array(Y(*a)), n, full)
         A = np.zeros((10 * n, len(base.index)))
         A[base.index, np.arange(len(base.index))] = 1.0
         phi0, names = np.zeros(10 * n), base.names
     else:
         A, phi0, names = np.eye(10 * n), np.zeros(10 * n), full
-    m = A.shape[1]
-    q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
-    p = ca.SX.sym("p", m)
-    phi = ca.DM(phi0) + ca.DM(A) @ p
-    tau = rnea.passive_rnea(arm, q, qd, qd_r, qdd_r, phi, sp_plant.gravity)
-    tau0 = rnea.passive_rnea(arm, q, qd, qd_r, qdd_r, phi, [0.0, 0.0, 0.0])
-    zero = ca.SX.zeros(n, 1)
-    H = ca.substitute(ca.jacobian(tau0, qdd_r), ca.vertcat(qd, qd_r), ca.vertcat(zero, zero))
-    C = ca.jacobian(tau0, qd_r)
-    g = ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(zero, zero))
-    bias = ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(qd, zero))
-    Y = ca.jacobian(tau, p)
-    fns = {"tau": ([q, qd, qd_r, qdd_r, p], tau), "Y": ([q, qd, qd_r, qdd_r], Y), "H": ([q, p], H),
-           "C": ([q, qd, p], C), "g": ([q, p], g), "bias": ([q, qd, p], bias)}
+    p = ca.SX.sym("p", A.shape[1])
+    t = rnea.rigid_terms(arm, ca.DM(phi0) + ca.DM(A) @ p, sp_plant.gravity)
+    q, qd, qd_r, qdd_r = t["q"], t["qd"], t["qd_r"], t["qdd_r"]
+    fns = {"tau": ([q, qd, qd_r, qdd_r, p], t["tau"]), "Y": ([q, qd, qd_r, qdd_r], ca.jacobian(t["tau"], p)),
+           "H": ([q, p], t["H"]), "C": ([q, qd, p], t["C"]), "g": ([q, p], t["g"]), "bias": ([q, qd, p], t["bias"])}
     reg = {}
     for k, (ins, out) in fns.items():
         x = ca.vertcat(*ins)
@@ -103,11 +95,7 @@ class SpatialParameterization(Parameterization):
         return [q[i] for i in li] + [qd[i] for i in li] + [qd_r[i] for i in li] + [qdd_r[i] for i in li]
 
     def _embed(self, link_col, motor_col):
-        li = self.dyn.model.index(self.dyn.model.links)
-        out = sp.Matrix(motor_col)
-        for k, i in enumerate(li):
-            out[i] = out[i] + link_col[k]
-        return out
+        return _embed(self.dyn.model.index(self.dyn.model.links), link_col, motor_col)
 
     def rigid_rows(self, qd_r, qdd_r):
         m = self.dyn.model
@@ -123,11 +111,19 @@ class SpatialParameterization(Parameterization):
     def _regressor(self, qd_r, qdd_r, q_r):
         m = self.dyn.model
         W_l = opaque.matrix(self.terms.Y, self._link_args(m.q, m.deriv(1), qd_r, qdd_r))
-        W = sp.zeros(len(m.coordinates), len(self.p))
-        for k, i in enumerate(m.index(m.links)):
-            W[i, :] = W_l[k, :]
+        W = _embed(m.index(m.links), W_l, sp.zeros(len(m.coordinates), len(self.p)))
         Y = self.rigid_rows(qd_r, qdd_r)
         return W, Y.xreplace({s: sp.Integer(0) for s in self.p})
+
+
+def _embed(li, block, into, square=False):
+    """``into`` plus ``block`` on the rows ``li`` (the links) and, ``square``, the columns ``li``."""
+    out = sp.Matrix(into)
+    for a, i in enumerate(li):
+        for b in range(block.shape[1]):
+            j = li[b] if square else b
+            out[i, j] = out[i, j] + block[a, b]
+    return out
 
 
 def derive_spatial(cfg: dict, unknown=None):
@@ -141,7 +137,7 @@ def derive_spatial(cfg: dict, unknown=None):
     model = parse_model(cfg["name"], plant_table(cfg["model"]), where=cfg.get("path", cfg["name"]))
     rot = derive(model)                 # rotors, springs, inputs; the arm's terms are added below
     key = f"arm{len(opaque.REGISTRY)}"
-    T = _terms(sp_plant, key)
+    T = terms(sp_plant, key)
     li = model.index(model.links)
     ql, qdl = [model.q[i] for i in li], [model.deriv(1)[i] for i in li]
     p_model = [sp.Symbol(n, real=True) for n in T.names]
@@ -152,29 +148,16 @@ def derive_spatial(cfg: dict, unknown=None):
         phi = rnea.phi_values(sp_plant.arm)
         p_plant = to_p = [sp.Float(float(v)) for v in (T.base.values(phi) if T.base is not None else phi)]
 
-    def full(link_block, motor):
-        out = sp.Matrix(motor)
-        for a, i in enumerate(li):
-            for b, j in enumerate(li):
-                out[i, j] = out[i, j] + link_block[a, b]
-        return out
-
-    H_l, C_l = opaque.matrix(T.H, ql + p_plant), opaque.matrix(T.C, ql + qdl + p_plant)
-    g_l = opaque.matrix(T.g, ql + p_plant)
     n = len(model.coordinates)
-    g = sp.zeros(n, 1)
-    for a, i in enumerate(li):
-        g[i] = g_l[a]
-    bias_l = opaque.matrix(T.bias, ql + qdl + p_plant)
-    bias = rot.K * model.q
-    for a, i in enumerate(li):
-        bias[i] = bias[i] + bias_l[a]
-    dyn = SpatialDynamics(model, full(H_l, rot.H), full(C_l, rot.C), g, rot.K, rot.D, bias=bias)
-    H_m = full(opaque.matrix(T.H, ql + p_model), rot.H)
-    C_m = full(opaque.matrix(T.C, ql + qdl + p_model), rot.C)
-    g_m = sp.zeros(n, 1)
-    for a, i in enumerate(li):
-        g_m[i] = opaque.matrix(T.g, ql + p_model)[a]
+
+    def rigid(p):        # H, C, g and C qd + g + K q over all coordinates, at the arm's parameters p
+        H = _embed(li, opaque.matrix(T.H, ql + p), rot.H, square=True)
+        C = _embed(li, opaque.matrix(T.C, ql + qdl + p), rot.C, square=True)
+        g = _embed(li, opaque.matrix(T.g, ql + p), sp.zeros(n, 1))
+        return H, C, g, _embed(li, opaque.matrix(T.bias, ql + qdl + p), rot.K * model.q)
+    H, C, g, bias = rigid(p_plant)
+    dyn = SpatialDynamics(model, H, C, g, rot.K, rot.D, bias=bias)
+    H_m, C_m, g_m, _ = rigid(p_model)
     known = [s for s in model.param_symbols() if s not in p_model]
     par = SpatialParameterization(dyn, sp_plant.estimate, p_model, known, to_p, H_m, C_m, g_m, rot.K,
                                   terms=T, spatial=sp_plant, rotors=rot.H)

@@ -70,8 +70,8 @@ def dynamics(plant: str, params: dict | None = None, config_dir=None) -> Dynamic
 def _spatial(sp, cfg) -> Dynamics:
     import casadi as ca
     from codegen import opaque
-    from codegen.spatial_model import _terms
-    T = _terms(sp, f"dyn{len(opaque.REGISTRY)}")
+    from codegen.spatial_model import terms
+    T = terms(sp, f"dyn{len(opaque.REGISTRY)}")
     F = {k: opaque.REGISTRY[getattr(T, k)] for k in ("tau", "Y", "H", "C", "g")}
     if sp.estimate == "payload":
         p = np.array([float(cfg["parameters"][n]) for n in T.names])

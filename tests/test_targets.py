@@ -8,11 +8,11 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import runtime
 from codegen.config import data_dir
+from bench.benchmark import example_errors
 from runtime.export import export
 
 pytestmark = pytest.mark.slow          # cross compiles every shipped plant's controllers
@@ -55,10 +55,6 @@ def _prefix(d: Path) -> str:
     return (d / ".actcrc-export").read_text().split()[0]
 
 
-def _csv(path):
-    return np.loadtxt(path, delimiter=",", skiprows=1)
-
-
 @pytest.mark.parametrize("algorithm", ["exact", "approximated"])
 def test_the_aarch64_example_under_qemu_prints_the_x86_closed_loop(tmp_path, algorithm):
     _need("aarch64-linux-gnu-gcc", "qemu-aarch64")
@@ -73,21 +69,6 @@ def test_the_aarch64_example_under_qemu_prints_the_x86_closed_loop(tmp_path, alg
     assert arm == x86          # -std=c99: no FMA contraction; measured identical, bit for bit
 
 
-def _steady_and_estimate(d: Path, s, T=60.0):
-    """(max |q_ld - q_l| over the last 10 s, max relative estimate error at T) of the example."""
-    out = subprocess.run(["./example", f"{T:g}", "1e-3"], cwd=d, check=True, capture_output=True, text=True).stdout
-    X = np.loadtxt(out.splitlines()[1:], delimiter=",")
-    meta, sig = s.lib.meta, s.signature
-    t = X[:, 0]
-    des = np.array(s.lib.function("desired").map(len(t))(
-        t.reshape(1, -1), [s.params[k] for k in meta["parameters"]],
-        [s.trajectory[k] for k in meta["trajectory"]])[0]).T
-    li = [meta["coordinates"].index(c) for c in meta["links"]]
-    e = np.abs(des - X[:, 1:][:, li])[t >= T - 10.0].max()
-    p_hat = X[-1, 1:][sig.x["p_hat"].slice]
-    return e, float(np.abs(p_hat - s.p_true).max() / np.abs(s.p_true).max())
-
-
 @pytest.mark.parametrize("algorithm", ["exact", "approximated"])
 def test_the_single_precision_controller_tracks_as_the_double_one(tmp_path, algorithm):
     """Float controller, double plant, the thesis's 60 s adaptive run of the flexible TR-robot.
@@ -98,7 +79,7 @@ def test_the_single_precision_controller_tracks_as_the_double_one(tmp_path, algo
     for precision in ("double", "single"):
         d = export("flexible_tr", algorithm, True, out=tmp_path / precision, precision=precision)
         subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
-        res[precision] = _steady_and_estimate(d, s)
+        res[precision] = example_errors(d, s, 60.0)
     (e_d, p_d), (e_s, p_s) = res["double"], res["single"]
     assert e_d < 1e-5 and e_s <= 1.1 * e_d          # the documented factor (measured 1.008, 1.004)
     assert p_s <= 1.1 * p_d + 1e-5
