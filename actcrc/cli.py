@@ -9,12 +9,12 @@ import re
 import sys
 from pathlib import Path
 
-from codegen import config as cfgmod
+from codegen.plant import config as cfgmod
 from codegen.errors import ToolchainError
-from codegen.names import ALGORITHMS, MODES, algorithms_for
+from codegen.derive.names import ALGORITHMS, MODES, algorithms_for
 
 def cmd_generate(args):
-    from codegen.build import build
+    from codegen.emit.build import build
     for p in args.plants or sorted(f.stem for f in Path(args.config_dir or cfgmod.CONFIG_DIR).glob("*.toml")):
         d = build(p, config_dir=args.config_dir, log=lambda s: print("  " + s))
         print(f"{p}: {d}")
@@ -33,7 +33,7 @@ def cmd_simulate(args):
     from codegen.errors import SimulationError
     cfg = cfgmod.load(args.plant, args.config_dir)
     # every algorithm the plant has (a rigid plant has no approximated algorithm), or the one asked
-    algorithms = algorithms_for(bool(cfg["model"].get("transmissions"))) if args.algorithm == "both" \
+    algorithms = algorithms_for(cfg.elastic) if args.algorithm == "both" \
         else [args.algorithm]
     tol = {"rtol": args.rtol} if args.rtol is not None else {}
     runs, failed = [], []
@@ -44,7 +44,7 @@ def cmd_simulate(args):
         except SimulationError as exc:
             failed.append(str(exc).splitlines()[0])
             print(f"error: {failed[-1]}", file=sys.stderr)
-    name = cfg["name"]
+    name = cfg.name
     if runs:
         _write_runs(runs, name, args)
     if failed:
@@ -97,8 +97,11 @@ def cmd_tune(args):
     from studies.tune import toml_snippet, tune
     res = tune(args.file, args.out, scheduler=args.scheduler, workers=args.workers, trials=args.trials)
     print(f"best J = {res['J']:.6g} (config's gains: {res['default_J']:.6g}) after {res['trials']} trials")
-    print(f"# tuned gains: paste into the plant's [gains.{'adaptive' if res['adaptive'] else 'fixed'}]")
-    print(toml_snippet(res["gains"]))
+    if res["improved"]:
+        print(f"# tuned gains: paste into the plant's [gains.{'adaptive' if res['adaptive'] else 'fixed'}]")
+        print(toml_snippet(res["gains"]))
+    else:
+        print("no gains tried beat the config's: keep them (nothing to paste)")
     print(f"wrote {res['report']}")
 
 
@@ -110,7 +113,7 @@ def cmd_clean(args):
 
 def cmd_figures(args):
     from studies.report import figures
-    from codegen.config import ROOT
+    from codegen.plant.config import ROOT
     figures(Path(args.out), only=args.only or None,
             docs=ROOT / "docs" / "experiments" if args.docs else None)
 
@@ -139,7 +142,7 @@ def cmd_export(args):
 
 
 def cmd_show(args):
-    from codegen.show import show
+    from codegen.derive.show import show
     print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
                config_dir=args.config_dir))
 

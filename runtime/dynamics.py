@@ -3,15 +3,14 @@
     d = runtime.dynamics("panda_elastic")
     d.regressor(q, qd, qd_r, qdd_r) @ d.values == d.H(q) @ qdd_r + d.C(q, qd) @ qd_r + d.g(q)
 
-For a URDF plant the terms are the recursive ones (codegen.rnea, CasADi); for a TOML plant
-the Lagrange derivation's (codegen.lagrange, SymPy, translated to CasADi once). ``parameters``
+For a URDF plant the terms are the recursive ones (codegen.spatial.rnea, CasADi); for a TOML plant
+the Lagrange derivation's (codegen.energy.lagrange, SymPy, translated to CasADi once). ``parameters``
 names the regressor's columns; a column ``known`` (value 1) holds what the estimated
 parameters do not explain (an affine parameterization).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -57,26 +56,26 @@ class Dynamics:
 def dynamics(plant: str, params: dict | None = None, config_dir=None) -> Dynamics:
     """The dynamics of ``plant`` (a name or TOML path) at its parameters (``params`` override
     the plant file's, TOML plants only)."""
-    from codegen import config as cfgmod
+    from codegen.plant import config as cfgmod
     cfg = cfgmod.load(plant, config_dir)
-    from codegen.spatial import check, is_spatial
-    if is_spatial(cfg["model"]):
+    from codegen.plant.urdf_plant import of_config
+    if cfg.is_urdf:
         if params:
             raise ConfigError("params: a URDF plant's inertial parameters come from its URDF")
-        return _spatial(check(cfg, Path(cfg["path"]), strict=False), cfg)
+        return _spatial(of_config(cfg), cfg)
     return _lagrange(cfg, params)
 
 
 def _spatial(sp, cfg) -> Dynamics:
     import casadi as ca
-    from codegen import opaque
-    from codegen.spatial_model import terms
+    from codegen.spatial import opaque
+    from codegen.spatial.model import terms
     T = terms(sp, f"dyn{len(opaque.REGISTRY)}")
     F = {k: opaque.REGISTRY[getattr(T, k)] for k in ("tau", "Y", "H", "C", "g")}
     if sp.estimate == "payload":
-        p = np.array([float(cfg["parameters"][n]) for n in T.names])
+        p = np.array([float(cfg.parameters[n]) for n in T.names])
     else:
-        from codegen import rnea
+        from codegen.spatial import rnea
         phi = rnea.phi_values(sp.arm)
         p = T.base.values(phi) if T.base is not None else phi
     n = len(sp.joints)
@@ -97,12 +96,12 @@ def _spatial(sp, cfg) -> Dynamics:
 def _lagrange(cfg, params) -> Dynamics:
     import casadi as ca
     import sympy as sp
-    from codegen.build import derive_plant
-    from codegen.config import validate_parameters
-    from codegen.emit import Translator
+    from codegen.derive.dynamics import derive_plant
+    from codegen.plant.config import validate_parameters
+    from codegen.emit.translate import Translator
     model, dyn, par = derive_plant(cfg)
-    values = validate_parameters({**cfg.get("parameters", {}), **(params or {})}, model.parameters, "params",
-                                 signed=cfg["model"].get("signed", []))
+    values = validate_parameters({**cfg.parameters, **(params or {})}, model.parameters, "params",
+                                 signed=cfg.signed)
     li = model.index(model.links)
     n = len(li)
     q, qd, qd_r, qdd_r = (ca.SX.sym(s, n) for s in ("q", "qd", "qd_r", "qdd_r"))
@@ -133,5 +132,5 @@ def _lagrange(cfg, params) -> Dynamics:
     C = ca.Function("C", [q, qd], [rows(dyn.C, li)])
     g = ca.Function("g", [q], [rows(dyn.g, [0])])
     Wf = ca.Function("W", [q, qd, qd_r, qdd_r], [ca.horzcat(rows(W, range(W.shape[1])), rows(Y0, [0]))])
-    return Dynamics(cfg["name"], list(model.links), par.names + ["known"],
+    return Dynamics(cfg.name, list(model.links), par.names + ["known"],
                     np.concatenate([p_vals, [1.0]]), H, C, g, Wf)

@@ -13,8 +13,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from codegen.config import ConfigError
-from codegen.csource import c_prefix, render
+from codegen.plant.config import ConfigError
+from codegen.emit.csource import c_prefix, render
 
 from .controller import initial_state
 from .prepare import prepare
@@ -103,15 +103,15 @@ def _previous_export(dest: Path, P: str):
     return [n for n in lines[1:] if "/" not in n and n not in (".", "..")]
 
 
-def _source(cfg: dict) -> str:
+def _source(cfg) -> str:
     """The plant file as given, with its SHA-256: what the defaults were taken from."""
-    from codegen.fingerprint import file_sha256
-    path = cfg.get("path")
-    return f"{path} (sha256 {file_sha256(path)[:16]})" if path else cfg["name"]
+    from codegen.emit.fingerprint import file_sha256
+    path = cfg.path
+    return f"{path} (sha256 {file_sha256(path)[:16]})" if path else cfg.name
 
 
 def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
-    from codegen.deploy import field      # no SymPy: the deploy module's naming helper only
+    from codegen.emit.deploy import field      # no SymPy: the deploy module's naming helper only
     sig, meta = s.signature, s.lib.meta
     th = sig.theta.unpack(s.theta)
     dsig = s.lib.meta["variants"][s.name]["deployed"]["signature"]
@@ -136,7 +136,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
     for cpu, flags in CORTEX.items():
         (tmp / f"toolchain-{cpu}.cmake").write_text(render("export/toolchain.cmake", cpu=cpu, flags=flags))
     (tmp / "README.md").write_text(render(
-        "export/README.md", P=P, M=M, plant=s.cfg["name"], source=source, algorithm=s.spec.algorithm,
+        "export/README.md", P=P, M=M, plant=s.cfg.name, source=source, algorithm=s.spec.algorithm,
         plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
         adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
         differences=s.variant.capabilities["differences"], single=single, remedies=bool(s.variant.capabilities["remedies"]),

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import config as cfgmod
-from codegen.config import generated_dir
+from codegen.plant import config as cfgmod
+from codegen.plant.config import generated_dir
 from codegen.errors import ConfigError
-from codegen.fingerprint import is_valid, library_dir, read_meta, same_content
-from codegen.names import mode as mode_of, variant_name
+from codegen.emit.fingerprint import is_valid, library_dir, read_meta, same_content
+from codegen.derive.names import mode as mode_of, variant_name
 
 from .signature import Signature
 
@@ -28,7 +28,7 @@ from .signature import Signature
 _dbl = ctypes.POINTER(ctypes.c_double)
 _ll = ctypes.c_longlong
 # long long run_<step>(N, h, x0, z0, theta, bound_x, bound_u, X, U, Y, info, opt, out, nout):
-# codegen/csource.py LOOP_ARGS
+# codegen/emit/csource.py LOOP_ARGS
 LOOP_ARGTYPES = [_ll, ctypes.c_double, _dbl, _dbl, _dbl, ctypes.c_double, ctypes.c_double,
                  _dbl, _dbl, _dbl, ctypes.POINTER(_ll), _dbl, _dbl, _ll]
 
@@ -40,7 +40,7 @@ class Variant:
     signature: Signature
     loops: dict                   # mode -> C loop symbol
     n_instructions: dict
-    capabilities: dict            # the registry's declaration (codegen.names): takes_measurements, modes, ...
+    capabilities: dict            # the registry's declaration (codegen.derive.names): takes_measurements, modes, ...
 
 
 class Library:
@@ -150,7 +150,7 @@ def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=No
 KEEP = 3          # libraries of one plant and options kept when a new one is built
 
 
-def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="plant",
+def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, measurement="plant",
                 remedies=False) -> Library:
     """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
@@ -158,7 +158,7 @@ def library_for(cfg: dict, out_dir=None, log=None, estimate=None, measurement="p
     if not is_valid(dest, fp):
         dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
-        from codegen.build import build_config      # SymPy only when something must be generated
+        from codegen.emit.build import build_config      # SymPy only when something must be generated
         stem = dest.name[:-17]
         older = _siblings(out, stem)
         why = ("library damaged" if dest.exists() else

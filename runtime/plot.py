@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from codegen.names import mode as mode_of
+from codegen.derive.names import mode as mode_of
 
 from .metrics import spring_forces
 

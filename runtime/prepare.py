@@ -12,9 +12,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from codegen.config import ConfigError, gain_sizes, number, suggest, validate_gains, validate_parameters, vector
+from codegen.plant.config import (ConfigError, PlantConfig, gain_sizes, number, suggest, validate_gains,
+                                  validate_parameters, vector)
 
-from codegen.names import algorithm as algorithm_of
+from codegen.derive.names import algorithm as algorithm_of
 
 from .library import Library, Variant, library_for
 from .signature import Signature
@@ -26,7 +27,7 @@ class Prepared:
     """Everything a run of one spec needs: library, variant, validated values and theta."""
     spec: RunSpec
     lib: Library
-    cfg: dict
+    cfg: PlantConfig
     variant: Variant
     theta: np.ndarray
     params: dict
@@ -60,7 +61,7 @@ class Prepared:
 
 def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     """Resolve a run request (a :class:`RunSpec`, or its fields) against the plant's library."""
-    from codegen import config as cfgmod
+    from codegen.plant import config as cfgmod
     spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
     cfg = cfgmod.load(spec.plant, spec.config_dir)
     precheck(spec, cfg)
@@ -69,15 +70,15 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     meta = lib.meta
     var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
     names = meta["parameters"]
-    signed = cfg["model"].get("signed", [])
-    params = validate_parameters({**cfg.get("parameters", {}), **(spec.params or {})}, names,
+    signed = cfg.signed
+    params = validate_parameters({**cfg.parameters, **(spec.params or {})}, names,
                                  "params", signed=signed)
     plant_params = validate_parameters({**params, **(spec.plant_params or {})}, names,
                                        "plant_params", signed=signed)
     gains = _gains(cfg, meta, spec)
-    traj = validate_parameters({**cfg.get("trajectory", {}), **(spec.trajectory or {})},
+    traj = validate_parameters({**cfg.trajectory, **(spec.trajectory or {})},
                                meta["trajectory"], "trajectory",
-                               signed=cfg["model"].get("trajectory", {}).get("signed", []))
+                               signed=cfg.trajectory_signed)
     umax = {u: math.inf for u in meta["inputs"]}
     bad = set(spec.saturation or {}) - set(umax)
     if bad:
@@ -112,12 +113,12 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
                     traj, sat)
 
 
-def precheck(spec: RunSpec, cfg: dict):
+def precheck(spec: RunSpec, cfg: PlantConfig):
     """What a spec can get wrong that needs no library: names of parameters, estimates,
     inputs and trajectory values, gain sizes, the variant's existence. Runs before a build,
     so a typo is refused at once instead of after compiling."""
-    model = cfg["model"]
-    where = cfg.get("path", cfg["name"])
+    model = cfg.model
+    where = cfg.where
     params, signed = model["parameters"], model.get("signed", [])
     for p in spec.estimate or ():
         if p not in params:
@@ -135,7 +136,7 @@ def precheck(spec: RunSpec, cfg: dict):
         n_est = len(spec.estimate) if spec.estimate else None
         validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True)
     if not model.get("transmissions") and (algorithm_of(spec.algorithm).needs_elastic or spec.measurement == "model"):
-        raise ConfigError(f"{cfg['name']} is rigid (no elastic transmission): it has only the exact "
+        raise ConfigError(f"{cfg.name} is rigid (no elastic transmission): it has only the exact "
                           "algorithm with ideal measurements (Slotine-Li)")
     est = list(spec.estimate) if spec.estimate else list(model.get("lumped") or model.get("unknown", []))
     bad = set(spec.projection or {}) - set(est)
@@ -173,9 +174,9 @@ def _box(spec: RunSpec, names) -> tuple[list, list]:
 def _gains(cfg, meta, spec: RunSpec) -> dict:
     """The config's gains of the variant's kind, overridden by ``spec.gains``, validated once."""
     kind = "adaptive" if spec.adaptive else "fixed"
-    where = cfg.get("path", cfg["name"])
-    base = dict(cfg.get("gains", {}).get(kind, {}))
-    sizes = gain_sizes(cfg["model"], len(meta["p"]))
+    where = cfg.where
+    base = dict(cfg.gains_of(kind))
+    sizes = gain_sizes(cfg.model, len(meta["p"]))
     if spec.gains is not None:
         validate_gains(spec.gains, sizes, "gains", spec.adaptive, partial=True)
     elif spec.estimate and spec.adaptive and len(base.get("Gamma", [])) != sizes["Gamma"]:

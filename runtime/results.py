@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.config import ConfigError
+from codegen.plant.config import ConfigError
 
 from .signature import Signature
 

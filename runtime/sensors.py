@@ -3,14 +3,14 @@
 ``sensors = dict(seed=..., noise={"q": ..., "qd": ..., "qdd": ..., "q3": ...},
 quantum={...}, delay=k)``: per signal group a number (every coordinate) or a vector (one
 per coordinate of the group: q and qd over all coordinates, qdd and q3 over the links).
-The compiled deployed loop applies them (codegen/templates/deploy/loop.c); this module
+The compiled deployed loop applies them (codegen/emit/templates/deploy/loop.c); this module
 only validates and packs them.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from codegen.config import ConfigError, is_real
+from codegen.plant.config import ConfigError, is_real
 
 KEYS = ("seed", "noise", "quantum", "delay")
 GROUPS = ("q", "qd", "qdd", "q3")

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.config import ConfigError
+from codegen.plant.config import ConfigError
 from codegen.errors import SimulationError
 
-from codegen.names import mode as mode_of, step_name
+from codegen.derive.names import mode as mode_of, step_name
 
 from .controller import initial_state
 from .prepare import Prepared, check_trajectory, prepare
@@ -91,7 +91,7 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
     their runs with it."""
     spec, sig = s.spec, s.signature
     check_combination(spec, opts)
-    sim = s.cfg.get("simulation", {})
+    sim = s.cfg.simulation
     T = opts.T if opts.T is not None else float(sim.get("T", 10.0))
     h = opts.h if opts.h is not None else float(sim.get("h", 1e-3))
     N = steps_of(T, h)

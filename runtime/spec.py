@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from codegen.config import ConfigError, check_name, is_real, number
-from codegen.names import MEASUREMENTS, MODES, REGISTRY, algorithm as algorithm_of, mode as mode_of
+from codegen.plant.config import ConfigError, check_name, is_real, number
+from codegen.derive.names import MEASUREMENTS, MODES, REGISTRY, algorithm as algorithm_of, mode as mode_of
 
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
 

@@ -10,40 +10,67 @@ from __future__ import annotations
 
 import numpy as np
 
-from codegen import config
+from codegen.plant import config
 
 
 def linearize(plant: str, q0=None, config_dir=None):
-    """(A, B, names) of the plant at rest at q0 (default 0), parameters from its config."""
-    import sympy as sp
-    from codegen.build import derive_plant
+    """(A, B, model, residual, q0) of the plant at rest at q0 (default 0; an elastic plant's motors
+    where the springs hold its links there), parameters from its config: x = [q; qd] over every coordinate, u the plant's inputs, A = df/dx, B = df/du at
+    the input u0 that holds it there (least squares; ``residual`` > 0 where none does).
+
+    The model's terms are translated to CasADi and differentiated there, so the energy
+    path's SymPy terms and a URDF arm's recursive ones are linearized alike."""
+    import casadi as ca
+    from codegen.derive.dynamics import derive_plant
+    from codegen.emit.translate import Translator
     cfg = config.load(plant, config_dir)
     model, dyn, _ = derive_plant(cfg)
-    sub = {model.syms[p]: v for p, v in cfg["parameters"].items()}
-    q, qd = model.q, model.deriv(1)
-    n, m = len(q), len(model.inputs)
+    n, m = len(model.q), len(model.inputs)
     q0 = np.zeros(n) if q0 is None else np.array(config.vector(list(q0), n, "q0"))
-    at = {**{q[i]: q0[i] for i in range(n)}, **{s: 0 for s in qd}}
-    u = sp.Matrix(sp.symbols(f"u0:{m}"))
-    H, nv = dyn.H.subs(sub), dyn.n_vec().subs(sub)
-    acc = H.LUsolve(dyn.D * u - nv)
-    x = sp.Matrix(list(q) + list(qd))
-    f = sp.Matrix(list(qd) + list(acc))
-    # input holding the operating point (least squares on the driven rows)
-    g0 = np.array(nv.subs(at), dtype=float).ravel()
-    D = np.array(dyn.D, dtype=float)
-    u0 = np.linalg.lstsq(D, g0, rcond=None)[0]
-    pt = {**at, **dict(zip(u, u0))}
-    A = np.array(f.jacobian(x).subs(pt), dtype=float)
-    B = np.array(f.jacobian(u).subs(pt), dtype=float)
-    residual = float(np.abs(D @ u0 - g0).max())     # > 0: no input holds the plant at rest there
-    return A, B, model, residual
+    q, qd, u = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("u", m)
+    env = {s: ca.SX(float(cfg.parameters[s.name])) for s in model.param_symbols()}
+    env.update(zip(model.q, ca.vertsplit(q)))
+    env.update(zip(model.deriv(1), ca.vertsplit(qd)))
+    tr = Translator(env)
+    H, nv, D = tr.matrix(dyn.H), tr.matrix(dyn.n_vec()), tr.matrix(dyn.D)
+    x = ca.vertcat(q, qd)
+    f = ca.vertcat(qd, ca.solve(H, ca.mtimes(D, u) - nv))
+    F = ca.Function("lin", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u), nv, D])
+    q0 = _motors_holding(F, model, q0, m)
+    x0 = np.r_[q0, np.zeros(n)]
+    _, _, g0, Dn = (np.array(v, float) for v in F(x0, np.zeros(m)))
+    g0 = g0.ravel()
+    u0 = np.linalg.lstsq(Dn, g0, rcond=None)[0]      # the input holding the operating point
+    A, B, _, _ = (np.array(v, float) for v in F(x0, u0))
+    residual = float(np.abs(Dn @ u0 - g0).max())     # > 0: no input holds the plant at rest there
+    return A, B, model, residual, q0
+
+
+def _motors_holding(F, model, q0, m):
+    """q0 with the motors (the coordinates no input holds directly) where the springs hold the
+    links at rest against gravity: n(q, 0) in the range of D, by least squares on the motor
+    positions (n is affine in them: the springs are linear)."""
+    import casadi as ca
+    n = len(model.q)
+    free = [i for i, c in enumerate(model.coordinates) if c not in model.links]
+    if not free:
+        return q0
+    q = ca.SX.sym("q", n)
+    _, _, nv, D = F(ca.vertcat(q, ca.DM.zeros(n)), ca.DM.zeros(m))
+    Dn = np.array(ca.evalf(D), float)
+    P = np.eye(n) - Dn @ np.linalg.pinv(Dn)              # the part of n no input can supply
+    r = ca.Function("r", [q], [ca.mtimes(ca.DM(P), nv), ca.jacobian(ca.mtimes(ca.DM(P), nv), q)])
+    q0 = np.array(q0, float)
+    for _ in range(3):                                    # affine: the first step is exact
+        res, J = (np.array(v, float) for v in r(q0))
+        q0[free] -= np.linalg.lstsq(J[:, free], res.ravel(), rcond=None)[0]
+    return q0
 
 
 def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None) -> dict:
     """Lambda (per link) and kappa (per coordinate) from an LQR design of the linearization."""
     import control
-    A, B, model, residual = linearize(plant, q0=q0, config_dir=config_dir)
+    A, B, model, residual, q_op = linearize(plant, q0=q0, config_dir=config_dir)
     n = len(model.coordinates)
     Q = np.diag([q_weight if c in model.links else 1.0 for c in model.coordinates] + [1.0] * n)
     R = r_weight * np.eye(B.shape[1])
@@ -58,6 +85,9 @@ def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None)
             Lam.append(float(abs(L[j, i]) / max(abs(L[j, n + i]), 1e-12)))
     return {"Lambda": Lam, "kappa": kappa, "L": L, "A": A, "B": B, "residual": residual,
             "equilibrium": residual <= 1e-9 * max(1.0, float(np.abs(A).max())),
-            "how": f"LQR of the plant linearized at rest at q0 = {list(q0) if q0 is not None else 0}, Q = diag({q_weight:g} on link positions, "
+            "q0": dict(zip(model.coordinates, map(float, q_op))),
+            "how": f"LQR of the plant linearized at rest at q0 = [{', '.join(f'{v:.6g}' for v in q_op)}] "
+                   f"({', '.join(model.coordinates)}; motors where the springs hold the links), "
+                   f"Q = diag({q_weight:g} on link positions, "
                    f"1 elsewhere), R = {r_weight:g} I; kappa = velocity gain, "
                    "Lambda = position gain / velocity gain of the coordinate's input row"}

@@ -98,8 +98,8 @@ def _headline(T, h, out: Path, tmp: Path, config_dir):
     for alg in ("exact", "approximated"):
         runs[alg] = simulate(PLANT, alg, True, T=T, h=h, config_dir=config_dir)
         _save_npz(tmp / f"headline_{alg}.npz", runs[alg])
-    from codegen.config import load
-    k = load(PLANT, config_dir)["parameters"]["k"]
+    from codegen.plant.config import load
+    k = load(PLANT, config_dir).parameters["k"]
     rows = []
     hdr = (f"{'algorithm':<13}{'|e_s(T)| [m]':>14}{'|e_e(T)| [rad]':>16}{'max|e| last 5 s':>17}"
            f"{'p_hat(T) [m1 m2 m3]':>28}{'peak |z_e| [Nm]':>17}{'peak |u_s| [N]':>16}"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiments import load_catalog, run_experiment
+from .catalog import load_catalog, run_experiment
 
 _MARK = {"agrees": "agrees", "partly": "partly agrees", "disagrees": "does not agree",
          "measured": "measured (no thesis claim)"}
@@ -67,7 +67,7 @@ def figures(out=Path("results"), only=None, docs=None):
     """
     import sys
 
-    from codegen.config import ConfigError
+    from codegen.plant.config import ConfigError
     from tqdm import tqdm
     catalog = load_catalog()
     ids = [e.id for e in catalog]

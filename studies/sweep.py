@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.config import ConfigError, check_keys, config_path, is_real
+from codegen.plant.config import ConfigError, check_keys, config_path, is_real
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random"}
 _MAPPINGS = {"params", "plant_params", "gains", "saturation", "trajectory", "plant_variation",

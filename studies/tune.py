@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.config import ConfigError, check_keys, config_path, is_real, number
+from codegen.plant.config import ConfigError, check_keys, config_path, is_real, number
 
 from .sweep import apply_variable, check_variable, config_dir_for, dask_client, read_toml
 
@@ -121,6 +121,9 @@ def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, p
     study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction="minimize",
                                 sampler=optuna.samplers.CmaEsSampler(seed=spec["seed"], warn_independent_sampling=False))
     done = len([t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE])
+    if not study.trials:               # the search starts from the config's gains (within the bounds)
+        study.enqueue_trial({f"{g}[{i}]": min(max(v, lo), hi) for g, (lo, hi) in spec["bounds"].items()
+                             for i, v in enumerate(spec["defaults"][g])})
     client, cluster = dask_client(scheduler, workers)
     try:
         k = spec["batch"] or max(len(client.scheduler_info()["workers"]), 1)
@@ -146,7 +149,8 @@ def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, p
     tuned = {g: [best.params[f"{g}[{i}]"] for i in range(spec["sizes"][g])] for g in spec["bounds"]}
     report = _report(spec, study, tuned, default, best, out)
     return {"gains": {**spec["defaults"], **tuned}, "J": best.value, "default_J": default["J"],
-            "report": report, "trials": len(study.trials), "adaptive": spec["adaptive"]}
+            "improved": best.value < default["J"], "report": report, "trials": len(study.trials),
+            "adaptive": spec["adaptive"]}
 
 
 def toml_snippet(gains: dict) -> str:
@@ -156,7 +160,7 @@ def toml_snippet(gains: dict) -> str:
 def _report(spec, study, tuned, default, best, out: Path) -> Path:
     rows = ["| scenario | gains | status | integral of e^2 [m^2 s or rad^2 s] | sum of peak inputs [N, Nm] | final error [m or rad] | J |",
             "|---|---|---|---|---|---|---|"]
-    for label, res in (("thesis / config", default), ("tuned", {"J": best.value,
+    for label, res in (("config", default), ("tuned", {"J": best.value,
                                                                "scenarios": best.user_attrs["scenarios"]})):
         for i, p in enumerate(res["scenarios"]):
             rows.append(f"| {i} {json.dumps(spec['runs'][i].get('plant_params', {}))} | {label} | {p['status']} | "
@@ -166,10 +170,12 @@ def _report(spec, study, tuned, default, best, out: Path) -> Path:
         f"# Gain tuning: {spec['plant']}, {spec['algorithm']} {'adaptive' if spec['adaptive'] else 'non-adaptive'}",
         "", f"Optuna CMA-ES in log space, {len(study.trials)} trials, cost weights {spec['cost']}; "
         f"fixed settings {json.dumps({k: v for k, v in spec['runs'][0].items() if k != 'plant_params'})}.", "",
-        f"Best J = {best.value:.6g} against {default['J']:.6g} with the config's gains.", "",
+        f"Best J = {best.value:.6g} against {default['J']:.6g} with the config's gains "
+        "(the search starts from them).", "",
         "Config's gains:", "", "```toml", toml_snippet(spec["defaults"]), "```", "",
-        "Tuned gains (paste into the plant's [gains] table):", "", "```toml",
-        toml_snippet({**spec["defaults"], **tuned}), "```", "", *rows, ""])
+        *(["Tuned gains (paste into the plant's [gains] table):", "", "```toml",
+           toml_snippet({**spec["defaults"], **tuned}), "```"] if best.value < default["J"] else
+          ["The config's gains are the best found: nothing to paste."]), "", *rows, ""])
     path = out / "tune.md"
     path.write_text(text)
     return path

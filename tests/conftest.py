@@ -33,7 +33,7 @@ def pytest_sessionfinish(session, exitstatus):
               file=sys.stderr)
         session.exitstatus = 1
 
-from codegen import config  # noqa: E402
+from codegen.plant import config  # noqa: E402
 
 THESIS_PLANTS = ["flexible_tr", "rigid_tr", "mass", "two_mass"]
 ALL_PLANTS = THESIS_PLANTS + ["rr_elastic"]
@@ -43,7 +43,7 @@ BUILT_PLANTS = THESIS_PLANTS + [pytest.param("rr_elastic", marks=pytest.mark.slo
 
 @functools.lru_cache(maxsize=None)
 def derived(plant):
-    from codegen.build import derive_plant
+    from codegen.derive.dynamics import derive_plant
     cfg = config.load(plant)
     return (cfg,) + derive_plant(cfg)
 

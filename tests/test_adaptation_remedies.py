@@ -3,7 +3,7 @@ estimates onto a box, and freezing the adaptation while an input is clipped."""
 import numpy as np
 import pytest
 
-from codegen.config import ConfigError
+from codegen.plant.config import ConfigError
 from runtime import prepare, simulate
 
 from test_lyapunov import lyapunov

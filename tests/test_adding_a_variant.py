@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import runtime
-from codegen import names, sources
+from codegen.derive import names
+from codegen.derive import sources
 
 
 class ZeroAcceleration(sources.AccelerationSource):

@@ -10,9 +10,9 @@ import pytest
 
 import runtime
 from conftest import edit
-from codegen import config
+from codegen.plant import config
 from codegen.errors import ConfigError, ModelError, SimulationError
-from codegen.fingerprint import is_valid, library_dir
+from codegen.emit.fingerprint import is_valid, library_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,11 +61,11 @@ def test_api_argument_errors():
 def test_plant_description_errors(cfg_dir, old, new, message):
     edit(cfg_dir, "flexible_tr", old, new)
     with pytest.raises(ModelError) as exc:
-        from codegen.build import derive_plant
-        from codegen.lagrange import check_positive_definite
+        from codegen.derive.dynamics import derive_plant
+        from codegen.energy.lagrange import check_positive_definite
         cfg = config.load("flexible_tr", cfg_dir)
         _, dyn, _ = derive_plant(cfg)
-        check_positive_definite(dyn, cfg["parameters"])
+        check_positive_definite(dyn, cfg.parameters)
     assert message in str(exc.value)
 
 
@@ -104,7 +104,7 @@ def test_diverging_run_is_reported_not_returned():
 @pytest.mark.slow                   # an interrupted and a full cold build
 def test_interrupted_generation_leaves_nothing_that_loads(tmp_path):
     out = tmp_path / "gen"
-    code = f"from codegen.build import build; build('flexible_tr', out_dir='{out}')"
+    code = f"from codegen.emit.build import build; build('flexible_tr', out_dir='{out}')"
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT)
     deadline = time.time() + 60
     while time.time() < deadline and not list(out.glob(".tmp-*/*.c")):
@@ -115,14 +115,14 @@ def test_interrupted_generation_leaves_nothing_that_loads(tmp_path):
     dest, fp = library_dir(cfg, out)
     assert not is_valid(dest, fp) and not dest.exists()
     # the next use rebuilds it
-    from codegen.build import build
+    from codegen.emit.build import build
     assert is_valid(build("flexible_tr", out_dir=out), fp)
 
 
 @pytest.mark.slow                   # cold builds in two processes
 def test_two_generations_at_once_do_not_corrupt_each_other(tmp_path):
     out = tmp_path / "gen"
-    code = f"from codegen.build import build; print(build('two_mass', out_dir='{out}'))"
+    code = f"from codegen.emit.build import build; print(build('two_mass', out_dir='{out}'))"
     procs = [subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
                               text=True) for _ in range(2)]
     outs = [p.communicate()[0].strip() for p in procs]
@@ -157,7 +157,7 @@ def test_parameters_making_H_indefinite_are_refused(cfg_dir, tmp_path, monkeypat
 def test_expressions_are_never_evaluated_as_python(cfg_dir, tmp_path):
     marker = tmp_path / "pwned"
     edit(cfg_dir, "flexible_tr", 'mass = "m_e1"', f'mass = "__import__(\\"os\\").system(\\"touch {marker}\\")"')
-    from codegen.build import derive_plant
+    from codegen.derive.dynamics import derive_plant
     with pytest.raises(ModelError, match="only numbers"):
         derive_plant(config.load("flexible_tr", cfg_dir))
     assert not marker.exists()

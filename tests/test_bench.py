@@ -3,7 +3,8 @@ import json
 
 import pytest
 
-from bench.benchmark import Naive, bench
+from bench.benchmark import bench
+from bench.naive import Naive
 
 pytestmark = pytest.mark.slow     # the whole benchmark in quick mode (make test-fast skips it)
 

@@ -60,8 +60,9 @@ def test_negative_numbers_parse_and_are_refused_by_the_check_that_owns_them(tmp_
 
 @pytest.mark.slow                   # rr_elastic
 def test_the_gains_note_names_the_operating_point_it_used():
-    p = cli("gains", "rr_elastic")               # q = 0 is no equilibrium under gravity
-    assert p.returncode == 0 and "note: q = 0 is not an equilibrium" in p.stderr and "None" not in p.stderr
+    p = cli("gains", "rr_elastic")     # links at 0 under gravity: the motors deflected to hold them
+    assert p.returncode == 0 and "note:" not in p.stderr, p.stderr
+    assert "linearized at rest at q0 = [0, 0, " in p.stdout and "motors where the springs hold" in p.stdout
 
 
 def test_one_failing_algorithm_does_not_stop_the_other(tmp_path, monkeypatch, capsys):

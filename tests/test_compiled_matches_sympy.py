@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from codegen.build import variants
-from codegen.controller import Derivation
+from codegen.emit.build import variants
+from codegen.derive.controller import Derivation
 from conftest import derived
 from runtime import prepare
 

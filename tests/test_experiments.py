@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from studies.experiments import get, load_catalog, run_experiment
+from studies.catalog import get, load_catalog, run_experiment
 from studies.report import write_report
 
 pytestmark = pytest.mark.slow     # runs the thesis's catalog (make test-fast skips it)

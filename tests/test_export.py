@@ -114,9 +114,10 @@ def test_the_exported_step_equals_evaluate_at_random_states(tmp_path, algorithm)
 
 def _ideal_measurements(s, t, x, h):
     """qdd_l, q3_l as the sampled exact controller computes them (its program's 'meas')."""
-    from codegen.build import derive_plant, variants
-    from codegen.controller import Derivation
-    from codegen import config
+    from codegen.derive.dynamics import derive_plant
+    from codegen.emit.build import variants
+    from codegen.derive.controller import Derivation
+    from codegen.plant import config
     _, _, par = derive_plant(config.load("flexible_tr"))
     v = next(v for v in variants(par.dyn.model, par, remedies=bool(s.variant.capabilities["remedies"]))
              if v.name == s.name)
@@ -211,7 +212,7 @@ C_TESTS = ROOT / "tests" / "c"
 
 def _names(s):
     pre = s.lib.meta["variants"][s.name]["deployed"]["prefix"]
-    from codegen.csource import c_prefix
+    from codegen.emit.csource import c_prefix
     return pre, c_prefix(pre)
 
 

@@ -9,7 +9,7 @@ from conftest import derived
 
 def _free_dynamics(k_value):
     cfg, model, dyn, _ = derived("flexible_tr")
-    vals = dict(cfg["parameters"], k=k_value)
+    vals = dict(cfg.parameters, k=k_value)
     sub = {model.syms[p]: v for p, v in vals.items()}
     q, qd = model.q, model.deriv(1)
     H = dyn.H.subs(sub)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import runtime
-from codegen import config
-from codegen.build import build
-from codegen.fingerprint import is_valid, library_dir
+from codegen.plant import config
+from codegen.emit.build import build
+from codegen.emit.fingerprint import is_valid, library_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,7 +22,7 @@ def test_generation_is_byte_identical_across_processes(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for out, seed in ((a, "1"), (b, "2")):
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        subprocess.run([sys.executable, "-c", f"from codegen.build import build; build('flexible_tr', out_dir='{out}')"],
+        subprocess.run([sys.executable, "-c", f"from codegen.emit.build import build; build('flexible_tr', out_dir='{out}')"],
                        cwd=ROOT, env=env, check=True)
     (da,), (db,) = list(a.iterdir()), list(b.iterdir())
     assert da.name == db.name
@@ -92,17 +92,17 @@ def test_the_same_model_under_another_file_name_reuses_its_library(tmp_path):
 
 
 def test_the_suite_builds_into_a_temporary_folder_not_the_users():
-    from codegen.config import ROOT as root, generated_dir
+    from codegen.plant.config import ROOT as root, generated_dir
     assert generated_dir().resolve() != (root / "generated").resolve()
     assert runtime.prepare("mass", "exact", False).lib.dir.parent == generated_dir()
 
 
 def test_c_lives_in_template_files_only():
-    """Every C file is rendered from codegen/templates by Jinja2 with StrictUndefined: the
+    """Every C file is rendered from codegen/emit/templates by Jinja2 with StrictUndefined: the
     Python sources hold no C statements, and a template missing a value is an error."""
     import re
     import jinja2
-    from codegen.csource import render
+    from codegen.emit.csource import render
     c_like = re.compile(r'#include|#pragma|for \(i = 0|casadi_real\*|double [a-z_]+\[|->\{|\);\\n|'
                         r'static (int|double|void) ')
     for pkg in ("codegen", "runtime", "studies", "bench", "actcrc"):

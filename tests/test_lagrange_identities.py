@@ -2,14 +2,14 @@
 import numpy as np
 import sympy as sp
 
-from codegen.lagrange import check_positive_definite
+from codegen.energy.lagrange import check_positive_definite
 from conftest import derived
 
 
 def test_H_symmetric_positive_definite(any_plant):
     cfg, model, dyn, par = any_plant
     assert (dyn.H - dyn.H.T).applyfunc(sp.simplify) == sp.zeros(*dyn.H.shape)
-    check_positive_definite(dyn, cfg["parameters"], samples=30)   # raises if not
+    check_positive_definite(dyn, cfg.parameters, samples=30)   # raises if not
 
 
 def test_dH_minus_2C_is_skew(any_plant):
@@ -50,7 +50,7 @@ def test_regressor_identity(any_plant):
 
 def test_regressor_identity_physical_parameterization():
     """The affine variant (estimating m_e1 only) of the flexible TR-robot."""
-    from codegen.regressor import parameterize
+    from codegen.energy.regressor import parameterize
     _, model, dyn, _ = derived("flexible_tr")
     par = parameterize(dyn, "physical", ["m_e1"])
     W, Y0 = par.regressor()
@@ -64,7 +64,7 @@ def test_numeric_spot_check_of_positive_definiteness_catches_bad_inertia():
     import pytest
     from codegen.errors import ModelError
     cfg, model, dyn, _ = derived("flexible_tr")
-    bad = dict(cfg["parameters"], J=-1.0)
+    bad = dict(cfg.parameters, J=-1.0)
     with pytest.raises(ModelError, match="not positive definite"):
         check_positive_definite(dyn, bad)
     assert np.isfinite(1.0)

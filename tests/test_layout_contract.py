@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import runtime
-from codegen import config
-from codegen.fingerprint import fingerprint, is_valid, library_dir
+from codegen.plant import config
+from codegen.emit.fingerprint import fingerprint, is_valid, library_dir
 from conftest import BUILT_PLANTS
 from runtime.library import get_library
 
@@ -97,7 +97,7 @@ def test_the_generated_header_states_the_same_layout_and_compiles(tmp_path):
 def test_an_edited_meta_json_is_not_loaded(tmp_path):
     out = tmp_path / "gen"
     cfg = config.load("two_mass")
-    from codegen.build import build
+    from codegen.emit.build import build
     d = build("two_mass", out_dir=out)
     dest, fp = library_dir(cfg, out)
     assert d == dest and is_valid(dest, fp)
@@ -109,9 +109,9 @@ def test_an_edited_meta_json_is_not_loaded(tmp_path):
 
 
 def test_every_file_of_codegen_enters_the_fingerprint():
-    model = config.load("two_mass")["model"]
+    model = config.load("two_mass").model
     before = fingerprint(model, {})
-    probe = ROOT / "codegen" / "templates" / "_fingerprint_probe.h"
+    probe = ROOT / "codegen" / "emit" / "templates" / "deploy" / "_fingerprint_probe.h"
     try:
         probe.write_text("/* probe */\n")
         assert fingerprint(model, {}) != before
@@ -134,13 +134,24 @@ def test_a_run_imports_neither_sympy_nor_scipy_nor_matplotlib():
 
 LAYERS = ["codegen", "runtime", "studies", "bench", "actcrc"]     # each may import only those before it
 RANK = {n: i for i, n in enumerate(LAYERS)}      # bench times the studies' sweep engine
+# codegen's stages in the pipeline's order (codegen/__init__.py): each imports only those before
+# it; the shared modules at codegen's top (errors, limits, processes) come first
+STAGES = ["codegen", "codegen.plant", "codegen.energy", "codegen.spatial", "codegen.derive", "codegen.emit"]
+STAGE_RANK = {n: i for i, n in enumerate(STAGES)}
 
 
-def _imports(path):
+def _modules(pkg):
+    """(dotted module name, file) of every module of a top-level package, subpackages included."""
+    for f in sorted((ROOT / pkg).rglob("*.py")):
+        rel = f.relative_to(ROOT).with_suffix("")
+        yield ".".join(rel.parts), f
+
+
+def _imports(mod, path):
     """The project modules a source file imports (at any depth of its code), as dotted names."""
     import ast
     tree = ast.parse(path.read_text())
-    pkg = path.parent.name
+    pkg = mod.rsplit(".", 1)[0]        # the package a relative import starts from
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -148,34 +159,50 @@ def _imports(path):
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                base = pkg + ("." + base if base else "")
+                up = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                base = ".".join(up) + ("." + base if base else "")
             out.add(base)
             out |= {f"{base}.{a.name}" for a in node.names}
     return {m for m in out if m.split(".")[0] in RANK}
 
 
+def _stage(mod):
+    """The codegen stage a dotted name belongs to (codegen.derive.law -> codegen.derive)."""
+    head = ".".join(mod.split(".")[:2])
+    return head if head in STAGE_RANK else "codegen"
+
+
 def test_layers_run_one_way_and_modules_import_no_circle():
-    """codegen <- runtime <- studies, bench <- actcrc: no import (not even a lazy one) runs back
-    up, with no exemption; within a package no two modules import each other."""
+    """codegen <- runtime <- studies, bench <- actcrc, and within codegen plant <- energy <-
+    spatial <- derive <- emit: no import (not even a lazy one) runs back up, with no
+    exemption; within a package no two modules import each other."""
     graph = {}
     for pkg in LAYERS:
-        for f in sorted((ROOT / pkg).glob("*.py")):
-            mod = f"{pkg}.{f.stem}"
-            graph[mod] = _imports(f)
+        for mod, f in _modules(pkg):
+            graph[mod] = _imports(mod, f)
             for m in graph[mod]:
                 top = m.split(".")[0]
                 assert RANK[top] <= RANK[pkg], (mod, m)
+                if pkg == top == "codegen":
+                    assert STAGE_RANK[_stage(m)] <= STAGE_RANK[_stage(mod)], (mod, m)
     mods = set(graph)
     for a, deps in graph.items():
         for b in deps & mods:
             if b != a and not b.endswith("__init__"):
                 assert a not in graph.get(b, set()), f"{a} and {b} import each other"
+    assert {_stage(m) for m in mods if m.startswith("codegen.")} == set(STAGES)
+
+
+def test_every_stage_says_what_it_takes_and_gives():
+    for stage in STAGES:
+        doc = (ROOT / Path(*stage.split(".")) / "__init__.py").read_text()
+        assert doc.startswith('"""') and len(doc.splitlines()) >= 3, stage
 
 
 def test_every_variant_declares_its_capabilities_from_the_one_registry():
-    """meta.json carries each variant's capabilities, as codegen.names.REGISTRY declares them;
+    """meta.json carries each variant's capabilities, as codegen.derive.names.REGISTRY declares them;
     the consumers (sensors, export, modes) read these, not the algorithm's name."""
-    from codegen.names import REGISTRY
+    from codegen.derive.names import REGISTRY
     for plant in ("flexible_tr", "rigid_tr"):
         s = runtime.prepare(plant, "exact", True)
         elastic = bool(s.lib.meta["transmissions"])
@@ -192,7 +219,7 @@ def test_no_function_longer_than_80_lines_and_no_class_longer_than_250():
     import ast
     long = []
     for pkg in LAYERS:
-        for f in sorted((ROOT / pkg).glob("*.py")):
+        for _, f in _modules(pkg):
             for node in ast.walk(ast.parse(f.read_text())):
                 n = getattr(node, "end_lineno", 0) - getattr(node, "lineno", 0) + 1
                 if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and n > 80:

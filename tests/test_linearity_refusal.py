@@ -2,7 +2,7 @@
 import pytest
 
 from codegen.errors import ModelError
-from codegen.regressor import parameterize
+from codegen.energy.regressor import parameterize
 from conftest import derived
 
 

@@ -15,10 +15,10 @@ from hypothesis import strategies as st
 
 import runtime
 from conftest import edit
-from codegen import config
-from codegen.build import derive_plant
+from codegen.plant import config
+from codegen.derive.dynamics import derive_plant
 from codegen.errors import ConfigError, ModelError
-from codegen.expr import parse_expression
+from codegen.energy.expr import parse_expression
 from runtime.outputs import staged
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -250,7 +250,7 @@ def test_an_error_raised_while_cleaning_up_an_interrupt_still_ends_as_interrupte
 
 
 def test_an_interrupted_build_is_cleaned_by_the_next_and_libraries_are_0755(tmp_path):
-    from codegen.build import build
+    from codegen.emit.build import build
     out = tmp_path / "gen"
     out.mkdir()
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
@@ -312,15 +312,15 @@ def test_random_python_like_expressions_are_a_model_or_a_model_error_and_never_r
 
 # 2b. SymPy's own names are ordinary names: the grammar never looks a name up in SymPy
 def _sympy_identifiers():
-    from codegen.expr import CONSTANTS, FUNCTIONS, NAME
+    from codegen.energy.expr import CONSTANTS, FUNCTIONS, NAME
     import keyword
     return sorted(n for n in dir(sp) if NAME.match(n) and n not in FUNCTIONS and n not in CONSTANTS
                   and not keyword.iskeyword(n) and not keyword.issoftkeyword(n))
 
 
 def test_every_sympy_name_is_a_valid_parameter_name():
-    from codegen.model import parse_model
-    from codegen.lagrange import derive
+    from codegen.energy.model import parse_model
+    from codegen.energy.lagrange import derive
     names = _sympy_identifiers()
     assert len(names) > 800 and {"I", "E", "N", "S", "Q", "beta", "gamma", "Lambda"} <= set(names)
     chunks = [names[i:i + 50] for i in range(0, len(names), 50)]     # within the nesting bound
@@ -367,11 +367,33 @@ def test_a_structure_typo_is_named_before_the_gains_are_checked(cfg_dir, old, ne
 
 
 def test_unit_labels_are_declared_or_inferred(cfg_dir):
-    from codegen.model import parse_model
+    from codegen.energy.model import parse_model
     cfg = config.load("flexible_tr")
-    m = parse_model("flexible_tr", cfg["model"])
+    m = parse_model("flexible_tr", cfg.model)
     assert (m.units["q_s"], m.units["q_e"], m.units["q_m"]) == ("m", "rad", "rad")
     assert (m.units["u_s"], m.units["u_e"], m.units["m1"], m.units["k"]) == ("N", "Nm", "kg", "Nm/rad")
     edit(cfg_dir, "flexible_tr", 'units = { m1 = "kg"', 'units = { q_x = "m", m1 = "kg"')
     with pytest.raises(ConfigError, match="units: 'q_x' is not a coordinate, parameter"):
         config.load("flexible_tr", cfg_dir)
+
+
+def test_the_loader_gives_one_frozen_typed_config_for_both_kinds_of_plant():
+    """A plant file is read once into a PlantConfig (energy or URDF), read by attribute."""
+    import dataclasses
+    e, u = config.load("flexible_tr"), config.load("panda_elastic")
+    assert isinstance(e, config.PlantConfig) and isinstance(u, config.PlantConfig)
+    assert (e.kind, u.kind) == ("energy", "urdf") and not e.is_urdf and u.is_urdf
+    assert e.elastic and u.elastic and not config.load("rigid_tr").elastic
+    assert e.where.endswith("flexible_tr.toml") and e.parameterization == "lumped"
+    assert e.estimate_start == {"m_e1": 0.0} and e.simulation == {"h": 0.001, "T": 60.0}
+    assert set(u.model["coordinates"]) >= {"panda_joint1", "panda_joint1_m"}    # what the URDF implies
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        e.name = "other"
+    e.parameters["k"] = -1.0                       # each load is its own copy: nothing leaks
+    assert config.load("flexible_tr").parameters["k"] > 0
+    f = config.load("flexible_tr")
+    tables = {"model": dict(e.model), "parameters": f.parameters, "trajectory": f.trajectory}
+    made = config.PlantConfig.from_tables(tables, "flexible_tr_copy")
+    assert made.path is None and made.where == "flexible_tr_copy" and made.model == e.model
+    with pytest.raises(ConfigError, match="bad \[parameters\]: missing value for parameter"):
+        config.PlantConfig.from_tables({**tables, "parameters": {}}, "bad")

@@ -7,9 +7,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import runtime
-from codegen import config
-from codegen.build import variants
-from codegen.controller import Derivation
+from codegen.plant import config
+from codegen.emit.build import variants
+from codegen.derive.controller import Derivation
 from codegen.errors import ToolchainError
 from conftest import derived
 from runtime import prepare
@@ -89,7 +89,7 @@ EXPRS = st.one_of(st.text(alphabet="ablq_es0123456789+-*/() .,^%$#@!'\"", max_si
 @given(text=EXPRS, slot=st.sampled_from(['mass = "m_e1"', 'inertia = "J"', 'stiffness = "k"',
                                          'position = ["l*sin(q_e)", "q_s + l*cos(q_e)"]']))
 def test_random_bad_plant_expressions_end_in_the_projects_error(tmp_path_factory, text, slot):
-    from codegen.build import derive_plant
+    from codegen.derive.dynamics import derive_plant
     from codegen.errors import ModelError
     d = tmp_path_factory.mktemp("plant")
     src = (ROOT / "configs" / "plants" / "flexible_tr.toml").read_text()

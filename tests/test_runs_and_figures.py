@@ -135,8 +135,8 @@ def test_identifiability_of_the_estimates_is_reported(tmp_path):
     ("[[model.transmissions]]", "['q_e'] neither driven nor elastically driven"),
 ])
 def test_errors_point_at_the_cause(tmp_path, cut, message):
-    from codegen.build import derive_plant
-    from codegen import config
+    from codegen.derive.dynamics import derive_plant
+    from codegen.plant import config
     cfg = tmp_path / "cfg"
     shutil.copytree(ROOT / "configs" / "plants", cfg)
     path = cfg / "flexible_tr.toml"

@@ -5,7 +5,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from codegen.config import ConfigError
+from codegen.plant.config import ConfigError
 from runtime import prepare, simulate
 
 M64 = (1 << 64) - 1
@@ -18,7 +18,7 @@ def _mix64(z):
 
 
 def _normal(seed, counter):
-    """The generator of codegen/templates/noise.c, written again in Python."""
+    """The generator of codegen/emit/templates/noise.c, written again in Python."""
     def uniform(c):
         r = _mix64((_mix64(seed) + (c + 1) * 0x9E3779B97F4A7C15) & M64)
         return ((r >> 11) + 0.5) * 2.0 ** -53

@@ -1,4 +1,4 @@
-"""Spatial arms from URDF (issue 19): the recursive dynamics (codegen/rnea.py) against
+"""Spatial arms from URDF (issue 19): the recursive dynamics (codegen/spatial/rnea.py) against
 Pinocchio, an independent library that parses the URDF itself; the Christoffel-consistent C;
 the base parameters; the URDF path against the Lagrange path on the same arm; bad input."""
 from pathlib import Path
@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import runtime
-from codegen import rnea, urdf
-from codegen.base_parameters import base_parameters
+from codegen.spatial import rnea
+from codegen.plant import urdf
+from codegen.spatial.base_parameters import base_parameters
 from codegen.errors import ConfigError
-from codegen.spatial_model import load as load_spatial
+from codegen.spatial.model import load as load_spatial
 
 pin = pytest.importorskip("pinocchio")
 DATA = Path(__file__).parent / "data"

@@ -3,6 +3,7 @@ diverging points as rows, bad sweep files refused in one line."""
 import os
 import signal
 import socket
+import re
 import subprocess
 import sys
 import time
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 import runtime
-from codegen.config import ConfigError
+from codegen.plant.config import ConfigError
 
 from studies.sweep import load_sweep, run_sweep
 
@@ -181,9 +182,14 @@ def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path)
     r = subprocess.run([sys.executable, "-m", "actcrc", "tune", str(f), "--out", str(out), "--workers", "1",
                         "--trials", "4"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    assert "Lambda = [" in r.stdout and "Gamma = [" in r.stdout and "kappa = [250, 250, 250]" in r.stdout
-    # the snippet holds Gamma: it names the table that takes it, [gains.adaptive]
-    assert "[gains.adaptive]" in r.stdout and "[gains.fixed]" not in r.stdout
+    best, config_J = map(float, re.search(r"best J = (\S+) \(config's gains: (\S+)\)", r.stdout).groups())
+    assert best <= config_J                        # the search starts from the config's gains
+    if best < config_J:
+        assert "Lambda = [" in r.stdout and "Gamma = [" in r.stdout and "kappa = [250, 250, 250]" in r.stdout
+        # the snippet holds Gamma: it names the table that takes it, [gains.adaptive]
+        assert "[gains.adaptive]" in r.stdout and "[gains.fixed]" not in r.stdout
+    else:
+        assert "keep them" in r.stdout and "paste into" not in r.stdout
     import optuna
     study = optuna.load_study(study_name="flexible_tr-exact-adaptive", storage=f"sqlite:///{out / 'study.db'}")
     assert len(study.trials) == 4
@@ -195,6 +201,20 @@ def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path)
     assert res["J"] == best and (out / "tune.md").read_text().count("| tuned |") == 2
     for p in res["gains"]["Lambda"]:
         assert 0.5 <= p <= 8.0
+
+
+def test_tuning_says_so_and_suggests_nothing_when_the_config_gains_are_better(tmp_path):
+    """Bounds that hold only far worse gains (a tiny Lambda): nothing is offered to paste."""
+    text = TUNE.replace("TRIALS", "3").replace("Lambda = [0.5, 8.0]", "Lambda = [0.01, 0.011]")
+    out = tmp_path / "tune"
+    r = subprocess.run([sys.executable, "-m", "actcrc", "tune", str(_write(tmp_path / "t.toml", text)),
+                        "--out", str(out), "--workers", "1"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    best, config_J = map(float, re.search(r"best J = (\S+) \(config's gains: (\S+)\)", r.stdout).groups())
+    assert best > config_J and "keep them" in r.stdout and "paste into" not in r.stdout
+    md = (out / "tune.md").read_text()
+    assert "nothing to paste" in md and "Tuned gains" not in md and "thesis" not in md and "| config |" in md
 
 
 @pytest.mark.parametrize("old, new, message", [

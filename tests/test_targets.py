@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 import runtime
-from codegen.config import data_dir
-from bench.benchmark import example_errors
+from codegen.plant.config import data_dir
+from bench.deployed import example_errors
 from runtime.export import export
 
 pytestmark = pytest.mark.slow          # cross compiles every shipped plant's controllers
@@ -29,7 +29,7 @@ def _need(*tools):
 
 def _algorithms(plant):
     cfg = runtime.prepare(plant, "exact", True).cfg
-    return ["exact", "approximated"] if cfg["model"].get("transmissions") else ["exact"]
+    return ["exact", "approximated"] if cfg.model.get("transmissions") else ["exact"]
 
 
 def test_every_shipped_plants_adaptive_controllers_build_for_cortex_m4_and_m7(tmp_path):

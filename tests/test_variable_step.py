@@ -8,8 +8,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.integrate._ivp.rk import RK45
 
-from codegen import dopri
-from codegen.config import ConfigError
+from codegen.emit import dopri
+from codegen.plant.config import ConfigError
 from codegen.errors import SimulationError
 from runtime import initial_state, prepare, simulate
 from runtime.controller import Controller
@@ -200,8 +200,8 @@ def test_a_saved_variable_run_keeps_its_accepted_steps(tmp_path, exact_runs):
 
 def test_the_called_stage_function_of_large_plants_equals_the_inlined_one():
     """Large plants get the stage rhs as an MX function calling controller and dynamics
-    (codegen.build.INLINE_LIMIT); it computes what the inlined one of the library does."""
-    from codegen.emit import stage_rhs
+    (codegen.emit.build.INLINE_LIMIT); it computes what the inlined one of the library does."""
+    from codegen.emit.translate import stage_rhs
     s = prepare("flexible_tr", "approximated", True)
     lib, v = s.lib, s.name
     called = stage_rhs("rhs_called", lib.function(f"ctrl_{v}"), lib.function(f"dyn_{v}"), inline=False)

@@ -1,0 +1,132 @@
+"""The adaptive law (thesis 2.2, 3.4): p_hat' = Gamma W_r^T ed_r, with its remedies under
+saturation (projection onto a box of the estimates, freezing while an input is clipped).
+
+The remedies are generated only for a variant that asks for them (``Variant.remedies``,
+a library built with them); the plain law carries none of their operations."""
+from __future__ import annotations
+
+import sympy as sp
+
+from codegen.errors import ModelError
+from codegen.derive.program import Program
+
+
+class GradientAdaptation:
+    """The gradient law (theta block Gamma) and, with ``self.v.remedies``, its remedies
+    (theta blocks p_min, p_max, freeze)."""
+
+    REMEDIES = ("projection", "freeze")
+
+    def adaptation(self):
+        """p_hat' = Gamma W_r^T ed_r (link rows only; the motor rows of W_r are zero)."""
+        q_r, qd_r, qdd_r = self._full_refs()
+        W, _ = self.par.regressor(qd_r, qdd_r, q_r)
+        ed_r = qd_r - sp.Matrix(self.qd)
+        pd = sp.diag(*self.Gam) * (W.T * ed_r)
+        bad = pd.free_symbols & set(self.mr[1] + self.mr[2] + self.mr[0])
+        if bad and not self.integrate_mr:
+            raise ModelError(f"plant '{self.m.name}': the adaptation law needs the motor "
+                             f"references {sorted(map(str, bad))}")
+        return pd
+
+    def clipped(self, inputs=None):
+        """Condition: some input (of ``inputs``, default all) at or beyond its limit |u| >= umax."""
+        js = range(len(self.u)) if inputs is None else inputs
+        conds = [sp.GreaterThan(sp.Abs(self.u[j]), self.umax[j]) for j in js]
+        return sp.Or(*conds) if conds else sp.false
+
+    def _stop(self, i, rate, clipped):
+        """Condition under which estimate i does not move: projection (at a bound of the box
+        [p_min, p_max] and pushed out of it) or, with freeze > 0, while ``clipped``."""
+        p = self.p[i]
+        stop = sp.Or(sp.And(sp.GreaterThan(p, self.pmax[i]), sp.StrictGreaterThan(rate, 0)),
+                     sp.And(sp.LessThan(p, self.pmin[i]), sp.StrictLessThan(rate, 0)))
+        if clipped is not sp.false:
+            stop = sp.Or(stop, sp.And(sp.StrictGreaterThan(self.freeze, 0), clipped))
+        return stop
+
+    def assign_rates(self, prog, clipped=sp.false):
+        """p_hat' into ``prog``: the adaptation law's rate, zero where :meth:`_stop` holds.
+        With the default infinite box and freeze = 0 it is the plain law's, to the bit."""
+        if not self.v.remedies:
+            prog.assign(self.pd, self.adaptation())
+            return
+        prog.assign(self.praw, self.adaptation())
+        prog.assign(self.pd, [sp.Piecewise((0, self._stop(i, r, clipped)), (r, True))
+                              for i, r in enumerate(self.praw)])
+
+    def assign_second_rates(self, prog, clipped=sp.false):
+        """p_hat'': the law's time derivative, zero where :meth:`_stop` holds (after q3_lr)."""
+        if not self.v.remedies:
+            prog.derivative(self.pdd, self.adaptation())
+            return
+        prog.derivative(self.prawd, self.adaptation())
+        prog.assign(self.pdd, [sp.Piecewise((0, self._stop(i, r, clipped)), (rd, True))
+                               for i, (r, rd) in enumerate(zip(self.praw, self.prawd))])
+
+    def assign_applied_rates(self, prog):
+        """The rate p_hat actually moves with: p_hat', zero while freezing and an input clips."""
+        if not self.v.remedies:
+            prog.assign(self.pda, self.pd)
+            return
+        stop = sp.And(sp.StrictGreaterThan(self.freeze, 0), self.clipped())
+        prog.assign(self.pda, [sp.Piecewise((0, stop), (r, True)) for r in self.pd])
+
+    def projection(self) -> Program:
+        """x with the estimates clipped to their box [p_min, p_max] (after each integration step;
+        x itself without the remedies)."""
+        prog = Program(rates=self.rates)
+        prog.block_input("x", self.x_blocks())
+        prog.block_input("theta", self.theta_blocks())
+        out = []
+        for blk, names, syms in self.x_blocks():
+            if blk == "p_hat" and self.v.remedies:
+                syms = [sp.Min(sp.Max(p, lo), hi) for p, lo, hi in zip(self.p, self.pmin, self.pmax)]
+            out.append((blk, names, syms))
+        prog.block_output("x_proj", out)
+        return prog
+
+
+class NoAdaptation:
+    """The fixed law (CTCRC, thesis 3.2): the model's parameters are theta's block "model"; no
+    states, no rates, no gains of its own."""
+    adaptive = False
+    REMEDIES = ()
+
+    def model_blocks(self, d) -> list:
+        return [("model", [s.name for s in d.p], list(d.p))]
+
+    def gain_blocks(self, d) -> list:
+        return []
+
+    def x_blocks(self, d) -> list:
+        return []
+
+    def rate_blocks(self, d) -> list:
+        return []
+
+
+class Gradient(NoAdaptation):
+    """The gradient law p_hat' = Gamma W_r^T ed_r (thesis 2.2, 3.4): the estimates are states,
+    Gamma its gain, and with the variant's remedies the box and the freezing flag."""
+    adaptive = True
+    REMEDIES = GradientAdaptation.REMEDIES
+
+    def model_blocks(self, d):
+        return []
+
+    def gain_blocks(self, d):
+        names = [s.name for s in d.p]
+        b = [("Gamma", names, d.Gam)]
+        if d.v.remedies:
+            b += [("p_min", names, d.pmin), ("p_max", names, d.pmax), ("freeze", ["freeze"], [d.freeze])]
+        return b
+
+    def x_blocks(self, d):
+        return [("p_hat", [f"{s.name}_hat" for s in d.p], d.p)]
+
+    def rate_blocks(self, d):
+        return [("p_hat_dot", [f"{s.name}_hat_dot" for s in d.p], d.pda)]
+
+
+ADAPTATIONS = {False: NoAdaptation(), True: Gradient()}     # by the variant's ``adaptive``

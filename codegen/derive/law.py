@@ -1,0 +1,70 @@
+"""The control law (thesis 2.1, 3.2): references, the computed-torque law row by row, the
+motor reference q_mr from the elastic-link rows, the plant's and the model's terms."""
+from __future__ import annotations
+
+import sympy as sp
+
+from codegen.errors import ModelError
+from codegen.derive.program import Program
+
+
+class Law:
+    """D u = H qdd_r + C qd_r + g + K_k q_r + kappa ed_r over the derivation's symbols."""
+
+    def _references(self, prog: Program, upto: int = 2):
+        """Assign desired trajectory derivatives and qd_lr, qdd_lr."""
+        m, t = self.m, self.t
+        base = sp.Matrix([m.desired[c] for c in self.L])
+        for k in range(upto + 1):
+            prog.assign(self.des[k], base.diff(t, k) if k else base)
+        ql = sp.Matrix([self.q[i] for i in self.li])
+        qdl = sp.Matrix([self.qd[i] for i in self.li])
+        Lam = sp.diag(*self.Lam)
+        prog.assign(self.lr[1], sp.Matrix(self.des[1]) + Lam * (sp.Matrix(self.des[0]) - ql))
+        prog.assign(self.lr[2], sp.Matrix(self.des[2]) + Lam * (sp.Matrix(self.des[1]) - qdl))
+
+    def _full_refs(self):
+        """Columns q_r, qd_r, qdd_r over all coordinates (link and motor reference symbols)."""
+        cols = []
+        for k in range(3):
+            col = [None] * self.n
+            for j, i in enumerate(self.li):
+                col[i] = self.lr[k][j]
+            for j, i in enumerate(self.mi):
+                col[i] = self.mr[k][j]
+            cols.append(sp.Matrix(col))
+        return cols
+
+    def law(self):
+        """Right-hand side of the control law, one row per coordinate."""
+        q_r, qd_r, qdd_r = self._full_refs()
+        P = self.par
+        ed_r = qd_r - sp.Matrix(self.qd)
+        return P.rigid_rows(qd_r, qdd_r) + P.K * q_r + sp.diag(*self.kap) * ed_r
+
+    def q_mr_formula(self, Y):
+        """q_mr solved from the elastic-link rows of the law (column of expressions)."""
+        m = self.m
+        E = sp.Matrix([Y[i] for i in self.ei])
+        if E.free_symbols & set(self.mr[1] + self.mr[2]):
+            raise ModelError(f"plant '{m.name}': the elastic-link rows need motor reference velocities")
+        A = E.jacobian(sp.Matrix(self.mr[0]))
+        if A.free_symbols & set(self.q + self.qd) or sp.simplify(A.det()) == 0:
+            raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
+        return A.LUsolve(-E.xreplace({s: sp.Integer(0) for s in self.mr[0]}))
+
+    def plant_terms(self):
+        """True plant H and n = C qd + g + K q, in the plant's own parameter symbols."""
+        if getattr(self, "_plant_terms", None) is None:
+            dyn = self.par.dyn
+            sub = dict(self.plant)
+            for s, a, w in zip(self.varying, self.var_amp, self.var_omega):
+                sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t))
+            self._plant_terms = dyn.H.xreplace(sub), dyn.n_vec().xreplace(sub)
+        return self._plant_terms
+
+    def measurement_terms(self):
+        """H and n of the model that gives qdd_l and q3_l: the true plant, or the controller's."""
+        if self.v.measurement == "plant":
+            return self.plant_terms()
+        return self.par.H, self.par.model_n_vec()

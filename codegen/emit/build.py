@@ -1,0 +1,294 @@
+"""Generate and compile a plant's library under ``generated/``, atomically and reproducibly.
+
+The library directory is named by a hash of what determines it
+(:mod:`codegen.emit.fingerprint`); it is built in a temporary directory, its
+``meta.json`` written last, then renamed into place, so an interrupted build
+leaves nothing that loads and two concurrent builds cannot corrupt each other.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import sympy as sp
+
+from codegen.plant import config as cfgmod
+from codegen.derive.controller import Derivation, Variant
+from codegen.emit.csource import STATUS, c_prefix, loop_source, loops_header, loops_source, render, variable_source
+from codegen.emit.deploy import DeployedVariant
+from codegen.emit.translate import Translator, program_function, rk4_step, stage_rhs
+from codegen.errors import ToolchainError
+from codegen.derive.names import MODES, algorithm, algorithms_for, step_name
+from codegen.processes import pid_alive
+from codegen.emit.fingerprint import (CFLAGS, file_sha256, is_valid, library_dir, same_content,
+                          library_options, write_meta)
+from codegen.derive.dynamics import derive_plant
+
+INLINE_LIMIT = 5000         # controller operations above which the continuous step calls it
+LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
+
+
+def variants(model, par=None, measurement="plant", remedies=False):
+    """Controller variants generated for a plant (no approximated k estimation).
+
+    ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
+    ``remedies``: every variant with its remedies (projection, freezing, low-pass).
+    """
+    k_est = bool(par and par.stiffness_estimates)
+    out = [Variant(a, ad, remedies=remedies) for a in algorithms_for(model.elastic) for ad in (False, True)
+           if not (k_est and ad and algorithm(a).differences)]
+    if measurement == "model" and model.elastic:
+        out += [Variant("exact", ad, "model", remedies) for ad in (False, True)]
+    return out
+
+
+def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
+          measurement="plant", remedies=False) -> Path:
+    """Generate and compile the library of ``plant`` if needed; returns its directory.
+
+    ``estimate``: names of physical parameters to estimate instead of the plant's
+    default parameterization (for example ``["k"]``); ``remedies``: the variants with their
+    remedies (a separate library; the plain one carries none).
+    """
+    return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate,
+                        measurement=measurement, remedies=remedies)
+
+
+def build_config(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, only=None,
+                 measurement="plant", remedies=False) -> Path:
+    """:func:`build` for a config already loaded (or made, as the benchmark chains are).
+
+    ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
+    """
+    opts = library_options(cfg, estimate, only, measurement, remedies)
+    dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement, remedies)
+    if is_valid(dest, fp):
+        return dest
+    same = same_content(dest.parent, fp)          # the same model under another file name
+    if same is not None:
+        return same
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(dest.parent)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{os.getpid()}-{dest.name}-", dir=dest.parent))
+    try:
+        _generate(cfg, tmp, fp, log or (lambda s: None), opts)
+        _publishable(tmp)
+        if dest.exists():          # stale or broken (hash matched, files did not), or a race
+            if is_valid(dest, fp):
+                shutil.rmtree(tmp, ignore_errors=True)
+                return dest
+            shutil.rmtree(dest, ignore_errors=True)
+        try:
+            os.rename(tmp, dest)
+        except OSError:
+            if not is_valid(dest, fp):
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return dest
+
+
+def remove_stale_temporaries(folder: Path):
+    """Remove ``.tmp-<pid>-*`` build folders whose building process is gone (an interrupted build)."""
+    for d in Path(folder).glob(".tmp-*"):
+        pid = d.name.split("-")[1]
+        if not pid.isdigit() or not pid_alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _publishable(tmp: Path):
+    """Ordinary permissions for what is installed: folders 0755, files 0644 (libraries 0755)."""
+    os.chmod(tmp, 0o755)
+    for f in tmp.rglob("*"):
+        os.chmod(f, 0o755 if f.is_dir() or f.suffix == ".so" else 0o644)
+
+
+def _generate(cfg, tmp: Path, fp: str, log, options):
+    """Derive, generate C, compile and write ``meta.json`` (last) into ``tmp``."""
+    name = cfg.name
+    timings = {}
+    t0 = time.perf_counter()
+    model, dyn, par = derive_plant(cfg, options["parameterization"], options["unknown"])
+    programs = _derive_variants(model, par, options)
+    deployed = _deployable(model, programs)
+    timings["derive_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    groups = {"plant": _plant_functions(model, dyn, par)}     # one C file each, compiled in parallel
+    steps, variable, meta_variants = [], [], {}
+    for vname, (d, cprog, dprog) in programs.items():
+        vfuncs, vsteps, vvar = _variant_functions(vname, d, cprog, dprog)
+        groups[vname] = vfuncs
+        steps += vsteps
+        variable.append(vvar)
+        meta_variants[vname] = {
+            "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
+                                                                  d.v.remedy_names()),
+            "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
+            "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
+            "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES
+                         if step_name(vname, m) in {s.name() for s in vsteps} and not MODES[m].deployed},
+                      "variable": f"run_{vvar[3]}",
+                      **({"deployed": f"run_deployed_{vname}"} if vname in deployed else {})},
+            "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
+                         "signature": _signature(deployed[vname].dprog)} if vname in deployed else None,
+        }
+    sources = _write_sources(tmp, name, groups, steps, variable, meta_variants, deployed)
+    timings["codegen_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    lib = _compile(tmp, name, sources)
+    timings["compile_s"] = time.perf_counter() - t2
+    log(f"{name}: derived in {timings['derive_s']:.1f} s, generated C in "
+        f"{timings['codegen_s']:.1f} s, compiled in {timings['compile_s']:.1f} s")
+    meta = {
+        "plant": name, "fingerprint": fp, "library": lib, "library_sha256": file_sha256(tmp / lib),
+        "parameterization": par.kind, "p": par.names, "varying": model.unknown,
+        "coordinates": model.coordinates, "links": model.links, "motors": model.motors,
+        "transmissions": [[tr.link, tr.motor] for tr in model.transmissions],
+        "inputs": list(model.inputs), "parameters": model.parameters, "units": model.units,
+        "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
+        "status": {k.lower(): v for k, v in STATUS.items()}, "header": f"{name}_loops.h",
+        "casadi_sources": [f"{name}_{g}.c" for g in groups],
+    }
+    LAST_TIMINGS.clear()
+    LAST_TIMINGS.update(timings)
+    write_meta(tmp / "meta.json", meta)
+
+
+def _derive_variants(model, par, options) -> dict:
+    """variant name -> (derivation, controller program, dynamics program)."""
+    programs = {}
+    for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False)):
+        if options.get("only") and v.name not in options["only"]:
+            continue
+        d = Derivation(par, v)
+        programs[v.name] = (d, d.controller(), d.dynamics())
+    return programs
+
+
+def _deployable(model, programs) -> dict:
+    """variant name -> DeployedVariant, for the variants with ideal (measurable) measurements."""
+    out = {}
+    for vname, (d, cprog, _) in programs.items():
+        if d.v.measurement == "plant":
+            out[vname] = DeployedVariant(model.name, vname, d, cprog, d.controller(deployed=True),
+                                         d.plant_dynamics())
+    return out
+
+
+def _plant_functions(model, dyn, par) -> list:
+    """True-plant matrices ``model``, the estimates' values ``to_p`` and the ``desired`` path."""
+    th = ca.SX.sym("params", len(model.parameters))
+    q, qd = ca.SX.sym("q", len(model.coordinates)), ca.SX.sym("qd", len(model.coordinates))
+    tr = Translator({**dict(zip(model.param_symbols(), [th[i] for i in range(th.numel())])),
+                     **dict(zip(model.q, [q[i] for i in range(q.numel())])),
+                     **dict(zip(model.deriv(1), [qd[i] for i in range(qd.numel())]))})
+    funcs = [ca.Function("model", [q, qd, th], [tr.matrix(dyn.H), tr.matrix(dyn.C),
+                         tr.matrix(dyn.g), tr.matrix(dyn.K)],
+                         ["q", "qd", "params"], ["H", "C", "g", "K"], {"cse": True}),
+             ca.Function("to_p", [th], [tr.matrix(sp.Matrix(par.to_p))],
+                         ["params"], ["p"], {"cse": True})]
+    tsym = ca.SX.sym("t")
+    trj = ca.SX.sym("traj", len(model.traj_parameters))
+    tr.env[model.syms["t"]] = tsym
+    tr.env.update({model.syms[n]: trj[i] for i, n in enumerate(model.traj_parameters)})
+    qld = sp.Matrix([model.desired[c] for c in model.links])
+    t_s = model.syms["t"]
+    funcs.append(ca.Function("desired", [tsym, th, trj],
+                             [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(3)],
+                             ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
+    return funcs
+
+
+def _variant_functions(vname, d, cprog, dprog):
+    """(functions, RK4 step functions, (stage rhs, held stage rhs, projection, variable loop
+    name)) of one
+    variant: controller, dynamics, the estimates' projection, steps and stage right-hand side."""
+    ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
+    dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
+    extra = []
+    if "WtW" in cprog.outputs:         # the regressor's excitation along a run (identifiability)
+        extra.append(program_function(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"]))
+    proj = program_function(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])
+    project = proj if d.v.adaptive and d.v.remedies else None
+    steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False, project=project)]
+    if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
+        steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,
+                              inline=ctrl.n_instructions() < INLINE_LIMIT, project=project))
+    inline = ctrl.n_instructions() < INLINE_LIMIT
+    rhs = stage_rhs(f"rhs_{vname}", ctrl, dynf, inline=inline)
+    rhsh = rhs
+    if d.v.differences:     # stages with the differences held (variable mode)
+        ctrlh = program_function(f"ctrlh_{vname}", d.controller(hold=True), ["t", "x", "z", "theta", "h"],
+                                 ["u", "y", "z_next"])
+        rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dynf, inline=inline)
+        extra.append(rhsh)
+    return ([ctrl, dynf, proj, rhs] + extra + steps, steps,
+            (rhs, rhsh, proj, step_name(vname, "variable")))
+
+
+def _signature(prog) -> dict:
+    """A program's named blocks with offsets: vector -> [{block, offset, size, names}]."""
+    out = {}
+    for vec, blocks in prog.signature.items():
+        off, rows = 0, []
+        for block, names in blocks:
+            rows.append({"block": block, "offset": off, "size": len(names), "names": names})
+            off += len(names)
+        out["z" if vec == "z_next" else vec] = rows
+    return out
+
+
+def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_variants, deployed) -> list[str]:
+    """The CasADi C files (one per group: the plant's functions, each variant's) with their
+    headers and ``<name>.h`` including them all, the loops, the layout header and the
+    deployable C of every variant (``deploy/<variant>/``) into ``tmp``; returns the C files
+    to compile."""
+    for g, funcs in groups.items():
+        cg = ca.CodeGenerator(f"{name}_{g}.c", {"with_header": True})
+        for f in funcs:
+            cg.add(f)
+        cg.generate(str(tmp) + os.sep)
+    (tmp / f"{name}.h").write_text(render("casadi_all.h", plant=name, PREFIX=c_prefix(name),
+                                           headers=[f"{name}_{g}.h" for g in groups]))
+    sigs = {v: {k: b for k, b in m["signature"].items() if k != "xdot"} for v, m in meta_variants.items()}
+    loop_names = [s.name() for s in steps] + [v[3] for v in variable] + [f"deployed_{v}" for v in deployed]
+    (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, loop_names))
+    loops = [loop_source(s, name) for s in steps]
+    loops += [variable_source(rhs, rhsh, proj, step, step[len("stepv_"):], name)
+              for rhs, rhsh, proj, step in variable]
+    (tmp / "loops.c").write_text(loops_source(name, loops, bool(variable)))
+    sources = [f"{name}_{g}.c" for g in groups] + ["loops.c"]
+    for vname, dv in deployed.items():
+        folder = Path("deploy") / vname
+        sources += [str(folder / f) for f in dv.write(tmp / folder)]
+    return sources
+
+
+def _compile(tmp: Path, name: str, sources) -> str:
+    """Compile every source to an object, as many at once as there are cores, then link the
+    shared library (the sources in the order given, so the result is the same each time)."""
+    lib = f"lib{name}.so"
+    flags = [f for f in CFLAGS if f != "-shared"]
+    objs = [str(Path(src).with_suffix(".o")) for src in sources]
+    jobs = max(1, min(len(sources), os.cpu_count() or 1))
+    with ThreadPoolExecutor(jobs) as pool:          # largest first: the others fill the other cores
+        order = sorted(zip(sources, objs), key=lambda so: -(tmp / so[0]).stat().st_size)
+        done = list(pool.map(lambda so: (so[0], subprocess.run(["gcc", *flags, "-c", "-o", so[1], so[0]], cwd=tmp,
+                                                                 capture_output=True, text=True)), order))
+    for src, proc in done:
+        if proc.returncode != 0:
+            raise ToolchainError(f"compiling the generated code of '{name}' failed ({src}):\n{proc.stderr[-2000:]}")
+    proc = subprocess.run(["gcc", *CFLAGS, "-o", lib, *objs, "-lm"], cwd=tmp, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise ToolchainError(f"linking the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
+    for obj in objs:
+        (tmp / obj).unlink()
+    return lib

@@ -1,0 +1,203 @@
+"""The deployable C of a controller variant: ``deploy/<variant>/`` of a library.
+
+For each variant of an elastic or rigid plant: the discrete controller (init, step,
+parameter and state structs; the exact algorithm takes measured link accelerations and
+jerks), the plant model for simulating it (RK4 step, ideal measurements) and the
+library's ``deployed`` loop over them. The same files are compiled into the library
+(``simulate(mode="deployed")``) and copied by ``actcrc export`` (with defaults, example,
+Makefile and README), so what is simulated is what is deployed.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import casadi as ca
+
+from codegen.emit.csource import c_prefix, render
+from codegen.emit.translate import program_function
+from codegen.derive.names import algorithm
+
+
+_DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed controller's model value",
+        "Lambda": "Lambda of link {n} [1/s]", "kappa": "kappa of coordinate {n} (force or torque per velocity)",
+        "Gamma": "adaptation gain of {n}_hat", "traj": "desired-trajectory parameter {n}",
+        "umax": "limit of |{n}| (HUGE_VAL: none)", "p_hat0": "initial estimate of {n} (read by init)",
+        "plant": "true plant parameter {n}", "vary_amp": "relative amplitude of the variation of {n}",
+        "vary_omega": "frequency of the variation of {n} [rad/s]",
+        "p_min": "lower bound of {n}_hat (projection; -HUGE_VAL: none)",
+        "p_max": "upper bound of {n}_hat (projection; HUGE_VAL: none)",
+        "freeze": "nonzero: hold the estimates while an input is clipped",
+        "lowpass": "time constant of the low-pass on the differences [s] (0: none)"}
+
+
+# the libm functions CasADi's generated code may call, and their float parameters
+FLOAT_MATH = [(f, "float") for f in ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh",
+                                      "asinh", "acosh", "atanh", "exp", "expm1", "log", "log1p", "log10",
+                                      "sqrt", "cbrt", "fabs", "floor", "ceil", "erf", "erfc", "round",
+                                      "trunc")] + \
+    [(f, "float, float") for f in ("pow", "atan2", "fmin", "fmax", "fmod", "copysign", "hypot",
+                                   "remainder")]
+
+
+def field(block: str, name: str) -> str:
+    """C field name of a parameter element: model parameters by name, the rest prefixed."""
+    return name if block in ("ctrl", "model", "plant") else f"{block}_{name}"
+
+
+def _doc(block, name):
+    return _DOC[block].format(n=name)
+
+
+class DeployedVariant:
+    """Names and layouts of one variant's deployable C."""
+
+    def __init__(self, plant: str, vname: str, d, cprog, dprog, pprog):
+        self.plant, self.vname, self.d = plant, vname, d
+        self.P = f"{plant}_{vname}"
+        self.M = c_prefix(self.P)
+        self.exact = algorithm(d.v.algorithm).takes_measurements(d.m.elastic)   # reads qdd_l, q3_l
+        self.cprog, self.dprog, self.pprog = cprog, dprog, pprog
+        self.sig_full = {k: v for k, v in cprog.signature.items()}
+        self.sig = dprog.signature
+
+    def functions(self):
+        """(controller CasADi functions, plant CasADi functions)."""
+        P = self.P
+        dctrl = program_function(f"{P}_dctrl", self.dprog, ["t", "x", "z", "meas", "theta", "h"],
+                                 ["u", "y", "z_next", "xc_dot"])
+        plant = [program_function(f"{P}_plant_dyn", self.pprog, ["t", "q", "qd", "u", "pp"], ["qdd"])]
+        if self.exact:
+            plant.append(program_function(f"{P}_sense", self.cprog, ["t", "x", "z", "theta", "h"],
+                                          ["meas"]))
+        return [dctrl], plant
+
+    # -- layouts ------------------------------------------------------------------------
+    def _blocks(self, vec, sig=None):
+        off, out = 0, []
+        for block, names in (sig or self.sig)[vec]:
+            out.append((block, names, off))
+            off += len(names)
+        return out
+
+    def param_rows(self):
+        """(block, element, field) of the params struct, in the deployed theta's order (+ p_hat0)."""
+        rows = [(b, n, field(b, n)) for b, names, _ in self._blocks("theta") for n in names]
+        if self.d.v.adaptive:
+            rows += [("p_hat0", s.name, f"p_hat0_{s.name}") for s in self.d.p]
+        return rows
+
+    def own_state(self):
+        """(x block, element name, offset in x) of the controller's own states."""
+        return [(b, n, off + i) for b, names, off in self._blocks("x") if b not in ("q", "qd")
+                for i, n in enumerate(names)]
+
+    def memory(self):
+        return [n for _, names, _ in self._blocks("z") for n in names]
+
+    # -- sources: the templates of templates/deploy/ over these values ---------------------
+    def common(self):
+        d, m = self.d, self.d.m
+        return dict(P=self.P, M=self.M, plant=self.plant, variant=self.vname, exact=self.exact,
+                    nq=len(m.coordinates), nl=len(d.L), nu=len(m.inputs),
+                    ny=sum(len(n) for _, n in self.sig["y"]), PREFIX=c_prefix(self.plant))
+
+    def own(self):
+        """(element name, offset in x) of the controller's own states."""
+        return [(n, off) for _, n, off in self.own_state()]
+
+    def controller_h(self, real="double"):
+        d, m = self.d, self.d.m
+        state = [(n, f"{b} (x[{off}] of the runtime's state)") for b, n, off in self.own_state()]
+        state += [(n, "memory of the two-point differences" if n != "started" else
+                   "0 before the first step, then 1") for n in self.memory()]
+        return render("deploy/controller.h", **self.common(), real=real,
+                      algorithm=d.v.algorithm, kind="adaptive" if d.v.adaptive else "non-adaptive",
+                      coords=m.coordinates, links=d.L, inputs=list(m.inputs),
+                      own_layout=[(b, n) for b, n, _ in self._blocks("x") if b not in ("q", "qd")],
+                      param_fields=[(f, _doc(b, n)) for b, n, f in self.param_rows()],
+                      state_fields=state, y_names=[n for _, names in self.sig["y"] for n in names])
+
+    def controller_c(self, dctrl, real="double"):
+        d, m = self.d, self.d.m
+        rows = self.param_rows()
+        theta_rows = [r for r in rows if r[0] != "p_hat0"]
+        y_off = {b: off for b, _, off in self._blocks("y")}
+        return render("deploy/controller.c", **self.common(), casadi_header=f"{self.P}_ctrl_casadi.h",
+                      real=real, zero="0.0f" if real == "float" else "0.0",
+                      nx=sum(len(n) for _, n in self.sig["x"]), nz=len(self.memory()),
+                      nth=len(theta_rows), nmeas=2 * len(d.L) if self.exact else 0, nxc=len(self.own()),
+                      theta_fields=[f for _, _, f in theta_rows], own=self.own(),
+                      own_blocks=self.own_state(), memory=self.memory(), coords=m.coordinates,
+                      param_rows=[(b, f) for b, _, f in theta_rows],
+                      boxes=[n for b, n, _ in rows if b == "p_min"],
+                      p_hat0=[n for b, n, _ in rows if b == "p_hat0"],
+                      integrate_mr=d.integrate_mr, motors=d.M, q_mr_alg_offset=y_off.get("q_mr_alg", 0),
+                      sz_arg=max(dctrl.sz_arg(), 6), sz_res=max(dctrl.sz_res(), 4),
+                      sz_iw=max(dctrl.sz_iw(), 1), sz_w=max(dctrl.sz_w(), 1))
+
+    def plant_sources(self, plant_dyn, sense=None):
+        c = self.common()
+        pp_rows = [(b, n) for b, names, _ in self._blocks("pp", self.pprog.signature) for n in names]
+        full = [(b, n) for b, names, _ in self._blocks("theta", self.sig_full) for n in names]
+        sense_theta = [("pp" if b in ("plant", "vary_amp", "vary_omega") else "p", field(b, n)) for b, n in full]
+        sizes = {} if sense is None else dict(
+            s_sz_arg=max(sense.sz_arg(), 5), s_sz_res=max(sense.sz_res(), 1),
+            s_sz_iw=max(sense.sz_iw(), 1), s_sz_w=max(sense.sz_w(), 1))
+        h = render("deploy/plant.h", **c, plant_fields=[(field(b, n), _doc(b, n)) for b, n in pp_rows])
+        cc = render("deploy/plant.c", **c, casadi_header=f"{self.P}_plant_casadi.h",
+                    pp_fields=[field(b, n) for b, n in pp_rows], npp=len(pp_rows),
+                    sense_theta=sense_theta, own=self.own(), nx=sum(len(n) for _, n in self.sig["x"]),
+                    p_sz_arg=max(plant_dyn.sz_arg(), 5), p_sz_res=max(plant_dyn.sz_res(), 1),
+                    p_sz_iw=max(plant_dyn.sz_iw(), 1), p_sz_w=max(plant_dyn.sz_w(), 1), **sizes)
+        return h, cc
+
+    def loop_c(self):
+        from codegen.emit.csource import LOOP_ARGS
+        full = self._blocks("theta", self.sig_full)
+        from_theta = [("pp" if b in ("plant", "vary_amp", "vary_omega") else "p", field(b, n), off + i)
+                      for b, names, off in full for i, n in enumerate(names)]
+        return render("deploy/loop.c", **self.common(), args=LOOP_ARGS, from_theta=from_theta,
+                      p_hat0=[s.name for s in self.d.p] if self.d.v.adaptive else [],
+                      own=self.own(), memory=self.memory(), nx=sum(len(n) for _, n in self.sig["x"]),
+                      nm=self.n_measured())
+
+    def n_measured(self) -> int:
+        """Length of the measured signals m = [q, qd (, qdd_l, q3_l)] the sensors degrade."""
+        return 2 * len(self.d.m.coordinates) + (2 * len(self.d.L) if self.exact else 0)
+
+    def write(self, folder: Path) -> list[str]:
+        """Write the variant's deployable sources (and its loop) into ``folder``, and the
+        controller in single precision into ``folder/single`` (its CasADi code generated with
+        ``casadi_real`` float and without <math.h>, its sin, sqrt, ... standing for sinf,
+        sqrtf, ...: :data:`FLOAT_MATH`; the plant stays in double). Returns the .c files the
+        library compiles (the double ones)."""
+        folder.mkdir(parents=True, exist_ok=True)
+        ctrl_funcs, plant_funcs = self.functions()
+        for name, funcs in ((f"{self.P}_ctrl_casadi", ctrl_funcs), (f"{self.P}_plant_casadi", plant_funcs)):
+            _casadi_file(folder, name, funcs, render("deploy/casadi_pragma.c"))
+        (folder / "controller.h").write_text(self.controller_h())
+        (folder / "controller.c").write_text(self.controller_c(ctrl_funcs[0]))
+        single = folder / "single"
+        single.mkdir()
+        _casadi_file(single, f"{self.P}_ctrl_casadi", ctrl_funcs, render("deploy/casadi_float.c", functions=FLOAT_MATH),
+                     {"casadi_real": "float", "include_math": False})
+        (single / "controller.h").write_text(self.controller_h("float"))
+        (single / "controller.c").write_text(self.controller_c(ctrl_funcs[0], "float"))
+        h, c = self.plant_sources(*plant_funcs)
+        (folder / "plant.h").write_text(h)
+        (folder / "plant.c").write_text(c)
+        (folder / "deployed_loop.c").write_text(self.loop_c())
+        return [f"{self.P}_ctrl_casadi.c", "controller.c", f"{self.P}_plant_casadi.c", "plant.c",
+                "deployed_loop.c"]
+
+
+def _casadi_file(folder: Path, name: str, funcs, head: str, opts=None):
+    """CasADi's C of ``funcs`` as ``folder/name.c`` (and its header), ``head`` (rendered from
+    a template) before it."""
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, **(opts or {})})
+    for f in funcs:
+        cg.add(f)
+    cg.generate(str(folder) + os.sep)
+    src = folder / f"{name}.c"      # CasADi leaves work arguments unused (-Wextra): a pragma
+    src.write_text(head + src.read_text())

@@ -1,0 +1,334 @@
+"""Plant config files (TOML): loading and validation of the numbers, no SymPy.
+
+A config has the symbolic ``[model]`` table (it determines the generated code)
+and the numbers users edit: ``[parameters]``, ``[trajectory]``,
+``[gains.fixed]``, ``[gains.adaptive]``, ``[estimate]``, ``[simulation]``.
+The loader validates a file once and gives a :class:`PlantConfig`, read by attribute.
+"""
+from __future__ import annotations
+
+import copy
+import os
+import pickle
+import re
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+from codegen.plant.values import check_keys, is_real, number, suggest, vector  # noqa: F401 (re-exported: callers import them from here)
+from codegen.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]      # the source checkout (or site-packages)
+
+
+def data_dir() -> Path:
+    """The shipped configs (plants, experiments, sweeps, tuning): the ``configs/`` folder,
+    installed as the package data ``actcrc_data`` (a source checkout has it in place)."""
+    try:
+        import actcrc_data
+        return Path(actcrc_data.__file__).resolve().parent
+    except ImportError:
+        return ROOT / "configs"
+
+
+CONFIG_DIR = data_dir() / "plants"
+
+
+def generated_dir(out_dir=None) -> Path:
+    """Where libraries live: ``out_dir``, else $ACTCRC_GENERATED_DIR, else ``generated/`` of
+    the working directory (the one place build and runtime read it from)."""
+    return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
+
+_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation"}
+_MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
+          "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed", "units"}
+UNIT = re.compile(r"[A-Za-z0-9 ^*/.()_-]{1,24}\Z")      # a unit label: data, shown in figures
+_BODY = {"name", "mass", "position", "inertia", "angle"}
+_TRANSMISSION = {"link", "motor", "stiffness"}
+_TRAJECTORY = {"parameters", "signed", "define", "desired"}
+_GAINS = {"Lambda", "kappa", "Gamma"}
+NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_SIM = {"h", "T"}
+
+
+KINDS = ("energy", "urdf")      # an energy plant ([model] with bodies and energies), a URDF arm
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """A validated plant file: made once by :func:`load` (or :meth:`from_tables`), read by attribute.
+
+    ``kind`` is ``"energy"`` or ``"urdf"``; a URDF plant's ``model`` holds, besides its own keys
+    (``urdf``, ``joints``, ...), the entries its URDF implies (coordinates, parameters, inputs,
+    transmissions, rotor energy), so both kinds reach the derivation as one table. The tables
+    are plain mappings owned by this object (each :func:`load` returns its own copy): read them,
+    do not modify them.
+    """
+    name: str                       # names the generated library ([A-Za-z][A-Za-z0-9_]*)
+    path: str | None                # the plant file; None for a table made in code
+    kind: str                       # one of KINDS
+    model: dict                     # the [model] table (determines the generated code)
+    parameters: dict = field(default_factory=dict)        # [parameters]: name -> value (SI units)
+    trajectory: dict = field(default_factory=dict)        # [trajectory]: name -> value
+    gains: dict = field(default_factory=dict)             # [gains.fixed|adaptive]: Lambda, kappa, Gamma
+    estimate_start: dict = field(default_factory=dict)    # [estimate.start]: name -> p_hat(0)
+    simulation: dict = field(default_factory=dict)        # [simulation]: h [s], T [s] where given
+
+    @property
+    def where(self) -> str:
+        """What error messages name: the plant file, else the plant's name."""
+        return self.path or self.name
+
+    @property
+    def is_urdf(self) -> bool:
+        return self.kind == "urdf"
+
+    @property
+    def elastic(self) -> bool:
+        """True if the plant has an elastic transmission (a flexible robot)."""
+        return bool(self.model.get("transmissions"))
+
+    @property
+    def signed(self) -> list:
+        """Parameters that may be zero or negative."""
+        return list(self.model.get("signed", []))
+
+    @property
+    def trajectory_signed(self) -> list:
+        """Trajectory parameters that may be zero or negative."""
+        return list(self.model.get("trajectory", {}).get("signed", []))
+
+    @property
+    def parameterization(self) -> str:
+        """The library's parameterization unless told otherwise: lumped where declared."""
+        return default_parameterization(self.model)
+
+    def gains_of(self, kind: str) -> dict:
+        """The file's gains for ``"fixed"`` or ``"adaptive"`` (possibly partial), a copy."""
+        return dict(self.gains.get(kind, {}))
+
+    @classmethod
+    def from_tables(cls, tables: dict, name: str, path=None) -> "PlantConfig":
+        """Validate the tables of a plant file given as a mapping (as TOML would give them)."""
+        return _validate(copy.deepcopy(dict(tables)), name, path)
+
+
+def check_name(value, what: str) -> str:
+    """A name that becomes part of a path or a C identifier: [A-Za-z][A-Za-z0-9_]*."""
+    if not isinstance(value, str) or not NAME.match(value):
+        raise ConfigError(f"{what}: {value!r} is not a name (letters, digits and _, starting "
+                          "with a letter)")
+    return value
+
+
+def config_path(plant: str, config_dir=None) -> Path:
+    """Path of a plant's config: a file path, or a name looked up in the config dir."""
+    if not isinstance(plant, (str, os.PathLike)):
+        raise ConfigError(f"plant must be a name or a path to a TOML file, got {plant!r}")
+    p = Path(plant)
+    if p.suffix == ".toml":
+        check_name(p.stem, f"plant file {p}: its name, which names the generated library,")
+        if not p.is_file():
+            raise ConfigError(f"config file {p} does not exist")
+        return p
+    check_name(str(plant), "plant")
+    d = Path(config_dir or os.environ.get("ACTCRC_CONFIG_DIR") or CONFIG_DIR)
+    path = d / f"{plant}.toml"
+    if not path.is_file():
+        names = sorted(f.stem for f in d.glob("*.toml"))
+        raise ConfigError(f"no plant '{plant}' in {d}{suggest(plant, names)}; plants: {names}")
+    return path
+
+
+def load(plant: str, config_dir=None) -> PlantConfig:
+    """Load and validate a plant config (a name under the config dir or a TOML path)."""
+    path = config_path(plant, config_dir)
+    st = path.stat()
+    return pickle.loads(_load_pickled(str(path.resolve()), st.st_mtime_ns, st.st_size))
+
+
+@lru_cache(maxsize=64)
+def _load_pickled(path: str, mtime_ns: int, size: int) -> bytes:
+    """The validated config, pickled: each caller gets its own copy, fast (no deepcopy)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            tables = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return pickle.dumps(_validate(tables, path.stem, path))
+
+
+def _validate(tables: dict, name: str, path) -> PlantConfig:
+    """Check every table of a plant file; ``path`` (or ``name``) is what errors name."""
+    where = str(path) if path else name
+    check_keys(tables, _TOP, where)
+    model = tables.get("model")
+    if not isinstance(model, dict):
+        raise ConfigError(f"{where}: missing [model] table")
+    from codegen.plant import urdf_plant
+    kind = "urdf" if urdf_plant.is_spatial(model) else "energy"
+    if kind == "urdf":    # a URDF arm: its own keys, then the table they imply
+        if path is None:
+            raise ConfigError(f"{name}: a URDF plant is read from a file (its urdf path is relative to it)")
+        sp = urdf_plant.check(model, tables.get("parameters", {}), name, Path(path))
+        model.update(urdf_plant.energy_table(sp, model))
+        tables["parameters"] = {**{n: 0.0 for n in model["parameters"]}, **tables.get("parameters", {})}
+    else:
+        check_keys(model, _MODEL, f"{where} [model]")
+    for key in ("coordinates", "parameters", "inputs"):
+        if key not in model:
+            raise ConfigError(f"{where} [model]: missing key '{key}'")
+    _check_model_tables(model, f"{where} [model]")
+    params = model["parameters"]
+    validate_parameters(tables.get("parameters", {}), params, f"{where} [parameters]",
+                        signed=model.get("signed", []))
+    tpars = model.get("trajectory", {}).get("parameters", [])
+    tr = tables.get("trajectory", {})
+    if tr and not tpars:
+        raise ConfigError(f"{where} [trajectory]: values are given, but [model.trajectory] declares "
+                          "no trajectory parameters (is the desired trajectory missing?)")
+    check_keys(tr, set(tpars), f"{where} [trajectory]")
+    for p in tpars:
+        if p not in tr:
+            raise ConfigError(f"{where} [trajectory]: missing value for '{p}'")
+        number(tr[p], f"{where} [trajectory] {p}",
+               positive=p not in model.get("trajectory", {}).get("signed", []))
+    gains = tables.get("gains", {})
+    check_keys(gains, {"fixed", "adaptive"}, f"{where} [gains]")
+    sizes = gain_sizes(model)
+    for gkind, g in gains.items():
+        validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
+                       adaptive=gkind == "adaptive")
+    sim = tables.get("simulation", {})
+    check_keys(sim, _SIM, f"{where} [simulation]")
+    for k, v in sim.items():
+        number(v, f"{where} [simulation] {k}", positive=True)
+    est = tables.get("estimate", {})
+    check_keys(est, {"start"}, f"{where} [estimate]")
+    for k, v in est.get("start", {}).items():
+        if k not in params:
+            raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{suggest(k, params)}")
+        number(v, f"{where} [estimate.start] {k}", nonnegative=True)
+    return PlantConfig(name=name, path=str(path) if path else None, kind=kind, model=model,
+                       parameters=dict(tables.get("parameters", {})), trajectory=dict(tr),
+                       gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
+                       simulation=dict(sim))
+
+
+def _check_model_tables(model: dict, where: str):
+    """Every table of ``[model]`` has the type it must have and refuses unknown keys."""
+    for key in ("coordinates", "parameters", "known", "unknown", "signed", "gravity"):
+        if key in model and not isinstance(model[key], list):
+            raise ConfigError(f"{where}: '{key}' must be a list, got {model[key]!r}")
+    for key in ("inputs", "lumped", "trajectory", "units"):
+        if key in model and not isinstance(model[key], dict):
+            raise ConfigError(f"{where}: '{key}' must be a table, got {model[key]!r}")
+    for key, allowed, what in (("bodies", _BODY, "body"), ("transmissions", _TRANSMISSION,
+                                                            "transmission")):
+        items = model.get(key, [])
+        if not isinstance(items, list) or not all(isinstance(b, dict) for b in items):
+            raise ConfigError(f"{where}: '{key}' must be an array of tables ([[model.{key}]])")
+        for i, b in enumerate(items):
+            check_keys(b, allowed, f"{where} {what} {b.get('name', i)!s}")
+    traj = model.get("trajectory", {})
+    check_keys(traj, _TRAJECTORY, f"{where} [model.trajectory]")
+    for key in ("define", "desired"):
+        if key in traj and not isinstance(traj[key], dict):
+            raise ConfigError(f"{where} [model.trajectory]: '{key}' must be a table, got {traj[key]!r}")
+    _check_references(model, where)
+    driven = set(model.get("inputs", {}).values())
+    elastic = {tr.get("link") for tr in model.get("transmissions", [])}
+    undriven = [c for c in model.get("coordinates", []) if c not in driven and c not in elastic]
+    if undriven:
+        raise ConfigError(f"{where}: coordinate(s) {undriven} neither driven nor elastically driven: "
+                          "no input drives them and no transmission ends on them")
+
+
+def _check_references(model: dict, where: str):
+    """The model's structure before anything derived from it (gain sizes, estimates): every
+    name a table refers to is declared, named with its key and value."""
+    coords, params = model.get("coordinates", []), model.get("parameters", [])
+    for key, names in (("coordinates", coords), ("parameters", params)):
+        if not all(isinstance(n, str) for n in names):
+            raise ConfigError(f"{where}: '{key}' must be a list of names, got {names!r}")
+    for u, c in model.get("inputs", {}).items():
+        if c not in coords:
+            raise ConfigError(f"{where} inputs: input '{u}' = {c!r} is not a coordinate"
+                              f"{suggest(str(c), coords)}; coordinates: {coords}")
+    for i, tr in enumerate(model.get("transmissions", [])):
+        for key in ("link", "motor"):
+            if key in tr and tr[key] not in coords:
+                raise ConfigError(f"{where} transmission {i + 1}: {key} = {tr[key]!r} is not a "
+                                  f"coordinate{suggest(str(tr[key]), coords)}; coordinates: {coords}")
+    for key in ("known", "unknown", "signed"):
+        for p in model.get(key, []):
+            if p not in params:
+                raise ConfigError(f"{where}: '{key}' names {p!r}, which is not a parameter"
+                                  f"{suggest(str(p), params)}; parameters: {params}")
+    named = set(coords) | set(params) | set(model.get("lumped", {})) | set(model.get("inputs", {}))
+    for n, u in model.get("units", {}).items():
+        if n not in named:
+            raise ConfigError(f"{where} units: {n!r} is not a coordinate, parameter, lumped parameter "
+                              f"or input{suggest(n, sorted(named))}")
+        if not isinstance(u, str) or not UNIT.match(u):
+            raise ConfigError(f"{where} units: {n} = {u!r} is not a unit label (up to 24 letters, "
+                              "digits, spaces and ^*/.()_-)")
+    for c in model.get("trajectory", {}).get("desired", {}):
+        if c not in coords:
+            raise ConfigError(f"{where} [model.trajectory] desired: {c!r} is not a coordinate"
+                              f"{suggest(c, coords)}; coordinates: {coords}")
+
+
+def default_parameterization(model_table) -> str:
+    """The parameterization a plant's library uses unless told: lumped where declared."""
+    return "lumped" if model_table.get("lumped") else "physical"
+
+
+def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:
+    """Lengths of Lambda (links), kappa (coordinates) and Gamma (estimates) of a ``[model]`` table.
+
+    ``n_estimates`` defaults to the plant's default parameterization (lumped, else unknown).
+    """
+    coords = model.get("coordinates", [])
+    motors = {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
+    if n_estimates is None:
+        n_estimates = len(model.get("lumped") or model.get("unknown", []))
+    return {"Lambda": len([c for c in coords if c not in motors]), "kappa": len(coords),
+            "Gamma": n_estimates}
+
+
+def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False) -> dict:
+    """Check a gains table: Lambda per link, kappa per coordinate, Gamma per estimate, all > 0.
+
+    The one place gains are checked, for config files and API overrides alike.
+    """
+    if not isinstance(g, dict):
+        raise ConfigError(f"{where}: gains must be a mapping with Lambda, kappa"
+                          f"{', Gamma' if adaptive else ''}, got {g!r}")
+    allowed = _GAINS if adaptive else _GAINS - {"Gamma"}
+    check_keys(g, allowed, where)
+    out = {}
+    for k in sorted(allowed):
+        if k not in g:
+            if partial:
+                continue
+            raise ConfigError(f"{where}: missing '{k}' ({sizes[k]} values)")
+        out[k] = vector(g[k], sizes[k], f"{where} {k}", positive=True)
+    return out
+
+
+def validate_parameters(values, names, where, partial=False, signed=()):
+    """Check a parameter mapping: known names, finite numbers, positive unless ``signed``."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}: expected a mapping of parameter values, got {type(values).__name__}")
+    check_keys(values, set(names), where)
+    out = {}
+    for p in names:
+        if p not in values:
+            if partial:
+                continue
+            raise ConfigError(f"{where}: missing value for parameter '{p}'")
+        out[p] = number(values[p], f"{where} {p}", positive=p not in signed)
+    return out

@@ -1,0 +1,232 @@
+"""A serial arm from a URDF file: the actuated bodies, their fixed transforms and inertial
+parameters (fixed and locked joints merged). Parsed by urdf_parser_py (urdfdom-py); the file
+is data, never executed. No CasADi, no SymPy here: numpy only.
+
+Conventions (those of Featherstone and Pinocchio): body i's frame is the child frame of
+actuated joint i; its 10 inertial parameters, in the order of Pinocchio's dynamic parameters,
+
+    phi_i = [m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]
+
+with c the centre of mass and I the inertia about the body frame's origin, in body axes.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from codegen.errors import ConfigError
+
+PHI = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+MOVABLE = ("revolute", "continuous", "prismatic")
+
+
+@dataclass
+class Body:
+    """One actuated joint and the rigid body it moves (every link fixed to it merged)."""
+    joint: str
+    kind: str                       # "revolute" or "prismatic" ("continuous" is revolute)
+    axis: np.ndarray                # unit axis in the body frame, (3,)
+    R_tree: np.ndarray              # joint frame's orientation in the parent body frame at q = 0, (3, 3)
+    p_tree: np.ndarray              # joint frame's origin in the parent body frame [m], (3,)
+    phi: np.ndarray                 # inertial parameters (PHI order), (10,)
+    links: list = field(default_factory=list)     # the URDF links merged into this body
+    pose: dict = field(default_factory=dict)      # link -> (R, p) in the body frame
+
+
+@dataclass
+class Arm:
+    """A fixed-base serial arm: its bodies, base to tip, and the URDF it came from."""
+    path: str
+    bodies: list[Body]
+    root: str
+
+    @property
+    def joints(self) -> list[str]:
+        return [b.joint for b in self.bodies]
+
+    def body_of(self, link: str) -> int:
+        """Index of the body a link belongs to (ConfigError if it is part of the fixed base)."""
+        for i, b in enumerate(self.bodies):
+            if link in b.links:
+                return i
+        raise ConfigError(f"{self.path}: link {link!r} is not moved by the actuated joints "
+                          f"(it is part of the base, or not in the URDF)")
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF's fixed-axis roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+                     [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+                     [-sp_, cp * sr, cp * cr]])
+
+
+def axis_rotation(axis, angle) -> np.ndarray:
+    """Rotation by ``angle`` [rad] about a unit ``axis`` (Rodrigues)."""
+    k = np.asarray(axis, float)
+    K = skew(k)
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def phi_of(mass, com, I_com) -> np.ndarray:
+    """10 inertial parameters from mass [kg], centre of mass [m] and inertia about it [kg m^2]."""
+    c = np.asarray(com, float)
+    I = np.asarray(I_com, float) + mass * (c @ c * np.eye(3) - np.outer(c, c))
+    return np.array([mass, *(mass * c), I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
+
+
+def inertia_matrix(phi) -> np.ndarray:
+    """The 3x3 inertia about the frame origin from phi (PHI order)."""
+    _, _, _, _, xx, xy, yy, xz, yz, zz = phi
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def transform_matrix(R, p) -> np.ndarray:
+    """The 10x10 linear map taking phi of a body expressed in a frame F to phi expressed in a
+    frame whose axes see F's as ``R`` and which sees F's origin at ``p``."""
+    cols = []
+    for k in range(10):
+        e = np.zeros(10)
+        e[k] = 1.0
+        cols.append(_moved(e, R, p))
+    return np.array(cols).T
+
+
+def _moved(phi, R, p):
+    m, h = phi[0], np.asarray(phi[1:4])
+    I_o = inertia_matrix(phi)
+    # I about the new origin: R I_o R^T + m (|p|^2 - p p^T) + cross terms of h
+    Rh = R @ h
+    I_new = R @ I_o @ R.T - skew(p) @ skew(Rh) - skew(Rh) @ skew(p) - m * skew(p) @ skew(p)
+    h_new = Rh + m * np.asarray(p)
+    return np.array([m, *h_new, I_new[0, 0], I_new[0, 1], I_new[1, 1], I_new[0, 2], I_new[1, 2], I_new[2, 2]])
+
+
+def resolve(urdf: str, where: Path) -> Path:
+    """The URDF file: ``<distribution>:<path inside it>`` (a file an installed Python package
+    ships, e.g. ``example-robot-data:robots/panda_description/urdf/panda.urdf``), an absolute
+    path, or a path relative to the plant file's folder ``where``."""
+    if ":" in urdf and not Path(urdf).is_absolute() and not urdf[1:3] == ":\\":
+        dist, rel = urdf.split(":", 1)
+        try:
+            d = metadata.distribution(dist)
+        except metadata.PackageNotFoundError:
+            raise ConfigError(f"urdf = {urdf!r}: the Python package {dist!r} is not installed "
+                              f"(pip install {dist})") from None
+        hits = [f for f in d.files or [] if str(f).replace("\\", "/").endswith("/" + rel.lstrip("/"))]
+        if not hits:
+            raise ConfigError(f"urdf = {urdf!r}: {dist} has no file {rel!r}")
+        return Path(d.locate_file(hits[0]))
+    p = Path(urdf)
+    return p if p.is_absolute() else Path(where) / p
+
+
+def load(path: Path, joints: list[str], locked: dict | None = None) -> Arm:
+    """Parse the URDF at ``path`` into the serial :class:`Arm` of ``joints`` (base to tip);
+    every other movable joint must be ``locked`` at a value [rad or m]."""
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise ConfigError(f"urdf: cannot read {path}: {e.strerror}") from None
+    from urdf_parser_py.urdf import URDF
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):      # it prints about unknown tags
+            robot = URDF.from_xml_string(text)
+    except Exception as e:          # the parser's errors are of many kinds; one line names the file
+        raise ConfigError(f"{path}: not a readable URDF ({type(e).__name__}: {e})") from None
+    return _build(robot, str(path), list(joints), dict(locked or {}))
+
+
+def _build(robot, path, joints, locked) -> Arm:
+    by_name = {j.name: j for j in robot.joints}
+    for n in joints + list(locked):
+        if n not in by_name:
+            from codegen.plant.values import suggest
+            raise ConfigError(f"{path}: no joint {n!r}{suggest(n, list(by_name))}")
+    for n in joints:
+        if by_name[n].type not in MOVABLE:
+            raise ConfigError(f"{path}: joint {n!r} is {by_name[n].type}; an actuated joint must be "
+                              f"revolute, continuous or prismatic")
+    for n in set(joints) & set(locked):
+        raise ConfigError(f"{path}: joint {n!r} is both actuated and locked")
+    children = {}
+    for j in robot.joints:
+        if j.type in ("floating", "planar"):
+            raise ConfigError(f"{path}: joint {j.name!r} is {j.type}; only revolute, continuous, "
+                              "prismatic and fixed joints are supported (a fixed-base arm)")
+        if j.type in MOVABLE and j.name not in joints and j.name not in locked:
+            raise ConfigError(f"{path}: joint {j.name!r} is movable but neither in joints nor locked")
+        children.setdefault(j.parent, []).append(j)
+    parents = {j.child for j in robot.joints}
+    roots = [ln.name for ln in robot.links if ln.name not in parents]
+    if len(roots) != 1:
+        raise ConfigError(f"{path}: expected one root link, found {roots}")
+    links = {ln.name: ln for ln in robot.links}
+    bodies: list[Body] = []
+    body_of = {}
+    base_pose = {roots[0]: (np.eye(3), np.zeros(3))}
+
+    def visit(link, b, R, p):
+        pose = bodies[b].pose if b >= 0 else base_pose
+        pose[link] = (R, p)
+        if b >= 0:
+            bodies[b].links.append(link)
+            bodies[b].phi = bodies[b].phi + _link_phi(links[link], R, p)
+        body_of[link] = b
+        for j in children.get(link, []):
+            R0, p0 = _origin(j)
+            Rj, pj = R @ R0, R @ p0 + p
+            if j.name in joints:
+                k = joints.index(j.name)
+                if k != b + 1:
+                    raise ConfigError(f"{path}: the joints are not a serial chain in the order given: "
+                                      f"{j.name!r} follows {bodies[b].joint if b >= 0 else 'the base'!r}, "
+                                      f"not {joints[k - 1] if k else 'the base'!r}")
+                axis = np.asarray(j.axis if j.axis is not None else [1.0, 0.0, 0.0], float)
+                axis = axis / np.linalg.norm(axis)
+                bodies.append(Body(j.name, "prismatic" if j.type == "prismatic" else "revolute",
+                                   axis, Rj, pj, np.zeros(10)))
+                visit(j.child, len(bodies) - 1, np.eye(3), np.zeros(3))
+            else:
+                v = float(locked.get(j.name, 0.0)) if j.type in MOVABLE else 0.0
+                axis = np.asarray(j.axis if j.axis is not None else [1.0, 0.0, 0.0], float)
+                if j.type == "prismatic":
+                    pj = pj + Rj @ (axis / np.linalg.norm(axis) * v)
+                elif j.type in MOVABLE:
+                    Rj = Rj @ axis_rotation(axis / np.linalg.norm(axis), v)
+                visit(j.child, b, Rj, pj)
+
+    visit(roots[0], -1, np.eye(3), np.zeros(3))
+    if len(bodies) != len(joints):
+        missing = [n for n in joints if n not in [b.joint for b in bodies]]
+        raise ConfigError(f"{path}: joints {missing} are not on the chain from the root")
+    return Arm(path, bodies, roots[0])
+
+
+def _origin(j):
+    o = j.origin
+    xyz = np.asarray(o.xyz if o is not None and o.xyz is not None else [0, 0, 0], float)
+    rpy = o.rpy if o is not None and o.rpy is not None else [0, 0, 0]
+    return rpy_matrix(rpy), xyz
+
+
+def _link_phi(link, R, p) -> np.ndarray:
+    """phi of one URDF link in the frame of the body it is merged into (pose R, p)."""
+    inl = link.inertial
+    if inl is None or inl.mass is None:
+        return np.zeros(10)
+    i = inl.inertia
+    I = np.array([[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]]) if i else np.zeros((3, 3))
+    Ro, po = _origin(inl)
+    phi_link = phi_of(float(inl.mass), po, Ro @ I @ Ro.T)      # in the link frame
+    return _moved(phi_link, R, p)

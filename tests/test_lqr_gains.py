@@ -1,0 +1,30 @@
+"""LQR starting gains (thesis 4.1) for any plant: the energy path and a URDF arm alike (issue 30.3)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from studies.gains import lqr_gains
+
+ROOT = Path(__file__).resolve().parent.parent
+URDF_PLANT = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
+
+
+def test_the_same_arm_from_its_urdf_and_as_an_energy_plant_gets_the_same_gains():
+    a, b = lqr_gains("rr_elastic"), lqr_gains(URDF_PLANT)
+    np.testing.assert_allclose(b["Lambda"], a["Lambda"], rtol=1e-9)
+    np.testing.assert_allclose(b["kappa"], a["kappa"], rtol=1e-9)
+    np.testing.assert_allclose(b["A"], a["A"], rtol=1e-9, atol=1e-9 * np.abs(a["A"]).max())
+    assert a["equilibrium"] and b["equilibrium"]
+
+
+def test_gains_command_works_on_the_shipped_urdf_arm():
+    out = subprocess.run([sys.executable, "-m", "actcrc", "gains", "panda_elastic"], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    lines = {ln.split(" = ")[0]: ln.split(" = ")[1] for ln in out.stdout.splitlines() if " = " in ln
+             and not ln.startswith("#")}
+    lam, kap = (np.array(json.loads(lines[k])) for k in ("Lambda", "kappa"))
+    assert lam.shape == (7,) and kap.shape == (14,) and np.all(lam > 0) and np.all(kap > 0)
