@@ -20,11 +20,24 @@ def cmd_generate(args):
         print(f"{p}: {d}")
 
 
+def _limit(text: str):
+    """INPUT=LIMIT of --saturation, parsed (never evaluated): a name and a positive number."""
+    name, sep, value = text.partition("=")
+    try:
+        v = float(value)
+    except ValueError:
+        v = None
+    if not sep or not name or v is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not INPUT=LIMIT (say u_s=15)")
+    return name.strip(), v
+
+
 def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
-                or args.rtol is not None or args.no_plot):
-            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv and --no-plot need a PLANT; "
+                or args.rtol is not None or args.no_plot or args.saturation):
+            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot and --saturation "
+                                 "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
         headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
@@ -40,7 +53,7 @@ def cmd_simulate(args):
     for a in algorithms:                        # one algorithm failing does not stop the other
         try:
             runs.append(simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode or "sampled",
-                                 config_dir=args.config_dir, **tol))
+                                 config_dir=args.config_dir, saturation=dict(args.saturation) or None, **tol))
         except SimulationError as exc:
             failed.append(str(exc).splitlines()[0])
             print(f"error: {failed[-1]}", file=sys.stderr)
@@ -191,6 +204,9 @@ def _parser():
     s.add_argument("--out", default="results", help="output folder (default results/)")
     s.add_argument("--csv", action="store_true", help="also write each run as CSV")
     s.add_argument("--no-plot", action="store_true", help="write no figure (faster)")
+    s.add_argument("--saturation", action="append", type=_limit, metavar="INPUT=LIMIT", default=[],
+                   help="clip an input to |u| <= LIMIT [N or Nm] (repeat per input; overrides the "
+                        "plant file's [saturation])")
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)

@@ -83,7 +83,9 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     bad = set(spec.saturation or {}) - set(umax)
     if bad:
         raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {meta['inputs']}")
-    sat = {u: number(v, f"saturation {u}", positive=True) for u, v in (spec.saturation or {}).items()}
+    # the plant file's [saturation], each input overridden by the run's
+    sat = {**cfg.saturation,
+           **{u: number(v, f"saturation {u}", positive=True) for u, v in (spec.saturation or {}).items()}}
     umax.update(sat)
     variation = dict(spec.plant_variation or {})
     bad = set(variation) - set(meta["varying"])

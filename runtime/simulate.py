@@ -193,7 +193,7 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
     if rows <= N:
         # the desired path at the stop, evaluated afresh (the loop's row there may be unwritten)
         meta = s.lib.meta
-        des = np.concatenate([np.ravel(a) for a in s.lib.function("desired")(
+        des = np.concatenate([np.array(a).ravel() for a in s.lib.function("desired")(
             rows * h, [s.params[p] for p in meta["parameters"]], [s.trajectory[p] for p in meta["trajectory"]])])
         if not np.all(np.isfinite(des)):
             raise ConfigError(f"the desired trajectory is not defined at t = {rows * h:.6g} s: the "

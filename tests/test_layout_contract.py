@@ -191,6 +191,11 @@ def test_layers_run_one_way_and_modules_import_no_circle():
             if b != a and not b.endswith("__init__"):
                 assert a not in graph.get(b, set()), f"{a} and {b} import each other"
     assert {_stage(m) for m in mods if m.startswith("codegen.")} == set(STAGES)
+    # every import names a module that exists (a moved module leaves no stale import behind)
+    known = {m.removesuffix(".__init__") for m in mods} | set(LAYERS)
+    stale = sorted((a, m) for a, deps in graph.items() for m in deps
+                   if m not in known and m.rsplit(".", 1)[0] not in known)
+    assert not stale, stale
 
 
 def test_every_stage_says_what_it_takes_and_gives():

@@ -40,7 +40,7 @@ def generated_dir(out_dir=None) -> Path:
     the working directory (the one place build and runtime read it from)."""
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
-_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation"}
+_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation"}
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
           "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed", "units"}
 UNIT = re.compile(r"[A-Za-z0-9 ^*/.()_-]{1,24}\Z")      # a unit label: data, shown in figures
@@ -74,6 +74,7 @@ class PlantConfig:
     gains: dict = field(default_factory=dict)             # [gains.fixed|adaptive]: Lambda, kappa, Gamma
     estimate_start: dict = field(default_factory=dict)    # [estimate.start]: name -> p_hat(0)
     simulation: dict = field(default_factory=dict)        # [simulation]: h [s], T [s] where given
+    saturation: dict = field(default_factory=dict)        # [saturation]: input -> |u| limit [N or Nm]
 
     @property
     def where(self) -> str:
@@ -211,10 +212,34 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
         if k not in params:
             raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{suggest(k, params)}")
         number(v, f"{where} [estimate.start] {k}", nonnegative=True)
+    saturation = _saturation(tables.get("saturation", {}), model, where, sp if kind == "urdf" else None)
     return PlantConfig(name=name, path=str(path) if path else None, kind=kind, model=model,
                        parameters=dict(tables.get("parameters", {})), trajectory=dict(tr),
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
-                       simulation=dict(sim))
+                       simulation=dict(sim), saturation=saturation)
+
+
+def _saturation(table, model: dict, where: str, sp=None) -> dict:
+    """``[saturation]``: input name -> the largest |u| [N or Nm], or (a URDF plant)
+    ``saturation = "urdf"``: every input at its joint's URDF effort limit."""
+    if table == "urdf":
+        if sp is None:
+            raise ConfigError(f'{where}: saturation = "urdf" takes the effort limits of a URDF; '
+                              "this plant has none (give [saturation] input = limit)")
+        out = {}
+        for j in sp.joints:
+            lim = sp.arm.limits.get(j)
+            if lim is None or lim.effort is None or not float(lim.effort) > 0:
+                raise ConfigError(f'{where}: saturation = "urdf", but joint {j!r} of the URDF has no '
+                                  "positive effort limit (give [saturation] u_<joint> = limit)")
+            out[f"u_{j}"] = float(lim.effort)
+        return out
+    if not isinstance(table, dict):
+        raise ConfigError(f'{where}: saturation must be a table input = limit (or "urdf" for a URDF '
+                          f"plant), got {table!r}")
+    inputs = list(model.get("inputs", {}))
+    check_keys(table, set(inputs), f"{where} [saturation]")
+    return {u: number(v, f"{where} [saturation] {u}", positive=True) for u, v in table.items()}
 
 
 def _check_model_tables(model: dict, where: str):

@@ -44,6 +44,10 @@ class Arm:
     path: str
     bodies: list[Body]
     root: str
+    limits: dict = field(default_factory=dict)      # joint -> the URDF's <limit> (or None)
+    all_links: list = field(default_factory=list)   # every link of the URDF
+    joint_child: dict = field(default_factory=dict) # every joint -> its child link
+    label: str = ""                                 # what errors name the URDF by
 
     @property
     def joints(self) -> list[str]:
@@ -54,8 +58,15 @@ class Arm:
         for i, b in enumerate(self.bodies):
             if link in b.links:
                 return i
-        raise ConfigError(f"{self.path}: link {link!r} is not moved by the actuated joints "
-                          f"(it is part of the base, or not in the URDF)")
+        from codegen.plant.values import suggest
+        label = self.label or self.path
+        if link not in self.all_links:
+            child = self.joint_child.get(link)
+            hint = f": {link!r} is a joint (did you mean its link '{child}'?)" if child else \
+                suggest(link, self.all_links)
+            raise ConfigError(f"{label}: no link {link!r}{hint}")
+        raise ConfigError(f"{label}: link {link!r} is not moved by the actuated joints "
+                          f"(it is part of the base)")
 
 
 def rpy_matrix(rpy) -> np.ndarray:
@@ -131,9 +142,11 @@ def resolve(urdf: str, where: Path) -> Path:
     return p if p.is_absolute() else Path(where) / p
 
 
-def load(path: Path, joints: list[str], locked: dict | None = None) -> Arm:
+def load(path: Path, joints: list[str], locked: dict | None = None, label: str | None = None) -> Arm:
     """Parse the URDF at ``path`` into the serial :class:`Arm` of ``joints`` (base to tip);
-    every other movable joint must be ``locked`` at a value [rad or m]."""
+    every other movable joint must be ``locked`` at a value [rad or m]. ``label`` is what
+    errors name the file by (the plant file's key, say); every number the URDF carries is
+    checked for what a physical robot can have (:func:`check_physical`)."""
     try:
         text = Path(path).read_text()
     except OSError as e:
@@ -143,8 +156,80 @@ def load(path: Path, joints: list[str], locked: dict | None = None) -> Arm:
         with contextlib.redirect_stderr(io.StringIO()):      # it prints about unknown tags
             robot = URDF.from_xml_string(text)
     except Exception as e:          # the parser's errors are of many kinds; one line names the file
-        raise ConfigError(f"{path}: not a readable URDF ({type(e).__name__}: {e})") from None
-    return _build(robot, str(path), list(joints), dict(locked or {}))
+        raise ConfigError(f"{label or path}: not a readable URDF ({type(e).__name__}: {e})") from None
+    label = f"{label or path} (robot {robot.name!r})"
+    check_physical(robot, label)
+    arm = _build(robot, label, list(joints), dict(locked or {}))
+    arm.path = str(path)
+    arm.limits = {j.name: j.limit for j in robot.joints if j.name in joints}
+    arm.all_links = [ln.name for ln in robot.links]
+    arm.joint_child = {j.name: j.child for j in robot.joints}
+    arm.label = label
+    return arm
+
+
+TOL = 1e-9      # relative slack of the inertia checks (URDF numbers are rounded when written)
+
+
+def check_physical(robot, label: str):
+    """Refuse, in one line naming the link or joint and the value, every number of a URDF that
+    no physical body or joint has: a negative or non-finite mass, an inertia tensor that is not
+    positive semi-definite or breaks the triangle inequality, a non-finite origin, a zero or
+    non-finite axis, joint limits with lower > upper or a negative effort or velocity."""
+    def finite(v, what):
+        a = np.asarray(v, float)
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(f"{label}: {what} = {np.atleast_1d(a).tolist()} is not finite")
+        return a
+    for ln in robot.links:
+        inl = ln.inertial
+        if inl is None:
+            continue
+        where = f"link {ln.name!r}"
+        if inl.origin is not None:
+            finite(inl.origin.xyz or [0, 0, 0], f"{where} inertial origin xyz")
+            finite(inl.origin.rpy or [0, 0, 0], f"{where} inertial origin rpy")
+        m = float(finite(inl.mass if inl.mass is not None else 0.0, f"{where} mass"))
+        if m < 0:
+            raise ConfigError(f"{label}: {where} has mass {m:g} kg; a mass cannot be negative")
+        i = inl.inertia
+        if i is None:
+            continue
+        I = finite([[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]], f"{where} inertia")
+        ev = np.linalg.eigvalsh(I)
+        scale = max(float(np.abs(ev).max()), 1e-300)
+        if ev[0] < -TOL * scale:
+            raise ConfigError(f"{label}: {where} inertia has a negative principal moment "
+                              f"{ev[0]:.6g} kg m^2 (principal moments {np.round(ev, 9).tolist()})")
+        if ev[0] + ev[1] < ev[2] * (1 - 1e-6) - TOL * scale:
+            raise ConfigError(f"{label}: {where} inertia breaks the triangle inequality: principal "
+                              f"moments {np.round(ev, 9).tolist()} kg m^2 (the two smallest must add up "
+                              "to at least the largest)")
+        if m == 0 and scale > 0 and np.abs(I).max() > 0:
+            raise ConfigError(f"{label}: {where} has no mass but an inertia {I.tolist()} kg m^2")
+    for j in robot.joints:
+        where = f"joint {j.name!r}"
+        if j.origin is not None:
+            finite(j.origin.xyz or [0, 0, 0], f"{where} origin xyz")
+            finite(j.origin.rpy or [0, 0, 0], f"{where} origin rpy")
+        if j.type in MOVABLE and j.axis is not None:
+            a = finite(j.axis, f"{where} axis")
+            if np.linalg.norm(a) < 1e-12:
+                raise ConfigError(f"{label}: {where} axis {a.tolist()} has no direction (zero length)")
+        lim = j.limit
+        if lim is None or j.type not in MOVABLE:
+            continue
+        for key in ("lower", "upper", "effort", "velocity"):
+            v = getattr(lim, key, None)
+            if v is not None:
+                finite(v, f"{where} limit {key}")
+        if lim.lower is not None and lim.upper is not None and j.type != "continuous" \
+                and float(lim.lower) > float(lim.upper):
+            raise ConfigError(f"{label}: {where} limit lower = {lim.lower:g} is above upper = {lim.upper:g}")
+        for key, unit in (("effort", "N or Nm"), ("velocity", "m/s or rad/s")):
+            v = getattr(lim, key, None)
+            if v is not None and float(v) < 0:
+                raise ConfigError(f"{label}: {where} limit {key} = {float(v):g} {unit} is negative")
 
 
 def _build(robot, path, joints, locked) -> Arm:

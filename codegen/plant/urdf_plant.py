@@ -115,7 +115,8 @@ def check(model: dict, values: dict, name: str, path: Path, strict: bool = True)
     st = file.stat() if file.exists() else None
     if st is None:
         raise ConfigError(f"{where}: urdf = {model['urdf']!r}: no such file {file}")
-    arm = _arm(str(file), st.st_mtime_ns, tuple(joints), tuple(sorted(locked.items())))
+    arm = _arm(str(file), st.st_mtime_ns, tuple(joints), tuple(sorted(locked.items())),
+               f"{where} urdf = {model['urdf']!r}")
     elastic = model.get("elastic", "all")
     if elastic == "all":
         elastic = list(joints)
@@ -145,8 +146,8 @@ def check(model: dict, values: dict, name: str, path: Path, strict: bool = True)
 
 
 @lru_cache(maxsize=16)
-def _arm(file: str, mtime_ns: int, joints: tuple, locked: tuple) -> urdfmod.Arm:
-    return urdfmod.load(Path(file), list(joints), dict(locked))
+def _arm(file: str, mtime_ns: int, joints: tuple, locked: tuple, label: str) -> urdfmod.Arm:
+    return urdfmod.load(Path(file), list(joints), dict(locked), label)
 
 
 def of_config(cfg) -> SpatialPlant:

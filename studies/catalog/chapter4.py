@@ -168,7 +168,7 @@ def stiffness_estimate(exp, out, T=None):
 
 
 def lqr_gains(exp, out, T=None):
-    from .gains import lqr_gains as design
+    from studies.gains import lqr_gains as design
     g = design(exp.plant)
     r = simulate(exp.plant, "exact", False, T=T or exp.T,
                  gains={"Lambda": g["Lambda"], "kappa": g["kappa"]})
