@@ -35,7 +35,7 @@ figures: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m actcrc figures --docs
 
 clean:
-	rm -rf generated/*/ generated/.tmp-* results
+	rm -rf generated/*/ generated/.tmp-* generated/.objects results
 
 # a standalone C controller: make export PLANT=flexible_tr ARGS="--algorithm exact --adaptive"
 PLANT ?= flexible_tr

@@ -14,10 +14,21 @@ from codegen.errors import ToolchainError
 from codegen.derive.names import ALGORITHMS, MODES, algorithms_for
 
 def cmd_generate(args):
+    """Build the named plants; by default every energy plant of the config dir, and the URDF
+    arms with --all (otherwise each is built on its first use: a minute, said on stderr)."""
     from codegen.emit.build import build
-    for p in args.plants or sorted(f.stem for f in Path(args.config_dir or cfgmod.CONFIG_DIR).glob("*.toml")):
+    plants, later = args.plants, []
+    if not plants:
+        names = sorted(f.stem for f in Path(args.config_dir or cfgmod.CONFIG_DIR).glob("*.toml"))
+        cfgs = {n: cfgmod.load(n, args.config_dir) for n in names}
+        plants = [n for n in names if args.all or not cfgs[n].is_urdf]
+        later = [n for n in names if n not in plants]
+    for p in plants:
         d = build(p, config_dir=args.config_dir, log=lambda s: print("  " + s))
         print(f"{p}: {d}")
+    if later:
+        print(f"not built now (URDF arms, built on their first use or by `actcrc generate --all`): "
+              f"{', '.join(later)}")
 
 
 def _limit(text: str):
@@ -76,14 +87,16 @@ def _write_runs(runs, name, args):
             if not args.no_plot:
                 r.plot(tmp / f"{stem}.png")
                 files.append(f"{stem}.png")
-    print(f"{'run':<40}{'max |e| last 10 %':>20}{'peak |u|':>28}  p_hat(T)")
     from runtime.metrics import final_error, peak_inputs
+    rows = [("run", "max |e| last 10 %", "peak |u|", "p_hat(T)")]
     for r in runs:
-        e = final_error(r)
-        peak = ", ".join(f"{v:.3g}" for v in peak_inputs(r))
-        ph = ", ".join(f"{v:.5g}" for v in r.p_hat[-1]) if r.adaptive else "-"
-        label = f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})"
-        print(f"{label:<40}{e:>20.3e}{peak:>28}  {ph}")
+        peak = ", ".join(f"{u}={v:.3g}" for u, v in zip(r.input_names, peak_inputs(r)))
+        ph = ", ".join(f"{p}={v:.5g}" for p, v in zip(r.meta["p"], r.p_hat[-1])) if r.adaptive else "-"
+        rows.append((f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})",
+                     f"{final_error(r):.3e}", peak, ph))
+    w = [max(len(row[k]) for row in rows) for k in range(3)]      # columns as wide as their text
+    for row in rows:
+        print(f"{row[0]:<{w[0]}}  {row[1]:>{w[1]}}  {row[2]:>{w[2]}}  {row[3]}")
     print(f"T = {runs[0].T:g} s, h = {runs[0].h:g} s; wrote " + ", ".join(f"{args.out}/{f}" for f in files))
     for r in runs:
         if r.adaptive:
@@ -186,7 +199,8 @@ def _parser():
     ap.add_argument("--config-dir", help="folder of plant configs (default: configs/plants)")
     sub = ap.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("generate", help="derive, generate C and compile the plants' libraries")
-    g.add_argument("plants", nargs="*", help="plant names (default: all configs)")
+    g.add_argument("plants", nargs="*", help="plant names (default: every energy plant of the configs)")
+    g.add_argument("--all", action="store_true", help="with no names: the URDF arms too")
     g.set_defaults(func=cmd_generate)
     s = sub.add_parser("simulate", help="simulate a plant (without PLANT: the headline job, adaptive "
                        "ACTCRC of the flexible TR-robot from m_e1_hat = 0, exact and approximated)")

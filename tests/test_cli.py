@@ -92,3 +92,15 @@ def test_simulate_and_export_default_to_the_adaptive_controller(tmp_path):
     p = cli("export", "two_mass", "--out", str(tmp_path / "c"))
     assert p.returncode == 0, p.stderr
     assert "two_mass_exact_adaptive" in (tmp_path / "c" / "controller.h").read_text()
+
+
+def test_the_result_table_keeps_its_columns_apart_and_names_every_value(tmp_path):
+    p = cli("simulate", "flexible_tr", "--T", "0.5", "--no-plot", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    import re
+    rows = [re.split(r"\s{2,}", ln.strip()) for ln in p.stdout.splitlines()[:3]]
+    assert rows[0] == ["run", "max |e| last 10 %", "peak |u|", "p_hat(T)"]
+    for run, err, peak, p_hat in rows[1:]:
+        float(err)                  # a number of its own, not run into the next column
+        assert peak.startswith("u_s=") and ", u_e=" in peak
+        assert all(f"{n}=" in p_hat for n in ("m1", "m2", "m3")), p_hat

@@ -7,12 +7,14 @@ leaves nothing that loads and two concurrent builds cannot corrupt each other.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
-from concurrent.futures import ThreadPoolExecutor
 import subprocess
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -272,17 +274,30 @@ def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_var
     return sources
 
 
+LARGE_SOURCE = 200_000      # bytes: generated files this large compile at -O1 (measured: the Panda's
+                            # exact adaptive controller, 2.1 MB, 35 s against 49 s at -O2, as fast)
+
+
+def opt_flags(size: int) -> list[str]:
+    """gcc's optimization level for a generated file of ``size`` bytes (CFLAGS' -O2 below
+    LARGE_SOURCE, -O1 above: CasADi's CSE has done the work; -O2 only costs compile time)."""
+    base = [f for f in CFLAGS if f != "-shared"]
+    return base if size < LARGE_SOURCE else ["-O1" if f == "-O2" else f for f in base]
+
+
 def _compile(tmp: Path, name: str, sources) -> str:
     """Compile every source to an object, as many at once as there are cores, then link the
-    shared library (the sources in the order given, so the result is the same each time)."""
+    shared library (the sources in the order given, so the result is the same each time).
+    Objects are reused by content (the preprocessed source and the flags) from
+    ``generated/.objects``: the plain and remedies libraries of a plant share their plant
+    functions, and a generator change that leaves a file's C alone recompiles nothing."""
     lib = f"lib{name}.so"
-    flags = [f for f in CFLAGS if f != "-shared"]
     objs = [str(Path(src).with_suffix(".o")) for src in sources]
     jobs = max(1, min(len(sources), os.cpu_count() or 1))
+    cache = tmp.parent / ".objects"
     with ThreadPoolExecutor(jobs) as pool:          # largest first: the others fill the other cores
         order = sorted(zip(sources, objs), key=lambda so: -(tmp / so[0]).stat().st_size)
-        done = list(pool.map(lambda so: (so[0], subprocess.run(["gcc", *flags, "-c", "-o", so[1], so[0]], cwd=tmp,
-                                                                 capture_output=True, text=True)), order))
+        done = list(pool.map(lambda so: (so[0], _object(tmp, so[0], so[1], cache)), order))
     for src, proc in done:
         if proc.returncode != 0:
             raise ToolchainError(f"compiling the generated code of '{name}' failed ({src}):\n{proc.stderr[-2000:]}")
@@ -291,4 +306,40 @@ def _compile(tmp: Path, name: str, sources) -> str:
         raise ToolchainError(f"linking the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
     for obj in objs:
         (tmp / obj).unlink()
+    _prune(cache)
     return lib
+
+
+def _object(tmp: Path, src: str, obj: str, cache: Path):
+    """gcc -c of one source into ``obj``, or a copy of the cached object of the same content."""
+    flags = opt_flags((tmp / src).stat().st_size)
+    pre = subprocess.run(["gcc", *flags, "-E", "-P", src], cwd=tmp, capture_output=True)
+    if pre.returncode != 0:
+        return subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)
+    key = hashlib.sha256(" ".join(flags + [_gcc_version()]).encode() + b"\0" + pre.stdout).hexdigest()
+    hit = cache / f"{key}.o"
+    if hit.is_file():
+        shutil.copyfile(hit, tmp / obj)
+        os.utime(hit)                                   # recently used: kept by _prune
+        return subprocess.CompletedProcess([], 0, "", "")
+    proc = subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)
+    if proc.returncode == 0:
+        cache.mkdir(exist_ok=True)
+        part = cache / f".{key}.{os.getpid()}.part"       # whole or absent: renamed into place
+        shutil.copyfile(tmp / obj, part)
+        os.replace(part, hit)
+    return proc
+
+
+def _prune(cache: Path, keep: int = 256):
+    """Keep the ``keep`` most recently used objects of the cache."""
+    if not cache.is_dir():
+        return
+    files = sorted(cache.glob("*.o"), key=lambda f: f.stat().st_mtime, reverse=True)
+    for f in files[keep:]:
+        f.unlink(missing_ok=True)
+
+
+@lru_cache(maxsize=1)
+def _gcc_version() -> str:
+    return subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
