@@ -255,7 +255,8 @@ def _more_commands(sub):
     ex.add_argument("--no-remedies", action="store_true",
                     help="the plain law: no projection box, freezing or low-pass fields")
     ex.set_defaults(func=cmd_export)
-    sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of a plant")
+    sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of an energy plant; a URDF plant: its chain, "
+                                     "elastic joints and estimates (its terms are recursive, not printed)")
     sh.add_argument("plant")
     sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
     sh.add_argument("--parameterization", choices=["lumped", "physical"], default=None)

@@ -62,8 +62,13 @@ def plot_run(run, path=None):
     meta, t = run.meta, run.t
     units = meta.get("units", {})
     springs = spring_forces(run)
-    panels = ["pos", "err", "u"] + (["p"] if run.adaptive else []) + (["spring"] if springs is not None else [])
-    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.3 * len(panels) + 0.6), sharex=True)
+    # the estimates: one panel per unit (a kg estimate and a kg m^2 one do not share a scale)
+    groups = {}
+    for j, name in enumerate(meta["p"] if run.adaptive else []):
+        groups.setdefault(units.get(name, ""), []).append(j)
+    pkeys = [f"p{i}" for i in range(len(groups))]
+    panels = ["pos", "err", "u"] + pkeys + (["spring"] if springs is not None else [])
+    fig, axes = plt.subplots(len(panels), 1, figsize=(12, 2.3 * len(panels) + 0.6), sharex=True)
     ax = dict(zip(panels, np.atleast_1d(axes)))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     links = meta["links"]
@@ -90,17 +95,18 @@ def plot_run(run, path=None):
     iu = list(dict.fromkeys(units.get(u, "") for u in run.input_names))
     _note_clipped(ax["u"], robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +
                                        [-v for v in run.saturation.values()]), iu[0] if len(iu) == 1 else "")
-    if "p" in ax:
-        for j, name in enumerate(meta["p"]):
-            col = colors[j % len(colors)]
-            u = f" {units[name]}" if units.get(name) else ""
-            ax["p"].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
-            ax["p"].axhline(run.p_true[j], color=col, ls=":", lw=1.0, label=f"{name} true = {run.p_true[j]:.4g}{u}")
-        lo = min(float(np.nanmin(run.p_hat)), float(run.p_true.min()))     # the whole convergence
-        hi = max(float(np.nanmax(run.p_hat)), float(run.p_true.max()))
+    for key, (unit, idx) in zip(pkeys, groups.items()):
+        for j in idx:
+            name, col = meta["p"][j], colors[j % len(colors)]
+            ax[key].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
+            ax[key].axhline(run.p_true[j], color=col, ls=":", lw=1.0,
+                            label=f"{name} true = {run.p_true[j]:.4g}{' ' + unit if unit else ''}")
+        ph, pt = run.p_hat[:, idx], run.p_true[idx]
+        lo = min(float(np.nanmin(ph)), float(pt.min()))     # the whole convergence
+        hi = max(float(np.nanmax(ph)), float(pt.max()))
         pad = 0.08 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
-        ax["p"].set_ylim(lo - pad, hi + pad)
-        ax["p"].set(ylabel=f"estimates\n{_units(meta['p'], units)}")
+        ax[key].set_ylim(lo - pad, hi + pad)
+        ax[key].set(ylabel=f"estimates\n[{unit or '-'}]")
     if "spring" in ax:
         for j, (link, motor) in enumerate(meta["transmissions"]):
             ax["spring"].plot(t, springs[:, j], color=colors[j % len(colors)], lw=1.0,
@@ -110,11 +116,12 @@ def plot_run(run, path=None):
     ax[panels[-1]].set_xlabel("t [s]")
     for a in ax.values():
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7, loc="upper right", ncol=2)
+        # beside the panel, never over its data
+        a.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
     kind = "adaptive" if run.adaptive else "non-adaptive"
     name = Path(run.plant).stem if str(run.plant).endswith(".toml") else run.plant
     fig.suptitle(f"{name}: {run.algorithm} {kind}, {run.mode}, h = {run.h:g} s, T = {run.T:g} s")
-    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.5 / fig.get_figheight(),
+    fig.subplots_adjust(left=0.08, right=0.78, top=1 - 0.5 / fig.get_figheight(),
                         bottom=0.45 / fig.get_figheight(), hspace=0.12)
     fig.align_ylabels()
     if path is not None:

@@ -56,3 +56,15 @@ def test_adaptive_controllers_of_both_paths_give_the_same_outputs(algorithm):
             assert np.abs(ya[k] - yb[k]).max() <= 1e-12 * max(1.0, np.abs(yb[k]).max()), k
         # Gamma of the mass is 20 on both sides
         assert abs(ya["p_hat_dot"][ia] - yb["p_hat_dot"][0]) <= 1e-12 * max(1.0, abs(yb["p_hat_dot"][0]))
+
+
+def test_a_runs_figure_puts_estimates_of_different_units_on_their_own_panels(tmp_path):
+    """The payload's mass, first moments and inertia: kg, kg m and kg m^2 panels; legends beside."""
+    r = runtime.simulate(URDF_PLANT, "exact", True, T=0.5)
+    fig = r.plot(tmp_path / "run.png")
+    labels = [a.get_ylabel() for a in fig.axes]
+    assert [lab for lab in labels if lab.startswith("estimates")] == \
+        ["estimates\n[kg]", "estimates\n[kg m]", "estimates\n[kg m^2]"]
+    for a in fig.axes:                  # every legend sits right of its axes
+        leg = a.get_legend()
+        assert leg is not None and leg._loc == 2 and leg.get_bbox_to_anchor().x0 >= a.get_position().x1 * fig.bbox.width - 1

@@ -274,8 +274,10 @@ def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_var
     return sources
 
 
-LARGE_SOURCE = 200_000      # bytes: generated files this large compile at -O1 (measured: the Panda's
-                            # exact adaptive controller, 2.1 MB, 35 s against 49 s at -O2, as fast)
+LARGE_SOURCE = 500_000      # bytes: generated files this large compile at -O1 (measured: the Panda's
+                            # exact adaptive controller, 2.1 MB, 35 s against 49 s at -O2, and its
+                            # evaluation 0.82 of the -O2 time side by side; every thesis plant's
+                            # and rr_elastic's files are smaller and keep -O2)
 
 
 def opt_flags(size: int) -> list[str]:

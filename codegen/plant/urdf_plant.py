@@ -64,7 +64,8 @@ def energy_table(sp: SpatialPlant, model: dict) -> dict:
             units[f"k_{b.joint}"] = "Nm/rad" if b.kind == "revolute" else "N/m"
             units[f"J_m_{b.joint}"] = "kg m^2" if b.kind == "revolute" else "kg"
     payload = [f"payload_{p}" for p in urdfmod.PHI] if sp.estimate == "payload" else []
-    units.update({"payload_m": "kg"} if payload else {})
+    if payload:        # the payload's mass, first moments and inertia about the link frame
+        units.update({f"payload_{p}": u for p, u in zip(urdfmod.PHI, ["kg"] + ["kg m"] * 3 + ["kg m^2"] * 6)})
     kinetic = " + ".join(f"J_m_{j}*{j}_m_dot**2/2" for j in sp.elastic) or "0"
     import hashlib
     sha = hashlib.sha256(Path(sp.arm.path).read_bytes()).hexdigest()    # the fingerprint covers the URDF
