@@ -46,6 +46,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "
                           "not exported)")
+    _warn_deployed_step(s)
     P, M = dep["prefix"], c_prefix(dep["prefix"])
     src = s.lib.dir / dep["folder"]
     dest = Path(out) if out else Path("exports") / P
@@ -101,6 +102,22 @@ def _previous_export(dest: Path, P: str):
         raise ConfigError(f"--out {dest}: holds the export of another controller ({lines[0]}); "
                           f"choose another folder for {P} (nothing was written)")
     return [n for n in lines[1:] if "/" not in n and n not in (".", "..")]
+
+
+def _warn_deployed_step(s):
+    """The exported controller's loop at the plant file's step (its default): warn as a
+    deployed run does when that step makes it grow (runtime.stability)."""
+    import warnings
+    from .controller import initial_state
+    from .simulate import StepSizeWarning
+    from .stability import diagnose
+    from .spec import SimOptions
+    from .simulate import deployed_gap
+    h, T = float(s.cfg.simulation.get("h", 1e-3)), float(s.cfg.simulation.get("T", 10.0))
+    msg = diagnose(s, initial_state(s, h=h), h, "deployed", T=T) or \
+        deployed_gap(s, SimOptions(mode="deployed"), h, T)
+    if msg is not None:
+        warnings.warn(msg, StepSizeWarning, stacklevel=3)
 
 
 def _source(cfg) -> str:

@@ -105,14 +105,16 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
     return Plan(T, h, N, x0, opt, out)
 
 
-def run(s: Prepared, opts: SimOptions = SimOptions()) -> Run:
-    """Simulate a prepared spec with the given options (see :func:`simulate`)."""
+def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run:
+    """Simulate a prepared spec with the given options (see :func:`simulate`). ``check``:
+    warn first when the step or, in the deployed mode, the controller's Euler update of its
+    own states is likely to make the loop grow (:class:`StepSizeWarning`)."""
     spec, sig, meta = s.spec, s.signature, s.lib.meta
     p = preflight(s, opts)
     h, N, x0, opt, out = p.h, p.N, p.x0, p.opt, p.out
     mode = mode_of(opts.mode)
-    if not mode.variable_step:
-        _warn_step(s, x0, opts, h)
+    if check and not mode.variable_step:
+        _warn_step(s, x0, opts, h, p.T)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
     t0 = time.perf_counter()
@@ -139,19 +141,72 @@ class StepSizeWarning(UserWarning):
     """A fixed step h beyond the integrator's stability for the closed loop's fastest mode."""
 
 
-def _warn_step(s: Prepared, x0, opts: SimOptions, h: float):
-    """Warn (the run still goes ahead) when the step h makes the sampled closed loop,
-    linearized at its start, unstable (:mod:`runtime.stability`); say the largest safe h."""
+def _warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float):
+    """Warn (the run still goes ahead) when the step h makes the closed loop of the run's mode
+    (the deployed one with its Euler-advanced estimates), linearized at its start, unstable
+    (:mod:`runtime.stability`): what grows, the gain to lower and the largest safe h."""
     import warnings
-    from .stability import largest_safe_step, step_too_large
-    step = step_name(s.name, opts.mode)
-    if not step_too_large(s.lib, step, s.theta, x0, h):
-        return
-    h_safe = largest_safe_step(s.lib, step, s.theta, x0, h)
-    warnings.warn(f"{s.spec.plant} {s.name}: the step h = {h:g} s is likely too large for this "
-                  f"closed loop (linearized at its start with these gains, one step of h makes it "
-                  f"grow where steps of h/10 do not); the largest safe step is about {h_safe:.2g} s",
-                  StepSizeWarning, stacklevel=3)
+    from .stability import diagnose
+    msg = diagnose(s, x0, h, opts.mode, T=T)
+    if msg is None and mode_of(opts.mode).deployed:
+        msg = deployed_gap(s, opts, h, T)
+    if msg is not None:
+        warnings.warn(msg, StepSizeWarning, stacklevel=3)
+
+
+PILOT_T = 2.0          # [s] the pilot runs of the deployed check
+GAP = 3.0              # the deployed pilot's peak link error beyond GAP times the sampled one's
+
+
+def _pilot_peak(s: Prepared, opts: SimOptions, mode: str, T: float) -> float:
+    """Peak |link error| of a quiet run of ``mode`` over T (inf if it stops)."""
+    from dataclasses import replace
+    try:
+        r = run(s, replace(opts, T=T, mode=mode, sensors=None), check=False)
+    except SimulationError:
+        return math.inf
+    e = np.abs(r.link_error)
+    return float(e.max()) if np.all(np.isfinite(e)) else math.inf
+
+
+def deployed_gap(s: Prepared, opts: SimOptions, h: float, T: float) -> str | None:
+    """The deployed loop (the controller's own states advanced by Euler at the samples) against
+    the sampled one (RK4 over them) in pilot runs over min(T, PILOT_T) at h, noise-free: None if
+    the deployed one tracks within GAP times the sampled one's peak error; else a sentence with
+    both peaks and the estimate's Gamma whose lowering closes the gap (its largest such value,
+    by bisection on the pilots)."""
+    from dataclasses import replace
+    Tp = min(T, PILOT_T)
+    Tp = max(h, round(Tp / h) * h)
+    opts = replace(opts, h=h)
+    sam, dep = _pilot_peak(s, opts, "sampled", Tp), _pilot_peak(s, opts, "deployed", Tp)
+    if not (dep > GAP * sam) or not math.isfinite(sam):
+        return None
+    fixes = []
+    b = s.signature.theta.blocks.get("Gamma")
+    for i, name in enumerate(b.names if b is not None else []):
+        k = b.offset + i
+
+        def closes(v):
+            th = np.array(s.theta, float)
+            th[k] = v
+            t = replace(s, theta=th)
+            return _pilot_peak(t, opts, "deployed", Tp) <= GAP * _pilot_peak(t, opts, "sampled", Tp)
+        g = float(s.theta[k])
+        if g > 0 and closes(g / 10):
+            lo, hi = g / 10, g
+            while hi / lo > 1.1:
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if closes(mid) else (lo, mid)
+            fixes.append((lo / g, f"Gamma[{name}] from {g:.4g} to {lo:.3g}"))
+    fixes.sort(reverse=True)
+    fix = (f"lowering {fixes[0][1]} closes the gap" + (f" (or {', '.join(f for _, f in fixes[1:3])})"
+                                                      if len(fixes) > 1 else "")
+           if fixes else "no single Gamma lowered tenfold closes it (try a smaller h)")
+    what = "stops" if math.isinf(dep) else f"peaks at {dep:.3g}"
+    return (f"{s.spec.plant} {s.name} (deployed): at h = {h:g} s the deployed controller, which "
+            f"advances its estimates by Euler steps, does much worse than the sampled loop in a "
+            f"pilot run over {Tp:g} s (its link error {what} against {sam:.3g}); {fix}")
 
 
 STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (the first ones)

@@ -20,56 +20,206 @@ import numpy as np
 MARGIN = 20.0        # [1/s] growth beyond the accurate step's that counts as the step's fault
 
 
-def spectral_radius(lib, step: str, theta, x0, h: float) -> float:
+def spectral_radius(lib, step: str, theta, x0, h: float, euler=None, t0: float = 0.0) -> float:
     """rho of d(x, z)_{n+1} / d(x, z)_n of the compiled step ``step`` at the state after its
-    first step from x0 (memory zero) with step h [s]."""
-    return _radius(lib, step, np.asarray(theta, float).tobytes(), np.asarray(x0, float).tobytes(),
-                   float(h))
+    first step from x0 (memory zero) with step h [s]. ``euler = (dyn, own)``: the deployed
+    loop, whose controller advances its own states (indices ``own`` of x) by an Euler step of
+    the function ``dyn`` (t, x, u, theta) -> xdot, the plant by the step's RK4 with u held."""
+    return _eig(lib, step, np.asarray(theta, float).tobytes(), np.asarray(x0, float).tobytes(),
+                float(h), euler, float(t0))[0]
+
+
+def growing_direction(lib, step: str, theta, x0, h: float, euler=None, t0: float = 0.0):
+    """(rho, v): the spectral radius and the unit eigenvector (over x, then z) that has it."""
+    return _eig(lib, step, np.asarray(theta, float).tobytes(), np.asarray(x0, float).tobytes(),
+                float(h), euler, float(t0))
+
+
+def _next(lib, step, X, Z, th, t, h, euler):
+    """(x, z) one step on from every column of X, Z at time t (the step's map, or the
+    deployed one: its own states by Euler, their rates at the sample)."""
+    m = X.shape[1]
+    out = lib.mapped(step, m)(t, X, Z if Z.shape[0] else np.zeros((0, m)), th, h)
+    Xn, Zn = np.array(out[0]), np.array(out[3])
+    if euler is not None:
+        dyn, own = euler
+        own = list(own)
+        xd = np.array(lib.mapped(dyn, m)(t, X, np.array(out[1]), th))
+        Xn[own] = X[own] + h * xd[own]
+    return Xn, Zn
 
 
 @lru_cache(maxsize=512)
-def _radius(lib, step, theta, x0, h):
-    f = lib.function(step)
+def _eig(lib, step, theta, x0, h, euler, t0):
     th, x0 = np.frombuffer(theta), np.frombuffer(x0)
+    f = lib.function(step)
     nx, nz = x0.size, f.size1_in(2)
-    r = f(0.0, x0, np.zeros(nz), th, h)
-    v = np.r_[np.array(r[0]).ravel(), np.array(r[3]).ravel()]
+    X1, Z1 = _next(lib, step, x0[:, None], np.zeros((nz, 1)), th, t0, h, euler)
+    v = np.r_[X1.ravel(), Z1.ravel()]
     if not np.all(np.isfinite(v)):
-        return math.inf
+        return math.inf, None
     n = v.size
     d = 1e-6 * np.maximum(1.0, np.abs(v))
     V = np.tile(v[:, None], (1, 2 * n))               # columns: v + d_j e_j, then v - d_j e_j
     V[np.arange(n), np.arange(n)] += d
     V[np.arange(n), n + np.arange(n)] -= d
-    out = lib.mapped(step, 2 * n)(h, V[:nx], V[nx:] if nz else np.zeros((0, 2 * n)), th, h)
-    F = np.vstack([np.array(out[0]), np.array(out[3])]) if nz else np.array(out[0])
-    J = (F[:, :n] - F[:, n:]) / (2 * d)
+    with np.errstate(invalid="ignore", over="ignore"):      # a non-finite column: inf below
+        Xn, Zn = _next(lib, step, V[:nx], V[nx:], th, t0 + h, h, euler)
+    F = np.vstack([Xn, Zn]) if nz else Xn
+    with np.errstate(invalid="ignore", over="ignore"):
+        J = (F[:, :n] - F[:, n:]) / (2 * d)
     if not np.all(np.isfinite(J)):
-        return math.inf
-    return float(np.abs(np.linalg.eigvals(J)).max())
+        return math.inf, None
+    w, W = np.linalg.eig(J)
+    k = int(np.argmax(np.abs(w)))
+    vec = np.abs(W[:, k])
+    return float(np.abs(w[k])), vec / max(np.linalg.norm(vec), 1e-300)
 
 
-def growth_rate(lib, step, theta, x0, h) -> float:
-    """sigma(h) = log(rho(h)) / h [1/s] of the linearized sampled loop."""
-    r = spectral_radius(lib, step, theta, x0, h)
+def growth_rate(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
+    """sigma(h) = log(rho(h)) / h [1/s] of the linearized sampled (or deployed) loop."""
+    r = spectral_radius(lib, step, theta, x0, h, euler, t0)
     return math.inf if not math.isfinite(r) else math.log(max(r, 1e-300)) / h
 
 
-def step_too_large(lib, step, theta, x0, h) -> bool:
+def step_too_large(lib, step, theta, x0, h, euler=None, t0=0.0) -> bool:
     """Whether h makes the linearized loop grow much faster than it does at h / 10."""
-    s = growth_rate(lib, step, theta, x0, h)
+    s = growth_rate(lib, step, theta, x0, h, euler, t0)
     if s <= 1e-6:
         return False
-    return s > 2 * max(growth_rate(lib, step, theta, x0, h / 10), 0.0) + MARGIN
+    return s > 2 * max(growth_rate(lib, step, theta, x0, h / 10, euler, t0), 0.0) + MARGIN
 
 
-def largest_safe_step(lib, step, theta, x0, h) -> float:
+def largest_safe_step(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
     """The largest h' <= h [s] (to 5 %) that :func:`step_too_large` does not flag."""
     lo, hi = 0.0, h
     while hi - lo > 0.05 * hi:
         mid = 0.5 * (lo + hi) if lo > 0 else hi / 4
-        if step_too_large(lib, step, theta, x0, mid):
+        if step_too_large(lib, step, theta, x0, mid, euler, t0):
             hi = mid
         else:
             lo = mid
     return lo
+
+
+def step_map(s, mode: str):
+    """(step function name, euler) of a prepared run's fixed-step mode: the deployed loop is
+    the sampled step with the controller's own states (x outside q, qd) advanced by Euler."""
+    from codegen.derive.names import MODES, step_name
+    step = step_name(s.name, mode)
+    if not MODES[mode].deployed:
+        return step, None
+    x = s.signature.x
+    own = tuple(i for b in x.blocks.values() if b.name not in ("q", "qd")
+                for i in range(b.offset, b.offset + b.size))
+    return step, (f"dyn_{s.name}", own) if own else None
+
+
+def diagnose(s, x0, h: float, mode: str, T: float | None = None):
+    """None if h passes :func:`step_too_large` in ``mode`` at the start (x0) and, with ``T``,
+    at :func:`path_states` along the desired path; else a sentence: where, what grows (the
+    state directions of the growing eigenvector), the gains whose lowering restores the loop
+    at every point (each with its largest safe value) and the largest safe step."""
+    step, euler = step_map(s, mode)
+    points = [(0.0, np.asarray(x0, float))] + (path_states(s, x0, T) if T else [])
+
+    def flagged(theta, hh=h):
+        return [(t, x) for t, x in points if step_too_large(s.lib, step, theta, x, hh, euler, t)]
+    hits = flagged(s.theta)
+    if not hits:
+        return None
+    t0, x = hits[0]
+    _, v = growing_direction(s.lib, step, s.theta, x, h, euler, t0)
+    grows = _what_grows(s, v) if v is not None else "the whole state"
+    fixes = []
+    th = s.signature.theta
+    for name in ("Gamma", "kappa", "Lambda"):
+        b = th.blocks.get(name)
+        for i, entry in enumerate(b.names if b is not None else []):
+            k = b.offset + i
+            safe = _largest(lambda val: not flagged(_with(s.theta, k, val)), float(s.theta[k]))
+            if safe is not None:
+                fixes.append((safe / s.theta[k], f"{name}[{entry}] from {s.theta[k]:.4g} to {safe:.3g}"))
+    fixes.sort(reverse=True)                     # the smallest change first
+    h_safe = _largest(lambda hh: not flagged(s.theta, hh), h, lowest=1e-3) or 0.0
+    gain = (f"lowering {fixes[0][1]} (its largest safe value) restores it"
+            + (f" (or {', '.join(f for _, f in fixes[1:3])})" if len(fixes) > 1 else "")
+            if fixes else "no single gain lowered tenfold restores it")
+    where = "at its start" if t0 == 0.0 else f"on the desired path at t = {t0:.3g} s"
+    return (f"{s.spec.plant} {s.name} ({mode}): the step h = {h:g} s is likely too large for this closed "
+            f"loop with these gains (linearized {where}, one step of h makes it grow where steps "
+            f"of h/10 do not); what grows: {grows}; {gain}; with these gains the largest safe step "
+            f"is about {h_safe:.2g} s")
+
+
+def _with(theta, k, v):
+    t = np.array(theta, float)
+    t[k] = v
+    return t
+
+
+def _largest(ok, g: float, lowest: float = 0.1):
+    """The largest v in [lowest g, g] (to 5 %, by bisection in log space) with ok(v), given
+    that ok(g) fails; None if ok(lowest g) fails too."""
+    if g <= 0 or not ok(lowest * g):
+        return None
+    lo, hi = lowest * g, g
+    while hi / lo > 1.05:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def _what_grows(s, v) -> str:
+    """The growing eigenvector's large components (>= 30 % of its largest), named by block."""
+    x, nx = s.signature.x, s.signature.x.size
+    big = np.flatnonzero(v >= 0.3 * v.max())
+    parts = {}
+    for i in big:
+        if i >= nx:
+            parts.setdefault("the algorithm's memory", []).append(f"z[{i - nx}]")
+            continue
+        b = next(b for b in x.blocks.values() if b.offset <= i < b.offset + b.size)
+        label = {"q": "positions", "qd": "velocities", "p_hat": "the estimates",
+                 "q_lr": "the integrated references"}.get(b.name, b.name)
+        parts.setdefault(label, []).append(b.names[i - b.offset])
+    meta = s.lib.meta
+    springs = [m for _, m in meta["transmissions"]]
+    out = []
+    for label, names in parts.items():
+        if label in ("positions", "velocities"):
+            motors = [n for n in names if n.removesuffix("_dot") in springs]
+            label = f"a spring mode ({label})" if motors else f"the link {label}"
+        out.append(f"{label} ({', '.join(names[:4])}{', ...' if len(names) > 4 else ''})")
+    return "; ".join(out)
+
+
+def path_states(s, x0, T: float, k: int = 4) -> list:
+    """States on the desired path at t = T/k, 2T/k, ..., T (frozen-time linearization points):
+    links at q_ld, qd_ld; motors where the law puts them (q_mr, qd_mr, by two evaluations);
+    estimates and the rest as in x0; q_lr at q_ld. Returns [(t, x)]."""
+    sig, meta = s.signature, s.lib.meta
+    ctrl = s.lib.function(f"ctrl_{s.name}")
+    des = s.lib.function("desired")
+    coords, links = meta["coordinates"], meta["links"]
+    q, qd = sig.x["q"], sig.x["qd"]
+    li = [coords.index(c) for c in links]
+    motors = [coords.index(m) for _, m in meta["transmissions"]]
+    out = []
+    for j in range(1, k + 1):
+        t = T * j / k
+        d = des(t, [s.params[p] for p in meta["parameters"]], [s.trajectory[p] for p in meta["trajectory"]])
+        qld, qdld = np.array(d[0]).ravel(), np.array(d[1]).ravel()
+        x = np.array(x0, float)
+        x[[q.offset + i for i in li]] = qld
+        x[[qd.offset + i for i in li]] = qdld
+        x[[q.offset + i for i in motors]] = qld[[links.index(l) for l, _ in meta["transmissions"]]]
+        if "q_lr" in sig.x:
+            x[sig.x["q_lr"].offset:sig.x["q_lr"].offset + sig.x["q_lr"].size] = qld
+        for _ in range(2 if motors else 0):
+            y = np.array(ctrl(t, x, np.zeros(sig.z.size), s.theta, 1e-3)[1]).ravel()
+            x[[q.offset + i for i in motors]] = sig.y.get(y, "q_mr")
+            x[[qd.offset + i for i in motors]] = sig.y.get(y, "qd_mr")
+        if np.all(np.isfinite(x)):
+            out.append((t, x))
+    return out

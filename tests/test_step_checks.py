@@ -1,0 +1,74 @@
+"""The checks before a fixed-step run: the loop of the run's own mode (the deployed controller
+advances its estimates by Euler), what grows, and the gain whose change restores it (issue 30)."""
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+import runtime
+from runtime.stability import _next, step_map
+
+G30 = [1000.0 * 30, 4500.0 * 30, 4000.0 * 30]      # flexible_tr's adaptive Gamma, thirty times
+
+
+def test_the_config_gamma_is_the_one_scaled_here():
+    assert runtime.prepare("flexible_tr", "exact", True).gains["Gamma"] == [1000.0, 4500.0, 4000.0]
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_the_deployed_map_the_check_linearizes_is_the_deployed_loop_bit_for_bit(algorithm):
+    s = runtime.prepare("flexible_tr", algorithm, True)
+    r = runtime.simulate("flexible_tr", algorithm, True, T=0.02, mode="deployed")
+    step, euler = step_map(s, "deployed")
+    x, z = r.x[0][:, None], np.zeros((s.signature.z.size, 1))
+    for n in range(20):
+        x, z = _next(s.lib, step, x, z, s.theta, n * r.h, r.h, euler)
+        np.testing.assert_array_equal(x.ravel(), r.x[n + 1])
+
+
+def _warned(**kw):
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always", runtime.StepSizeWarning)
+        try:
+            r = runtime.simulate("flexible_tr", "exact", True, **kw)
+        except runtime.SimulationError:
+            r = None
+    return r, [str(x.message) for x in w if issubclass(x.category, runtime.StepSizeWarning)]
+
+
+def test_a_deployed_run_whose_euler_update_breaks_is_warned_with_the_gamma_that_fixes_it():
+    sampled, ws = _warned(T=10.0, gains={"Gamma": G30})
+    assert sampled is not None and not ws                        # the sampled loop is fine ...
+    deployed, wd = _warned(T=10.0, gains={"Gamma": G30}, mode="deployed")
+    assert deployed is None and len(wd) == 1                     # ... the deployed one diverges, said first
+    m = re.search(r"lowering Gamma\[(\w+)\] from \S+ to (\S+) closes the gap", wd[0])
+    assert m and "advances its estimates by Euler steps" in wd[0], wd[0]
+    fixed = dict(zip(["m1", "m2", "m3"], G30))
+    fixed[m.group(1)] = float(m.group(2))
+    r, w = _warned(T=10.0, gains={"Gamma": list(fixed.values())}, mode="deployed")
+    ref, _ = _warned(T=10.0, gains={"Gamma": list(fixed.values())})
+    assert r is not None and not w                             # it runs to the end, unwarned,
+    assert np.abs(r.link_error).max() <= 3.0 * np.abs(ref.link_error).max()   # as the sampled loop
+
+
+def test_the_step_warning_names_what_grows_and_a_gain_whose_safe_value_restores_the_loop():
+    _, w = _warned(T=1.0, h=2e-2)
+    assert len(w) == 1
+    m = re.search(r"what grows: (.+?); lowering (\w+)\[(\w+)\] from \S+ to (\S+) \(its largest safe value\)", w[0])
+    assert m, w[0]
+    assert "the largest safe step is about" in w[0]
+    gains = {k: list(v) for k, v in runtime.prepare("flexible_tr", "exact", True).gains.items()}
+    names = {"Lambda": ["q_s", "q_e"], "kappa": ["q_s", "q_e", "q_m"], "Gamma": ["m1", "m2", "m3"]}
+    gains[m.group(2)][names[m.group(2)].index(m.group(3))] = float(m.group(4)) * 0.99
+    _, w2 = _warned(T=1.0, h=2e-2, gains=gains)
+    assert not w2, w2                                              # the named value passes the check
+
+
+@pytest.mark.slow                   # compiles nothing, but prepares an export
+def test_export_warns_as_the_deployed_run_does(tmp_path, cfg_dir):
+    from conftest import edit
+    from runtime.export import export
+    edit(cfg_dir, "flexible_tr", "Gamma = [1000.0, 4500.0, 4000.0]", f"Gamma = {G30}")
+    with pytest.warns(runtime.StepSizeWarning, match="closes the gap"):
+        export("flexible_tr", "exact", True, out=tmp_path / "c", config_dir=cfg_dir)
