@@ -35,6 +35,35 @@ def bench_generation(work, quick):
               for (name, d), ns in zip(drivers.items(), times)}
     out["levels"] = levels
     out["meets"] = cold < 15 and out["unchanged_s"] < 1
+    if not quick:
+        out["panda"] = bench_panda_generation(work)
+    return out
+
+
+def bench_panda_generation(work):
+    """The elastic Panda's cold build the old way (every file at -O2, no object reuse) and the
+    new (files over LARGE_SOURCE at -O1, objects reused by content), side by side, each into a
+    fresh folder; then its remedies library, which reuses the plain one's plant objects, and a
+    rebuild after a generator change that leaves its C alone (a new fingerprint: every object
+    reused)."""
+    from codegen.emit import build as b
+    from codegen.plant import config
+    cfg = config.load("panda_elastic")
+    out, saved = {}, (b.LARGE_SOURCE, b.OBJECT_CACHE)
+    try:
+        b.LARGE_SOURCE, b.OBJECT_CACHE = float("inf"), False
+        out["old_s"] = _time(lambda: b.build_config(cfg, work / "panda_old"))
+        out["old_compile_s"] = b.LAST_TIMINGS.get("compile_s")
+        b.LARGE_SOURCE, b.OBJECT_CACHE = saved
+        out["new_s"] = _time(lambda: b.build_config(cfg, work / "panda_new"))
+        out["new_compile_s"] = b.LAST_TIMINGS.get("compile_s")
+        out["remedies_s"] = _time(lambda: b.build_config(cfg, work / "panda_new", remedies=True))
+        import shutil
+        for d in (work / "panda_new").glob("panda_elastic-*"):
+            shutil.rmtree(d)                     # as after a generator change: no library, the objects kept
+        out["rebuild_cached_s"] = _time(lambda: b.build_config(cfg, work / "panda_new"))
+    finally:
+        b.LARGE_SOURCE, b.OBJECT_CACHE = saved
     return out
 
 

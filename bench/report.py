@@ -158,6 +158,15 @@ def _md_generation(res) -> list:
           "| gcc flags | compile [s] | exact adaptive controller [ns / call] |", "|---|---|---|"]
     for k, v in g["levels"].items():
         L.append(f"| {k} | {v['compile_s']:.2f} | {v['eval_ns']:.0f} |")
+    if "panda" in g:
+        pg = g["panda"]
+        L += ["", "The elastic Panda's cold build, the old way (every file at -O2, no object reuse) against "
+              "the new (files over 500 kB at -O1, objects reused by content), in this run:", "",
+              "| build | total [s] | compile [s] |", "|---|---|---|",
+              f"| old: -O2, no reuse | {pg['old_s']:.1f} | {pg['old_compile_s']:.1f} |",
+              f"| new: -O1 over 500 kB | {pg['new_s']:.1f} | {pg['new_compile_s']:.1f} |",
+              f"| its remedies library next (plant objects reused) | {pg['remedies_s']:.1f} | |",
+              f"| rebuilt after a generator change that leaves its C alone | {pg['rebuild_cached_s']:.1f} | |"]
     first = next((r for r in res["eval"] if r["variant"] == "exact_adaptive"), None)
     if first and "-O2" in g["levels"]:
         a, b = first["ns"], g["levels"]["-O2"]["eval_ns"]

@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 from codegen.plant.config import ConfigError
+from codegen.derive.names import PLANT_BLOCKS
 from codegen.emit.csource import c_prefix, render
 
 from .controller import initial_state
@@ -139,7 +140,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
     p_hat0 = sig.x.get(initial_state(s), "p_hat")
     if p_hat0 is not None:
         params += [(f"p_hat0_{n}", _c(v, single)) for n, v in zip(meta["p"], p_hat0)]
-    plant = [(field(blk, n), _c(v)) for blk in ("plant", "vary_amp", "vary_omega")
+    plant = [(field(blk, n), _c(v)) for blk in PLANT_BLOCKS
              for n, v in zip(sig.theta[blk].names, th[blk])]
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
                                            plant_params=plant))

@@ -92,17 +92,15 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     if bad:
         raise ConfigError(f"plant_variation: {sorted(bad)} cannot vary in time; the generated code "
                           f"lets {meta['varying']} vary (the plant's 'unknown' list)")
-    amp, omega = {}, {}
+    amp, omega, change, at, over = {}, {}, {}, {}, {}
     for n in meta["varying"]:
-        aw = variation.get(n, (0.0, 0.0))
-        a, w = vector(list(aw) if isinstance(aw, (list, tuple)) else aw, 2, f"plant_variation {n}")
-        amp[n], omega[n] = a, w
+        amp[n], omega[n], change[n], at[n], over[n] = _variation(variation.get(n), n)
     to_p = lib.function("to_p")
     p_model = np.array(to_p([params[n] for n in names])).ravel()
     p_true = np.array(to_p([plant_params[n] for n in names])).ravel()
     lo, hi = _box(spec, meta["p"])
     values = {"ctrl": params, "model": p_model, "plant": plant_params, "vary_amp": amp,
-              "vary_omega": omega, "Lambda": gains["Lambda"], "kappa": gains["kappa"],
+              "vary_omega": omega, "vary_change": change, "vary_at": at, "vary_over": over, "Lambda": gains["Lambda"], "kappa": gains["kappa"],
               "Gamma": gains.get("Gamma"), "p_min": lo, "p_max": hi,
               "freeze": [1.0 if spec.freeze else 0.0],
               "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
@@ -113,6 +111,33 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     _check_inertia(lib, params, "params")
     return Prepared(spec, lib, cfg, var, theta, params, plant_params, p_model, p_true, gains,
                     traj, sat)
+
+
+_VARIATION = {"amplitude", "omega", "change", "at", "over"}
+
+
+def _variation(v, n: str):
+    """(amplitude, omega, change, at, over) of one entry of ``plant_variation``: a pair
+    (amplitude, omega [rad/s]) for P (1 + amplitude cos(omega t)), or a mapping with those keys
+    and/or ``change`` (added to P), ``at`` [s] and ``over`` [s] (a ramp; 0 or absent: a step)."""
+    where = f"plant_variation {n}"
+    if v is None:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    if isinstance(v, (list, tuple)):
+        a, w = vector(list(v), 2, where)
+        return a, w, 0.0, 0.0, 0.0
+    if not isinstance(v, dict):
+        raise ConfigError(f"{where}: expected (amplitude, omega) or a mapping with keys "
+                          f"{sorted(_VARIATION)}, got {v!r}")
+    bad = set(v) - _VARIATION
+    if bad:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(bad)}; keys: {sorted(_VARIATION)}")
+    if "change" in v and "at" not in v:
+        raise ConfigError(f"{where}: a change needs 'at', the time it starts [s]")
+    out = [number(v.get("amplitude", 0.0), f"{where} amplitude"), number(v.get("omega", 0.0), f"{where} omega"),
+           number(v.get("change", 0.0), f"{where} change"), number(v.get("at", 0.0), f"{where} at", nonnegative=True),
+           number(v.get("over", 0.0), f"{where} over", nonnegative=True)]
+    return tuple(out)
 
 
 def precheck(spec: RunSpec, cfg: PlantConfig):

@@ -15,7 +15,7 @@ import numpy as np
 from codegen.plant.config import ConfigError
 from codegen.errors import SimulationError
 
-from codegen.derive.names import mode as mode_of, step_name
+from codegen.derive.names import mode as mode_of
 
 from .controller import initial_state
 from .prepare import Prepared, check_trajectory, prepare

@@ -28,7 +28,7 @@ def test_catalog_is_valid_and_complete():
     ids = [e.id for e in load_catalog()]
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
-                "extra-sensors", "extra-panda"]:
+                "extra-sensors", "extra-panda", "extra-grasp"]:
         assert eid in ids
 
 
@@ -214,3 +214,12 @@ def test_extra_panda_both_actcrc_algorithms_track_and_estimate_the_payload(tmp_p
         assert v[f"steady_{alg}"] < 1e-3                     # measured 2.6e-4 rad
         assert abs(v[f"m_hat_{alg}"] - v["true_mass"]) < 0.01 * v["true_mass"]     # measured 0.9989 kg
     assert v["rigid_diverged_at"] is not None and v["rigid_diverged_at"] < 2.0     # measured 0.52 s
+
+
+def test_extra_grasp_both_algorithms_relearn_a_payload_picked_up_during_the_motion(tmp_path_factory):
+    """The Panda grasps its 1 kg at t = 3 s (issue 30.9): measured 3.30 and 3.31 s to within 5 %,
+    0.989 kg at 12 s, a peak error of 5.9e-3 rad after the grasp."""
+    v = outcome("extra-grasp", tmp_path_factory)
+    for alg in ("exact", "approximated"):
+        assert v[f"settle_{alg}"] < 5.0 and abs(v[f"m_hat_{alg}"] - 1.0) < 0.02
+        assert v[f"peak_after_{alg}"] < 1e-2 and v[f"steady_{alg}"] < 1e-3

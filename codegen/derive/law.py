@@ -58,8 +58,10 @@ class Law:
         if getattr(self, "_plant_terms", None) is None:
             dyn = self.par.dyn
             sub = dict(self.plant)
-            for s, a, w in zip(self.varying, self.var_amp, self.var_omega):
-                sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t))
+            for s, a, w, d, t0, T in zip(self.varying, self.var_amp, self.var_omega, self.var_change,
+                                         self.var_at, self.var_over):
+                ramp = sp.Piecewise((0, self.t < t0), (1, self.t >= t0 + T), ((self.t - t0) / T, True))
+                sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t)) + d * ramp
             self._plant_terms = dyn.H.xreplace(sub), dyn.n_vec().xreplace(sub)
         return self._plant_terms
 

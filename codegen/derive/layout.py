@@ -13,9 +13,11 @@ class Blocks:
     def plant_blocks(self):
         """Blocks of the true plant's parameters: values, and amplitude and frequency of variation."""
         m = self.m
+        names = [s.name for s in self.varying]
         return [("plant", list(m.parameters), [self.plant[s] for s in m.param_symbols()]),
-                ("vary_amp", [s.name for s in self.varying], self.var_amp),
-                ("vary_omega", [s.name for s in self.varying], self.var_omega)]
+                ("vary_amp", names, self.var_amp), ("vary_omega", names, self.var_omega),
+                ("vary_change", names, self.var_change), ("vary_at", names, self.var_at),
+                ("vary_over", names, self.var_over)]
 
     def theta_blocks(self, deployed=False):
         """Blocks of the flat parameter vector theta: (block, element names, symbols).

@@ -92,6 +92,10 @@ def variant_name(algorithm: str, adaptive: bool, measurement: str = "plant") -> 
     return base + ("_model" if measurement == "model" else "")
 
 
+# theta's blocks of the true plant (the simulation's, never the controller's)
+PLANT_BLOCKS = ("plant", "vary_amp", "vary_omega", "vary_change", "vary_at", "vary_over")
+
+
 def step_name(variant: str, mode_name: str) -> str:
     """Name of the compiled step of a variant in a mode (and of its loop ``run_<name>``;
     the variable-step mode has a loop only; the deployed mode's step check uses the sampled one)."""

@@ -69,10 +69,14 @@ class Symbols:
         self.prawd = _vec(f"{s.name}_hat_ddot_raw" for s in self.par.p)
         self.det_syms = [_S("H_ll_det"), _S("H_ll_diag_prod")]
         self.pd_flag = _S("H_ll_pd")
-        # true plant parameters that may vary in time: P (1 + a_P cos(omega_P t))
+        # true plant parameters that may vary in time: P (1 + a_P cos(omega_P t)) + dP r(t), r a
+        # ramp from 0 at t_P to 1 at t_P + T_P (a step where T_P = 0): a payload grasped or released
         self.varying = [m.syms[n] for n in m.unknown]
         self.var_amp = _vec(f"{s.name}__amp" for s in self.varying)
         self.var_omega = _vec(f"{s.name}__omega" for s in self.varying)
+        self.var_change = _vec(f"{s.name}__change" for s in self.varying)
+        self.var_at = _vec(f"{s.name}__at" for s in self.varying)
+        self.var_over = _vec(f"{s.name}__over" for s in self.varying)
 
     def _rates(self):
         """Symbol -> its time derivative along the closed loop (for total derivatives)."""

@@ -280,6 +280,9 @@ LARGE_SOURCE = 500_000      # bytes: generated files this large compile at -O1 (
                             # and rr_elastic's files are smaller and keep -O2)
 
 
+OBJECT_CACHE = True         # reuse objects by content from generated/.objects (off: the old way)
+
+
 def opt_flags(size: int) -> list[str]:
     """gcc's optimization level for a generated file of ``size`` bytes (CFLAGS' -O2 below
     LARGE_SOURCE, -O1 above: CasADi's CSE has done the work; -O2 only costs compile time)."""
@@ -320,12 +323,12 @@ def _object(tmp: Path, src: str, obj: str, cache: Path):
         return subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)
     key = hashlib.sha256(" ".join(flags + [_gcc_version()]).encode() + b"\0" + pre.stdout).hexdigest()
     hit = cache / f"{key}.o"
-    if hit.is_file():
+    if OBJECT_CACHE and hit.is_file():
         shutil.copyfile(hit, tmp / obj)
         os.utime(hit)                                   # recently used: kept by _prune
         return subprocess.CompletedProcess([], 0, "", "")
     proc = subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)
-    if proc.returncode == 0:
+    if proc.returncode == 0 and OBJECT_CACHE:
         cache.mkdir(exist_ok=True)
         part = cache / f".{key}.{os.getpid()}.part"       # whole or absent: renamed into place
         shutil.copyfile(tmp / obj, part)

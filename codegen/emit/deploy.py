@@ -16,7 +16,7 @@ import casadi as ca
 
 from codegen.emit.csource import c_prefix, render
 from codegen.emit.translate import program_function
-from codegen.derive.names import algorithm
+from codegen.derive.names import PLANT_BLOCKS, algorithm
 
 
 _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed controller's model value",
@@ -25,6 +25,9 @@ _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed cont
         "umax": "limit of |{n}| (HUGE_VAL: none)", "p_hat0": "initial estimate of {n} (read by init)",
         "plant": "true plant parameter {n}", "vary_amp": "relative amplitude of the variation of {n}",
         "vary_omega": "frequency of the variation of {n} [rad/s]",
+        "vary_change": "change of {n} by a step or ramp (added, in its unit)",
+        "vary_at": "time the step or ramp of {n} starts [s]",
+        "vary_over": "duration of the ramp of {n} [s] (0: a step)",
         "p_min": "lower bound of {n}_hat (projection; -HUGE_VAL: none)",
         "p_max": "upper bound of {n}_hat (projection; HUGE_VAL: none)",
         "freeze": "nonzero: hold the estimates while an input is clipped",
@@ -140,7 +143,7 @@ class DeployedVariant:
         c = self.common()
         pp_rows = [(b, n) for b, names, _ in self._blocks("pp", self.pprog.signature) for n in names]
         full = [(b, n) for b, names, _ in self._blocks("theta", self.sig_full) for n in names]
-        sense_theta = [("pp" if b in ("plant", "vary_amp", "vary_omega") else "p", field(b, n)) for b, n in full]
+        sense_theta = [("pp" if b in PLANT_BLOCKS else "p", field(b, n)) for b, n in full]
         sizes = {} if sense is None else dict(
             s_sz_arg=max(sense.sz_arg(), 5), s_sz_res=max(sense.sz_res(), 1),
             s_sz_iw=max(sense.sz_iw(), 1), s_sz_w=max(sense.sz_w(), 1))
@@ -155,7 +158,7 @@ class DeployedVariant:
     def loop_c(self):
         from codegen.emit.csource import LOOP_ARGS
         full = self._blocks("theta", self.sig_full)
-        from_theta = [("pp" if b in ("plant", "vary_amp", "vary_omega") else "p", field(b, n), off + i)
+        from_theta = [("pp" if b in PLANT_BLOCKS else "p", field(b, n), off + i)
                       for b, names, off in full for i, n in enumerate(names)]
         return render("deploy/loop.c", **self.common(), args=LOOP_ARGS, from_theta=from_theta,
                       p_hat0=[s.name for s in self.d.p] if self.d.v.adaptive else [],

@@ -74,7 +74,8 @@ def run_all(exp: Experiment, T=None, h=None) -> dict[str, Run]:
         if h:
             kw.setdefault("h", h)
         if "plant_variation" in kw:
-            kw["plant_variation"] = {k: tuple(v) for k, v in kw["plant_variation"].items()}
+            kw["plant_variation"] = {k: tuple(v) if isinstance(v, list) else v
+                                     for k, v in kw["plant_variation"].items()}
         runs[spec["label"]] = simulate(exp.plant, spec.get("algorithm", "exact"),
                                        spec.get("adaptive", False), **kw)
     return runs

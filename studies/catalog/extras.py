@@ -280,3 +280,51 @@ def _draw_arm(exp, runs, sl, true_m, path):
         a.legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
     return _save(fig, path)
+
+
+def grasp(exp, out, T=None):
+    """The elastic arm picks up its payload at t = at (the plant's parameters step; the
+    controllers start knowing none): how fast each ACTCRC algorithm re-learns it, and what the
+    grasp costs in tracking."""
+    T = T or exp.T
+    at = float(exp.options["at"])
+    runs = run_all(exp, T)
+    true_m = float(exp.options["mass"])
+    v, rows = {"true_mass": true_m, "at": at}, []
+    for label, r in runs.items():
+        key, after = r.algorithm, r.t >= at
+        m = r.p_hat[:, 0]
+        off = np.flatnonzero(after & (np.abs(m - true_m) > 0.05 * true_m))
+        settle = float(r.t[off[-1]] - at + r.h) if off.size else 0.0
+        v[f"m_hat_{key}"], v[f"settle_{key}"] = float(m[-1]), settle if off.size == 0 or off[-1] < len(m) - 1 else math.inf
+        v[f"peak_after_{key}"] = float(np.abs(r.link_error[after]).max())
+        v[f"steady_{key}"] = steady(r, last=min(2.0, (T - at) / 2))
+        rows += [(f"{label}: payload mass estimate at T [kg]", f"{v[f'm_hat_{key}']:.4f}"),
+                 (f"{label}: time after the grasp until within 5 % of {true_m:g} kg [s]",
+                  f"{v[f'settle_{key}']:.2f}" if math.isfinite(v[f"settle_{key}"]) else "not within T"),
+                 (f"{label}: peak max |q_ld - q_l| after the grasp [rad]", f"{v[f'peak_after_{key}']:.2e}"),
+                 (f"{label}: max |q_ld - q_l|, last {min(2.0, (T - at) / 2):g} s [rad]", f"{v[f'steady_{key}']:.2e}")]
+    st = (f"After the {true_m:g} kg grasp at t = {at:g} s, the exact ACTCRC's estimate is within 5 % in "
+          f"{v['settle_exact']:.2f} s and the approximated one's in {v['settle_approximated']:.2f} s; the "
+          f"grasp costs a peak error of {v['peak_after_exact']:.1e} and {v['peak_after_approximated']:.1e} rad.")
+    return Outcome(exp, v, rows, "measured", st, _draw_grasp(exp, runs, true_m, at, _fig_path(out, exp)))
+
+
+def _draw_grasp(exp, runs, true_m, at, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    for (label, r), ls in zip(runs.items(), ("-", "--")):
+        ax[0].plot(r.t, r.p_hat[:, 0], ls=ls, label=label)
+        ax[1].semilogy(r.t, np.abs(r.link_error).max(axis=1), ls=ls, label=label)
+    t = next(iter(runs.values())).t
+    ax[0].plot(t, np.where(t >= at, true_m, 0.0), color="k", ls=":", lw=0.8, label="true payload mass")
+    ax[0].set(ylabel="payload mass estimate [kg]")
+    ax[1].set(ylabel="max over joints |q_ld - q_l| [rad]", xlabel="t [s]")
+    for a in ax:
+        a.axvline(at, color="C3", ls=":", lw=0.8)
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
+    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+    return _save(fig, path)

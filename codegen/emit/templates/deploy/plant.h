@@ -9,7 +9,8 @@ extern "C" {
 #endif
 
 /* The true plant's parameters (defaults from the TOML at export time, defaults.c); a
-   parameter P listed with vary_* is P (1 + vary_amp_P cos(vary_omega_P t)). */
+   parameter P listed with vary_* is P (1 + vary_amp_P cos(vary_omega_P t)) + vary_change_P r(t), r a
+   ramp from 0 at vary_at_P to 1 at vary_at_P + vary_over_P (a step where vary_over_P = 0). */
 typedef struct {
 {% for f, d in plant_fields %}
   double {{ f }};{{ " " * ([1, 22 - f|length]|max) }}/* {{ d }} */
