@@ -73,7 +73,12 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
     meta, sig = s.lib.meta, s.signature
     coords = meta["coordinates"]
     n = len(coords)
-    q0 = np.zeros(n) if q0 is None else np.array(vector(q0, n, "q0"))
+    if q0 is None:                     # the plant file's start pose; a motor follows its link
+        pose = dict(getattr(s.cfg, "q0", {}) or {})
+        for link, motor in meta["transmissions"]:
+            pose.setdefault(motor, pose.get(link, 0.0))
+        q0 = [pose.get(c, 0.0) for c in coords]
+    q0 = np.array(vector(q0, n, "q0"))
     qd0 = np.zeros(n) if qd0 is None else np.array(vector(qd0, n, "qd0"))
     at = dict(zip(coords, q0))
     blocks = {"q": q0, "qd": qd0, "q_lr": [at[c] for c in meta["links"]]}

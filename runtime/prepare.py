@@ -239,12 +239,35 @@ def _inertia_fault(lib: Library, values: tuple, samples: int = 16) -> str:
 
 
 def check_trajectory(s: Prepared, T: float):
-    """Refuse a desired trajectory that leaves its domain (an unreachable circle) on a grid."""
+    """Refuse a desired trajectory that leaves its domain (an unreachable circle) or a link's
+    position range (the plant file's [limits], else its URDF's) on a grid."""
     meta = s.lib.meta
-    bad = _trajectory_fault(s.lib, tuple(s.params[p] for p in meta["parameters"]),
-                            tuple(s.trajectory[p] for p in meta["trajectory"]), float(T))
+    args = (tuple(s.params[p] for p in meta["parameters"]), tuple(s.trajectory[p] for p in meta["trajectory"]),
+            float(T))
+    bad = _trajectory_fault(s.lib, *args) or _outside_limits(s.lib, *args, tuple(sorted(s.cfg.limits.items())),
+                                                             s.cfg.where)
     if bad:
         raise ConfigError(bad)
+
+
+@lru_cache(maxsize=1024)
+def _outside_limits(lib: Library, params: tuple, traj: tuple, T: float, limits: tuple, where: str,
+                    points: int = 2001) -> str:
+    """'' if q_ld stays in every link's position range on a grid of [0, T], else where it leaves."""
+    if not limits:
+        return ""
+    t = np.linspace(0.0, T, points)
+    q = np.array(lib.mapped("desired", t.size)(t.reshape(1, -1), list(params), list(traj))[0])
+    links = lib.meta["links"]
+    for link, (lo, hi) in limits:
+        row = q[links.index(link)]
+        out = np.flatnonzero((row < lo) | (row > hi))
+        if out.size:
+            n = out[0]
+            return (f"the desired path of '{link}' leaves its position range [{lo:g}, {hi:g}] at "
+                    f"t = {t[n]:.6g} s (q_d = {row[n]:.6g}); the range is {where}'s [limits] position "
+                    f"or its URDF's joint limits (a [limits] position table overrides the URDF)")
+    return ""
 
 
 @lru_cache(maxsize=1024)

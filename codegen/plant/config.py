@@ -40,7 +40,7 @@ def generated_dir(out_dir=None) -> Path:
     the working directory (the one place build and runtime read it from)."""
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
-_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation"}
+_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits"}
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
           "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed", "units"}
 UNIT = re.compile(r"[A-Za-z0-9 ^*/.()_-]{1,24}\Z")      # a unit label: data, shown in figures
@@ -49,7 +49,7 @@ _TRANSMISSION = {"link", "motor", "stiffness"}
 _TRAJECTORY = {"parameters", "signed", "define", "desired"}
 _GAINS = {"Lambda", "kappa", "Gamma"}
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-_SIM = {"h", "T"}
+_SIM = {"h", "T", "q0"}
 
 
 KINDS = ("energy", "urdf")      # an energy plant ([model] with bodies and energies), a URDF arm
@@ -75,6 +75,8 @@ class PlantConfig:
     estimate_start: dict = field(default_factory=dict)    # [estimate.start]: name -> p_hat(0)
     simulation: dict = field(default_factory=dict)        # [simulation]: h [s], T [s] where given
     saturation: dict = field(default_factory=dict)        # [saturation]: input -> |u| limit [N or Nm]
+    limits: dict = field(default_factory=dict)            # link -> (lower, upper) position [rad or m]
+    q0: dict = field(default_factory=dict)                # [simulation] q0: coordinate -> start [rad or m]
 
     @property
     def where(self) -> str:
@@ -202,8 +204,9 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     for gkind, g in gains.items():
         validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
                        adaptive=gkind == "adaptive")
-    sim = tables.get("simulation", {})
+    sim = dict(tables.get("simulation", {}))
     check_keys(sim, _SIM, f"{where} [simulation]")
+    q0 = _start_pose(sim.pop("q0", {}), model, f"{where} [simulation] q0")
     for k, v in sim.items():
         number(v, f"{where} [simulation] {k}", positive=True)
     est = tables.get("estimate", {})
@@ -213,10 +216,11 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
             raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{suggest(k, params)}")
         number(v, f"{where} [estimate.start] {k}", nonnegative=True)
     saturation = _saturation(tables.get("saturation", {}), model, where, sp if kind == "urdf" else None)
+    limits = _limits(tables.get("limits", {}), model, where, sp if kind == "urdf" else None)
     return PlantConfig(name=name, path=str(path) if path else None, kind=kind, model=model,
                        parameters=dict(tables.get("parameters", {})), trajectory=dict(tr),
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
-                       simulation=dict(sim), saturation=saturation)
+                       simulation=dict(sim), saturation=saturation, limits=limits, q0=q0)
 
 
 def _saturation(table, model: dict, where: str, sp=None) -> dict:
@@ -240,6 +244,47 @@ def _saturation(table, model: dict, where: str, sp=None) -> dict:
     inputs = list(model.get("inputs", {}))
     check_keys(table, set(inputs), f"{where} [saturation]")
     return {u: number(v, f"{where} [saturation] {u}", positive=True) for u, v in table.items()}
+
+
+def _links(model: dict) -> list:
+    motors = {tr.get("motor") for tr in model.get("transmissions", [])}
+    return [c for c in model.get("coordinates", []) if c not in motors]
+
+
+def _start_pose(table, model: dict, where: str) -> dict:
+    """``[simulation] q0 = { coordinate = value }``: where a run starts at rest (a motor follows
+    its link unless given)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table coordinate = value, got {table!r}")
+    check_keys(table, set(model.get("coordinates", [])), where)
+    return {c: number(v, f"{where} {c}") for c, v in table.items()}
+
+
+def _limits(table, model: dict, where: str, sp=None) -> dict:
+    """Position ranges of the links, link -> (lower, upper): a URDF plant's joint limits
+    (revolute and prismatic joints; continuous ones have none), each replaced by the plant
+    file's ``[limits] position = { link = [lower, upper] }`` where given."""
+    out = {}
+    if sp is not None:
+        for b in sp.arm.bodies:
+            lim = sp.arm.limits.get(b.joint)
+            if lim is not None and lim.lower is not None and lim.upper is not None and \
+                    sp.arm.joint_types.get(b.joint) != "continuous" and lim.lower < lim.upper:
+                out[b.joint] = (float(lim.lower), float(lim.upper))
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} [limits]: expected a table, got {table!r}")
+    check_keys(table, {"position"}, f"{where} [limits]")
+    pos = table.get("position", {})
+    if not isinstance(pos, dict):
+        raise ConfigError(f"{where} [limits] position: expected a table link = [lower, upper], got {pos!r}")
+    links = _links(model)
+    check_keys(pos, set(links), f"{where} [limits] position")
+    for c, v in pos.items():
+        lo, hi = vector(v, 2, f"{where} [limits] position {c}")
+        if not lo < hi:
+            raise ConfigError(f"{where} [limits] position {c}: lower {lo:g} must be below upper {hi:g}")
+        out[c] = (lo, hi)
+    return out
 
 
 def _check_model_tables(model: dict, where: str):

@@ -47,6 +47,7 @@ class Arm:
     limits: dict = field(default_factory=dict)      # joint -> the URDF's <limit> (or None)
     all_links: list = field(default_factory=list)   # every link of the URDF
     joint_child: dict = field(default_factory=dict) # every joint -> its child link
+    joint_types: dict = field(default_factory=dict) # every joint -> its URDF type
     label: str = ""                                 # what errors name the URDF by
 
     @property
@@ -164,6 +165,7 @@ def load(path: Path, joints: list[str], locked: dict | None = None, label: str |
     arm.limits = {j.name: j.limit for j in robot.joints if j.name in joints}
     arm.all_links = [ln.name for ln in robot.links]
     arm.joint_child = {j.name: j.child for j in robot.joints}
+    arm.joint_types = {j.name: j.type for j in robot.joints}
     arm.label = label
     return arm
 
