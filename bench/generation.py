@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-
+from codegen.derive.names import PLANT_BLOCKS
 from runtime import prepare
 from runtime.library import get_library
 from runtime.prepare import plain_law
@@ -108,8 +108,8 @@ def _chain_theta(lib, cfg):
     meta, p, g = lib.meta, cfg.parameters, cfg.gains["adaptive"]
     layout = lib.variants["exact_adaptive"].signature.theta
     return layout.pack({
-        "ctrl": p, "plant": p, "vary_amp": [0.0] * len(meta["varying"]),
-        "vary_omega": [0.0] * len(meta["varying"]), "Lambda": g["Lambda"], "kappa": g["kappa"],
+        "ctrl": p, "plant": p,
+        **{b: [0.0] * len(meta["varying"]) for b in PLANT_BLOCKS if b != "plant"}, "Lambda": g["Lambda"], "kappa": g["kappa"],
         "Gamma": g["Gamma"], "traj": cfg.trajectory, "umax": {u: 1e300 for u in meta["inputs"]},
         **plain_law(meta, layout)})
 
