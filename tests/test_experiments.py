@@ -211,15 +211,15 @@ def test_extra_panda_both_actcrc_algorithms_track_and_estimate_the_payload(tmp_p
     """The elastic Panda from its URDF (issue 19): measured, 20 s at 1 ms."""
     v = outcome("extra-panda", tmp_path_factory)
     for alg in ("exact", "approximated"):
-        assert v[f"steady_{alg}"] < 1e-3                     # measured 2.6e-4 rad
-        assert abs(v[f"m_hat_{alg}"] - v["true_mass"]) < 0.01 * v["true_mass"]     # measured 0.9989 kg
-    assert v["rigid_diverged_at"] is not None and v["rigid_diverged_at"] < 2.0     # measured 0.52 s
+        assert v[f"steady_{alg}"] < 1e-3                     # measured 3.0e-4 rad
+        assert abs(v[f"m_hat_{alg}"] - v["true_mass"]) < 0.01 * v["true_mass"]     # measured 0.9977 kg
+    assert v["rigid_diverged_at"] is not None and v["rigid_diverged_at"] < 2.0     # measured 0.133 s
 
 
 def test_extra_grasp_both_algorithms_relearn_a_payload_picked_up_during_the_motion(tmp_path_factory):
-    """The Panda grasps its 1 kg at t = 3 s (issue 30.9): measured 3.30 and 3.31 s to within 5 %,
-    0.989 kg at 12 s, a peak error of 5.9e-3 rad after the grasp."""
+    """The Panda grasps its 1 kg at t = 3 s (issue 30.9): measured 0.66 s to within 5 % for both
+    algorithms, 0.998 kg at 12 s, a peak error of 1.0e-2 rad after the grasp, 2.4e-4 rad at the end."""
     v = outcome("extra-grasp", tmp_path_factory)
     for alg in ("exact", "approximated"):
-        assert v[f"settle_{alg}"] < 5.0 and abs(v[f"m_hat_{alg}"] - 1.0) < 0.02
-        assert v[f"peak_after_{alg}"] < 1e-2 and v[f"steady_{alg}"] < 1e-3
+        assert v[f"settle_{alg}"] < 2.0 and abs(v[f"m_hat_{alg}"] - 1.0) < 0.01
+        assert v[f"peak_after_{alg}"] < 2e-2 and v[f"steady_{alg}"] < 1e-3

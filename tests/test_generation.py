@@ -24,7 +24,8 @@ def test_generation_is_byte_identical_across_processes(tmp_path):
         env = dict(os.environ, PYTHONHASHSEED=seed)
         subprocess.run([sys.executable, "-c", f"from codegen.emit.build import build; build('flexible_tr', out_dir='{out}')"],
                        cwd=ROOT, env=env, check=True)
-    (da,), (db,) = list(a.iterdir()), list(b.iterdir())
+    # the library folders (beside them, .objects: the compiled objects reused by content)
+    (da,), (db,) = ([p for p in d.iterdir() if not p.name.startswith(".")] for d in (a, b))
     assert da.name == db.name
     names = sorted(str(p.relative_to(da)) for p in da.rglob("*") if p.is_file())
     assert names == sorted(str(p.relative_to(db)) for p in db.rglob("*") if p.is_file())
@@ -111,3 +112,27 @@ def test_c_lives_in_template_files_only():
             assert not hits, (f.name, hits[:3])
     with pytest.raises(jinja2.UndefinedError):
         render("export/defaults.c", P="x", source="y", params=[])      # plant_params missing
+
+
+@pytest.mark.slow                   # cold builds
+def test_a_rebuild_whose_c_is_unchanged_reuses_every_object_and_gives_the_same_library(tmp_path, monkeypatch):
+    """The object cache (generated/.objects) keys objects by the preprocessed source and flags:
+    a library rebuilt after a generator change that leaves its C alone compiles nothing, and its
+    shared object is byte-identical to the cold one; large files compile at -O1."""
+    from codegen.emit import build as b
+    d = b.build("flexible_tr", out_dir=tmp_path)
+    cold = (d / "libflexible_tr.so").read_bytes()
+    objects = sorted((tmp_path / ".objects").glob("*.o"))
+    assert objects
+    shutil.rmtree(d)
+    calls = []
+    real = b.subprocess.run
+
+    def spy(args, *a, **k):
+        if args[:1] == ["gcc"] and "-c" in args:
+            calls.append(args)
+        return real(args, *a, **k)
+    monkeypatch.setattr(b.subprocess, "run", spy)
+    d2 = b.build("flexible_tr", out_dir=tmp_path)
+    assert not calls and (d2 / "libflexible_tr.so").read_bytes() == cold
+    assert b.opt_flags(b.LARGE_SOURCE)[0] == "-O1" and b.opt_flags(b.LARGE_SOURCE - 1)[0] == "-O2"
