@@ -213,7 +213,7 @@ def test_extra_panda_both_actcrc_algorithms_track_and_estimate_the_payload(tmp_p
     for alg in ("exact", "approximated"):
         assert v[f"steady_{alg}"] < 1e-3                     # measured 3.0e-4 rad
         assert abs(v[f"m_hat_{alg}"] - v["true_mass"]) < 0.01 * v["true_mass"]     # measured 0.9977 kg
-    assert v["rigid_diverged_at"] is not None and v["rigid_diverged_at"] < 2.0     # measured 0.133 s
+    assert v["rigid_diverged_at"] is not None and v["rigid_diverged_at"] < 2.0     # measured 0.424 s
 
 
 def test_extra_grasp_both_algorithms_relearn_a_payload_picked_up_during_the_motion(tmp_path_factory):

@@ -20,6 +20,7 @@ def urdf_plant(tmp_path):
     return tmp_path / "rr_elastic_urdf.toml"
 
 
+@pytest.mark.slow                   # builds the elastic Panda's library
 def test_the_shipped_panda_path_is_inside_franka_limits_and_starts_at_its_first_pose():
     c = config.load("panda_elastic")
     assert c.limits["panda_joint4"] == (-3.0718, -0.0698) and c.limits["panda_joint6"] == (-0.0175, 3.7525)
@@ -31,6 +32,7 @@ def test_the_shipped_panda_path_is_inside_franka_limits_and_starts_at_its_first_
     assert q["panda_joint4"] == q["panda_joint4_m"] == -1.5 and q["panda_joint6"] == 1.5
 
 
+@pytest.mark.slow                   # builds the URDF plant's library (about 35 s cold)
 def test_a_path_leaving_the_urdf_range_is_refused_naming_joint_time_and_value(urdf_plant):
     text = urdf_plant.read_text()
     urdf = urdf_plant.parent / "rr_elastic.urdf"
