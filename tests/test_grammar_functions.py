@@ -36,6 +36,7 @@ def every_function(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow                   # a cold build and eight runs (make test-fast skips it)
 @pytest.mark.parametrize("algorithm", ["exact", "approximated"])
 def test_every_function_runs_in_every_mode(every_function, algorithm):
     runs = {}

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from studies.gains import lqr_gains
 
@@ -20,6 +21,7 @@ def test_the_same_arm_from_its_urdf_and_as_an_energy_plant_gets_the_same_gains()
     assert a["equilibrium"] and b["equilibrium"]
 
 
+@pytest.mark.slow                   # derives the elastic Panda in a new process
 def test_gains_command_works_on_the_shipped_urdf_arm():
     out = subprocess.run([sys.executable, "-m", "actcrc", "gains", "panda_elastic"], cwd=ROOT,
                          capture_output=True, text=True)

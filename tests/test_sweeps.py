@@ -203,6 +203,7 @@ def test_tuning_lowers_the_cost_resumes_from_its_study_and_prints_toml(tmp_path)
         assert 0.5 <= p <= 8.0
 
 
+@pytest.mark.slow                   # a Dask cluster and four runs
 def test_tuning_says_so_and_suggests_nothing_when_the_config_gains_are_better(tmp_path):
     """Bounds that hold only far worse gains (a tiny Lambda): nothing is offered to paste."""
     text = TUNE.replace("TRIALS", "3").replace("Lambda = [0.5, 8.0]", "Lambda = [0.01, 0.011]")
