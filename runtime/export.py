@@ -108,17 +108,10 @@ def _previous_export(dest: Path, P: str):
 def _warn_deployed_step(s):
     """The exported controller's loop at the plant file's step (its default): warn as a
     deployed run does when that step makes it grow (runtime.stability)."""
-    import warnings
-    from .controller import initial_state
-    from .simulate import StepSizeWarning
-    from .stability import diagnose
+    from .simulate import warn_step
     from .spec import SimOptions
-    from .simulate import deployed_gap
     h, T = float(s.cfg.simulation.get("h", 1e-3)), float(s.cfg.simulation.get("T", 10.0))
-    msg = diagnose(s, initial_state(s, h=h), h, "deployed", T=T) or \
-        deployed_gap(s, SimOptions(mode="deployed"), h, T)
-    if msg is not None:
-        warnings.warn(msg, StepSizeWarning, stacklevel=3)
+    warn_step(s, initial_state(s, h=h), SimOptions(mode="deployed"), h, T, stacklevel=4)
 
 
 def _source(cfg) -> str:

@@ -100,7 +100,8 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     p_true = np.array(to_p([plant_params[n] for n in names])).ravel()
     lo, hi = _box(spec, meta["p"])
     values = {"ctrl": params, "model": p_model, "plant": plant_params, "vary_amp": amp,
-              "vary_omega": omega, "vary_change": change, "vary_at": at, "vary_over": over, "Lambda": gains["Lambda"], "kappa": gains["kappa"],
+              "vary_omega": omega, "vary_change": change, "vary_at": at, "vary_over": over,
+              "Lambda": gains["Lambda"], "kappa": gains["kappa"],
               "Gamma": gains.get("Gamma"), "p_min": lo, "p_max": hi,
               "freeze": [1.0 if spec.freeze else 0.0],
               "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
@@ -242,44 +243,34 @@ def check_trajectory(s: Prepared, T: float):
     """Refuse a desired trajectory that leaves its domain (an unreachable circle) or a link's
     position range (the plant file's [limits], else its URDF's) on a grid."""
     meta = s.lib.meta
-    args = (tuple(s.params[p] for p in meta["parameters"]), tuple(s.trajectory[p] for p in meta["trajectory"]),
-            float(T))
-    bad = _trajectory_fault(s.lib, *args) or _outside_limits(s.lib, *args, tuple(sorted(s.cfg.limits.items())),
-                                                             s.cfg.where)
+    bad = _trajectory_fault(s.lib, tuple(s.params[p] for p in meta["parameters"]),
+                            tuple(s.trajectory[p] for p in meta["trajectory"]), float(T),
+                            tuple(sorted(s.cfg.limits.items())), s.cfg.where)
     if bad:
         raise ConfigError(bad)
 
 
 @lru_cache(maxsize=1024)
-def _outside_limits(lib: Library, params: tuple, traj: tuple, T: float, limits: tuple, where: str,
-                    points: int = 2001) -> str:
-    """'' if q_ld stays in every link's position range on a grid of [0, T], else where it leaves."""
-    if not limits:
-        return ""
+def _trajectory_fault(lib: Library, params: tuple, traj: tuple, T: float, limits: tuple = (),
+                      where: str = "", points: int = 2001) -> str:
+    """'' if q_ld and its first two derivatives are finite on a grid of [0, T] and q_ld stays
+    in every link's position range (``limits``: (link, (lower, upper)) pairs), else why not."""
     t = np.linspace(0.0, T, points)
-    q = np.array(lib.mapped("desired", t.size)(t.reshape(1, -1), list(params), list(traj))[0])
+    des = [np.array(a) for a in lib.mapped("desired", t.size)(t.reshape(1, -1), list(params), list(traj))]
+    for k, a in enumerate(des):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            j, n = np.argwhere(bad)[0]
+            return (f"the desired trajectory of '{lib.meta['links'][j]}' (derivative {k}) is "
+                    f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
+                    f"domain (can the arm reach the [trajectory] it is given?)")
     links = lib.meta["links"]
     for link, (lo, hi) in limits:
-        row = q[links.index(link)]
+        row = des[0][links.index(link)]
         out = np.flatnonzero((row < lo) | (row > hi))
         if out.size:
             n = out[0]
             return (f"the desired path of '{link}' leaves its position range [{lo:g}, {hi:g}] at "
                     f"t = {t[n]:.6g} s (q_d = {row[n]:.6g}); the range is {where}'s [limits] position "
                     f"or its URDF's joint limits (a [limits] position table overrides the URDF)")
-    return ""
-
-
-@lru_cache(maxsize=1024)
-def _trajectory_fault(lib: Library, params: tuple, traj: tuple, T: float, points: int = 2001) -> str:
-    """'' if q_ld and its first two derivatives are finite on a grid of [0, T], else why not."""
-    t = np.linspace(0.0, T, points)
-    des = lib.mapped("desired", t.size)
-    for k, a in enumerate(des(t.reshape(1, -1), list(params), list(traj))):
-        bad = ~np.isfinite(np.array(a))
-        if bad.any():
-            j, n = np.argwhere(bad)[0]
-            return (f"the desired trajectory of '{lib.meta['links'][j]}' (derivative {k}) is "
-                    f"not defined at t = {t[n]:.6g} s: the inverse kinematics leaves its "
-                    f"domain (can the arm reach the [trajectory] it is given?)")
     return ""

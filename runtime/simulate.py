@@ -114,7 +114,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
     h, N, x0, opt, out = p.h, p.N, p.x0, p.opt, p.out
     mode = mode_of(opts.mode)
     if check and not mode.variable_step:
-        _warn_step(s, x0, opts, h, p.T)
+        warn_step(s, x0, opts, h, p.T)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
     t0 = time.perf_counter()
@@ -141,17 +141,18 @@ class StepSizeWarning(UserWarning):
     """A fixed step h beyond the integrator's stability for the closed loop's fastest mode."""
 
 
-def _warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float):
+def warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float, stacklevel: int = 3):
     """Warn (the run still goes ahead) when the step h makes the closed loop of the run's mode
     (the deployed one with its Euler-advanced estimates), linearized at its start, unstable
-    (:mod:`runtime.stability`): what grows, the gain to lower and the largest safe h."""
+    (:mod:`runtime.stability`): what grows, the gain to lower and the largest safe h; in the
+    deployed mode, also when its pilot run does much worse than the sampled one's."""
     import warnings
     from .stability import diagnose
     msg = diagnose(s, x0, h, opts.mode, T=T)
     if msg is None and mode_of(opts.mode).deployed:
         msg = deployed_gap(s, opts, h, T)
     if msg is not None:
-        warnings.warn(msg, StepSizeWarning, stacklevel=3)
+        warnings.warn(msg, StepSizeWarning, stacklevel=stacklevel)
 
 
 PILOT_T = 2.0          # [s] the pilot runs of the deployed check

@@ -395,5 +395,5 @@ def test_the_loader_gives_one_frozen_typed_config_for_both_kinds_of_plant():
     tables = {"model": dict(e.model), "parameters": f.parameters, "trajectory": f.trajectory}
     made = config.PlantConfig.from_tables(tables, "flexible_tr_copy")
     assert made.path is None and made.where == "flexible_tr_copy" and made.model == e.model
-    with pytest.raises(ConfigError, match="bad \[parameters\]: missing value for parameter"):
+    with pytest.raises(ConfigError, match=r"bad \[parameters\]: missing value for parameter"):
         config.PlantConfig.from_tables({**tables, "parameters": {}}, "bad")

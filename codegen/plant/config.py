@@ -247,7 +247,8 @@ def _saturation(table, model: dict, where: str, sp=None) -> dict:
 
 
 def _links(model: dict) -> list:
-    motors = {tr.get("motor") for tr in model.get("transmissions", [])}
+    """The coordinates no transmission drives as a motor, in order: the links."""
+    motors = {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
     return [c for c in model.get("coordinates", []) if c not in motors]
 
 
@@ -361,12 +362,9 @@ def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:
 
     ``n_estimates`` defaults to the plant's default parameterization (lumped, else unknown).
     """
-    coords = model.get("coordinates", [])
-    motors = {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
     if n_estimates is None:
         n_estimates = len(model.get("lumped") or model.get("unknown", []))
-    return {"Lambda": len([c for c in coords if c not in motors]), "kappa": len(coords),
-            "Gamma": n_estimates}
+    return {"Lambda": len(_links(model)), "kappa": len(model.get("coordinates", [])), "Gamma": n_estimates}
 
 
 def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False) -> dict:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
 
@@ -160,14 +160,11 @@ def load(path: Path, joints: list[str], locked: dict | None = None, label: str |
         raise ConfigError(f"{label or path}: not a readable URDF ({type(e).__name__}: {e})") from None
     label = f"{label or path} (robot {robot.name!r})"
     check_physical(robot, label)
-    arm = _build(robot, label, list(joints), dict(locked or {}))
-    arm.path = str(path)
-    arm.limits = {j.name: j.limit for j in robot.joints if j.name in joints}
-    arm.all_links = [ln.name for ln in robot.links]
-    arm.joint_child = {j.name: j.child for j in robot.joints}
-    arm.joint_types = {j.name: j.type for j in robot.joints}
-    arm.label = label
-    return arm
+    return replace(_build(robot, label, list(joints), dict(locked or {})), path=str(path), label=label,
+                   limits={j.name: j.limit for j in robot.joints if j.name in joints},
+                   all_links=[ln.name for ln in robot.links],
+                   joint_child={j.name: j.child for j in robot.joints},
+                   joint_types={j.name: j.type for j in robot.joints})
 
 
 TOL = 1e-9      # relative slack of the inertia checks (URDF numbers are rounded when written)
@@ -207,7 +204,7 @@ def check_physical(robot, label: str):
             raise ConfigError(f"{label}: {where} inertia breaks the triangle inequality: principal "
                               f"moments {np.round(ev, 9).tolist()} kg m^2 (the two smallest must add up "
                               "to at least the largest)")
-        if m == 0 and scale > 0 and np.abs(I).max() > 0:
+        if m == 0 and np.abs(I).max() > 0:
             raise ConfigError(f"{label}: {where} has no mass but an inertia {I.tolist()} kg m^2")
     for j in robot.joints:
         where = f"joint {j.name!r}"

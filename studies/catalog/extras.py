@@ -258,7 +258,9 @@ def arm_payload(exp, out, T=None):
                    _draw_arm(exp, runs, sl, true_m, _fig_path(out, exp)))
 
 
-def _draw_arm(exp, runs, sl, true_m, path):
+def _mass_and_error_axes(runs):
+    """A figure of two panels, each run's payload mass estimate above, its largest link error
+    below (the arm's figures); returns (fig, axes)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -266,6 +268,20 @@ def _draw_arm(exp, runs, sl, true_m, path):
     for (label, r), ls in zip(runs.items(), ("-", "--")):
         ax[0].plot(r.t, r.p_hat[:, 0], ls=ls, label=label)
         ax[1].semilogy(r.t, np.abs(r.link_error).max(axis=1), ls=ls, label=label)
+    return fig, ax
+
+
+def _finish(fig, ax, exp, path, **legend):
+    """Grid, legends (``legend``: where) and the experiment's title; the figure saved."""
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8, **legend)
+    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+    return _save(fig, path)
+
+
+def _draw_arm(exp, runs, sl, true_m, path):
+    fig, ax = _mass_and_error_axes(runs)
     gone = "" if sl["diverged_at"] is None else f" (diverges at t = {sl['diverged_at']:.2f} s)"
     ax[0].plot(sl["t"], sl["m_hat"], color="C2", label="rigid Slotine-Li law" + gone)
     ax[1].semilogy(sl["t"], np.abs(sl["e"]).max(axis=1), color="C2", label="rigid Slotine-Li law" + gone)
@@ -275,11 +291,7 @@ def _draw_arm(exp, runs, sl, true_m, path):
     if sl["diverged_at"] is not None:
         for a in ax:
             a.axvline(sl["diverged_at"], color="C2", ls=":", lw=0.8)
-    for a in ax:
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=8, loc="upper right")
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
-    return _save(fig, path)
+    return _finish(fig, ax, exp, path, loc="upper right")
 
 
 def grasp(exp, out, T=None):
@@ -311,20 +323,11 @@ def grasp(exp, out, T=None):
 
 
 def _draw_grasp(exp, runs, true_m, at, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
-    for (label, r), ls in zip(runs.items(), ("-", "--")):
-        ax[0].plot(r.t, r.p_hat[:, 0], ls=ls, label=label)
-        ax[1].semilogy(r.t, np.abs(r.link_error).max(axis=1), ls=ls, label=label)
+    fig, ax = _mass_and_error_axes(runs)
     t = next(iter(runs.values())).t
     ax[0].plot(t, np.where(t >= at, true_m, 0.0), color="k", ls=":", lw=0.8, label="true payload mass")
     ax[0].set(ylabel="payload mass estimate [kg]")
     ax[1].set(ylabel="max over joints |q_ld - q_l| [rad]", xlabel="t [s]")
     for a in ax:
         a.axvline(at, color="C3", ls=":", lw=0.8)
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
-    return _save(fig, path)
+    return _finish(fig, ax, exp, path, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
