@@ -11,7 +11,7 @@ from pathlib import Path
 
 from codegen.plant import config as cfgmod
 from codegen.errors import ToolchainError
-from codegen.derive.names import ALGORITHMS, MODES, algorithms_for
+from codegen.derive.names import ALGORITHMS, MODES, UPDATES, algorithms_for
 
 def cmd_generate(args):
     """Build the named plants; by default every energy plant of the config dir, and the URDF
@@ -46,8 +46,9 @@ def _limit(text: str):
 def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
-                or args.rtol is not None or args.no_plot or args.saturation):
-            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot and --saturation "
+                or args.rtol is not None or args.no_plot or args.saturation or args.update):
+            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation "
+                                 "and --update "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -60,6 +61,8 @@ def cmd_simulate(args):
     algorithms = algorithms_for(cfg.elastic) if args.algorithm == "both" \
         else [args.algorithm]
     tol = {"rtol": args.rtol} if args.rtol is not None else {}
+    if args.update:
+        tol["update"] = args.update
     runs, failed = [], []
     for a in algorithms:                        # one algorithm failing does not stop the other
         try:
@@ -163,7 +166,7 @@ def cmd_export(args):
     from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
-               precision=args.precision)
+               precision=args.precision, update=args.update)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
@@ -221,6 +224,9 @@ def _parser():
     s.add_argument("--saturation", action="append", type=_limit, metavar="INPUT=LIMIT", default=[],
                    help="clip an input to |u| <= LIMIT [N or Nm] (repeat per input; overrides the "
                         "plant file's [saturation])")
+    s.add_argument("--update", choices=list(UPDATES), default=None,
+                   help="how the deployed controller (--mode deployed) advances its estimates between "
+                        "samples: euler (default) or ab2 (Adams-Bashforth 2: larger Gamma at the same h)")
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)
@@ -254,6 +260,9 @@ def _more_commands(sub):
                     help="the controller's floating-point type (default double; single: float throughout)")
     ex.add_argument("--no-remedies", action="store_true",
                     help="the plain law: no projection box, freezing or low-pass fields")
+    ex.add_argument("--update", choices=list(UPDATES), default="euler",
+                    help="the default update of the controller's own states (params.update): euler, "
+                         "or ab2 (Adams-Bashforth 2; default euler)")
     ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of an energy plant; a URDF plant: its chain, "
                                      "elastic joints and estimates (its terms are recursive, not printed)")

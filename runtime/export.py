@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 from codegen.plant.config import ConfigError
-from codegen.derive.names import PLANT_BLOCKS
+from codegen.derive.names import PLANT_BLOCKS, UPDATES
 from codegen.emit.csource import c_prefix, render
 
 from .controller import initial_state
@@ -33,21 +33,25 @@ def _c(v: float, single: bool = False) -> str:
 
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
-           precision="double") -> Path:
+           precision="double", update="euler") -> Path:
     """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
     of the working directory). ``remedies``: the controller carries the projection box,
     freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
     False: the plain law, without their operations or fields. ``precision``: "double", or
-    "single" (the controller computes in float; the example's plant stays in double)."""
+    "single" (the controller computes in float; the example's plant stays in double).
+    ``update``: the default rule advancing the controller's own states, "euler" or "ab2"
+    (Adams-Bashforth 2; the params field ``update``, changeable on the target)."""
     if precision not in PRECISIONS:
         raise ConfigError(f"precision must be 'single' or 'double', got {precision!r}")
+    if update not in UPDATES:
+        raise ConfigError(f"update must be one of {list(UPDATES)}, got {update!r}")
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
                         remedies=remedies))
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "
                           "not exported)")
-    _warn_deployed_step(s)
+    _warn_deployed_step(s, update)
     P, M = dep["prefix"], c_prefix(dep["prefix"])
     src = s.lib.dir / dep["folder"]
     dest = Path(out) if out else Path("exports") / P
@@ -62,7 +66,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
             if f.is_file() and f.name != "deployed_loop.c":
                 shutil.copy(src / "single" / f.name if single and (src / "single" / f.name).exists() else f,
                             tmp / f.name)
-        _write_generated(tmp, s, P, M, single)
+        _write_generated(tmp, s, P, M, single, update)
         written = sorted(f.name for f in tmp.iterdir())
         (tmp / MARKER).write_text(f"{P}\n" + "\n".join(written) + "\n")
         for f in tmp.iterdir():
@@ -105,13 +109,13 @@ def _previous_export(dest: Path, P: str):
     return [n for n in lines[1:] if "/" not in n and n not in (".", "..")]
 
 
-def _warn_deployed_step(s):
+def _warn_deployed_step(s, update="euler"):
     """The exported controller's loop at the plant file's step (its default): warn as a
     deployed run does when that step makes it grow (runtime.stability)."""
     from .simulate import warn_step
     from .spec import SimOptions
     h, T = float(s.cfg.simulation.get("h", 1e-3)), float(s.cfg.simulation.get("T", 10.0))
-    warn_step(s, initial_state(s, h=h), SimOptions(mode="deployed"), h, T, stacklevel=4)
+    warn_step(s, initial_state(s, h=h), SimOptions(mode="deployed", update=update), h, T, stacklevel=4)
 
 
 def _source(cfg) -> str:
@@ -121,7 +125,7 @@ def _source(cfg) -> str:
     return f"{path} (sha256 {file_sha256(path)[:16]})" if path else cfg.name
 
 
-def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
+def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update: str = "euler"):
     from codegen.emit.deploy import field      # no SymPy: the deploy module's naming helper only
     sig, meta = s.signature, s.lib.meta
     th = sig.theta.unpack(s.theta)
@@ -133,6 +137,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
     p_hat0 = sig.x.get(initial_state(s), "p_hat")
     if p_hat0 is not None:
         params += [(f"p_hat0_{n}", _c(v, single)) for n, v in zip(meta["p"], p_hat0)]
+    params += [("update", _c(UPDATES[update], single))]
     plant = [(field(blk, n), _c(v)) for blk in PLANT_BLOCKS
              for n, v in zip(sig.theta[blk].names, th[blk])]
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
@@ -151,4 +156,4 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False):
         plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
         adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
         differences=s.variant.capabilities["differences"], single=single, remedies=bool(s.variant.capabilities["remedies"]),
-        integrated_mr="q_mr" in sig.x, coords=meta["coordinates"], links=meta["links"]))
+        integrated_mr="q_mr" in sig.x, update=UPDATES[update], coords=meta["coordinates"], links=meta["links"]))

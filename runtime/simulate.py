@@ -15,7 +15,7 @@ import numpy as np
 from codegen.plant.config import ConfigError
 from codegen.errors import SimulationError
 
-from codegen.derive.names import mode as mode_of
+from codegen.derive.names import UPDATES, mode as mode_of
 
 from .controller import initial_state
 from .prepare import Prepared, check_trajectory, prepare
@@ -48,13 +48,14 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
-             remedies=False) -> Run:
+             remedies=False, update=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
     controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
-    controller (its own states advanced by Euler at the samples) against the plant, its
-    measurements degraded by ``sensors`` (:mod:`runtime.sensors`); ``"variable"``: the
+    controller (its own states advanced at the samples by Euler or, ``update="ab2"``, by
+    Adams-Bashforth 2) against the plant, its measurements degraded by ``sensors``
+    (:mod:`runtime.sensors`); ``"variable"``: the
     Dormand-Prince 5(4) pair at ``rtol``, ``atol`` (``max_step``), the controller in every
     stage, output on the grid of step h (the accepted steps in ``.steps``, counts in
     ``.stats``); the approximated algorithm's differences there ``differences="held"``
@@ -67,7 +68,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass,
                    remedies)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
-                      max_step=max_step, sensors=sensors, differences=differences)
+                      max_step=max_step, sensors=sensors, differences=differences,
+                      update=update)
     check_combination(spec, opts)
     return run(prepare(spec), opts)
 
@@ -107,7 +109,7 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
 
 def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run:
     """Simulate a prepared spec with the given options (see :func:`simulate`). ``check``:
-    warn first when the step or, in the deployed mode, the controller's Euler update of its
+    warn first when the step or, in the deployed mode, the controller's update of its
     own states is likely to make the loop grow (:class:`StepSizeWarning`)."""
     spec, sig, meta = s.spec, s.signature, s.lib.meta
     p = preflight(s, opts)
@@ -143,12 +145,12 @@ class StepSizeWarning(UserWarning):
 
 def warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float, stacklevel: int = 3):
     """Warn (the run still goes ahead) when the step h makes the closed loop of the run's mode
-    (the deployed one with its Euler-advanced estimates), linearized at its start, unstable
+    (the deployed one with its estimates advanced by its update), linearized at its start, unstable
     (:mod:`runtime.stability`): what grows, the gain to lower and the largest safe h; in the
     deployed mode, also when its pilot run does much worse than the sampled one's."""
     import warnings
     from .stability import diagnose
-    msg = diagnose(s, x0, h, opts.mode, T=T)
+    msg = diagnose(s, x0, h, opts.mode, T=T, update=opts.update)
     if msg is None and mode_of(opts.mode).deployed:
         msg = deployed_gap(s, opts, h, T)
     if msg is not None:
@@ -162,8 +164,9 @@ GAP = 3.0              # the deployed pilot's peak link error beyond GAP times t
 def _pilot_peak(s: Prepared, opts: SimOptions, mode: str, T: float) -> float:
     """Peak |link error| of a quiet run of ``mode`` over T (inf if it stops)."""
     from dataclasses import replace
+    update = opts.update if mode_of(mode).deployed else None
     try:
-        r = run(s, replace(opts, T=T, mode=mode, sensors=None), check=False)
+        r = run(s, replace(opts, T=T, mode=mode, sensors=None, update=update), check=False)
     except SimulationError:
         return math.inf
     e = np.abs(r.link_error)
@@ -171,7 +174,7 @@ def _pilot_peak(s: Prepared, opts: SimOptions, mode: str, T: float) -> float:
 
 
 def deployed_gap(s: Prepared, opts: SimOptions, h: float, T: float) -> str | None:
-    """The deployed loop (the controller's own states advanced by Euler at the samples) against
+    """The deployed loop (the controller's own states advanced by its update at the samples) against
     the sampled one (RK4 over them) in pilot runs over min(T, PILOT_T) at h, noise-free: None if
     the deployed one tracks within GAP times the sampled one's peak error; else a sentence with
     both peaks and the estimate's Gamma whose lowering closes the gap (its largest such value,
@@ -204,9 +207,13 @@ def deployed_gap(s: Prepared, opts: SimOptions, h: float, T: float) -> str | Non
     fix = (f"lowering {fixes[0][1]} closes the gap" + (f" (or {', '.join(f for _, f in fixes[1:3])})"
                                                       if len(fixes) > 1 else "")
            if fixes else "no single Gamma lowered tenfold closes it (try a smaller h)")
+    ab2 = opts.update == "ab2"
+    if not ab2 and _pilot_peak(s, replace(opts, update="ab2"), "deployed", Tp) <= GAP * sam:
+        fix += "; or keep the gains and update by Adams-Bashforth 2 (update='ab2', --update ab2)"
     what = "stops" if math.isinf(dep) else f"peaks at {dep:.3g}"
+    rule = "Adams-Bashforth 2" if ab2 else "Euler"
     return (f"{s.spec.plant} {s.name} (deployed): at h = {h:g} s the deployed controller, which "
-            f"advances its estimates by Euler steps, does much worse than the sampled loop in a "
+            f"advances its estimates by {rule} steps, does much worse than the sampled loop in a "
             f"pilot run over {Tp:g} s (its link error {what} against {sam:.3g}); {fix}")
 
 
@@ -223,7 +230,7 @@ def _mode_options(s: Prepared, opts: SimOptions, h: float):
     if mode_of(opts.mode).deployed:
         from .sensors import options
         opt, ring = options(opts.sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
-        return opt, np.zeros(ring)
+        return np.r_[opt, UPDATES[opts.update or "euler"]], np.zeros(ring)
     return None, None
 
 

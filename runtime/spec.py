@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from codegen.plant.config import ConfigError, check_name, is_real, number
-from codegen.derive.names import MEASUREMENTS, MODES, REGISTRY, algorithm as algorithm_of, mode as mode_of
+from codegen.derive.names import MEASUREMENTS, MODES, REGISTRY, UPDATES, algorithm as algorithm_of, mode as mode_of
 
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
 
@@ -111,7 +111,10 @@ class SimOptions:
     output grid; ``differences``: how the approximated algorithm's stages see its two-point
     differences, "held" (default: formed at accepted steps and held through the next, a
     sampled memory block) or "stage" (formed anew in every stage, dividing by the stage's time
-    since the last accepted step). ``sensors``: see :mod:`runtime.sensors` (mode "deployed")."""
+    since the last accepted step). ``sensors``: see :mod:`runtime.sensors` (mode "deployed").
+    ``update``: how the deployed controller advances its own states (estimates, integrated
+    references) between samples, "euler" (default) or "ab2" (second-order Adams-Bashforth
+    over this and the last sample's rates; mode "deployed")."""
     T: float | None = None
     h: float | None = None
     mode: str = "sampled"
@@ -127,6 +130,7 @@ class SimOptions:
     max_steps: int = 10_000_000
     sensors: dict | None = None
     differences: str | None = None
+    update: str | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -160,6 +164,12 @@ class SimOptions:
         if self.sensors is not None and not mode_of(self.mode).deployed:
             raise ConfigError("sensors degrade what the deployed controller reads: use "
                               f"mode='deployed' (the run's mode is {self.mode!r})")
+        if self.update is not None:
+            if self.update not in UPDATES:
+                raise ConfigError(f"update must be one of {list(UPDATES)}, got {self.update!r}")
+            if not mode_of(self.mode).deployed:
+                raise ConfigError("update is how the deployed controller advances its own states: "
+                                  f"use mode='deployed' (the run's mode is {self.mode!r})")
         _mapping(self.sensors, "sensors")
         for key in ("q0", "qd0", "p_hat0"):
             v = getattr(self, key)

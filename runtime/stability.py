@@ -22,7 +22,7 @@ MARGIN = 20.0        # [1/s] growth beyond the accurate step's that counts as th
 
 def spectral_radius(lib, step: str, theta, x0, h: float, euler=None, t0: float = 0.0) -> float:
     """rho of d(x, z)_{n+1} / d(x, z)_n of the compiled step ``step`` at the state after its
-    first step from x0 (memory zero) with step h [s]. ``euler = (dyn, own)``: the deployed
+    first step from x0 (memory zero) with step h [s]. ``euler = (dyn, own, ab2)``: the deployed
     loop, whose controller advances its own states (indices ``own`` of x) by an Euler step of
     the function ``dyn`` (t, x, u, theta) -> xdot, the plant by the step's RK4 with u held."""
     return _eig(lib, step, np.asarray(theta, float).tobytes(), np.asarray(x0, float).tobytes(),
@@ -35,17 +35,21 @@ def growing_direction(lib, step: str, theta, x0, h: float, euler=None, t0: float
                 float(h), euler, float(t0))
 
 
-def _next(lib, step, X, Z, th, t, h, euler):
+def _next(lib, step, X, Z, th, t, h, euler, first=False):
     """(x, z) one step on from every column of X, Z at time t (the step's map, or the
-    deployed one: its own states by Euler, their rates at the sample)."""
+    deployed one: its own states by Euler or, ``euler[2]``, by Adams-Bashforth 2 from the
+    last rates, carried as rows of z past the memory; ``first``: no last rates yet)."""
     m = X.shape[1]
-    out = lib.mapped(step, m)(t, X, Z if Z.shape[0] else np.zeros((0, m)), th, h)
-    Xn, Zn = np.array(out[0]), np.array(out[3])
+    nzm = lib.function(step).size1_in(2)
+    out = lib.mapped(step, m)(t, X, Z[:nzm] if nzm else np.zeros((0, m)), th, h)
+    Xn, Zn = np.array(out[0]), np.array(out[3]).reshape(nzm, m)
     if euler is not None:
-        dyn, own = euler
+        dyn, own, ab2 = euler
         own = list(own)
-        xd = np.array(lib.mapped(dyn, m)(t, X, np.array(out[1]), th))
-        Xn[own] = X[own] + h * xd[own]
+        rate = np.array(lib.mapped(dyn, m)(t, X, np.array(out[1]), th))[own]
+        Xn[own] = X[own] + h * (rate if first or not ab2 else 1.5 * rate - 0.5 * Z[nzm:])
+        if ab2:
+            Zn = np.vstack([Zn, rate])
     return Xn, Zn
 
 
@@ -54,7 +58,7 @@ def _eig(lib, step, theta, x0, h, euler, t0):
     th, x0 = np.frombuffer(theta), np.frombuffer(x0)
     f = lib.function(step)
     nx, nz = x0.size, f.size1_in(2)
-    X1, Z1 = _next(lib, step, x0[:, None], np.zeros((nz, 1)), th, t0, h, euler)
+    X1, Z1 = _next(lib, step, x0[:, None], np.zeros((nz, 1)), th, t0, h, euler, first=True)
     v = np.r_[X1.ravel(), Z1.ravel()]
     if not np.all(np.isfinite(v)):
         return math.inf, None
@@ -65,7 +69,7 @@ def _eig(lib, step, theta, x0, h, euler, t0):
     V[np.arange(n), n + np.arange(n)] -= d
     with np.errstate(invalid="ignore", over="ignore"):      # a non-finite column: inf below
         Xn, Zn = _next(lib, step, V[:nx], V[nx:], th, t0 + h, h, euler)
-    F = np.vstack([Xn, Zn]) if nz else Xn
+    F = np.vstack([Xn, Zn]) if Zn.shape[0] else Xn
     with np.errstate(invalid="ignore", over="ignore"):
         J = (F[:, :n] - F[:, n:]) / (2 * d)
     if not np.all(np.isfinite(J)):
@@ -102,9 +106,10 @@ def largest_safe_step(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
     return lo
 
 
-def step_map(s, mode: str):
+def step_map(s, mode: str, update: str | None = None):
     """(step function name, euler) of a prepared run's fixed-step mode: the deployed loop is
-    the sampled step with the controller's own states (x outside q, qd) advanced by Euler."""
+    the sampled step with the controller's own states (x outside q, qd) advanced by Euler
+    or, ``update`` "ab2", by Adams-Bashforth 2; euler = (dyn, own indices, ab2)."""
     from codegen.derive.names import MODES, step_name
     step = step_name(s.name, mode)
     if not MODES[mode].deployed:
@@ -112,15 +117,16 @@ def step_map(s, mode: str):
     x = s.signature.x
     own = tuple(i for b in x.blocks.values() if b.name not in ("q", "qd")
                 for i in range(b.offset, b.offset + b.size))
-    return step, (f"dyn_{s.name}", own) if own else None
+    return step, (f"dyn_{s.name}", own, update == "ab2") if own else None
 
 
-def diagnose(s, x0, h: float, mode: str, T: float | None = None):
+def diagnose(s, x0, h: float, mode: str, T: float | None = None, update: str | None = None):
     """None if h passes :func:`step_too_large` in ``mode`` at the start (x0) and, with ``T``,
     at :func:`path_states` along the desired path; else a sentence: where, what grows (the
     state directions of the growing eigenvector), the gains whose lowering restores the loop
-    at every point (each with its largest safe value) and the largest safe step."""
-    step, euler = step_map(s, mode)
+    at every point (each with its largest safe value) and the largest safe step. ``update``:
+    the deployed controller's update of its own states (see :func:`step_map`)."""
+    step, euler = step_map(s, mode, update)
     points = [(0.0, np.asarray(x0, float))] + (path_states(s, x0, T) if T else [])
 
     def flagged(theta, hh=h):
@@ -130,7 +136,7 @@ def diagnose(s, x0, h: float, mode: str, T: float | None = None):
         return None
     t0, x = hits[0]
     _, v = growing_direction(s.lib, step, s.theta, x, h, euler, t0)
-    grows = _what_grows(s, v) if v is not None else "the whole state"
+    grows = _what_grows(s, v, euler) if v is not None else "the whole state"
     fixes = []
     th = s.signature.theta
     for name in ("Gamma", "kappa", "Lambda"):
@@ -170,12 +176,16 @@ def _largest(ok, g: float, lowest: float = 0.1):
     return lo
 
 
-def _what_grows(s, v) -> str:
-    """The growing eigenvector's large components (>= 30 % of its largest), named by block."""
-    x, nx = s.signature.x, s.signature.x.size
+def _what_grows(s, v, euler=None) -> str:
+    """The growing eigenvector's large components (>= 30 % of its largest), named by block
+    (past x and the memory z: the last rates of an Adams-Bashforth update)."""
+    x, nx, nz = s.signature.x, s.signature.x.size, s.signature.z.size
     big = np.flatnonzero(v >= 0.3 * v.max())
     parts = {}
     for i in big:
+        if i >= nx + nz and euler is not None:
+            parts.setdefault("the last rates", []).append(x.names[euler[1][i - nx - nz]])
+            continue
         if i >= nx:
             parts.setdefault("the algorithm's memory", []).append(f"z[{i - nx}]")
             continue

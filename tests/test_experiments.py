@@ -185,6 +185,13 @@ def test_4_7_to_4_10_orders_and_ratios(tmp_path_factory):
         # changes nothing but round-off; adaptive: the Euler step of p_hat, first order in h
         assert np.max(f[f"deployed_gap_{alg}"]) < 1e-12
         assert all(0.8 < o < 1.2 for o in v["adaptive"][f"order_deployed_gap_{alg}"]), alg
+        # the Adams-Bashforth update of the own states: the adaptive gap second order in h,
+        # and smaller than Euler's at every h
+        ab2 = v["adaptive"][f"order_deployed_gap_{alg} ab2"]
+        assert all(1.8 < o < 2.2 for o in ab2), (alg, ab2)
+        assert np.all(np.array(v["adaptive"][f"deployed_gap_{alg} ab2"])
+                      < np.array(v["adaptive"][f"deployed_gap_{alg}"]))
+        assert np.max(f[f"deployed_gap_{alg} ab2"]) < 1e-12
 
 
 def test_report_lists_every_experiment(tmp_path, tmp_path_factory):

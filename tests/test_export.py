@@ -48,6 +48,22 @@ def test_export_compiles_strictly_alone_and_its_example_equals_the_deployed_simu
     assert (np.abs(a - ref) / scale).max() <= 1e-12
 
 
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_an_export_with_the_second_order_update_runs_what_the_deployed_mode_runs_with_it(tmp_path, algorithm):
+    d = export("flexible_tr", algorithm, True, out=tmp_path / "c", update="ab2")
+    assert "p->update = 1.0;" in (d / "defaults.c").read_text()
+    subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./example", "1.0", "1e-3"], cwd=d, check=True, capture_output=True, text=True)
+    (tmp_path / "out.csv").write_text(out.stdout)
+    _, a = _csv(tmp_path / "out.csv")
+    r = runtime.simulate("flexible_tr", algorithm, True, T=1.0, h=1e-3, mode="deployed", update="ab2")
+    e = runtime.simulate("flexible_tr", algorithm, True, T=1.0, h=1e-3, mode="deployed")
+    ref = np.column_stack([r.t, r.x, r.u])
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)
+    assert (np.abs(a - ref) / scale).max() <= 1e-12
+    assert (np.abs(a - np.column_stack([e.t, e.x, e.u])) / scale).max() > 1e-9    # not Euler's run
+
+
 def _shared(d: Path, tmp: Path):
     """The export folder as a shared object (for calling init and step from the test)."""
     so = tmp / "ctrl.so"
@@ -59,9 +75,10 @@ def _shared(d: Path, tmp: Path):
 
 def _layout(s):
     dep = s.lib.meta["variants"][s.name]["deployed"]["signature"]
-    n_par = sum(b["size"] for b in dep["theta"]) + (len(s.lib.meta["p"]) if s.adaptive else 0)
+    n_par = sum(b["size"] for b in dep["theta"]) + (len(s.lib.meta["p"]) if s.adaptive else 0) + 1
     own = [b for b in s.signature.x if b.name not in ("q", "qd")]
-    n_state = 1 + sum(b.size for b in own) + s.signature.z.size
+    n_own = sum(b.size for b in own)       # state: h, own, memory, the own's last rates, rates set
+    n_state = 1 + 2 * n_own + s.signature.z.size + 1
     return dep, n_par, own, n_state
 
 
@@ -94,7 +111,9 @@ def test_the_exported_step_equals_evaluate_at_random_states(tmp_path, algorithm)
         t = rng.uniform(0, 10)
         z = np.r_[rng.normal(0, 0.3, sig.z.size - 1), 1.0] if sig.z.size else np.zeros(0)
         ref = c.evaluate(t, x, z if sig.z.size else None, h=h)
-        state = np.r_[h, np.concatenate([x[b.slice] for b in own]), z]
+        own_x = np.concatenate([x[b.slice] for b in own])
+        state = np.zeros(n_state)                  # h, own, memory; no last rates yet
+        state[0], state[1:1 + own_x.size], state[1 + own_x.size:1 + own_x.size + z.size] = h, own_x, z
         before = state.copy()
         u, y = np.zeros(sig.u.size), np.zeros(sig.y.size)
         q, qd = x[sig.x["q"].slice].copy(), x[sig.x["qd"].slice].copy()
@@ -109,7 +128,8 @@ def test_the_exported_step_equals_evaluate_at_random_states(tmp_path, algorithm)
         # the own states advanced by one Euler step of their rates at t
         p_hat = state[1:1 + 3]
         np.testing.assert_allclose(p_hat, before[1:4] + h * ref["p_hat_dot"], rtol=1e-12)
-        np.testing.assert_allclose(state[1 + own[0].size + own[1].size:], ref["z_next"], rtol=1e-12)
+        n_own = own[0].size + own[1].size
+        np.testing.assert_allclose(state[1 + n_own:1 + n_own + sig.z.size], ref["z_next"], rtol=1e-12)
 
 
 def _ideal_measurements(s, t, x, h):
@@ -138,7 +158,7 @@ def test_two_instances_in_one_process_do_not_interfere_and_bad_input_leaves_the_
     pa, pb = np.zeros(n_par), np.zeros(n_par)
     getattr(lib, f"{pre}_default_params")(_ptr(pa))
     getattr(lib, f"{pre}_default_params")(_ptr(pb))
-    pb[-3:] = [15.0, 3.5, 3.0]                       # the other instance starts at the true values
+    pb[-4:-1] = [15.0, 3.5, 3.0]                     # the other instance starts at the true values
 
     def trajectory(params, other=None):
         st, q, qd = np.zeros(n_state), np.zeros(3), np.zeros(3)
@@ -176,6 +196,10 @@ def test_two_instances_in_one_process_do_not_interfere_and_bad_input_leaves_the_
     st = np.zeros(n_state)
     for h in (0.0, -1e-3, np.nan):
         assert init(_ptr(pa), _ptr(st), h, 0.0, _ptr(np.zeros(3)), _ptr(np.zeros(3))) == 2
+    for rule in (2.0, 0.5, np.nan):                  # update is 0 (Euler) or 1 (Adams-Bashforth 2)
+        pc = pa.copy()
+        pc[-1] = rule
+        assert init(_ptr(pc), _ptr(st), 1e-3, 0.0, _ptr(np.zeros(3)), _ptr(np.zeros(3))) == 4
 
 
 def test_the_example_refuses_bad_arguments_with_a_message(tmp_path):

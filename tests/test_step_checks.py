@@ -16,15 +16,20 @@ def test_the_config_gamma_is_the_one_scaled_here():
     assert runtime.prepare("flexible_tr", "exact", True).gains["Gamma"] == [1000.0, 4500.0, 4000.0]
 
 
+@pytest.mark.parametrize("update", ["euler", "ab2"])
 @pytest.mark.parametrize("algorithm", ["exact", "approximated"])
-def test_the_deployed_map_the_check_linearizes_is_the_deployed_loop_bit_for_bit(algorithm):
+def test_the_deployed_map_the_check_linearizes_is_the_deployed_loop_bit_for_bit(algorithm, update):
     s = runtime.prepare("flexible_tr", algorithm, True)
-    r = runtime.simulate("flexible_tr", algorithm, True, T=0.02, mode="deployed")
-    step, euler = step_map(s, "deployed")
+    r = runtime.simulate("flexible_tr", algorithm, True, T=0.02, mode="deployed", update=update)
+    step, euler = step_map(s, "deployed", update)
+    assert euler[2] == (update == "ab2")
     x, z = r.x[0][:, None], np.zeros((s.signature.z.size, 1))
     for n in range(20):
-        x, z = _next(s.lib, step, x, z, s.theta, n * r.h, r.h, euler)
+        x, z = _next(s.lib, step, x, z, s.theta, n * r.h, r.h, euler, first=n == 0)
         np.testing.assert_array_equal(x.ravel(), r.x[n + 1])
+    if update == "ab2":        # not Euler's states: the rule is the one the loop ran
+        e = runtime.simulate("flexible_tr", algorithm, True, T=0.02, mode="deployed")
+        assert np.abs(e.x[-1] - r.x[-1]).max() > 0
 
 
 def _warned(**kw):
@@ -50,6 +55,26 @@ def test_a_deployed_run_whose_euler_update_breaks_is_warned_with_the_gamma_that_
     ref, _ = _warned(T=10.0, gains={"Gamma": list(fixed.values())})
     assert r is not None and not w                             # it runs to the end, unwarned,
     assert np.abs(r.link_error).max() <= 3.0 * np.abs(ref.link_error).max()   # as the sampled loop
+
+
+def test_the_second_order_update_keeps_the_gains_euler_breaks_as_good_as_the_sampled_loop():
+    """Gamma x 30 at h = 1 ms: Euler's deployed loop diverges and its warning offers the
+    Adams-Bashforth update; with it the same gains run to the end unwarned, the steady error
+    within the sampled loop's (measured: 2.0e-6 rad against 3.8e-5)."""
+    _, wd = _warned(T=2.0, gains={"Gamma": G30}, mode="deployed")
+    assert len(wd) == 1 and "update by Adams-Bashforth 2 (update='ab2', --update ab2)" in wd[0], wd
+    r, w = _warned(T=10.0, gains={"Gamma": G30}, mode="deployed", update="ab2")
+    ref, _ = _warned(T=10.0, gains={"Gamma": G30})
+    assert r is not None and not w, w
+    steady = lambda run: np.abs(run.link_error[-2000:]).max()       # the last 2 s
+    assert steady(r) <= steady(ref)
+
+
+def test_update_is_an_option_of_the_deployed_mode_only():
+    for kw, match in (({"update": "rk4", "mode": "deployed"}, "update must be one of"),
+                      ({"update": "ab2"}, "use mode='deployed'")):
+        with pytest.raises(runtime.ConfigError, match=match):
+            runtime.simulate("flexible_tr", "exact", True, T=0.01, **kw)
 
 
 def test_the_step_warning_names_what_grows_and_a_gain_whose_safe_value_restores_the_loop():

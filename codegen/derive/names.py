@@ -25,6 +25,9 @@ class Mode:
     step: str
 
 
+# how the deployed controller advances its own states between samples: its params' ``update``
+UPDATES = {"euler": 0, "ab2": 1}
+
 MODES = {"sampled": Mode("sampled", held_input=True, variable_step=False, deployed=False, step="step"),
          "continuous": Mode("continuous", held_input=False, variable_step=False, deployed=False, step="stepc"),
          "deployed": Mode("deployed", held_input=True, variable_step=False, deployed=True, step="step"),

@@ -31,7 +31,8 @@ _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed cont
         "p_min": "lower bound of {n}_hat (projection; -HUGE_VAL: none)",
         "p_max": "upper bound of {n}_hat (projection; HUGE_VAL: none)",
         "freeze": "nonzero: hold the estimates while an input is clipped",
-        "lowpass": "time constant of the low-pass on the differences [s] (0: none)"}
+        "lowpass": "time constant of the low-pass on the differences [s] (0: none)",
+        "update": "update of the own states: 0 Euler, 1 Adams-Bashforth 2"}
 
 
 # the libm functions CasADi's generated code may call, and their float parameters
@@ -84,11 +85,12 @@ class DeployedVariant:
         return out
 
     def param_rows(self):
-        """(block, element, field) of the params struct, in the deployed theta's order (+ p_hat0)."""
+        """(block, element, field) of the params struct, in the deployed theta's order (+ p_hat0,
+        + update: the rule that advances the own states)."""
         rows = [(b, n, field(b, n)) for b, names, _ in self._blocks("theta") for n in names]
         if self.d.v.adaptive:
             rows += [("p_hat0", s.name, f"p_hat0_{s.name}") for s in self.d.p]
-        return rows
+        return rows + [("update", "update", "update")]
 
     def own_state(self):
         """(x block, element name, offset in x) of the controller's own states."""
@@ -114,6 +116,8 @@ class DeployedVariant:
         state = [(n, f"{b} (x[{off}] of the runtime's state)") for b, n, off in self.own_state()]
         state += [(n, "memory of the two-point differences" if n != "started" else
                    "0 before the first step, then 1") for n in self.memory()]
+        state += [(f"{n}_rate", f"the last step's rate of {n} (update 1)") for n, _ in self.own()]
+        state += [("rates", "1 once the rates above are set (update 1)")]
         return render("deploy/controller.h", **self.common(), real=real,
                       algorithm=d.v.algorithm, kind="adaptive" if d.v.adaptive else "non-adaptive",
                       coords=m.coordinates, links=d.L, inputs=list(m.inputs),
@@ -124,10 +128,11 @@ class DeployedVariant:
     def controller_c(self, dctrl, real="double"):
         d, m = self.d, self.d.m
         rows = self.param_rows()
-        theta_rows = [r for r in rows if r[0] != "p_hat0"]
+        theta_rows = [r for r in rows if r[0] not in ("p_hat0", "update")]
         y_off = {b: off for b, _, off in self._blocks("y")}
         return render("deploy/controller.c", **self.common(), casadi_header=f"{self.P}_ctrl_casadi.h",
                       real=real, zero="0.0f" if real == "float" else "0.0",
+                      one="1.0f" if real == "float" else "1.0", f="(float)" if real == "float" else "",
                       nx=sum(len(n) for _, n in self.sig["x"]), nz=len(self.memory()),
                       nth=len(theta_rows), nmeas=2 * len(d.L) if self.exact else 0, nxc=len(self.own()),
                       theta_fields=[f for _, _, f in theta_rows], own=self.own(),

@@ -19,21 +19,24 @@ def exact_vs_approximated(exp, out, T=None):
     links = None
     v = {"h": hs}
     rows = []
-    algs = (("exact", "exact", "sampled"), ("approximated", "approximated", "sampled"),
-            ("continuous", "exact", "continuous"), ("deployed exact", "exact", "deployed"),
-            ("deployed approximated", "approximated", "deployed"))
+    algs = (("exact", "exact", "sampled", None), ("approximated", "approximated", "sampled", None),
+            ("continuous", "exact", "continuous", None), ("deployed exact", "exact", "deployed", None),
+            ("deployed approximated", "approximated", "deployed", None),
+            ("deployed exact ab2", "exact", "deployed", "ab2"),
+            ("deployed approximated ab2", "approximated", "deployed", "ab2"))
     for adaptive in (False, True):
         key = "adaptive" if adaptive else "fixed"
-        res = {name: [] for name, _, _ in algs}
-        gap = {"exact": [], "approximated": []}     # max |q_l deployed - q_l sampled| over the run
+        res = {name: [] for name, *_ in algs}
+        # max |q_l deployed - q_l sampled| over the run: the Euler, then the Adams-Bashforth update
+        gap = {"exact": [], "approximated": [], "exact ab2": [], "approximated ab2": []}
         for h in hs:
             runs_h = {}
-            for name, alg, mode in algs:
-                r = runs_h[name] = simulate(exp.plant, alg, adaptive, T=T, h=h, mode=mode)
+            for name, alg, mode, update in algs:
+                r = runs_h[name] = simulate(exp.plant, alg, adaptive, T=T, h=h, mode=mode, update=update)
                 links = r.meta["links"]
                 res[name].append(steady(r, per_link=True))
             for alg in gap:
-                a, b = runs_h[alg], runs_h[f"deployed {alg}"]
+                a, b = runs_h[alg.removesuffix(" ab2")], runs_h[f"deployed {alg}"]
                 gap[alg].append(np.abs(a.link_error - b.link_error).max(axis=0))
         lh = np.log(hs)
         d = {}
@@ -51,12 +54,14 @@ def exact_vs_approximated(exp, out, T=None):
                 float(np.polyfit(lh, np.log(G[:, j]), 1)[0]) if G[:, j].min() > 1e-12 else None
                 for j in range(G.shape[1])]
             dep = np.array(res[f"deployed {alg}"])
+            rule = ("Adams-Bashforth 2" if alg.endswith("ab2") else "Euler") + " update"
+            alg_name = alg.removesuffix(" ab2")
             for i, h in enumerate(hs):
-                rows.append((f"{key}, {alg}, h = {h * 1e3:g} ms: max |q_l deployed - q_l sampled| "
+                rows.append((f"{key}, {alg_name}, {rule}, h = {h * 1e3:g} ms: max |q_l deployed - q_l sampled| "
                              "over the run, per link; steady error deployed",
                              " / ".join(f"{x:.2e}" for x in G[i]) + "; " +
                              " / ".join(f"{x:.2e}" for x in dep[i])))
-            rows.append((f"{key}, {alg}: order in h of the deployed - sampled difference",
+            rows.append((f"{key}, {alg_name}, {rule}: order in h of the deployed - sampled difference",
                          " / ".join("round-off" if x is None else f"{x:.2f}"
                                     for x in d[f"order_deployed_gap_{alg}"])))
         v[key] = d
@@ -96,7 +101,16 @@ def _orders_statement(v, hs, links) -> str:
           f"non-adaptive runs (at most {np.max(f['deployed_gap_exact']):.0e} apart: the integrated "
           "link references q_lr cancel from u, since q_mr - q_er does not contain q_er), and by "
           f"an amount of order {np.mean(v['adaptive']['order_deployed_gap_exact']):.2f} in h in the "
-          "adaptive ones, where the Euler step of p_hat is what differs.")
+          "adaptive ones, where the Euler step of p_hat is what differs; with the second-order "
+          "(Adams-Bashforth 2) update of its own states the adaptive gap is of order "
+          f"{_mean_order(v['adaptive']['order_deployed_gap_exact ab2'])} in h and at 1 ms "
+          f"{np.max(v['adaptive']['deployed_gap_exact ab2'][i1]):.1e} against Euler's "
+          f"{np.max(v['adaptive']['deployed_gap_exact'][i1]):.1e}.")
+
+
+def _mean_order(orders) -> str:
+    o = [x for x in orders if x is not None]
+    return f"{np.mean(o):.2f}" if o else "none (round-off)"
 
 
 def _draw_orders(exp, v, hs, links, path):

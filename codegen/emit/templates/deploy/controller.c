@@ -73,6 +73,7 @@ int {{ P }}_check_params(const {{ P }}_params* p) {
 {% for e in boxes %}
   if (!(p->p_min_{{ e }} < p->p_max_{{ e }})) return {{ M }}_BAD_PARAMETER;
 {% endfor %}
+  if (!(p->update == {{ zero }} || p->update == {{ one }})) return {{ M }}_BAD_PARAMETER;
   (void)nan_bits;
   (void)inf_bits;
   return {{ M }}_OK;
@@ -99,7 +100,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   casadi_real w[{{ sz_w }}];
   {{ real }} th[NTH], x[NX], z[NZ + 1], zn[NZ + 1], meas[NMEAS + 1], uu[{{ M }}_NU], yy[{{ M }}_NY + 1],
          xc[NXC + 1], xn[NXC + 1], h = s->h;
-  int i, rc;
+  int i, rc, ab2;
   if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
@@ -120,8 +121,11 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = meas; arg[4] = th; arg[5] = &h;
   res[0] = uu; res[1] = yy; res[2] = zn; res[3] = xc;
   if ({{ P }}_dctrl(arg, res, iw, w, 0)) return {{ M }}_NON_FINITE_RESULT;
+  /* the own states: Euler, or (update 1, after the first step) Adams-Bashforth 2 with the
+     last step's rates, x + h (3/2 xc - 1/2 xc_last) */
+  ab2 = p->update == {{ one }} && s->rates == {{ one }};
 {% for b, n, off in own_blocks %}
-  xn[{{ loop.index0 }}] = x[{{ off }}] + h * xc[{{ loop.index0 }}];
+  xn[{{ loop.index0 }}] = x[{{ off }}] + h * (ab2 ? {{ f }}(1.5) * xc[{{ loop.index0 }}] - {{ f }}(0.5) * s->{{ n }}_rate : xc[{{ loop.index0 }}]);
 {%- if b == "p_hat" and boxes %}
 
   if (xn[{{ loop.index0 }}] < p->p_min_{{ n[:-4] }}) xn[{{ loop.index0 }}] = p->p_min_{{ n[:-4] }}; else if (xn[{{ loop.index0 }}] > p->p_max_{{ n[:-4] }}) xn[{{ loop.index0 }}] = p->p_max_{{ n[:-4] }};
@@ -129,7 +133,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
 
 {% endfor %}
   if (!(all_finite(uu, {{ M }}_NU){% if memory %} && all_finite(zn, {{ memory | length }}){% endif %}{% if own %} && all_finite(xn, {{ own | length }}){% endif %})) return {{ M }}_NON_FINITE_RESULT;
-  /* commit: the held input, clipped to the actuator limits, and the Euler step of the states */
+  /* commit: the held input, clipped to the actuator limits, and the step of the states */
   for (i = 0; i < {{ M }}_NU; ++i) {
     {{ real }} m = th[NTH - {{ M }}_NU + i];
     u[i] = uu[i] > m ? m : (uu[i] < -m ? -m : uu[i]);
@@ -137,7 +141,10 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   if (y) for (i = 0; i < {{ M }}_NY; ++i) y[i] = yy[i];
 {% for n, off in own %}
   s->{{ n }} = xn[{{ loop.index0 }}];
+  s->{{ n }}_rate = xc[{{ loop.index0 }}];
 {% endfor %}
+  s->rates = {{ one }};
+  (void)ab2;
 {% for n in memory %}
   s->{{ n }} = zn[{{ loop.index0 }}];
 {% endfor %}
@@ -177,6 +184,10 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
 {% for n in memory %}
   n.{{ n }} = {{ zero }};
 {% endfor %}
+{% for n, off in own %}
+  n.{{ n }}_rate = {{ zero }};
+{% endfor %}
+  n.rates = {{ zero }};
 {% if integrate_mr %}
   {   /* q_mr_alg does not depend on the measurements: zeros stand in */
     {{ real }} u0[{{ M }}_NU], y0[{{ M }}_NY + 1], zero[{{ M }}_NL + 1] = {0};

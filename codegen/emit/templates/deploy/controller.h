@@ -8,7 +8,10 @@
    period h (the h given to init), at t = t0, t0 + h, t0 + 2 h, ... Each step reads
    the measurements at t, returns the input u to apply (held until the next step,
    already clipped to the limits umax_*) and advances the controller's own states
-   (estimates, integrated references, memory) by one explicit Euler step of h.
+   (estimates, integrated references, memory) by one step of h: explicit Euler
+   (params.update = 0), or the second-order Adams-Bashforth rule over this and the last
+   step's rates (update = 1; Euler on the first step), which keeps large adaptation gains
+   stable at a given h where Euler's update of the estimates makes the loop grow.
 
    Coordinates q (positions, velocities qd in the same order): {{ coords | join(", ") }}
    Links (q_l): {{ links | join(", ") }}

@@ -5,7 +5,8 @@
    m = [q, qd{{ ", qdd_l, q3_l" if exact else "" }}]: each is rounded to its quantum (if > 0), gets Gaussian noise of
    its sigma (if > 0; counter seed, n {{ nm }} + j) and reaches the controller k samples late
    (the first reading before that). out: the delay line, (k + 1) {{ nm }} doubles. With on = 0
-   the controller reads the plant's values themselves. */
+   the controller reads the plant's values themselves. opt[3 + 2 NM]: the params' update
+   (0: the own states by Euler, 1: by Adams-Bashforth 2). */
 #include <math.h>
 #include "controller.h"
 #include "plant.h"
@@ -44,12 +45,17 @@ long long run_deployed_{{ variant }}({{ args }}) {
 {% for e in p_hat0 %}
   p.p_hat0_{{ e }} = 0.0;   /* unused: the state starts from x0 */
 {% endfor %}
+  p.update = opt[3 + 2 * NM];
 {% for n, off in own %}
   s.{{ n }} = x0[{{ off }}];
 {% endfor %}
 {% for n in memory %}
   s.{{ n }} = 0.0;
 {% endfor %}
+{% for n, off in own %}
+  s.{{ n }}_rate = 0.0;
+{% endfor %}
+  s.rates = 0.0;
   s.h = h;
   for (i = 0; i < {{ nx }}; ++i) X[i] = x0[i];
   for (i = 0; i < {{ M }}_NQ; ++i) { q[i] = x0[i]; qd[i] = x0[{{ M }}_NQ + i]; }
