@@ -170,6 +170,54 @@ def cmd_export(args):
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
+def cmd_trajectory(args):
+    """Make a path from a waypoint (or sample) CSV within a plant's limits; check, plot, save."""
+    import numpy as np
+    from runtime.trajectory import Trajectory, parse_limits, plant_limits, RATE_LIMITS
+    lim = plant_limits(args.plant, args.config_dir)
+    joints = lim["joints"]
+    header, rows = _read_csv(args.file, ["t"] + joints if args.method == "samples" else joints)
+    if args.method == "samples":
+        tr = Trajectory.from_samples(rows[:, 0], rows[:, 1:], args.tolerance, joints=joints, limits=lim)
+        print(f"# fitted {rows.shape[0]} samples: largest deviation {tr.deviation:.3g} (tolerance "
+              f"{args.tolerance:g})")
+    else:
+        missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
+        if missing:
+            raise ToolchainError(f"{args.plant}: its [limits] give no {', '.join(missing)} for every "
+                                 f"link; a path from waypoints needs them (add them to the plant file)")
+        make = Trajectory.through if args.method == "through" else Trajectory.rest_to_rest
+        tr = make(rows, lim, joints=joints)
+    ratio = tr.check(lim, args.file)
+    print(f"# {args.plant}: {args.method} path, {tr.knots.size - 1} segments of degree {tr.degree}, "
+          f"duration {tr.duration:.6g} s")
+    for k, name in enumerate(RATE_LIMITS):
+        if not np.all(np.isnan(ratio[k])):
+            j = int(np.nanargmax(ratio[k]))
+            print(f"{name:>12}: largest {100 * ratio[k, j]:.1f} % of its limit ({joints[j]})")
+    if args.out:
+        print(f"wrote {tr.save(args.out)}")
+    if args.plot:
+        from runtime.plot import trajectory_figure
+        print(f"wrote {trajectory_figure(tr, lim, args.plot, f'{args.plant} {args.method}')}")
+
+
+def _read_csv(path, columns):
+    """(header, rows) of a CSV of numbers whose header names ``columns``, in that order."""
+    import numpy as np
+    try:
+        with open(path) as fh:
+            header = [c.strip() for c in fh.readline().strip().split(",")]
+            rows = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as e:
+        raise ToolchainError(f"{path}: cannot read: {e.strerror}") from None
+    except ValueError as e:
+        raise ToolchainError(f"{path}: not a CSV of numbers after its header ({e})") from None
+    if header != columns:
+        raise ToolchainError(f"{path}: the header must name the columns {columns}, got {header}")
+    return header, rows
+
+
 def cmd_show(args):
     from codegen.derive.show import show
     print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
@@ -270,6 +318,19 @@ def _more_commands(sub):
     sh.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
     sh.add_argument("--parameterization", choices=["lumped", "physical"], default=None)
     sh.set_defaults(func=cmd_show)
+    tj = sub.add_parser("trajectory", help="make a snap-continuous path from waypoints within a plant's "
+                                           "[limits]: check it, plot it, save it as a table")
+    tj.add_argument("plant")
+    tj.add_argument("file", help="CSV: a header naming the plant's links, one waypoint per row "
+                                 "(--method samples: a first column t [s])")
+    tj.add_argument("--method", choices=["through", "rest", "samples"], default="through",
+                    help="through the waypoints without stopping (default), rest to rest at each, "
+                         "or a fit of time-stamped samples")
+    tj.add_argument("--tolerance", type=float, default=1e-3, help="--method samples: largest deviation")
+    tj.add_argument("--out", help="write the table (.npz)")
+    tj.add_argument("--plot", help="write a figure (.png)")
+    tj.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
+    tj.set_defaults(func=cmd_trajectory)
     sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
     sw.add_argument("file", help="sweep file (TOML)")
     sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")

@@ -9,7 +9,9 @@ from .signature import Signature
 from .results import Run
 from .simulate import Plan, StepSizeWarning, preflight, run, simulate
 from .spec import RunSpec, SimOptions
+from .trajectory import Trajectory, plant_limits as limits
 
 __all__ = ["dynamics", "Dynamics", "load_controller", "simulate", "prepare", "run", "initial_state", "Controller", "Run",
            "Prepared", "RunSpec", "SimOptions", "Signature", "ToolchainError", "ConfigError",
-           "ModelError", "SimulationError", "StepSizeWarning", "preflight", "Plan", "metrics"]
+           "ModelError", "SimulationError", "StepSizeWarning", "preflight", "Plan", "metrics",
+           "Trajectory", "limits"]

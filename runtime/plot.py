@@ -128,3 +128,37 @@ def plot_run(run, path=None):
         fig.savefig(path, dpi=100)
         plt.close(fig)
     return fig
+
+
+def trajectory_figure(tr, limits: dict, path, title: str = "desired path"):
+    """Five panels (position, then velocity to snap each as a fraction of its limit where one
+    is given, else in its unit) over the path's time; written to ``path`` (PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from .trajectory import DERIVATIVES, parse_limits
+    lim = parse_limits(limits, tr.joints, require=())
+    t = np.linspace(tr.knots[0], tr.knots[-1], 2000)
+    d = tr.evaluate(t)
+    fig, axes = plt.subplots(5, 1, figsize=(10, 11), sharex=True, constrained_layout=True)
+    unit = tr.units[0] if len(set(tr.units)) == 1 else "rad or m"
+    for k, ax in enumerate(axes):
+        name = DERIVATIVES[k]
+        for j, joint in enumerate(tr.joints):
+            y = d[:, k, j] / lim[name][j] if k and name in lim else d[:, k, j]
+            ax.plot(t, y, label=joint, lw=1.2)
+        if k and name in lim:
+            ax.axhline(1.0, color="k", ls=":", lw=0.8)
+            ax.axhline(-1.0, color="k", ls=":", lw=0.8)
+            ax.set_ylabel(f"{name} / its limit [-]")
+        else:
+            ax.set_ylabel(f"{name} [{unit}{'' if k == 0 else '/s' if k == 1 else f'/s^{k}'}]")
+        for x in tr.knots:
+            ax.axvline(x, color="0.85", lw=0.6, zorder=0)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{title}: {len(tr.joints)} joints, {tr.duration:.3g} s (grey: knots)")
+    axes[-1].set_xlabel("t [s]")
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

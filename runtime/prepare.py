@@ -240,21 +240,25 @@ def _inertia_fault(lib: Library, values: tuple, samples: int = 16) -> str:
 
 
 def check_trajectory(s: Prepared, T: float):
-    """Refuse a desired trajectory that leaves its domain (an unreachable circle) or a link's
-    position range (the plant file's [limits], else its URDF's) on a grid."""
+    """Refuse a desired trajectory that leaves its domain (an unreachable circle), a link's
+    position range (the plant file's [limits], else its URDF's) or its velocity or
+    acceleration limit ([limits] velocity, acceleration; a URDF's velocity limits) on a grid."""
     meta = s.lib.meta
+    rates = tuple((k, tuple(sorted(v.items()))) for k, v in sorted(s.cfg.rate_limits.items())
+                  if k in ("velocity", "acceleration"))
     bad = _trajectory_fault(s.lib, tuple(s.params[p] for p in meta["parameters"]),
                             tuple(s.trajectory[p] for p in meta["trajectory"]), float(T),
-                            tuple(sorted(s.cfg.limits.items())), s.cfg.where)
+                            tuple(sorted(s.cfg.limits.items())), s.cfg.where, rates=rates)
     if bad:
         raise ConfigError(bad)
 
 
 @lru_cache(maxsize=1024)
 def _trajectory_fault(lib: Library, params: tuple, traj: tuple, T: float, limits: tuple = (),
-                      where: str = "", points: int = 2001) -> str:
+                      where: str = "", points: int = 2001, rates: tuple = ()) -> str:
     """'' if q_ld and its first two derivatives are finite on a grid of [0, T] and q_ld stays
-    in every link's position range (``limits``: (link, (lower, upper)) pairs), else why not."""
+    in every link's position range (``limits``: (link, (lower, upper)) pairs) and its first
+    two derivatives within ``rates`` ((kind, ((link, largest), ...)) pairs), else why not."""
     t = np.linspace(0.0, T, points)
     des = [np.array(a) for a in lib.mapped("desired", t.size)(t.reshape(1, -1), list(params), list(traj))]
     for k, a in enumerate(des):
@@ -273,4 +277,14 @@ def _trajectory_fault(lib: Library, params: tuple, traj: tuple, T: float, limits
             return (f"the desired path of '{link}' leaves its position range [{lo:g}, {hi:g}] at "
                     f"t = {t[n]:.6g} s (q_d = {row[n]:.6g}); the range is {where}'s [limits] position "
                     f"or its URDF's joint limits (a [limits] position table overrides the URDF)")
+    for kind, per_link in rates:
+        k = {"velocity": 1, "acceleration": 2}[kind]
+        for link, top in per_link:
+            row = des[k][links.index(link)]
+            n = int(np.argmax(np.abs(row)))
+            if abs(row[n]) > top:
+                unit = "/s" if k == 1 else "/s^2"
+                return (f"the desired path of '{link}' exceeds its {kind} limit {top:g} at t = {t[n]:.6g} s "
+                        f"(|{kind}| = {abs(row[n]):.6g} rad{unit} or m{unit}); the limit is {where}'s "
+                        f"[limits] {kind}" + (" or its URDF's" if kind == "velocity" else ""))
     return ""

@@ -53,7 +53,10 @@ def test_a_path_leaving_the_urdf_range_is_refused_naming_joint_time_and_value(ur
 @pytest.mark.parametrize("text, message", [
     ("[limits]\nposition = { q_x = [0, 1] }\n", "[limits] position: unknown key 'q_x'"),
     ("[limits]\nposition = { q_s = [1, 0] }\n", "lower 1 must be below upper 0"),
-    ("[limits]\nvelocity = { q_s = 1 }\n", "[limits]: unknown key 'velocity'"),
+    ("[limits]\nspeed = { q_s = 1 }\n", "[limits]: unknown key 'speed'"),
+    ("[limits]\njerk = { q_x = 1 }\n", "[limits] jerk: unknown key 'q_x'"),
+    ("[limits]\nsnap = { q_s = -1 }\n", "[limits] snap q_s"),
+    ("[limits]\nsource = 3\n", "[limits] source: expected text"),
     ("[simulation]\nq0 = { q_y = 1.0 }\n", "[simulation] q0: unknown key 'q_y'"),
 ])
 def test_bad_limits_and_start_poses_are_refused_in_one_line(cfg_dir, text, message):

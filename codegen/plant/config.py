@@ -76,6 +76,7 @@ class PlantConfig:
     simulation: dict = field(default_factory=dict)        # [simulation]: h [s], T [s] where given
     saturation: dict = field(default_factory=dict)        # [saturation]: input -> |u| limit [N or Nm]
     limits: dict = field(default_factory=dict)            # link -> (lower, upper) position [rad or m]
+    rate_limits: dict = field(default_factory=dict)       # velocity, ... snap -> {link: largest |q^(k)|}
     q0: dict = field(default_factory=dict)                # [simulation] q0: coordinate -> start [rad or m]
 
     @property
@@ -217,10 +218,11 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
         number(v, f"{where} [estimate.start] {k}", nonnegative=True)
     saturation = _saturation(tables.get("saturation", {}), model, where, sp if kind == "urdf" else None)
     limits = _limits(tables.get("limits", {}), model, where, sp if kind == "urdf" else None)
+    rate_limits = _rate_limits(tables.get("limits", {}), model, where, sp if kind == "urdf" else None)
     return PlantConfig(name=name, path=str(path) if path else None, kind=kind, model=model,
                        parameters=dict(tables.get("parameters", {})), trajectory=dict(tr),
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
-                       simulation=dict(sim), saturation=saturation, limits=limits, q0=q0)
+                       simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0)
 
 
 def _saturation(table, model: dict, where: str, sp=None) -> dict:
@@ -274,7 +276,7 @@ def _limits(table, model: dict, where: str, sp=None) -> dict:
                 out[b.joint] = (float(lim.lower), float(lim.upper))
     if not isinstance(table, dict):
         raise ConfigError(f"{where} [limits]: expected a table, got {table!r}")
-    check_keys(table, {"position"}, f"{where} [limits]")
+    check_keys(table, {"position", *RATE_LIMITS, "source"}, f"{where} [limits]")
     pos = table.get("position", {})
     if not isinstance(pos, dict):
         raise ConfigError(f"{where} [limits] position: expected a table link = [lower, upper], got {pos!r}")
@@ -286,6 +288,32 @@ def _limits(table, model: dict, where: str, sp=None) -> dict:
             raise ConfigError(f"{where} [limits] position {c}: lower {lo:g} must be below upper {hi:g}")
         out[c] = (lo, hi)
     return out
+
+
+RATE_LIMITS = ("velocity", "acceleration", "jerk", "snap")
+
+
+def _rate_limits(table, model: dict, where: str, sp=None) -> dict:
+    """``[limits] velocity = { link = value }`` (and acceleration, jerk, snap): the largest
+    |q^(k)| of each link's desired path [rad/s^k or m/s^k], positive; a URDF plant's joint
+    velocity limits where the file gives none. ``source``: where the numbers come from (text)."""
+    out = {k: {} for k in RATE_LIMITS}
+    if sp is not None:
+        for b in sp.arm.bodies:
+            lim = sp.arm.limits.get(b.joint)
+            if lim is not None and lim.velocity is not None and float(lim.velocity) > 0:
+                out["velocity"][b.joint] = float(lim.velocity)
+    links = _links(model)
+    for k in RATE_LIMITS:
+        v = table.get(k, {}) if isinstance(table, dict) else {}
+        if not isinstance(v, dict):
+            raise ConfigError(f"{where} [limits] {k}: expected a table link = value, got {v!r}")
+        check_keys(v, set(links), f"{where} [limits] {k}")
+        for c, x in v.items():
+            out[k][c] = number(x, f"{where} [limits] {k} {c}", positive=True)
+    if isinstance(table, dict) and "source" in table and not isinstance(table["source"], str):
+        raise ConfigError(f"{where} [limits] source: expected text, got {table['source']!r}")
+    return {k: v for k, v in out.items() if v}
 
 
 def _check_model_tables(model: dict, where: str):

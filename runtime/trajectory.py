@@ -1,0 +1,482 @@
+"""Desired link paths as data: piecewise polynomials with continuous derivatives up to snap.
+
+The exact ACTCRC needs the desired path q_d and its derivatives 1 to 4: the motor reference
+q_mr = q_r + K^-1 (H qdd_r + C qd_r + g) enters the law through its second derivative. A
+:class:`Trajectory` holds per joint a piecewise polynomial (knots t_0 < ... < t_S [s],
+coefficients of (t - t_s)^k in the joint's unit) and evaluates it and its derivatives exactly.
+Its constructors make paths whose derivatives 0 to 4 are continuous:
+
+- :meth:`Trajectory.rest_to_rest`: degree-9 segments at rest (derivatives 1 to 4 zero) at
+  every waypoint, each as short as the limits allow;
+- :meth:`Trajectory.through`: one degree-9 interpolating spline (C^8) through every
+  waypoint, at rest at both ends, its time scaled until every limit holds;
+- :meth:`Trajectory.from_samples`: time-stamped positions fitted by a degree-5 (C^4)
+  least-squares spline within a tolerance;
+- :meth:`Trajectory.hermite`: derivatives 0 to 4 given at knots (say, an expression path
+  sampled), joined by degree-9 Hermite segments.
+
+Limits are a mapping ``{"velocity": [...], "acceleration": [...], "jerk": [...],
+"snap": [...] (optional), "position": [(lower, upper), ...] (optional)}``, one entry per joint.
+The limits of a constructed path are verified exactly (:meth:`Trajectory.peaks`: the extrema
+of each polynomial piece, at the roots of the next derivative). Before ``t_0`` and after the
+end the path holds its first and last pose at rest.
+"""
+from __future__ import annotations
+
+import math
+from math import factorial
+from pathlib import Path
+
+import numpy as np
+
+from codegen.plant.config import ConfigError
+
+DERIVATIVES = ("position", "velocity", "acceleration", "jerk", "snap")
+RATE_LIMITS = DERIVATIVES[1:]
+# peaks of the k-th derivative of the degree-9 rest-to-rest step p(s) = 126 s^5 - 420 s^6 +
+# 540 s^7 - 315 s^8 + 70 s^9 on [0, 1] (p(0) = 0, p(1) = 1, derivatives 1 to 4 zero at both ends)
+STEP9 = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], float)
+STEP9_PEAKS = {1: 2.4609375, 2: 9.371976216962981, 3: 78.75, 4: 622.5327354977608}
+
+
+class Trajectory:
+    """Per joint a piecewise polynomial: ``knots`` (S + 1,) [s], increasing; ``coeffs``
+    (S, D + 1, J): coefficient k of segment s, joint j multiplies (t - knots[s])^k; ``joints``
+    their names; ``units`` per joint ("rad" or "m")."""
+
+    def __init__(self, knots, coeffs, joints=None, units=None):
+        knots = np.asarray(knots, float)
+        coeffs = np.asarray(coeffs, float)
+        if knots.ndim != 1 or knots.size < 2:
+            raise ConfigError(f"trajectory: knots must be a vector of at least 2 times, got shape {knots.shape}")
+        if not np.all(np.isfinite(knots)) or not np.all(np.diff(knots) > 0):
+            raise ConfigError("trajectory: knot times must be finite and strictly increasing")
+        if coeffs.ndim != 3 or coeffs.shape[0] != knots.size - 1:
+            raise ConfigError(f"trajectory: coefficients must have shape (segments {knots.size - 1}, "
+                              f"degree + 1, joints), got {coeffs.shape}")
+        if not np.all(np.isfinite(coeffs)):
+            raise ConfigError("trajectory: a coefficient is not finite")
+        J = coeffs.shape[2]
+        joints = [f"q{j + 1}" for j in range(J)] if joints is None else [str(j) for j in joints]
+        if len(joints) != J:
+            raise ConfigError(f"trajectory: {len(joints)} joint names for {J} joints")
+        units = ["rad"] * J if units is None else [str(u) for u in units]
+        if len(units) != J:
+            raise ConfigError(f"trajectory: {len(units)} units for {J} joints")
+        if coeffs.shape[1] < 10:              # at least degree 9: every table has room for snap
+            coeffs = np.concatenate([coeffs, np.zeros((coeffs.shape[0], 10 - coeffs.shape[1], J))], axis=1)
+        self.knots, self.coeffs, self.joints, self.units = knots, coeffs, joints, units
+
+    # -- what it is ---------------------------------------------------------------------
+    @property
+    def duration(self) -> float:
+        """t_S - t_0 [s]."""
+        return float(self.knots[-1] - self.knots[0])
+
+    @property
+    def degree(self) -> int:
+        return self.coeffs.shape[1] - 1
+
+    def __repr__(self):
+        return (f"Trajectory({len(self.joints)} joints {self.joints}, {self.knots.size - 1} segments "
+                f"of degree {self.degree}, t = {self.knots[0]:g} .. {self.knots[-1]:g} s)")
+
+    # -- evaluation -----------------------------------------------------------------------
+    def evaluate(self, t):
+        """The path and its derivatives 1 to 4 at t [s]: shape (5, joints) for a scalar t,
+        (len(t), 5, joints) for a vector. Outside [t_0, t_S]: the end pose, at rest."""
+        scalar = np.ndim(t) == 0
+        t = np.atleast_1d(np.asarray(t, float))
+        out = np.zeros((t.size, 5, self.coeffs.shape[2]))
+        s = np.clip(np.searchsorted(self.knots, t, side="right") - 1, 0, self.knots.size - 2)
+        tau = np.clip(t, self.knots[0], self.knots[-1]) - self.knots[s]
+        c = self.coeffs[s]                                  # (n, D + 1, J)
+        D = self.degree
+        for k in range(5):
+            # d^k/dt^k sum_m c_m tau^m = sum_{m >= k} c_m m! / (m - k)! tau^(m - k), by Horner
+            acc = np.zeros((t.size, c.shape[2]))
+            for m in range(D, k - 1, -1):
+                acc = acc * tau[:, None] + c[:, m] * (factorial(m) / factorial(m - k))
+            out[:, k] = acc
+        outside = (t < self.knots[0]) | (t > self.knots[-1])
+        out[outside, 1:] = 0.0
+        return out[0] if scalar else out
+
+    def __call__(self, t):
+        return self.evaluate(t)
+
+    def peaks(self) -> np.ndarray:
+        """(5, joints): the largest |q^(k)| over the path for k = 0 to 4, exact to round-off
+        (every piece's extrema: its ends and the real roots of the next derivative inside)."""
+        S, D1, J = self.coeffs.shape
+        out = np.zeros((5, J))
+        for s in range(S):
+            T = self.knots[s + 1] - self.knots[s]
+            for j in range(J):
+                p = np.polynomial.Polynomial(self.coeffs[s, :, j])
+                for k in range(5):
+                    d = p.deriv(k) if k else p
+                    pts = [0.0, T]
+                    r = d.deriv().roots() if d.degree() > 0 else []
+                    pts += [x.real for x in r if abs(x.imag) <= 1e-9 * max(1.0, T) and 0 < x.real < T]
+                    out[k, j] = max(out[k, j], float(np.max(np.abs(d(np.array(pts))))))
+        return out
+
+    def check(self, limits, what: str = "trajectory"):
+        """Refuse (ConfigError naming joint, derivative, time and value) a path that leaves
+        ``limits`` (see the module); returns the ratios peak / limit, shape (4, joints) for
+        velocity to snap (nan where no limit is given)."""
+        lim = parse_limits(limits, self.joints, require=())
+        peaks = self.peaks()
+        ratio = np.full((4, len(self.joints)), np.nan)
+        for k, name in enumerate(RATE_LIMITS, start=1):
+            if name not in lim:
+                continue
+            ratio[k - 1] = peaks[k] / lim[name]
+            j = int(np.argmax(ratio[k - 1]))
+            if ratio[k - 1, j] > 1 + 1e-9:
+                t = self._where(k, j, peaks[k, j])
+                raise ConfigError(f"{what}: joint {self.joints[j]} {name} {self._signed(k, j, t):.6g} "
+                                  f"{_unit(self.units[j], k)} at t = {t:.6g} s exceeds its limit "
+                                  f"{lim[name][j]:g}")
+        if "position" in lim:
+            lo, hi = lim["position"][:, 0], lim["position"][:, 1]
+            for j in range(len(self.joints)):
+                for bound, side in ((lo[j], -1), (hi[j], 1)):
+                    t, v = self._extreme(j, side)
+                    if side * (v - bound) > 1e-12 * max(1.0, abs(bound)):
+                        raise ConfigError(f"{what}: joint {self.joints[j]} position {v:.6g} "
+                                          f"{self.units[j]} at t = {t:.6g} s is outside its range "
+                                          f"[{lo[j]:g}, {hi[j]:g}]")
+        return ratio
+
+    def _candidates(self, k, j):
+        """(times, values) of the extrema candidates of q_j^(k)."""
+        ts, vs = [], []
+        for s in range(self.knots.size - 1):
+            T = self.knots[s + 1] - self.knots[s]
+            p = np.polynomial.Polynomial(self.coeffs[s, :, j])
+            d = p.deriv(k) if k else p
+            pts = [0.0, T] + ([x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T)
+                               and 0 < x.real < T] if d.degree() > 0 else [])
+            ts += [self.knots[s] + x for x in pts]
+            vs += list(d(np.array(pts)))
+        return np.array(ts), np.array(vs)
+
+    def _where(self, k, j, peak):
+        ts, vs = self._candidates(k, j)
+        return float(ts[int(np.argmax(np.abs(vs)))])
+
+    def _signed(self, k, j, t):
+        return float(self.evaluate(t)[k, j])
+
+    def _extreme(self, j, side):
+        ts, vs = self._candidates(0, j)
+        i = int(np.argmax(side * vs))
+        return float(ts[i]), float(vs[i])
+
+    def scaled(self, s: float) -> "Trajectory":
+        """The same path in time stretched by s > 0 (t -> t_0 + s (t - t_0)): the k-th
+        derivative divided by s^k."""
+        k = np.arange(self.coeffs.shape[1])
+        return Trajectory(self.knots[0] + s * (self.knots - self.knots[0]),
+                          self.coeffs / s ** k[None, :, None], self.joints, self.units)
+
+    # -- files --------------------------------------------------------------------------
+    def save(self, path) -> Path:
+        """Write the table as NPZ (knots [s], coeffs, joints, units, format)."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            raise ConfigError(f"trajectory: save to a .npz file, got {path.name!r}")
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, format=np.array("actcrc-trajectory-1"), knots=self.knots, coeffs=self.coeffs,
+                 joints=np.array(self.joints), units=np.array(self.units))
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "Trajectory":
+        """Read a table written by :meth:`save` (no pickled objects are read)."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                if "format" not in f or str(f["format"]) != "actcrc-trajectory-1":
+                    raise ConfigError(f"{path}: not a trajectory file (no actcrc-trajectory-1 header)")
+                return cls(f["knots"], f["coeffs"], [str(x) for x in f["joints"]],
+                           [str(x) for x in f["units"]])
+        except (OSError, ValueError, KeyError) as e:
+            raise ConfigError(f"{path}: cannot read a trajectory: {e}") from None
+
+    # -- constructors -----------------------------------------------------------------------
+    @classmethod
+    def rest_to_rest(cls, waypoints, limits, joints=None, units=None, t0: float = 0.0) -> "Trajectory":
+        """Degree-9 segments from waypoint to waypoint, derivatives 1 to 4 zero at each, each
+        segment as short as the limits allow: T = max over joints and k of
+        (c_k |dq_j| / limit_k,j)^(1/k), c_k = 2.461, 9.372, 78.75, 622.5 (snap only if given).
+        ``waypoints`` (points, joints)."""
+        W = _waypoints(waypoints)
+        joints = _names(joints if joints is not None else _joints_of(limits), W.shape[1])
+        lim = parse_limits(limits, joints)
+        _inside(W, lim, joints)
+        knots, coeffs = [t0], []
+        for a, b in zip(W[:-1], W[1:]):
+            d = b - a
+            T = 0.0
+            for k in range(1, 5):
+                if RATE_LIMITS[k - 1] in lim:
+                    T = max(T, float(np.max((STEP9_PEAKS[k] * np.abs(d) / lim[RATE_LIMITS[k - 1]]) ** (1 / k))))
+            if T == 0.0:
+                raise ConfigError("trajectory: two consecutive waypoints are equal (a segment of no motion)")
+            c = np.zeros((10, W.shape[1]))
+            c[0] = a
+            c[5:] = (STEP9[5:, None] / T ** np.arange(5, 10)[:, None]) * d[None, :]
+            coeffs.append(c)
+            knots.append(knots[-1] + T)
+        return cls(knots, coeffs, joints, units)
+
+    @classmethod
+    def through(cls, waypoints, limits, joints=None, units=None, t0: float = 0.0) -> "Trajectory":
+        """One degree-9 spline (continuous derivatives up to the eighth) through every waypoint
+        without stopping, derivatives 1 to 4 zero at both ends. The waypoints' times start as
+        the rest-to-rest segments' and are then scaled by one factor until the binding limit
+        is reached exactly (scaling time by s divides the k-th derivative by s^k), verified on
+        the result by :meth:`peaks` (exact extrema)."""
+        from scipy.interpolate import make_interp_spline
+        W = _waypoints(waypoints)
+        joints = _names(joints if joints is not None else _joints_of(limits), W.shape[1])
+        lim = parse_limits(limits, joints)
+        _inside(W, lim, joints)
+        times = cls.rest_to_rest(W, limits, joints, units).knots
+        J = W.shape[1]
+        rest = [(k, np.zeros(J)) for k in range(1, 5)]
+        spl = make_interp_spline(times, W, k=9, bc_type=(rest, rest))
+        traj = cls._from_bspline(spl, times, joints, units)
+        s = _time_scale(traj.peaks(), lim)
+        traj = traj.scaled(s)
+        traj = Trajectory(traj.knots - traj.knots[0] + t0, traj.coeffs, joints, units)
+        traj.check(limits, "trajectory through the waypoints")   # position overshoot, and the rates
+        return traj
+
+    @classmethod
+    def from_samples(cls, t, q, tolerance: float, joints=None, units=None, limits=None) -> "Trajectory":
+        """Time-stamped positions ``q`` (samples, joints) at ``t`` [s] fitted by a degree-5
+        least-squares spline (continuous derivatives up to the fourth) with the fewest uniform
+        knots, at most one per two samples, whose largest deviation from the samples is within
+        ``tolerance``; refused when no such fit exists. ``.deviation`` holds the largest one."""
+        from scipy.interpolate import make_lsq_spline
+        t = np.asarray(t, float)
+        q = np.asarray(q, float)
+        if q.ndim == 1:
+            q = q[:, None]
+        if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size:
+            raise ConfigError(f"trajectory samples: t has shape {t.shape} and q {q.shape}; expected "
+                              "(samples,) and (samples, joints)")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+            raise ConfigError("trajectory samples: a time or a position is NaN or infinite")
+        if not np.all(np.diff(t) > 0):
+            i = int(np.argmax(~(np.diff(t) > 0)))
+            raise ConfigError(f"trajectory samples: times must be strictly increasing (sample {i + 1} at "
+                              f"t = {t[i + 1]:g} s follows t = {t[i]:g} s)")
+        if t.size < 12:
+            raise ConfigError(f"trajectory samples: a degree-5 fit needs at least 12 samples, got {t.size}")
+        tolerance = _positive(tolerance, "tolerance")
+        joints = _names(joints, q.shape[1])
+        k = 5
+        best = None
+        lo, hi = 0, t.size // 2 - k - 1          # interior knots: the fewest that meet the tolerance
+        while lo <= hi:
+            n = (lo + hi) // 2
+            inner = np.linspace(t[0], t[-1], n + 2)[1:-1]
+            kn = np.r_[[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)]
+            try:
+                spl = make_lsq_spline(t, q, kn, k=k)
+                dev = float(np.max(np.abs(spl(t) - q)))
+            except (ValueError, np.linalg.LinAlgError):
+                dev = math.inf
+            if dev <= tolerance:
+                best, hi = (spl, np.r_[t[0], inner, t[-1]], dev), n - 1
+            else:
+                lo = n + 1
+        if best is None:
+            raise ConfigError(f"trajectory samples: no degree-5 spline with at most one knot per two "
+                              f"samples fits within the tolerance {tolerance:g} (the samples are noisier "
+                              "or sharper than that; raise the tolerance)")
+        spl, breaks, dev = best
+        traj = cls._from_bspline(spl, breaks, joints, units)
+        traj.deviation = dev
+        if limits is not None:
+            traj.check(limits, "fitted trajectory")
+        return traj
+
+    @classmethod
+    def hermite(cls, t, derivatives, joints=None, units=None) -> "Trajectory":
+        """Degree-9 segments matching the given derivatives 0 to 4 at every knot ``t`` (S + 1,)
+        [s]; ``derivatives`` (S + 1, 5, joints). Continuous up to the fourth derivative by
+        construction; how an expression path is sampled into a table."""
+        t = np.asarray(t, float)
+        Dv = np.asarray(derivatives, float)
+        if Dv.ndim != 3 or Dv.shape[:2] != (t.size, 5):
+            raise ConfigError(f"trajectory: derivatives must have shape ({t.size}, 5, joints), got {Dv.shape}")
+        if not np.all(np.isfinite(Dv)):
+            raise ConfigError("trajectory: a derivative is NaN or infinite")
+        if not np.all(np.diff(t) > 0):
+            raise ConfigError("trajectory: knot times must be strictly increasing")
+        coeffs = []
+        for s in range(t.size - 1):
+            coeffs.append(_hermite9(Dv[s], Dv[s + 1], t[s + 1] - t[s]))
+        return cls(t, coeffs, joints, units)
+
+    @classmethod
+    def _from_bspline(cls, spl, breaks, joints, units):
+        """The power-basis table of a scipy BSpline over its distinct breakpoints."""
+        breaks = np.asarray(breaks, float)
+        k = spl.k
+        coeffs = np.stack([np.stack([np.atleast_1d(spl(b, nu=m)) / factorial(m) for m in range(k + 1)])
+                           for b in breaks[:-1]])
+        return cls(breaks, coeffs, joints, units)
+
+
+def _hermite9(a, b, T):
+    """Coefficients (10, J) of the degree-9 polynomial on [0, T] with derivatives 0 to 4
+    a (5, J) at 0 and b (5, J) at T."""
+    J = a.shape[1]
+    c = np.zeros((10, J))
+    for m in range(5):
+        c[m] = a[m] / factorial(m)
+    # remaining c_5..c_9 from the conditions at T: sum_m c_m m!/(m-k)! T^(m-k) = b_k
+    A = np.array([[factorial(m) / factorial(m - k) * T ** (m - k) for m in range(5, 10)] for k in range(5)])
+    rhs = np.array([b[k] - sum(c[m] * factorial(m) / factorial(m - k) * T ** (m - k) for m in range(k, 5))
+                    for k in range(5)])
+    c[5:] = np.linalg.solve(A, rhs)
+    return c
+
+
+def _time_scale(peaks, lim) -> float:
+    """The one factor s with max over k, j of peak_k,j / (s^k limit_k,j) = 1."""
+    s = 0.0
+    for k, name in enumerate(RATE_LIMITS, start=1):
+        if name in lim:
+            s = max(s, float(np.max((peaks[k] / lim[name]) ** (1 / k))))
+    if not s > 0:
+        raise ConfigError("trajectory: the path does not move")
+    return s
+
+
+def _unit(u, k):
+    return u if k == 0 else f"{u}/s" if k == 1 else f"{u}/s^{k}"
+
+
+def _positive(v, what):
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"trajectory: {what} must be a number, got {v!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"trajectory: {what} must be positive and finite, got {v!r}")
+    return v
+
+
+def _joints_of(limits):
+    return list(limits["joints"]) if isinstance(limits, dict) and "joints" in limits else None
+
+
+def _names(joints, J):
+    if joints is None:
+        return [f"q{j + 1}" for j in range(J)]
+    joints = [str(j) for j in joints]
+    if len(joints) != J:
+        raise ConfigError(f"trajectory: {J} joints in the waypoints, {len(joints)} joint names {joints}")
+    return joints
+
+
+def _waypoints(W):
+    try:
+        W = np.asarray(W, float)
+    except (TypeError, ValueError):
+        raise ConfigError("trajectory: waypoints must be numbers, (points, joints)") from None
+    if W.ndim == 1:
+        W = W[:, None]
+    if W.ndim != 2:
+        raise ConfigError(f"trajectory: waypoints must have shape (points, joints), got {W.shape}")
+    if W.shape[0] < 2:
+        raise ConfigError(f"trajectory: at least two waypoints are needed, got {W.shape[0]}")
+    if not np.all(np.isfinite(W)):
+        i, j = np.argwhere(~np.isfinite(W))[0]
+        raise ConfigError(f"trajectory: waypoint {i + 1}, joint {j + 1} is not finite ({W[i, j]})")
+    return W
+
+
+def _inside(W, lim, joints):
+    if "position" not in lim:
+        return
+    lo, hi = lim["position"][:, 0], lim["position"][:, 1]
+    for i, w in enumerate(W):
+        for j in range(W.shape[1]):
+            if not lo[j] <= w[j] <= hi[j]:
+                raise ConfigError(f"trajectory: waypoint {i + 1} puts joint {joints[j]} at {w[j]:g}, "
+                                  f"outside its range [{lo[j]:g}, {hi[j]:g}]")
+
+
+def parse_limits(limits, joints, require=("velocity", "acceleration", "jerk")) -> dict:
+    """Validate a limits mapping for ``joints``: name -> array (joints,) (position: (joints, 2)).
+    Each rate limit a positive finite number per joint (or one for all); ``require``: the
+    keys that must be there."""
+    if not isinstance(limits, dict):
+        raise ConfigError(f"trajectory limits must be a mapping with keys {list(DERIVATIVES)}, got "
+                          f"{type(limits).__name__}")
+    bad = set(limits) - set(DERIVATIVES) - {"joints"}
+    if bad:
+        raise ConfigError(f"trajectory limits: unknown key(s) {sorted(bad)}; keys: {list(DERIVATIVES)}")
+    if "joints" in limits and list(limits["joints"]) != list(joints):
+        raise ConfigError(f"trajectory limits are for the joints {list(limits['joints'])}, the path's are "
+                          f"{list(joints)}")
+    missing = [k for k in require if limits.get(k) is None]
+    if missing:
+        raise ConfigError(f"trajectory limits: {', '.join(missing)} missing (a limit per joint for "
+                          f"{joints})")
+    J = len(joints)
+    out = {}
+    for name in RATE_LIMITS:
+        v = limits.get(name)
+        if v is None:
+            continue
+        a = np.atleast_1d(np.asarray(v, dtype=object))
+        if a.size == 1:
+            a = np.repeat(a, J)
+        if a.size != J:
+            raise ConfigError(f"trajectory limits: {name} needs {J} values (for {joints}), got {a.size}")
+        try:
+            a = a.astype(float)
+        except (TypeError, ValueError):
+            raise ConfigError(f"trajectory limits: {name} must be numbers, got {v!r}") from None
+        for j in range(J):
+            if not (math.isfinite(a[j]) and a[j] > 0):
+                raise ConfigError(f"trajectory limits: {name} of joint {joints[j]} must be positive and "
+                                  f"finite, got {a[j]}")
+        out[name] = a
+    if limits.get("position") is not None:
+        try:
+            p = np.asarray(limits["position"], float).reshape(J, 2)
+        except (TypeError, ValueError):
+            raise ConfigError(f"trajectory limits: position must be one (lower, upper) per joint "
+                              f"({J}), got {limits['position']!r}") from None
+        if not (np.all(np.isfinite(p)) and np.all(p[:, 0] < p[:, 1])):
+            raise ConfigError("trajectory limits: every position range must be finite with lower < upper")
+        out["position"] = p
+    return out
+
+
+def plant_limits(plant, config_dir=None) -> dict:
+    """The limits of a plant's links from its file (``[limits]``; a URDF's joint ranges and
+    velocity limits where the file gives none), as the mapping the constructors take: each
+    kind given for every link, in the order of the links; ``"joints"``: the links."""
+    from codegen.plant import config
+    cfg = config.load(plant, config_dir)
+    links = config._links(cfg.model)
+    out = {"joints": links}
+    if links and all(c in cfg.limits for c in links):
+        out["position"] = [tuple(cfg.limits[c]) for c in links]
+    for kind, per_link in cfg.rate_limits.items():
+        if all(c in per_link for c in links):
+            out[kind] = [per_link[c] for c in links]
+    return out
