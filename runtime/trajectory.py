@@ -108,72 +108,14 @@ class Trajectory:
     def peaks(self) -> np.ndarray:
         """(5, joints): the largest |q^(k)| over the path for k = 0 to 4, exact to round-off
         (every piece's extrema: its ends and the real roots of the next derivative inside)."""
-        S, D1, J = self.coeffs.shape
-        out = np.zeros((5, J))
-        for s in range(S):
-            T = self.knots[s + 1] - self.knots[s]
-            for j in range(J):
-                p = np.polynomial.Polynomial(self.coeffs[s, :, j])
-                for k in range(5):
-                    d = p.deriv(k) if k else p
-                    pts = [0.0, T]
-                    r = d.deriv().roots() if d.degree() > 0 else []
-                    pts += [x.real for x in r if abs(x.imag) <= 1e-9 * max(1.0, T) and 0 < x.real < T]
-                    out[k, j] = max(out[k, j], float(np.max(np.abs(d(np.array(pts))))))
-        return out
+        J = self.coeffs.shape[2]
+        return np.array([[np.abs(_candidates(self, k, j)[1]).max() for j in range(J)] for k in range(5)])
 
     def check(self, limits, what: str = "trajectory"):
         """Refuse (ConfigError naming joint, derivative, time and value) a path that leaves
         ``limits`` (see the module); returns the ratios peak / limit, shape (4, joints) for
         velocity to snap (nan where no limit is given)."""
-        lim = parse_limits(limits, self.joints, require=())
-        peaks = self.peaks()
-        ratio = np.full((4, len(self.joints)), np.nan)
-        for k, name in enumerate(RATE_LIMITS, start=1):
-            if name not in lim:
-                continue
-            ratio[k - 1] = peaks[k] / lim[name]
-            j = int(np.argmax(ratio[k - 1]))
-            if ratio[k - 1, j] > 1 + 1e-9:
-                t = self._where(k, j, peaks[k, j])
-                raise ConfigError(f"{what}: joint {self.joints[j]} {name} {self._signed(k, j, t):.6g} "
-                                  f"{_unit(self.units[j], k)} at t = {t:.6g} s exceeds its limit "
-                                  f"{lim[name][j]:g}")
-        if "position" in lim:
-            lo, hi = lim["position"][:, 0], lim["position"][:, 1]
-            for j in range(len(self.joints)):
-                for bound, side in ((lo[j], -1), (hi[j], 1)):
-                    t, v = self._extreme(j, side)
-                    if side * (v - bound) > 1e-12 * max(1.0, abs(bound)):
-                        raise ConfigError(f"{what}: joint {self.joints[j]} position {v:.6g} "
-                                          f"{self.units[j]} at t = {t:.6g} s is outside its range "
-                                          f"[{lo[j]:g}, {hi[j]:g}]")
-        return ratio
-
-    def _candidates(self, k, j):
-        """(times, values) of the extrema candidates of q_j^(k)."""
-        ts, vs = [], []
-        for s in range(self.knots.size - 1):
-            T = self.knots[s + 1] - self.knots[s]
-            p = np.polynomial.Polynomial(self.coeffs[s, :, j])
-            d = p.deriv(k) if k else p
-            pts = [0.0, T] + ([x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T)
-                               and 0 < x.real < T] if d.degree() > 0 else [])
-            ts += [self.knots[s] + x for x in pts]
-            vs += list(d(np.array(pts)))
-        return np.array(ts), np.array(vs)
-
-    def _where(self, k, j, peak):
-        ts, vs = self._candidates(k, j)
-        return float(ts[int(np.argmax(np.abs(vs)))])
-
-    def _signed(self, k, j, t):
-        return float(self.evaluate(t)[k, j])
-
-    def _extreme(self, j, side):
-        ts, vs = self._candidates(0, j)
-        i = int(np.argmax(side * vs))
-        return float(ts[i]), float(vs[i])
+        return check_limits(self, limits, what)
 
     def scaled(self, s: float) -> "Trajectory":
         """The same path in time stretched by s > 0 (t -> t_0 + s (t - t_0)): the k-th
@@ -263,50 +205,7 @@ class Trajectory:
         least-squares spline (continuous derivatives up to the fourth) with the fewest uniform
         knots, at most one per two samples, whose largest deviation from the samples is within
         ``tolerance``; refused when no such fit exists. ``.deviation`` holds the largest one."""
-        from scipy.interpolate import make_lsq_spline
-        t = np.asarray(t, float)
-        q = np.asarray(q, float)
-        if q.ndim == 1:
-            q = q[:, None]
-        if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size:
-            raise ConfigError(f"trajectory samples: t has shape {t.shape} and q {q.shape}; expected "
-                              "(samples,) and (samples, joints)")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
-            raise ConfigError("trajectory samples: a time or a position is NaN or infinite")
-        if not np.all(np.diff(t) > 0):
-            i = int(np.argmax(~(np.diff(t) > 0)))
-            raise ConfigError(f"trajectory samples: times must be strictly increasing (sample {i + 1} at "
-                              f"t = {t[i + 1]:g} s follows t = {t[i]:g} s)")
-        if t.size < 12:
-            raise ConfigError(f"trajectory samples: a degree-5 fit needs at least 12 samples, got {t.size}")
-        tolerance = _positive(tolerance, "tolerance")
-        joints = _names(joints, q.shape[1])
-        k = 5
-        best = None
-        lo, hi = 0, t.size // 2 - k - 1          # interior knots: the fewest that meet the tolerance
-        while lo <= hi:
-            n = (lo + hi) // 2
-            inner = np.linspace(t[0], t[-1], n + 2)[1:-1]
-            kn = np.r_[[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)]
-            try:
-                spl = make_lsq_spline(t, q, kn, k=k)
-                dev = float(np.max(np.abs(spl(t) - q)))
-            except (ValueError, np.linalg.LinAlgError):
-                dev = math.inf
-            if dev <= tolerance:
-                best, hi = (spl, np.r_[t[0], inner, t[-1]], dev), n - 1
-            else:
-                lo = n + 1
-        if best is None:
-            raise ConfigError(f"trajectory samples: no degree-5 spline with at most one knot per two "
-                              f"samples fits within the tolerance {tolerance:g} (the samples are noisier "
-                              "or sharper than that; raise the tolerance)")
-        spl, breaks, dev = best
-        traj = cls._from_bspline(spl, breaks, joints, units)
-        traj.deviation = dev
-        if limits is not None:
-            traj.check(limits, "fitted trajectory")
-        return traj
+        return _fit_samples(cls, t, q, tolerance, joints, units, limits)
 
     @classmethod
     def hermite(cls, t, derivatives, joints=None, units=None) -> "Trajectory":
@@ -334,6 +233,112 @@ class Trajectory:
         coeffs = np.stack([np.stack([np.atleast_1d(spl(b, nu=m)) / factorial(m) for m in range(k + 1)])
                            for b in breaks[:-1]])
         return cls(breaks, coeffs, joints, units)
+
+
+def check_limits(tr, limits, what: str = "trajectory"):
+    """Refuse (ConfigError naming joint, derivative, time and value) a path that leaves
+    ``limits`` (see the module); returns the ratios peak / limit, shape (4, joints) for
+    velocity to snap (nan where no limit is given)."""
+    lim = parse_limits(limits, tr.joints, require=())
+    peaks = tr.peaks()
+    ratio = np.full((4, len(tr.joints)), np.nan)
+    for k, name in enumerate(RATE_LIMITS, start=1):
+        if name not in lim:
+            continue
+        ratio[k - 1] = peaks[k] / lim[name]
+        j = int(np.argmax(ratio[k - 1]))
+        if ratio[k - 1, j] > 1 + 1e-9:
+            t = _where(tr, k, j, peaks[k, j])
+            raise ConfigError(f"{what}: joint {tr.joints[j]} {name} {_signed(tr, k, j, t):.6g} "
+                              f"{_unit(tr.units[j], k)} at t = {t:.6g} s exceeds its limit "
+                              f"{lim[name][j]:g}")
+    if "position" in lim:
+        lo, hi = lim["position"][:, 0], lim["position"][:, 1]
+        for j in range(len(tr.joints)):
+            for bound, side in ((lo[j], -1), (hi[j], 1)):
+                t, v = _extreme(tr, j, side)
+                if side * (v - bound) > 1e-12 * max(1.0, abs(bound)):
+                    raise ConfigError(f"{what}: joint {tr.joints[j]} position {v:.6g} "
+                                      f"{tr.units[j]} at t = {t:.6g} s is outside its range "
+                                      f"[{lo[j]:g}, {hi[j]:g}]")
+    return ratio
+
+
+def _candidates(tr, k, j):
+    """(times, values) of the extrema candidates of q_j^(k)."""
+    ts, vs = [], []
+    for s in range(tr.knots.size - 1):
+        T = tr.knots[s + 1] - tr.knots[s]
+        p = np.polynomial.Polynomial(tr.coeffs[s, :, j])
+        d = p.deriv(k) if k else p
+        pts = [0.0, T] + ([x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T)
+                           and 0 < x.real < T] if d.degree() > 0 else [])
+        ts += [tr.knots[s] + x for x in pts]
+        vs += list(d(np.array(pts)))
+    return np.array(ts), np.array(vs)
+
+
+def _where(tr, k, j, peak):
+    ts, vs = _candidates(tr, k, j)
+    return float(ts[int(np.argmax(np.abs(vs)))])
+
+
+def _signed(tr, k, j, t):
+    return float(tr.evaluate(t)[k, j])
+
+
+def _extreme(tr, j, side):
+    ts, vs = _candidates(tr, 0, j)
+    i = int(np.argmax(side * vs))
+    return float(ts[i]), float(vs[i])
+
+
+def _fit_samples(cls, t, q, tolerance, joints, units, limits):
+    """The fit of :meth:`Trajectory.from_samples`."""
+    from scipy.interpolate import make_lsq_spline
+    t = np.asarray(t, float)
+    q = np.asarray(q, float)
+    if q.ndim == 1:
+        q = q[:, None]
+    if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size:
+        raise ConfigError(f"trajectory samples: t has shape {t.shape} and q {q.shape}; expected "
+                          "(samples,) and (samples, joints)")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+        raise ConfigError("trajectory samples: a time or a position is NaN or infinite")
+    if not np.all(np.diff(t) > 0):
+        i = int(np.argmax(~(np.diff(t) > 0)))
+        raise ConfigError(f"trajectory samples: times must be strictly increasing (sample {i + 1} at "
+                          f"t = {t[i + 1]:g} s follows t = {t[i]:g} s)")
+    if t.size < 12:
+        raise ConfigError(f"trajectory samples: a degree-5 fit needs at least 12 samples, got {t.size}")
+    tolerance = _positive(tolerance, "tolerance")
+    joints = _names(joints, q.shape[1])
+    k = 5
+    best = None
+    lo, hi = 0, t.size // 2 - k - 1          # interior knots: the fewest that meet the tolerance
+    while lo <= hi:
+        n = (lo + hi) // 2
+        inner = np.linspace(t[0], t[-1], n + 2)[1:-1]
+        kn = np.r_[[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)]
+        try:
+            spl = make_lsq_spline(t, q, kn, k=k)
+            dev = float(np.max(np.abs(spl(t) - q)))
+        except (ValueError, np.linalg.LinAlgError):
+            dev = math.inf
+        if dev <= tolerance:
+            best, hi = (spl, np.r_[t[0], inner, t[-1]], dev), n - 1
+        else:
+            lo = n + 1
+    if best is None:
+        raise ConfigError(f"trajectory samples: no degree-5 spline with at most one knot per two "
+                          f"samples fits within the tolerance {tolerance:g} (the samples are noisier "
+                          "or sharper than that; raise the tolerance)")
+    spl, breaks, dev = best
+    traj = cls._from_bspline(spl, breaks, joints, units)
+    traj.deviation = dev
+    if limits is not None:
+        traj.check(limits, "fitted trajectory")
+    return traj
 
 
 def _hermite9(a, b, T):
