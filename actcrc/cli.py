@@ -173,10 +173,10 @@ def cmd_export(args):
 def cmd_trajectory(args):
     """Make a path from a waypoint (or sample) CSV within a plant's limits; check, plot, save."""
     import numpy as np
-    from runtime.trajectory import Trajectory, parse_limits, plant_limits, RATE_LIMITS
+    from runtime.trajectory import Trajectory, plant_limits, RATE_LIMITS
     lim = plant_limits(args.plant, args.config_dir)
     joints = lim["joints"]
-    header, rows = _read_csv(args.file, ["t"] + joints if args.method == "samples" else joints)
+    rows = _read_csv(args.file, ["t"] + joints if args.method == "samples" else joints)
     if args.method == "samples":
         tr = Trajectory.from_samples(rows[:, 0], rows[:, 1:], args.tolerance, joints=joints, limits=lim)
         print(f"# fitted {rows.shape[0]} samples: largest deviation {tr.deviation:.3g} (tolerance "
@@ -203,7 +203,7 @@ def cmd_trajectory(args):
 
 
 def _read_csv(path, columns):
-    """(header, rows) of a CSV of numbers whose header names ``columns``, in that order."""
+    """The rows of a CSV of numbers whose header names ``columns``, in that order."""
     import numpy as np
     try:
         with open(path) as fh:
@@ -215,7 +215,7 @@ def _read_csv(path, columns):
         raise ToolchainError(f"{path}: not a CSV of numbers after its header ({e})") from None
     if header != columns:
         raise ToolchainError(f"{path}: the header must name the columns {columns}, got {header}")
-    return header, rows
+    return rows
 
 
 def cmd_show(args):

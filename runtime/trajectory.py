@@ -156,10 +156,7 @@ class Trajectory:
         segment as short as the limits allow: T = max over joints and k of
         (c_k |dq_j| / limit_k,j)^(1/k), c_k = 2.461, 9.372, 78.75, 622.5 (snap only if given).
         ``waypoints`` (points, joints)."""
-        W = _waypoints(waypoints)
-        joints = _names(joints if joints is not None else _joints_of(limits), W.shape[1])
-        lim = parse_limits(limits, joints)
-        _inside(W, lim, joints)
+        W, joints, lim = _prepared(waypoints, limits, joints)
         knots, coeffs = [t0], []
         for a, b in zip(W[:-1], W[1:]):
             d = b - a
@@ -184,10 +181,7 @@ class Trajectory:
         is reached exactly (scaling time by s divides the k-th derivative by s^k), verified on
         the result by :meth:`peaks` (exact extrema)."""
         from scipy.interpolate import make_interp_spline
-        W = _waypoints(waypoints)
-        joints = _names(joints if joints is not None else _joints_of(limits), W.shape[1])
-        lim = parse_limits(limits, joints)
-        _inside(W, lim, joints)
+        W, joints, lim = _prepared(waypoints, limits, joints)
         times = cls.rest_to_rest(W, limits, joints, units).knots
         J = W.shape[1]
         rest = [(k, np.zeros(J)) for k in range(1, 5)]
@@ -248,8 +242,8 @@ def check_limits(tr, limits, what: str = "trajectory"):
         ratio[k - 1] = peaks[k] / lim[name]
         j = int(np.argmax(ratio[k - 1]))
         if ratio[k - 1, j] > 1 + 1e-9:
-            t = _where(tr, k, j, peaks[k, j])
-            raise ConfigError(f"{what}: joint {tr.joints[j]} {name} {_signed(tr, k, j, t):.6g} "
+            t = _where(tr, k, j)
+            raise ConfigError(f"{what}: joint {tr.joints[j]} {name} {tr.evaluate(t)[k, j]:.6g} "
                               f"{_unit(tr.units[j], k)} at t = {t:.6g} s exceeds its limit "
                               f"{lim[name][j]:g}")
     if "position" in lim:
@@ -278,13 +272,10 @@ def _candidates(tr, k, j):
     return np.array(ts), np.array(vs)
 
 
-def _where(tr, k, j, peak):
+def _where(tr, k, j):
+    """The time of the largest |q_j^(k)|."""
     ts, vs = _candidates(tr, k, j)
     return float(ts[int(np.argmax(np.abs(vs)))])
-
-
-def _signed(tr, k, j, t):
-    return float(tr.evaluate(t)[k, j])
 
 
 def _extreme(tr, j, side):
@@ -381,8 +372,16 @@ def _positive(v, what):
     return v
 
 
-def _joints_of(limits):
-    return list(limits["joints"]) if isinstance(limits, dict) and "joints" in limits else None
+def _prepared(waypoints, limits, joints):
+    """(waypoints (points, joints), joint names, parsed limits), every waypoint inside its
+    joint's range; the names default to the limits mapping's ``joints``."""
+    W = _waypoints(waypoints)
+    if joints is None and isinstance(limits, dict) and "joints" in limits:
+        joints = list(limits["joints"])
+    joints = _names(joints, W.shape[1])
+    lim = parse_limits(limits, joints)
+    _inside(W, lim, joints)
+    return W, joints, lim
 
 
 def _names(joints, J):
@@ -477,7 +476,7 @@ def plant_limits(plant, config_dir=None) -> dict:
     kind given for every link, in the order of the links; ``"joints"``: the links."""
     from codegen.plant import config
     cfg = config.load(plant, config_dir)
-    links = config._links(cfg.model)
+    links = cfg.links
     out = {"joints": links}
     if links and all(c in cfg.limits for c in links):
         out["position"] = [tuple(cfg.limits[c]) for c in links]

@@ -89,6 +89,11 @@ class PlantConfig:
         return self.kind == "urdf"
 
     @property
+    def links(self) -> list:
+        """The link coordinates (those no transmission drives as a motor), in order."""
+        return _links(self.model)
+
+    @property
     def elastic(self) -> bool:
         """True if the plant has an elastic transmission (a flexible robot)."""
         return bool(self.model.get("transmissions"))
