@@ -140,21 +140,22 @@ class Library:
 
 
 def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-                measurement="plant", remedies=False):
+                measurement="plant", remedies=False, reference="expression"):
     """(library, config) of ``plant``; generates and compiles it first if missing or stale.
     ``remedies``: the library whose variants carry projection, freezing and low-pass."""
     cfg = cfgmod.load(plant, config_dir)
-    return library_for(cfg, out_dir, log, estimate, measurement, remedies), cfg
+    return library_for(cfg, out_dir, log, estimate, measurement, remedies, reference), cfg
 
 
 KEEP = 3          # libraries of one plant and options kept when a new one is built
 
 
 def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, measurement="plant",
-                remedies=False) -> Library:
+                remedies=False, reference="expression") -> Library:
     """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
-    dest, fp = library_dir(cfg, out, estimate, measurement=measurement, remedies=remedies)
+    dest, fp = library_dir(cfg, out, estimate, measurement=measurement, remedies=remedies,
+                           reference=reference)
     if not is_valid(dest, fp):
         dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
@@ -165,7 +166,7 @@ def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, 
                "model, options or generator changed" if older else "no library yet")
         print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
         dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement,
-                            remedies=remedies)
+                            remedies=remedies, reference=reference)
         prune(out, stem, keep=KEEP)
     return _load(str(dest), fp)
 

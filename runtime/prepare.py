@@ -37,6 +37,7 @@ class Prepared:
     gains: dict
     trajectory: dict
     saturation: dict
+    reference: object = None          # the desired path as data (a runtime.Trajectory), or None
 
     @property
     def name(self) -> str:
@@ -58,6 +59,13 @@ class Prepared:
     def measurement(self):
         return self.spec.measurement
 
+    def traj_input(self) -> list:
+        """The ``traj`` argument of the library's ``desired`` function: the expression path's
+        parameters, or the reference's table."""
+        if self.reference is not None:
+            return list(self.theta[self.signature.theta["table"].slice])
+        return [self.trajectory[p] for p in self.lib.meta["trajectory"]]
+
 
 def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     """Resolve a run request (a :class:`RunSpec`, or its fields) against the plant's library."""
@@ -66,7 +74,8 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     cfg = cfgmod.load(spec.plant, spec.config_dir)
     precheck(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
-                      measurement=spec.measurement, remedies=spec.guarded)
+                      measurement=spec.measurement, remedies=spec.guarded,
+                      reference="expression" if spec.reference is None else "table")
     meta = lib.meta
     var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
     names = meta["parameters"]
@@ -76,9 +85,9 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     plant_params = validate_parameters({**params, **(spec.plant_params or {})}, names,
                                        "plant_params", signed=signed)
     gains = _gains(cfg, meta, spec)
-    traj = validate_parameters({**cfg.trajectory, **(spec.trajectory or {})},
-                               meta["trajectory"], "trajectory",
-                               signed=cfg.trajectory_signed)
+    traj = {} if spec.reference is not None else validate_parameters(
+        {**cfg.trajectory, **(spec.trajectory or {})}, meta["trajectory"], "trajectory",
+        signed=cfg.trajectory_signed)
     umax = {u: math.inf for u in meta["inputs"]}
     bad = set(spec.saturation or {}) - set(umax)
     if bad:
@@ -106,12 +115,15 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
               "freeze": [1.0 if spec.freeze else 0.0],
               "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
               "traj": traj, "umax": umax}
+    if spec.reference is not None:
+        from .reference import table_for
+        values["table"] = table_for(spec.reference, meta)
     layout = var.signature.theta          # a fixed-parameter variant has "model", not "Gamma"
     theta = layout.pack({b: v for b, v in values.items() if b in layout})
     _check_inertia(lib, plant_params, "plant_params")
     _check_inertia(lib, params, "params")
     return Prepared(spec, lib, cfg, var, theta, params, plant_params, p_model, p_true, gains,
-                    traj, sat)
+                    traj, sat, spec.reference)
 
 
 _VARIATION = {"amplitude", "omega", "change", "at", "over"}
@@ -244,6 +256,10 @@ def check_trajectory(s: Prepared, T: float):
     position range (the plant file's [limits], else its URDF's) or its velocity or
     acceleration limit ([limits] velocity, acceleration; a URDF's velocity limits) on a grid."""
     meta = s.lib.meta
+    if s.reference is not None:
+        from .reference import check_reference
+        check_reference(s.reference, s.cfg, meta["links"], T)
+        return
     rates = tuple((k, tuple(sorted(v.items()))) for k, v in sorted(s.cfg.rate_limits.items())
                   if k in ("velocity", "acceleration"))
     bad = _trajectory_fault(s.lib, tuple(s.params[p] for p in meta["parameters"]),

@@ -48,7 +48,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
-             remedies=False, update=None) -> Run:
+             remedies=False, update=None, reference=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
@@ -66,7 +66,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     """
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass,
-                   remedies)
+                   remedies, reference)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences,
                       update=update)
@@ -257,7 +257,7 @@ def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
         # the desired path at the stop, evaluated afresh (the loop's row there may be unwritten)
         meta = s.lib.meta
         des = np.concatenate([np.array(a).ravel() for a in s.lib.function("desired")(
-            rows * h, [s.params[p] for p in meta["parameters"]], [s.trajectory[p] for p in meta["trajectory"]])])
+            rows * h, [s.params[p] for p in meta["parameters"]], s.traj_input())])
         if not np.all(np.isfinite(des)):
             raise ConfigError(f"the desired trajectory is not defined at t = {rows * h:.6g} s: the "
                               "inverse kinematics leaves its domain (can the arm reach the "

@@ -63,6 +63,7 @@ class RunSpec:
     freeze: bool = False
     lowpass: float | None = None
     remedies: bool = False
+    reference: Any = None
 
     @property
     def guarded(self) -> bool:
@@ -83,6 +84,12 @@ class RunSpec:
                     "projection"):
             _mapping(getattr(self, key), key)
         object.__setattr__(self, "freeze", _flag(self.freeze, "freeze"))
+        if self.reference is not None:
+            from .reference import resolve
+            object.__setattr__(self, "reference", resolve(self.reference))
+            if self.trajectory:
+                raise ConfigError("trajectory parameters belong to the plant's expression path; a run "
+                                  "with a reference takes its path from the reference alone")
         object.__setattr__(self, "remedies", _flag(self.remedies, "remedies"))
         if (self.projection or self.freeze) and not self.adaptive:
             raise ConfigError("projection and freeze are remedies of the adaptive law; the run is "

@@ -218,7 +218,7 @@ def path_states(s, x0, T: float, k: int = 4) -> list:
     out = []
     for j in range(1, k + 1):
         t = T * j / k
-        d = des(t, [s.params[p] for p in meta["parameters"]], [s.trajectory[p] for p in meta["trajectory"]])
+        d = des(t, [s.params[p] for p in meta["parameters"]], s.traj_input())
         qld, qdld = np.array(d[0]).ravel(), np.array(d[1]).ravel()
         x = np.array(x0, float)
         x[[q.offset + i for i in li]] = qld

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.derive.reference import CAP, DEGREE_1, table_size
 from codegen.plant.config import ConfigError
 
 DERIVATIVES = ("position", "velocity", "acceleration", "jerk", "snap")
@@ -104,6 +105,11 @@ class Trajectory:
 
     def __call__(self, t):
         return self.evaluate(t)
+
+    def table(self, cap: int = CAP) -> np.ndarray:
+        """The flat reference table a library built with ``reference="table"`` and the
+        exported C read (layout: :mod:`codegen.derive.reference`), at most ``cap`` segments."""
+        return table_of(self, cap)
 
     def peaks(self) -> np.ndarray:
         """(5, joints): the largest |q^(k)| over the path for k = 0 to 4, exact to round-off
@@ -227,6 +233,23 @@ class Trajectory:
         coeffs = np.stack([np.stack([np.atleast_1d(spl(b, nu=m)) / factorial(m) for m in range(k + 1)])
                            for b in breaks[:-1]])
         return cls(breaks, coeffs, joints, units)
+
+
+def table_of(tr, cap: int = CAP) -> np.ndarray:
+    """:meth:`Trajectory.table`: the flat table, refused beyond ``cap`` segments or degree 9."""
+    S, J = tr.knots.size - 1, tr.coeffs.shape[2]
+    if S > cap:
+        raise ConfigError(f"trajectory: {S} segments, more than the {cap} a reference table holds "
+                          "(fewer waypoints, or a coarser fit: a larger tolerance)")
+    if np.any(tr.coeffs[:, DEGREE_1:] != 0.0):
+        raise ConfigError(f"trajectory: degree {tr.degree}; a reference table holds degree 9 at most")
+    out = np.zeros(table_size(J, cap))
+    out[:3] = S, tr.knots[0], tr.knots[-1]
+    out[3:3 + S + 1] = tr.knots
+    out[3 + S + 1:3 + cap + 1] = tr.knots[-1] + np.arange(1, cap - S + 1)
+    c = np.transpose(tr.coeffs[:, :DEGREE_1], (0, 2, 1))          # (S, J, 10)
+    out[3 + cap + 1:3 + cap + 1 + c.size] = c.ravel()
+    return out
 
 
 def check_limits(tr, limits, what: str = "trajectory"):

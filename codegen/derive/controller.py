@@ -42,6 +42,7 @@ class Variant:
     adaptive: bool
     measurement: str = "plant"   # qdd_l, q3_l from the true plant, or "model" (from p_hat)
     remedies: bool = False       # generate the adaptation's and the source's remedies
+    table: bool = False          # the desired path as an input (the ref block), not an expression
 
     @property
     def name(self):

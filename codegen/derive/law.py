@@ -14,9 +14,10 @@ class Law:
     def _references(self, prog: Program, upto: int = 2):
         """Assign desired trajectory derivatives and qd_lr, qdd_lr."""
         m, t = self.m, self.t
-        base = sp.Matrix([m.desired[c] for c in self.L])
-        for k in range(upto + 1):
-            prog.assign(self.des[k], base.diff(t, k) if k else base)
+        if not self.v.table:             # else the des symbols are inputs (theta's ref block)
+            base = sp.Matrix([m.desired[c] for c in self.L])
+            for k in range(upto + 1):
+                prog.assign(self.des[k], base.diff(t, k) if k else base)
         ql = sp.Matrix([self.q[i] for i in self.li])
         qdl = sp.Matrix([self.qd[i] for i in self.li])
         Lam = sp.diag(*self.Lam)

@@ -3,6 +3,7 @@ x, theta, z, u, the measurements, and the rates of the controller's own states."
 from __future__ import annotations
 
 from codegen.derive.program import Program
+from codegen.derive.reference import ref_names
 from codegen.derive.symbols import ref_name
 
 
@@ -32,7 +33,10 @@ class Blocks:
         b.append(("kappa", list(m.coordinates), self.kap))
         b += self.adapter.gain_blocks(self)
         b += self.source.theta_blocks(self)
-        b.append(("traj", list(m.traj_parameters), [m.syms[n] for n in m.traj_parameters]))
+        if self.v.table:                 # the desired path and derivatives 1 to 4 at t, given
+            b.append(("ref", ref_names(self.L), [s for k in range(5) for s in self.des[k]]))
+        else:
+            b.append(("traj", list(m.traj_parameters), [m.syms[n] for n in m.traj_parameters]))
         b.append(("umax", list(m.inputs), self.umax))
         return b
 

@@ -23,7 +23,9 @@ import sympy as sp
 from codegen.plant import config as cfgmod
 from codegen.derive.controller import Derivation, Variant
 from codegen.emit.csource import STATUS, c_prefix, loop_source, loops_header, loops_source, render, variable_source
+from codegen.derive.reference import CAP, DEGREE_1, table_size
 from codegen.emit.deploy import DeployedVariant
+from codegen.emit.reference import evaluator, external, ref_offset, tabled
 from codegen.emit.translate import Translator, program_function, rk4_step, stage_rhs
 from codegen.errors import ToolchainError
 from codegen.derive.names import MODES, algorithm, algorithms_for, step_name
@@ -36,40 +38,43 @@ INLINE_LIMIT = 5000         # controller operations above which the continuous s
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
 
-def variants(model, par=None, measurement="plant", remedies=False):
+def variants(model, par=None, measurement="plant", remedies=False, table=False):
     """Controller variants generated for a plant (no approximated k estimation).
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
     ``remedies``: every variant with its remedies (projection, freezing, low-pass).
     """
     k_est = bool(par and par.stiffness_estimates)
-    out = [Variant(a, ad, remedies=remedies) for a in algorithms_for(model.elastic) for ad in (False, True)
+    out = [Variant(a, ad, remedies=remedies, table=table) for a in algorithms_for(model.elastic) for ad in (False, True)
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
-        out += [Variant("exact", ad, "model", remedies) for ad in (False, True)]
+        out += [Variant("exact", ad, "model", remedies, table) for ad in (False, True)]
     return out
 
 
 def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-          measurement="plant", remedies=False) -> Path:
+          measurement="plant", remedies=False, reference="expression") -> Path:
     """Generate and compile the library of ``plant`` if needed; returns its directory.
 
     ``estimate``: names of physical parameters to estimate instead of the plant's
     default parameterization (for example ``["k"]``); ``remedies``: the variants with their
-    remedies (a separate library; the plain one carries none).
+    remedies (a separate library; the plain one carries none); ``reference="table"``: the
+    desired path read at run time from a table (:mod:`codegen.derive.reference`; a separate
+    library), not compiled in.
     """
     return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate,
-                        measurement=measurement, remedies=remedies)
+                        measurement=measurement, remedies=remedies, reference=reference)
 
 
 def build_config(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, only=None,
-                 measurement="plant", remedies=False) -> Path:
+                 measurement="plant", remedies=False, reference="expression") -> Path:
     """:func:`build` for a config already loaded (or made, as the benchmark chains are).
 
     ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
     """
-    opts = library_options(cfg, estimate, only, measurement, remedies)
-    dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement, remedies)
+    opts = library_options(cfg, estimate, only, measurement, remedies, reference)
+    dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement, remedies,
+                           reference)
     if is_valid(dest, fp):
         return dest
     same = same_content(dest.parent, fp)          # the same model under another file name
@@ -120,27 +125,30 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
     t0 = time.perf_counter()
     model, dyn, par = derive_plant(cfg, options["parameterization"], options["unknown"])
     programs = _derive_variants(model, par, options)
+    table = options.get("reference") == "table"
+    J = len(model.links)
+    ref_eval = evaluator(J) if table else None
     deployed = _deployable(model, programs)
     timings["derive_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    groups = {"plant": _plant_functions(model, dyn, par)}     # one C file each, compiled in parallel
+    groups = {"plant": _plant_functions(model, dyn, par, ref_eval)}     # one C file each, compiled in parallel
     steps, variable, meta_variants = [], [], {}
     for vname, (d, cprog, dprog) in programs.items():
-        vfuncs, vsteps, vvar = _variant_functions(vname, d, cprog, dprog)
+        vfuncs, vsteps, vvar = _variant_functions(vname, d, cprog, dprog, ref_eval)
         groups[vname] = vfuncs
         steps += vsteps
         variable.append(vvar)
         meta_variants[vname] = {
             "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
                                                                   d.v.remedy_names()),
-            "signature": {**_signature(cprog), "xdot": _signature(dprog)["xdot"]},
+            "signature": {**_signature(external(cprog.signature, J)), "xdot": _signature(dprog.signature)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES
                          if step_name(vname, m) in {s.name() for s in vsteps} and not MODES[m].deployed},
                       "variable": f"run_{vvar[3]}",
                       **({"deployed": f"run_deployed_{vname}"} if vname in deployed else {})},
             "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
-                         "signature": _signature(deployed[vname].dprog)} if vname in deployed else None,
+                         "signature": _signature(deployed[vname].dprog.signature)} if vname in deployed else None,
         }
     sources = _write_sources(tmp, name, groups, steps, variable, meta_variants, deployed)
     timings["codegen_s"] = time.perf_counter() - t1
@@ -155,7 +163,9 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         "coordinates": model.coordinates, "links": model.links, "motors": model.motors,
         "transmissions": [[tr.link, tr.motor] for tr in model.transmissions],
         "inputs": list(model.inputs), "parameters": model.parameters, "units": model.units,
-        "trajectory": model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
+        "trajectory": [] if table else model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
+        "reference": ({"kind": "table", "segments": CAP, "size": table_size(J), "degree": DEGREE_1 - 1}
+                      if table else {"kind": "expression"}),
         "status": {k.lower(): v for k, v in STATUS.items()}, "header": f"{name}_loops.h",
         "casadi_sources": [f"{name}_{g}.c" for g in groups],
     }
@@ -167,7 +177,8 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
 def _derive_variants(model, par, options) -> dict:
     """variant name -> (derivation, controller program, dynamics program)."""
     programs = {}
-    for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False)):
+    for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False),
+                      options.get("reference") == "table"):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)
@@ -185,8 +196,9 @@ def _deployable(model, programs) -> dict:
     return out
 
 
-def _plant_functions(model, dyn, par) -> list:
-    """True-plant matrices ``model``, the estimates' values ``to_p`` and the ``desired`` path."""
+def _plant_functions(model, dyn, par, ref_eval=None) -> list:
+    """True-plant matrices ``model``, the estimates' values ``to_p`` and the ``desired`` path
+    (with ``ref_eval``, the reference table's: its ``traj`` input is the table)."""
     th = ca.SX.sym("params", len(model.parameters))
     q, qd = ca.SX.sym("q", len(model.coordinates)), ca.SX.sym("qd", len(model.coordinates))
     tr = Translator({**dict(zip(model.param_symbols(), [th[i] for i in range(th.numel())])),
@@ -198,6 +210,13 @@ def _plant_functions(model, dyn, par) -> list:
              ca.Function("to_p", [th], [tr.matrix(sp.Matrix(par.to_p))],
                          ["params"], ["p"], {"cse": True})]
     tsym = ca.SX.sym("t")
+    if ref_eval is not None:
+        tab = ca.SX.sym("traj", ref_eval.size1_in(1))
+        J = len(model.links)
+        ref = ref_eval(tsym, tab)
+        funcs.append(ca.Function("desired", [tsym, th, tab], [ref[k * J:(k + 1) * J] for k in range(3)],
+                                 ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
+        return funcs
     trj = ca.SX.sym("traj", len(model.traj_parameters))
     tr.env[model.syms["t"]] = tsym
     tr.env.update({model.syms[n]: trj[i] for i, n in enumerate(model.traj_parameters)})
@@ -209,16 +228,21 @@ def _plant_functions(model, dyn, par) -> list:
     return funcs
 
 
-def _variant_functions(vname, d, cprog, dprog):
+def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
     """(functions, RK4 step functions, (stage rhs, held stage rhs, projection, variable loop
-    name)) of one
-    variant: controller, dynamics, the estimates' projection, steps and stage right-hand side."""
-    ctrl = program_function(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
-    dynf = program_function(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
+    name)) of one variant: controller, dynamics, the estimates' projection, steps and stage
+    right-hand side. ``ref_eval``: every function reads the desired path from theta's table
+    block (:func:`codegen.emit.reference.tabled`)."""
+    def fn(name, prog, ins, outs):
+        f = program_function(name, prog, ins, outs)
+        at = ref_offset(prog.signature) if ref_eval is not None else None
+        return f if at is None else tabled(f, at, len(d.L), ref_eval)
+    ctrl = fn(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
+    dynf = fn(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
     extra = []
     if "WtW" in cprog.outputs:         # the regressor's excitation along a run (identifiability)
-        extra.append(program_function(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"]))
-    proj = program_function(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])
+        extra.append(fn(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"]))
+    proj = fn(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])
     project = proj if d.v.adaptive and d.v.remedies else None
     steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False, project=project)]
     if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
@@ -228,18 +252,18 @@ def _variant_functions(vname, d, cprog, dprog):
     rhs = stage_rhs(f"rhs_{vname}", ctrl, dynf, inline=inline)
     rhsh = rhs
     if d.v.differences:     # stages with the differences held (variable mode)
-        ctrlh = program_function(f"ctrlh_{vname}", d.controller(hold=True), ["t", "x", "z", "theta", "h"],
-                                 ["u", "y", "z_next"])
+        ctrlh = fn(f"ctrlh_{vname}", d.controller(hold=True), ["t", "x", "z", "theta", "h"],
+                   ["u", "y", "z_next"])
         rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dynf, inline=inline)
         extra.append(rhsh)
     return ([ctrl, dynf, proj, rhs] + extra + steps, steps,
             (rhs, rhsh, proj, step_name(vname, "variable")))
 
 
-def _signature(prog) -> dict:
+def _signature(signature) -> dict:
     """A program's named blocks with offsets: vector -> [{block, offset, size, names}]."""
     out = {}
-    for vec, blocks in prog.signature.items():
+    for vec, blocks in signature.items():
         off, rows = 0, []
         for block, names in blocks:
             rows.append({"block": block, "offset": off, "size": len(names), "names": names})

@@ -10,11 +10,14 @@ Makefile and README), so what is simulated is what is deployed.
 from __future__ import annotations
 
 import os
+from math import factorial
 from pathlib import Path
 
 import casadi as ca
 
+from codegen.derive.reference import CAP, DEGREE_1, table_size
 from codegen.emit.csource import c_prefix, render
+from codegen.emit.reference import external
 from codegen.emit.translate import program_function
 from codegen.derive.names import PLANT_BLOCKS, algorithm
 
@@ -87,7 +90,7 @@ class DeployedVariant:
     def param_rows(self):
         """(block, element, field) of the params struct, in the deployed theta's order (+ p_hat0,
         + update: the rule that advances the own states)."""
-        rows = [(b, n, field(b, n)) for b, names, _ in self._blocks("theta") for n in names]
+        rows = [(b, n, field(b, n)) for b, names, _ in self._blocks("theta") if b != "ref" for n in names]
         if self.d.v.adaptive:
             rows += [("p_hat0", s.name, f"p_hat0_{s.name}") for s in self.d.p]
         return rows + [("update", "update", "update")]
@@ -104,6 +107,7 @@ class DeployedVariant:
     def common(self):
         d, m = self.d, self.d.m
         return dict(P=self.P, M=self.M, plant=self.plant, variant=self.vname, exact=self.exact,
+                    table=d.v.table, cap=CAP, tsize=table_size(len(d.L)),
                     nq=len(m.coordinates), nl=len(d.L), nu=len(m.inputs),
                     ny=sum(len(n) for _, n in self.sig["y"]), PREFIX=c_prefix(self.plant))
 
@@ -129,13 +133,17 @@ class DeployedVariant:
         d, m = self.d, self.d.m
         rows = self.param_rows()
         theta_rows = [r for r in rows if r[0] not in ("p_hat0", "update")]
+        theta_exprs = [f"ref[{i}]" if b == "ref" else f"p->{field(b, n)}"
+                       for b, names, _ in self._blocks("theta") for i, n in enumerate(names)]
+        falling = [[f"{factorial(m) // factorial(m - k)}.0" + ("f" if real == "float" else "")
+                    if m >= k else "0" for m in range(DEGREE_1)] for k in range(5)]
         y_off = {b: off for b, _, off in self._blocks("y")}
         return render("deploy/controller.c", **self.common(), casadi_header=f"{self.P}_ctrl_casadi.h",
                       real=real, zero="0.0f" if real == "float" else "0.0",
                       one="1.0f" if real == "float" else "1.0", f="(float)" if real == "float" else "",
                       nx=sum(len(n) for _, n in self.sig["x"]), nz=len(self.memory()),
-                      nth=len(theta_rows), nmeas=2 * len(d.L) if self.exact else 0, nxc=len(self.own()),
-                      theta_fields=[f for _, _, f in theta_rows], own=self.own(),
+                      nth=len(theta_exprs), nmeas=2 * len(d.L) if self.exact else 0, nxc=len(self.own()),
+                      theta_fields=theta_exprs, falling=falling, own=self.own(),
                       own_blocks=self.own_state(), memory=self.memory(), coords=m.coordinates,
                       param_rows=[(b, f) for b, _, f in theta_rows],
                       boxes=[n for b, n, _ in rows if b == "p_min"],
@@ -147,8 +155,8 @@ class DeployedVariant:
     def plant_sources(self, plant_dyn, sense=None):
         c = self.common()
         pp_rows = [(b, n) for b, names, _ in self._blocks("pp", self.pprog.signature) for n in names]
-        full = [(b, n) for b, names, _ in self._blocks("theta", self.sig_full) for n in names]
-        sense_theta = [("pp" if b in PLANT_BLOCKS else "p", field(b, n)) for b, n in full]
+        sense_theta = [f"ref[{i}]" if b == "ref" else f"{'pp' if b in PLANT_BLOCKS else 'p'}->{field(b, n)}"
+                       for b, names, _ in self._blocks("theta", self.sig_full) for i, n in enumerate(names)]
         sizes = {} if sense is None else dict(
             s_sz_arg=max(sense.sz_arg(), 5), s_sz_res=max(sense.sz_res(), 1),
             s_sz_iw=max(sense.sz_iw(), 1), s_sz_w=max(sense.sz_w(), 1))
@@ -162,10 +170,12 @@ class DeployedVariant:
 
     def loop_c(self):
         from codegen.emit.csource import LOOP_ARGS
-        full = self._blocks("theta", self.sig_full)
+        full = self._blocks("theta", external(self.sig_full, len(self.d.L)))
         from_theta = [("pp" if b in PLANT_BLOCKS else "p", field(b, n), off + i)
-                      for b, names, off in full for i, n in enumerate(names)]
+                      for b, names, off in full if b != "table" for i, n in enumerate(names)]
+        table_at = [off for b, _, off in full if b == "table"]
         return render("deploy/loop.c", **self.common(), args=LOOP_ARGS, from_theta=from_theta,
+                      table_at=table_at[0] if table_at else None,
                       p_hat0=[s.name for s in self.d.p] if self.d.v.adaptive else [],
                       own=self.own(), memory=self.memory(), nx=sum(len(n) for _, n in self.sig["x"]),
                       nm=self.n_measured())

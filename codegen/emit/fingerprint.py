@@ -15,6 +15,7 @@ from codegen.plant.config import PlantConfig, check_name
 
 
 GENERATOR_VERSION = "2"
+REFERENCES = ("expression", "table")     # the desired path compiled in, or a table read at run time
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fno-semantic-interposition"]
 HERE = Path(__file__).resolve().parents[1]       # all of codegen/
 
@@ -62,7 +63,8 @@ def file_sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="plant", remedies=False) -> dict:
+def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="plant", remedies=False,
+                    reference="expression") -> dict:
     """Parameterization of a library: the plant's default, or physical with ``estimate``."""
     if estimate:
         opts = {"parameterization": "physical", "unknown": sorted(estimate)}
@@ -74,11 +76,13 @@ def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="pla
         opts["measurement"] = measurement
     if remedies:
         opts["remedies"] = True
+    if reference == "table":
+        opts["reference"] = "table"
     return opts
 
 
 def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement="plant",
-                remedies=False) -> tuple[Path, str]:
+                remedies=False, reference="expression") -> tuple[Path, str]:
     """(directory, fingerprint) of the library a loaded config needs.
 
     Every name that enters the path is checked first, so nothing outside ``out_dir`` is touched."""
@@ -88,11 +92,15 @@ def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement
     if measurement not in ("plant", "model"):
         from codegen.errors import ConfigError
         raise ConfigError(f"measurement must be 'plant' or 'model', got {measurement!r}")
-    options = library_options(cfg, estimate, only, measurement, remedies)
+    if reference not in REFERENCES:
+        from codegen.errors import ConfigError
+        raise ConfigError(f"reference must be one of {list(REFERENCES)}, got {reference!r}")
+    options = library_options(cfg, estimate, only, measurement, remedies, reference)
     fp = fingerprint(cfg.model, options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
     tag += "" if measurement == "plant" else f"-{measurement}"
     tag += "-remedies" if remedies else ""
+    tag += "-table" if reference == "table" else ""
     return Path(out_dir) / f"{cfg.name}{tag}-{fp[:16]}", fp
 
 

@@ -12,9 +12,9 @@
 #define NMEAS {{ nmeas }}
 #define NXC {{ nxc }}
 
-static void theta_of(const {{ P }}_params* p, {{ real }} th[]) {
+static void theta_of(const {{ P }}_params* p{% if table %}, const {{ real }} ref[]{% endif %}, {{ real }} th[]) {
 {% for f in theta_fields %}
-  th[{{ loop.index0 }}] = p->{{ f }};
+  th[{{ loop.index0 }}] = {{ f }};
 {% endfor %}
 }
 
@@ -91,7 +91,7 @@ const char* {{ P }}_status_message(int status) {
 }
 
 int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
-                const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+                const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if table %}, const {{ real }} ref[{{ M }}_NREF]{% endif %}{% if exact %},
               const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
                 {{ real }} u[{{ M }}_NU], {{ real }} y[]) {
   const casadi_real* arg[{{ sz_arg }}];
@@ -104,7 +104,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
-  theta_of(p, th);
+  theta_of(p{{ ", ref" if table }}, th);
   x_of(s, q, qd, x);
 {% for n in memory %}
   z[{{ loop.index0 }}] = s->{{ n }};
@@ -117,7 +117,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   meas[0] = {{ zero }};
 {% endif %}
   /* the measurements; the own states are finite (checked when committed) */
-  if (!(finite_bits(t) && all_finite(q, {{ M }}_NQ) && all_finite(qd, {{ M }}_NQ){% if exact %} && all_finite(meas, {{ 2 * nl }}){% endif %})) return {{ M }}_NON_FINITE_INPUT;
+  if (!(finite_bits(t) && all_finite(q, {{ M }}_NQ) && all_finite(qd, {{ M }}_NQ){% if table %} && all_finite(ref, {{ M }}_NREF){% endif %}{% if exact %} && all_finite(meas, {{ 2 * nl }}){% endif %})) return {{ M }}_NON_FINITE_INPUT;
   arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = meas; arg[4] = th; arg[5] = &h;
   res[0] = uu; res[1] = yy; res[2] = zn; res[3] = xc;
   if ({{ P }}_dctrl(arg, res, iw, w, 0)) return {{ M }}_NON_FINITE_RESULT;
@@ -152,14 +152,14 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
 }
 
 int {{ P }}_step(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
-              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if table %}, const {{ real }} ref[{{ M }}_NREF]{% endif %}{% if exact %},
               const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
               {{ real }} u[{{ M }}_NU]) {
-  return {{ P }}_step_y(p, s, t, q, qd{{ ", qdd_l, q3_l" if exact else "" }}, u, NULL);
+  return {{ P }}_step_y(p, s, t, q, qd{{ ", ref" if table }}{{ ", qdd_l, q3_l" if exact else "" }}, u, NULL);
 }
 
 int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ real }} t0,
-              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]) {
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if table %}, const {{ real }} ref[{{ M }}_NREF]{% endif %}) {
   {{ P }}_state n;
   int rc;
   if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
@@ -170,7 +170,7 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
 {% else %}
 
 {% endfor %}
-  if (!finite_bits(t0) || !all_finite(q, {{ M }}_NQ) || !all_finite(qd, {{ M }}_NQ)) return {{ M }}_NON_FINITE_INPUT;
+  if (!finite_bits(t0) || !all_finite(q, {{ M }}_NQ) || !all_finite(qd, {{ M }}_NQ){% if table %} || !all_finite(ref, {{ M }}_NREF){% endif %}) return {{ M }}_NON_FINITE_INPUT;
   n.h = h;
 {% for b, n, off in own_blocks %}
 {% if b == "p_hat" %}
@@ -193,7 +193,7 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
     {{ real }} u0[{{ M }}_NU], y0[{{ M }}_NY + 1], zero[{{ M }}_NL + 1] = {0};
     int rc;
     {{ P }}_state tmp = n;
-    rc = {{ P }}_step_y(p, &tmp, t0, q, qd{{ ", zero, zero" if exact else "" }}, u0, y0);
+    rc = {{ P }}_step_y(p, &tmp, t0, q, qd{{ ", ref" if table }}{{ ", zero, zero" if exact else "" }}, u0, y0);
     if (rc) return rc;
 {% for m in motors %}
     n.{{ m }}_r = y0[{{ q_mr_alg_offset + loop.index0 }}];
@@ -204,3 +204,50 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
   *s = n;
   return {{ M }}_OK;
 }
+{% if table %}
+
+/* m! / (m - k)!: the k-th derivative's factor of power m */
+static const {{ real }} falling[5][10] = {
+{% for row in falling %}
+  { {{ row | join(", ") }} }{{ "" if loop.last else "," }}
+{% endfor %}
+};
+
+int {{ P }}_reference_check(const {{ real }} table[{{ M }}_TABLE_SIZE]) {
+  int i, S;
+  if (!all_finite(table, {{ M }}_TABLE_SIZE)) return {{ M }}_BAD_PARAMETER;
+  S = (int)table[0];
+  if (!(table[0] == ({{ real }})S) || S < 1 || S > {{ M }}_TABLE_SEGMENTS) return {{ M }}_BAD_PARAMETER;
+  if (!(table[1] == table[3]) || !(table[2] == table[3 + S])) return {{ M }}_BAD_PARAMETER;
+  for (i = 0; i < {{ M }}_TABLE_SEGMENTS; ++i)
+    if (!(table[3 + i] < table[4 + i])) return {{ M }}_BAD_PARAMETER;
+  return {{ M }}_OK;
+}
+
+int {{ P }}_reference(const {{ real }} table[{{ M }}_TABLE_SIZE], {{ real }} t, {{ real }} ref[{{ M }}_NREF]) {
+  const {{ real }}* knots = table + 3;
+  {{ real }} tc, tau;
+  int S, lo, hi, j, k, m, inside;
+  if (!finite_bits(t) || !all_finite(table, 3)) return {{ M }}_NON_FINITE_INPUT;
+  S = (int)table[0];
+  if (!(table[0] == ({{ real }})S) || S < 1 || S > {{ M }}_TABLE_SEGMENTS) return {{ M }}_BAD_PARAMETER;
+  tc = t < table[1] ? table[1] : (t > table[2] ? table[2] : t);
+  inside = t >= table[1] && t <= table[2];
+  lo = 0;                                  /* the last knot at or before tc, of 0..S-1 */
+  hi = S - 1;
+  while (lo < hi) {
+    int mid = (lo + hi + 1) / 2;
+    if (knots[mid] <= tc) lo = mid; else hi = mid - 1;
+  }
+  tau = tc - knots[lo];
+  for (j = 0; j < {{ M }}_NL; ++j) {
+    const {{ real }}* c = table + {{ 4 + cap }} + (lo * {{ M }}_NL + j) * 10;
+    for (k = 0; k < 5; ++k) {
+      {{ real }} acc = {{ zero }};
+      for (m = 9; m >= k; --m) acc = acc * tau + c[m] * falling[k][m];
+      ref[k * {{ M }}_NL + j] = (k == 0 || inside) ? acc : {{ zero }};
+    }
+  }
+  return {{ M }}_OK;
+}
+{% endif %}

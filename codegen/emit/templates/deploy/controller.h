@@ -34,6 +34,11 @@ extern "C" {
 #define {{ M }}_NL {{ nl }}        /* links */
 #define {{ M }}_NU {{ nu }}        /* inputs */
 #define {{ M }}_NY {{ ny }}        /* outputs y of {{ P }}_step_y */
+{% if table %}
+#define {{ M }}_NREF {{ 5 * nl }}      /* the reference ref of init and step ({{ P }}_reference) */
+#define {{ M }}_TABLE_SEGMENTS {{ cap }}
+#define {{ M }}_TABLE_SIZE {{ tsize }}
+{% endif %}
 
 /* return codes of {{ P }}_init and {{ P }}_step; on any error the state is unchanged */
 enum {{ P }}_status {
@@ -67,11 +72,11 @@ void {{ P }}_default_params({{ P }}_params* p);
 /* Start from the first measurement at t0 [s]: estimates from p->p_hat0_*, integrated link
    references at the measured link positions, memory cleared. */
 int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ real }} t0,
-              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]);
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if table %}, const {{ real }} ref[{{ M }}_NREF]{% endif %});
 
 /* One sample at t [s]: u[{{ M }}_NU] from the measurements, then the states advance by h. */
 int {{ P }}_step(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
-              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+              const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if table %}, const {{ real }} ref[{{ M }}_NREF]{% endif %}{% if exact %},
               const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
               {{ real }} u[{{ M }}_NU]);
 
@@ -80,10 +85,24 @@ int {{ P }}_check_params(const {{ P }}_params* p);
 
 /* {{ P }}_step that also returns the controller's outputs y[{{ M }}_NY] (for logging): {{ y_names | join(", ") }} */
 int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
-                const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if exact %},
+                const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ]{% if table %}, const {{ real }} ref[{{ M }}_NREF]{% endif %}{% if exact %},
               const {{ real }} qdd_l[{{ M }}_NL], const {{ real }} q3_l[{{ M }}_NL]{% endif %},
                 {{ real }} u[{{ M }}_NU], {{ real }} y[]);
 
+{% if table %}
+/* The reference: the desired link positions {{ links | join(", ") }} and their derivatives 1 to 4
+   at t, derivative-major (ref[k {{ M }}_NL + j]: derivative k of link j), read from a table
+   of at most {{ M }}_TABLE_SEGMENTS degree-9 segments: [S, t_0, t_S, knots[0..{{ M }}_TABLE_SEGMENTS]
+   (padded past t_S with t_S + 1, t_S + 2, ...), coefficients (segment s, link j, power m at
+   {{ 4 + cap }} + (s {{ M }}_NL + j) 10 + m)], as runtime.Trajectory.table writes it. Outside
+   [t_0, t_S]: the end pose, at rest. No heap, no state: the table is the caller's. */
+int {{ P }}_reference(const {{ real }} table[{{ M }}_TABLE_SIZE], {{ real }} t, {{ real }} ref[{{ M }}_NREF]);
+
+/* Why a table is refused (0: it is not): S not a whole number in 1..{{ M }}_TABLE_SEGMENTS,
+   a value not finite, knots not increasing. Check a table once before its first use. */
+int {{ P }}_reference_check(const {{ real }} table[{{ M }}_TABLE_SIZE]);
+
+{% endif %}
 /* A sentence for a return code. */
 const char* {{ P }}_status_message(int status);
 

@@ -38,6 +38,11 @@ long long run_deployed_{{ variant }}({{ args }}) {
   double m[NM], *qm = m, *qdm = m + {{ M }}_NQ;
   long long n;
   int i, rc, on = opt[0] != 0.0;
+{% if table %}
+  double ref[{{ M }}_NREF];
+  const double* table = theta + {{ table_at }};     /* the reference table block of theta */
+  if ({{ P }}_reference_check(table)) { info[0] = 0; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return 0; }
+{% endif %}
   (void)z0; (void)nout;
 {% for target, f, i in from_theta %}
   {{ target }}.{{ f }} = theta[{{ i }}];
@@ -61,8 +66,11 @@ long long run_deployed_{{ variant }}({{ args }}) {
   for (i = 0; i < {{ M }}_NQ; ++i) { q[i] = x0[i]; qd[i] = x0[{{ M }}_NQ + i]; }
   for (n = 0; n <= N; ++n) {
     double t = (double)n * h;
+{% if table %}
+    if ({{ P }}_reference(table, t, ref)) { info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n; }
+{% endif %}
 {% if exact %}
-    if ({{ P }}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l)) {
+    if ({{ P }}_plant_sense(&pp, &p, &s, t, q, qd{{ ", ref" if table }}, qdd_l, q3_l)) {
       info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n;
     }
 {% else %}
@@ -75,7 +83,7 @@ long long run_deployed_{{ variant }}({{ args }}) {
 
 {% endif %}
     if (on) sensed_{{ variant }}(opt, out, n, m);
-    rc = {{ P }}_step_y(&p, &s, t, on ? qm : q, on ? qdm : qd{% if exact %}, on ? m + {{ 2 * nq }} : qdd_l, on ? m + {{ 2 * nq + nl }} : q3_l{% endif %}, U + n * {{ M }}_NU, {{ ny }} ? Y + n * {{ ny }} : ys);
+    rc = {{ P }}_step_y(&p, &s, t, on ? qm : q, on ? qdm : qd{{ ", ref" if table }}{% if exact %}, on ? m + {{ 2 * nq }} : qdd_l, on ? m + {{ 2 * nq + nl }} : q3_l{% endif %}, U + n * {{ M }}_NU, {{ ny }} ? Y + n * {{ ny }} : ys);
     if (rc == {{ M }}_NON_FINITE_INPUT) { info[0] = n; info[1] = {{ PREFIX }}_NON_FINITE; info[2] = -1; return n; }
     if (rc) { info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n; }
     for (i = 0; i < {{ M }}_NU; ++i) {

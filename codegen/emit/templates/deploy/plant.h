@@ -29,7 +29,7 @@ int {{ P }}_plant_rk4(const {{ P }}_plant_params* pp, double t, double h, double
    jerks with the law's own rate of that input. They need the controller's parameters
    and state: a simulation's stand-in for the sensors of a real robot. */
 int {{ P }}_plant_sense(const {{ P }}_plant_params* pp, const {{ P }}_params* p, const {{ P }}_state* s,
-                    double t, const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ],
+                    double t, const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ],{% if table %} const double ref[{{ M }}_NREF],{% endif %}
                     double qdd_l[{{ M }}_NL], double q3_l[{{ M }}_NL]);
 
 {% else %}

@@ -1,6 +1,6 @@
 
 int {{ P }}_plant_sense(const {{ P }}_plant_params* pp, const {{ P }}_params* p, const {{ P }}_state* s,
-                     double t, const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ],
+                     double t, const double q[{{ M }}_NQ], const double qd[{{ M }}_NQ],{% if table %} const double ref[{{ M }}_NREF],{% endif %}
                      double qdd_l[{{ M }}_NL], double q3_l[{{ M }}_NL]) {
   const casadi_real* arg[{{ s_sz_arg }}];
   casadi_real* res[{{ s_sz_res }}];
@@ -12,8 +12,8 @@ int {{ P }}_plant_sense(const {{ P }}_plant_params* pp, const {{ P }}_params* p,
 {% for n, off in own %}
   x[{{ off }}] = s->{{ n }};
 {% endfor %}
-{% for src, f in sense_theta %}
-  th[{{ loop.index0 }}] = {{ src }}->{{ f }};
+{% for e in sense_theta %}
+  th[{{ loop.index0 }}] = {{ e }};
 {% endfor %}
   z[0] = 0.0;
   arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = th; arg[4] = &h;
