@@ -5,6 +5,7 @@ Every error a user can cause prints one readable line and exits with code 2.
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 from pathlib import Path
@@ -46,9 +47,10 @@ def _limit(text: str):
 def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
-                or args.rtol is not None or args.no_plot or args.saturation or args.update):
-            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation "
-                                 "and --update "
+                or args.rtol is not None or args.no_plot or args.saturation or args.update
+                or args.waypoints or args.reference):
+            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation, "
+                                 "--update, --waypoints and --reference "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -63,10 +65,17 @@ def cmd_simulate(args):
     tol = {"rtol": args.rtol} if args.rtol is not None else {}
     if args.update:
         tol["update"] = args.update
+    ref = _reference_arg(args)
+    T = args.T
+    if ref is not None:
+        tol["reference"] = ref
+        if T is None:              # the path and a second at rest, on the step's grid
+            h = args.h if args.h is not None else float(cfg.simulation.get("h", 1e-3))
+            T = math.ceil(round((ref.knots[-1] + 1.0) / h, 6)) * h
     runs, failed = [], []
     for a in algorithms:                        # one algorithm failing does not stop the other
         try:
-            runs.append(simulate(args.plant, a, not args.fixed, T=args.T, h=args.h, mode=args.mode or "sampled",
+            runs.append(simulate(args.plant, a, not args.fixed, T=T, h=args.h, mode=args.mode or "sampled",
                                  config_dir=args.config_dir, saturation=dict(args.saturation) or None, **tol))
         except SimulationError as exc:
             failed.append(str(exc).splitlines()[0])
@@ -166,28 +175,50 @@ def cmd_export(args):
     from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
-               precision=args.precision, update=args.update)
+               precision=args.precision, update=args.update, reference=_reference_arg(args))
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
+
+
+def _path_from(plant, file, method, tolerance=1e-3, config_dir=None):
+    """(trajectory, limits) from a waypoint (or, ``method="samples"``, a sample) CSV within
+    the plant file's [limits]."""
+    from runtime.trajectory import Trajectory, plant_limits
+    lim = plant_limits(plant, config_dir)
+    joints = lim["joints"]
+    rows = _read_csv(file, ["t"] + joints if method == "samples" else joints)
+    if method == "samples":
+        tr = Trajectory.from_samples(rows[:, 0], rows[:, 1:], tolerance, joints=joints, limits=lim)
+        print(f"# fitted {rows.shape[0]} samples: largest deviation {tr.deviation:.3g} (tolerance "
+              f"{tolerance:g})")
+        return tr, lim
+    missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
+    if missing:
+        raise ToolchainError(f"{plant}: its [limits] give no {', '.join(missing)} for every "
+                             f"link; a path from waypoints needs them (add them to the plant file)")
+    make = Trajectory.through if method == "through" else Trajectory.rest_to_rest
+    return make(rows, lim, joints=joints), lim
+
+
+def _reference_arg(args):
+    """The run's reference from --waypoints CSV (--method) or --reference NPZ, or None."""
+    if args.waypoints and args.reference:
+        raise ToolchainError("give --waypoints or --reference, not both")
+    if args.waypoints:
+        if args.plant is None:
+            raise ToolchainError("--waypoints needs a PLANT")
+        return _path_from(args.plant, args.waypoints, args.method, config_dir=args.config_dir)[0]
+    if args.reference:
+        from runtime.reference import resolve
+        return resolve(args.reference)
+    return None
 
 
 def cmd_trajectory(args):
     """Make a path from a waypoint (or sample) CSV within a plant's limits; check, plot, save."""
     import numpy as np
-    from runtime.trajectory import Trajectory, plant_limits, RATE_LIMITS
-    lim = plant_limits(args.plant, args.config_dir)
+    from runtime.trajectory import RATE_LIMITS
+    tr, lim = _path_from(args.plant, args.file, args.method, args.tolerance, args.config_dir)
     joints = lim["joints"]
-    rows = _read_csv(args.file, ["t"] + joints if args.method == "samples" else joints)
-    if args.method == "samples":
-        tr = Trajectory.from_samples(rows[:, 0], rows[:, 1:], args.tolerance, joints=joints, limits=lim)
-        print(f"# fitted {rows.shape[0]} samples: largest deviation {tr.deviation:.3g} (tolerance "
-              f"{args.tolerance:g})")
-    else:
-        missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
-        if missing:
-            raise ToolchainError(f"{args.plant}: its [limits] give no {', '.join(missing)} for every "
-                                 f"link; a path from waypoints needs them (add them to the plant file)")
-        make = Trajectory.through if args.method == "through" else Trajectory.rest_to_rest
-        tr = make(rows, lim, joints=joints)
     ratio = tr.check(lim, args.file)
     print(f"# {args.plant}: {args.method} path, {tr.knots.size - 1} segments of degree {tr.degree}, "
           f"duration {tr.duration:.6g} s")
@@ -275,11 +306,24 @@ def _parser():
     s.add_argument("--update", choices=list(UPDATES), default=None,
                    help="how the deployed controller (--mode deployed) advances its estimates between "
                         "samples: euler (default) or ab2 (Adams-Bashforth 2: larger Gamma at the same h)")
+    _reference_args(s, "run")
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)
     _more_commands(sub)
     return ap
+
+
+def _reference_args(p, what):
+    """--waypoints, --method, --reference of simulate and export."""
+    p.add_argument("--waypoints", metavar="CSV",
+                   help=f"{what} with the desired path through these waypoints (a header naming the "
+                        "plant's links, one row each) within the plant file's [limits], read at run "
+                        "time from a table (the plant's table library: a new path builds nothing)"
+                        + ("; the run lasts the path and 1 s at rest unless --T is given" if what == "run" else ""))
+    p.add_argument("--method", choices=["through", "rest"], default="through",
+                   help="--waypoints: through them without stopping (default) or rest to rest at each")
+    p.add_argument("--reference", metavar="NPZ", help="a saved trajectory (actcrc trajectory --out) instead")
 
 
 def _more_commands(sub):
@@ -311,6 +355,7 @@ def _more_commands(sub):
     ex.add_argument("--update", choices=list(UPDATES), default="euler",
                     help="the default update of the controller's own states (params.update): euler, "
                          "or ab2 (Adams-Bashforth 2; default euler)")
+    _reference_args(ex, "export")
     ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of an energy plant; a URDF plant: its chain, "
                                      "elastic joints and estimates (its terms are recursive, not printed)")

@@ -33,20 +33,24 @@ def _c(v: float, single: bool = False) -> str:
 
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
-           precision="double", update="euler") -> Path:
+           precision="double", update="euler", reference=None) -> Path:
     """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
     of the working directory). ``remedies``: the controller carries the projection box,
     freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
     False: the plain law, without their operations or fields. ``precision``: "double", or
     "single" (the controller computes in float; the example's plant stays in double).
     ``update``: the default rule advancing the controller's own states, "euler" or "ab2"
-    (Adams-Bashforth 2; the params field ``update``, changeable on the target)."""
+    (Adams-Bashforth 2; the params field ``update``, changeable on the target).
+    ``reference``: a :class:`runtime.Trajectory` (or its ``.npz``): the controller of the
+    plant's table library, whose init and step take the desired path from the caller
+    (``<P>_reference`` evaluates a table), and the path's table as ``reference.txt``, which
+    the example reads."""
     if precision not in PRECISIONS:
         raise ConfigError(f"precision must be 'single' or 'double', got {precision!r}")
     if update not in UPDATES:
         raise ConfigError(f"update must be one of {list(UPDATES)}, got {update!r}")
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
-                        remedies=remedies))
+                        remedies=remedies, reference=reference))
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "
@@ -132,7 +136,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     dsig = s.lib.meta["variants"][s.name]["deployed"]["signature"]
     exact = s.variant.capabilities["takes_measurements"]
     source = _source(s.cfg)
-    params = [(field(b["block"], n), _c(v, single)) for b in dsig["theta"]
+    params = [(field(b["block"], n), _c(v, single)) for b in dsig["theta"] if b["block"] != "ref"
               for n, v in zip(b["names"], th[b["block"]])]
     p_hat0 = sig.x.get(initial_state(s), "p_hat")
     if p_hat0 is not None:
@@ -143,9 +147,16 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
                                            plant_params=plant))
     own = [(n, b.offset + i) for b in sig.x if b.name not in ("q", "qd") for i, n in enumerate(b.names)]
+    table = s.reference is not None
+    nq = len(meta["coordinates"])
+    q0 = [_c(v) for v in initial_state(s)[:nq]] if table else ["0"]
+    if table:
+        tab = th["table"]
+        (tmp / "reference.txt").write_text("".join(f"{float(v)!r}\n" for v in tab))
     (tmp / "example.c").write_text(render(
-        "export/example.c", P=P, M=M, exact=exact, real="float" if single else "double", nl=len(meta["links"]), nq=len(meta["coordinates"]),
-        nx=sig.x.size, own=own, header=["t"] + sig.x.names + sig.u.names))
+        "export/example.c", P=P, M=M, exact=exact, real="float" if single else "double", nl=len(meta["links"]), nq=nq,
+        nx=sig.x.size, own=own, header=["t"] + sig.x.names + sig.u.names, table=table, q0=q0,
+        tsize=meta["reference"]["size"] if table else 0))
     (tmp / "Makefile").write_text(render("export/Makefile", P=P))
     (tmp / "stack.awk").write_text(render("export/stack.awk"))
     (tmp / "CMakeLists.txt").write_text(render("export/CMakeLists.txt", P=P))

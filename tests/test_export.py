@@ -322,3 +322,53 @@ def test_an_export_never_deletes_what_it_did_not_write(tmp_path):
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "not an export" in r.stderr
     assert sorted(p.name for p in user.iterdir()) == ["notes.txt"]
+
+
+def _waypoint_path():
+    from runtime.trajectory import Trajectory
+    W = np.cumsum(np.random.default_rng(0).uniform(-0.3, 0.3, (5, 2)), axis=0)
+    return Trajectory.through(W, {"velocity": [1.0, 1.0], "acceleration": [4.0, 4.0], "jerk": [40.0, 40.0]},
+                              joints=["q_s", "q_e"])
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_an_export_with_a_reference_takes_the_path_from_its_caller_and_runs_the_deployed_run(tmp_path, algorithm):
+    """The step takes ref from the caller; the example reads the path's table from
+    reference.txt with the exported evaluator: the deployed run with the same reference."""
+    tr = _waypoint_path()
+    d = export("flexible_tr", algorithm, True, out=tmp_path / "c", reference=tr)
+    header = (d / "controller.h").read_text()
+    assert "const double ref[FLEXIBLE_TR_" in header and "_reference(const double table[" in header
+    assert len((d / "reference.txt").read_text().split()) == tr.table().size
+    subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./example", "2.0", "1e-3"], cwd=d, check=True, capture_output=True, text=True)
+    (tmp_path / "out.csv").write_text(out.stdout)
+    _, a = _csv(tmp_path / "out.csv")
+    r = runtime.simulate("flexible_tr", algorithm, True, T=2.0, h=1e-3, mode="deployed", reference=tr,
+                         remedies=True)
+    ref = np.column_stack([r.t, r.x, r.u])
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)
+    assert (np.abs(a - ref) / scale).max() <= 1e-12
+    # a table file that is not one is refused with a message
+    (tmp_path / "bad.txt").write_text("1\n2\n3\n")
+    bad = subprocess.run(["./example", "1", "1e-3", str(tmp_path / "bad.txt")], cwd=d, capture_output=True, text=True)
+    assert bad.returncode == 1 and "a reference table has" in bad.stderr
+    tab = tr.table()
+    tab[0] = 0.5                                         # not a whole number of segments
+    (tmp_path / "half.txt").write_text("".join(f"{float(v)!r}\n" for v in tab))
+    bad = subprocess.run(["./example", "1", "1e-3", str(tmp_path / "half.txt")], cwd=d, capture_output=True, text=True)
+    assert bad.returncode == 1 and "is not a reference table" in bad.stderr
+
+
+def test_the_single_precision_export_with_a_reference_compiles_strictly_and_tracks(tmp_path):
+    tr = _waypoint_path()
+    d = export("flexible_tr", "exact", True, out=tmp_path / "s", reference=tr, precision="single")
+    subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./example", "2.0", "1e-3"], cwd=d, check=True, capture_output=True, text=True)
+    (tmp_path / "out.csv").write_text(out.stdout)
+    _, a = _csv(tmp_path / "out.csv")
+    r = runtime.simulate("flexible_tr", "exact", True, T=2.0, h=1e-3, mode="deployed", reference=tr,
+                         remedies=True)
+    e_single = np.abs(a[:, 1:3] - r.q_d).max()
+    e_double = np.abs(r.x[:, :2] - r.q_d).max()
+    assert e_single < 2 * e_double + 1e-4, (e_single, e_double)

@@ -1,6 +1,8 @@
-/* ./example T h: the closed loop of the exported controller {{ P }} against the exported plant,
-   from rest at q = 0, for T seconds with sample period h; CSV on stdout: a header, then one
-   row per sample t_n = n h, n = 0..N: t, the state in the runtime's layout, the input u.
+/* ./example T h{% if table %} [TABLE]{% endif %}: the closed loop of the exported controller {{ P }} against the exported plant,
+   from rest at {% if table %}the path's first pose{% else %}q = 0{% endif %}, for T seconds with sample period h; CSV on stdout: a header, then one
+   row per sample t_n = n h, n = 0..N: t, the state in the runtime's layout, the input u.{% if table %}
+   The desired path is read from TABLE (default reference.txt: the {{ M }}_TABLE_SIZE numbers of
+   the reference table, one per line, as actcrc export writes them) into static storage.{% endif %}
    ./example --bench [N]: the same loop, N samples (default 100000, at most 1000000) at h = 1 ms,
    timing each call of step; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
    The controller computes in float, the plant in double: the example converts at the interface.{% endif %} */
@@ -19,6 +21,33 @@ static int number(const char* s, double* v) {
   return end != s && *end == '\0' && isfinite(*v) && *v > 0.0;
 }
 
+{% if table %}
+static {{ real }} table[{{ M }}_TABLE_SIZE];      /* the reference table, static: no heap */
+
+/* Read the table from ``path``; 0, or 1 after a message. */
+static int read_table(const char* path) {
+  FILE* f = fopen(path, "r");
+  int i, rc;
+  if (!f) {
+    fprintf(stderr, "error: cannot open the reference table %s\n", path);
+    return 1;
+  }
+  for (i = 0; i < {{ M }}_TABLE_SIZE; ++i) {
+    double v;
+    if (fscanf(f, "%lf", &v) != 1) {
+      fprintf(stderr, "error: %s: %d numbers, a reference table has {{ tsize }}\n", path, i);
+      fclose(f);
+      return 1;
+    }
+    table[i] = ({{ real }})v;
+  }
+  fclose(f);
+  rc = {{ P }}_reference_check(table);
+  if (rc) fprintf(stderr, "error: %s is not a reference table: %s\n", path, {{ P }}_status_message(rc));
+  return rc != 0;
+}
+
+{% endif %}
 static double now_ns(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -36,7 +65,13 @@ static int closed_loop(double h, long long N, double* times) {
   {{ P }}_params p;
   {{ P }}_plant_params pp;
   {{ P }}_state s;
-  double q[{{ M }}_NQ] = {0}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
+  double q[{{ M }}_NQ] = {{ "{" }}{{ q0 | join(", ") }}{{ "}" }}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
+{% if table %}
+  {{ real }} ref[{{ M }}_NREF];
+{% if real == "float" %}
+  double refd[{{ M }}_NREF];
+{% endif %}
+{% endif %}
 {% if real == "float" %}
   float qc[{{ M }}_NQ], qdc[{{ M }}_NQ], uc[{{ M }}_NU]{% if exact %}, qdd_lc[{{ nl }}], q3_lc[{{ nl }}]{% endif %};
 {% endif %}
@@ -46,9 +81,17 @@ static int closed_loop(double h, long long N, double* times) {
   {{ P }}_plant_default_params(&pp);
 {% if real == "float" %}
   for (i = 0; i < {{ M }}_NQ; ++i) { qc[i] = (float)q[i]; qdc[i] = (float)qd[i]; }
-  rc = {{ P }}_init(&p, &s, (float)h, 0.0f, qc, qdc);
+{% if table %}
+  rc = {{ P }}_reference(table, 0.0f, ref);
+  if (!rc)
+{% endif %}
+  rc = {{ P }}_init(&p, &s, (float)h, 0.0f, qc, qdc{{ ", ref" if table }});
 {% else %}
-  rc = {{ P }}_init(&p, &s, h, 0.0, q, qd);
+{% if table %}
+  rc = {{ P }}_reference(table, 0.0, ref);
+  if (!rc)
+{% endif %}
+  rc = {{ P }}_init(&p, &s, h, 0.0, q, qd{{ ", ref" if table }});
 {% endif %}
   if (rc) {
     fprintf(stderr, "error: init: %s\n", {{ P }}_status_message(rc));
@@ -61,8 +104,18 @@ static int closed_loop(double h, long long N, double* times) {
 {% for n, off in own %}
     row[{{ off }}] = s.{{ n }};
 {% endfor %}
+{% if table %}
+    rc = {{ P }}_reference(table, {{ "(float)" if real == "float" }}t, ref);
+    if (rc) {
+      fprintf(stderr, "error: reference at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
+      return 1;
+    }
+{% if real == "float" %}
+    for (i = 0; i < {{ M }}_NREF; ++i) refd[i] = (double)ref[i];
+{% endif %}
+{% endif %}
 {% if exact %}
-    rc = {{ P }}_plant_sense(&pp, &p, &s, t, q, qd, qdd_l, q3_l);
+    rc = {{ P }}_plant_sense(&pp, &p, &s, t, q, qd{{ (", refd" if real == "float" else ", ref") if table }}, qdd_l, q3_l);
     if (rc) {
       fprintf(stderr, "error: sensor at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
       return 1;
@@ -76,12 +129,12 @@ static int closed_loop(double h, long long N, double* times) {
     for (i = 0; i < {{ nl }}; ++i) { qdd_lc[i] = (float)qdd_l[i]; q3_lc[i] = (float)q3_l[i]; }
 {% endif %}
     t0 = times ? now_ns() : 0.0;
-    rc = {{ P }}_step(&p, &s, (float)t, qc, qdc{{ ", qdd_lc, q3_lc" if exact else "" }}, uc);
+    rc = {{ P }}_step(&p, &s, (float)t, qc, qdc{{ ", ref" if table }}{{ ", qdd_lc, q3_lc" if exact else "" }}, uc);
     if (times) times[n] = now_ns() - t0;
     for (i = 0; i < {{ M }}_NU; ++i) u[i] = (double)uc[i];
 {% else %}
     t0 = times ? now_ns() : 0.0;
-    rc = {{ P }}_step(&p, &s, t, q, qd{{ ", qdd_l, q3_l" if exact else "" }}, u);
+    rc = {{ P }}_step(&p, &s, t, q, qd{{ ", ref" if table }}{{ ", qdd_l, q3_l" if exact else "" }}, u);
     if (times) times[n] = now_ns() - t0;
 {% endif %}
     if (rc) {
@@ -129,10 +182,13 @@ int main(int argc, char** argv) {
       fprintf(stderr, "usage: %s --bench [N]   (N samples, a whole number up to %lld)\n", argv[0], BENCH_MAX);
       return 2;
     }
+{% if table %}
+    if (read_table("reference.txt")) return 1;
+{% endif %}
     return bench((long long)n_bench);
   }
-  if (argc != 3 || !number(argv[1], &T) || !number(argv[2], &h)) {
-    fprintf(stderr, "usage: %s T h   (run length and sample period [s], positive numbers)\n"
+  if ({% if table %}(argc != 3 && argc != 4){% else %}argc != 3{% endif %} || !number(argv[1], &T) || !number(argv[2], &h)) {
+    fprintf(stderr, "usage: %s T h{{ " [TABLE]" if table }}   (run length and sample period [s], positive numbers)\n"
                     "       %s --bench [N]\n", argv[0], argv[0]);
     return 2;
   }
@@ -141,5 +197,8 @@ int main(int argc, char** argv) {
     fprintf(stderr, "error: T = %g s is not a whole number (1 to 1e9) of steps h = %g s\n", T, h);
     return 2;
   }
+{% if table %}
+  if (read_table(argc == 4 ? argv[3] : "reference.txt")) return 1;
+{% endif %}
   return closed_loop(h, N, NULL);
 }

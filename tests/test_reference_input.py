@@ -1,0 +1,181 @@
+"""The desired path as data read at run time (issue 25, point 3): a library built with
+``reference="table"`` runs any path given as a table without rebuilding, in every mode, the
+same run as the path compiled in; its C evaluator equals numpy's; a run with a reference
+starts at the path's first pose at rest and holds its last pose after the end."""
+import ctypes
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from codegen.derive.reference import CAP
+from codegen.plant.config import ConfigError
+from runtime.library import get_library
+from runtime.results import load_run
+from runtime.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parent.parent
+POLY = str(ROOT / "tests" / "data" / "poly_tr.toml")     # flexible_tr with a polynomial path
+RR = "rr_elastic"
+
+
+def _poly_table() -> Trajectory:
+    """poly_tr's desired path (a = 1) as a one-segment table on [0, 3] s."""
+    c = np.zeros((1, 10, 2))
+    c[0, 0, 0], c[0, 3, 0], c[0, 5, 0] = 0.3, 0.05, -0.01
+    c[0, 2, 1], c[0, 4, 1], c[0, 9, 1] = 0.2, -0.03, 0.0004
+    return Trajectory([0.0, 3.0], c, ["q_s", "q_e"])
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(a).max()
+
+
+CASES = [("sampled", "exact"), ("sampled", "approximated"), ("continuous", "exact"),
+         ("variable", "exact"), ("deployed", "exact"), ("deployed", "approximated")]
+
+
+@pytest.mark.parametrize("mode, algorithm", CASES)
+def test_the_same_polynomial_as_an_expression_and_as_a_table_gives_the_same_run(mode, algorithm):
+    kw = dict(T=2.0, h=1e-3, mode=mode)
+    a = runtime.simulate(POLY, algorithm, True, **kw)
+    b = runtime.simulate(POLY, algorithm, True, reference=_poly_table(), q0=a.x[0][:3], **kw)
+    assert a.x.shape == b.x.shape
+    assert _rel(a.x, b.x) <= 1e-12 and _rel(a.u, b.u) <= 1e-12
+    np.testing.assert_allclose(b.q_d, a.q_d, rtol=0, atol=1e-13)
+
+
+def test_the_variable_step_approximated_run_differs_less_than_its_own_round_off_response():
+    """The two-point differences divide round-off by the stage's time step: the same run
+    from a motor position 1e-15 rad off moves more (measured 1.3e-10) than the table run
+    does (measured 2.9e-11, 2.3e-12 relative)."""
+    kw = dict(T=2.0, h=1e-3, mode="variable")
+    a = runtime.simulate(POLY, "approximated", True, **kw)
+    b = runtime.simulate(POLY, "approximated", True, reference=_poly_table(), q0=a.x[0][:3], **kw)
+    q0 = a.x[0][:3].copy()
+    q0[2] += 1e-15
+    c = runtime.simulate(POLY, "approximated", True, q0=q0, **kw)
+    assert np.abs(a.x - b.x).max() < np.abs(a.x - c.x).max()
+    assert _rel(a.x, b.x) <= 1e-11
+
+
+def _waypoint_path(seed=0, points=5):
+    rng = np.random.default_rng(seed)
+    W = np.cumsum(rng.uniform(-0.3, 0.3, (points, 2)), axis=0)
+    return Trajectory.through(W, {"velocity": [1.0, 1.0], "acceleration": [4.0, 4.0], "jerk": [40.0, 40.0]},
+                              joints=["q_s", "q_e"])
+
+
+def test_the_compiled_and_the_c_evaluators_equal_numpy():
+    tr = _waypoint_path()
+    lib, _ = get_library(POLY, reference="table")
+    tab = tr.table()
+    t = np.concatenate([np.linspace(-0.5, tr.knots[-1] + 0.5, 3001), tr.knots])
+    want = tr.evaluate(t)                                        # (n, 5, J)
+    scale = np.abs(want).max(axis=(0, 2))                         # per derivative
+    des = lib.mapped("desired", t.size)(t.reshape(1, -1), [0.0] * 7, tab)
+    for k in range(3):
+        assert np.abs(np.array(des[k]).T - want[:, k]).max() <= 1e-15 * scale[k]
+    so = ctypes.CDLL(str(lib.dir / lib.meta["library"]))
+    ev = so.poly_tr_exact_adaptive_reference
+    ev.restype, ev.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+    tab_c = np.ascontiguousarray(tab)
+    out = np.zeros(10)
+    for n, tt in enumerate(t):
+        assert ev(tab_c.ctypes.data, tt, out.ctypes.data) == 0
+        got = out.reshape(5, 2)
+        assert np.all(np.abs(got - want[n]) <= 1e-15 * scale[:, None]), (tt, got - want[n])
+
+
+def _listing(folder: Path) -> dict:
+    return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+
+
+def test_a_new_path_on_a_built_library_builds_nothing_and_is_followed():
+    runtime.simulate(POLY, "exact", True, T=0.5, h=1e-3, reference=_waypoint_path(0))
+    gen = ROOT / "generated"
+    before = _listing(gen)
+    tr = _waypoint_path(1)
+    r = runtime.simulate(POLY, "exact", True, T=round(tr.duration, 3), h=1e-3, reference=tr)
+    assert _listing(gen) == before                      # no library written, none touched
+    np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-13)
+    assert np.abs(r.x[-1, :2] - r.q_d[-1]).max() < 2e-3    # and tracked
+
+
+def test_a_run_with_a_reference_starts_at_the_paths_first_pose_at_rest_with_the_springs_holding_the_links():
+    W = np.array([[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]])
+    tr = Trajectory.rest_to_rest(W, {"velocity": [1.5, 1.5], "acceleration": [6.0, 6.0], "jerk": [60.0, 60.0]})
+    r = runtime.simulate(RR, "exact", False, T=0.2, h=1e-3, reference=tr)
+    meta = r.meta
+    coords = meta["coordinates"]
+    q0 = r.x[0, :len(coords)]
+    np.testing.assert_allclose([q0[coords.index(c)] for c in meta["links"]], W[0], rtol=0, atol=1e-15)
+    assert np.all(r.x[0, len(coords):2 * len(coords)] == 0.0)
+    lib, _ = get_library(RR)
+    _, _, g, K = (np.array(a) for a in lib.function("model")(q0, np.zeros(len(coords)), [r.params[p] for p in meta["parameters"]]))
+    rows = [coords.index(c) for c in meta["links"]]
+    assert np.abs((K @ q0 + g.ravel())[rows]).max() <= 1e-10 * np.abs(g).max()     # springs hold gravity
+    assert np.abs(q0[[coords.index(m) for _, m in meta["transmissions"]]] - W[0]).max() > 1e-4   # not at the links
+    # at rest on the path with the springs pre-loaded the (exact-parameter) controller follows it:
+    # measured 3.2e-5 rad over 0.2 s, against 6.6e-3 from the motors at the links
+    e = np.abs(r.x[:, rows] - tr.evaluate(r.t)[:, 0]).max()
+    unloaded = runtime.simulate(RR, "exact", False, T=0.2, h=1e-3, reference=tr, q0=list(W[0]) * 2)
+    e_unloaded = np.abs(unloaded.x[:, rows] - tr.evaluate(r.t)[:, 0]).max()
+    assert e < 1e-4 and e_unloaded > 50 * e, (e, e_unloaded)
+
+
+def test_after_the_path_ends_the_run_holds_its_last_pose_at_rest():
+    tr = _waypoint_path(2, points=3)
+    T = round(tr.duration + 1.0, 3)
+    r = runtime.simulate(POLY, "exact", True, T=T, h=1e-3, reference=tr)
+    after = r.t > tr.knots[-1]
+    np.testing.assert_allclose(r.q_d[after], np.tile(tr.evaluate(tr.knots[-1])[0], (after.sum(), 1)),
+                               rtol=0, atol=0)
+    assert np.all(r.qd_d[after] == 0.0)
+
+
+@pytest.mark.parametrize("reference, kw, match", [
+    (Trajectory([0.0, 1.0], np.zeros((1, 10, 3))), {}, "3 joints"),
+    (Trajectory([0.0, 1.0], np.zeros((1, 10, 2)), ["a", "b"]), {}, "not the plant's links"),
+    (Trajectory(np.arange(CAP + 2.0), np.zeros((CAP + 1, 10, 2))), {}, f"more than the {CAP}"),
+    (Trajectory([0.0, 1.0], np.zeros((1, 12, 2)) + 1e-3), {}, "degree 11"),
+    (_poly_table(), {"trajectory": {"a": 2.0}}, "expression path"),
+    (42, {}, "runtime.Trajectory or the path"),
+    ("no/such/file.npz", {}, "no trajectory file"),
+])
+def test_a_reference_the_plant_cannot_take_gets_one_clear_line(reference, kw, match):
+    with pytest.raises(ConfigError, match=match):
+        runtime.simulate(POLY, "exact", True, T=0.1, reference=reference, **kw)
+
+
+def test_a_reference_beyond_the_plant_files_limits_is_refused_before_the_run(tmp_path):
+    text = Path(POLY).read_text() + "\n[limits]\nvelocity = { q_s = 0.2, q_e = 5.0 }\n"
+    (tmp_path / "poly_lim.toml").write_text(text)
+    with pytest.raises(ConfigError, match=r"joint q_s velocity .* exceeds its limit 0.2"):
+        runtime.simulate(str(tmp_path / "poly_lim.toml"), "exact", True, T=0.1, reference=_waypoint_path())
+
+
+def test_simulate_takes_waypoints_on_the_command_line(tmp_path):
+    rr = tmp_path / "rr_lim.toml"
+    rr.write_text((ROOT / "configs" / "plants" / "rr_elastic.toml").read_text() + """
+[limits]
+velocity = { q_e1 = 1.5, q_e2 = 1.5 }
+acceleration = { q_e1 = 6.0, q_e2 = 6.0 }
+jerk = { q_e1 = 60.0, q_e2 = 60.0 }
+""")
+    (tmp_path / "w.csv").write_text("q_e1,q_e2\n0.3,-0.4\n0.9,0.2\n0.1,0.5\n")
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    p = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-m", "actcrc", "simulate", str(rr),
+                        "--algorithm", "exact", "--waypoints", str(tmp_path / "w.csv"), "--method", "rest",
+                        "--no-plot", "--out", str(tmp_path / "out")], cwd=ROOT, env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    files = sorted(f.name for f in (tmp_path / "out").iterdir())
+    assert "rr_lim_exact_adaptive_sampled.npz" in files, files
+    r = load_run(tmp_path / "out" / "rr_lim_exact_adaptive_sampled.npz")
+    tr = Trajectory.rest_to_rest(np.array([[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]]), runtime.limits(str(rr)))
+    assert abs(r.T - (tr.duration + 1.0)) < 1e-3 + 1e-9       # the path and a second at rest
+    np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-12)
