@@ -182,21 +182,16 @@ def cmd_export(args):
 def _path_from(plant, file, method, tolerance=1e-3, config_dir=None):
     """(trajectory, limits) from a waypoint (or, ``method="samples"``, a sample) CSV within
     the plant file's [limits]."""
-    from runtime.trajectory import Trajectory, plant_limits
+    from runtime.trajectory import Trajectory, from_waypoints, plant_limits, read_csv
     lim = plant_limits(plant, config_dir)
+    if method != "samples":
+        return from_waypoints(plant, file, method, config_dir), lim
     joints = lim["joints"]
-    rows = _read_csv(file, ["t"] + joints if method == "samples" else joints)
-    if method == "samples":
-        tr = Trajectory.from_samples(rows[:, 0], rows[:, 1:], tolerance, joints=joints, limits=lim)
-        print(f"# fitted {rows.shape[0]} samples: largest deviation {tr.deviation:.3g} (tolerance "
-              f"{tolerance:g})")
-        return tr, lim
-    missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
-    if missing:
-        raise ToolchainError(f"{plant}: its [limits] give no {', '.join(missing)} for every "
-                             f"link; a path from waypoints needs them (add them to the plant file)")
-    make = Trajectory.through if method == "through" else Trajectory.rest_to_rest
-    return make(rows, lim, joints=joints), lim
+    rows = read_csv(file, ["t"] + joints)
+    tr = Trajectory.from_samples(rows[:, 0], rows[:, 1:], tolerance, joints=joints, limits=lim)
+    print(f"# fitted {rows.shape[0]} samples: largest deviation {tr.deviation:.3g} (tolerance "
+          f"{tolerance:g})")
+    return tr, lim
 
 
 def _reference_arg(args):
@@ -231,22 +226,6 @@ def cmd_trajectory(args):
     if args.plot:
         from runtime.plot import trajectory_figure
         print(f"wrote {trajectory_figure(tr, lim, args.plot, f'{args.plant} {args.method}')}")
-
-
-def _read_csv(path, columns):
-    """The rows of a CSV of numbers whose header names ``columns``, in that order."""
-    import numpy as np
-    try:
-        with open(path) as fh:
-            header = [c.strip() for c in fh.readline().strip().split(",")]
-            rows = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except OSError as e:
-        raise ToolchainError(f"{path}: cannot read: {e.strerror}") from None
-    except ValueError as e:
-        raise ToolchainError(f"{path}: not a CSV of numbers after its header ({e})") from None
-    if header != columns:
-        raise ToolchainError(f"{path}: the header must name the columns {columns}, got {header}")
-    return rows
 
 
 def cmd_show(args):

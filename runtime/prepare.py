@@ -72,6 +72,10 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     from codegen.plant import config as cfgmod
     spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
     cfg = cfgmod.load(spec.plant, spec.config_dir)
+    if spec.reference is None and cfg.waypoints is not None and not spec.trajectory:
+        from dataclasses import replace              # the plant file's [trajectory] waypoints
+        from .trajectory import from_waypoints
+        spec = replace(spec, reference=from_waypoints(cfg, cfg.waypoints, cfg.waypoint_method))
     precheck(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
                       measurement=spec.measurement, remedies=spec.guarded,

@@ -498,7 +498,7 @@ def plant_limits(plant, config_dir=None) -> dict:
     velocity limits where the file gives none), as the mapping the constructors take: each
     kind given for every link, in the order of the links; ``"joints"``: the links."""
     from codegen.plant import config
-    cfg = config.load(plant, config_dir)
+    cfg = plant if isinstance(plant, config.PlantConfig) else config.load(plant, config_dir)
     links = cfg.links
     out = {"joints": links}
     if links and all(c in cfg.limits for c in links):
@@ -507,3 +507,36 @@ def plant_limits(plant, config_dir=None) -> dict:
         if all(c in per_link for c in links):
             out[kind] = [per_link[c] for c in links]
     return out
+
+
+def read_csv(path, columns) -> np.ndarray:
+    """The rows of a CSV of numbers whose header names ``columns``, in that order."""
+    try:
+        with open(path) as fh:
+            header = [c.strip() for c in fh.readline().strip().split(",")]
+            rows = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
+    except ValueError as e:
+        raise ConfigError(f"{path}: not a CSV of numbers after its header ({e})") from None
+    if header != list(columns):
+        raise ConfigError(f"{path}: the header must name the columns {list(columns)}, got {header}")
+    return rows
+
+
+def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Trajectory:
+    """The path through ``rows`` (points, links), or a CSV of them naming the links, within
+    the plant file's [limits] (velocity, acceleration, jerk needed): ``method`` "through"
+    (:meth:`Trajectory.through`) or "rest" (:meth:`Trajectory.rest_to_rest`)."""
+    lim = plant_limits(plant, config_dir)
+    if isinstance(rows, (str, Path)):
+        rows = read_csv(rows, lim["joints"])
+    missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
+    if missing:
+        where = getattr(plant, "where", plant)
+        raise ConfigError(f"{where}: its [limits] give no {', '.join(missing)} for every link; a path "
+                          "from waypoints needs them (add them to the plant file)")
+    if method not in ("through", "rest"):
+        raise ConfigError(f"waypoint method must be 'through' or 'rest', got {method!r}")
+    make = Trajectory.through if method == "through" else Trajectory.rest_to_rest
+    return make(rows, lim, joints=lim["joints"])

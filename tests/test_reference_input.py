@@ -179,3 +179,46 @@ jerk = { q_e1 = 60.0, q_e2 = 60.0 }
     tr = Trajectory.rest_to_rest(np.array([[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]]), runtime.limits(str(rr)))
     assert abs(r.T - (tr.duration + 1.0)) < 1e-3 + 1e-9       # the path and a second at rest
     np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-12)
+
+
+RR_LIMITS = """
+[limits]
+velocity = { q_e1 = 1.5, q_e2 = 1.5 }
+acceleration = { q_e1 = 6.0, q_e2 = 6.0 }
+jerk = { q_e1 = 60.0, q_e2 = 60.0 }
+"""
+
+
+def _rr_with(tmp_path, trajectory: str) -> Path:
+    text = (ROOT / "configs" / "plants" / "rr_elastic.toml").read_text()
+    text = text.replace("[trajectory]\n", "[trajectory]\n" + trajectory + "\n", 1)
+    f = tmp_path / "rr_wp.toml"
+    f.write_text(text + RR_LIMITS)
+    return f
+
+
+@pytest.mark.parametrize("form", ["inline", "file"])
+def test_waypoints_in_the_plant_file_make_its_runs_follow_them(tmp_path, form):
+    W = [[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]]
+    if form == "file":
+        (tmp_path / "pick.csv").write_text("q_e1,q_e2\n" + "".join(f"{a},{b}\n" for a, b in W))
+        f = _rr_with(tmp_path, 'waypoints = "pick.csv"\nmethod = "rest"')
+    else:
+        f = _rr_with(tmp_path, f'waypoints = {W}\nmethod = "rest"')
+    r = runtime.simulate(str(f), "exact", True, T=1.0, h=1e-3)
+    tr = Trajectory.rest_to_rest(np.array(W), runtime.limits(str(f)))
+    np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-12)
+    assert "-table-" in Path(r.lib_dir).name and r.meta["reference"]["kind"] == "table"
+
+
+@pytest.mark.parametrize("trajectory, match", [
+    ('waypoints = [[0.3, -0.4]]', "at least 2 rows of 2 numbers"),
+    ('waypoints = [[0.3, -0.4], [0.1]]', "at least 2 rows of 2 numbers"),
+    ('waypoints = "missing.csv"', "no file"),
+    ('waypoints = [[0.3, -0.4], [0.9, 0.2]]\nmethod = "spline"', "method: one of"),
+    ('waypoints = [[0.3, -0.4], [0.9, "x"]]', "expected a number"),
+])
+def test_bad_waypoints_in_a_plant_file_get_one_clear_line(tmp_path, trajectory, match):
+    f = _rr_with(tmp_path, trajectory)
+    with pytest.raises(ConfigError, match=match):
+        runtime.simulate(str(f), "exact", True, T=0.1)

@@ -15,6 +15,7 @@ import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 from codegen.plant.values import check_keys, is_real, number, suggest, vector  # noqa: F401 (re-exported: callers import them from here)
 from codegen.errors import ConfigError
@@ -78,6 +79,8 @@ class PlantConfig:
     limits: dict = field(default_factory=dict)            # link -> (lower, upper) position [rad or m]
     rate_limits: dict = field(default_factory=dict)       # velocity, ... snap -> {link: largest |q^(k)|}
     q0: dict = field(default_factory=dict)                # [simulation] q0: coordinate -> start [rad or m]
+    waypoints: Any = None      # [trajectory] waypoints: rows (one value per link), a CSV path, or None
+    waypoint_method: str = "through"                      # [trajectory] method: "through" or "rest"
 
     @property
     def where(self) -> str:
@@ -194,7 +197,8 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     validate_parameters(tables.get("parameters", {}), params, f"{where} [parameters]",
                         signed=model.get("signed", []))
     tpars = model.get("trajectory", {}).get("parameters", [])
-    tr = tables.get("trajectory", {})
+    tr = dict(tables.get("trajectory", {}))
+    waypoints, method = _waypoint_keys(tr, model, where, path)
     if tr and not tpars:
         raise ConfigError(f"{where} [trajectory]: values are given, but [model.trajectory] declares "
                           "no trajectory parameters (is the desired trajectory missing?)")
@@ -227,7 +231,33 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     return PlantConfig(name=name, path=str(path) if path else None, kind=kind, model=model,
                        parameters=dict(tables.get("parameters", {})), trajectory=dict(tr),
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
-                       simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0)
+                       simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0,
+                       waypoints=waypoints, waypoint_method=method)
+
+
+WAYPOINT_METHODS = ("through", "rest")
+
+
+def _waypoint_keys(tr: dict, model: dict, where: str, path):
+    """Pop ``waypoints`` and ``method`` from the [trajectory] table: (rows or a CSV path
+    (relative to the plant file), method); the desired path as data, read at run time."""
+    w, method = tr.pop("waypoints", None), tr.pop("method", "through")
+    if method not in WAYPOINT_METHODS:
+        raise ConfigError(f"{where} [trajectory] method: one of {list(WAYPOINT_METHODS)}, got {method!r}")
+    if w is None:
+        return None, method
+    if isinstance(w, str):
+        p = Path(w)
+        if not p.is_absolute() and path:
+            p = Path(path).parent / p
+        if not p.is_file():
+            raise ConfigError(f"{where} [trajectory] waypoints: no file {str(p)!r}")
+        return str(p), method
+    links = _links(model)
+    if not isinstance(w, list) or len(w) < 2 or not all(isinstance(r, list) and len(r) == len(links) for r in w):
+        raise ConfigError(f"{where} [trajectory] waypoints: a CSV file or a list of at least 2 rows of "
+                          f"{len(links)} numbers (one per link {links})")
+    return [[number(v, f"{where} [trajectory] waypoints") for v in r] for r in w], method
 
 
 def _saturation(table, model: dict, where: str, sp=None) -> dict:
