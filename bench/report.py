@@ -213,6 +213,28 @@ def _md_scaling(res) -> list:
     return L
 
 
+def _md_references(res) -> list:
+    rf = res.get("references")
+    if not rf:
+        return []
+    return ["", "## The desired path as data (elastic Panda, pick-and-place waypoints, issue 25)", "",
+            "| quantity | measured | target | met |", "|---|---|---|---|",
+            f"| C evaluator of the table, 7 joints x 5 derivatives [ns / sample] | {rf['evaluator_ns']:.0f} | "
+            f"<= 100 | {_yes(rf['evaluator_ns'] <= 100)} |",
+            f"| {rf['T']:g} s run, compiled loop: table / expression | {rf['loop_table_over_expression']:.3f} "
+            f"({rf['table_loop_s']:.3f} s / {rf['expression_loop_s']:.3f} s) | <= 1.05 | "
+            f"{_yes(rf['loop_table_over_expression'] <= 1.05)} |",
+            f"| the same, whole `simulate` call: table / expression | {rf['table_over_expression']:.3f} "
+            f"({rf['table_run_s']:.3f} s / {rf['expression_run_s']:.3f} s) | | |",
+            f"| a new waypoint file to the prepared run (library cached) [s] | {rf['waypoints_to_prepared_s']:.3f} "
+            f"| < 1 | {_yes(rf['waypoints_to_prepared_s'] < 1)} |",
+            f"| ... to the first run done ({rf['first_run_T']:g} s simulated) [s] | "
+            f"{rf['waypoints_to_first_run_done_s']:.3f} | | |",
+            "", f"The path: {rf['segments']} degree-9 segments through 4 waypoints, {rf['duration_s']:.3f} s; "
+            "the expression run follows the plant file's own path. A new path on the table library "
+            "builds nothing (before it: a rebuild of the Panda's library, see Generation)."]
+
+
 def markdown(res) -> str:
     L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
          "invocation of `make bench`; medians after a warm-up (controller timings: medians of "
@@ -233,6 +255,7 @@ def markdown(res) -> str:
     L += _md_targets(res)
     L += _md_modes(res)
     L += _md_figure(res)
+    L += _md_references(res)
     L += _md_sweeps(res)
     L += _md_naive(res)
     L += _md_generation(res)

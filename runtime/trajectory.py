@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.derive.reference import CAP, DEGREE_1, table_size
+from codegen.derive.reference import CAP, DEGREE_1, table_size, taylor_shift
 from codegen.plant.config import ConfigError
 
 DERIVATIVES = ("position", "velocity", "acceleration", "jerk", "snap")
@@ -92,13 +92,11 @@ class Trajectory:
         s = np.clip(np.searchsorted(self.knots, t, side="right") - 1, 0, self.knots.size - 2)
         tau = np.clip(t, self.knots[0], self.knots[-1]) - self.knots[s]
         c = self.coeffs[s]                                  # (n, D + 1, J)
-        D = self.degree
+        # the k-th derivative / k! is coefficient k of the polynomial shifted to tau (the same
+        # steps as the compiled and the exported evaluators)
+        der = taylor_shift([c[:, m] for m in range(c.shape[1])], tau[:, None])
         for k in range(5):
-            # d^k/dt^k sum_m c_m tau^m = sum_{m >= k} c_m m! / (m - k)! tau^(m - k), by Horner
-            acc = np.zeros((t.size, c.shape[2]))
-            for m in range(D, k - 1, -1):
-                acc = acc * tau[:, None] + c[:, m] * (factorial(m) / factorial(m - k))
-            out[:, k] = acc
+            out[:, k] = der[k]
         outside = (t < self.knots[0]) | (t > self.knots[-1])
         out[outside, 1:] = 0.0
         return out[0] if scalar else out
@@ -247,7 +245,7 @@ def table_of(tr, cap: int = CAP) -> np.ndarray:
     out[:3] = S, tr.knots[0], tr.knots[-1]
     out[3:3 + S + 1] = tr.knots
     out[3 + S + 1:3 + cap + 1] = tr.knots[-1] + np.arange(1, cap - S + 1)
-    c = np.transpose(tr.coeffs[:, :DEGREE_1], (0, 2, 1))          # (S, J, 10)
+    c = tr.coeffs[:, :DEGREE_1]                                   # (S, 10, J): joints innermost
     out[3 + cap + 1:3 + cap + 1 + c.size] = c.ravel()
     return out
 

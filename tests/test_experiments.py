@@ -28,7 +28,7 @@ def test_catalog_is_valid_and_complete():
     ids = [e.id for e in load_catalog()]
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
-                "extra-sensors", "extra-panda", "extra-grasp"]:
+                "extra-sensors", "extra-panda", "extra-grasp", "extra-references"]:
         assert eid in ids
 
 
@@ -230,3 +230,16 @@ def test_extra_grasp_both_algorithms_relearn_a_payload_picked_up_during_the_moti
     for alg in ("exact", "approximated"):
         assert v[f"settle_{alg}"] < 2.0 and abs(v[f"m_hat_{alg}"] - 1.0) < 0.01
         assert v[f"peak_after_{alg}"] < 2e-2 and v[f"steady_{alg}"] < 1e-3
+
+
+def test_extra_references_a_snap_continuous_path_keeps_the_torque_rate_where_jerk_jumps_do_not(tmp_path_factory):
+    """Issue 25's study: the same waypoints and Franka's limits; the exact ACTCRC's torque rate
+    on the snap-continuous path is below Franka's 1000 Nm/s, Ruckig's jerk-limited profile and
+    the quintics exceed it even slowed to the same duration (measured below)."""
+    v = outcome("extra-references", tmp_path_factory)
+    ours = v["snap-continuous_exact"]
+    assert ours["peak_du"] < 1000.0                              # measured 114 Nm/s
+    for other in ("ruckig", "ruckig_slowed", "quintic"):
+        assert v[f"{other}_exact"]["peak_du"] > 5 * ours["peak_du"], other
+    for key, m in v.items():                                     # every run tracks
+        assert m["max_e"] < 0.05, key

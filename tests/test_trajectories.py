@@ -58,7 +58,9 @@ def test_every_limit_holds_on_a_fine_grid_and_the_binding_one_is_reached(make):
     assert ratio.max() >= 0.99                        # the time scaling is tight
     # the exact extrema agree with the grid's, and bound them
     exact = tr.peaks()
-    assert np.all(exact + 1e-12 >= peaks) and np.allclose(exact, peaks, rtol=1e-4)
+    # (to round-off relative to each peak: the grid's evaluator and numpy's Polynomial take
+    # different steps, measured 1e-14 apart)
+    assert np.all(exact * (1 + 1e-12) + 1e-12 >= peaks) and np.allclose(exact, peaks, rtol=1e-4)
 
 
 def test_each_rest_to_rest_segment_is_as_short_as_its_binding_limit_allows():

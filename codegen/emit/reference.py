@@ -1,14 +1,12 @@
 """The reference table's evaluator as a CasADi function (codegen.derive.reference): the
 interval by a binary search (``low``), the coefficients by a data-dependent index, the path
-and its derivatives by Horner. Kept a separate function (never inlined) that the controller
+and its derivatives by the table's Taylor shift. Kept a separate function (never inlined) that the controller
 programs call: an SX graph cannot index by a value."""
 from __future__ import annotations
 
-from math import factorial
-
 import casadi as ca
 
-from codegen.derive.reference import CAP, DEGREE_1, ORDERS, table_names, table_size
+from codegen.derive.reference import CAP, DEGREE_1, ORDERS, table_names, table_size, taylor_shift
 
 
 def evaluator(joints: int, cap: int = CAP) -> ca.Function:
@@ -17,21 +15,22 @@ def evaluator(joints: int, cap: int = CAP) -> ca.Function:
     t, tab = ca.MX.sym("t"), ca.MX.sym("table", n)
     segs, t0, t1 = tab[0], tab[1], tab[2]
     tc = ca.fmin(ca.fmax(t, t0), t1)
-    i = ca.fmin(ca.fmax(ca.low(tab[3:3 + cap + 1], tc), 0), segs - 1)
+    i = ca.fmin(ca.fmax(ca.low(tab[3:3 + cap + 1], tc, {"lookup_mode": "binary"}), 0), segs - 1)
     tau = tc - tab.get_nz(False, 3 + i)
     inside = ca.logic_and(t >= t0, t <= t1)
-    out = [[None] * joints for _ in range(ORDERS)]
-    base = 3 + cap + 1
-    for j in range(joints):
-        c = tab.get_nz(False, base + (i * joints + j) * DEGREE_1 + ca.DM(list(range(DEGREE_1))))
-        for k in range(ORDERS):
-            acc = ca.MX(0)
-            for m in range(DEGREE_1 - 1, k - 1, -1):
-                acc = acc * tau + c[m] * float(factorial(m) // factorial(m - k))
-            out[k][j] = acc if k == 0 else ca.if_else(inside, acc, 0)
-    ref = ca.vertcat(*[out[k][j] for k in range(ORDERS) for j in range(joints)])
+    c = tab.get_nz(False, 3 + cap + 1 + i * DEGREE_1 * joints + ca.DM(list(range(DEGREE_1 * joints))))
+    ref = _shift(joints)(tau, c, inside)
     return ca.Function("reference_table", [t, tab], [ref], ["t", "table"], ["ref"],
                        {"never_inline": True})
+
+
+def _shift(joints: int) -> ca.Function:
+    """The Taylor shift of one segment's coefficients (DEGREE_1 * joints, joints innermost) to
+    tau, derivatives 1 to 4 zeroed unless ``inside``: one SX function (straight-line C)."""
+    tau, c, inside = ca.SX.sym("tau"), ca.SX.sym("c", DEGREE_1 * joints), ca.SX.sym("inside")
+    der = taylor_shift([c[m * joints:(m + 1) * joints] for m in range(DEGREE_1)], tau)
+    ref = ca.vertcat(der[0], *[ca.if_else(inside, d, 0) for d in der[1:]])
+    return ca.Function("reference_shift", [tau, c, inside], [ref])
 
 
 def tabled(f: ca.Function, ref_at: int, joints: int, ref_eval: ca.Function) -> ca.Function:

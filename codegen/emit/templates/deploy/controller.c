@@ -206,12 +206,7 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
 }
 {% if table %}
 
-/* m! / (m - k)!: the k-th derivative's factor of power m */
-static const {{ real }} falling[5][10] = {
-{% for row in falling %}
-  { {{ row | join(", ") }} }{{ "" if loop.last else "," }}
-{% endfor %}
-};
+static const {{ real }} factorial[5] = {{ "{" }}{{ falling | join(", ") }}{{ "}" }};
 
 int {{ P }}_reference_check(const {{ real }} table[{{ M }}_TABLE_SIZE]) {
   int i, S;
@@ -226,8 +221,9 @@ int {{ P }}_reference_check(const {{ real }} table[{{ M }}_TABLE_SIZE]) {
 
 int {{ P }}_reference(const {{ real }} table[{{ M }}_TABLE_SIZE], {{ real }} t, {{ real }} ref[{{ M }}_NREF]) {
   const {{ real }}* knots = table + 3;
-  {{ real }} tc, tau;
-  int S, lo, hi, j, k, m, inside;
+  const {{ real }}* c;
+  {{ real }} tc, tau, d[10][{{ M }}_NL];
+  int S, lo, hi, inside;
   if (!finite_bits(t) || !all_finite(table, 3)) return {{ M }}_NON_FINITE_INPUT;
   S = (int)table[0];
   if (!(table[0] == ({{ real }})S) || S < 1 || S > {{ M }}_TABLE_SEGMENTS) return {{ M }}_BAD_PARAMETER;
@@ -240,14 +236,13 @@ int {{ P }}_reference(const {{ real }} table[{{ M }}_TABLE_SIZE], {{ real }} t, 
     if (knots[mid] <= tc) lo = mid; else hi = mid - 1;
   }
   tau = tc - knots[lo];
-  for (j = 0; j < {{ M }}_NL; ++j) {
-    const {{ real }}* c = table + {{ 4 + cap }} + (lo * {{ M }}_NL + j) * 10;
-    for (k = 0; k < 5; ++k) {
-      {{ real }} acc = {{ zero }};
-      for (m = 9; m >= k; --m) acc = acc * tau + c[m] * falling[k][m];
-      ref[k * {{ M }}_NL + j] = (k == 0 || inside) ? acc : {{ zero }};
-    }
-  }
+  c = table + {{ 4 + cap }} + lo * 10 * {{ M }}_NL;
+  /* the Taylor shift to tau, unrolled: d[m] += tau d[m + 1] for m = 8 down to k, then
+     derivative k = k! d[k] (the steps of runtime.Trajectory.evaluate and the library's) */
+{% for line in shift %}
+  {{ line }}
+{% endfor %}
+  (void)factorial;
   return {{ M }}_OK;
 }
 {% endif %}

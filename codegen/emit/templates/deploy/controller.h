@@ -93,8 +93,8 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
 /* The reference: the desired link positions {{ links | join(", ") }} and their derivatives 1 to 4
    at t, derivative-major (ref[k {{ M }}_NL + j]: derivative k of link j), read from a table
    of at most {{ M }}_TABLE_SEGMENTS degree-9 segments: [S, t_0, t_S, knots[0..{{ M }}_TABLE_SEGMENTS]
-   (padded past t_S with t_S + 1, t_S + 2, ...), coefficients (segment s, link j, power m at
-   {{ 4 + cap }} + (s {{ M }}_NL + j) 10 + m)], as runtime.Trajectory.table writes it. Outside
+   (padded past t_S with t_S + 1, t_S + 2, ...), coefficients (segment s, power m, link j at
+   {{ 4 + cap }} + (10 s + m) {{ M }}_NL + j)], as runtime.Trajectory.table writes it. Outside
    [t_0, t_S]: the end pose, at rest. No heap, no state: the table is the caller's. */
 int {{ P }}_reference(const {{ real }} table[{{ M }}_TABLE_SIZE], {{ real }} t, {{ real }} ref[{{ M }}_NREF]);
 
