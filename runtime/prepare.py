@@ -76,6 +76,9 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
         from dataclasses import replace              # the plant file's [trajectory] waypoints
         from .trajectory import from_waypoints
         spec = replace(spec, reference=from_waypoints(cfg, cfg.waypoints, cfg.waypoint_method))
+    if spec.reference is not None:                   # before anything is built
+        from .reference import check_joints
+        check_joints(spec.reference, cfg.name, cfg.links)
     precheck(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
                       measurement=spec.measurement, remedies=spec.guarded,

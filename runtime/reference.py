@@ -13,35 +13,49 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.derive.reference import CAP
 from codegen.plant.config import ConfigError
 
 from .trajectory import Trajectory, check_limits
 
 
 def resolve(reference) -> Trajectory:
-    """A :class:`Trajectory`, or the path of one saved as ``.npz``."""
+    """A :class:`Trajectory`, the path of one saved as ``.npz``, or its plain lists
+    (:meth:`Trajectory.to_dict`)."""
     if isinstance(reference, Trajectory):
         return reference
+    if isinstance(reference, dict):
+        bad = set(reference) - {"knots", "coeffs", "joints", "units"}
+        if bad or not {"knots", "coeffs"} <= set(reference):
+            raise ConfigError(f"reference: a mapping needs 'knots' and 'coeffs' (and optionally 'joints', "
+                              f"'units'), got keys {sorted(reference)}")
+        return Trajectory(**reference)
     if isinstance(reference, (str, Path)):
         p = Path(reference)
         if not p.is_file():
             raise ConfigError(f"reference: no trajectory file {str(p)!r}")
         return Trajectory.load(p)
-    raise ConfigError(f"reference must be a runtime.Trajectory or the path of a .npz trajectory file, "
+    raise ConfigError(f"reference must be a runtime.Trajectory, its to_dict() or the path of a .npz trajectory file, "
                       f"got {type(reference).__name__}")
 
 
-def table_for(traj: Trajectory, meta: dict) -> np.ndarray:
-    """The flat table of ``traj`` for a table library (``meta``): one joint per link, named
-    as the links or by default (q1, q2, ...)."""
-    links = meta["links"]
+def check_joints(traj: Trajectory, plant: str, links, cap: int = CAP) -> np.ndarray:
+    """The flat table of ``traj`` (at most ``cap`` segments) for a plant with these links:
+    one joint per link, named as the links or by default (q1, q2, ...). Checked before any
+    library is loaded or built."""
+    links = list(links)
     if len(traj.joints) != len(links):
         raise ConfigError(f"reference: the trajectory has {len(traj.joints)} joints {traj.joints}, the "
-                          f"plant '{meta['plant']}' {len(links)} links {links}")
+                          f"plant '{plant}' {len(links)} links {links}")
     default = [f"q{j + 1}" for j in range(len(links))]
     if traj.joints != links and traj.joints != default:
         raise ConfigError(f"reference: the trajectory's joints {traj.joints} are not the plant's links {links}")
-    return traj.table(meta["reference"]["segments"])
+    return traj.table(cap)
+
+
+def table_for(traj: Trajectory, meta: dict) -> np.ndarray:
+    """The flat table of ``traj`` for a table library (``meta``)."""
+    return check_joints(traj, meta["plant"], meta["links"], meta["reference"]["segments"])
 
 
 def check_reference(traj: Trajectory, cfg, links, T: float):

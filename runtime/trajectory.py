@@ -128,6 +128,12 @@ class Trajectory:
         return Trajectory(self.knots[0] + s * (self.knots - self.knots[0]),
                           self.coeffs / s ** k[None, :, None], self.joints, self.units)
 
+    def to_dict(self) -> dict:
+        """Plain lists (knots, coeffs, joints, units): what ``Trajectory(**d)`` and a run's
+        ``reference`` take back (JSON-safe)."""
+        return {"knots": self.knots.tolist(), "coeffs": self.coeffs.tolist(), "joints": list(self.joints),
+                "units": list(self.units)}
+
     # -- files --------------------------------------------------------------------------
     def save(self, path) -> Path:
         """Write the table as NPZ (knots [s], coeffs, joints, units, format)."""

@@ -27,7 +27,7 @@ import numpy as np
 
 from codegen.plant.config import ConfigError, check_keys, config_path, is_real
 
-_TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random"}
+_TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random", "waypoints", "method"}
 _MAPPINGS = {"params", "plant_params", "gains", "saturation", "trajectory", "plant_variation",
              "projection"}
 _SCALARS = {"T", "h", "bound", "input_bound", "rtol", "atol", "max_step", "lowpass", "freeze"}
@@ -135,6 +135,10 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         if not isinstance(a, bool):
             raise ConfigError(f"{path}: adaptive must be true or false, got {a!r}")
     base = {k: data[k] for k in ("T", "h", "mode") if k in data}
+    if "waypoints" in data:              # every run follows this path, read at run time (a table)
+        base["reference"] = _waypoint_reference(data, cfg_file, path)
+    elif "method" in data:
+        raise ConfigError(f"{path}: 'method' belongs to 'waypoints', which the file does not give")
     for name, v in data.get("set", {}).items():
         check_variable(name, _where(path, "set"))
         apply_variable(base, name, v)
@@ -180,6 +184,20 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         sweep.runs.append({"algorithm": alg, "adaptive": ad, "vars": vars_, "kw": kw})
     _validate(sweep)
     return sweep
+
+
+def _waypoint_reference(data, cfg_file, path) -> dict:
+    """The sweep file's ``waypoints`` (rows, or a CSV beside the sweep file) and ``method``
+    as the path's table in plain lists (:meth:`runtime.Trajectory.to_dict`; runs travel as JSON)."""
+    from runtime.trajectory import from_waypoints
+    w = data["waypoints"]
+    if isinstance(w, str):
+        w = str(Path(path).parent / w) if not Path(w).is_absolute() else w
+        if not Path(w).is_file():
+            raise ConfigError(f"{path}: waypoints: no file {w!r}")
+    elif not isinstance(w, list):
+        raise ConfigError(f"{path}: waypoints must be rows of numbers or a CSV file, got {w!r}")
+    return from_waypoints(cfg_file, w, data.get("method", "through")).to_dict()
 
 
 def _validate(sweep: Sweep):

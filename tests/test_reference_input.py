@@ -143,7 +143,7 @@ def test_after_the_path_ends_the_run_holds_its_last_pose_at_rest():
     (Trajectory(np.arange(CAP + 2.0), np.zeros((CAP + 1, 10, 2))), {}, f"more than the {CAP}"),
     (Trajectory([0.0, 1.0], np.zeros((1, 12, 2)) + 1e-3), {}, "degree 11"),
     (_poly_table(), {"trajectory": {"a": 2.0}}, "expression path"),
-    (42, {}, "runtime.Trajectory or the path"),
+    (42, {}, "runtime.Trajectory, its to_dict"),
     ("no/such/file.npz", {}, "no trajectory file"),
 ])
 def test_a_reference_the_plant_cannot_take_gets_one_clear_line(reference, kw, match):
@@ -222,3 +222,16 @@ def test_bad_waypoints_in_a_plant_file_get_one_clear_line(tmp_path, trajectory, 
     f = _rr_with(tmp_path, trajectory)
     with pytest.raises(ConfigError, match=match):
         runtime.simulate(str(f), "exact", True, T=0.1)
+
+
+def test_a_reference_the_plant_cannot_take_is_refused_before_any_library_is_built(tmp_path, monkeypatch):
+    import codegen.emit.build as build
+
+    def no_build(*a, **k):
+        raise AssertionError("a library was built for a refused reference")
+    monkeypatch.setattr(build, "build_config", no_build)
+    text = Path(POLY).read_text().replace("m_e2*l**2/12", "m_e2*l**2/12.5")     # a model never built
+    (tmp_path / "fresh.toml").write_text(text)
+    with pytest.raises(ConfigError, match="3 joints"):
+        runtime.simulate(str(tmp_path / "fresh.toml"), "exact", True, T=0.1,
+                         reference=Trajectory([0.0, 1.0], np.zeros((1, 10, 3))))

@@ -267,3 +267,27 @@ def test_a_sweep_report_labels_vector_values_and_splits_grid_from_draws(tmp_path
             "<" in c and col.startswith(c.split("<")[0]) for c in COLUMNS)
     assert all(documented(c) for c in df.columns), list(df.columns)   # every column is described
     assert all(f"`{c}`" in text for c in COLUMNS)
+
+
+def test_a_sweep_of_waypoints_runs_every_point_on_the_one_path_from_its_table(tmp_path):
+    """A sweep file's waypoints (a CSV beside it) and method: each run follows that path,
+    read at run time from the table library (issue 25)."""
+    plant = tmp_path / "rr_lim.toml"
+    plant.write_text((ROOT / "configs" / "plants" / "rr_elastic.toml").read_text() + """
+[limits]
+velocity = { q_e1 = 1.5, q_e2 = 1.5 }
+acceleration = { q_e1 = 6.0, q_e2 = 6.0 }
+jerk = { q_e1 = 60.0, q_e2 = 60.0 }
+""")
+    (tmp_path / "pick.csv").write_text("q_e1,q_e2\n0.3,-0.4\n0.9,0.2\n0.1,0.5\n")
+    f = _write(tmp_path / "s.toml", f'plant = "{plant}"\nadaptive = true\nT = 1.0\nwaypoints = "pick.csv"\n'
+                                    'method = "rest"\n[grid]\n"plant_params.m_p" = [0.5, 1.0]\n')
+    sw = load_sweep(f)
+    rows = run_sweep(sw, tmp_path / "o", workers=1, progress=False)
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    tr = runtime.Trajectory.rest_to_rest(np.array([[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]]), runtime.limits(str(plant)))
+    r = runtime.simulate(str(plant), "exact", True, T=1.0, reference=runtime.Trajectory(**sw.runs[0]["kw"]["reference"]))
+    np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-12)
+    bad = _write(tmp_path / "b.toml", f'plant = "{plant}"\nmethod = "rest"\n')
+    with pytest.raises(ConfigError, match="'method' belongs to 'waypoints'"):
+        load_sweep(bad)

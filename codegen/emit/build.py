@@ -232,32 +232,47 @@ def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
     """(functions, RK4 step functions, (stage rhs, held stage rhs, projection, variable loop
     name)) of one variant: controller, dynamics, the estimates' projection, steps and stage
     right-hand side. ``ref_eval``: every function reads the desired path from theta's table
-    block (:func:`codegen.emit.reference.tabled`)."""
+    block (:func:`codegen.emit.reference.tabled`); the steps and stages compose the
+    programs' own functions, the path evaluated once per stage time (``theta_at``)."""
+    J, at = len(d.L), ref_offset(cprog.signature) if ref_eval is not None else None
+
     def fn(name, prog, ins, outs):
+        """(the library's function, the one the steps compose)."""
         f = program_function(name, prog, ins, outs)
-        at = ref_offset(prog.signature) if ref_eval is not None else None
-        return f if at is None else tabled(f, at, len(d.L), ref_eval)
-    ctrl = fn(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
-    dynf = fn(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
+        return (f, f) if at is None else (tabled(f, at, J, ref_eval), f)
+    kw = {}
+    if at is not None:
+        nt = ref_eval.size1_in(1)
+
+        def theta_at(tt, th):
+            return ca.vertcat(th[:at], ref_eval(tt, th[at:at + nt]), th[at + nt:])
+        kw = {"theta_at": theta_at, "nth": _theta_size(cprog) - 5 * J + nt}
+    ctrl, ctrl_i = fn(f"ctrl_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["u", "y", "z_next"])
+    dynf, dyn_i = fn(f"dyn_{vname}", dprog, ["t", "x", "u", "theta"], ["xdot"])
     extra = []
     if "WtW" in cprog.outputs:         # the regressor's excitation along a run (identifiability)
-        extra.append(fn(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"]))
-    proj = fn(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])
+        extra.append(fn(f"wtw_{vname}", cprog, ["t", "x", "z", "theta", "h"], ["WtW"])[0])
+    proj = fn(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])[0]
     project = proj if d.v.adaptive and d.v.remedies else None
-    steps = [rk4_step(step_name(vname, "sampled"), ctrl, dynf, continuous=False, project=project)]
+    inline = ctrl_i.n_instructions() < INLINE_LIMIT
+    steps = [rk4_step(step_name(vname, "sampled"), ctrl_i, dyn_i, continuous=False, project=project, **kw)]
     if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
-        steps.append(rk4_step(step_name(vname, "continuous"), ctrl, dynf, continuous=True,
-                              inline=ctrl.n_instructions() < INLINE_LIMIT, project=project))
-    inline = ctrl.n_instructions() < INLINE_LIMIT
-    rhs = stage_rhs(f"rhs_{vname}", ctrl, dynf, inline=inline)
+        steps.append(rk4_step(step_name(vname, "continuous"), ctrl_i, dyn_i, continuous=True,
+                              inline=inline, project=project, **kw))
+    rhs = stage_rhs(f"rhs_{vname}", ctrl_i, dyn_i, inline=inline, **kw)
     rhsh = rhs
     if d.v.differences:     # stages with the differences held (variable mode)
         ctrlh = fn(f"ctrlh_{vname}", d.controller(hold=True), ["t", "x", "z", "theta", "h"],
-                   ["u", "y", "z_next"])
-        rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dynf, inline=inline)
+                   ["u", "y", "z_next"])[1]
+        rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dyn_i, inline=inline, **kw)
         extra.append(rhsh)
     return ([ctrl, dynf, proj, rhs] + extra + steps, steps,
             (rhs, rhsh, proj, step_name(vname, "variable")))
+
+
+def _theta_size(prog) -> int:
+    """Length of a program's theta."""
+    return sum(len(names) for _, names in prog.signature["theta"])
 
 
 def _signature(signature) -> dict:

@@ -196,8 +196,23 @@ def program_function(name, prog: Program, in_names, out_names, opts=None):
                        in_names, out_names, {"cse": True, **(opts or {})})
 
 
+def _theta_at(theta_at, th):
+    """Theta as the controller and dynamics see it at a stage time: ``theta_at(t, th)``
+    (the desired path evaluated once per distinct time), or ``th`` itself."""
+    if theta_at is None:
+        return lambda tt: th
+    memo = {}
+
+    def at(tt):
+        key = id(tt)
+        if key not in memo:
+            memo[key] = (tt, theta_at(tt, th))
+        return memo[key][1]
+    return at
+
+
 def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline: bool = True,
-             project: ca.Function | None = None):
+             project: ca.Function | None = None, theta_at=None, nth: int | None = None):
     """One fixed step: controller at t_n held over the step (sampled) or in every stage.
 
     ``inline``: expand the controller and plant into one SX function (fastest, the
@@ -205,29 +220,33 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
     large plants: measured 2x slower per step on the flexible TR-robot, but the
     continuous step of a 6-link chain compiles in a fraction of the time).
     ``project``: (x, theta) -> x applied to the step's result (estimates kept in their box).
+    ``theta_at``: (t, theta) -> the theta ``ctrl`` and ``dyn`` take at t (a table library: its
+    desired path evaluated there, once per stage time), theta ``nth`` long; else theta itself.
     """
     nx, nz = ctrl.size1_in(1), ctrl.size1_in(2)
-    nth = ctrl.size1_in(3)
+    nth = nth or ctrl.size1_in(3)
     X = ca.SX if inline else ca.MX
     t, h = X.sym("t"), X.sym("h")
     x, z, th = X.sym("x", nx), X.sym("z", nz), X.sym("theta", nth)
     umax = th[nth - ctrl.size1_out(0):]
+    at = _theta_at(theta_at, th)
 
     def held(tt, xx):
-        u, y, zn = ctrl(tt, xx, z, th, h)
+        u, y, zn = ctrl(tt, xx, z, at(tt), h)
         return ca.fmin(ca.fmax(u, -umax), umax), y, zn
 
     u0, y0, zn = held(t, x)
     if continuous:
         def f(tt, xx):
-            return dyn(tt, xx, held(tt, xx)[0], th)
+            return dyn(tt, xx, held(tt, xx)[0], at(tt))
     else:
         def f(tt, xx):
-            return dyn(tt, xx, u0, th)
+            return dyn(tt, xx, u0, at(tt))
+    t2, t4 = t + h / 2, t + h
     k1 = f(t, x)
-    k2 = f(t + h / 2, x + h / 2 * k1)
-    k3 = f(t + h / 2, x + h / 2 * k2)
-    k4 = f(t + h, x + h * k3)
+    k2 = f(t2, x + h / 2 * k1)
+    k3 = f(t2, x + h / 2 * k2)
+    k4 = f(t4, x + h * k3)
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     if project is not None:
         xn = project(xn, th)
@@ -236,20 +255,24 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
                        {"cse": True} if inline else {})
 
 
-def stage_rhs(name, ctrl: ca.Function, dyn: ca.Function, inline: bool = True):
+def stage_rhs(name, ctrl: ca.Function, dyn: ca.Function, inline: bool = True, theta_at=None,
+              nth: int | None = None):
     """The closed loop's right-hand side in one stage of a variable-step integrator:
     (t, x, z, theta, hdiv) -> (xdot, u, y, z_next), the controller evaluated at (t, x) with
     the memory z and the difference quotient's divisor hdiv, its input clipped to umax.
 
     ``inline`` as in :func:`rk4_step`: one expanded SX function (controller and dynamics
-    share subexpressions), or an MX function calling them (less C for large plants)."""
-    nx, nz, nth = ctrl.size1_in(1), ctrl.size1_in(2), ctrl.size1_in(3)
+    share subexpressions), or an MX function calling them (less C for large plants);
+    ``theta_at``, ``nth`` as in :func:`rk4_step`."""
+    nx, nz = ctrl.size1_in(1), ctrl.size1_in(2)
+    nth = nth or ctrl.size1_in(3)
     X = ca.SX if inline else ca.MX
     t, hd = X.sym("t"), X.sym("hdiv")
     x, z, th = X.sym("x", nx), X.sym("z", nz), X.sym("theta", nth)
     umax = th[nth - ctrl.size1_out(0):]
-    u, y, zn = ctrl(t, x, z, th, hd)
+    thi = _theta_at(theta_at, th)(t)
+    u, y, zn = ctrl(t, x, z, thi, hd)
     u = ca.fmin(ca.fmax(u, -umax), umax)
-    return ca.Function(name, [t, x, z, th, hd], [dyn(t, x, u, th), u, y, zn],
+    return ca.Function(name, [t, x, z, th, hd], [dyn(t, x, u, thi), u, y, zn],
                        ["t", "x", "z", "theta", "hdiv"], ["xdot", "u", "y", "z_next"],
                        {"cse": True} if inline else {})
