@@ -286,7 +286,15 @@ def check_limits(tr, limits, what: str = "trajectory"):
 
 
 def _candidates(tr, k, j):
-    """(times, values) of the extrema candidates of q_j^(k)."""
+    """(times, values) of the extrema candidates of q_j^(k) (kept on the object: a path's
+    table is not changed after it is made)."""
+    memo = tr.__dict__.setdefault("_candidates", {})
+    if (k, j) not in memo:
+        memo[(k, j)] = _extrema(tr, k, j)
+    return memo[(k, j)]
+
+
+def _extrema(tr, k, j):
     ts, vs = [], []
     for s in range(tr.knots.size - 1):
         T = tr.knots[s + 1] - tr.knots[s]

@@ -235,3 +235,18 @@ def test_a_reference_the_plant_cannot_take_is_refused_before_any_library_is_buil
     with pytest.raises(ConfigError, match="3 joints"):
         runtime.simulate(str(tmp_path / "fresh.toml"), "exact", True, T=0.1,
                          reference=Trajectory([0.0, 1.0], np.zeros((1, 10, 3))))
+
+
+def test_an_expression_path_sampled_into_a_table_is_the_same_path_and_the_same_run():
+    """flexible_tr's circle (sin, cos through its inverse kinematics) as 40 Hermite segments
+    over 4 s: the path on the run's grid to 1e-12 (measured 4.4e-16), and the adaptive run
+    the expression's to 1e-10 relative (measured 7.8e-14)."""
+    from runtime.reference import sample_expression
+    tr = sample_expression("flexible_tr", 4.0, 40)
+    assert tr.joints == ["q_s", "q_e"] and tr.units == ["m", "rad"]
+    a = runtime.simulate("flexible_tr", "exact", True, T=4.0, h=1e-3)
+    b = runtime.simulate("flexible_tr", "exact", True, T=4.0, h=1e-3, reference=tr, q0=a.x[0][:3])
+    assert np.abs(a.q_d - b.q_d).max() < 1e-12
+    assert np.abs(a.x - b.x).max() / np.abs(a.x).max() < 1e-10
+    with pytest.raises(ConfigError, match="segments must be a whole number from 1 to 64"):
+        sample_expression("flexible_tr", 4.0, 65)

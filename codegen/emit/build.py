@@ -196,6 +196,9 @@ def _deployable(model, programs) -> dict:
     return out
 
 
+DESIRED = ["q_ld", "qd_ld", "qdd_ld", "q3_ld", "q4_ld"]      # the desired path and derivatives 1 to 4
+
+
 def _plant_functions(model, dyn, par, ref_eval=None) -> list:
     """True-plant matrices ``model``, the estimates' values ``to_p`` and the ``desired`` path
     (with ``ref_eval``, the reference table's: its ``traj`` input is the table)."""
@@ -214,8 +217,8 @@ def _plant_functions(model, dyn, par, ref_eval=None) -> list:
         tab = ca.SX.sym("traj", ref_eval.size1_in(1))
         J = len(model.links)
         ref = ref_eval(tsym, tab)
-        funcs.append(ca.Function("desired", [tsym, th, tab], [ref[k * J:(k + 1) * J] for k in range(3)],
-                                 ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
+        funcs.append(ca.Function("desired", [tsym, th, tab], [ref[k * J:(k + 1) * J] for k in range(5)],
+                                 ["t", "params", "traj"], DESIRED, {"cse": True}))
         return funcs
     trj = ca.SX.sym("traj", len(model.traj_parameters))
     tr.env[model.syms["t"]] = tsym
@@ -223,8 +226,8 @@ def _plant_functions(model, dyn, par, ref_eval=None) -> list:
     qld = sp.Matrix([model.desired[c] for c in model.links])
     t_s = model.syms["t"]
     funcs.append(ca.Function("desired", [tsym, th, trj],
-                             [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(3)],
-                             ["t", "params", "traj"], ["q_ld", "qd_ld", "qdd_ld"], {"cse": True}))
+                             [tr.matrix(qld.diff(t_s, k) if k else qld) for k in range(5)],
+                             ["t", "params", "traj"], DESIRED, {"cse": True}))
     return funcs
 
 
