@@ -48,9 +48,9 @@ def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot or args.saturation or args.update
-                or args.waypoints or args.reference):
+                or args.waypoints or args.reference or args.engine):
             raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation, "
-                                 "--update, --waypoints and --reference "
+                                 "--update, --waypoints, --reference and --engine "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -66,6 +66,8 @@ def cmd_simulate(args):
     if args.update:
         tol["update"] = args.update
     ref = _reference_arg(args)
+    if args.engine:
+        tol["engine"] = args.engine
     T = args.T
     if ref is not None:
         tol["reference"] = ref
@@ -75,7 +77,8 @@ def cmd_simulate(args):
     runs, failed = [], []
     for a in algorithms:                        # one algorithm failing does not stop the other
         try:
-            runs.append(simulate(args.plant, a, not args.fixed, T=T, h=args.h, mode=args.mode or "sampled",
+            mode = args.mode or ("deployed" if (args.engine or cfg.engine.get("name")) == "mujoco" else "sampled")
+            runs.append(simulate(args.plant, a, not args.fixed, T=T, h=args.h, mode=mode,
                                  config_dir=args.config_dir, saturation=dict(args.saturation) or None, **tol))
         except SimulationError as exc:
             failed.append(str(exc).splitlines()[0])
@@ -286,6 +289,9 @@ def _parser():
                    help="how the deployed controller (--mode deployed) advances its estimates between "
                         "samples: euler (default) or ab2 (Adams-Bashforth 2: larger Gamma at the same h)")
     _reference_args(s, "run")
+    s.add_argument("--engine", choices=["model", "mujoco"], default=None,
+                   help="the plant the loop closes on: the controller's own model (default), or MuJoCo's "
+                        "(from the same URDF; the deployed controller; the plant file's [engine] options)")
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.emit.csource import render
 from runtime import prepare, simulate
 from runtime.library import get_library
 from runtime.trajectory import Trajectory, from_waypoints, read_csv
@@ -40,33 +41,6 @@ def _through(plant, rows) -> Trajectory:
     return Trajectory.through(rows, QUICK_LIMITS)
 
 
-_DRIVER = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-int %(fn)s(const double* table, double t, double* ref);
-int main(int argc, char** argv) {
-  static double table[%(size)d], ref[%(nref)d];
-  long n, N = atol(argv[2]);
-  double sink = 0.0, t0, t1, T;
-  struct timespec a, b;
-  FILE* f = fopen(argv[1], "r");
-  for (n = 0; n < %(size)d; ++n) if (fscanf(f, "%%lf", &table[n]) != 1) return 1;
-  fclose(f);
-  T = table[2] - table[1];
-  clock_gettime(CLOCK_MONOTONIC, &a);
-  for (n = 0; n < N; ++n) {
-    if (%(fn)s(table, table[1] + T * (double)n / (double)N, ref)) return 1;
-    sink += ref[n %% %(nref)d];
-  }
-  clock_gettime(CLOCK_MONOTONIC, &b);
-  t0 = (double)a.tv_sec * 1e9 + (double)a.tv_nsec;
-  t1 = (double)b.tv_sec * 1e9 + (double)b.tv_nsec;
-  printf("%%.3f %%g\n", (t1 - t0) / (double)N, sink);
-  return 0;
-}
-"""
 
 
 def _evaluator_ns(work: Path, lib, traj, quick) -> float:
@@ -75,7 +49,7 @@ def _evaluator_ns(work: Path, lib, traj, quick) -> float:
     tab = traj.table()
     (work / "table.txt").write_text("".join(f"{float(v)!r}\n" for v in tab))
     src = work / "bench_ref.c"
-    src.write_text(_DRIVER % {"fn": fn, "size": tab.size, "nref": 5 * len(lib.meta["links"])})
+    src.write_text(render("bench_reference.c", fn=fn, size=tab.size, nref=5 * len(lib.meta["links"])))
     exe = work / "bench_ref"
     subprocess.run(["gcc", "-O2", "-o", str(exe), str(src), str(lib.dir / lib.meta["library"]),
                     f"-Wl,-rpath,{lib.dir}", "-lm"], check=True, capture_output=True)

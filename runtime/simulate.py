@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,7 @@ from codegen.errors import SimulationError
 from codegen.derive.names import UPDATES, mode as mode_of
 
 from .controller import initial_state
+from .engine import attached, resolve_engine
 from .prepare import Prepared, check_trajectory, prepare
 from .results import Run
 from .spec import RunSpec, SimOptions, check_combination
@@ -48,7 +50,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
-             remedies=False, update=None, reference=None) -> Run:
+             remedies=False, update=None, reference=None, engine=None, engine_options=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
@@ -69,7 +71,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
                    remedies, reference)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences,
-                      update=update)
+                      update=update, engine=engine, engine_options=engine_options)
     check_combination(spec, opts)
     return run(prepare(spec), opts)
 
@@ -119,14 +121,20 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
         warn_step(s, x0, opts, h, p.T)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
+    eng, eng_opts = resolve_engine(s.cfg, opts.engine, opts.engine_options)
+    if eng == "mujoco" and not mode.deployed:
+        raise ConfigError(f"{s.cfg.where} [engine] name = 'mujoco' closes the loop as the deployed "
+                          f"mode does: run it with mode='deployed' (the run's mode is {opts.mode!r})")
     t0 = time.perf_counter()
-    info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,
-                     opts.bound, opts.input_bound, opt, out)
+    with (attached(s, eng_opts, h, x0) if eng == "mujoco" else nullcontext()):
+        info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,
+                         opts.bound, opts.input_bound, opt, out)
     wall = time.perf_counter() - t0
     rows = int(info[0])
     result = Run(spec.plant, spec.algorithm, spec.adaptive, opts.mode, h, np.arange(rows) * h,
                  X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
-                 s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta)
+                 s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta,
+                 engine={"name": eng, **({"options": eng_opts} if eng != "model" else {})})
     if mode.variable_step:
         acc = int(out[0])
         result.steps = out[5:5 + min(acc, out.size - 5)].copy()
@@ -166,7 +174,8 @@ def _pilot_peak(s: Prepared, opts: SimOptions, mode: str, T: float) -> float:
     from dataclasses import replace
     update = opts.update if mode_of(mode).deployed else None
     try:
-        r = run(s, replace(opts, T=T, mode=mode, sensors=None, update=update), check=False)
+        r = run(s, replace(opts, T=T, mode=mode, sensors=None, update=update, engine="model",
+                           engine_options=None), check=False)
     except SimulationError:
         return math.inf
     e = np.abs(r.link_error)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from codegen.plant.config import ConfigError, check_name, is_real, number
+from codegen.plant.config import ENGINES, ConfigError, check_name, is_real, number
 from codegen.derive.names import MEASUREMENTS, MODES, REGISTRY, UPDATES, algorithm as algorithm_of, mode as mode_of
 
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
@@ -138,8 +138,17 @@ class SimOptions:
     sensors: dict | None = None
     differences: str | None = None
     update: str | None = None
+    engine: str | None = None
+    engine_options: dict | None = None
 
     def __post_init__(self):
+        if self.engine is not None and self.engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {list(ENGINES)}, got {self.engine!r}")
+        if self.engine == "mujoco" and self.mode != "deployed":
+            raise ConfigError("engine 'mujoco' closes the loop as the deployed mode does: pass "
+                              f"mode='deployed' (the run's mode is {self.mode!r})")
+        if self.engine_options is not None and self.engine != "mujoco":
+            raise ConfigError("engine_options belong to engine='mujoco'")
         if self.mode not in MODES:
             raise ConfigError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
         for key in ("T", "h"):
@@ -178,6 +187,7 @@ class SimOptions:
                 raise ConfigError("update is how the deployed controller advances its own states: "
                                   f"use mode='deployed' (the run's mode is {self.mode!r})")
         _mapping(self.sensors, "sensors")
+        _mapping(self.engine_options, "engine_options")
         for key in ("q0", "qd0", "p_hat0"):
             v = getattr(self, key)
             if v is not None and (isinstance(v, (str, bytes, dict)) or is_real(v)):

@@ -232,3 +232,19 @@ def test_no_function_longer_than_80_lines_and_no_class_longer_than_250():
                 if isinstance(node, ast.ClassDef) and n > 250:
                     long.append(f"{pkg}/{f.name}: class {node.name} ({n} lines)")
     assert not long, long
+
+
+@pytest.mark.parametrize("mode", ["sampled", "deployed"])
+def test_every_entry_of_a_loops_rows_is_written_even_a_structurally_zero_one(mode):
+    """The URDF rr_elastic's planar motion leaves some payload estimates unexcited: their
+    rates are structural zeros of the generated law. The compiled loops must still write
+    every entry of y (and the deployed controller every own-state rate): each row equals the
+    controller evaluated afresh at that row's state (a regression: the rows used to hold the
+    rates packed and the last entries unwritten)."""
+    plant = str(Path(__file__).resolve().parent / "data" / "rr_elastic_urdf.toml")
+    r = runtime.simulate(plant, "exact", True, T=0.05, h=1e-3, mode=mode)
+    c = runtime.load_controller(plant, "exact", True)
+    for n in (0, 10, 50):
+        want = c.evaluate(r.t[n], r.x[n])
+        np.testing.assert_allclose(r.y[n], want["y"], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(r.q_d, [c.evaluate(t, x)["q_ld"] for t, x in zip(r.t, r.x)], rtol=0, atol=1e-12)

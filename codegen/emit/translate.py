@@ -192,7 +192,9 @@ def program_function(name, prog: Program, in_names, out_names, opts=None):
     """CasADi Function of a program with the given input and output order."""
     ins = sx_inputs(prog, in_names)
     outs = run_program(prog, ins)
-    return ca.Function(name, [ins[n] for n in in_names], [outs[n] for n in out_names],
+    # dense outputs: an entry that is structurally zero (say, the rate of an estimate no
+    # regressor column excites) is still written, so every output keeps its layout in C
+    return ca.Function(name, [ins[n] for n in in_names], [ca.densify(outs[n]) for n in out_names],
                        in_names, out_names, {"cse": True, **(opts or {})})
 
 
@@ -250,7 +252,7 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     if project is not None:
         xn = project(xn, th)
-    return ca.Function(name, [t, x, z, th, h], [xn, u0, y0, zn],
+    return ca.Function(name, [t, x, z, th, h], [ca.densify(v) for v in (xn, u0, y0, zn)],
                        ["t", "x", "z", "theta", "h"], ["x_next", "u", "y", "z_next"],
                        {"cse": True} if inline else {})
 
@@ -273,6 +275,6 @@ def stage_rhs(name, ctrl: ca.Function, dyn: ca.Function, inline: bool = True, th
     thi = _theta_at(theta_at, th)(t)
     u, y, zn = ctrl(t, x, z, thi, hd)
     u = ca.fmin(ca.fmax(u, -umax), umax)
-    return ca.Function(name, [t, x, z, th, hd], [dyn(t, x, u, thi), u, y, zn],
+    return ca.Function(name, [t, x, z, th, hd], [ca.densify(v) for v in (dyn(t, x, u, thi), u, y, zn)],
                        ["t", "x", "z", "theta", "hdiv"], ["xdot", "u", "y", "z_next"],
                        {"cse": True} if inline else {})

@@ -41,7 +41,11 @@ def generated_dir(out_dir=None) -> Path:
     the working directory (the one place build and runtime read it from)."""
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
-_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits"}
+_TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits",
+        "engine"}
+ENGINES = ("model", "mujoco")            # the plant a run closes its loop on (runtime.engine)
+ENGINE_KEYS = ("damping", "friction", "motor_damping", "motor_friction", "spring_damping", "armature",
+               "limits", "contact", "integrator", "substeps")
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
           "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed", "units"}
 UNIT = re.compile(r"[A-Za-z0-9 ^*/.()_-]{1,24}\Z")      # a unit label: data, shown in figures
@@ -81,6 +85,7 @@ class PlantConfig:
     q0: dict = field(default_factory=dict)                # [simulation] q0: coordinate -> start [rad or m]
     waypoints: Any = None      # [trajectory] waypoints: rows (one value per link), a CSV path, or None
     waypoint_method: str = "through"                      # [trajectory] method: "through" or "rest"
+    engine: dict = field(default_factory=dict)            # [engine]: name and options (runtime.engine)
 
     @property
     def where(self) -> str:
@@ -232,7 +237,20 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        parameters=dict(tables.get("parameters", {})), trajectory=dict(tr),
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
                        simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0,
-                       waypoints=waypoints, waypoint_method=method)
+                       waypoints=waypoints, waypoint_method=method,
+                       engine=_engine_table(tables.get("engine", {}), where))
+
+
+def _engine_table(table, where: str) -> dict:
+    """``[engine]``: ``name`` (one of ENGINES) and the engine's options (checked by name here,
+    by value where the engine is built: runtime.engine)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} [engine]: must be a table, got {table!r}")
+    check_keys(table, {"name", *ENGINE_KEYS}, f"{where} [engine]")
+    name = table.get("name", "model")
+    if name not in ENGINES:
+        raise ConfigError(f"{where} [engine] name: one of {list(ENGINES)}, got {name!r}")
+    return dict(table)
 
 
 WAYPOINT_METHODS = ("through", "rest")

@@ -14,6 +14,17 @@
 
 #define NM {{ nm }}
 
+/* The plant step of an engine instead of the model's RK4 (runtime.engine): set by
+   set_engine_deployed_{{ variant }} before a run, cleared after it. One run at a time. */
+typedef int (*actcrc_engine_fn)(void* ctx, double t, double h, double* q, double* qd, const double* u);
+static actcrc_engine_fn engine_fn = 0;
+static void* engine_ctx = 0;
+
+void set_engine_deployed_{{ variant }}(actcrc_engine_fn fn, void* ctx) {
+  engine_fn = fn;
+  engine_ctx = ctx;
+}
+
 static void sensed_{{ variant }}(const double* opt, double* ring, long long n, double* m) {
   const double *sigma = opt + 3, *quantum = opt + 3 + NM;
   unsigned long long seed = (unsigned long long)opt[1];
@@ -92,7 +103,8 @@ long long run_deployed_{{ variant }}({{ args }}) {
       if (fabs(v) > bound_u) { info[0] = n; info[1] = {{ PREFIX }}_BOUND; info[2] = {{ nx }} + i; return n; }
     }
     if (n == N) break;
-    if ({{ P }}_plant_rk4(&pp, t, h, q, qd, U + n * {{ M }}_NU)) {
+    if (engine_fn ? engine_fn(engine_ctx, t, h, q, qd, U + n * {{ M }}_NU)
+                  : {{ P }}_plant_rk4(&pp, t, h, q, qd, U + n * {{ M }}_NU)) {
       info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n;
     }
     {

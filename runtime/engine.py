@@ -1,0 +1,270 @@
+"""The plant as an independent physics engine: a MuJoCo model of a URDF plant, built by
+MuJoCo's own URDF compiler from the same file (none of this project's dynamics in it), with
+Spong's elastic joints added and, optionally, what the project's model leaves out.
+
+Elastic joints: the link joint is passive; its rotor is a separate hinge body on the world
+with the reflected motor inertia ``J_m_<joint>`` (spin only, as the model has it); the spring
+is a fixed tendon ``q_m - q`` of stiffness ``k_<joint>`` and rest length 0; the input is a
+motor actuator on the rotor (on the link joint where the joint is rigid). Locked joints are
+welded at their values, the payload is a body at its link, gravity is the plant file's.
+
+Left out of the model, in ``[engine]`` or ``engine_options`` (each one number for all joints
+or one per joint; the controller is never told): ``damping``, ``friction`` (viscous [Nm s/rad],
+Coulomb [Nm] on the link joints), ``motor_damping``, ``motor_friction`` (on the rotors),
+``spring_damping`` (on the tendons [Nm s/rad]), ``armature`` (added to the link joints'
+inertia [kg m^2]), ``limits = true`` (the URDF's position limits, enforced). Engine options:
+``integrator`` ("rk4" (default), "euler", "implicitfast"), ``substeps`` per controller
+sample (default 10).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import re
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from codegen.plant.config import ENGINE_KEYS, ConfigError
+
+INTEGRATORS = {"rk4": "mjINT_RK4", "euler": "mjINT_EULER", "implicitfast": "mjINT_IMPLICITFAST"}
+PER_JOINT = ENGINE_KEYS[:6]
+FLAGS = ("limits", "contact")
+KEYS = ENGINE_KEYS
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Validated ``[engine]`` options: per-joint arrays for the left-out effects (one value per
+    link), the integrator's name and the substeps per sample."""
+    values: dict = field(default_factory=dict)
+    limits: bool = False
+    contact: bool = False
+    integrator: str = "rk4"
+    substeps: int = 10
+
+    def as_dict(self) -> dict:
+        return {**{k: list(map(float, v)) for k, v in self.values.items()}, "limits": self.limits,
+                "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps}
+
+
+def parse_options(options, links, where: str = "engine_options") -> EngineOptions:
+    """Check ``options`` (a mapping of :data:`KEYS`) for a plant with these links."""
+    options = dict(options or {})
+    bad = set(options) - set(KEYS)
+    if bad:
+        raise ConfigError(f"{where}: unknown option(s) {sorted(bad)}; options: {list(KEYS)}")
+    values = {}
+    for k in PER_JOINT:
+        if k not in options:
+            continue
+        v = options[k]
+        arr = [v] * len(links) if not isinstance(v, (list, tuple)) else list(v)
+        if len(arr) != len(links):
+            raise ConfigError(f"{where} {k}: one number for all joints or one per link ({len(links)}: "
+                              f"{links}), got {len(arr)}")
+        out = []
+        for j, x in zip(links, arr):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
+                raise ConfigError(f"{where} {k} of {j}: must be a finite number >= 0, got {x!r}")
+            out.append(float(x))
+        values[k] = np.array(out)
+    flags = {}
+    for k in FLAGS:
+        v = options.get(k, False)
+        if not isinstance(v, bool):
+            raise ConfigError(f"{where} {k}: must be true or false, got {v!r}")
+        flags[k] = v
+    if flags["contact"]:
+        raise ConfigError(f"{where} contact: collision meshes are not built into the MuJoCo model yet "
+                          "(the project's issue 26 names it); run without contact")
+    integ = options.get("integrator", "rk4")
+    if integ not in INTEGRATORS:
+        raise ConfigError(f"{where} integrator: one of {list(INTEGRATORS)}, got {integ!r}")
+    sub = options.get("substeps", 10)
+    if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
+        raise ConfigError(f"{where} substeps: a whole number of at least 1, got {sub!r}")
+    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub)
+
+
+POINT_INERTIA = 1e-12      # [kg m^2] added to the payload's inertia (MuJoCo needs it positive)
+
+
+def _of(o: EngineOptions, key: str, i: int) -> float:
+    """Option ``key`` of link ``i`` (0 where not given)."""
+    v = o.values.get(key)
+    return 0.0 if v is None else float(v[i])
+
+
+def _first(x: float) -> list:
+    """MuJoCo's damping and stiffness coefficients: [linear, 0, 0] (its polynomial terms off)."""
+    return [float(x), 0.0, 0.0]
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError:
+        raise ConfigError("engine 'mujoco' needs the mujoco package (pip install mujoco)") from None
+    return mujoco
+
+
+class MujocoPlant:
+    """The MuJoCo model of a URDF plant with its true parameters ``plant_params`` (the
+    elastic joints, the payload) and ``options`` (:class:`EngineOptions`), stepped at
+    ``h / substeps``. ``q_index``, ``v_index``: for each of the plant's coordinates its
+    position and velocity address in MuJoCo; ``u_index``: the actuator of each input."""
+
+    def __init__(self, cfg, meta: dict, plant_params: dict, options: EngineOptions, h: float):
+        if not cfg.is_urdf:
+            raise ConfigError(f"{cfg.where}: engine 'mujoco' needs a URDF plant (a planar TOML plant has no "
+                              "MuJoCo model yet)")
+        mj = self.mj = _mujoco()
+        self.meta, self.options = meta, options
+        spec = self._spec(cfg, meta, plant_params, options)
+        spec.option.timestep = h / options.substeps
+        spec.option.integrator = getattr(mj.mjtIntegrator, INTEGRATORS[options.integrator])
+        g = cfg.model.get("gravity", [0.0, 0.0, -9.81])
+        spec.option.gravity = [float(x) for x in g]
+        self.model = spec.compile()
+        self.data = mj.MjData(self.model)
+        coords = meta["coordinates"]
+        jid = {c: self.model.joint(self._joint_name(c)).id for c in coords}
+        self.q_index = np.array([self.model.jnt_qposadr[jid[c]] for c in coords])
+        self.v_index = np.array([self.model.jnt_dofadr[jid[c]] for c in coords])
+        self.u_index = np.array([self.model.actuator(f"act_{u}").id for u in meta["inputs"]])
+        self.substeps = options.substeps
+
+    # -- the model ---------------------------------------------------------------------------
+    def _joint_name(self, c: str) -> str:
+        motors = {m: l for l, m in self.meta["transmissions"]}
+        return f"rotor_{motors[c]}" if c in motors else c
+
+    def _spec(self, cfg, meta, pp, o: EngineOptions):
+        from codegen.plant.urdf import resolve
+        mj = self.mj
+        text = resolve(cfg.model["urdf"], Path(cfg.path).parent if cfg.path else Path(".")).read_text()
+        text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
+        text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
+        text = re.sub(r"<dynamics\b[^>]*/>", "", text)          # the URDF's own damping: not the model's
+        spec = mj.MjSpec.from_string(text)
+        spec.compiler.fusestatic = False
+        links = meta["links"]
+        locked = dict(cfg.model.get("locked", {}))
+        for j in list(spec.joints):
+            if j.name in locked:
+                if abs(float(locked[j.name])) > 0.0:
+                    raise ConfigError(f"engine 'mujoco': locked joint {j.name} at {locked[j.name]} (only 0 "
+                                      "is welded so far)")
+                spec.delete(j)
+            elif j.name in links:
+                i = links.index(j.name)
+                j.limited = mj.mjtLimited.mjLIMITED_TRUE if o.limits else mj.mjtLimited.mjLIMITED_FALSE
+                j.damping = _first(_of(o, "damping", i))
+                j.frictionloss = _of(o, "friction", i)
+                j.armature = _of(o, "armature", i)
+        for e in list(spec.equalities):                  # a locked joint's mimic constraint
+            if e.name1 in locked or e.name2 in locked:
+                spec.delete(e)
+        self._payload(spec, cfg, pp)
+        elastic = {l: m for l, m in meta["transmissions"]}
+        for i, (link, u) in enumerate(zip(links, meta["inputs"])):
+            target = link
+            if link in elastic:
+                target = f"rotor_{link}"
+                rotor = spec.worldbody.add_body(name=f"rotor_body_{link}", mass=1.0,
+                                                inertia=[pp[f"J_m_{link}"]] * 3)
+                rotor.add_joint(name=target, type=mj.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                                damping=_first(_of(o, "motor_damping", i)), frictionloss=_of(o, "motor_friction", i))
+                t = spec.add_tendon(name=f"spring_{link}", stiffness=_first(pp[f"k_{link}"]), springlength=[0.0, 0.0],
+                                    damping=_first(_of(o, "spring_damping", i)))
+                t.wrap_joint(target, 1.0)
+                t.wrap_joint(link, -1.0)
+            spec.add_actuator(name=f"act_{u}", target=target, trntype=mj.mjtTrn.mjTRN_JOINT,
+                              gear=[1, 0, 0, 0, 0, 0])
+        return spec
+
+    def _payload(self, spec, cfg, pp):
+        """The payload's inertial parameters (about its link's frame) as a body on that link."""
+        link = cfg.model.get("payload")
+        m = float(pp.get("payload_m", 0.0))
+        if not link or m <= 0.0:
+            return
+        c = np.array([pp.get(f"payload_mc{a}", 0.0) for a in "xyz"]) / m
+        Io = np.array([[pp.get("payload_Ixx", 0), pp.get("payload_Ixy", 0), pp.get("payload_Ixz", 0)],
+                       [pp.get("payload_Ixy", 0), pp.get("payload_Iyy", 0), pp.get("payload_Iyz", 0)],
+                       [pp.get("payload_Ixz", 0), pp.get("payload_Iyz", 0), pp.get("payload_Izz", 0)]], float)
+        Ic = Io - m * (c @ c * np.eye(3) - np.outer(c, c))        # about the centre of mass
+        Ic += POINT_INERTIA * np.eye(3)      # a point mass is no MuJoCo body without it
+        body = spec.body(link)
+        body.add_body(name="actcrc_payload", pos=[0.0, 0.0, 0.0], ipos=list(c), mass=m, explicitinertial=True,
+                      fullinertia=[Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]])
+
+    # -- state ----------------------------------------------------------------------------
+    def set_state(self, q, qd):
+        self.data.qpos[self.q_index] = q
+        self.data.qvel[self.v_index] = qd
+        self.mj.mj_forward(self.model, self.data)
+
+    def state(self):
+        return self.data.qpos[self.q_index].copy(), self.data.qvel[self.v_index].copy()
+
+    def step(self, u) -> None:
+        """Advance one controller sample with the input ``u`` held."""
+        self.data.ctrl[self.u_index] = u
+        for _ in range(self.substeps):
+            self.mj.mj_step(self.model, self.data)
+
+    def terms(self, q, qd):
+        """(M, bias, spring) in the plant's coordinates at (q, qd): the mass matrix, C qd + g
+        (MuJoCo's bias forces) and the tendons' spring forces (its passive forces, as -K q)."""
+        mj = self.mj
+        self.set_state(q, qd)
+        M = np.zeros((self.model.nv, self.model.nv))
+        mj.mj_fullM(self.model, self.data, M)
+        v = self.v_index
+        return (M[np.ix_(v, v)], self.data.qfrc_bias[v].copy(), self.data.qfrc_passive[v].copy())
+
+
+_ENGINE_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                              ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
+                              ctypes.POINTER(ctypes.c_double))
+
+
+def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
+    """(engine name, options) of a run: the run's, else the plant file's ``[engine]``; the
+    run's options over the file's."""
+    table = dict(cfg.engine)
+    name = engine or table.pop("name", "model")
+    table.pop("name", None)
+    return name, {**(table if name == "mujoco" else {}), **(engine_options or {})}
+
+
+@contextmanager
+def attached(s, options: dict, h: float, x0):
+    """The MuJoCo plant of prepared run ``s`` in place of the model's RK4 in its deployed loop
+    for the run (the hook cleared after it); yields the plant."""
+    meta = s.lib.meta
+    plant = MujocoPlant(s.cfg, meta, s.plant_params, parse_options(options, meta["links"]), h)
+    nq, nu = len(meta["coordinates"]), len(meta["inputs"])
+    plant.set_state(x0[:nq], x0[nq:2 * nq])
+
+    def step(ctx, t, hh, q, qd, u):
+        try:
+            plant.step(np.ctypeslib.as_array(u, (nu,)))
+            qq, vv = plant.state()
+            np.ctypeslib.as_array(q, (nq,))[:] = qq
+            np.ctypeslib.as_array(qd, (nq,))[:] = vv
+            return 0 if np.all(np.isfinite(qq)) and np.all(np.isfinite(vv)) else 1
+        except Exception:               # an exception cannot cross the C loop: stop it instead
+            return 1
+    fn = _ENGINE_FN(step)
+    hook = getattr(s.lib._cdll, f"set_engine_deployed_{s.name}")
+    hook.restype, hook.argtypes = None, [_ENGINE_FN, ctypes.c_void_p]
+    hook(fn, None)
+    try:
+        yield plant
+    finally:
+        hook(_ENGINE_FN(0), None)

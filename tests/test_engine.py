@@ -1,0 +1,159 @@
+"""The controller against MuJoCo (issue 26): the engine's model of a URDF plant built by
+MuJoCo's own URDF compiler equals the project's dynamics, the closed loop with nothing left
+out equals the deployed run, each left-out effect acts as it should, and bad input is refused."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import runtime
+from codegen.plant.config import ConfigError
+from runtime.engine import MujocoPlant, parse_options
+from runtime.prepare import prepare
+
+pytest.importorskip("mujoco")
+
+ROOT = Path(__file__).resolve().parent.parent
+RR = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
+ARMS = [RR, pytest.param("panda_elastic", marks=pytest.mark.slow), pytest.param("ur5_elastic", marks=pytest.mark.slow)]
+
+
+def _plant(name, options=None, params=None):
+    s = prepare(name, "exact", True)
+    pp = {**s.plant_params, **(params or {})}
+    return s, pp, MujocoPlant(s.cfg, s.lib.meta, pp, parse_options(options or {}, s.lib.meta["links"]), 1e-3)
+
+
+@pytest.mark.parametrize("plant", ARMS)
+def test_mujocos_mass_matrix_bias_and_springs_equal_the_projects_dynamics(plant):
+    s, pp, mj = _plant(plant)
+    meta = s.lib.meta
+    model = s.lib.function("model")
+    n = len(meta["coordinates"])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd = rng.uniform(-1.5, 1.5, n), rng.uniform(-2, 2, n)
+        H, C, g, K = (np.array(a) for a in model(q, qd, [pp[p] for p in meta["parameters"]]))
+        M, bias, spring = mj.terms(q, qd)
+        assert np.abs(M - H).max() <= 1e-9 * np.abs(H).max()
+        assert np.abs(bias - (C @ qd + g.ravel())).max() <= 1e-9 * max(np.abs(g).max(), 1.0)
+        # the tendon's force is k (q_m - q) on the link, -k (q_m - q) on the rotor: -K q
+        assert np.abs(spring + K @ q).max() <= 1e-12 * np.abs(K @ q).max()
+
+
+@pytest.mark.parametrize("plant, T, tol", [(RR, 3.0, 1e-6),
+                                           pytest.param("panda_elastic", 10.0, 1e-6, marks=pytest.mark.slow),
+                                           pytest.param("ur5_elastic", 10.0, 1e-6, marks=pytest.mark.slow)])
+def test_with_nothing_left_out_the_mujoco_loop_is_the_deployed_run(plant, T, tol):
+    a = runtime.simulate(plant, "exact", True, T=T, h=1e-3, mode="deployed")
+    b = runtime.simulate(plant, "exact", True, T=T, h=1e-3, mode="deployed", engine="mujoco")
+    links = [a.state_names.index(c) for c in a.meta["links"]]
+    assert b.engine["name"] == "mujoco" and a.engine["name"] == "model"
+    assert np.abs(a.x[:, links] - b.x[:, links]).max() <= tol
+    assert np.abs(b.link_error[-1]).max() < 1e-2          # and it tracks
+
+
+def _free_energy(s, pp, mj, q0, T=1.0):
+    """Spring-plus-gravity-plus-kinetic energy along an unforced response from q0 at rest."""
+    nq = len(q0)
+    mj.set_state(q0, np.zeros(nq))
+    E = []
+    for _ in range(int(T / 1e-3)):
+        mj.step(np.zeros(len(s.lib.meta["inputs"])))
+        E.append(_energy(mj))
+    return np.array(E)
+
+
+def _energy(mj):
+    mj.mj.mj_energyPos(mj.model, mj.data)
+    mj.mj.mj_energyVel(mj.model, mj.data)
+    return float(mj.data.energy[0] + mj.data.energy[1])
+
+
+def test_a_free_response_keeps_its_energy_and_damping_dissipates_it():
+    s, pp, plain = _plant(RR)
+    q0 = np.array([0.4, -0.3, 0.5, -0.2])
+    E = _free_energy(s, pp, plain, q0)
+    assert np.abs(E - E[0]).max() <= 1e-6 * abs(E[0])
+    for key in ("damping", "motor_damping", "spring_damping"):
+        _, _, damped = _plant(RR, {key: 0.5})
+        Ed = _free_energy(s, pp, damped, q0)
+        assert Ed[-1] < E[0] - 1e-3 * abs(E[0]), key
+        assert np.all(np.diff(Ed) <= 1e-9 * abs(E[0])), key          # never gains energy
+
+
+def _pushed(options, u, steps=500, q0=None):
+    """The rr_elastic URDF's coordinates after ``steps`` ms of the constant input ``u``
+    from rest (at ``q0``), without gravity."""
+    s, _, mj = _plant(RR, options)
+    nq = len(s.lib.meta["coordinates"])
+    mj.model.opt.gravity[:] = 0.0
+    mj.set_state(np.zeros(nq) if q0 is None else np.asarray(q0, float), np.zeros(nq))
+    for _ in range(steps):
+        mj.step(np.asarray(u, float))
+    return mj.state()[0]
+
+
+def test_friction_holds_a_rotor_below_its_breakaway_torque():
+    """1 Nm on the first rotor: with 2 Nm of Coulomb friction it stays (MuJoCo's friction is
+    a soft constraint: measured 1.0e-3 rad of creep in 0.5 s), without it turns (0.067 rad;
+    0.021 rad with 0.5 Nm of friction)."""
+    held, free = _pushed({"motor_friction": 2.0}, [1.0, 0.0]), _pushed({}, [1.0, 0.0])
+    assert abs(held[2]) < 0.02 * abs(free[2]), (held[2], free[2])
+    above = _pushed({"motor_friction": 0.5}, [1.0, 0.0])        # above breakaway it moves
+    assert abs(above[2]) > 0.2 * abs(free[2])
+
+
+def test_a_joint_stops_at_its_urdf_limit_only_with_limits_on():
+    """The URDF's range of q_e2 is [-3.14, 3.14]: pushed towards it from 3.0 rad (the rotor
+    ahead, the spring loaded), the link stays inside it with ``limits = true`` (measured: it
+    rebounds to 1.21 rad in 0.3 s) and passes it without (3.60 rad)."""
+    q0 = [0.0, 3.0, 0.0, 3.6]
+    stopped = _pushed({"limits": True}, [0.0, 0.0], steps=300, q0=q0)
+    passed = _pushed({}, [0.0, 0.0], steps=300, q0=q0)
+    assert stopped[1] <= 3.14 + 0.02 and passed[1] > 3.2, (stopped[1], passed[1])
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"engine": "bullet", "mode": "deployed"}, "engine must be one of"),
+    ({"engine": "mujoco"}, "pass mode='deployed'"),
+    ({"engine_options": {"friction": 1.0}, "mode": "deployed"}, "engine_options belong to engine='mujoco'"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"frictoin": 1.0}}, "unknown option"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"friction": -1.0}}, "finite number >= 0"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"friction": float("nan")}}, "finite number >= 0"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"substeps": 0}}, "at least 1"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"damping": [1.0]}}, "one per link"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"integrator": "leapfrog"}}, "integrator: one of"),
+])
+def test_bad_engine_requests_get_one_clear_line(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        runtime.simulate(RR, "exact", True, T=0.1, **kw)
+
+
+def test_a_planar_toml_plant_has_no_mujoco_model_yet():
+    with pytest.raises(ConfigError, match="needs a URDF plant"):
+        runtime.simulate("flexible_tr", "exact", True, T=0.1, mode="deployed", engine="mujoco")
+
+
+def test_the_plant_files_engine_table_and_the_cli_choose_mujoco(tmp_path):
+    import os
+    import subprocess
+    text = Path(RR).read_text().replace('urdf = "rr_elastic.urdf"', f'urdf = "{ROOT / "tests" / "data" / "rr_elastic.urdf"}"')
+    f = tmp_path / "rr_mj.toml"
+    f.write_text(text + '\n[engine]\nname = "mujoco"\nmotor_damping = 0.2\nsubsteps = 4\n')
+    r = runtime.simulate(str(f), "exact", True, T=0.2, h=1e-3, mode="deployed")
+    assert r.engine == {"name": "mujoco", "options": {"motor_damping": 0.2, "substeps": 4}}
+    with pytest.raises(ConfigError, match="run it with mode='deployed'"):
+        runtime.simulate(str(f), "exact", True, T=0.2, h=1e-3)
+    bad = tmp_path / "rr_bad.toml"
+    bad.write_text(text + '\n[engine]\nname = "bullet"\n')
+    with pytest.raises(ConfigError, match=r"\[engine\] name: one of"):
+        runtime.simulate(str(bad), "exact", True, T=0.2)
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    p = subprocess.run([str(ROOT / ".venv" / "bin" / "python"), "-m", "actcrc", "simulate", RR, "--algorithm", "exact",
+                        "--engine", "mujoco", "--T", "0.2", "--no-plot", "--out", str(tmp_path / "out")],
+                       cwd=ROOT, env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    from runtime.results import load_run
+    saved = load_run(tmp_path / "out" / "rr_elastic_urdf_exact_adaptive_deployed.npz")
+    assert saved.engine["name"] == "mujoco"
