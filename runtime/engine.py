@@ -32,7 +32,7 @@ from codegen.plant.config import ENGINE_KEYS, ConfigError
 INTEGRATORS = {"rk4": "mjINT_RK4", "euler": "mjINT_EULER", "implicitfast": "mjINT_IMPLICITFAST"}
 PER_JOINT = ENGINE_KEYS[:6]
 FLAGS = ("limits", "contact")
-KEYS = ENGINE_KEYS
+KEYS = tuple(k for k in ENGINE_KEYS if k != "mjcf")     # a run's options (mjcf is the plant file's)
 
 
 @dataclass(frozen=True)
@@ -118,16 +118,21 @@ class MujocoPlant:
     position and velocity address in MuJoCo; ``u_index``: the actuator of each input."""
 
     def __init__(self, cfg, meta: dict, plant_params: dict, options: EngineOptions, h: float):
-        if not cfg.is_urdf:
-            raise ConfigError(f"{cfg.where}: engine 'mujoco' needs a URDF plant (a planar TOML plant has no "
-                              "MuJoCo model yet)")
         mj = self.mj = _mujoco()
         self.meta, self.options = meta, options
-        spec = self._spec(cfg, meta, plant_params, options)
+        if cfg.is_urdf:
+            spec = self._spec(cfg, meta, plant_params, options)
+            self.joint_of = {m: f"rotor_{l}" for l, m in meta["transmissions"]}
+        elif cfg.engine.get("mjcf"):
+            spec = self._mjcf(cfg, meta, plant_params, options)
+            self.joint_of = {}
+        else:
+            raise ConfigError(f"{cfg.where}: engine 'mujoco' needs a URDF plant or an MJCF file of the "
+                              "plant's own ([engine] mjcf = \"file.xml\")")
         spec.option.timestep = h / options.substeps
         spec.option.integrator = getattr(mj.mjtIntegrator, INTEGRATORS[options.integrator])
-        g = cfg.model.get("gravity", [0.0, 0.0, -9.81])
-        spec.option.gravity = [float(x) for x in g]
+        if cfg.is_urdf:
+            spec.option.gravity = [float(x) for x in cfg.model.get("gravity", [0.0, 0.0, -9.81])]
         self.model = spec.compile()
         self.data = mj.MjData(self.model)
         coords = meta["coordinates"]
@@ -139,8 +144,41 @@ class MujocoPlant:
 
     # -- the model ---------------------------------------------------------------------------
     def _joint_name(self, c: str) -> str:
-        motors = {m: l for l, m in self.meta["transmissions"]}
-        return f"rotor_{motors[c]}" if c in motors else c
+        return self.joint_of.get(c, c)
+
+    def _mjcf(self, cfg, meta, pp, o: EngineOptions):
+        """The plant file's own MJCF: its joints named as the coordinates, the springs as
+        tendons ``spring_<link>``, the actuators ``act_<input>``; its numbers are the file's."""
+        mj = self.mj
+        path = Path(cfg.engine["mjcf"])
+        if not path.is_absolute():
+            path = (Path(cfg.path).parent if cfg.path else Path(".")) / path
+        if not path.is_file():
+            raise ConfigError(f"{cfg.where} [engine] mjcf: no file {str(path)!r}")
+        changed = sorted(k for k in cfg.parameters if abs(float(pp.get(k, cfg.parameters[k])) - float(cfg.parameters[k])) > 0)
+        if changed:
+            raise ConfigError(f"{cfg.where} [engine] mjcf: {path.name} holds the plant file's parameters; "
+                              f"the run changes {changed} (a URDF plant takes them; an MJCF does not yet)")
+        try:
+            spec = mj.MjSpec.from_file(str(path))
+        except ValueError as e:
+            raise ConfigError(f"{path}: not a MuJoCo model ({str(e).splitlines()[0]})") from None
+        names = {j.name for j in spec.joints}
+        missing = [c for c in meta["coordinates"] if c not in names]
+        if missing:
+            raise ConfigError(f"{path}: no joint for the plant's coordinate(s) {missing} (joints: {sorted(names)})")
+        links, motors = meta["links"], {m: l for l, m in meta["transmissions"]}
+        for j in spec.joints:
+            if j.name in links:
+                i = links.index(j.name)
+                j.damping, j.frictionloss, j.armature = _first(_of(o, "damping", i)), _of(o, "friction", i), _of(o, "armature", i)
+            elif j.name in motors:
+                i = links.index(motors[j.name])
+                j.damping, j.frictionloss = _first(_of(o, "motor_damping", i)), _of(o, "motor_friction", i)
+        for t in spec.tendons:
+            if t.name.startswith("spring_") and t.name[7:] in links:
+                t.damping = _first(_of(o, "spring_damping", links.index(t.name[7:])))
+        return spec
 
     def _spec(self, cfg, meta, pp, o: EngineOptions):
         from codegen.plant.urdf import resolve
@@ -214,8 +252,7 @@ class MujocoPlant:
     def step(self, u) -> None:
         """Advance one controller sample with the input ``u`` held."""
         self.data.ctrl[self.u_index] = u
-        for _ in range(self.substeps):
-            self.mj.mj_step(self.model, self.data)
+        self.mj.mj_step(self.model, self.data, nstep=self.substeps)
 
     def terms(self, q, qd):
         """(M, bias, spring) in the plant's coordinates at (q, qd): the mass matrix, C qd + g
@@ -229,8 +266,7 @@ class MujocoPlant:
 
 
 _ENGINE_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                              ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
-                              ctypes.POINTER(ctypes.c_double))
+                              ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
 
 
 def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
@@ -239,6 +275,7 @@ def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
     table = dict(cfg.engine)
     name = engine or table.pop("name", "model")
     table.pop("name", None)
+    table.pop("mjcf", None)                 # the plant's model file, not an option
     return name, {**(table if name == "mujoco" else {}), **(engine_options or {})}
 
 
@@ -251,13 +288,22 @@ def attached(s, options: dict, h: float, x0):
     nq, nu = len(meta["coordinates"]), len(meta["inputs"])
     plant.set_state(x0[:nq], x0[nq:2 * nq])
 
+    views = {}
+
+    def view(addr, n):
+        """The C loop's array at ``addr`` as numpy (made once per address)."""
+        v = views.get(addr)
+        if v is None:
+            v = views[addr] = np.frombuffer((ctypes.c_double * n).from_address(addr))
+        return v
+
     def step(ctx, t, hh, q, qd, u):
         try:
-            plant.step(np.ctypeslib.as_array(u, (nu,)))
-            qq, vv = plant.state()
-            np.ctypeslib.as_array(q, (nq,))[:] = qq
-            np.ctypeslib.as_array(qd, (nq,))[:] = vv
-            return 0 if np.all(np.isfinite(qq)) and np.all(np.isfinite(vv)) else 1
+            plant.step(np.frombuffer((ctypes.c_double * nu).from_address(u)))
+            qq, vv = view(q, nq), view(qd, nq)
+            qq[:] = plant.data.qpos[plant.q_index]
+            vv[:] = plant.data.qvel[plant.v_index]
+            return 0 if np.isfinite(qq).all() and np.isfinite(vv).all() else 1
         except Exception:               # an exception cannot cross the C loop: stop it instead
             return 1
     fn = _ENGINE_FN(step)

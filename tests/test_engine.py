@@ -15,7 +15,8 @@ pytest.importorskip("mujoco")
 
 ROOT = Path(__file__).resolve().parent.parent
 RR = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
-ARMS = [RR, pytest.param("panda_elastic", marks=pytest.mark.slow), pytest.param("ur5_elastic", marks=pytest.mark.slow)]
+ARMS = [RR, "flexible_tr", pytest.param("panda_elastic", marks=pytest.mark.slow),
+        pytest.param("ur5_elastic", marks=pytest.mark.slow)]
 
 
 def _plant(name, options=None, params=None):
@@ -41,7 +42,7 @@ def test_mujocos_mass_matrix_bias_and_springs_equal_the_projects_dynamics(plant)
         assert np.abs(spring + K @ q).max() <= 1e-12 * np.abs(K @ q).max()
 
 
-@pytest.mark.parametrize("plant, T, tol", [(RR, 3.0, 1e-6),
+@pytest.mark.parametrize("plant, T, tol", [(RR, 3.0, 1e-6), ("flexible_tr", 10.0, 1e-6),
                                            pytest.param("panda_elastic", 10.0, 1e-6, marks=pytest.mark.slow),
                                            pytest.param("ur5_elastic", 10.0, 1e-6, marks=pytest.mark.slow)])
 def test_with_nothing_left_out_the_mujoco_loop_is_the_deployed_run(plant, T, tol):
@@ -130,9 +131,21 @@ def test_bad_engine_requests_get_one_clear_line(kw, match):
         runtime.simulate(RR, "exact", True, T=0.1, **kw)
 
 
-def test_a_planar_toml_plant_has_no_mujoco_model_yet():
-    with pytest.raises(ConfigError, match="needs a URDF plant"):
-        runtime.simulate("flexible_tr", "exact", True, T=0.1, mode="deployed", engine="mujoco")
+def test_a_planar_toml_plant_without_an_mjcf_has_no_mujoco_model():
+    with pytest.raises(ConfigError, match="needs a URDF plant or an MJCF file"):
+        runtime.simulate("rigid_tr", "exact", True, T=0.1, mode="deployed", engine="mujoco")
+
+
+def test_an_mjcf_that_does_not_match_the_plant_or_a_run_it_cannot_take_is_refused(tmp_path):
+    src = ROOT / "configs" / "plants"
+    (tmp_path / "flexible_tr.xml").write_text((src / "flexible_tr.xml").read_text().replace('name="q_m"', 'name="motor"')
+                                              .replace('joint="q_m"', 'joint="motor"'))
+    (tmp_path / "ftr.toml").write_text((src / "flexible_tr.toml").read_text())
+    with pytest.raises(ConfigError, match=r"no joint for the plant's coordinate\(s\) \['q_m'\]"):
+        runtime.simulate(str(tmp_path / "ftr.toml"), "exact", True, T=0.1, mode="deployed", engine="mujoco")
+    with pytest.raises(ConfigError, match=r"the run changes \['m_e1'\]"):
+        runtime.simulate("flexible_tr", "exact", True, T=0.1, mode="deployed", engine="mujoco",
+                         plant_params={"m_e1": 3.0})
 
 
 def test_the_plant_files_engine_table_and_the_cli_choose_mujoco(tmp_path):
