@@ -11,8 +11,6 @@ from codegen.plant.config import ConfigError
 from runtime.engine import MujocoPlant, parse_options
 from runtime.prepare import prepare
 
-pytest.importorskip("mujoco")
-
 ROOT = Path(__file__).resolve().parent.parent
 RR = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
 ARMS = [RR, "flexible_tr", pytest.param("panda_elastic", marks=pytest.mark.slow),
