@@ -40,6 +40,7 @@ def test_mujocos_mass_matrix_bias_and_springs_equal_the_projects_dynamics(plant)
         assert np.abs(spring + K @ q).max() <= 1e-12 * np.abs(K @ q).max()
 
 
+@pytest.mark.slow                   # 10 s runs on MuJoCo
 @pytest.mark.parametrize("plant, T, tol", [(RR, 3.0, 1e-6), ("flexible_tr", 10.0, 1e-6),
                                            pytest.param("panda_elastic", 10.0, 1e-6, marks=pytest.mark.slow),
                                            pytest.param("ur5_elastic", 10.0, 1e-6, marks=pytest.mark.slow)])
@@ -146,6 +147,7 @@ def test_an_mjcf_that_does_not_match_the_plant_or_a_run_it_cannot_take_is_refuse
                          plant_params={"m_e1": 3.0})
 
 
+@pytest.mark.slow                   # a CLI run
 def test_the_plant_files_engine_table_and_the_cli_choose_mujoco(tmp_path):
     import os
     import subprocess

@@ -105,6 +105,7 @@ def test_a_new_path_on_a_built_library_builds_nothing_and_is_followed():
     assert np.abs(r.x[-1, :2] - r.q_d[-1]).max() < 2e-3    # and tracked
 
 
+@pytest.mark.slow                   # builds the rr_elastic plants' table libraries
 def test_a_run_with_a_reference_starts_at_the_paths_first_pose_at_rest_with_the_springs_holding_the_links():
     W = np.array([[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]])
     tr = Trajectory.rest_to_rest(W, {"velocity": [1.5, 1.5], "acceleration": [6.0, 6.0], "jerk": [60.0, 60.0]})
@@ -158,6 +159,7 @@ def test_a_reference_beyond_the_plant_files_limits_is_refused_before_the_run(tmp
         runtime.simulate(str(tmp_path / "poly_lim.toml"), "exact", True, T=0.1, reference=_waypoint_path())
 
 
+@pytest.mark.slow                   # builds the rr_elastic plants' table libraries
 def test_simulate_takes_waypoints_on_the_command_line(tmp_path):
     rr = tmp_path / "rr_lim.toml"
     rr.write_text((ROOT / "configs" / "plants" / "rr_elastic.toml").read_text() + """
@@ -197,6 +199,7 @@ def _rr_with(tmp_path, trajectory: str) -> Path:
     return f
 
 
+@pytest.mark.slow                   # builds the rr_elastic plants' table libraries
 @pytest.mark.parametrize("form", ["inline", "file"])
 def test_waypoints_in_the_plant_file_make_its_runs_follow_them(tmp_path, form):
     W = [[0.3, -0.4], [0.9, 0.2], [0.1, 0.5]]
