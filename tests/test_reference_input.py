@@ -244,7 +244,7 @@ def test_an_expression_path_sampled_into_a_table_is_the_same_path_and_the_same_r
     """flexible_tr's circle (sin, cos through its inverse kinematics) as 40 Hermite segments
     over 4 s: the path on the run's grid to 1e-12 (measured 4.4e-16), and the adaptive run
     the expression's to 1e-10 relative (measured 7.8e-14)."""
-    from runtime.reference import sample_expression
+    from runtime.expression import sample_expression
     tr = sample_expression("flexible_tr", 4.0, 40)
     assert tr.joints == ["q_s", "q_e"] and tr.units == ["m", "rad"]
     a = runtime.simulate("flexible_tr", "exact", True, T=4.0, h=1e-3)
