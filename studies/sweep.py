@@ -136,7 +136,7 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
             raise ConfigError(f"{path}: adaptive must be true or false, got {a!r}")
     base = {k: data[k] for k in ("T", "h", "mode") if k in data}
     if "waypoints" in data:              # every run follows this path, read at run time (a table)
-        base["reference"] = _waypoint_reference(data, cfg_file, path)
+        base["reference"] = waypoint_reference(data, cfg_file, path)
     elif "method" in data:
         raise ConfigError(f"{path}: 'method' belongs to 'waypoints', which the file does not give")
     for name, v in data.get("set", {}).items():
@@ -186,8 +186,8 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
     return sweep
 
 
-def _waypoint_reference(data, cfg_file, path) -> dict:
-    """The sweep file's ``waypoints`` (rows, or a CSV beside the sweep file) and ``method``
+def waypoint_reference(data, cfg_file, path) -> dict:
+    """The sweep (or tune) file's ``waypoints`` (rows, or a CSV beside the sweep file) and ``method``
     as the path's table in plain lists (:meth:`runtime.Trajectory.to_dict`; runs travel as JSON)."""
     from runtime.trajectory import from_waypoints
     w = data["waypoints"]

@@ -20,10 +20,10 @@ import numpy as np
 
 from codegen.plant.config import ConfigError, check_keys, config_path, is_real, number
 
-from .sweep import apply_variable, check_variable, config_dir_for, dask_client, read_toml
+from .sweep import apply_variable, check_variable, config_dir_for, dask_client, read_toml, waypoint_reference
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "trials", "seed", "set", "scenario", "bounds", "cost",
-        "batch"}
+        "batch", "waypoints", "method"}
 _COST = {"error_weight", "input_weight", "penalty"}
 
 
@@ -38,6 +38,10 @@ def load_tune(path) -> dict:
     import runtime
     algorithm, adaptive = data.get("algorithm", "exact"), data.get("adaptive", True)
     base = {k: data[k] for k in ("T", "h") if k in data}
+    if "waypoints" in data:              # every trial's runs follow this path (a table)
+        base["reference"] = waypoint_reference(data, cfg_file, path)
+    elif "method" in data:
+        raise ConfigError(f"{path}: 'method' belongs to 'waypoints', which the file does not give")
     for name, v in data.get("set", {}).items():
         check_variable(name, f"{path} [set]")
         apply_variable(base, name, v)

@@ -291,3 +291,25 @@ jerk = { q_e1 = 60.0, q_e2 = 60.0 }
     bad = _write(tmp_path / "b.toml", f'plant = "{plant}"\nmethod = "rest"\n')
     with pytest.raises(ConfigError, match="'method' belongs to 'waypoints'"):
         load_sweep(bad)
+
+
+def test_a_tune_file_of_waypoints_tunes_on_that_path(tmp_path):
+    """A tune file's waypoints and method (issue 25): every scenario's runs take the path's
+    table; a method without waypoints is refused."""
+    from studies.tune import load_tune, tune
+    plant = tmp_path / "rr_lim.toml"
+    plant.write_text((ROOT / "configs" / "plants" / "rr_elastic.toml").read_text() + """
+[limits]
+velocity = { q_e1 = 1.5, q_e2 = 1.5 }
+acceleration = { q_e1 = 6.0, q_e2 = 6.0 }
+jerk = { q_e1 = 60.0, q_e2 = 60.0 }
+""")
+    text = (f'plant = "{plant}"\nalgorithm = "exact"\nadaptive = true\nT = 1.0\ntrials = 2\nseed = 1\n'
+            'waypoints = [[0.3, -0.4], [0.9, 0.2]]\nmethod = "rest"\n[bounds]\nLambda = [1.0, 8.0]\n')
+    t = load_tune(_write(tmp_path / "t.toml", text))
+    tr = runtime.Trajectory(**t["runs"][0]["reference"])
+    assert tr.knots.size == 2 and np.allclose(tr.evaluate(tr.knots[-1])[0], [0.9, 0.2])
+    res = tune(tmp_path / "t.toml", tmp_path / "o", workers=1, progress=False)
+    assert res["trials"] == 2 and np.isfinite(res["J"])
+    with pytest.raises(ConfigError, match="'method' belongs to 'waypoints'"):
+        load_tune(_write(tmp_path / "b.toml", text.replace("waypoints = [[0.3, -0.4], [0.9, 0.2]]\n", "")))
