@@ -1,6 +1,9 @@
 """The plant as an independent physics engine: a MuJoCo model of a URDF plant, built by
 MuJoCo's own URDF compiler from the same file (none of this project's dynamics in it), with
-Spong's elastic joints added and, optionally, what the project's model leaves out.
+Spong's elastic joints added and, optionally, what the project's model leaves out; or the
+MJCF file a planar plant names (``[engine] mjcf``: its joints named as the coordinates, its
+springs the tendons ``spring_<link>``, its actuators ``act_<input>``, its numbers the plant
+file's).
 
 Elastic joints: the link joint is passive; its rotor is a separate hinge body on the world
 with the reflected motor inertia ``J_m_<joint>`` (spin only, as the model has it); the spring
@@ -113,7 +116,8 @@ def _mujoco():
 
 class MujocoPlant:
     """The MuJoCo model of a URDF plant with its true parameters ``plant_params`` (the
-    elastic joints, the payload) and ``options`` (:class:`EngineOptions`), stepped at
+    elastic joints, the payload), or a planar plant's own MJCF (``[engine] mjcf``), with
+    ``options`` (:class:`EngineOptions`), stepped at
     ``h / substeps``. ``q_index``, ``v_index``: for each of the plant's coordinates its
     position and velocity address in MuJoCo; ``u_index``: the actuator of each input."""
 
