@@ -13,8 +13,9 @@ from runtime.prepare import prepare
 
 ROOT = Path(__file__).resolve().parent.parent
 RR = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
-ARMS = [RR, "flexible_tr", pytest.param("panda_elastic", marks=pytest.mark.slow),
-        pytest.param("ur5_elastic", marks=pytest.mark.slow)]
+SLOW = pytest.mark.slow           # builds a URDF plant's library (make test-fast skips it)
+ARMS = [pytest.param(RR, marks=SLOW), "flexible_tr", pytest.param("panda_elastic", marks=SLOW),
+        pytest.param("ur5_elastic", marks=SLOW)]
 
 
 def _plant(name, options=None, params=None):
@@ -70,6 +71,7 @@ def _energy(mj):
     return float(mj.data.energy[0] + mj.data.energy[1])
 
 
+@SLOW
 def test_a_free_response_keeps_its_energy_and_damping_dissipates_it():
     s, pp, plain = _plant(RR)
     q0 = np.array([0.4, -0.3, 0.5, -0.2])
@@ -94,6 +96,7 @@ def _pushed(options, u, steps=500, q0=None):
     return mj.state()[0]
 
 
+@SLOW
 def test_friction_holds_a_rotor_below_its_breakaway_torque():
     """1 Nm on the first rotor: with 2 Nm of Coulomb friction it stays (MuJoCo's friction is
     a soft constraint: measured 1.0e-3 rad of creep in 0.5 s), without it turns (0.067 rad;
@@ -104,6 +107,7 @@ def test_friction_holds_a_rotor_below_its_breakaway_torque():
     assert abs(above[2]) > 0.2 * abs(free[2])
 
 
+@SLOW
 def test_a_joint_stops_at_its_urdf_limit_only_with_limits_on():
     """The URDF's range of q_e2 is [-3.14, 3.14]: pushed towards it from 3.0 rad (the rotor
     ahead, the spring loaded), the link stays inside it with ``limits = true`` (measured: it
@@ -127,7 +131,7 @@ def test_a_joint_stops_at_its_urdf_limit_only_with_limits_on():
 ])
 def test_bad_engine_requests_get_one_clear_line(kw, match):
     with pytest.raises(ConfigError, match=match):
-        runtime.simulate(RR, "exact", True, T=0.1, **kw)
+        runtime.simulate("flexible_tr", "exact", True, T=0.1, **kw)
 
 
 def test_a_planar_toml_plant_without_an_mjcf_has_no_mujoco_model():

@@ -234,6 +234,7 @@ def test_no_function_longer_than_80_lines_and_no_class_longer_than_250():
     assert not long, long
 
 
+@pytest.mark.slow                   # builds the URDF rr_elastic's library
 @pytest.mark.parametrize("mode", ["sampled", "deployed"])
 def test_every_entry_of_a_loops_rows_is_written_even_a_structurally_zero_one(mode):
     """The URDF rr_elastic's planar motion leaves some payload estimates unexcited: their
