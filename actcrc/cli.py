@@ -48,9 +48,9 @@ def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot or args.saturation or args.update
-                or args.waypoints or args.reference or args.engine):
+                or args.waypoints or args.reference or args.engine or args.video):
             raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation, "
-                                 "--update, --waypoints, --reference and --engine "
+                                 "--update, --waypoints, --reference, --engine and --video "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -59,6 +59,9 @@ def cmd_simulate(args):
     from runtime.simulate import simulate
     from codegen.errors import SimulationError
     cfg = cfgmod.load(args.plant, args.config_dir)
+    if args.video:
+        from runtime.video import check_output
+        check_output(args.video, made=args.out)             # before anything runs
     # every algorithm the plant has (a rigid plant has no approximated algorithm), or the one asked
     algorithms = algorithms_for(cfg.elastic) if args.algorithm == "both" \
         else [args.algorithm]
@@ -86,6 +89,9 @@ def cmd_simulate(args):
     name = cfg.name
     if runs:
         _write_runs(runs, name, args)
+        if args.video:
+            from runtime.video import animate
+            print(f"wrote {animate(runs[0], args.video)} ({runs[0].algorithm})")
     if failed:
         raise ToolchainError(f"{len(failed)} of {len(algorithms)} run(s) failed (see above)"
                              + ("; the others were written" if runs else ""))
@@ -122,6 +128,15 @@ def _write_runs(runs, name, args):
                 print(f"warning: the run does not excite the estimate direction {d}: that combination "
                       "of parameters is not identifiable from this motion (its estimate wanders)",
                       file=sys.stderr)
+
+
+def cmd_animate(args):
+    from runtime.video import animate, check_output
+    from runtime.results import load_run
+    check_output(args.out)
+    run = load_run(args.run)
+    path = animate(run, args.out, fps=args.fps, speed=args.speed, size=tuple(args.size))
+    print(f"wrote {path} ({run.plant} {run.algorithm}, {run.T:g} s)")
 
 
 def cmd_sweep(args):
@@ -292,6 +307,8 @@ def _parser():
     s.add_argument("--engine", choices=["model", "mujoco"], default=None,
                    help="the plant the loop closes on: the controller's own model (default), or MuJoCo's "
                         "(from the same URDF; the deployed controller; the plant file's [engine] options)")
+    s.add_argument("--video", metavar="FILE", help="also render the (first) run to FILE (.mp4 or .gif; "
+                   "see actcrc animate)")
     s.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS,
                    help="folder of plant configs (also accepted before the subcommand)")
     s.set_defaults(func=cmd_simulate)
@@ -311,8 +328,21 @@ def _reference_args(p, what):
     p.add_argument("--reference", metavar="NPZ", help="a saved trajectory (actcrc trajectory --out) instead")
 
 
+def _animate_command(sub):
+    """actcrc animate RUN --out FILE."""
+    an = sub.add_parser("animate", help="render a saved run to MP4 or GIF (a URDF arm by MuJoCo offscreen, "
+                        "a planar plant by matplotlib)")
+    an.add_argument("run", help="a saved run (.npz, as simulate writes)")
+    an.add_argument("--out", required=True, help="the video file (.mp4 or .gif)")
+    an.add_argument("--fps", type=float, default=25.0, help="frames per second of video (default 25)")
+    an.add_argument("--speed", type=float, default=1.0, help="run seconds per video second (default 1)")
+    an.add_argument("--size", type=int, nargs=2, default=[640, 480], metavar=("W", "H"),
+                    help="frame size [px] (default 640 480)")
+    an.set_defaults(func=cmd_animate)
+
+
 def _more_commands(sub):
-    """figures, gains, export, show, sweep, tune, clean."""
+    """figures, gains, export, show, animate, sweep, tune, clean."""
     f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
     f.add_argument("only", nargs="*", help="experiment ids (default: all)")
     f.add_argument("--out", default="results")
@@ -361,6 +391,7 @@ def _more_commands(sub):
     tj.add_argument("--plot", help="write a figure (.png)")
     tj.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
     tj.set_defaults(func=cmd_trajectory)
+    _animate_command(sub)
     sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
     sw.add_argument("file", help="sweep file (TOML)")
     sw.add_argument("--out", default="results/sweep", help="output folder (default results/sweep)")

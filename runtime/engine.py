@@ -15,7 +15,9 @@ Left out of the model, in ``[engine]`` or ``engine_options`` (each one number fo
 or one per joint; the controller is never told): ``damping``, ``friction`` (viscous [Nm s/rad],
 Coulomb [Nm] on the link joints), ``motor_damping``, ``motor_friction`` (on the rotors),
 ``spring_damping`` (on the tendons [Nm s/rad]), ``armature`` (added to the link joints'
-inertia [kg m^2]), ``limits = true`` (the URDF's position limits, enforced). Engine options:
+inertia [kg m^2]), ``limits = true`` (the URDF's position limits, enforced), ``contact = true``
+(the URDF's collision meshes collide with each other, a parent never with its child, and with
+a floor at height ``floor`` [m], default 0). Engine options:
 ``integrator`` ("rk4" (default), "euler", "implicitfast"), ``substeps`` per controller
 sample (default 10).
 """
@@ -23,7 +25,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import re
+import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,10 +51,12 @@ class EngineOptions:
     contact: bool = False
     integrator: str = "rk4"
     substeps: int = 10
+    floor: float = 0.0             # [m] the floor's height under the arm (with contact)
 
     def as_dict(self) -> dict:
         return {**{k: list(map(float, v)) for k, v in self.values.items()}, "limits": self.limits,
-                "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps}
+                "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps,
+                "floor": self.floor}
 
 
 def parse_options(options, links, where: str = "engine_options") -> EngineOptions:
@@ -80,19 +86,35 @@ def parse_options(options, links, where: str = "engine_options") -> EngineOption
         if not isinstance(v, bool):
             raise ConfigError(f"{where} {k}: must be true or false, got {v!r}")
         flags[k] = v
-    if flags["contact"]:
-        raise ConfigError(f"{where} contact: collision meshes are not built into the MuJoCo model yet "
-                          "(the project's issue 26 names it); run without contact")
+    floor = options.get("floor", 0.0)
+    if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not math.isfinite(floor):
+        raise ConfigError(f"{where} floor: a height [m], got {floor!r}")
     integ = options.get("integrator", "rk4")
     if integ not in INTEGRATORS:
         raise ConfigError(f"{where} integrator: one of {list(INTEGRATORS)}, got {integ!r}")
     sub = options.get("substeps", 10)
     if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
         raise ConfigError(f"{where} substeps: a whole number of at least 1, got {sub!r}")
-    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub)
+    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub, float(floor))
 
 
 POINT_INERTIA = 1e-12      # [kg m^2] added to the payload's inertia (MuJoCo needs it positive)
+
+
+def mesh_file(name: str, urdf: Path) -> Path:
+    """A URDF mesh's file: ``package://<pkg>/<path>`` (found in an ancestor folder of the URDF
+    named ``<pkg>``, as ROS and example-robot-data lay packages out), an absolute path, or a
+    path relative to the URDF's folder."""
+    if name.startswith("package://"):
+        pkg, _, rest = name[len("package://"):].partition("/")
+        for d in Path(urdf).resolve().parents:
+            if d.name == pkg and (d / rest).is_file():
+                return d / rest
+        raise ConfigError(f"{urdf.name}: mesh {name!r}: no folder {pkg!r} above the URDF holds {rest!r}")
+    p = Path(name) if Path(name).is_absolute() else Path(urdf).parent / name
+    if not p.is_file():
+        raise ConfigError(f"{urdf.name}: mesh {name!r}: no file {str(p)!r}")
+    return p
 
 
 def _of(o: EngineOptions, key: str, i: int) -> float:
@@ -107,6 +129,8 @@ def _first(x: float) -> list:
 
 
 def _mujoco():
+    if sys.platform.startswith("linux"):
+        os.environ.setdefault("MUJOCO_GL", "egl")     # offscreen rendering without a display
     try:
         import mujoco
     except ImportError:
@@ -121,11 +145,12 @@ class MujocoPlant:
     ``h / substeps``. ``q_index``, ``v_index``: for each of the plant's coordinates its
     position and velocity address in MuJoCo; ``u_index``: the actuator of each input."""
 
-    def __init__(self, cfg, meta: dict, plant_params: dict, options: EngineOptions, h: float):
+    def __init__(self, cfg, meta: dict, plant_params: dict, options: EngineOptions, h: float,
+                 geometry: bool = False):
         mj = self.mj = _mujoco()
         self.meta, self.options = meta, options
         if cfg.is_urdf:
-            spec = self._spec(cfg, meta, plant_params, options)
+            spec = self._spec(cfg, meta, plant_params, options, geometry or options.contact)
             self.joint_of = {m: f"rotor_{l}" for l, m in meta["transmissions"]}
         elif cfg.engine.get("mjcf"):
             spec = self._mjcf(cfg, meta, plant_params, options)
@@ -184,15 +209,31 @@ class MujocoPlant:
                 t.damping = _first(_of(o, "spring_damping", links.index(t.name[7:])))
         return spec
 
-    def _spec(self, cfg, meta, pp, o: EngineOptions):
+    def _spec(self, cfg, meta, pp, o: EngineOptions, geometry: bool):
+        """The URDF through MuJoCo's compiler; ``geometry``: with its collision meshes (they
+        collide only with ``contact``; else they are drawn only)."""
         from codegen.plant.urdf import resolve
         mj = self.mj
-        text = resolve(cfg.model["urdf"], Path(cfg.path).parent if cfg.path else Path(".")).read_text()
-        text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
-        text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
+        urdf = resolve(cfg.model["urdf"], Path(cfg.path).parent if cfg.path else Path("."))
+        text = re.sub(r"<visual\b.*?</visual>", "", urdf.read_text(), flags=re.S)
+        if not geometry:
+            text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
         text = re.sub(r"<dynamics\b[^>]*/>", "", text)          # the URDF's own damping: not the model's
         spec = mj.MjSpec.from_string(text)
         spec.compiler.fusestatic = False
+        spec.compiler.discardvisual = False           # the meshes drawn only (no contact) stay
+        for m in spec.meshes:
+            m.file = str(mesh_file(m.file, urdf))
+        for g in spec.geoms:
+            g.contype = g.conaffinity = 1 if o.contact else 0
+            g.rgba, g.group = [0.85, 0.85, 0.88, 1.0], 0
+        if geometry:
+            spec.worldbody.add_light(pos=[1.0, -1.0, 3.0], dir=[-0.3, 0.3, -1.0], diffuse=[0.5, 0.5, 0.5],
+                                     castshadow=False)
+            spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+            f = spec.worldbody.add_geom(name="floor", type=mj.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.05],
+                                        pos=[0.0, 0.0, float(o.floor)], rgba=[0.75, 0.78, 0.8, 1.0])
+            f.contype = f.conaffinity = 1 if o.contact else 0
         links = meta["links"]
         locked = dict(cfg.model.get("locked", {}))
         for j in list(spec.joints):

@@ -43,6 +43,7 @@ class Run:
     steps: np.ndarray | None = field(default=None, repr=False)   # variable mode: accepted steps [s]
     stats: dict = field(default_factory=dict)                     # variable mode: step counts
     engine: dict = field(default_factory=lambda: {"name": "model"})   # the plant's engine and options
+    plant_file: str = ""                                          # the plant file it ran (absolute)
 
     def excitation(self, rel: float = 1e-6) -> dict:
         """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples
@@ -146,7 +147,8 @@ def metadata(run) -> dict:
             "theta": None if run.theta is None else [float(v) for v in run.theta],
             "signature": run.meta["variants"][run.variant]["signature"] if run.variant in
             run.meta.get("variants", {}) else None,
-            "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}, "engine": run.engine}
+            "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
+            "plant_file": run.plant_file}
 
 
 # what of the library's meta.json a run needs (layout of links and estimates, names)
@@ -189,5 +191,6 @@ def load_run(path):
               d["y"], Signature(m["variant"], m["signature"]), np.array(m["p_true"]),
               np.array(m["p_model"]), m["wall_time_s"], meta, m["params"], m["plant_params"],
               m["gains"], m["saturation"], m["lib_dir"],
-              m["variant"], theta, d.get("steps"), m["step_stats"], m.get("engine", {"name": "model"}))
+              m["variant"], theta, d.get("steps"), m["step_stats"], m.get("engine", {"name": "model"}),
+              m.get("plant_file", ""))
     return run

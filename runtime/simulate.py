@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from pathlib import Path
 from contextlib import nullcontext
 from dataclasses import dataclass
 
@@ -134,7 +135,8 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
     result = Run(spec.plant, spec.algorithm, spec.adaptive, opts.mode, h, np.arange(rows) * h,
                  X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
                  s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta,
-                 engine={"name": eng, **({"options": eng_opts} if eng != "model" else {})})
+                 engine={"name": eng, **({"options": eng_opts} if eng != "model" else {})},
+                 plant_file=str(Path(s.cfg.path).resolve()) if s.cfg.path else "")
     if mode.variable_step:
         acc = int(out[0])
         result.steps = out[5:5 + min(acc, out.size - 5)].copy()
