@@ -20,7 +20,7 @@ from codegen.errors import SimulationError
 from codegen.derive.names import UPDATES, mode as mode_of
 
 from .controller import initial_state
-from .engine import attached, resolve_engine
+from .engine import attached, parse_options, resolve_engine
 from .prepare import Prepared, check_trajectory, prepare
 from .results import Run
 from .spec import RunSpec, SimOptions, check_combination
@@ -107,7 +107,24 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
     opt, out = _mode_options(s, opts, h)
+    check_engine(s, opts)
     return Plan(T, h, N, x0, opt, out)
+
+
+def check_engine(s: Prepared, opts: SimOptions) -> tuple[str, dict]:
+    """(engine, options) of a run, checked: MuJoCo closes the loop as the deployed mode does,
+    on a URDF plant or the plant file's MJCF, with valid options."""
+    eng, eng_opts = resolve_engine(s.cfg, opts.engine, opts.engine_options)
+    if eng != "mujoco":
+        return eng, eng_opts
+    if not mode_of(opts.mode).deployed:
+        raise ConfigError(f"{s.cfg.where} [engine] name = 'mujoco' closes the loop as the deployed "
+                          f"mode does: run it with mode='deployed' (the run's mode is {opts.mode!r})")
+    if not (s.cfg.is_urdf or s.cfg.engine.get("mjcf")):
+        raise ConfigError(f"{s.cfg.where}: engine 'mujoco' needs a URDF plant or an MJCF file of the "
+                          "plant's own ([engine] mjcf = \"file.xml\")")
+    parse_options(eng_opts, s.lib.meta["links"])
+    return eng, eng_opts
 
 
 def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run:
@@ -122,10 +139,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
         warn_step(s, x0, opts, h, p.T)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
-    eng, eng_opts = resolve_engine(s.cfg, opts.engine, opts.engine_options)
-    if eng == "mujoco" and not mode.deployed:
-        raise ConfigError(f"{s.cfg.where} [engine] name = 'mujoco' closes the loop as the deployed "
-                          f"mode does: run it with mode='deployed' (the run's mode is {opts.mode!r})")
+    eng, eng_opts = check_engine(s, opts)
     t0 = time.perf_counter()
     with (attached(s, eng_opts, h, x0) if eng == "mujoco" else nullcontext()):
         info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,

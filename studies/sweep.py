@@ -25,11 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.plant.config import ConfigError, check_keys, config_path, is_real
+from codegen.plant.config import ENGINES, ConfigError, check_keys, config_path, is_real
 
-_TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random", "waypoints", "method"}
+_TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random", "waypoints", "method",
+        "engine"}
 _MAPPINGS = {"params", "plant_params", "gains", "saturation", "trajectory", "plant_variation",
-             "projection"}
+             "projection", "engine_options"}
+RUN_OPTIONS = ("T", "h", "mode", "p_hat0", "q0", "qd0", "bound", "input_bound", "rtol", "atol", "max_step",
+               "sensors", "differences", "engine", "engine_options")      # simulate()'s, not prepare()'s
 _SCALARS = {"T", "h", "bound", "input_bound", "rtol", "atol", "max_step", "lowpass", "freeze"}
 _SENSORS = {"seed": 0, "delay": 0, "noise": 1, "quantum": 1}     # sensors.<key>[.<group>]
 _VECTORS = {"p_hat0", "q0", "qd0"}
@@ -46,6 +49,7 @@ class Sweep:
     grid: list[str] = field(default_factory=list)
     runs: list[dict] = field(default_factory=list)     # {"key", "algorithm", "adaptive", "vars", "kw"}
     path: Path | None = None
+    companions: dict = field(default_factory=dict)     # files beside the plant file it names: name -> text
 
 
 def _where(path, key):
@@ -135,6 +139,7 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         if not isinstance(a, bool):
             raise ConfigError(f"{path}: adaptive must be true or false, got {a!r}")
     base = {k: data[k] for k in ("T", "h", "mode") if k in data}
+    base.update(engine_base(data, path))
     if "waypoints" in data:              # every run follows this path, read at run time (a table)
         base["reference"] = waypoint_reference(data, cfg_file, path)
     elif "method" in data:
@@ -174,7 +179,7 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         draws = [{name: cols[name][k] for name in cols} for k in range(n)]
     names = list(grid) + list(rnd)
     sweep = Sweep(Path(cfg_file).stem, Path(cfg_file).read_text(), seed, names, list(grid),
-                  path=Path(cfg_file))
+                  path=Path(cfg_file), companions=companions(cfg_file))
     combos = list(itertools.product(*grid.values())) if grid else [()]
     for alg, ad, combo, draw in itertools.product(algorithms, adaptive, combos, draws):
         vars_ = {**dict(zip(grid, combo)), **draw}
@@ -184,6 +189,19 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
         sweep.runs.append({"algorithm": alg, "adaptive": ad, "vars": vars_, "kw": kw})
     _validate(sweep)
     return sweep
+
+
+def engine_base(data, path) -> dict:
+    """The sweep (or tune) file's ``engine``: "model" or "mujoco" (then the runs' mode is the
+    deployed one unless the file says otherwise); its options are ``engine_options.<key>``."""
+    if "engine" not in data:
+        return {}
+    if data["engine"] not in ENGINES:
+        raise ConfigError(f"{path}: engine must be one of {list(ENGINES)}, got {data['engine']!r}")
+    out = {"engine": data["engine"]}
+    if data["engine"] == "mujoco" and "mode" not in data:
+        out["mode"] = "deployed"
+    return out
 
 
 def waypoint_reference(data, cfg_file, path) -> dict:
@@ -206,8 +224,7 @@ def _validate(sweep: Sweep):
     import runtime
     for r in sweep.runs:
         kw = dict(r["kw"])
-        opts = {k: kw.pop(k) for k in ("T", "h", "mode", "p_hat0", "q0", "qd0", "bound", "input_bound",
-                                       "rtol", "atol", "max_step", "sensors", "differences") if k in kw}
+        opts = {k: kw.pop(k) for k in RUN_OPTIONS if k in kw}
         try:
             s = runtime.prepare(str(sweep.path), r["algorithm"], r["adaptive"], **kw)
             runtime.preflight(s, runtime.SimOptions(**opts))
@@ -223,24 +240,43 @@ def _validate(sweep: Sweep):
 
 # -- running ------------------------------------------------------------------------------
 
-def config_dir_for(name: str, text: str) -> str:
-    """A worker-local folder holding the sweep's plant file (workers may be on other machines)."""
+def companions(cfg_file) -> dict:
+    """The files a plant file names by a path relative to its folder (a URDF, an MJCF, a
+    waypoint CSV): name -> text, for workers that get the plant file as text."""
+    from codegen.plant import config as cfgmod
+    cfg = cfgmod.load(str(cfg_file))
+    names = [cfg.model.get("urdf"), cfg.engine.get("mjcf"), cfg.waypoints]
+    out = {}
+    for n in names:
+        if isinstance(n, str) and not Path(n).is_absolute() and ":" not in n and "/" not in n:
+            f = Path(cfg_file).parent / n
+            if f.is_file():
+                out[n] = f.read_text()
+    return out
+
+
+def config_dir_for(name: str, text: str, files: dict | None = None) -> str:
+    """A worker-local folder holding the sweep's plant file and the ``files`` beside it
+    (name -> text; workers may be on other machines)."""
     import tempfile
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    files = {f"{name}.toml": text, **(files or {})}
+    digest = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
     d = Path(tempfile.gettempdir()) / f"actcrc-sweep-configs-{os.getuid()}" / digest
-    f = d / f"{name}.toml"
-    if not f.exists() or f.read_text() != text:
-        d.mkdir(parents=True, exist_ok=True)
-        tmp = d / f".{name}.{os.getpid()}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, f)
+    for fname, content in files.items():
+        f = d / fname
+        if not f.exists() or f.read_text() != content:
+            d.mkdir(parents=True, exist_ok=True)
+            tmp = d / f".{fname}.{os.getpid()}.tmp"
+            tmp.write_text(content)
+            os.replace(tmp, f)
     return str(d)
 
 
-def run_batch(plant: str, config_text: str, runs: list[dict]) -> list[dict]:
-    """Simulate a batch of runs (in a worker); returns one result row per run."""
+def run_batch(plant: str, config_text: str, runs: list[dict], files: dict | None = None) -> list[dict]:
+    """Simulate a batch of runs (in a worker); returns one result row per run. ``files``: the
+    plant file's companions (:func:`companions`)."""
     import runtime
-    cdir = config_dir_for(plant, config_text)
+    cdir = config_dir_for(plant, config_text, files)
     rows = []
     for r in runs:
         kw = dict(r["kw"])
@@ -322,7 +358,7 @@ def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progr
             size = batch or max(1, min(50, math.ceil(len(todo) / (4 * nw))))
             batches = [todo[i:i + size] for i in range(0, len(todo), size)]
             from dask.distributed import as_completed
-            futures = [client.submit(run_batch, sweep.plant, sweep.config_text, b, pure=False)
+            futures = [client.submit(run_batch, sweep.plant, sweep.config_text, b, sweep.companions, pure=False)
                        for b in batches]
             bar = _progress(len(todo), progress)
             last_flush = time.monotonic()

@@ -20,10 +20,11 @@ import numpy as np
 
 from codegen.plant.config import ConfigError, check_keys, config_path, is_real, number
 
-from .sweep import apply_variable, check_variable, config_dir_for, dask_client, read_toml, waypoint_reference
+from .sweep import (RUN_OPTIONS, apply_variable, check_variable, companions, config_dir_for, dask_client,
+                    engine_base, read_toml, waypoint_reference)
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "trials", "seed", "set", "scenario", "bounds", "cost",
-        "batch", "waypoints", "method"}
+        "batch", "waypoints", "method", "engine", "mode"}
 _COST = {"error_weight", "input_weight", "penalty"}
 
 
@@ -37,7 +38,8 @@ def load_tune(path) -> dict:
     cfg_file = config_path(data["plant"])
     import runtime
     algorithm, adaptive = data.get("algorithm", "exact"), data.get("adaptive", True)
-    base = {k: data[k] for k in ("T", "h") if k in data}
+    base = {k: data[k] for k in ("T", "h", "mode") if k in data}
+    base.update(engine_base(data, path))
     if "waypoints" in data:              # every trial's runs follow this path (a table)
         base["reference"] = waypoint_reference(data, cfg_file, path)
     elif "method" in data:
@@ -56,7 +58,7 @@ def load_tune(path) -> dict:
             apply_variable(kw, name, v)
         runs.append(kw)
     s = runtime.prepare(str(cfg_file), algorithm, adaptive,
-                        **{k: v for k, v in runs[0].items() if k not in ("T", "h")})
+                        **{k: v for k, v in runs[0].items() if k not in RUN_OPTIONS})
     sizes = {k: len(v) for k, v in s.gains.items()}
     bounds = data.get("bounds", {})
     check_keys(bounds, set(sizes), f"{path} [bounds]")
@@ -73,17 +75,19 @@ def load_tune(path) -> dict:
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise ConfigError(f"{path}: 'trials' must be a positive integer, got {trials!r}")
     return {"plant": Path(cfg_file).stem, "config_text": Path(cfg_file).read_text(), "path": str(cfg_file),
+            "files": companions(cfg_file),
             "algorithm": algorithm, "adaptive": adaptive, "runs": runs, "bounds": bounds,
             "sizes": sizes, "defaults": s.gains, "cost": cost, "trials": trials,
             "seed": data.get("seed", 0), "batch": data.get("batch")}
 
 
 def evaluate(plant: str, config_text: str, algorithm: str, adaptive: bool, runs: list, gains: dict,
-             cost: dict) -> dict:
-    """Cost of one gain set over the scenarios (in a worker): J and the per-scenario measures."""
+             cost: dict, files: dict | None = None) -> dict:
+    """Cost of one gain set over the scenarios (in a worker): J and the per-scenario measures;
+    ``files``: the plant file's companions (studies.sweep.companions)."""
     import runtime
     from runtime import metrics
-    cdir = config_dir_for(plant, config_text)
+    cdir = config_dir_for(plant, config_text, files)
     parts = []
     for kw in runs:
         kw = {**kw, "gains": {**kw.get("gains", {}), **gains}}
@@ -132,11 +136,11 @@ def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, p
     try:
         k = spec["batch"] or max(len(client.scheduler_info()["workers"]), 1)
         args = (spec["plant"], spec["config_text"], spec["algorithm"], spec["adaptive"], spec["runs"])
-        base = client.submit(evaluate, *args, spec["defaults"], spec["cost"], pure=False)
+        base = client.submit(evaluate, *args, spec["defaults"], spec["cost"], spec["files"], pure=False)
         while done < spec["trials"]:
             trials = [study.ask() for _ in range(min(k, spec["trials"] - done))]
             gains = [_suggest(t, spec) for t in trials]
-            futs = [client.submit(evaluate, *args, g, spec["cost"], pure=False) for g in gains]
+            futs = [client.submit(evaluate, *args, g, spec["cost"], spec["files"], pure=False) for g in gains]
             for t, f in zip(trials, futs):
                 res = f.result()
                 t.set_user_attr("scenarios", res["scenarios"])

@@ -174,3 +174,57 @@ def test_the_plant_files_engine_table_and_the_cli_choose_mujoco(tmp_path):
     from runtime.results import load_run
     saved = load_run(tmp_path / "out" / "rr_elastic_urdf_exact_adaptive_deployed.npz")
     assert saved.engine["name"] == "mujoco"
+
+
+def test_a_sweep_runs_on_mujoco_over_an_engine_option_and_checks_it_first(tmp_path):
+    """Sweep files take ``engine`` and ``engine_options.<key>`` (grid, random, set); the runs
+    are deployed ones on the engine; a bad option value ends the sweep before it runs."""
+    from studies.sweep import make_sweep, run_sweep
+    data = {"plant": "flexible_tr", "algorithm": "exact", "adaptive": True, "T": 1.0, "engine": "mujoco",
+            "grid": {"engine_options.motor_friction": [0.0, 2.0]}}
+    sw = make_sweep(data, "friction.toml")
+    assert all(r["kw"]["mode"] == "deployed" and r["kw"]["engine"] == "mujoco" for r in sw.runs)
+    rows = run_sweep(sw, tmp_path / "out", workers=1, progress=False)
+    err = {r["engine_options.motor_friction"]: r["final_error"] for r in rows}
+    assert all(r["status"] == "ok" for r in rows) and abs(err[2.0] - err[0.0]) > 1e-4 * err[0.0], err
+    direct = runtime.simulate("flexible_tr", "exact", True, T=1.0, mode="deployed", engine="mujoco")
+    assert err[0.0] == pytest.approx(runtime.metrics.final_error(direct), rel=1e-12)
+    with pytest.raises(ConfigError, match="motor_friction of q_s: must be a finite number >= 0"):
+        make_sweep({**data, "grid": {"engine_options.motor_friction": [-1.0]}}, "bad.toml")
+    with pytest.raises(ConfigError, match="engine must be one of"):
+        make_sweep({**data, "engine": "bullet"}, "bad.toml")
+
+
+@SLOW
+def test_with_contact_the_falling_panda_lands_on_the_floor_and_on_its_path_nothing_changes():
+    """From an outstretched pose with the motors off, the elastic Panda falls: without contact
+    its hand passes through the floor (measured: down to z = -0.52 m in 1.5 s), with contact
+    its collision meshes stop on it (z >= 0.05 m). Along the tracked path nothing touches, so
+    the closed loop with contact is the one without."""
+    s = prepare("panda_elastic", "exact", True)
+    q0 = np.array([0, 0.8, 0, -0.5, 0, 1.5, 0.8] * 2)
+    lowest = {}
+    for contact in (False, True):
+        mj = MujocoPlant(s.cfg, s.lib.meta, s.plant_params, parse_options({"contact": contact}, s.lib.meta["links"]), 1e-3)
+        mj.set_state(q0, np.zeros(14))
+        hand = mj.model.body("panda_hand").id
+        z = []
+        for _ in range(1500):
+            mj.step(np.zeros(7))
+            z.append(mj.data.xpos[hand, 2])
+        lowest[contact] = min(z)
+    assert lowest[False] < -0.3 and lowest[True] > 0.0, lowest
+    kw = dict(T=2.0, h=1e-3, mode="deployed", engine="mujoco")
+    a = runtime.simulate("panda_elastic", "exact", True, **kw)
+    b = runtime.simulate("panda_elastic", "exact", True, engine_options={"contact": True}, **kw)
+    np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_a_tune_file_runs_its_trials_on_the_engine(tmp_path):
+    from studies.tune import load_tune
+    f = tmp_path / "t.toml"
+    f.write_text('plant = "flexible_tr"\nT = 1.0\nengine = "mujoco"\ntrials = 2\n'
+                 '[set]\n"engine_options.motor_damping" = 0.1\n[bounds]\nLambda = [0.5, 5.0]\n')
+    spec = load_tune(f)
+    assert spec["runs"] == [{"T": 1.0, "mode": "deployed", "engine": "mujoco", "engine_options": {"motor_damping": 0.1}}]
+    assert spec["files"] == {"flexible_tr.xml": (ROOT / "configs" / "plants" / "flexible_tr.xml").read_text()}
