@@ -3,7 +3,7 @@
 Every figure is the median of repeated runs after a warm-up, in one invocation;
 ratios are taken pair by pair. Writes ``results/bench.json``,
 ``docs/benchmarks.md`` and ``results/bench_scaling.png``. The sections live in
-``runs``, ``deployed``, ``references``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
+``runs``, ``deployed``, ``references``, ``engine``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from .common import cpu_model
 from .deployed import bench_deployed, bench_targets
 from .generation import bench_generation, bench_scaling, plot_scaling
 from .naive import bench_naive
+from .engine import bench_engine
 from .references import bench_references
 from .report import markdown
 from .runs import bench_eval, bench_figure, bench_modes, bench_remedies, bench_runs, bench_sweep
@@ -51,6 +52,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["figure"] = bench_figure(work, quick)
         print("desired paths as data ...", flush=True)
         res["references"] = bench_references(work, quick)
+        print("the plant as MuJoCo, rendering ...", flush=True)
+        res["engine"] = bench_engine(work, quick)
         print("sweeps ...", flush=True)
         res["sweep"] = bench_sweep(work, quick)
         print("naive baselines ...", flush=True)

@@ -235,6 +235,30 @@ def _md_references(res) -> list:
             "builds nothing (before it: a rebuild of the Panda's library, see Generation)."]
 
 
+def _md_engine(res) -> list:
+    en = res.get("engine")
+    if not en:
+        return []
+    L = ["", f"## The plant as MuJoCo ({en['plant']}, exact adaptive ACTCRC deployed, {en['T']:g} s at "
+         f"{1 / en['h']:g} Hz, issue 26)", "",
+         "| engine substeps per sample | run [s] | x real time | engine alone [s] | controller and loop [s] "
+         "| engine share | target | met |", "|---|---|---|---|---|---|---|---|"]
+    for k in (10, 1):
+        e = en[f"substeps_{k}"]
+        L.append(f"| {k} (RK4) | {e['run_s']:.3f} | {e['realtime']:.1f} | {e['engine_s']:.3f} | "
+                 f"{e['controller_and_loop_s']:.3f} | {100 * e['engine_share']:.0f} % | "
+                 + ("x real time >= 10 | " + _yes(en["meets"]) if k == 10 else "| ") + " |")
+    r = en["render"]
+    L += [f"| the same run on the model (its RK4) | {en['model_run_s']:.3f} | {en['T'] / en['model_run_s']:.1f} "
+          "| | | | | |", "",
+          f"Rendering at 640x480 (MuJoCo offscreen, EGL; {r['frames']} frames): {r['render_fps']:.1f} frames/s "
+          f"rendered, {r['mp4_fps']:.1f} frames/s into an MP4 file (encoding included).", "",
+          "Engine alone: the same number of engine steps through MuJoCo's Python binding, the loop's "
+          "reads included; controller and loop: the rest of the run (the compiled controller, the "
+          "deployed loop and its callback into Python)."]
+    return L
+
+
 def markdown(res) -> str:
     L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
          "invocation of `make bench`; medians after a warm-up (controller timings: medians of "
@@ -256,6 +280,7 @@ def markdown(res) -> str:
     L += _md_modes(res)
     L += _md_figure(res)
     L += _md_references(res)
+    L += _md_engine(res)
     L += _md_sweeps(res)
     L += _md_naive(res)
     L += _md_generation(res)

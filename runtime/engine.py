@@ -52,11 +52,12 @@ class EngineOptions:
     integrator: str = "rk4"
     substeps: int = 10
     floor: float = 0.0             # [m] the floor's height under the arm (with contact)
+    plant: str | None = None       # another plant file's model as the engine (a rigid law's elastic arm)
 
     def as_dict(self) -> dict:
         return {**{k: list(map(float, v)) for k, v in self.values.items()}, "limits": self.limits,
                 "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps,
-                "floor": self.floor}
+                "floor": self.floor, **({"plant": self.plant} if self.plant else {})}
 
 
 def parse_options(options, links, where: str = "engine_options") -> EngineOptions:
@@ -95,7 +96,10 @@ def parse_options(options, links, where: str = "engine_options") -> EngineOption
     sub = options.get("substeps", 10)
     if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
         raise ConfigError(f"{where} substeps: a whole number of at least 1, got {sub!r}")
-    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub, float(floor))
+    plant = options.get("plant")
+    if plant is not None and not isinstance(plant, str):
+        raise ConfigError(f"{where} plant: a plant name or plant file, got {plant!r}")
+    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub, float(floor), plant)
 
 
 POINT_INERTIA = 1e-12      # [kg m^2] added to the payload's inertia (MuJoCo needs it positive)
@@ -324,14 +328,43 @@ def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
     return name, {**(table if name == "mujoco" else {}), **(engine_options or {})}
 
 
+def engine_plant(s, o: EngineOptions, h: float, x0) -> MujocoPlant:
+    """The MuJoCo plant of prepared run ``s`` at its initial state ``x0``: its own model, or
+    (option ``plant``) another plant file's whose links are this plant's coordinates and whose
+    inputs are this plant's (a rigid law on the elastic arm): that plant's true parameters, its
+    motors where the springs hold the links at rest; the loop reads its links only."""
+    meta = s.lib.meta
+    nq = len(meta["coordinates"])
+    if o.plant is None:
+        plant = MujocoPlant(s.cfg, meta, s.plant_params, o, h)
+        plant.set_state(x0[:nq], x0[nq:2 * nq])
+        return plant
+    from .prepare import prepare
+    from .reference import held_by_springs
+    e = prepare(o.plant, "exact", False)
+    em = e.lib.meta
+    if em["links"] != meta["coordinates"] or em["inputs"] != meta["inputs"]:
+        raise ConfigError(f"engine option plant = {o.plant!r}: its links {em['links']} and inputs {em['inputs']} "
+                          f"must be this plant's coordinates {meta['coordinates']} and inputs {meta['inputs']}")
+    plant = MujocoPlant(e.cfg, em, e.plant_params, o, h)
+    q = held_by_springs(e.lib, e.plant_params, x0[:nq])
+    qd = np.zeros(len(q))
+    links = [em["coordinates"].index(c) for c in em["links"]]
+    qd[links] = x0[nq:2 * nq]
+    for link, motor in em["transmissions"]:
+        qd[em["coordinates"].index(motor)] = x0[nq + meta["coordinates"].index(link)]
+    plant.set_state(q, qd)
+    plant.q_index, plant.v_index = plant.q_index[links], plant.v_index[links]
+    return plant
+
+
 @contextmanager
 def attached(s, options: dict, h: float, x0):
     """The MuJoCo plant of prepared run ``s`` in place of the model's RK4 in its deployed loop
     for the run (the hook cleared after it); yields the plant."""
     meta = s.lib.meta
-    plant = MujocoPlant(s.cfg, meta, s.plant_params, parse_options(options, meta["links"]), h)
+    plant = engine_plant(s, parse_options(options, meta["links"]), h, x0)
     nq, nu = len(meta["coordinates"]), len(meta["inputs"])
-    plant.set_state(x0[:nq], x0[nq:2 * nq])
 
     views = {}
 

@@ -77,11 +77,17 @@ def rest_pose(lib, params: dict, traj: Trajectory) -> list[float]:
     """The pose of all coordinates at the path's start at rest: links at q_d(t_0), each motor
     where its spring holds its link against gravity (K q + g = 0 in the link rows; two
     Newton steps, g at the pose), the other coordinates at zero."""
+    return held_by_springs(lib, params, traj.evaluate(traj.knots[0])[0])
+
+
+def held_by_springs(lib, params: dict, q_l) -> list[float]:
+    """All coordinates of ``lib``'s plant with the links at ``q_l`` [rad or m], at rest: each
+    motor where its spring holds its link against gravity (K q + g = 0 in the link rows; two
+    Newton steps, g at the pose), the other coordinates at zero."""
     meta = lib.meta
     coords = meta["coordinates"]
     q = np.zeros(len(coords))
-    q0 = traj.evaluate(traj.knots[0])[0]
-    for c, v in zip(meta["links"], q0):
+    for c, v in zip(meta["links"], q_l):
         q[coords.index(c)] = v
     pairs = [(coords.index(a), coords.index(b)) for a, b in meta["transmissions"]]
     for li, mi in pairs:

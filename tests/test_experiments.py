@@ -28,7 +28,7 @@ def test_catalog_is_valid_and_complete():
     ids = [e.id for e in load_catalog()]
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
-                "extra-sensors", "extra-panda", "extra-grasp", "extra-references"]:
+                "extra-sensors", "extra-panda", "extra-grasp", "extra-references", "extra-mujoco"]:
         assert eid in ids
 
 
@@ -243,3 +243,22 @@ def test_extra_references_a_snap_continuous_path_keeps_the_torque_rate_where_jer
         assert v[f"{other}_exact"]["peak_du"] > 5 * ours["peak_du"], other
     for key, m in v.items():                                     # every run tracks
         assert m["max_e"] < 0.05, key
+
+
+def test_extra_mujoco_the_loop_on_mujoco_is_the_models_and_friction_it_is_not_told_of_costs_tracking(tmp_path_factory):
+    """Issue 26's study: with nothing left out the MuJoCo loop is the deployed run on the model
+    (measured 3.4e-7 rad Panda, 7e-8 rad UR5, 8 s); each ACTCRC stops tracking (0.01 rad) at
+    some level of motor friction and damping, the error grows with the level, the Panda's
+    payload estimate drifts from 1 kg; the rigid law stops on the elastic arm even without."""
+    v = outcome("extra-mujoco", tmp_path_factory)
+    for arm in ("panda_elastic", "ur5_elastic"):
+        assert max(v[f"{arm}_agreement"].values()) < 1e-6
+        for alg in ("exact ACTCRC", "approximated ACTCRC"):
+            for kind in ("motor_friction", "motor_damping"):
+                r = v[f"{arm}|{alg}|{kind}"]
+                assert r["nominal"] < v["track_tol"] and r["stops_at"] is not None, (arm, alg, kind)
+                e = np.array(r["errors"])
+                assert np.all(np.diff(e[np.isfinite(e)]) > 0), (arm, alg, kind, e)     # grows with the level
+    m = v["panda_elastic|exact ACTCRC|motor_friction"]["m_hat"]
+    assert abs(m[0] - 1.0) < 0.05 and abs(m[-1] - 1.0) > 0.2
+    assert v["panda_elastic|rigid Slotine-Li law|motor_friction"]["tracks_to"] is None

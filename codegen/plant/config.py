@@ -45,7 +45,7 @@ _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", 
         "engine"}
 ENGINES = ("model", "mujoco")            # the plant a run closes its loop on (runtime.engine)
 ENGINE_KEYS = ("damping", "friction", "motor_damping", "motor_friction", "spring_damping", "armature",
-               "limits", "contact", "floor", "integrator", "substeps", "mjcf")
+               "limits", "contact", "floor", "integrator", "substeps", "plant", "mjcf")
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
           "transmissions", "lumped", "trajectory", "kinetic", "potential", "signed", "units"}
 UNIT = re.compile(r"[A-Za-z0-9 ^*/.()_-]{1,24}\Z")      # a unit label: data, shown in figures
