@@ -1,6 +1,7 @@
 """The plant as MuJoCo (issue 26): a 10 s elastic Panda run at 1 kHz on the engine with ten
-RK4 substeps (the default) and with one, the same run on the model, the time split between
-the engine, the controller and the loop, and offscreen rendering at 640x480.
+RK4 substeps (the default), with one, and with ten of MuJoCo's implicitfast; the same run on
+the model; the time split between the engine, the controller and the loop, each run's
+largest link difference from the model's; offscreen rendering at 640x480.
 
 ``python -m bench.engine`` runs this section alone (prints its figures as JSON)."""
 from __future__ import annotations
@@ -22,10 +23,14 @@ PANDA = "panda_elastic"
 QUICK = "flexible_tr"              # quick mode (the tests): the planar plant's own MJCF
 
 
-def _engine_alone(s, substeps, N, h) -> float:
-    """[s] N samples of the engine alone (its steps through the Python binding, the input held
-    at the run's first one), as the loop's callback takes them."""
-    plant = engine_plant(s, parse_options({"substeps": substeps}, s.lib.meta["links"]), h, initial_state(s))
+CASES = {"rk4, 10 substeps": {}, "rk4, 1 substep": {"substeps": 1},
+         "implicitfast, 10 substeps": {"integrator": "implicitfast"}}      # the default first
+
+
+def _engine_alone(s, options, N, h) -> float:
+    """[s] N samples of the engine alone (its steps through the Python binding, the input
+    zero), as the loop's callback takes them."""
+    plant = engine_plant(s, parse_options(options, s.lib.meta["links"]), h, initial_state(s))
     u = np.zeros(len(s.lib.meta["inputs"]))
     t0 = time.perf_counter()
     for _ in range(N):
@@ -60,25 +65,25 @@ def bench_engine(work=None, quick=False) -> dict:
     plant, T, h = (QUICK, 1.0, 1e-3) if quick else (PANDA, 10.0, 1e-3)
     N = int(round(T / h))
     s = prepare(plant, "exact", True)
-    walls = {"engine_10": [], "engine_1": [], "model": []}
+    links = [s.lib.meta["coordinates"].index(c) for c in s.lib.meta["links"]]
+    last = {}
 
     def timed(name, **kw):
         def f():
             r = simulate(plant, "exact", True, T=T, h=h, mode="deployed", **kw)
-            walls[name].append(r.wall_time)                # the loop alone (no preparation)
-            return r.wall_time
+            last[name] = r.x[:, links]
+            return r.wall_time                              # the loop alone (no preparation)
         return f
-    med = _interleaved({"engine_10": timed("engine_10", engine="mujoco"),
-                        "engine_1": timed("engine_1", engine="mujoco", engine_options={"substeps": 1}),
+    med = _interleaved({**{name: timed(name, engine="mujoco", engine_options=o) for name, o in CASES.items()},
                         "model": timed("model")}, 1 if quick else 3)
-    alone = {k: float(np.median([_engine_alone(s, k, N, h) for _ in range(1 if quick else 3)])) for k in (10, 1)}
-    out = {"plant": plant, "T": T, "h": h, "model_run_s": med["model"]}
-    for k in (10, 1):
-        total = med[f"engine_{k}"]
-        out[f"substeps_{k}"] = {"run_s": total, "realtime": T / total, "engine_s": alone[k],
-                                "controller_and_loop_s": total - alone[k],
-                                "engine_share": alone[k] / total}
-    out["meets"] = out["substeps_10"]["realtime"] >= 10.0
+    out = {"plant": plant, "T": T, "h": h, "model_run_s": med["model"], "cases": {}}
+    for name, o in CASES.items():
+        alone = float(np.median([_engine_alone(s, o, N, h) for _ in range(1 if quick else 3)]))
+        total = med[name]
+        out["cases"][name] = {"run_s": total, "realtime": T / total, "engine_s": alone,
+                              "controller_and_loop_s": total - alone, "engine_share": alone / total,
+                              "max_link_difference": float(np.abs(last[name] - last["model"]).max())}
+    out["meets"] = out["cases"]["rk4, 10 substeps"]["realtime"] >= 10.0
     run = simulate(plant, "exact", True, T=min(T, 4.0), h=h, mode="deployed")
     out["render"] = _render_fps(run, 20 if quick else 80)
     return out

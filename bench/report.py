@@ -241,16 +241,16 @@ def _md_engine(res) -> list:
         return []
     L = ["", f"## The plant as MuJoCo ({en['plant']}, exact adaptive ACTCRC deployed, {en['T']:g} s at "
          f"{1 / en['h']:g} Hz, issue 26)", "",
-         "| engine substeps per sample | run [s] | x real time | engine alone [s] | controller and loop [s] "
-         "| engine share | target | met |", "|---|---|---|---|---|---|---|---|"]
-    for k in (10, 1):
-        e = en[f"substeps_{k}"]
-        L.append(f"| {k} (RK4) | {e['run_s']:.3f} | {e['realtime']:.1f} | {e['engine_s']:.3f} | "
-                 f"{e['controller_and_loop_s']:.3f} | {100 * e['engine_share']:.0f} % | "
-                 + ("x real time >= 10 | " + _yes(en["meets"]) if k == 10 else "| ") + " |")
+         "| engine (per controller sample) | run [s] | x real time | engine alone [s] | controller and loop [s] "
+         "| engine share | max link difference from the model's run [rad] | target | met |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for k, (name, e) in enumerate(en["cases"].items()):
+        L.append(f"| {name} | {e['run_s']:.3f} | {e['realtime']:.1f} | {e['engine_s']:.3f} | "
+                 f"{e['controller_and_loop_s']:.3f} | {100 * e['engine_share']:.0f} % | {e['max_link_difference']:.1e} | "
+                 + (f"x real time >= 10 | {_yes(en['meets'])}" if k == 0 else " | ") + " |")
     r = en["render"]
     L += [f"| the same run on the model (its RK4) | {en['model_run_s']:.3f} | {en['T'] / en['model_run_s']:.1f} "
-          "| | | | | |", "",
+          "| | | | | | |", "",
           f"Rendering at 640x480 (MuJoCo offscreen, EGL; {r['frames']} frames): {r['render_fps']:.1f} frames/s "
           f"rendered, {r['mp4_fps']:.1f} frames/s into an MP4 file (encoding included).", "",
           "Engine alone: the same number of engine steps through MuJoCo's Python binding, the loop's "

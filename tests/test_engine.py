@@ -228,3 +228,24 @@ def test_a_tune_file_runs_its_trials_on_the_engine(tmp_path):
     spec = load_tune(f)
     assert spec["runs"] == [{"T": 1.0, "mode": "deployed", "engine": "mujoco", "engine_options": {"motor_damping": 0.1}}]
     assert spec["files"] == {"flexible_tr.xml": (ROOT / "configs" / "plants" / "flexible_tr.xml").read_text()}
+
+
+@SLOW
+def test_a_rigid_law_runs_on_the_elastic_arms_model_its_springs_holding_the_links_at_the_start():
+    """Engine option plant: the rigid Panda's run on the elastic Panda's MuJoCo model starts
+    with each spring holding its link against gravity (the links' accelerations zero at rest),
+    reads the links, and differs from the same law on the rigid arm's model."""
+    from runtime import initial_state
+    from runtime.engine import engine_plant
+    s = prepare("panda", "exact", True)
+    plant = engine_plant(s, parse_options({"plant": "panda_elastic"}, s.lib.meta["links"]), 1e-3, initial_state(s))
+    assert plant.model.nv == 14 and len(plant.q_index) == 7
+    plant.mj.mj_forward(plant.model, plant.data)
+    assert np.abs(plant.data.qacc[plant.v_index]).max() < 1e-8
+    np.testing.assert_allclose(plant.state()[0], initial_state(s)[:7], rtol=0, atol=1e-15)
+    kw = dict(T=0.3, h=1e-3, mode="deployed", engine="mujoco")
+    a = runtime.simulate("panda", "exact", True, **kw)
+    b = runtime.simulate("panda", "exact", True, engine_options={"plant": "panda_elastic"}, **kw)
+    assert np.abs(a.x - b.x).max() > 1e-4 and b.engine["options"] == {"plant": "panda_elastic"}
+    with pytest.raises(ConfigError, match="must be this plant's coordinates"):
+        runtime.simulate("panda", "exact", True, engine_options={"plant": "ur5_elastic"}, **kw)
