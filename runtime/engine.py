@@ -132,6 +132,36 @@ def _first(x: float) -> list:
     return [float(x), 0.0, 0.0]
 
 
+def _weld(mj, joint, value: float) -> None:
+    """Fix ``joint`` at ``value`` [rad or m] in its body's placement (the joint is then
+    deleted): a hinge turns the body about the joint's axis through its position, a slide
+    moves it along the axis."""
+    body = joint.parent
+    axis = np.asarray(joint.axis, float)
+    axis = axis / np.linalg.norm(axis)
+    R = np.zeros(9)
+    mj.mju_quat2Mat(R, np.asarray(body.quat, float))
+    R = R.reshape(3, 3)
+    if joint.type == mj.mjtJoint.mjJNT_SLIDE:
+        body.pos = list(np.asarray(body.pos, float) + R @ axis * value)
+        return
+    if joint.type != mj.mjtJoint.mjJNT_HINGE:
+        raise ConfigError(f"engine 'mujoco': locked joint {joint.name} is neither a hinge nor a slide")
+    dq = np.zeros(4)
+    mj.mju_axisAngle2Quat(dq, axis, value)
+    quat = np.zeros(4)
+    mj.mju_mulQuat(quat, np.asarray(body.quat, float), dq)
+    p = np.asarray(joint.pos, float)                 # the joint's point stays where it is
+    body.pos = list(np.asarray(body.pos, float) + R @ (p - _rotate(mj, dq, p)))
+    body.quat = list(quat)
+
+
+def _rotate(mj, quat, v):
+    out = np.zeros(3)
+    mj.mju_rotVecQuat(out, np.asarray(v, float), np.asarray(quat, float))
+    return out
+
+
 def _mujoco():
     if sys.platform.startswith("linux"):
         os.environ.setdefault("MUJOCO_GL", "egl")     # offscreen rendering without a display
@@ -242,9 +272,7 @@ class MujocoPlant:
         locked = dict(cfg.model.get("locked", {}))
         for j in list(spec.joints):
             if j.name in locked:
-                if abs(float(locked[j.name])) > 0.0:
-                    raise ConfigError(f"engine 'mujoco': locked joint {j.name} at {locked[j.name]} (only 0 "
-                                      "is welded so far)")
+                _weld(mj, j, float(locked[j.name]))
                 spec.delete(j)
             elif j.name in links:
                 i = links.index(j.name)

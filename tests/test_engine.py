@@ -249,3 +249,37 @@ def test_a_rigid_law_runs_on_the_elastic_arms_model_its_springs_holding_the_link
     assert np.abs(a.x - b.x).max() > 1e-4 and b.engine["options"] == {"plant": "panda_elastic"}
     with pytest.raises(ConfigError, match="must be this plant's coordinates"):
         runtime.simulate("panda", "exact", True, engine_options={"plant": "ur5_elastic"}, **kw)
+
+
+@pytest.mark.parametrize("joint, value", [("panda_joint7", 0.7), ("panda_joint4", -1.9), ("panda_finger_joint1", 0.03)])
+def test_a_locked_joint_is_welded_where_the_joint_would_hold_its_body(joint, value):
+    """A locked joint at a nonzero value: the welded body (and everything after it) sits where
+    MuJoCo's own joint at that value puts it (hinges turn about their axis, slides move)."""
+    import re
+    import mujoco
+    from codegen.plant.urdf import resolve
+    from runtime.engine import _weld
+    text = resolve("example-robot-data:robots/panda_description/urdf/panda.urdf", ROOT).read_text()
+    text = re.sub(r"<(visual|collision)\b.*?</\1>", "", text, flags=re.S)
+
+    def spec():
+        sp = mujoco.MjSpec.from_string(text)
+        sp.compiler.fusestatic = False
+        for e in list(sp.equalities):
+            sp.delete(e)
+        return sp
+    a = spec().compile()
+    da = mujoco.MjData(a)
+    da.qpos[a.jnt_qposadr[a.joint(joint).id]] = value
+    mujoco.mj_kinematics(a, da)
+    sb = spec()
+    j = next(x for x in sb.joints if x.name == joint)
+    _weld(mujoco, j, value)
+    sb.delete(j)
+    b = sb.compile()
+    db = mujoco.MjData(b)
+    mujoco.mj_kinematics(b, db)
+    for k in range(a.nbody):
+        name = a.body(k).name
+        np.testing.assert_allclose(db.xpos[b.body(name).id], da.xpos[k], rtol=0, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(db.xmat[b.body(name).id], da.xmat[k], rtol=0, atol=1e-12, err_msg=name)
