@@ -48,9 +48,9 @@ def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot or args.saturation or args.update
-                or args.waypoints or args.reference or args.engine or args.video):
+                or args.waypoints or args.reference or args.engine or args.video or args.adaptation):
             raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation, "
-                                 "--update, --waypoints, --reference, --engine and --video "
+                                 "--update, --waypoints, --reference, --engine, --video and --adaptation "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -71,6 +71,10 @@ def cmd_simulate(args):
     ref = _reference_arg(args)
     if args.engine:
         tol["engine"] = args.engine
+    if args.adaptation:
+        if args.fixed:
+            raise ToolchainError("--adaptation names the adaptive law; --fixed runs the non-adaptive controller")
+        tol["adaptation"] = args.adaptation
     T = args.T
     if ref is not None:
         tol["reference"] = ref
@@ -193,7 +197,8 @@ def cmd_export(args):
     from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
-               precision=args.precision, update=args.update, reference=_reference_arg(args))
+               precision=args.precision, update=args.update, reference=_reference_arg(args),
+               adaptation=args.adaptation)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
@@ -304,6 +309,7 @@ def _parser():
                    help="how the deployed controller (--mode deployed) advances its estimates between "
                         "samples: euler (default) or ab2 (Adams-Bashforth 2: larger Gamma at the same h)")
     _reference_args(s, "run")
+    _adaptation_arg(s)
     s.add_argument("--engine", choices=["model", "mujoco"], default=None,
                    help="the plant the loop closes on: the controller's own model (default), or MuJoCo's "
                         "(from the same URDF; the deployed controller; the plant file's [engine] options)")
@@ -314,6 +320,14 @@ def _parser():
     s.set_defaults(func=cmd_simulate)
     _more_commands(sub)
     return ap
+
+
+def _adaptation_arg(p):
+    """--adaptation LAW of simulate and export."""
+    from codegen.plant.config import LAW_GAINS
+    p.add_argument("--adaptation", choices=list(LAW_GAINS), default=None,
+                   help="the adaptive law (default: the plant file's [adaptation] law, else gradient); "
+                        "its gains from [gains.<law>] over [gains.adaptive]")
 
 
 def _reference_args(p, what):
@@ -371,6 +385,7 @@ def _more_commands(sub):
                     help="the default update of the controller's own states (params.update): euler, "
                          "or ab2 (Adams-Bashforth 2; default euler)")
     _reference_args(ex, "export")
+    _adaptation_arg(ex)
     ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of an energy plant; a URDF plant: its chain, "
                                      "elastic joints and estimates (its terms are recursive, not printed)")

@@ -33,7 +33,7 @@ def _c(v: float, single: bool = False) -> str:
 
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
-           precision="double", update="euler", reference=None) -> Path:
+           precision="double", update="euler", reference=None, adaptation=None) -> Path:
     """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
     of the working directory). ``remedies``: the controller carries the projection box,
     freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
@@ -50,7 +50,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     if update not in UPDATES:
         raise ConfigError(f"update must be one of {list(UPDATES)}, got {update!r}")
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
-                        remedies=remedies, reference=reference))
+                        remedies=remedies, reference=reference, adaptation=adaptation))
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "

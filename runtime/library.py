@@ -140,22 +140,23 @@ class Library:
 
 
 def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-                measurement="plant", remedies=False, reference="expression"):
+                measurement="plant", remedies=False, reference="expression", law="gradient"):
     """(library, config) of ``plant``; generates and compiles it first if missing or stale.
-    ``remedies``: the library whose variants carry projection, freezing and low-pass."""
+    ``remedies``: the library whose variants carry projection, freezing and low-pass; ``law``:
+    the one whose adaptive variants have that adaptive law."""
     cfg = cfgmod.load(plant, config_dir)
-    return library_for(cfg, out_dir, log, estimate, measurement, remedies, reference), cfg
+    return library_for(cfg, out_dir, log, estimate, measurement, remedies, reference, law), cfg
 
 
 KEEP = 3          # libraries of one plant and options kept when a new one is built
 
 
 def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, measurement="plant",
-                remedies=False, reference="expression") -> Library:
+                remedies=False, reference="expression", law="gradient") -> Library:
     """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
     dest, fp = library_dir(cfg, out, estimate, measurement=measurement, remedies=remedies,
-                           reference=reference)
+                           reference=reference, law=law)
     if not is_valid(dest, fp):
         dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
@@ -166,7 +167,7 @@ def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, 
                "model, options or generator changed" if older else "no library yet")
         print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
         dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement,
-                            remedies=remedies, reference=reference)
+                            remedies=remedies, reference=reference, law=law)
         prune(out, stem, keep=KEEP)
     return _load(str(dest), fp)
 

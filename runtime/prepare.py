@@ -80,9 +80,10 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
         from .reference import check_joints
         check_joints(spec.reference, cfg.name, cfg.links)
     precheck(spec, cfg)
+    law = law_of(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
                       measurement=spec.measurement, remedies=spec.guarded,
-                      reference="expression" if spec.reference is None else "table")
+                      reference="expression" if spec.reference is None else "table", law=law)
     meta = lib.meta
     var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
     names = meta["parameters"]
@@ -91,7 +92,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
                                  "params", signed=signed)
     plant_params = validate_parameters({**params, **(spec.plant_params or {})}, names,
                                        "plant_params", signed=signed)
-    gains = _gains(cfg, meta, spec)
+    gains = _gains(cfg, meta, spec, law)
     traj = {} if spec.reference is not None else validate_parameters(
         {**cfg.trajectory, **(spec.trajectory or {})}, meta["trajectory"], "trajectory",
         signed=cfg.trajectory_signed)
@@ -121,7 +122,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
               "Gamma": gains.get("Gamma"), "p_min": lo, "p_max": hi,
               "freeze": [1.0 if spec.freeze else 0.0],
               "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
-              "traj": traj, "umax": umax}
+              "traj": traj, "umax": umax, **_law_values(gains, lib, params, cfg)}
     if spec.reference is not None:
         from .reference import table_for
         values["table"] = table_for(spec.reference, meta)
@@ -181,7 +182,8 @@ def precheck(spec: RunSpec, cfg: PlantConfig):
         raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {list(model['inputs'])}")
     if spec.gains is not None:
         n_est = len(spec.estimate) if spec.estimate else None
-        validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True)
+        validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True,
+                       law=law_of(spec, cfg))
     if not model.get("transmissions") and (algorithm_of(spec.algorithm).needs_elastic or spec.measurement == "model"):
         raise ConfigError(f"{cfg.name} is rigid (no elastic transmission): it has only the exact "
                           "algorithm with ideal measurements (Slotine-Li)")
@@ -218,20 +220,43 @@ def _box(spec: RunSpec, names) -> tuple[list, list]:
     return lo, hi
 
 
-def _gains(cfg, meta, spec: RunSpec) -> dict:
-    """The config's gains of the variant's kind, overridden by ``spec.gains``, validated once."""
+def law_of(spec: RunSpec, cfg) -> str:
+    """The adaptive law of a run: the run's, else the plant file's (a fixed run's: gradient)."""
+    if not spec.adaptive:
+        return "gradient"
+    return spec.adaptation or cfg.adaptation
+
+
+def _law_values(gains: dict, lib: Library, params: dict, cfg) -> dict:
+    """Theta's blocks of the law's own gains; p_prior defaults to the start estimate."""
+    out = {k: gains[k] for k in ("sigma", "nu") if k in gains}
+    if "eps_e" in gains:
+        out["eps_e"] = gains["eps_e"]
+    if "sigma" in gains or "nu" in gains:
+        start = {**params, **cfg.estimate_start}
+        out["p_prior"] = gains.get("p_prior") or np.array(lib.function("to_p")(
+            [start[p] for p in lib.meta["parameters"]])).ravel().tolist()
+    return out
+
+
+def _gains(cfg, meta, spec: RunSpec, law: str = "gradient") -> dict:
+    """The config's gains of the variant's kind (an adaptive law's table over the adaptive one),
+    overridden by ``spec.gains``, validated once."""
     kind = "adaptive" if spec.adaptive else "fixed"
     where = cfg.where
     base = dict(cfg.gains_of(kind))
+    if law != "gradient":
+        base.update(cfg.gains_of(law))
+        kind = f"adaptive] and [gains.{law}"
     sizes = gain_sizes(cfg.model, len(meta["p"]))
     if spec.gains is not None:
-        validate_gains(spec.gains, sizes, "gains", spec.adaptive, partial=True)
+        validate_gains(spec.gains, sizes, "gains", spec.adaptive, partial=True, law=law)
     elif spec.estimate and spec.adaptive and len(base.get("Gamma", [])) != sizes["Gamma"]:
         raise ConfigError(f"estimate={list(spec.estimate)}: {sizes['Gamma']} estimate(s) "
                           f"{meta['p']}, but [gains.adaptive] Gamma of {where} has "
                           f"{len(base.get('Gamma', []))} values; pass gains={{'Gamma': [...]}}")
     return validate_gains({**base, **(spec.gains or {})}, sizes, f"gains ({where} [gains.{kind}] "
-                          "with overrides)", spec.adaptive)
+                          "with overrides)", spec.adaptive, law=law)
 
 
 def _check_inertia(lib: Library, values: dict, what: str):

@@ -44,6 +44,7 @@ class Run:
     stats: dict = field(default_factory=dict)                     # variable mode: step counts
     engine: dict = field(default_factory=lambda: {"name": "model"})   # the plant's engine and options
     plant_file: str = ""                                          # the plant file it ran (absolute)
+    adaptation: str | None = None                                 # the adaptive law (None: fixed)
 
     def excitation(self, rel: float = 1e-6) -> dict:
         """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples
@@ -148,7 +149,7 @@ def metadata(run) -> dict:
             "signature": run.meta["variants"][run.variant]["signature"] if run.variant in
             run.meta.get("variants", {}) else None,
             "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
-            "plant_file": run.plant_file}
+            "plant_file": run.plant_file, "adaptation": run.adaptation}
 
 
 # what of the library's meta.json a run needs (layout of links and estimates, names)
@@ -192,5 +193,5 @@ def load_run(path):
               np.array(m["p_model"]), m["wall_time_s"], meta, m["params"], m["plant_params"],
               m["gains"], m["saturation"], m["lib_dir"],
               m["variant"], theta, d.get("steps"), m["step_stats"], m.get("engine", {"name": "model"}),
-              m.get("plant_file", ""))
+              m.get("plant_file", ""), m.get("adaptation", "gradient" if m["adaptive"] else None))
     return run

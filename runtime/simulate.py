@@ -51,7 +51,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              bound=1e6, input_bound=1e9, config_dir=None, estimate=None,
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
-             remedies=False, update=None, reference=None, engine=None, engine_options=None) -> Run:
+             remedies=False, update=None, reference=None, engine=None, engine_options=None,
+             adaptation=None) -> Run:
     """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
 
     ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
@@ -69,7 +70,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     """
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass,
-                   remedies, reference)
+                   remedies, reference, adaptation)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences,
                       update=update, engine=engine, engine_options=engine_options)
@@ -150,7 +151,8 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
                  X[:rows], U[:rows], Y[:rows], sig, s.p_true, s.p_model, wall, meta, s.params,
                  s.plant_params, s.gains, s.saturation, str(s.lib.dir), s.name, s.theta,
                  engine={"name": eng, **({"options": eng_opts} if eng != "model" else {})},
-                 plant_file=str(Path(s.cfg.path).resolve()) if s.cfg.path else "")
+                 plant_file=str(Path(s.cfg.path).resolve()) if s.cfg.path else "",
+                 adaptation=s.variant.capabilities.get("adaptation"))
     if mode.variable_step:
         acc = int(out[0])
         result.steps = out[5:5 + min(acc, out.size - 5)].copy()

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from codegen.plant.config import ENGINES, ConfigError, check_name, is_real, number
+from codegen.plant.config import ENGINES, LAW_GAINS, ConfigError, check_name, is_real, number
 from codegen.derive.names import MEASUREMENTS, MODES, REGISTRY, UPDATES, algorithm as algorithm_of, mode as mode_of
 
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
@@ -46,6 +46,8 @@ class RunSpec:
     on the approximated algorithm's two-point differences. ``remedies``: run the variant
     generated with the remedies even when none is switched on (as the export does); a run that
     asks for one runs it anyway (:attr:`guarded`), and a run that asks for none the plain one.
+    ``adaptation``: the adaptive law, one of ``LAW_GAINS`` ("gradient", "sigma",
+    "e_modification", "desired_compensation"; default the plant file's ``[adaptation] law``).
     """
     plant: str
     algorithm: str = "exact"
@@ -64,6 +66,7 @@ class RunSpec:
     lowpass: float | None = None
     remedies: bool = False
     reference: Any = None
+    adaptation: str | None = None        # the adaptive law (None: the plant file's [adaptation] law)
 
     @property
     def guarded(self) -> bool:
@@ -84,6 +87,11 @@ class RunSpec:
                     "projection"):
             _mapping(getattr(self, key), key)
         object.__setattr__(self, "freeze", _flag(self.freeze, "freeze"))
+        if self.adaptation is not None:
+            if self.adaptation not in LAW_GAINS:
+                raise ConfigError(f"adaptation must be one of {list(LAW_GAINS)}, got {self.adaptation!r}")
+            if not self.adaptive and self.adaptation != "gradient":
+                raise ConfigError(f"adaptation={self.adaptation!r} names the adaptive law; the run is not adaptive")
         if self.reference is not None:
             from .reference import resolve
             object.__setattr__(self, "reference", resolve(self.reference))

@@ -28,7 +28,7 @@ import numpy as np
 from codegen.plant.config import ENGINES, ConfigError, check_keys, config_path, is_real
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random", "waypoints", "method",
-        "engine"}
+        "engine", "adaptation"}
 _MAPPINGS = {"params", "plant_params", "gains", "saturation", "trajectory", "plant_variation",
              "projection", "engine_options"}
 RUN_OPTIONS = ("T", "h", "mode", "p_hat0", "q0", "qd0", "bound", "input_bound", "rtol", "atol", "max_step",
@@ -63,7 +63,7 @@ def check_variable(name: str, where: str):
     head, _, tail = name.partition(".")
     if head in _MAPPINGS and tail and "." not in tail:
         return head, tail
-    if not tail and (head in _SCALARS or head in _VECTORS or head in ("mode", "differences")):
+    if not tail and (head in _SCALARS or head in _VECTORS or head in ("mode", "differences", "adaptation")):
         return head, None
     key, _, group = tail.partition(".")
     if head == "sensors" and key in _SENSORS and bool(group) == bool(_SENSORS[key]) and "." not in group:
@@ -138,7 +138,7 @@ def make_sweep(data: dict, path="sweep", max_runs: int = MAX_RUNS) -> Sweep:
     for a in adaptive:
         if not isinstance(a, bool):
             raise ConfigError(f"{path}: adaptive must be true or false, got {a!r}")
-    base = {k: data[k] for k in ("T", "h", "mode") if k in data}
+    base = {k: data[k] for k in ("T", "h", "mode", "adaptation") if k in data}
     base.update(engine_base(data, path))
     if "waypoints" in data:              # every run follows this path, read at run time (a table)
         base["reference"] = waypoint_reference(data, cfg_file, path)

@@ -24,7 +24,7 @@ from .sweep import (RUN_OPTIONS, apply_variable, check_variable, companions, con
                     engine_base, read_toml, waypoint_reference)
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "trials", "seed", "set", "scenario", "bounds", "cost",
-        "batch", "waypoints", "method", "engine", "mode"}
+        "batch", "waypoints", "method", "engine", "mode", "adaptation"}
 _COST = {"error_weight", "input_weight", "penalty"}
 
 
@@ -38,7 +38,7 @@ def load_tune(path) -> dict:
     cfg_file = config_path(data["plant"])
     import runtime
     algorithm, adaptive = data.get("algorithm", "exact"), data.get("adaptive", True)
-    base = {k: data[k] for k in ("T", "h", "mode") if k in data}
+    base = {k: data[k] for k in ("T", "h", "mode", "adaptation") if k in data}
     base.update(engine_base(data, path))
     if "waypoints" in data:              # every trial's runs follow this path (a table)
         base["reference"] = waypoint_reference(data, cfg_file, path)

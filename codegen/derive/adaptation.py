@@ -1,5 +1,16 @@
 """The adaptive law (thesis 2.2, 3.4): p_hat' = Gamma W_r^T ed_r, with its remedies under
-saturation (projection onto a box of the estimates, freezing while an input is clipped).
+saturation (projection onto a box of the estimates, freezing while an input is clipped), and
+the modifications of it the literature uses for robustness (``Variant.law``, :data:`LAWS`):
+
+- ``sigma`` (Ioannou and Kokotovic): p_hat' = Gamma (W_r^T ed_r - sigma (p_hat - p_prior));
+- ``e_modification`` (Narendra and Annaswamy): p_hat' = Gamma (W_r^T ed_r - nu |ed_r|_eps
+  (p_hat - p_prior)), |x|_eps = sqrt(x^T x + eps_e^2) over the link rows, a norm smooth at 0;
+- ``desired_compensation`` (Sadegh and Horowitz): p_hat' = Gamma W_d^T ed_r, the regressor on
+  the desired path (q_d, qd_d, qd_d, qdd_d) instead of the measured state and the references,
+  so that no measurement noise enters it (the control law keeps W_r).
+
+Each is smooth along the closed loop, so the exact algorithm's p_hat'' is its total time
+derivative as for the gradient law.
 
 The remedies are generated only for a variant that asks for them (``Variant.remedies``,
 a library built with them); the plain law carries none of their operations."""
@@ -18,16 +29,40 @@ class GradientAdaptation:
     REMEDIES = ("projection", "freeze")
 
     def adaptation(self):
-        """p_hat' = Gamma W_r^T ed_r (link rows only; the motor rows of W_r are zero)."""
+        """p_hat' of the variant's law (link rows only; the motor rows of W_r are zero)."""
         q_r, qd_r, qdd_r = self._full_refs()
         W, _ = self.par.regressor(qd_r, qdd_r, q_r)
         ed_r = qd_r - sp.Matrix(self.qd)
-        pd = sp.diag(*self.Gam) * (W.T * ed_r)
+        law = self.v.law
+        if law == "desired_compensation":
+            W = self._desired_regressor()
+        g = W.T * ed_r
+        if law == "sigma":
+            g = g - sp.Matrix([s * (p - p0) for s, p, p0 in zip(self.sigma, self.p, self.p_prior)])
+        elif law == "e_modification":
+            norm = sp.sqrt(sum((ed_r[i] ** 2 for i in self.li), sp.Integer(0)) + self.eps_e ** 2)   # link rows
+            g = g - sp.Matrix([v * norm * (p - p0) for v, p, p0 in zip(self.nu, self.p, self.p_prior)])
+        pd = sp.diag(*self.Gam) * g
         bad = pd.free_symbols & set(self.mr[1] + self.mr[2] + self.mr[0])
         if bad and not self.integrate_mr:
             raise ModelError(f"plant '{self.m.name}': the adaptation law needs the motor "
                              f"references {sorted(map(str, bad))}")
         return pd
+
+    def _desired_regressor(self):
+        """W on the desired path: the links at q_d, qd_d (the motors' references zero: they
+        enter no estimate's column), qd_r = qd_d, qdd_r = qdd_d."""
+        if self.par.stiffness_estimates:
+            raise ModelError(f"plant '{self.m.name}': desired compensation with a stiffness estimate "
+                             "(its column needs the motor reference)")
+        z = sp.Integer(0)
+        q_r, qd_r, qdd_r = ([z] * self.n for _ in range(3))
+        sub = {}
+        for j, i in enumerate(self.li):
+            qd_r[i], qdd_r[i] = self.des[1][j], self.des[2][j]
+            sub[self.q[i]], sub[self.qd[i]] = self.des[0][j], self.des[1][j]
+        W, _ = self.par.regressor(sp.Matrix(qd_r), sp.Matrix(qdd_r), None)
+        return W.xreplace(sub)
 
     def clipped(self, inputs=None):
         """Condition: some input (of ``inputs``, default all) at or beyond its limit |u| >= umax."""
@@ -117,7 +152,7 @@ class Gradient(NoAdaptation):
 
     def gain_blocks(self, d):
         names = [s.name for s in d.p]
-        b = [("Gamma", names, d.Gam)]
+        b = [("Gamma", names, d.Gam)] + LAWS[d.v.law](d, names)
         if d.v.remedies:
             b += [("p_min", names, d.pmin), ("p_max", names, d.pmax), ("freeze", ["freeze"], [d.freeze])]
         return b
@@ -130,3 +165,12 @@ class Gradient(NoAdaptation):
 
 
 ADAPTATIONS = {False: NoAdaptation(), True: Gradient()}     # by the variant's ``adaptive``
+
+# the adaptive laws by name: each one's theta blocks besides Gamma (its gains, in order)
+LAWS = {
+    "gradient": lambda d, names: [],
+    "sigma": lambda d, names: [("sigma", names, d.sigma), ("p_prior", names, d.p_prior)],
+    "e_modification": lambda d, names: [("nu", names, d.nu), ("eps_e", ["eps_e"], [d.eps_e]),
+                                        ("p_prior", names, d.p_prior)],
+    "desired_compensation": lambda d, names: [],
+}

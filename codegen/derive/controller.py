@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from codegen.derive.adaptation import ADAPTATIONS, GradientAdaptation
+from codegen.derive.adaptation import ADAPTATIONS, LAWS, GradientAdaptation
 from codegen.errors import ModelError
 from codegen.derive.law import Law
 from codegen.derive.layout import Blocks
@@ -43,6 +43,7 @@ class Variant:
     measurement: str = "plant"   # qdd_l, q3_l from the true plant, or "model" (from p_hat)
     remedies: bool = False       # generate the adaptation's and the source's remedies
     table: bool = False          # the desired path as an input (the ref block), not an expression
+    law: str = "gradient"        # the adaptive law (codegen.derive.adaptation.LAWS)
 
     @property
     def name(self):
@@ -85,6 +86,8 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
             raise ModelError(f"algorithm must be one of {list(REGISTRY)}, got {variant.algorithm!r}")
         if variant.measurement not in ("plant", "model"):
             raise ModelError(f"measurement must be 'plant' or 'model', got {variant.measurement!r}")
+        if variant.law not in LAWS:
+            raise ModelError(f"adaptation must be one of {list(LAWS)}, got {variant.law!r}")
         if variant.measurement == "model" and (not algorithm_of(variant.algorithm).measured or not m.elastic):
             raise ModelError("model-based measurements belong to the exact algorithm of an elastic plant")
         if algorithm_of(variant.algorithm).needs_elastic and not m.elastic:

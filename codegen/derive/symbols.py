@@ -43,6 +43,11 @@ class Symbols:
         self.Lam = _vec(f"Lambda_{c}" for c in self.L)
         self.kap = _vec(f"kappa_{c}" for c in m.coordinates)
         self.Gam = _vec(f"Gamma_{s.name}" for s in self.p)
+        # the modifications of the adaptive law (codegen.derive.adaptation.LAWS)
+        self.sigma = _vec(f"sigma_{s.name}" for s in self.p)
+        self.nu = _vec(f"nu_{s.name}" for s in self.p)
+        self.eps_e = _S("eps_e")
+        self.p_prior = _vec(f"{s.name}_prior" for s in self.p)
         self.u = _vec(m.inputs)
         self.ud = _vec(f"{u}_dot" for u in m.inputs)
         self.ua = _vec(f"{u}_applied" for u in m.inputs)        # after actuator saturation

@@ -38,43 +38,46 @@ INLINE_LIMIT = 5000         # controller operations above which the continuous s
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
 
-def variants(model, par=None, measurement="plant", remedies=False, table=False):
+def variants(model, par=None, measurement="plant", remedies=False, table=False, law="gradient"):
     """Controller variants generated for a plant (no approximated k estimation).
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
-    ``remedies``: every variant with its remedies (projection, freezing, low-pass).
+    ``remedies``: every variant with its remedies (projection, freezing, low-pass); ``law``:
+    the adaptive variants' law (codegen.derive.adaptation.LAWS).
     """
     k_est = bool(par and par.stiffness_estimates)
-    out = [Variant(a, ad, remedies=remedies, table=table) for a in algorithms_for(model.elastic) for ad in (False, True)
+    out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient")
+           for a in algorithms_for(model.elastic) for ad in (False, True)
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
-        out += [Variant("exact", ad, "model", remedies, table) for ad in (False, True)]
+        out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient") for ad in (False, True)]
     return out
 
 
 def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-          measurement="plant", remedies=False, reference="expression") -> Path:
+          measurement="plant", remedies=False, reference="expression", law="gradient") -> Path:
     """Generate and compile the library of ``plant`` if needed; returns its directory.
 
     ``estimate``: names of physical parameters to estimate instead of the plant's
     default parameterization (for example ``["k"]``); ``remedies``: the variants with their
     remedies (a separate library; the plain one carries none); ``reference="table"``: the
     desired path read at run time from a table (:mod:`codegen.derive.reference`; a separate
-    library), not compiled in.
+    library), not compiled in; ``law``: the adaptive variants' law (a separate library unless
+    "gradient").
     """
     return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate,
-                        measurement=measurement, remedies=remedies, reference=reference)
+                        measurement=measurement, remedies=remedies, reference=reference, law=law)
 
 
 def build_config(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, only=None,
-                 measurement="plant", remedies=False, reference="expression") -> Path:
+                 measurement="plant", remedies=False, reference="expression", law="gradient") -> Path:
     """:func:`build` for a config already loaded (or made, as the benchmark chains are).
 
     ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
     """
-    opts = library_options(cfg, estimate, only, measurement, remedies, reference)
+    opts = library_options(cfg, estimate, only, measurement, remedies, reference, law)
     dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement, remedies,
-                           reference)
+                           reference, law)
     if is_valid(dest, fp):
         return dest
     same = same_content(dest.parent, fp)          # the same model under another file name
@@ -139,8 +142,9 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         steps += vsteps
         variable.append(vvar)
         meta_variants[vname] = {
-            "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
-                                                                  d.v.remedy_names()),
+            "capabilities": {**algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
+                                                                     d.v.remedy_names()),
+                             "adaptation": d.v.law if d.v.adaptive else None},
             "signature": {**_signature(external(cprog.signature, J)), "xdot": _signature(dprog.signature)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES
@@ -178,7 +182,7 @@ def _derive_variants(model, par, options) -> dict:
     """variant name -> (derivation, controller program, dynamics program)."""
     programs = {}
     for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False),
-                      options.get("reference") == "table"):
+                      options.get("reference") == "table", options.get("law", "gradient")):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)

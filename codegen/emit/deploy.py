@@ -25,6 +25,8 @@ from codegen.derive.names import PLANT_BLOCKS, algorithm
 _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed controller's model value",
         "Lambda": "Lambda of link {n} [1/s]", "kappa": "kappa of coordinate {n} (force or torque per velocity)",
         "Gamma": "adaptation gain of {n}_hat", "traj": "desired-trajectory parameter {n}",
+        "sigma": "sigma-modification gain of {n}_hat [1/s]", "nu": "e-modification gain of {n}_hat",
+        "eps_e": "smoothing of |ed_r| in the e-modification", "p_prior": "prior value of {n} the modification pulls to",
         "umax": "limit of |{n}| (HUGE_VAL: none)", "p_hat0": "initial estimate of {n} (read by init)",
         "plant": "true plant parameter {n}", "vary_amp": "relative amplitude of the variation of {n}",
         "vary_omega": "frequency of the variation of {n} [rad/s]",

@@ -64,7 +64,7 @@ def file_sha256(path) -> str:
 
 
 def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="plant", remedies=False,
-                    reference="expression") -> dict:
+                    reference="expression", law="gradient") -> dict:
     """Parameterization of a library: the plant's default, or physical with ``estimate``."""
     if estimate:
         opts = {"parameterization": "physical", "unknown": sorted(estimate)}
@@ -78,11 +78,13 @@ def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="pla
         opts["remedies"] = True
     if reference == "table":
         opts["reference"] = "table"
+    if law != "gradient":
+        opts["law"] = law
     return opts
 
 
 def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement="plant",
-                remedies=False, reference="expression") -> tuple[Path, str]:
+                remedies=False, reference="expression", law="gradient") -> tuple[Path, str]:
     """(directory, fingerprint) of the library a loaded config needs.
 
     Every name that enters the path is checked first, so nothing outside ``out_dir`` is touched."""
@@ -95,12 +97,17 @@ def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement
     if reference not in REFERENCES:
         from codegen.errors import ConfigError
         raise ConfigError(f"reference must be one of {list(REFERENCES)}, got {reference!r}")
-    options = library_options(cfg, estimate, only, measurement, remedies, reference)
+    from codegen.derive.adaptation import LAWS
+    if law not in LAWS:
+        from codegen.errors import ConfigError
+        raise ConfigError(f"adaptation must be one of {list(LAWS)}, got {law!r}")
+    options = library_options(cfg, estimate, only, measurement, remedies, reference, law)
     fp = fingerprint(cfg.model, options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
     tag += "" if measurement == "plant" else f"-{measurement}"
     tag += "-remedies" if remedies else ""
     tag += "-table" if reference == "table" else ""
+    tag += "" if law == "gradient" else f"-{law}"
     return Path(out_dir) / f"{cfg.name}{tag}-{fp[:16]}", fp
 
 

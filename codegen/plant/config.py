@@ -42,7 +42,11 @@ def generated_dir(out_dir=None) -> Path:
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits",
-        "engine"}
+        "engine", "adaptation"}
+# the adaptive laws (codegen.derive.adaptation) and the gains of each besides Lambda, kappa, Gamma:
+# sigma, nu >= 0 per estimate, eps_e > 0, p_prior (per estimate, any sign; default the start estimate)
+LAW_GAINS = {"gradient": (), "sigma": ("sigma", "p_prior"), "e_modification": ("nu", "eps_e", "p_prior"),
+             "desired_compensation": ()}
 ENGINES = ("model", "mujoco")            # the plant a run closes its loop on (runtime.engine)
 ENGINE_KEYS = ("damping", "friction", "motor_damping", "motor_friction", "spring_damping", "armature",
                "limits", "contact", "floor", "integrator", "substeps", "plant", "mjcf")
@@ -86,6 +90,7 @@ class PlantConfig:
     waypoints: Any = None      # [trajectory] waypoints: rows (one value per link), a CSV path, or None
     waypoint_method: str = "through"                      # [trajectory] method: "through" or "rest"
     engine: dict = field(default_factory=dict)            # [engine]: name and options (runtime.engine)
+    adaptation: str = "gradient"                          # [adaptation] law: the adaptive runs' law
 
     @property
     def where(self) -> str:
@@ -214,11 +219,12 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
         number(tr[p], f"{where} [trajectory] {p}",
                positive=p not in model.get("trajectory", {}).get("signed", []))
     gains = tables.get("gains", {})
-    check_keys(gains, {"fixed", "adaptive"}, f"{where} [gains]")
+    check_keys(gains, {"fixed", "adaptive", *(law for law in LAW_GAINS if law != "gradient")}, f"{where} [gains]")
     sizes = gain_sizes(model)
     for gkind, g in gains.items():
         validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
-                       adaptive=gkind == "adaptive")
+                       adaptive=gkind != "fixed", law=gkind if gkind in LAW_GAINS else "gradient")
+    adaptation = _adaptation_table(tables.get("adaptation", {}), where)
     sim = dict(tables.get("simulation", {}))
     check_keys(sim, _SIM, f"{where} [simulation]")
     q0 = _start_pose(sim.pop("q0", {}), model, f"{where} [simulation] q0")
@@ -238,7 +244,18 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
                        simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0,
                        waypoints=waypoints, waypoint_method=method,
-                       engine=_engine_table(tables.get("engine", {}), where))
+                       engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation)
+
+
+def _adaptation_table(table, where: str) -> str:
+    """``[adaptation] law``: the adaptive runs' law (default "gradient")."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} [adaptation]: must be a table, got {table!r}")
+    check_keys(table, {"law"}, f"{where} [adaptation]")
+    law = table.get("law", "gradient")
+    if law not in LAW_GAINS:
+        raise ConfigError(f"{where} [adaptation] law: one of {list(LAW_GAINS)}, got {law!r}")
+    return law
 
 
 def _engine_table(table, where: str) -> dict:
@@ -445,26 +462,34 @@ def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:
     """
     if n_estimates is None:
         n_estimates = len(model.get("lumped") or model.get("unknown", []))
-    return {"Lambda": len(_links(model)), "kappa": len(model.get("coordinates", [])), "Gamma": n_estimates}
+    return {"Lambda": len(_links(model)), "kappa": len(model.get("coordinates", [])), "Gamma": n_estimates,
+            "sigma": n_estimates, "nu": n_estimates, "p_prior": n_estimates, "eps_e": 1}
 
 
-def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False) -> dict:
-    """Check a gains table: Lambda per link, kappa per coordinate, Gamma per estimate, all > 0.
+def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False, law="gradient") -> dict:
+    """Check a gains table: Lambda per link, kappa per coordinate, Gamma per estimate, all > 0,
+    and the adaptive ``law``'s own (:data:`LAW_GAINS`: sigma, nu >= 0 per estimate, eps_e > 0,
+    p_prior per estimate; p_prior may be left out, it defaults to the start estimate).
 
     The one place gains are checked, for config files and API overrides alike.
     """
     if not isinstance(g, dict):
         raise ConfigError(f"{where}: gains must be a mapping with Lambda, kappa"
                           f"{', Gamma' if adaptive else ''}, got {g!r}")
-    allowed = _GAINS if adaptive else _GAINS - {"Gamma"}
+    own = set(LAW_GAINS.get(law, ())) if adaptive else set()
+    allowed = (_GAINS if adaptive else _GAINS - {"Gamma"}) | own
     check_keys(g, allowed, where)
     out = {}
     for k in sorted(allowed):
         if k not in g:
-            if partial:
+            if partial or k == "p_prior":
                 continue
             raise ConfigError(f"{where}: missing '{k}' ({sizes[k]} values)")
-        out[k] = vector(g[k], sizes[k], f"{where} {k}", positive=True)
+        if k in ("sigma", "nu"):
+            out[k] = [number(v, f"{where} {k}[{i}]", nonnegative=True)
+                      for i, v in enumerate(vector(g[k], sizes[k], f"{where} {k}"))]
+        else:
+            out[k] = vector(g[k], sizes[k], f"{where} {k}", positive=k != "p_prior")
     return out
 
 
