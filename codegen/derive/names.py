@@ -60,14 +60,16 @@ class Algorithm:
         return self.measured and elastic and measurement == "plant"
 
     def capabilities(self, adaptive: bool, elastic: bool, measurement: str = "plant",
-                     remedies=()) -> dict:
+                     remedies=(), law: str = "gradient") -> dict:
         """What a variant of this algorithm declares in meta.json (read by every consumer);
-        ``remedies``: the remedies it was generated with (projection, freeze, lowpass)."""
+        ``remedies``: the remedies it was generated with (projection, freeze, lowpass);
+        ``law``: an adaptive variant's law (codegen.derive.adaptation.LAWS)."""
         modes = [m for m in self.modes if not MODES[m].deployed or measurement == "plant"]
         return {"algorithm": self.name, "adaptive": bool(adaptive), "measurement": measurement,
                 "takes_measurements": self.takes_measurements(elastic, measurement),
                 "differences": self.differences, "modes": modes,
-                "deployable": measurement == "plant", "remedies": list(remedies)}
+                "deployable": measurement == "plant", "remedies": list(remedies),
+                "adaptation": law if adaptive else None}
 
 
 REGISTRY = {

@@ -142,9 +142,8 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         steps += vsteps
         variable.append(vvar)
         meta_variants[vname] = {
-            "capabilities": {**algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
-                                                                     d.v.remedy_names()),
-                             "adaptation": d.v.law if d.v.adaptive else None},
+            "capabilities": algorithm(d.v.algorithm).capabilities(d.v.adaptive, model.elastic, d.v.measurement,
+                                                                  d.v.remedy_names(), d.v.law),
             "signature": {**_signature(external(cprog.signature, J)), "xdot": _signature(dprog.signature)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES

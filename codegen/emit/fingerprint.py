@@ -97,10 +97,10 @@ def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement
     if reference not in REFERENCES:
         from codegen.errors import ConfigError
         raise ConfigError(f"reference must be one of {list(REFERENCES)}, got {reference!r}")
-    from codegen.derive.adaptation import LAWS
-    if law not in LAWS:
+    from codegen.plant.config import LAW_GAINS          # (not codegen.derive: a run imports no SymPy)
+    if law not in LAW_GAINS:
         from codegen.errors import ConfigError
-        raise ConfigError(f"adaptation must be one of {list(LAWS)}, got {law!r}")
+        raise ConfigError(f"adaptation must be one of {list(LAW_GAINS)}, got {law!r}")
     options = library_options(cfg, estimate, only, measurement, remedies, reference, law)
     fp = fingerprint(cfg.model, options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
