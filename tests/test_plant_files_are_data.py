@@ -221,11 +221,14 @@ def test_a_killed_main_job_leaves_the_previous_results_whole(tmp_path):
                            "headline.txt"}
     for p in out.iterdir():
         assert p.stat().st_mode & 0o777 == 0o644
-    proc = subprocess.Popen([*CLI, "simulate", "--T", "60", "--out", str(out)], cwd=ROOT,
+    # 600 s simulated: the job writes into its staging folder for seconds, so the interrupt lands
+    # inside it even on a loaded machine (with 60 s the window was about a second, and missed once)
+    proc = subprocess.Popen([*CLI, "simulate", "--T", "600", "--out", str(out)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline and not list(out.glob(".staging-*/*")):
         time.sleep(0.01)
+    assert proc.poll() is None, "the job ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err, (proc.returncode, err[-3000:])

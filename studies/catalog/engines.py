@@ -29,35 +29,39 @@ def _controllers(arm: dict) -> list[tuple[str, str, str, dict]]:
     return out
 
 
-def _agreement(plant: str, T: float) -> dict:
+def _agreement(plant: str, T: float) -> tuple[dict, dict]:
     """Largest |q_l| difference [rad] between the deployed run on the model and on MuJoCo
-    with nothing left out, per algorithm."""
-    out = {}
+    with nothing left out, per algorithm; and the MuJoCo runs' rows (:func:`_row`)."""
+    out, rows = {}, {}
     for alg in ("exact", "approximated"):
         a = simulate(plant, alg, True, T=T, mode="deployed")
         b = simulate(plant, alg, True, T=T, mode="deployed", engine="mujoco")
         links = [a.state_names.index(c) for c in a.meta["links"]]
         out[alg] = float(np.abs(a.x[:, links] - b.x[:, links]).max())
-    return out
+        rows[alg] = _row(b)
+    return out, rows
 
 
-def _levels_sweep(plant, alg, fixed, kind, levels, T, workdir):
-    """One sweep (studies.sweep) of ``kind`` over ``levels``: rows by level."""
+def _row(r) -> dict:
+    return {"status": "ok", "final_error": metrics.final_error(r), "p_true": dict(zip(r.meta["p"], r.p_true)),
+            **{f"p_hat.{p}": float(r.p_hat[-1, j]) for j, p in enumerate(r.meta["p"])}}
+
+
+def _levels_sweep(plant, alg, fixed, kind, levels, T, workdir, client):
+    """One sweep (studies.sweep, on ``client``) of ``kind`` over ``levels``: rows by level."""
     from studies.sweep import make_sweep, run_sweep
     data = {"plant": plant, "algorithm": alg, "adaptive": True, "T": T, "engine": "mujoco",
             "set": {f"engine_options.{k}": v for k, v in fixed.items()},
             "grid": {f"engine_options.{kind}": list(levels)}}
     sw = make_sweep(data, f"{plant}-{alg}-{kind}")
-    rows = run_sweep(sw, Path(workdir) / f"{plant}-{alg}-{kind}", progress=False)
+    rows = run_sweep(sw, Path(workdir) / f"{plant}-{alg}-{kind}", progress=False, client=client)
     return {float(r[f"engine_options.{kind}"]): r for r in rows}
 
 
 def _nominal(plant, alg, fixed, T):
     """The row of the run with nothing left out (a rigid law's on the elastic arm too)."""
     try:
-        r = simulate(plant, alg, True, T=T, mode="deployed", engine="mujoco", engine_options=fixed or None)
-        return {"status": "ok", "final_error": metrics.final_error(r), "p_true": dict(zip(r.meta["p"], r.p_true)),
-                **{f"p_hat.{p}": float(r.p_hat[-1, j]) for j, p in enumerate(r.meta["p"])}}
+        return _row(simulate(plant, alg, True, T=T, mode="deployed", engine="mujoco", engine_options=fixed or None))
     except SimulationError as e:
         return {"status": str(e).split(": ", 1)[-1], "final_error": math.nan,
                 "stopped_at": float(e.result.t[-1]) if len(e.result.t) else 0.0}
@@ -82,27 +86,40 @@ def mujoco_friction(exp, out, T=None):
     o = exp.options
     tol, levels = float(o["track_tol"]), [float(x) for x in o["levels"]]
     v, rows, curves = {"levels": levels, "track_tol": tol}, [], {}
+    from studies.sweep import dask_client
+    client, cluster = dask_client()              # one cluster for every sweep of the study
     with tempfile.TemporaryDirectory() as work:
-        for arm in o["arms"]:
-            P = arm["plant"]
-            agree = _agreement(P, T)
-            v[f"{P}_agreement"] = agree
-            rows += [(f"{P} {alg}: max |q_l| MuJoCo - model, nothing left out [rad]", f"{e:.1e}")
-                     for alg, e in agree.items()]
-            for label, plant, alg, fixed in _controllers(arm):
-                nominal = _nominal(plant, alg, fixed, T)
-                for kind in KINDS:
-                    by = _levels_sweep(plant, alg, fixed, kind, levels, T, work)
-                    curves[(P, label, kind)] = (nominal, by)
-                    v[f"{P}|{label}|{kind}"] = r = _summary(nominal, by, levels, tol)
-                    rows.append((f"{P} {label}, {KINDS[kind][0]}: tracks (max |e| last 10 % <= {tol:g} rad)",
-                                 _stops_text(nominal, r, levels, KINDS[kind][1])))
-                    if any(math.isfinite(x) for x in r["estimate_error"]):
-                        rows.append((f"{P} {label}, {KINDS[kind][0]}: |p_hat(T) - p| / |p| at "
-                                     f"{', '.join(f'{L:g}' for L in levels)} {KINDS[kind][1]}",
-                                     ", ".join(f"{x:.2g}" for x in r["estimate_error"])))
+        try:
+            for arm in o["arms"]:
+                rows += _arm(arm, v, curves, levels, tol, T, work, client)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
     st = _statement(o["arms"], v, levels, tol)
     return Outcome(exp, v, rows, "measured", st, _draw(exp, curves, levels, tol, o, _fig_path(out, exp)))
+
+
+def _arm(arm, v, curves, levels, tol, T, work, client) -> list:
+    """One arm's agreement and sweeps into ``v`` and ``curves``; returns its report rows."""
+    P, rows = arm["plant"], []
+    agree, agreed = _agreement(P, T)
+    v[f"{P}_agreement"] = agree
+    rows += [(f"{P} {alg}: max |q_l| MuJoCo - model, nothing left out [rad]", f"{e:.1e}")
+             for alg, e in agree.items()]
+    for label, plant, alg, fixed in _controllers(arm):
+        nominal = agreed[alg] if plant == P and not fixed else _nominal(plant, alg, fixed, T)
+        for kind in KINDS:
+            by = _levels_sweep(plant, alg, fixed, kind, levels, T, work, client)
+            curves[(P, label, kind)] = (nominal, by)
+            v[f"{P}|{label}|{kind}"] = r = _summary(nominal, by, levels, tol)
+            rows.append((f"{P} {label}, {KINDS[kind][0]}: tracks (max |e| last 10 % <= {tol:g} rad)",
+                         _stops_text(nominal, r, levels, KINDS[kind][1])))
+            if any(math.isfinite(x) for x in r["estimate_error"]):
+                rows.append((f"{P} {label}, {KINDS[kind][0]}: |p_hat(T) - p| / |p| at "
+                             f"{', '.join(f'{L:g}' for L in levels)} {KINDS[kind][1]}",
+                             ", ".join(f"{x:.2g}" for x in r["estimate_error"])))
+    return rows
 
 
 def _summary(nominal, by, levels, tol) -> dict:
