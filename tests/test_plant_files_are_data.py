@@ -213,6 +213,14 @@ def test_staged_outputs_leave_nothing_half_written(tmp_path):
     assert oct((out / "a.txt").stat().st_mode & 0o777) == "0o644"
 
 
+def _interruptible():
+    """In the child before exec: Ctrl-C as a shell gives it (the default disposition, not
+    blocked), whatever the test process inherited or set up (in the full suite a child once
+    ran its whole job through the interrupt: rc 0, nothing on stderr)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_a_killed_main_job_leaves_the_previous_results_whole(tmp_path):
     out = tmp_path / "results"
     assert cli("simulate", "--T", "0.5", "--out", str(out)).returncode == 0
@@ -224,7 +232,8 @@ def test_a_killed_main_job_leaves_the_previous_results_whole(tmp_path):
     # 600 s simulated: the job writes into its staging folder for seconds, so the interrupt lands
     # inside it even on a loaded machine (with 60 s the window was about a second, and missed once)
     proc = subprocess.Popen([*CLI, "simulate", "--T", "600", "--out", str(out)], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_interruptible)
     deadline = time.time() + 60
     while time.time() < deadline and not list(out.glob(".staging-*/*")):
         time.sleep(0.01)
