@@ -13,6 +13,7 @@ from codegen.plant.config import LAW_GAINS, ConfigError
 from runtime import Controller, initial_state, prepare
 
 MODIFIED = [law for law in LAWS if law != "gradient"]
+pytestmark = pytest.mark.slow      # every test builds a law's library (make test-fast skips them)
 
 
 def test_every_law_is_declared_once_with_the_gains_it_reads():
