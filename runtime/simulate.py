@@ -81,13 +81,14 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
 @dataclass(frozen=True)
 class Plan:
     """What a run is, checked before it starts: length T and step h [s], N steps, x0, and the
-    compiled loop's mode options (``opt``, ``out``)."""
+    compiled loop's mode options (``opt``, ``out``), the plant's engine and its options."""
     T: float
     h: float
     N: int
     x0: np.ndarray
     opt: np.ndarray | None
     out: np.ndarray | None
+    engine: tuple = ("model", {})
 
 
 def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
@@ -108,8 +109,7 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
     opt, out = _mode_options(s, opts, h)
-    check_engine(s, opts)
-    return Plan(T, h, N, x0, opt, out)
+    return Plan(T, h, N, x0, opt, out, check_engine(s, opts))
 
 
 def check_engine(s: Prepared, opts: SimOptions) -> tuple[str, dict]:
@@ -140,7 +140,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
         warn_step(s, x0, opts, h, p.T)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
-    eng, eng_opts = check_engine(s, opts)
+    eng, eng_opts = p.engine                      # checked once, in preflight
     t0 = time.perf_counter()
     with (attached(s, eng_opts, h, x0) if eng == "mujoco" else nullcontext()):
         info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,
