@@ -140,23 +140,25 @@ class Library:
 
 
 def get_library(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-                measurement="plant", remedies=False, reference="expression", law="gradient"):
+                measurement="plant", remedies=False, reference="expression", law="gradient",
+                observer=False):
     """(library, config) of ``plant``; generates and compiles it first if missing or stale.
     ``remedies``: the library whose variants carry projection, freezing and low-pass; ``law``:
-    the one whose adaptive variants have that adaptive law."""
+    the one whose adaptive variants have that adaptive law; ``observer``: the one whose deployed
+    variants carry the observer of a sensor set."""
     cfg = cfgmod.load(plant, config_dir)
-    return library_for(cfg, out_dir, log, estimate, measurement, remedies, reference, law), cfg
+    return library_for(cfg, out_dir, log, estimate, measurement, remedies, reference, law, observer), cfg
 
 
 KEEP = 3          # libraries of one plant and options kept when a new one is built
 
 
 def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, measurement="plant",
-                remedies=False, reference="expression", law="gradient") -> Library:
+                remedies=False, reference="expression", law="gradient", observer=False) -> Library:
     """The library of a loaded config, built first if missing or stale (saying so on stderr)."""
     out = generated_dir(out_dir)
     dest, fp = library_dir(cfg, out, estimate, measurement=measurement, remedies=remedies,
-                           reference=reference, law=law)
+                           reference=reference, law=law, observer=observer)
     if not is_valid(dest, fp):
         dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
@@ -167,7 +169,7 @@ def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, 
                "model, options or generator changed" if older else "no library yet")
         print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
         dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement,
-                            remedies=remedies, reference=reference, law=law)
+                            remedies=remedies, reference=reference, law=law, observer=observer)
         prune(out, stem, keep=KEEP)
     return _load(str(dest), fp)
 

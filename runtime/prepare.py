@@ -83,7 +83,8 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     law = law_of(spec, cfg)
     lib = library_for(cfg, estimate=list(spec.estimate) if spec.estimate else None,
                       measurement=spec.measurement, remedies=spec.guarded,
-                      reference="expression" if spec.reference is None else "table", law=law)
+                      reference="expression" if spec.reference is None else "table", law=law,
+                      observer=spec.observer)
     meta = lib.meta
     var = lib.variant(spec.algorithm, spec.adaptive, spec.measurement)
     names = meta["parameters"]

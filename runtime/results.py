@@ -45,6 +45,16 @@ class Run:
     engine: dict = field(default_factory=lambda: {"name": "model"})   # the plant's engine and options
     plant_file: str = ""                                          # the plant file it ran (absolute)
     adaptation: str | None = None                                 # the adaptive law (None: fixed)
+    # a run whose controller read an observer (issue 32): x_hat, P_diag (rows, 2 nq), measured
+    observer: dict | None = field(default=None, repr=False)
+
+    @property
+    def observer_error(self) -> np.ndarray:
+        """The observer's estimate minus the plant's [q; qd] (rows, 2 nq)."""
+        if self.observer is None:
+            raise ConfigError("the run read the plant's state: it has no observer")
+        nq = len(self.meta["coordinates"])
+        return self.observer["x_hat"] - self.x[:, :2 * nq]
 
     def excitation(self, rel: float = 1e-6) -> dict:
         """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples

@@ -12,7 +12,7 @@ import numpy as np
 
 from codegen.plant.config import ConfigError, is_real
 
-KEYS = ("seed", "noise", "quantum", "delay")
+KEYS = ("seed", "noise", "quantum", "delay", "measured", "observer")
 GROUPS = ("q", "qd", "qdd", "q3")
 MAX_DELAY = 100_000
 
@@ -78,3 +78,127 @@ def options(sensors, meta: dict, takes_measurements: bool):
     quantum = _per_signal(sensors.get("quantum"), "quantum", grp)
     # given sensors always run through the sensor path: with zeros it passes values unchanged
     return np.concatenate([[1.0, float(seed), float(k)], sigma, quantum]), (k + 1) * nm
+
+
+# --- what the robot measures and the observer (issue 32) -----------------------------------
+OBSERVER_KEYS = ("filter", "Q", "R", "x0", "P0", "feed")
+FILTERS = ("auto", "ekf")
+R_MIN = 1e-12          # the smallest measurement variance (a noise-free sensor's)
+ACCEL = 1.0            # [unit/s^2] the unmodelled acceleration the default Q allows per step
+P0_DEFAULT = 1e-2      # the start covariance's diagonal (0.1 rad or m, 0.1 per s)
+
+
+def _vector(v, n: int, what: str, positive=False) -> np.ndarray:
+    if is_real(v):
+        v = [v] * n
+    a = np.asarray(v, dtype=object).ravel() if isinstance(v, (list, tuple, np.ndarray)) else None
+    if a is None or a.size != n or not all(is_real(x) for x in a):
+        raise ConfigError(f"sensors: {what} must be a number or {n} numbers, got {v!r}")
+    a = a.astype(float)
+    if not np.all(np.isfinite(a)) or np.any(a <= 0 if positive else a < 0):
+        raise ConfigError(f"sensors: {what} must be finite and {'positive' if positive else 'not negative'} "
+                          f"(a covariance's diagonal), got {a.tolist()}")
+    return a
+
+
+def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nominal):
+    """(observer tail of the deployed loop's opt, ring width, record length, algebraic) for a
+    run whose ``sensors`` name what is ``measured``; ``obs``: the variant's observer (meta.json);
+    ``nominal``: the plant parameters the observer's model has (the plant blocks of theta)."""
+    meta = lib.meta
+    from codegen.plant.config import POSITION_SENSORS, SENSORS, measured_set
+    measured = measured_set(sensors["measured"], bool(meta["transmissions"]), "sensors: measured")
+    grp = {g: obs["sensors"][g] for g in SENSORS}
+    if not any(g in POSITION_SENSORS for g in measured):
+        raise ConfigError(f"sensors: measured {list(measured)} has no position sensor (q, q_m or tau): "
+                          "velocities alone leave the positions unobservable")
+    if "q_mr" in x_blocks and not {"q", "qd"} & set(measured):
+        raise ConfigError(f"sensors: measured {list(measured)} sees the links only through the stiffness, "
+                          "and the run estimates the stiffness: the links are not observable; measure q or qd")
+    nq = len(meta["coordinates"])
+    no, nys = 2 * nq, sum(len(v) for v in grp.values())
+    mine = {g: grp[g] for g in measured}
+    sigma = _per_signal(sensors.get("noise"), "noise", mine)
+    quantum = _per_signal(sensors.get("quantum"), "quantum", mine)
+    ob = sensors.get("observer") or {}
+    if not isinstance(ob, dict):
+        raise ConfigError(f"sensors: observer must be a mapping with keys {list(OBSERVER_KEYS)}, got {ob!r}")
+    bad = set(ob) - set(OBSERVER_KEYS)
+    if bad:
+        raise ConfigError(f"sensors: observer has unknown key(s) {sorted(bad)}; keys: {list(OBSERVER_KEYS)}")
+    filt, feed = ob.get("filter", "auto"), ob.get("feed", True)
+    if not isinstance(feed, bool):
+        raise ConfigError(f"sensors: observer feed must be true (the controller reads the observer's state) "
+                          f"or false (it reads the plant's, the observer runs beside it), got {feed!r}")
+    if filt not in FILTERS:
+        raise ConfigError(f"sensors: observer filter must be one of {list(FILTERS)}, got {filt!r}")
+    R = (_vector(ob["R"], sigma.size, "observer R (measurement variances)", positive=True) if "R" in ob
+         else np.maximum(sigma ** 2 + quantum ** 2 / 12.0, R_MIN))
+    Q = (_vector(ob["Q"], no, "observer Q (process variances per step)") if "Q" in ob else
+         np.r_[np.full(nq, (ACCEL * h * h / 2) ** 2), np.full(nq, (ACCEL * h) ** 2)])
+    P0 = _vector(ob.get("P0", P0_DEFAULT), no, "observer P0 (start covariance)")
+    xo0 = _vector(ob["x0"], no, "observer x0 (start estimate)") if "x0" in ob else None
+    if xo0 is None:
+        xo0 = np.asarray(x0, float)[:no]
+    elif not np.all(np.isfinite(xo0)):
+        raise ConfigError("sensors: observer x0 must be finite")
+    rows = {"pos": sum(len(grp[g]) for g in measured if g in POSITION_SENSORS),
+            "vel": sum(len(grp[g]) for g in measured if g not in POSITION_SENSORS)}
+    # the algebraic path (filter "auto", noise-free sensors): 1 the whole state, 2 its positions
+    # (the filter the velocities); noisy sensors are filtered
+    exact = not np.any(sigma) and not np.any(quantum)
+    algebraic = 0 if filt != "auto" or not exact or rows["pos"] != nq else (1 if rows["vel"] == nq else 2)
+    full = lambda part: np.concatenate([part[g] if g in measured else np.zeros(len(grp[g])) for g in SENSORS])
+    split = {}
+    k = 0
+    for name, arr in (("sigma", sigma), ("quantum", quantum), ("R", R)):
+        parts, k = {}, 0
+        for g in measured:
+            parts[g] = arr[k:k + len(grp[g])]
+            k += len(grp[g])
+        split[name] = full(parts)
+    mask = full({g: np.ones(len(grp[g])) for g in measured})
+    if algebraic != 1:
+        check_observable(lib, mask, x0, nominal, measured, "sensors: measured")
+    tail = np.concatenate([[1.0, float(algebraic)], mask, split["sigma"], split["quantum"],
+                           np.where(mask > 0, split["R"], 1.0), Q, xo0, P0, nominal, [1.0 if feed else 0.0]])
+    return tail, nys, 2 * (N + 1) * no, algebraic
+
+
+def no_observer(meta: dict, obs: dict | None) -> np.ndarray:
+    """The observer tail of a run that reads the plant's state (a library with an observer)."""
+    if not obs:
+        return np.zeros(0)
+    nq = len(meta["coordinates"])
+    nys = sum(len(v) for v in obs["sensors"].values())
+    return np.zeros(2 + 4 * nys + 6 * nq + int(obs["npp"]) + 1)
+
+
+OBSERVABLE_TOL = 1e-9      # singular values of the observability matrix below this times the largest
+
+
+def check_observable(lib, mask: np.ndarray, x0, nominal, measured, what: str):
+    """Refuse a sensor set whose linearization at the start (the nominal model at x0, input 0)
+    is not observable: rank [C; C A; ...; C A^(n-1)] < n, A = d [qd; qdd] / d [q; qd], C the
+    measured rows (each block row scaled to unit size)."""
+    meta = lib.meta
+    coords, plant = meta["coordinates"], meta["plant"]
+    nq = len(coords)
+    xo = np.asarray(x0, float)[:2 * nq]
+    model = lib.function(f"{plant}_obs_model")
+    _, H, JT = (np.array(v) for v in model(0.0, xo[:nq], xo[nq:], np.zeros(len(meta["inputs"])), nominal))
+    C = np.array(lib.function(f"{plant}_obs_rows")(nominal)).T   # (stored transposed)
+    A = np.block([[np.zeros((nq, nq)), np.eye(nq)], [-np.linalg.solve(H, JT.T)]])
+    n = 2 * nq
+    blocks, M = [], C[mask > 0]
+    for _ in range(n):
+        blocks.append(M / max(np.abs(M).max(), 1e-300))
+        M = M @ A
+    _, s, Vt = np.linalg.svd(np.vstack(blocks))
+    rank = int(np.sum(s > OBSERVABLE_TOL * s[0]))
+    if rank < n:
+        unseen = np.abs(Vt[rank:]).max(axis=0)
+        names = [nm for nm, w in zip(list(coords) + [f"{c}_dot" for c in coords], unseen) if w > 1e-6]
+        raise ConfigError(f"{what}: the sensor set {list(measured)} does not observe the state: the "
+                          f"observability matrix at the start has rank {rank} of {n}; unseen: "
+                          f"{', '.join(names)}; measure more")

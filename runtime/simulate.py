@@ -17,7 +17,7 @@ import numpy as np
 from codegen.plant.config import ConfigError
 from codegen.errors import SimulationError
 
-from codegen.derive.names import UPDATES, mode as mode_of
+from codegen.derive.names import PLANT_BLOCKS, UPDATES, mode as mode_of
 
 from .controller import initial_state
 from .engine import attached, parse_options, resolve_engine
@@ -68,14 +68,30 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     A state that becomes non-finite or exceeds ``bound`` (an input: ``input_bound``)
     raises :class:`SimulationError` naming time and signal; its ``.result`` is the run up to there.
     """
+    sensors = _sensor_set(plant, config_dir, mode, sensors)
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass,
-                   remedies, reference, adaptation)
+                   remedies, reference, adaptation,
+                   observer=isinstance(sensors, dict) and sensors.get("measured") is not None)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences,
                       update=update, engine=engine, engine_options=engine_options)
     check_combination(spec, opts)
     return run(prepare(spec), opts)
+
+
+def _sensor_set(plant, config_dir, mode: str, sensors):
+    """The sensors of a run: the plant file's ``[sensors] measured`` where the run names none
+    (deployed runs only; the full state where the file names none either)."""
+    if mode != "deployed" or (isinstance(sensors, dict) and "measured" in sensors):
+        return sensors
+    if sensors is not None and not isinstance(sensors, dict):
+        return sensors                     # (refused with its own message by runtime.sensors)
+    from codegen.plant.config import load
+    measured = load(plant, config_dir).measured
+    if measured is None:
+        return sensors
+    return {**(sensors or {}), "measured": list(measured)}
 
 
 @dataclass(frozen=True)
@@ -89,6 +105,7 @@ class Plan:
     opt: np.ndarray | None
     out: np.ndarray | None
     engine: tuple = ("model", {})
+    observer: tuple | None = None      # (offset of its record in out, NO, algebraic 0/1/2), or None
 
 
 def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
@@ -108,8 +125,8 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
                           f"more than half of this machine's memory; shorten T or lengthen h")
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
-    opt, out = _mode_options(s, opts, h)
-    return Plan(T, h, N, x0, opt, out, check_engine(s, opts))
+    opt, out, obs = _mode_options(s, opts, h, x0, N)
+    return Plan(T, h, N, x0, opt, out, check_engine(s, opts), obs)
 
 
 def check_engine(s: Prepared, opts: SimOptions) -> tuple[str, dict]:
@@ -153,6 +170,11 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
                  engine={"name": eng, **({"options": eng_opts} if eng != "model" else {})},
                  plant_file=str(Path(s.cfg.path).resolve()) if s.cfg.path else "",
                  adaptation=s.variant.capabilities.get("adaptation"))
+    if p.observer is not None:
+        ring, no, algebraic = p.observer
+        rec = out[ring:ring + 2 * (N + 1) * no].reshape(2, N + 1, no)
+        result.observer = {"x_hat": rec[0, :rows].copy(), "P_diag": rec[1, :rows].copy(),
+                           "algebraic": int(algebraic), "measured": list(opts.sensors["measured"])}
     if mode.variable_step:
         acc = int(out[0])
         result.steps = out[5:5 + min(acc, out.size - 5)].copy()
@@ -247,18 +269,44 @@ def deployed_gap(s: Prepared, opts: SimOptions, h: float, T: float) -> str | Non
 STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (the first ones)
 
 
-def _mode_options(s: Prepared, opts: SimOptions, h: float):
+def _mode_options(s: Prepared, opts: SimOptions, h: float, x0=None, N: int = 0):
     """(opt, out) arrays of the compiled loop of ``opts.mode`` (see Library.run)."""
     if mode_of(opts.mode).variable_step:
         hmax = math.inf if opts.max_step is None else opts.max_step
         per_stage = 1.0 if opts.differences == "stage" else 0.0
         opt = np.array([opts.rtol, opts.atol, hmax, min(h, hmax), float(opts.max_steps), per_stage])
-        return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD))
+        return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD)), None
     if mode_of(opts.mode).deployed:
-        from .sensors import options
-        opt, ring = options(opts.sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
-        return np.r_[opt, UPDATES[opts.update or "euler"]], np.zeros(ring)
-    return None, None
+        from .sensors import no_observer, observed, options
+        obs = (s.lib.meta["variants"][s.name].get("deployed") or {}).get("observer")
+        sensors, update = opts.sensors, UPDATES[opts.update or "euler"]
+        if sensors is None or not isinstance(sensors, dict) or sensors.get("measured") is None:
+            if isinstance(sensors, dict) and "observer" in sensors:
+                raise ConfigError("sensors: observer options need a sensor set (sensors['measured'])")
+            opt, ring = options(sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
+            return np.r_[opt, update, no_observer(s.lib.meta, obs)], np.zeros(ring), None
+        if not obs:
+            raise ConfigError(f"{s.spec.plant} {s.name}: sensors['measured'] needs the observer's library "
+                              "(simulate(..., sensors=...) chooses it; a prepared run: RunSpec(observer=True))")
+        opt, _ = options({k: sensors[k] for k in ("seed", "delay") if k in sensors}, s.lib.meta,
+                         s.variant.capabilities["takes_measurements"])
+        tail, nys, record, algebraic = observed(sensors, s.lib, obs, list(s.signature.x.blocks),
+                                                x0, h, N, _nominal_plant(s))
+        nm = (opt.size - 3) // 2
+        ring = (int(opt[2]) + 1) * max(nm, nys)
+        return (np.r_[opt, update, tail], np.zeros(ring + record),
+                (ring, 2 * len(s.lib.meta["coordinates"]), algebraic))
+    return None, None, None
+
+
+def _nominal_plant(s: Prepared) -> np.ndarray:
+    """The plant blocks of theta at the controller's nominal parameters, without variation: the
+    model an observer predicts with."""
+    out = []
+    for b, names in ((b, s.signature.theta.blocks[b].names) for b in PLANT_BLOCKS
+                     if b in s.signature.theta.blocks):
+        out += [float(s.params[n]) for n in names] if b == "plant" else [0.0] * len(names)
+    return np.array(out)
 
 
 def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):

@@ -48,6 +48,9 @@ class RunSpec:
     asks for one runs it anyway (:attr:`guarded`), and a run that asks for none the plain one.
     ``adaptation``: the adaptive law, one of ``LAW_GAINS`` ("gradient", "sigma",
     "e_modification", "desired_compensation"; default the plant file's ``[adaptation] law``).
+    ``observer``: the deployed controller reads the state an observer gives from a sensor set
+    (``sensors["measured"]``, :mod:`runtime.sensors`): the library whose deployed variants carry
+    it (the exact algorithm's qdd_l, q3_l then come from the nominal model at that state).
     """
     plant: str
     algorithm: str = "exact"
@@ -67,6 +70,7 @@ class RunSpec:
     remedies: bool = False
     reference: Any = None
     adaptation: str | None = None        # the adaptive law (None: the plant file's [adaptation] law)
+    observer: bool = False               # the controller reads an observer's state (issue 32)
 
     @property
     def guarded(self) -> bool:
@@ -87,6 +91,7 @@ class RunSpec:
                     "projection"):
             _mapping(getattr(self, key), key)
         object.__setattr__(self, "freeze", _flag(self.freeze, "freeze"))
+        object.__setattr__(self, "observer", _flag(self.observer, "observer"))
         if self.adaptation is not None:
             if self.adaptation not in LAW_GAINS:
                 raise ConfigError(f"adaptation must be one of {list(LAW_GAINS)}, got {self.adaptation!r}")

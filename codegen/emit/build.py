@@ -55,7 +55,8 @@ def variants(model, par=None, measurement="plant", remedies=False, table=False, 
 
 
 def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
-          measurement="plant", remedies=False, reference="expression", law="gradient") -> Path:
+          measurement="plant", remedies=False, reference="expression", law="gradient",
+          observer=False) -> Path:
     """Generate and compile the library of ``plant`` if needed; returns its directory.
 
     ``estimate``: names of physical parameters to estimate instead of the plant's
@@ -63,21 +64,24 @@ def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,
     remedies (a separate library; the plain one carries none); ``reference="table"``: the
     desired path read at run time from a table (:mod:`codegen.derive.reference`; a separate
     library), not compiled in; ``law``: the adaptive variants' law (a separate library unless
-    "gradient").
+    "gradient"); ``observer``: the deployed variants with the observer of a sensor set (issue 32;
+    a separate library).
     """
     return build_config(cfgmod.load(plant, config_dir), out_dir, log, estimate,
-                        measurement=measurement, remedies=remedies, reference=reference, law=law)
+                        measurement=measurement, remedies=remedies, reference=reference, law=law,
+                        observer=observer)
 
 
 def build_config(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, only=None,
-                 measurement="plant", remedies=False, reference="expression", law="gradient") -> Path:
+                 measurement="plant", remedies=False, reference="expression", law="gradient",
+                 observer=False) -> Path:
     """:func:`build` for a config already loaded (or made, as the benchmark chains are).
 
     ``only``: generate just these variant names (e.g. ``["exact_adaptive"]``).
     """
-    opts = library_options(cfg, estimate, only, measurement, remedies, reference, law)
+    opts = library_options(cfg, estimate, only, measurement, remedies, reference, law, observer)
     dest, fp = library_dir(cfg, cfgmod.generated_dir(out_dir), estimate, only, measurement, remedies,
-                           reference, law)
+                           reference, law, observer)
     if is_valid(dest, fp):
         return dest
     same = same_content(dest.parent, fp)          # the same model under another file name
@@ -131,7 +135,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
     table = options.get("reference") == "table"
     J = len(model.links)
     ref_eval = evaluator(J) if table else None
-    deployed = _deployable(model, programs)
+    deployed = _deployable(model, programs, options.get("observer", False))
     timings["derive_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     groups = {"plant": _plant_functions(model, dyn, par, ref_eval)}     # one C file each, compiled in parallel
@@ -151,7 +155,10 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
                       "variable": f"run_{vvar[3]}",
                       **({"deployed": f"run_deployed_{vname}"} if vname in deployed else {})},
             "deployed": {"prefix": deployed[vname].P, "folder": f"deploy/{vname}",
-                         "signature": _signature(deployed[vname].dprog.signature)} if vname in deployed else None,
+                         "signature": _signature(deployed[vname].dprog.signature),
+                         "observer": ({"sensors": {g: n for g, n in deployed[vname].sensor_groups},
+                                       "npp": sum(len(n) for _, n in deployed[vname].pprog.signature["pp"])}
+                                      if deployed[vname].observer else None)} if vname in deployed else None,
         }
     sources = _write_sources(tmp, name, groups, steps, variable, meta_variants, deployed)
     timings["codegen_s"] = time.perf_counter() - t1
@@ -189,14 +196,13 @@ def _derive_variants(model, par, options) -> dict:
     return programs
 
 
-def _deployable(model, programs) -> dict:
-    """variant name -> DeployedVariant, for the variants with ideal (measurable) measurements."""
-    out = {}
-    for vname, (d, cprog, _) in programs.items():
-        if d.v.measurement == "plant":
-            out[vname] = DeployedVariant(model.name, vname, d, cprog, d.controller(deployed=True),
-                                         d.plant_dynamics())
-    return out
+def _deployable(model, programs, observer=False) -> dict:
+    """variant name -> DeployedVariant, for the variants with ideal (measurable) measurements;
+    ``observer``: with the observer of a sensor set (issue 32;
+    a library of its own)."""
+    return {vname: DeployedVariant(model.name, vname, d, cprog, d.controller(deployed=True),
+                                   d.plant_dynamics(), observer)
+            for vname, (d, cprog, _) in programs.items() if d.v.measurement == "plant"}
 
 
 DESIRED = ["q_ld", "qd_ld", "qdd_ld", "q3_ld", "q4_ld"]      # the desired path and derivatives 1 to 4
@@ -316,6 +322,11 @@ def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_var
     for vname, dv in deployed.items():
         folder = Path("deploy") / vname
         sources += [str(folder / f) for f in dv.write(tmp / folder)]
+    observed = [dv for dv in deployed.values() if dv.observer]
+    if observed:                        # the library's observer, shared by its variants
+        from codegen.emit.observer import write
+        folder = Path("deploy") / "observer"
+        sources += [str(folder / f) for f in write(tmp / folder, observed[0])]
     return sources
 
 
@@ -363,6 +374,8 @@ def _compile(tmp: Path, name: str, sources) -> str:
 def _object(tmp: Path, src: str, obj: str, cache: Path):
     """gcc -c of one source into ``obj``, or a copy of the cached object of the same content."""
     flags = opt_flags((tmp / src).stat().st_size)
+    if src.startswith("deploy") and (tmp / "deploy" / "observer").is_dir():   # the observer's headers
+        flags = flags + ["-Ideploy/observer"]
     pre = subprocess.run(["gcc", *flags, "-E", "-P", src], cwd=tmp, capture_output=True)
     if pre.returncode != 0:
         return subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)

@@ -61,12 +61,20 @@ def _doc(block, name):
 class DeployedVariant:
     """Names and layouts of one variant's deployable C."""
 
-    def __init__(self, plant: str, vname: str, d, cprog, dprog, pprog):
+    def __init__(self, plant: str, vname: str, d, cprog, dprog, pprog, observer: bool = False):
         self.plant, self.vname, self.d = plant, vname, d
         self.P = f"{plant}_{vname}"
         self.M = c_prefix(self.P)
-        self.exact = algorithm(d.v.algorithm).takes_measurements(d.m.elastic)   # reads qdd_l, q3_l
+        # reads qdd_l, q3_l (the model-based variant computes them)
+        self.exact = algorithm(d.v.algorithm).takes_measurements(d.m.elastic, d.v.measurement)
         self.cprog, self.dprog, self.pprog = cprog, dprog, pprog
+        # the library's observer of what the robot measures (issue 32; codegen.emit.observer)
+        self.observer = observer
+        if self.observer:
+            from codegen.derive.observer import SENSORS, plant_model, plant_sensors, sensor_names
+            self.sprog, self.mprog = plant_sensors(d), plant_model(d)
+            names = sensor_names(d.L, d.M)
+            self.sensor_groups = [(g, names[g]) for g in SENSORS]
         self.sig_full = {k: v for k, v in cprog.signature.items()}
         self.sig = dprog.signature
 
@@ -79,6 +87,9 @@ class DeployedVariant:
         if self.exact:
             plant.append(program_function(f"{P}_sense", self.cprog, ["t", "x", "z", "theta", "h"],
                                           ["meas"]))
+        if self.observer and self.exact:   # the model's qdd_l, q3_l at the observed state
+            return [dctrl, program_function(f"{P}_nominal_sense", self.cprog, ["t", "x", "z", "theta", "h"],
+                                            ["meas"])], plant
         return [dctrl], plant
 
     # -- layouts ------------------------------------------------------------------------
@@ -109,6 +120,7 @@ class DeployedVariant:
     def common(self):
         d, m = self.d, self.d.m
         return dict(P=self.P, M=self.M, plant=self.plant, variant=self.vname, exact=self.exact,
+                    observer=self.observer, nys=self.n_sensors(), no=2 * len(m.coordinates),
                     table=d.v.table, cap=CAP, tsize=table_size(len(d.L)),
                     nq=len(m.coordinates), nl=len(d.L), nu=len(m.inputs),
                     ny=sum(len(n) for _, n in self.sig["y"]), PREFIX=c_prefix(self.plant))
@@ -124,14 +136,30 @@ class DeployedVariant:
                    "0 before the first step, then 1") for n in self.memory()]
         state += [(f"{n}_rate", f"the last step's rate of {n} (update 1)") for n, _ in self.own()]
         state += [("rates", "1 once the rates above are set (update 1)")]
-        return render("deploy/controller.h", **self.common(), real=real,
+        return render("deploy/controller.h", **self.common(), real=real, nominal_theta=self.nominal_theta(),
+                      npp=sum(len(n) for _, n in self.pprog.signature["pp"]),
                       algorithm=d.v.algorithm, kind="adaptive" if d.v.adaptive else "non-adaptive",
                       coords=m.coordinates, links=d.L, inputs=list(m.inputs),
                       own_layout=[(b, n) for b, n, _ in self._blocks("x") if b not in ("q", "qd")],
                       param_fields=[(f, _doc(b, n)) for b, n, f in self.param_rows()],
                       state_fields=state, y_names=[n for _, names in self.sig["y"] for n in names])
 
-    def controller_c(self, dctrl, real="double"):
+    def nominal_theta(self) -> list[str]:
+        """The full theta at the nominal plant pp[] (the exact algorithm's model-based
+        measurements at an observed state), as C expressions; [] without them."""
+        if not (self.observer and self.exact):
+            return []
+        k, out = 0, []
+        for b, names, _ in self._blocks("theta", self.sig_full):
+            for i, n in enumerate(names):
+                if b in PLANT_BLOCKS:
+                    out.append(f"pp[{k}]")
+                    k += 1
+                else:
+                    out.append(f"ref[{i}]" if b == "ref" else f"p->{field(b, n)}")
+        return out
+
+    def controller_c(self, dctrl, real="double", sense=None):
         d, m = self.d, self.d.m
         rows = self.param_rows()
         theta_rows = [r for r in rows if r[0] not in ("p_hat0", "update")]
@@ -152,7 +180,8 @@ class DeployedVariant:
                       p_hat0=[n for b, n, _ in rows if b == "p_hat0"],
                       integrate_mr=d.integrate_mr, motors=d.M, q_mr_alg_offset=y_off.get("q_mr_alg", 0),
                       sz_arg=max(dctrl.sz_arg(), 6), sz_res=max(dctrl.sz_res(), 4),
-                      sz_iw=max(dctrl.sz_iw(), 1), sz_w=max(dctrl.sz_w(), 1))
+                      sz_iw=max(dctrl.sz_iw(), 1), sz_w=max(dctrl.sz_w(), 1),
+                      nominal_theta=self.nominal_theta(), **(_sizes("s_", sense) if sense is not None else {}))
 
     def plant_sources(self, plant_dyn, sense=None):
         c = self.common()
@@ -172,15 +201,22 @@ class DeployedVariant:
 
     def loop_c(self):
         from codegen.emit.csource import LOOP_ARGS
+        pp_fields = [field(b, n) for b, names, _ in self._blocks("pp", self.pprog.signature) for n in names]
         full = self._blocks("theta", external(self.sig_full, len(self.d.L)))
         from_theta = [("pp" if b in PLANT_BLOCKS else "p", field(b, n), off + i)
                       for b, names, off in full if b != "table" for i, n in enumerate(names)]
+        assert [f for t, f, _ in from_theta if t == "pp"] == pp_fields     # the plant's order
         table_at = [off for b, _, off in full if b == "table"]
         return render("deploy/loop.c", **self.common(), args=LOOP_ARGS, from_theta=from_theta,
                       table_at=table_at[0] if table_at else None,
                       p_hat0=[s.name for s in self.d.p] if self.d.v.adaptive else [],
                       own=self.own(), memory=self.memory(), nx=sum(len(n) for _, n in self.sig["x"]),
-                      nm=self.n_measured())
+                      nm=self.n_measured(), npp=len(pp_fields),
+                      pp_theta=[i for t, _, i in from_theta if t == "pp"])
+
+    def n_sensors(self) -> int:
+        """Rows of the sensors' y (0 without an observer)."""
+        return sum(len(n) for _, n in self.sensor_groups) if self.observer else 0
 
     def n_measured(self) -> int:
         """Length of the measured signals m = [q, qd (, qdd_l, q3_l)] the sensors degrade."""
@@ -197,19 +233,26 @@ class DeployedVariant:
         for name, funcs in ((f"{self.P}_ctrl_casadi", ctrl_funcs), (f"{self.P}_plant_casadi", plant_funcs)):
             _casadi_file(folder, name, funcs, render("deploy/casadi_pragma.c"))
         (folder / "controller.h").write_text(self.controller_h())
-        (folder / "controller.c").write_text(self.controller_c(ctrl_funcs[0]))
+        sense = ctrl_funcs[1] if len(ctrl_funcs) > 1 else None
+        (folder / "controller.c").write_text(self.controller_c(ctrl_funcs[0], sense=sense))
         single = folder / "single"
         single.mkdir()
         _casadi_file(single, f"{self.P}_ctrl_casadi", ctrl_funcs, render("deploy/casadi_float.c", functions=FLOAT_MATH),
                      {"casadi_real": "float", "include_math": False})
         (single / "controller.h").write_text(self.controller_h("float"))
-        (single / "controller.c").write_text(self.controller_c(ctrl_funcs[0], "float"))
+        (single / "controller.c").write_text(self.controller_c(ctrl_funcs[0], "float", sense))
         h, c = self.plant_sources(*plant_funcs)
         (folder / "plant.h").write_text(h)
         (folder / "plant.c").write_text(c)
         (folder / "deployed_loop.c").write_text(self.loop_c())
         return [f"{self.P}_ctrl_casadi.c", "controller.c", f"{self.P}_plant_casadi.c", "plant.c",
                 "deployed_loop.c"]
+
+
+def _sizes(tag: str, f) -> dict:
+    """The work sizes of a CasADi function's call, for a template (at least 5 arguments, 3 results)."""
+    return {f"{tag}sz_arg": max(f.sz_arg(), 5), f"{tag}sz_res": max(f.sz_res(), 3),
+            f"{tag}sz_iw": max(f.sz_iw(), 1), f"{tag}sz_w": max(f.sz_w(), 1)}
 
 
 def _taylor_shift_c(J: int, real: str) -> list[str]:

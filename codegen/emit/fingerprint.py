@@ -64,7 +64,7 @@ def file_sha256(path) -> str:
 
 
 def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="plant", remedies=False,
-                    reference="expression", law="gradient") -> dict:
+                    reference="expression", law="gradient", observer=False) -> dict:
     """Parameterization of a library: the plant's default, or physical with ``estimate``."""
     if estimate:
         opts = {"parameterization": "physical", "unknown": sorted(estimate)}
@@ -80,11 +80,13 @@ def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="pla
         opts["reference"] = "table"
     if law != "gradient":
         opts["law"] = law
+    if observer:
+        opts["observer"] = True
     return opts
 
 
 def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement="plant",
-                remedies=False, reference="expression", law="gradient") -> tuple[Path, str]:
+                remedies=False, reference="expression", law="gradient", observer=False) -> tuple[Path, str]:
     """(directory, fingerprint) of the library a loaded config needs.
 
     Every name that enters the path is checked first, so nothing outside ``out_dir`` is touched."""
@@ -101,13 +103,14 @@ def library_dir(cfg: PlantConfig, out_dir, estimate=None, only=None, measurement
     if law not in LAW_GAINS:
         from codegen.errors import ConfigError
         raise ConfigError(f"adaptation must be one of {list(LAW_GAINS)}, got {law!r}")
-    options = library_options(cfg, estimate, only, measurement, remedies, reference, law)
+    options = library_options(cfg, estimate, only, measurement, remedies, reference, law, observer)
     fp = fingerprint(cfg.model, options)
     tag = "" if not estimate else "-est_" + "_".join(sorted(estimate))
     tag += "" if measurement == "plant" else f"-{measurement}"
     tag += "-remedies" if remedies else ""
     tag += "-table" if reference == "table" else ""
     tag += "" if law == "gradient" else f"-{law}"
+    tag += "-observer" if observer else ""
     return Path(out_dir) / f"{cfg.name}{tag}-{fp[:16]}", fp
 
 

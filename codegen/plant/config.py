@@ -42,7 +42,7 @@ def generated_dir(out_dir=None) -> Path:
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits",
-        "engine", "adaptation"}
+        "engine", "adaptation", "sensors"}
 # the adaptive laws (codegen.derive.adaptation) and the gains of each besides Lambda, kappa, Gamma:
 # sigma, nu >= 0 per estimate, eps_e > 0, p_prior (per estimate, any sign; default the start estimate)
 LAW_GAINS = {"gradient": (), "sigma": ("sigma", "p_prior"), "e_modification": ("nu", "eps_e", "p_prior"),
@@ -60,6 +60,11 @@ _GAINS = {"Lambda", "kappa", "Gamma"}
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _SIM = {"h", "T", "q0"}
 
+
+# what a robot may measure, per joint (issue 32): link position and velocity (every link), motor
+# position and velocity, spring torque k (q_m - q) and its rate (every transmission)
+SENSORS = ("q", "qd", "q_m", "qd_m", "tau", "taud")
+POSITION_SENSORS = ("q", "q_m", "tau")      # the rows on positions; the others on velocities
 
 KINDS = ("energy", "urdf")      # an energy plant ([model] with bodies and energies), a URDF arm
 
@@ -91,6 +96,7 @@ class PlantConfig:
     waypoint_method: str = "through"                      # [trajectory] method: "through" or "rest"
     engine: dict = field(default_factory=dict)            # [engine]: name and options (runtime.engine)
     adaptation: str = "gradient"                          # [adaptation] law: the adaptive runs' law
+    measured: tuple | None = None      # [sensors] measured: what the robot measures (None: the full state)
 
     @property
     def where(self) -> str:
@@ -244,7 +250,33 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        gains={k: dict(v) for k, v in gains.items()}, estimate_start=dict(est.get("start", {})),
                        simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0,
                        waypoints=waypoints, waypoint_method=method,
-                       engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation)
+                       engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation,
+                       measured=_sensors_table(tables.get("sensors", {}), model, where))
+
+
+def _sensors_table(table, model: dict, where: str):
+    """``[sensors] measured``: the sensor groups the robot has (names.SENSORS), or None."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} [sensors]: must be a table, got {table!r}")
+    check_keys(table, {"measured"}, f"{where} [sensors]")
+    if "measured" not in table:
+        return None
+    return measured_set(table["measured"], bool(model.get("transmissions")), f"{where} [sensors] measured")
+
+
+def measured_set(value, elastic: bool, what: str) -> tuple:
+    """A checked sensor set: a non-empty list of distinct names of ``SENSORS`` (the motor-side
+    ones for an elastic plant only), in ``SENSORS`` order."""
+    if not isinstance(value, (list, tuple)) or not value or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{what}: a non-empty list of sensor names {list(SENSORS)}, got {value!r}")
+    for v in value:
+        if v not in SENSORS:
+            raise ConfigError(f"{what}: {v!r} is not a sensor; sensors: {list(SENSORS)}{suggest(v, SENSORS)}")
+        if not elastic and v not in ("q", "qd"):
+            raise ConfigError(f"{what}: {v!r} is a transmission's, and the plant is rigid (it measures q, qd)")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{what}: names a sensor twice: {list(value)}")
+    return tuple(s for s in SENSORS if s in value)
 
 
 def _adaptation_table(table, where: str) -> str:

@@ -246,3 +246,26 @@ int {{ P }}_reference(const {{ real }} table[{{ M }}_TABLE_SIZE], {{ real }} t, 
   return {{ M }}_OK;
 }
 {% endif %}
+{% if nominal_theta %}
+
+int {{ P }}_observed_measurements(const {{ real }} pp[], const {{ P }}_params* p, const {{ P }}_state* s,
+                               {{ real }} t, const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ],{% if table %} const {{ real }} ref[{{ M }}_NREF],{% endif %}
+                               {{ real }} qdd_l[{{ M }}_NL], {{ real }} q3_l[{{ M }}_NL]) {
+  const casadi_real* arg[{{ s_sz_arg }}];
+  casadi_real* res[{{ s_sz_res }}];
+  casadi_int iw[{{ s_sz_iw }}];
+  casadi_real w[{{ s_sz_w }}];
+  {{ real }} th[{{ nominal_theta | length }}], x[NX], z[1], meas[2 * {{ M }}_NL], h = s->h;
+  int i;
+  x_of(s, q, qd, x);
+{% for e in nominal_theta %}
+  th[{{ loop.index0 }}] = {{ e }};
+{% endfor %}
+  z[0] = {{ zero }};
+  arg[0] = &t; arg[1] = x; arg[2] = z; arg[3] = th; arg[4] = &h;
+  res[0] = meas;
+  if ({{ P }}_nominal_sense(arg, res, iw, w, 0)) return {{ M }}_NON_FINITE_RESULT;
+  for (i = 0; i < {{ M }}_NL; ++i) { qdd_l[i] = meas[i]; q3_l[i] = meas[{{ M }}_NL + i]; }
+  return all_finite(meas, 2 * {{ M }}_NL) ? {{ M }}_OK : {{ M }}_NON_FINITE_RESULT;
+}
+{% endif %}

@@ -105,6 +105,15 @@ int {{ P }}_reference_check(const {{ real }} table[{{ M }}_TABLE_SIZE]);
 {% endif %}
 /* A sentence for a return code. */
 const char* {{ P }}_status_message(int status);
+{% if nominal_theta %}
+
+/* With an observer (observer.h): the link accelerations qdd_l and jerks q3_l of the model, the
+   plant at its nominal parameters pp ({{ npp }}, in plant.h's order), at the observed state
+   (q, qd) and the controller's own states: what {{ P }}_step takes beside them. */
+int {{ P }}_observed_measurements(const {{ real }} pp[], const {{ P }}_params* p, const {{ P }}_state* s,
+                               {{ real }} t, const {{ real }} q[{{ M }}_NQ], const {{ real }} qd[{{ M }}_NQ],{% if table %} const {{ real }} ref[{{ M }}_NREF],{% endif %}
+                               {{ real }} qdd_l[{{ M }}_NL], {{ real }} q3_l[{{ M }}_NL]);
+{% endif %}
 
 #ifdef __cplusplus
 }

@@ -1,0 +1,150 @@
+"""What real arms measure (issue 32): declared sensor sets, the observer's convergence and
+covariance, the algebraic path, and the observer's closed loop against today's deployed run."""
+import shutil
+import warnings
+
+import numpy as np
+import pytest
+
+from codegen.plant.config import CONFIG_DIR, ConfigError
+from runtime import simulate
+
+FULL = ["q", "qd", "q_m", "qd_m"]
+
+
+def _deployed(plant, algorithm="exact", T=2.0, **sensors):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(plant, algorithm, True, T=T, mode="deployed", sensors=sensors or None)
+
+
+def _wrong_start(run, offset=0.1):
+    """The run's start state with every position off by ``offset`` and the velocities zero."""
+    nq = len(run.meta["coordinates"])
+    x0 = run.x[0, :2 * nq].copy()
+    x0[:nq] += offset
+    x0[nq:] = 0.0
+    return x0.tolist()
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_noise_free_full_state_sensing_is_todays_deployed_run(algorithm):
+    """The algebraic path (every position and velocity measured) is the plant's state itself;
+    the filter on the same sensors follows it to its own error, here none: its model is the
+    plant's (nominal = true parameters) and its prediction the plant's own RK4 step."""
+    today = _deployed("flexible_tr", algorithm)
+    alg = _deployed("flexible_tr", algorithm, measured=FULL)
+    ekf = _deployed("flexible_tr", algorithm, measured=FULL, observer={"filter": "ekf"})
+    assert alg.observer["algebraic"] == 1 and ekf.observer["algebraic"] == 0
+    assert np.abs(alg.x - today.x).max() <= 1e-12
+    obs_err = np.abs(ekf.observer_error).max()
+    assert obs_err <= 1e-10
+    assert np.abs(ekf.x - today.x).max() <= 1e-8
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_link_side_with_torques_gives_the_motor_side_algebraically(algorithm):
+    """q, qd, tau, taud and no noise: q_m = q + tau / k, qd_m = qd + taud / k, to round-off."""
+    today = _deployed("flexible_tr", algorithm)
+    r = _deployed("flexible_tr", algorithm, measured=["q", "qd", "tau", "taud"])
+    assert r.observer["algebraic"] == 1
+    assert np.abs(r.observer_error).max() <= 1e-12
+    assert np.abs(r.x - today.x).max() <= 1e-9
+    # the torque without its rate: the positions algebraic, the velocities filtered
+    r2 = _deployed("flexible_tr", algorithm, measured=["q", "tau"])
+    assert r2.observer["algebraic"] == 2
+    nq = len(r2.meta["coordinates"])
+    assert np.abs(r2.observer_error[:, :nq]).max() <= 1e-12
+
+
+ELASTIC = ["flexible_tr", "two_mass", "rr_elastic", "ur5_elastic", "panda_elastic"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ELASTIC)
+@pytest.mark.parametrize("feed", [False, True], ids=["open_loop", "closed_loop"])
+def test_the_observer_converges_from_a_wrong_state(plant, feed):
+    """Positions off by 0.1 rad, velocities zero: with the link side or the motor side measured
+    (where that observes the state; flexible_tr's base joint q_s is seen by the links only) the
+    estimate's error falls below 1e-6 within the run; the controller keeps tracking."""
+    today = _deployed(plant, T=2.0)
+    x0 = _wrong_start(today)
+    for measured in (["q"], ["q_m"]):
+        try:
+            r = _deployed(plant, T=2.0, measured=measured, observer={"x0": x0, "feed": feed})
+        except ConfigError as e:
+            assert plant == "flexible_tr" and measured == ["q_m"] and "unseen: q_s, q_s_dot" in str(e)
+            continue
+        e = np.abs(r.observer_error)
+        assert e[0].max() >= 0.1 - 1e-12
+        assert e[-200:].max() <= 1e-6, (plant, measured, e[-200:].max(axis=0))
+        assert np.all(np.isfinite(r.x)) and np.abs(r.link_error[-200:]).max() <= 10 * np.abs(
+            today.link_error[-200:]).max() + 1e-4
+
+
+@pytest.mark.slow
+def test_the_error_stays_in_the_three_sigma_band_under_noise():
+    """Monte Carlo, 50 seeds: link positions measured with noise 1e-4 rad, the observer from a
+    wrong state; the fraction of (sample, state) pairs past the first 0.2 s whose error is
+    within 3 sqrt(P_ii) is at least 0.99 (Gaussian: 0.997)."""
+    today = _deployed("flexible_tr", T=1.0)
+    x0 = _wrong_start(today)
+    inside = []
+    for seed in range(50):
+        r = _deployed("flexible_tr", T=1.0, measured=["q"], noise={"q": 1e-4}, seed=seed,
+                      observer={"x0": x0})
+        e, sd = np.abs(r.observer_error[200:]), np.sqrt(r.observer["P_diag"][200:])
+        inside.append(np.mean(e <= 3 * sd))
+    frac = float(np.mean(inside))
+    assert frac >= 0.99, frac
+
+
+def test_the_plant_file_declares_what_is_measured(tmp_path):
+    """[sensors] measured in the plant file: the deployed runs read the observer; the sampled
+    ones the state, as before; a bad name is refused at load."""
+    text = (CONFIG_DIR / "flexible_tr.toml").read_text()
+    for f in ("flexible_tr.xml",):
+        shutil.copy(CONFIG_DIR / f, tmp_path / f)
+    (tmp_path / "flexible_tr.toml").write_text(text + '\n[sensors]\nmeasured = ["q", "tau"]\n')
+    r = simulate(str(tmp_path / "flexible_tr.toml"), "exact", True, T=0.5, mode="deployed")
+    assert r.observer is not None and r.observer["measured"] == ["q", "tau"]
+    s = simulate(str(tmp_path / "flexible_tr.toml"), "exact", True, T=0.5)
+    assert s.observer is None
+    (tmp_path / "flexible_tr.toml").write_text(text + '\n[sensors]\nmeasured = ["q", "torque"]\n')
+    with pytest.raises(ConfigError, match=r"\[sensors\] measured: 'torque' is not a sensor"):
+        simulate(str(tmp_path / "flexible_tr.toml"), "exact", True, T=0.5, mode="deployed")
+
+
+@pytest.mark.parametrize("sensors,message", [
+    ({"measured": ["q", "x"]}, r"'x' is not a sensor; sensors: \['q', 'qd', 'q_m', 'qd_m', 'tau', 'taud'\]"),
+    ({"measured": []}, "a non-empty list of sensor names"),
+    ({"measured": ["q", "q"]}, "names a sensor twice"),
+    ({"measured": ["qd"]}, "no position sensor"),
+    ({"measured": ["q_m"]}, r"does not observe the state: .* rank 4 of 6; unseen: q_s, q_s_dot"),
+    ({"measured": ["q"], "observer": {"R": -1.0}}, "observer R .* must be finite and positive"),
+    ({"measured": ["q"], "observer": {"R": [1e-6, float("nan")]}}, "observer R .* must be finite and positive"),
+    ({"measured": ["q"], "observer": {"P0": -1.0}}, "observer P0 .* not negative"),
+    ({"measured": ["q"], "observer": {"Q": [1.0, 2.0]}}, r"observer Q .* must be a number or 6 numbers"),
+    ({"measured": ["q"], "observer": {"gain": 1}}, r"observer has unknown key\(s\) \['gain'\]"),
+    ({"measured": ["q"], "observer": {"filter": "ukf"}}, "observer filter must be one of"),
+    ({"measured": ["q"], "noise": {"qdd": 1.0}}, r"noise has unknown group\(s\) \['qdd'\]"),
+    ({"observer": {"filter": "ekf"}}, r"observer options need a sensor set"),
+])
+def test_bad_sensor_sets_are_refused_in_one_line(sensors, message):
+    with pytest.raises(ConfigError, match=message) as e:
+        simulate("flexible_tr", "exact", True, T=0.1, mode="deployed", sensors=sensors)
+    assert "\n" not in str(e.value)
+
+
+def test_motor_side_only_with_the_stiffness_estimated_is_refused():
+    with pytest.raises(ConfigError, match="sees the links only through the stiffness, and the run "
+                                          "estimates the stiffness"):
+        simulate("flexible_tr", "exact", True, T=0.1, mode="deployed", estimate=["k"],
+                 gains={"Gamma": [1.0]}, sensors={"measured": ["q_m", "tau"]})
+
+
+def test_a_rigid_plant_measures_its_links_only():
+    with pytest.raises(ConfigError, match="'tau' is a transmission's, and the plant is rigid"):
+        simulate("rigid_tr", "exact", True, T=0.1, mode="deployed", sensors={"measured": ["q", "tau"]})
+    r = simulate("rigid_tr", "exact", True, T=1.0, mode="deployed", sensors={"measured": ["q"]})
+    assert np.abs(r.observer_error).max() <= 1e-10
