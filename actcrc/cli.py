@@ -48,9 +48,10 @@ def cmd_simulate(args):
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot or args.saturation or args.update
-                or args.waypoints or args.reference or args.engine or args.video or args.adaptation):
+                or args.waypoints or args.reference or args.engine or args.video or args.adaptation
+                or args.sensors):
             raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation, "
-                                 "--update, --waypoints, --reference, --engine, --video and --adaptation "
+                                 "--update, --waypoints, --reference, --engine, --video, --adaptation and --sensors "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -75,6 +76,10 @@ def cmd_simulate(args):
         if args.fixed:
             raise ToolchainError("--adaptation names the adaptive law; --fixed runs the non-adaptive controller")
         tol["adaptation"] = args.adaptation
+    if args.sensors:
+        if (args.mode or "sampled") != "deployed":
+            raise ToolchainError("--sensors declares what a deployed controller measures: add --mode deployed")
+        tol["sensors"] = {"measured": args.sensors}
     T = args.T
     if ref is not None:
         tol["reference"] = ref
@@ -198,7 +203,7 @@ def cmd_export(args):
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
                precision=args.precision, update=args.update, reference=_reference_arg(args),
-               adaptation=args.adaptation)
+               adaptation=args.adaptation, sensors={"measured": args.sensors} if args.sensors else None)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
@@ -310,6 +315,7 @@ def _parser():
                         "samples: euler (default) or ab2 (Adams-Bashforth 2: larger Gamma at the same h)")
     _reference_args(s, "run")
     _adaptation_arg(s)
+    _sensors_arg(s, "deployed runs: the controller reads an observer's state")
     s.add_argument("--engine", choices=["model", "mujoco"], default=None,
                    help="the plant the loop closes on: the controller's own model (default), or MuJoCo's "
                         "(from the same URDF; the deployed controller; the plant file's [engine] options)")
@@ -320,6 +326,14 @@ def _parser():
     s.set_defaults(func=cmd_simulate)
     _more_commands(sub)
     return ap
+
+
+def _sensors_arg(p, what):
+    """--sensors NAME,... of simulate and export (issue 32)."""
+    from codegen.plant.config import SENSORS
+    p.add_argument("--sensors", type=lambda s: [v.strip() for v in s.split(",") if v.strip()], default=None,
+                   metavar="NAME,...", help=f"{what}: what the robot measures, of {', '.join(SENSORS)} "
+                                            "(default: the plant file's [sensors], else the whole state)")
 
 
 def _adaptation_arg(p):
@@ -386,6 +400,7 @@ def _more_commands(sub):
                          "or ab2 (Adams-Bashforth 2; default euler)")
     _reference_args(ex, "export")
     _adaptation_arg(ex)
+    _sensors_arg(ex, "the controller reads an observer (observer.c) of these sensors")
     ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of an energy plant; a URDF plant: its chain, "
                                      "elastic joints and estimates (its terms are recursive, not printed)")

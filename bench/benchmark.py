@@ -3,7 +3,7 @@
 Every figure is the median of repeated runs after a warm-up, in one invocation;
 ratios are taken pair by pair. Writes ``results/bench.json``,
 ``docs/benchmarks.md`` and ``results/bench_scaling.png``. The sections live in
-``runs``, ``deployed``, ``references``, ``engine``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
+``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
 """
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from .deployed import bench_deployed, bench_targets
 from .generation import bench_generation, bench_scaling, plot_scaling
 from .naive import bench_naive
 from .engine import bench_engine
+from .observer import bench_observer
 from .references import bench_references
 from .report import markdown
 from .runs import bench_eval, bench_figure, bench_modes, bench_remedies, bench_runs, bench_sweep
@@ -54,6 +55,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["references"] = bench_references(work, quick)
         print("the plant as MuJoCo, rendering ...", flush=True)
         res["engine"] = bench_engine(work, quick)
+        print("the observer ...", flush=True)
+        res["observer"] = bench_observer(work, quick)
         print("sweeps ...", flush=True)
         res["sweep"] = bench_sweep(work, quick)
         print("naive baselines ...", flush=True)

@@ -281,6 +281,9 @@ def markdown(res) -> str:
     L += _md_figure(res)
     L += _md_references(res)
     L += _md_engine(res)
+    if res.get("observer"):
+        from .observer import report as observer_report
+        L += [""] + observer_report(res["observer"])
     L += _md_sweeps(res)
     L += _md_naive(res)
     L += _md_generation(res)

@@ -33,7 +33,7 @@ def _c(v: float, single: bool = False) -> str:
 
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
-           precision="double", update="euler", reference=None, adaptation=None) -> Path:
+           precision="double", update="euler", reference=None, adaptation=None, sensors=None) -> Path:
     """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
     of the working directory). ``remedies``: the controller carries the projection box,
     freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
@@ -49,8 +49,13 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
         raise ConfigError(f"precision must be 'single' or 'double', got {precision!r}")
     if update not in UPDATES:
         raise ConfigError(f"update must be one of {list(UPDATES)}, got {update!r}")
+    if sensors is not None and (not isinstance(sensors, dict) or "measured" not in sensors):
+        raise ConfigError(f"sensors: a mapping with a sensor set (measured = [...]) and its observer's "
+                          f"options, got {sensors!r}")
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
-                        remedies=remedies, reference=reference, adaptation=adaptation))
+                        remedies=remedies, reference=reference, adaptation=adaptation,
+                        observer=sensors is not None))
+    observer = _observer_defaults(s, sensors) if sensors is not None else None
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep or not s.variant.capabilities["deployable"]:
         raise ConfigError(f"{plant} {s.name}: no deployable controller (the model-based variant is "
@@ -70,7 +75,13 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
             if f.is_file() and f.name != "deployed_loop.c":
                 shutil.copy(src / "single" / f.name if single and (src / "single" / f.name).exists() else f,
                             tmp / f.name)
-        _write_generated(tmp, s, P, M, single, update)
+        if observer is not None:             # the library's observer (deploy/observer)
+            osrc = s.lib.dir / "deploy" / "observer"
+            for f in sorted(osrc.iterdir()):
+                if f.is_file():
+                    shutil.copy(osrc / "single" / f.name if single and (osrc / "single" / f.name).exists()
+                                else f, tmp / f.name)
+        _write_generated(tmp, s, P, M, single, update, observer)
         written = sorted(f.name for f in tmp.iterdir())
         (tmp / MARKER).write_text(f"{P}\n" + "\n".join(written) + "\n")
         for f in tmp.iterdir():
@@ -129,7 +140,29 @@ def _source(cfg) -> str:
     return f"{path} (sha256 {file_sha256(path)[:16]})" if path else cfg.name
 
 
-def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update: str = "euler"):
+def _observer_defaults(s, sensors: dict) -> dict:
+    """The observer's defaults of an export: those of a deployed run of the plant file's step
+    from its start state with these ``sensors`` (runtime.sensors.observed), by field."""
+    from .sensors import observed
+    from .simulate import _nominal_plant
+    obs = s.lib.meta["variants"][s.name]["deployed"]["observer"]
+    h = float(s.cfg.simulation.get("h", 1e-3))
+    nq = len(s.lib.meta["coordinates"])
+    nys = sum(len(v) for v in obs["sensors"].values())
+    tail, _, _, algebraic = observed(sensors, s.lib, obs, list(s.signature.x.blocks), initial_state(s, h=h),
+                                     h, 1, _nominal_plant(s))
+    no = 2 * nq
+    parts, k = {}, 2
+    for name, size in (("mask", nys), ("sigma", nys), ("quantum", nys), ("R", nys), ("Q", no), ("x0", no),
+                       ("P0", no), ("pp", int(obs["npp"]))):
+        parts[name] = tail[k:k + size]
+        k += size
+    return {**parts, "algebraic": float(algebraic), "measured": list(sensors["measured"]),
+            "groups": obs["sensors"], "plant": s.lib.meta["plant"]}
+
+
+def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update: str = "euler",
+                     observer=None):
     from codegen.emit.deploy import field      # no SymPy: the deploy module's naming helper only
     sig, meta = s.signature, s.lib.meta
     th = sig.theta.unpack(s.theta)
@@ -144,8 +177,13 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     params += [("update", _c(UPDATES[update], single))]
     plant = [(field(blk, n), _c(v)) for blk in PLANT_BLOCKS
              for n, v in zip(sig.theta[blk].names, th[blk])]
+    obs = None
+    if observer is not None:
+        obs = {k: [_c(v, single) for v in observer[k]] for k in ("mask", "R", "Q", "x0", "P0", "pp")}
+        obs.update(algebraic=_c(observer["algebraic"], single), plant=observer["plant"],
+                   measured=observer["measured"], pp_double=[v for _, v in plant])
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
-                                           plant_params=plant))
+                                           plant_params=plant, obs=obs, real="float" if single else "double"))
     own = [(n, b.offset + i) for b in sig.x if b.name not in ("q", "qd") for i, n in enumerate(b.names)]
     table = s.reference is not None
     nq = len(meta["coordinates"])
@@ -156,10 +194,11 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     (tmp / "example.c").write_text(render(
         "export/example.c", P=P, M=M, exact=exact, real="float" if single else "double", nl=len(meta["links"]), nq=nq,
         nx=sig.x.size, own=own, header=["t"] + sig.x.names + sig.u.names, table=table, q0=q0,
-        tsize=meta["reference"]["size"] if table else 0))
-    (tmp / "Makefile").write_text(render("export/Makefile", P=P))
+        tsize=meta["reference"]["size"] if table else 0, obs=obs, nu=len(meta["inputs"]),
+        npp=len(plant)))
+    (tmp / "Makefile").write_text(render("export/Makefile", P=P, obs=obs, exact=exact))
     (tmp / "stack.awk").write_text(render("export/stack.awk"))
-    (tmp / "CMakeLists.txt").write_text(render("export/CMakeLists.txt", P=P))
+    (tmp / "CMakeLists.txt").write_text(render("export/CMakeLists.txt", P=P, obs=obs))
     for cpu, flags in CORTEX.items():
         (tmp / f"toolchain-{cpu}.cmake").write_text(render("export/toolchain.cmake", cpu=cpu, flags=flags))
     (tmp / "README.md").write_text(render(

@@ -159,7 +159,8 @@ def metadata(run) -> dict:
             "signature": run.meta["variants"][run.variant]["signature"] if run.variant in
             run.meta.get("variants", {}) else None,
             "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
-            "plant_file": run.plant_file, "adaptation": run.adaptation}
+            "plant_file": run.plant_file, "adaptation": run.adaptation,
+            "observer": None if run.observer is None else {k: run.observer[k] for k in ("algebraic", "measured")}}
 
 
 # what of the library's meta.json a run needs (layout of links and estimates, names)
@@ -174,7 +175,9 @@ def save_run(run, path, csv=False) -> list[Path]:
                         state_names=np.array(run.state_names), input_names=np.array(run.input_names),
                         y_names=np.array(run.y_names), estimate_names=np.array(run.meta.get("p", [])),
                         metadata=np.array(json.dumps(metadata(run), sort_keys=True)),
-                        **({"steps": run.steps} if run.steps is not None else {}))
+                        **({"steps": run.steps} if run.steps is not None else {}),
+                        **({"observer_x_hat": run.observer["x_hat"], "observer_P_diag": run.observer["P_diag"]}
+                           if run.observer is not None else {}))
     out = [path]
     if csv:
         c = path.with_suffix(".csv")
@@ -204,4 +207,6 @@ def load_run(path):
               m["gains"], m["saturation"], m["lib_dir"],
               m["variant"], theta, d.get("steps"), m["step_stats"], m.get("engine", {"name": "model"}),
               m.get("plant_file", ""), m.get("adaptation", "gradient" if m["adaptive"] else None))
+    if m.get("observer") is not None and "observer_x_hat" in d:
+        run.observer = {**m["observer"], "x_hat": d["observer_x_hat"], "P_diag": d["observer_P_diag"]}
     return run

@@ -5,6 +5,19 @@ quantum={...}, delay=k)``: per signal group a number (every coordinate) or a vec
 per coordinate of the group: q and qd over all coordinates, qdd and q3 over the links).
 The compiled deployed loop applies them (codegen/emit/templates/deploy/loop.c); this module
 only validates and packs them.
+
+What the robot measures (issue 32): ``measured=[...]`` of ``SENSORS`` (q, qd the links; q_m,
+qd_m the motors; tau = k (q_m - q) the spring torques, taud their rates; default the plant
+file's ``[sensors] measured``, else the whole state as above). The controller then reads the
+state an observer gives (codegen/emit/templates/deploy/observer.c); ``noise`` and ``quantum``
+are keyed by those sensor names, and ``observer=dict(filter="auto" | "ekf", Q=, R=, x0=, P0=,
+feed=True)`` sets it up: Q the variance added per step to each state (default: an unmodelled
+acceleration of ``ACCEL`` per step), R each measured row's (default its noise's sigma^2 +
+quantum^2 / 12, at least ``R_MIN``), x0 and P0 the start estimate and covariance (default the
+run's start, ``P0_KNOWN``; a given x0: ``P0_DEFAULT``), feed False the observer beside a
+controller that reads the plant's state. "auto" takes the algebraic path where noise-free
+measured rows give the positions (and velocities) exactly. A set whose linearization at the
+start is not observable is refused, naming what it does not see.
 """
 from __future__ import annotations
 
@@ -85,7 +98,8 @@ OBSERVER_KEYS = ("filter", "Q", "R", "x0", "P0", "feed")
 FILTERS = ("auto", "ekf")
 R_MIN = 1e-12          # the smallest measurement variance (a noise-free sensor's)
 ACCEL = 1.0            # [unit/s^2] the unmodelled acceleration the default Q allows per step
-P0_DEFAULT = 1e-2      # the start covariance's diagonal (0.1 rad or m, 0.1 per s)
+P0_DEFAULT = 1e-2      # the start covariance's diagonal for a given x0 (0.1 rad or m, 0.1 per s)
+P0_KNOWN = 1e-10       # ... where x0 is the run's own start (known to 1e-5)
 
 
 def _vector(v, n: int, what: str, positive=False) -> np.ndarray:
@@ -136,12 +150,14 @@ def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nomi
          else np.maximum(sigma ** 2 + quantum ** 2 / 12.0, R_MIN))
     Q = (_vector(ob["Q"], no, "observer Q (process variances per step)") if "Q" in ob else
          np.r_[np.full(nq, (ACCEL * h * h / 2) ** 2), np.full(nq, (ACCEL * h) ** 2)])
-    P0 = _vector(ob.get("P0", P0_DEFAULT), no, "observer P0 (start covariance)")
-    xo0 = _vector(ob["x0"], no, "observer x0 (start estimate)") if "x0" in ob else None
-    if xo0 is None:
-        xo0 = np.asarray(x0, float)[:no]
-    elif not np.all(np.isfinite(xo0)):
-        raise ConfigError("sensors: observer x0 must be finite")
+    P0 = _vector(ob.get("P0", P0_DEFAULT if "x0" in ob else P0_KNOWN), no, "observer P0 (start covariance)")
+    xo0 = np.asarray(x0, float)[:no]
+    if "x0" in ob:
+        v = ob["x0"]
+        if (not isinstance(v, (list, tuple, np.ndarray)) or len(v) != no or not all(is_real(e) for e in v)
+                or not np.all(np.isfinite(np.asarray(v, float)))):
+            raise ConfigError(f"sensors: observer x0 (start estimate [q; qd]) must be {no} finite numbers, got {v!r}")
+        xo0 = np.asarray(v, float)
     rows = {"pos": sum(len(grp[g]) for g in measured if g in POSITION_SENSORS),
             "vel": sum(len(grp[g]) for g in measured if g not in POSITION_SENSORS)}
     # the algebraic path (filter "auto", noise-free sensors): 1 the whole state, 2 its positions

@@ -28,7 +28,8 @@ def test_catalog_is_valid_and_complete():
     ids = [e.id for e in load_catalog()]
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
-                "extra-sensors", "extra-panda", "extra-grasp", "extra-references", "extra-mujoco"]:
+                "extra-sensors", "extra-panda", "extra-grasp", "extra-references", "extra-mujoco",
+                "extra-observer"]:
         assert eid in ids
 
 
@@ -262,3 +263,23 @@ def test_extra_mujoco_the_loop_on_mujoco_is_the_models_and_friction_it_is_not_to
     m = v["panda_elastic|exact ACTCRC|motor_friction"]["m_hat"]
     assert abs(m[0] - 1.0) < 0.05 and abs(m[-1] - 1.0) > 0.2
     assert v["panda_elastic|rigid Slotine-Li law|motor_friction"]["tracks_to"] is None
+
+
+def test_extra_observer_each_sensor_set_tracks_or_is_refused(tmp_path_factory):
+    """Issue 32's study: with the link side only, the motor side only (the Panda; the TR-robot's
+    base joint is not seen from its motor, refused) and the link side with torques, every
+    signal noisy, the deployed ACTCRC tracks within 2x the full state's error (measured at most
+    1.3x) and the observer's position error stays at the sensors' noise (1e-4 rad; at most 3e-4)."""
+    v = outcome("extra-observer", tmp_path_factory)
+    for plant in ("flexible_tr", "panda_elastic"):
+        for alg in ("exact", "approximated"):
+            full = v[f"{plant}|{alg}|full"]
+            assert full["status"] == "ok"
+            for name in ("link", "motor", "link_torque"):
+                r = v[f"{plant}|{alg}|{name}"]
+                if plant == "flexible_tr" and name == "motor":
+                    assert r["status"] == "refused" and "unseen: q_s, q_s_dot" in r["why"]
+                    continue
+                assert r["status"] == "ok", (plant, alg, name, r)
+                assert r["final_error"] < 2 * full["final_error"], (plant, alg, name)
+                assert r["obs_final"] < 3e-4, (plant, alg, name)

@@ -148,3 +148,47 @@ def test_a_rigid_plant_measures_its_links_only():
         simulate("rigid_tr", "exact", True, T=0.1, mode="deployed", sensors={"measured": ["q", "tau"]})
     r = simulate("rigid_tr", "exact", True, T=1.0, mode="deployed", sensors={"measured": ["q"]})
     assert np.abs(r.observer_error).max() <= 1e-10
+
+
+STRICT = "-std=c99 -O1 -Wall -Wextra -Werror -pedantic"
+
+
+def _example(d, T, h):
+    import subprocess
+    subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./example", str(T), str(h)], cwd=d, check=True, capture_output=True, text=True)
+    rows = [line.split(",") for line in out.stdout.strip().split("\n")]
+    return rows[0], np.array(rows[1:], float)
+
+
+@pytest.mark.parametrize("plant,algorithm,measured", [
+    ("flexible_tr", "exact", ["q"]), ("flexible_tr", "approximated", ["q", "tau"]),
+    ("flexible_tr", "exact", ["q", "qd", "tau", "taud"]), ("two_mass", "approximated", ["q_m"]),
+    ("rr_elastic", "exact", ["q", "tau"]), ("rigid_tr", "exact", ["q"])])
+def test_the_exported_example_runs_each_sensor_set(tmp_path, plant, algorithm, measured):
+    """The export with an observer (observer.c, sensors.c and their CasADi files) compiles
+    strictly and its example equals simulate(mode="deployed", sensors=...) to 1e-12."""
+    from runtime.export import export
+    d = export(plant, algorithm, True, out=tmp_path / "c", sensors={"measured": measured})
+    assert (d / "observer.c").is_file() and (d / "sensors.c").is_file()
+    assert "malloc" not in (d / "observer.c").read_text()
+    T, h = 1.0, 1e-3
+    header, a = _example(d, T, h)
+    r = simulate(plant, algorithm, True, T=T, h=h, mode="deployed", sensors={"measured": measured})
+    ref = np.column_stack([r.t, r.x, r.u])
+    assert header == ["t"] + r.state_names + r.input_names and a.shape == ref.shape
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)
+    assert (np.abs(a - ref) / scale).max() <= 1e-12
+
+
+def test_the_single_precision_export_with_an_observer_tracks(tmp_path):
+    """In float, controller and observer together: the link error within twice the double
+    export's (plus 1e-4 rad)."""
+    from runtime.export import export
+    errs = {}
+    for prec in ("double", "single"):
+        d = export("flexible_tr", "exact", True, out=tmp_path / prec, sensors={"measured": ["q"]}, precision=prec)
+        _, a = _example(d, 5.0, 1e-3)
+        r = simulate("flexible_tr", "exact", True, T=5.0, mode="deployed", sensors={"measured": ["q"]})
+        errs[prec] = np.abs(a[-500:, 1:3] - r.q_d[-500:]).max()
+    assert errs["single"] < 2 * errs["double"] + 1e-4, errs

@@ -3,6 +3,8 @@
 #include "observer.h"
 #include "{{ P }}_observer_casadi.h"
 
+#define SQRT {{ "sqrtf" if real == "float" else "sqrt" }}
+#define FABS {{ "fabsf" if real == "float" else "fabs" }}
 #define NQ {{ nq }}
 #define NO {{ no }}
 #define NYS {{ nys }}
@@ -17,7 +19,7 @@ static int chol_solve({{ real }}* H, {{ real }}* B, int n, int m) {
     {{ real }} d = H[j * n + j];
     for (k = 0; k < j; ++k) d -= H[j * n + k] * H[j * n + k];
     if (!(d > {{ zero }})) return 1;
-    d = sqrt(d);
+    d = SQRT(d);
     H[j * n + j] = d;
     for (i = j + 1; i < n; ++i) {
       {{ real }} a = H[i * n + j];
@@ -136,9 +138,9 @@ static int solve_small({{ real }}* A, {{ real }}* b, int n) {
   int i, j, k;
   for (k = 0; k < n; ++k) {
     int piv = k;
-    {{ real }} big = fabs(A[k * n + k]);
+    {{ real }} big = FABS(A[k * n + k]);
     for (i = k + 1; i < n; ++i)
-      if (fabs(A[i * n + k]) > big) { big = fabs(A[i * n + k]); piv = i; }
+      if (FABS(A[i * n + k]) > big) { big = FABS(A[i * n + k]); piv = i; }
     if (!(big > {{ zero }})) return 1;
     if (piv != k) {
       for (j = 0; j < n; ++j) { {{ real }} tmp = A[k * n + j]; A[k * n + j] = A[piv * n + j]; A[piv * n + j] = tmp; }

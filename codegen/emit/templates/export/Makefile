@@ -6,8 +6,10 @@
 #                                as example-aarch64; run it with qemu-aarch64 -L /usr/aarch64-linux-gnu
 CC ?= cc
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
-CONTROLLER = controller.o defaults.o {{ P }}_ctrl_casadi.o
-PLANT = plant.o {{ P }}_plant_casadi.o
+CONTROLLER = controller.o defaults.o {{ P }}_ctrl_casadi.o{% if obs %} observer.o {{ obs.plant }}_observer_casadi.o{% endif %}
+
+PLANT = plant.o {{ P }}_plant_casadi.o{% if obs %} sensors.o {{ obs.plant }}_sensors_casadi.o{% endif %}
+
 CONTROLLER_SRC = $(CONTROLLER:.o=.c)
 ARM_CC ?= arm-none-eabi-gcc
 ARM_AR ?= arm-none-eabi-ar
@@ -46,11 +48,11 @@ cortex-m4 cortex-m7: $(CONTROLLER_SRC) stack.awk
 	@rm -f build-$@/lib{{ P }}.a && $(ARM_AR) rcs build-$@/lib{{ P }}.a $(addprefix build-$@/,$(CONTROLLER))
 	@echo "$@: build-$@/lib{{ P }}.a"
 	@$(ARM_SIZE) -t $(addprefix build-$@/,$(CONTROLLER))
-	@awk -v roots="{{ P }}_init {{ P }}_step" -f stack.awk $(addprefix build-$@/,$(CONTROLLER:.o=.ci))
+	@awk -v roots="{{ P }}_init {{ P }}_step{% if obs %} {{ obs.plant }}_observer_init {{ obs.plant }}_observe{% if exact %} {{ P }}_observed_measurements{% endif %}{% endif %}" -f stack.awk $(addprefix build-$@/,$(CONTROLLER:.o=.ci))
 
 aarch64: example-aarch64
 
-example-aarch64: example.c $(CONTROLLER_SRC) plant.c {{ P }}_plant_casadi.c
+example-aarch64: example.c $(CONTROLLER_SRC) $(PLANT:.o=.c)
 	$(AARCH64_CC) $(CFLAGS) -o $@ $^ -lm
 
 clean:

@@ -4,7 +4,7 @@
    The desired path is read from TABLE (default reference.txt: the {{ M }}_TABLE_SIZE numbers of
    the reference table, one per line, as actcrc export writes them) into static storage.{% endif %}
    ./example --bench [N]: the same loop, N samples (default 100000, at most 1000000) at h = 1 ms,
-   timing each call of step; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
+   timing each call of step{% if obs %} with the observer's (and the model's measurements) before it{% endif %}; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
    The controller computes in float, the plant in double: the example converts at the interface.{% endif %} */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -14,6 +14,14 @@
 #include <time.h>
 #include "controller.h"
 #include "plant.h"
+{% if obs %}
+#include "observer.h"
+#include "sensors.h"
+
+/* defaults.c: the observer's defaults, the true plant as a vector */
+void {{ P }}_default_obs_params({{ obs.plant }}_obs_params* op, {{ real }} x0[], {{ real }} P0[]);
+void {{ P }}_plant_vector(double pp[]);
+{% endif %}
 
 static int number(const char* s, double* v) {
   char* end;
@@ -65,7 +73,7 @@ static int closed_loop(double h, long long N, double* times) {
   {{ P }}_params p;
   {{ P }}_plant_params pp;
   {{ P }}_state s;
-  double q[{{ M }}_NQ] = {{ "{" }}{{ q0 | join(", ") }}{{ "}" }}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
+  double q[{{ M }}_NQ] = {{ "{" }}{{ q0 | join(", ") }}{{ "}" }}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact and not (obs and real == "float") %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
 {% if table %}
   {{ real }} ref[{{ M }}_NREF];
 {% if real == "float" %}
@@ -75,10 +83,26 @@ static int closed_loop(double h, long long N, double* times) {
 {% if real == "float" %}
   float qc[{{ M }}_NQ], qdc[{{ M }}_NQ], uc[{{ M }}_NU]{% if exact %}, qdd_lc[{{ nl }}], q3_lc[{{ nl }}]{% endif %};
 {% endif %}
+{% if obs %}
+  /* the observer: the controller reads its estimate of what the sensors ({{ obs.measured | join(", ") }}) see */
+  {{ obs.plant }}_obs_params op;
+  {{ obs.plant }}_observer o;
+  {{ real }} x0[{{ 2 * nq }}], P0[{{ 2 * nq }}], qo[{{ M }}_NQ], qdo[{{ M }}_NQ], yo[{{ obs.mask | length }}];
+  double ppv[{{ npp }}], ys[{{ obs.mask | length }}];
+{% endif %}
   long long n;
   int i, rc;
   {{ P }}_default_params(&p);
   {{ P }}_plant_default_params(&pp);
+{% if obs %}
+  {{ P }}_default_obs_params(&op, x0, P0);
+  {{ P }}_plant_vector(ppv);
+  rc = {{ obs.plant }}_observer_init(&op, &o, x0, P0);
+  if (rc) {
+    fprintf(stderr, "error: observer init: status %d\n", rc);
+    return 1;
+  }
+{% endif %}
 {% if real == "float" %}
   for (i = 0; i < {{ M }}_NQ; ++i) { qc[i] = (float)q[i]; qdc[i] = (float)qd[i]; }
 {% if table %}
@@ -114,7 +138,24 @@ static int closed_loop(double h, long long N, double* times) {
     for (i = 0; i < {{ M }}_NREF; ++i) refd[i] = (double)ref[i];
 {% endif %}
 {% endif %}
+{% if obs %}
+    /* the sensors, then the observer's estimate in place of the state */
+    rc = {{ obs.plant }}_sensors_read(ppv, q, qd, ys);
+    for (i = 0; i < {{ obs.mask | length }}; ++i) yo[i] = ({{ real }})ys[i];
+    t0 = times ? now_ns() : 0.0;       /* --bench: the observer's and the step's time together */
+    if (!rc) rc = {{ obs.plant }}_observe(&op, &o, ({{ real }})t, ({{ real }})h, yo, qo, qdo);
+    if (rc) {
+      fprintf(stderr, "error: observer at t = %.17g s: status %d\n", t, rc);
+      return 1;
+    }
 {% if exact %}
+    rc = {{ P }}_observed_measurements(op.pp, &p, &s, ({{ real }})t, qo, qdo{{ ", ref" if table }}, {{ "qdd_lc, q3_lc" if real == "float" else "qdd_l, q3_l" }});
+    if (rc) {
+      fprintf(stderr, "error: model measurements at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
+      return 1;
+    }
+{% endif %}
+{% elif exact %}
     rc = {{ P }}_plant_sense(&pp, &p, &s, t, q, qd{{ (", refd" if real == "float" else ", ref") if table }}, qdd_l, q3_l);
     if (rc) {
       fprintf(stderr, "error: sensor at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
@@ -124,18 +165,29 @@ static int closed_loop(double h, long long N, double* times) {
 
 {% endif %}
 {% if real == "float" %}
+{% if obs %}
+    for (i = 0; i < {{ M }}_NQ; ++i) { qc[i] = qo[i]; qdc[i] = qdo[i]; }
+{% else %}
     for (i = 0; i < {{ M }}_NQ; ++i) { qc[i] = (float)q[i]; qdc[i] = (float)qd[i]; }
 {% if exact %}
     for (i = 0; i < {{ nl }}; ++i) { qdd_lc[i] = (float)qdd_l[i]; q3_lc[i] = (float)q3_l[i]; }
 {% endif %}
+{% endif %}
+{% if not obs %}
     t0 = times ? now_ns() : 0.0;
+{% endif %}
     rc = {{ P }}_step(&p, &s, (float)t, qc, qdc{{ ", ref" if table }}{{ ", qdd_lc, q3_lc" if exact else "" }}, uc);
     if (times) times[n] = now_ns() - t0;
     for (i = 0; i < {{ M }}_NU; ++i) u[i] = (double)uc[i];
 {% else %}
+{% if not obs %}
     t0 = times ? now_ns() : 0.0;
-    rc = {{ P }}_step(&p, &s, t, q, qd{{ ", ref" if table }}{{ ", qdd_l, q3_l" if exact else "" }}, u);
+{% endif %}
+    rc = {{ P }}_step(&p, &s, t, {{ "qo, qdo" if obs else "q, qd" }}{{ ", ref" if table }}{{ ", qdd_l, q3_l" if exact else "" }}, u);
     if (times) times[n] = now_ns() - t0;
+{% endif %}
+{% if obs %}
+    {{ obs.plant }}_observer_input(&o, {{ "uc" if real == "float" else "u" }});
 {% endif %}
     if (rc) {
       fprintf(stderr, "error: step at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));

@@ -1,0 +1,88 @@
+"""The observer (issue 32): what it costs per step on top of the controller, in double and in
+single precision (the exported example's --bench: the observer, the model's measurements and
+the step, against the step alone, side by side), and the Cortex-M4/M7 code size and stack of
+the exported controller with it.
+
+``python -m bench.observer`` runs this section alone (prints its figures as JSON)."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SETS = {"full state": None, "link side (q)": ["q"]}
+
+
+def _example_ns(d: Path, n: int) -> float:
+    subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./example", "--bench", str(n)], cwd=d, check=True, capture_output=True, text=True).stdout
+    return float(re.search(r"median (\d+) ns", out).group(1))
+
+
+def _arm(d: Path, cpu: str) -> dict:
+    out = subprocess.run(["make", "-s", cpu], cwd=d, check=True, capture_output=True, text=True).stdout
+    text, data = re.search(r"^\s*(\d+)\s+(\d+)\s+\d+\s+\d+\s+\w+\s+\(TOTALS\)", out, re.M).groups()
+    stacks = {k: int(v) for k, v in re.findall(r"stack of (\w+): (\d+) bytes", out)}
+    return {"text": int(text), "data": int(data), "stack": stacks}
+
+
+def bench_observer(work: Path, quick: bool) -> dict:
+    """Per plant, algorithm and precision: median ns per sample of the exported controller with
+    and without the observer (one run each, interleaved by precision), and the Cortex builds."""
+    from runtime.export import export
+    plants = ["flexible_tr"] if quick else ["flexible_tr", "panda_elastic"]
+    n = 2000 if quick else 20_000
+    rows, arm = [], []
+    for plant in plants:
+        for alg in ("exact", "approximated"):
+            for precision in ("double", "single"):
+                ns = {}
+                for name, measured in SETS.items():
+                    d = export(plant, alg, True, out=work / f"obs_{plant}_{alg}_{precision}_{bool(measured)}",
+                               precision=precision, remedies=False,
+                               sensors={"measured": measured} if measured else None)
+                    ns[name] = _example_ns(d, n)
+                    if shutil.which("arm-none-eabi-gcc") and not quick:
+                        for cpu in ("cortex-m4", "cortex-m7"):
+                            arm.append({"plant": plant, "algorithm": alg, "precision": precision, "cpu": cpu,
+                                        "sensors": name, **_arm(d, cpu)})
+                rows.append({"plant": plant, "algorithm": alg, "precision": precision, "samples": n,
+                             **{f"ns {k}": v for k, v in ns.items()},
+                             "ratio": ns["link side (q)"] / ns["full state"]})
+    return {"rows": rows, "arm": arm}
+
+
+def report(res: dict) -> list[str]:
+    """The markdown of this section."""
+    L = ["## The observer (issue 32)", "",
+         "The exported example's `--bench` (one run each, at h = 1 ms): median ns per sample of the "
+         "controller's step with the full state measured, and of the observer (an extended Kalman filter "
+         "of the link positions), the model's accelerations (exact algorithm) and the step with the link "
+         "side only measured. Plain law (`--no-remedies`).", "",
+         "| plant | algorithm | precision | full state [ns] | link side, with the observer [ns] | ratio |",
+         "|---|---|---|---|---|---|"]
+    for r in res["rows"]:
+        L.append(f"| {r['plant']} | {r['algorithm']} | {r['precision']} | {r['ns full state']:.0f} | "
+                 f"{r['ns link side (q)']:.0f} | {r['ratio']:.1f} |")
+    if res["arm"]:
+        L += ["", "Cortex-M builds of the same exports (`make cortex-m4`, `make cortex-m7`; -O2 -mthumb): "
+              "code (text) and data of the controller library, the deepest stack of the step and, "
+              "with the observer, of the observer's update.", "",
+              "| plant | algorithm | precision | cpu | sensors | text [B] | data [B] | stack of step [B] | "
+              "stack of observe [B] |", "|---|---|---|---|---|---|---|---|---|"]
+        for a in res["arm"]:
+            st = a["stack"]
+            step = next(v for k, v in st.items() if k.endswith("_step"))
+            obs = next((v for k, v in st.items() if k.endswith("_observe")), None)
+            L.append(f"| {a['plant']} | {a['algorithm']} | {a['precision']} | {a['cpu']} | {a['sensors']} | "
+                     f"{a['text']} | {a['data']} | {step} | {obs if obs is not None else '-'} |")
+    return L
+
+
+if __name__ == "__main__":
+    with tempfile.TemporaryDirectory() as w:
+        print(json.dumps(bench_observer(Path(w), "--quick" in sys.argv), indent=1))
