@@ -283,3 +283,4 @@ def test_extra_observer_each_sensor_set_tracks_or_is_refused(tmp_path_factory):
                 assert r["status"] == "ok", (plant, alg, name, r)
                 assert r["final_error"] < 2 * full["final_error"], (plant, alg, name)
                 assert r["obs_final"] < 3e-4, (plant, alg, name)
+            assert v[f"{plant}|{alg}|link_motor_tomei"]["status"] == "ok"

@@ -136,6 +136,24 @@ def test_bad_sensor_sets_are_refused_in_one_line(sensors, message):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("plant", ["flexible_tr", "two_mass", "rr_elastic"])
+def test_tomeis_observer_converges_where_every_position_is_measured(plant):
+    """Tomei (1990): link and motor positions measured, the model's prediction corrected by
+    constant gains (a double pole at omega = 200 rad/s): from velocities off by 0.5 rad/s, the
+    error falls to round-off within 2 s; it needs every position."""
+    today = _deployed(plant, T=2.0)
+    x0 = np.array(_wrong_start(today))
+    nq = x0.size // 2
+    x0[nq:] = 0.5                    # (its first sample takes the measured positions)
+    r = _deployed(plant, T=2.0, measured=["q", "q_m"], observer={"filter": "tomei", "x0": x0.tolist()})
+    assert r.observer["algebraic"] == 3
+    assert np.abs(r.observer_error[0]).max() >= 0.5 - 1e-9 and np.abs(r.observer_error[-200:]).max() <= 1e-9
+    with pytest.raises(ConfigError, match="Tomei's observer needs every position measured"):
+        _deployed(plant, T=0.1, measured=["q"], observer={"filter": "tomei"})
+    with pytest.raises(ConfigError, match="omega must be a bandwidth between 0 and 1/h"):
+        _deployed(plant, T=0.1, measured=["q", "q_m"], observer={"filter": "tomei", "omega": 2000.0})
+
+
 def test_motor_side_only_with_the_stiffness_estimated_is_refused():
     with pytest.raises(ConfigError, match="sees the links only through the stiffness, and the run "
                                           "estimates the stiffness"):
@@ -164,17 +182,19 @@ def _example(d, T, h):
 @pytest.mark.parametrize("plant,algorithm,measured", [
     ("flexible_tr", "exact", ["q"]), ("flexible_tr", "approximated", ["q", "tau"]),
     ("flexible_tr", "exact", ["q", "qd", "tau", "taud"]), ("two_mass", "approximated", ["q_m"]),
-    ("rr_elastic", "exact", ["q", "tau"]), ("rigid_tr", "exact", ["q"])])
+    ("rr_elastic", "exact", ["q", "tau"]), ("rigid_tr", "exact", ["q"]),
+    ("two_mass", "exact", {"measured": ["q", "q_m"], "observer": {"filter": "tomei"}})])
 def test_the_exported_example_runs_each_sensor_set(tmp_path, plant, algorithm, measured):
     """The export with an observer (observer.c, sensors.c and their CasADi files) compiles
     strictly and its example equals simulate(mode="deployed", sensors=...) to 1e-12."""
     from runtime.export import export
-    d = export(plant, algorithm, True, out=tmp_path / "c", sensors={"measured": measured})
+    sensors = measured if isinstance(measured, dict) else {"measured": measured}
+    d = export(plant, algorithm, True, out=tmp_path / "c", sensors=sensors)
     assert (d / "observer.c").is_file() and (d / "sensors.c").is_file()
     assert "malloc" not in (d / "observer.c").read_text()
     T, h = 1.0, 1e-3
     header, a = _example(d, T, h)
-    r = simulate(plant, algorithm, True, T=T, h=h, mode="deployed", sensors={"measured": measured})
+    r = simulate(plant, algorithm, True, T=T, h=h, mode="deployed", sensors=sensors)
     ref = np.column_stack([r.t, r.x, r.u])
     assert header == ["t"] + r.state_names + r.input_names and a.shape == ref.shape
     scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)

@@ -17,6 +17,7 @@ from runtime import simulate
 from .base import Outcome, _fig_path, _save
 
 ALGS = ("exact", "approximated")
+FILTER_NAMES = {"tomei": "Tomei's observer", "ekf": "the extended Kalman filter"}
 
 
 def _noise(o: dict, measured) -> dict:
@@ -27,9 +28,17 @@ def _noise(o: dict, measured) -> dict:
 
 
 def _sensors(o: dict, measured) -> dict:
+    """A set's sensors: a list of sensor names, or {measured, filter} (another observer)."""
     if not measured:            # today's: the whole state, q and qd over every coordinate
         return {"seed": int(o["seed"]), "noise": {"q": float(o["position_noise"]), "qd": float(o["velocity_noise"])}}
-    return {"seed": int(o["seed"]), "measured": list(measured), "noise": _noise(o, measured)}
+    filt = measured.get("filter") if isinstance(measured, dict) else None
+    names = list(measured["measured"]) if isinstance(measured, dict) else list(measured)
+    return {"seed": int(o["seed"]), "measured": names, "noise": _noise(o, names),
+            **({"observer": {"filter": filt}} if filt else {})}
+
+
+def _names(measured) -> list:
+    return list(measured["measured"]) if isinstance(measured, dict) else list(measured)
 
 
 def _run(plant, alg, sensors, T) -> dict:
@@ -59,7 +68,7 @@ def _run(plant, alg, sensors, T) -> dict:
 def observer_study(exp, out, T=None):
     """Every plant and algorithm with every sensor set, noisy: curves, table, figure."""
     o = exp.options
-    sets = {k: list(v) for k, v in o["sets"].items()}
+    sets = dict(o["sets"])
     curves, rows, v = {}, [], {"sets": list(sets)}
     for arm in o["plants"]:
         P, Tp = arm["plant"], float(T or arm["T"])
@@ -76,7 +85,9 @@ def observer_study(exp, out, T=None):
 
 
 def _row(P, alg, name, measured, c, base):
-    what = f"{P} {alg}, {name} ({', '.join(measured) if measured else 'q, qd of every coordinate'})"
+    filt = (f", {FILTER_NAMES[measured['filter']]}" if isinstance(measured, dict) and measured.get("filter")
+            else "")
+    what = f"{P} {alg}, {name} ({', '.join(_names(measured)) if measured else 'q, qd of every coordinate'}{filt})"
     if c["status"] == "refused":
         return (what, f"refused: {c['why']}")
     if c["status"] == "stopped":
@@ -106,6 +117,14 @@ def _statement(o, v, sets):
     return "; ".join(parts) + ". A sensor set whose linearization is not observable is refused before anything runs."
 
 
+def _rms(x, w: int):
+    """Root mean square over a trailing window of ``w`` samples (shorter at the start)."""
+    c = np.cumsum(np.r_[0.0, np.asarray(x) ** 2])
+    n = np.arange(1, len(x) + 1)
+    lo = np.maximum(n - w, 0)
+    return np.sqrt((c[n] - c[lo]) / (n - lo))
+
+
 def _draw(exp, o, curves, sets, path):
     import matplotlib
     matplotlib.use("Agg")
@@ -124,14 +143,18 @@ def _draw(exp, o, curves, sets, path):
                 ax[0, col].semilogy(c["t"], np.maximum(c["error"], 1e-12), **kw)
                 ax[1, col].semilogy(c["t"], np.maximum(c["p_error"], 1e-12), **kw)
                 if "obs_error" in c:
-                    ax[2, col].semilogy(c["t"], np.maximum(c["obs_error"], 1e-12), **kw)
+                    ax[2, col].semilogy(c["t"], np.maximum(_rms(c["obs_error"], 50), 1e-12), **kw)
         refused = [f"{n} ({alg})" for n in sets for alg in ALGS if curves[(P, alg, n)]["status"] == "refused"]
         ax[0, col].set(title=P + (f"\nrefused: {', '.join(refused)}" if refused else ""),
-                       ylabel="|q_ld - q_l| [rad]")
+                       ylabel="|q_ld - q_l| [rad]", ylim=(1e-5, None))
         ax[1, col].set(ylabel="|p_hat - p| / |p|")
-        ax[2, col].set(ylabel="observer |q_hat - q| [rad]", xlabel="t [s]")
+        ax[2, col].set(ylabel="observer |q_hat - q| [rad]\n(RMS over 50 samples)", xlabel="t [s]")
         for a in ax[:, col]:
             a.grid(True, which="both", alpha=0.3)
-    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=4, fontsize=8)
+    seen = {}                              # every line once (a refused set has none on some plants)
+    for a in ax[0]:
+        for hnd, lab in zip(*a.get_legend_handles_labels()):
+            seen.setdefault(lab, hnd)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=5, fontsize=8)
     fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
     return _save(fig, path)
