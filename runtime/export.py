@@ -154,7 +154,7 @@ def _observer_defaults(s, sensors: dict) -> dict:
     no = 2 * nq
     parts, k = {}, 2
     for name, size in (("mask", nys), ("sigma", nys), ("quantum", nys), ("R", nys), ("Q", no), ("x0", no),
-                       ("P0", no), ("pp", int(obs["npp"]))):
+                       ("P0", no), ("pp", int(obs["npp"])), ("feed", 1), ("gain", 2)):
         parts[name] = tail[k:k + size]
         k += size
     return {**parts, "algebraic": float(algebraic), "measured": list(sensors["measured"]),
@@ -179,7 +179,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
              for n, v in zip(sig.theta[blk].names, th[blk])]
     obs = None
     if observer is not None:
-        obs = {k: [_c(v, single) for v in observer[k]] for k in ("mask", "R", "Q", "x0", "P0", "pp")}
+        obs = {k: [_c(v, single) for v in observer[k]] for k in ("mask", "R", "Q", "x0", "P0", "pp", "gain")}
         obs.update(algebraic=_c(observer["algebraic"], single), plant=observer["plant"],
                    measured=observer["measured"], pp_double=[v for _, v in plant])
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,

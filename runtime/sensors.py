@@ -21,6 +21,8 @@ start is not observable is refused, naming what it does not see.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from codegen.plant.config import ConfigError, is_real
@@ -94,8 +96,9 @@ def options(sensors, meta: dict, takes_measurements: bool):
 
 
 # --- what the robot measures and the observer (issue 32) -----------------------------------
-OBSERVER_KEYS = ("filter", "Q", "R", "x0", "P0", "feed")
-FILTERS = ("auto", "ekf")
+OBSERVER_KEYS = ("filter", "Q", "R", "x0", "P0", "feed", "omega")
+FILTERS = ("auto", "ekf", "tomei")
+OMEGA = 200.0          # [rad/s] Tomei's observer: the bandwidth of its error (double pole)
 R_MIN = 1e-12          # the smallest measurement variance (a noise-free sensor's)
 ACCEL = 1.0            # [unit/s^2] the unmodelled acceleration the default Q allows per step
 P0_DEFAULT = 1e-2      # the start covariance's diagonal for a given x0 (0.1 rad or m, 0.1 per s)
@@ -164,6 +167,15 @@ def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nomi
     # (the filter the velocities); noisy sensors are filtered
     exact = not np.any(sigma) and not np.any(quantum)
     algebraic = 0 if filt != "auto" or not exact or rows["pos"] != nq else (1 if rows["vel"] == nq else 2)
+    omega = ob.get("omega", OMEGA)
+    if filt == "tomei":
+        if rows["pos"] != nq:
+            raise ConfigError(f"sensors: Tomei's observer needs every position measured (q and q_m, or q and "
+                              f"tau); measured {list(measured)} gives {rows['pos']} of {nq}")
+        if not is_real(omega) or not math.isfinite(omega) or not 0 < omega < 1.0 / h:
+            raise ConfigError(f"sensors: observer omega must be a bandwidth between 0 and 1/h = {1 / h:g} "
+                              f"rad/s, got {omega!r}")
+        algebraic = 3
     full = lambda part: np.concatenate([part[g] if g in measured else np.zeros(len(grp[g])) for g in SENSORS])
     split = {}
     k = 0
@@ -174,10 +186,11 @@ def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nomi
             k += len(grp[g])
         split[name] = full(parts)
     mask = full({g: np.ones(len(grp[g])) for g in measured})
-    if algebraic != 1:
+    if algebraic not in (1, 3):
         check_observable(lib, mask, x0, nominal, measured, "sensors: measured")
     tail = np.concatenate([[1.0, float(algebraic)], mask, split["sigma"], split["quantum"],
-                           np.where(mask > 0, split["R"], 1.0), Q, xo0, P0, nominal, [1.0 if feed else 0.0]])
+                           np.where(mask > 0, split["R"], 1.0), Q, xo0, P0, nominal, [1.0 if feed else 0.0],
+                           [2.0 * float(omega), float(omega) ** 2]])
     return tail, nys, 2 * (N + 1) * no, algebraic
 
 
@@ -187,7 +200,7 @@ def no_observer(meta: dict, obs: dict | None) -> np.ndarray:
         return np.zeros(0)
     nq = len(meta["coordinates"])
     nys = sum(len(v) for v in obs["sensors"].values())
-    return np.zeros(2 + 4 * nys + 6 * nq + int(obs["npp"]) + 1)
+    return np.zeros(2 + 4 * nys + 6 * nq + int(obs["npp"]) + 3)
 
 
 OBSERVABLE_TOL = 1e-9      # singular values of the observability matrix below this times the largest

@@ -58,7 +58,7 @@ long long run_deployed_{{ variant }}({{ args }}) {
 {% if observer %}
   /* the observer (opt past the update): [on, algebraic, mask, sigma, quantum, R (NYS each),
      Q, x0, P0 (NO each), the nominal plant parameters ({{ npp }}), feed (0: the controller reads
-     the plant's state, the observer runs beside it, open loop)]; out past the ring: its
+     the plant's state, the observer runs beside it, open loop), Tomei's gains L1, L2]; out past the ring: its
      estimate, then its covariance's diagonal, (N + 1) NO each */
   const double* ob = opt + 4 + 2 * NM;
   int obs = ob[0] != 0.0, feed = ob[2 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + {{ npp }}] != 0.0;
@@ -99,6 +99,8 @@ long long run_deployed_{{ variant }}({{ args }}) {
     for (i = 0; i < {{ PREFIX }}_OBS_NYS; ++i) { op.mask[i] = ob[2 + i]; op.R[i] = ob[2 + 3 * {{ PREFIX }}_OBS_NYS + i]; }
     for (i = 0; i < {{ PREFIX }}_OBS_NO; ++i) op.Q[i] = ob[2 + 4 * {{ PREFIX }}_OBS_NYS + i];
     op.algebraic = ob[1];
+    op.gain[0] = ob[3 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + {{ npp }}];
+    op.gain[1] = ob[4 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + {{ npp }}];
     for (i = 0; i < {{ npp }}; ++i) op.pp[i] = ob[2 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + i];
 {% for i in pp_theta %}
     ppv[{{ loop.index0 }}] = theta[{{ i }}];

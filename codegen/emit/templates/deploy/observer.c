@@ -77,23 +77,25 @@ static void stage_jacobian(const {{ real }}* A, const {{ real }}* J, {{ real }} 
     }
 }
 
-/* x <- one RK4 step of the model over h from t under o->u; F its Jacobian (row-major) */
+/* x <- one RK4 step of the model over h from t under o->u; F its Jacobian (row-major; not
+   formed if F is 0) */
 static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }} t, {{ real }} h, {{ real }}* F) {
   static const {{ real }} c[4] = { {{ zero }}, {{ f }}(0.5), {{ f }}(0.5), {{ one }} };
   static const {{ real }} wgt[4] = { {{ one }}, {{ f }}(2.0), {{ f }}(2.0), {{ one }} };
   {{ real }} xs[NO], k[4][NO], A[NO * NO], J[2][NO * NO];
   int s, i;
-  for (i = 0; i < NO * NO; ++i) F[i] = {{ zero }};
+  if (F) for (i = 0; i < NO * NO; ++i) F[i] = {{ zero }};
   for (s = 0; s < 4; ++s) {
     for (i = 0; i < NO; ++i) xs[i] = s ? o->x[i] + c[s] * h * k[s - 1][i] : o->x[i];
-    if (model(op, t + c[s] * h, xs, o->u, k[s], A)) return 1;
+    if (model(op, t + c[s] * h, xs, o->u, k[s], F ? A : 0)) return 1;
+    if (!F) continue;
     if (s) stage_jacobian(A, J[(s - 1) % 2], c[s] * h, J[s % 2]);
     else for (i = 0; i < NO * NO; ++i) J[0][i] = A[i];
     for (i = 0; i < NO * NO; ++i) F[i] += h / {{ f }}(6.0) * wgt[s] * J[s % 2][i];
   }
   for (i = 0; i < NO; ++i) {
     o->x[i] += h / {{ f }}(6.0) * (k[0][i] + {{ f }}(2.0) * k[1][i] + {{ f }}(2.0) * k[2][i] + k[3][i]);
-    F[i * NO + i] += {{ one }};
+    if (F) F[i * NO + i] += {{ one }};
   }
   return 0;
 }
@@ -105,7 +107,9 @@ int {{ P }}_observer_init(const {{ P }}_obs_params* op, {{ P }}_observer* o, con
   casadi_int iw[{{ r_sz_iw }}];
   casadi_real w[{{ r_sz_w }}];
   int i, j;
-  if (!(op->algebraic == {{ zero }} || op->algebraic == {{ one }} || op->algebraic == {{ f }}(2.0)))
+  if (!(op->algebraic == {{ zero }} || op->algebraic == {{ one }} || op->algebraic == {{ f }}(2.0) ||
+        op->algebraic == {{ f }}(3.0)) || !isfinite(op->gain[0]) || !isfinite(op->gain[1]) ||
+      op->gain[0] < {{ zero }} || op->gain[1] < {{ zero }})
     return {{ M }}_OBS_BAD_PARAMETER;
   for (i = 0; i < NYS; ++i)
     if (!(op->mask[i] == {{ zero }} || op->mask[i] == {{ one }}) || !isfinite(op->R[i]) || !(op->R[i] > {{ zero }}))
@@ -248,6 +252,17 @@ int {{ P }}_observe(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }
   if (op->algebraic == {{ one }}) {          /* the whole state from the measurements */
     if (algebraic(o->C, op, y, o->x, 2)) return {{ M }}_OBS_NON_FINITE_RESULT;
     for (i = 0; i < NO * NO; ++i) o->P[i] = {{ zero }};
+  } else if (op->algebraic == {{ f }}(3.0)) {   /* Tomei's: the model and constant gains */
+    {{ real }} qm[NO];
+    if (o->started != {{ zero }} && predict(op, o, t - h, h, 0)) return {{ M }}_OBS_NON_FINITE_RESULT;
+    for (i = 0; i < NO; ++i) qm[i] = o->x[i];
+    if (algebraic(o->C, op, y, qm, 1)) return {{ M }}_OBS_NON_FINITE_RESULT;   /* measured positions */
+    for (i = 0; i < NQ; ++i) {
+      {{ real }} e = qm[i] - o->x[i];
+      if (o->started == {{ zero }}) { o->x[i] = qm[i]; continue; }
+      o->x[i] += h * op->gain[0] * e;
+      o->x[NQ + i] += h * op->gain[1] * e;
+    }
   } else {
     if (o->started != {{ zero }}) {          /* predict from the last sample, t - h */
       if (predict(op, o, t - h, h, F)) return {{ M }}_OBS_NON_FINITE_RESULT;

@@ -15,7 +15,9 @@
    form, P = (I - k c) P (I - k c)^T + k R k^T, then symmetrized. With algebraic = 1 the
    measured rows give the state exactly (q and qd with tau and taud, say): no filter; with
    algebraic = 2 they give the positions exactly (q with tau: q_m = q + tau / k) and the filter
-   the velocities.
+   the velocities. With algebraic = 3, Tomei's observer (IEEE TAC 35(6), 1990): where every
+   position is measured, the model's prediction corrected by constant gains, q_hat += h L1 e,
+   qd_hat += h L2 e, e the measured positions minus the predicted (no covariance).
 
    Call {{ P }}_observer_init once, then per sample {{ P }}_observe (before the controller's
    step, which takes its q and qd) and {{ P }}_observer_input (after it, with the step's u).
@@ -45,7 +47,9 @@ typedef struct {
   {{ real }} mask[{{ M }}_OBS_NYS];   /* 1: the row is measured, 0: it is not */
   {{ real }} R[{{ M }}_OBS_NYS];      /* variance of each measured row's noise (> 0) */
   {{ real }} Q[{{ M }}_OBS_NO];       /* variance added to each state per step (>= 0) */
-  {{ real }} algebraic;            /* 0 filter, 1 the state from the measurements, 2 its positions */
+  {{ real }} algebraic;            /* 0 filter, 1 the state from the measurements, 2 its positions,
+                                    3 Tomei's observer (every position measured, gain[] below) */
+  {{ real }} gain[2];              /* Tomei's: L1, L2 [1/s, 1/s^2] of q_hat' = .. + L1 e, qd_hat' = .. + L2 e */
   {{ real }} pp[{{ M }}_OBS_NPP];     /* the nominal plant parameters (plant.h's order) */
 } {{ P }}_obs_params;
 
