@@ -31,14 +31,14 @@ def _arm(d: Path, cpu: str) -> dict:
 
 
 def bench_observer(work: Path, quick: bool) -> dict:
-    """Per plant, algorithm and precision: median ns per sample of the exported controller with
-    and without the observer (one run each, interleaved by precision), and the Cortex builds."""
+    """Per plant and precision: median ns per sample of the exported exact adaptive controller
+    with and without the observer (one run each), and the Cortex builds in single precision."""
     from runtime.export import export
     plants = ["flexible_tr"] if quick else ["flexible_tr", "panda_elastic"]
     n = 2000 if quick else 20_000
     rows, arm = [], []
     for plant in plants:
-        for alg in ("exact", "approximated"):
+        for alg in ("exact",):                 # the observer's cost does not depend on the law
             for precision in ("double", "single"):
                 ns = {}
                 for name, measured in SETS.items():
@@ -46,7 +46,7 @@ def bench_observer(work: Path, quick: bool) -> dict:
                                precision=precision, remedies=False,
                                sensors={"measured": measured} if measured else None)
                     ns[name] = _example_ns(d, n)
-                    if shutil.which("arm-none-eabi-gcc") and not quick:
+                    if shutil.which("arm-none-eabi-gcc") and not quick and precision == "single":
                         for cpu in ("cortex-m4", "cortex-m7"):
                             arm.append({"plant": plant, "algorithm": alg, "precision": precision, "cpu": cpu,
                                         "sensors": name, **_arm(d, cpu)})
@@ -70,8 +70,8 @@ def report(res: dict) -> list[str]:
                  f"{r['ns link side (q)']:.0f} | {r['ratio']:.1f} |")
     if res["arm"]:
         L += ["", "Cortex-M builds of the same exports (`make cortex-m4`, `make cortex-m7`; -O2 -mthumb): "
-              "code (text) and data of the controller library, the deepest stack of the step and, "
-              "with the observer, of the observer's update.", "",
+              "code (text) and data of the controller library in single precision, the deepest stack "
+              "of the step and, with the observer, of the observer's update.", "",
               "| plant | algorithm | precision | cpu | sensors | text [B] | data [B] | stack of step [B] | "
               "stack of observe [B] |", "|---|---|---|---|---|---|---|---|---|"]
         for a in res["arm"]:

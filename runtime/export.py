@@ -52,6 +52,10 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     if sensors is not None and (not isinstance(sensors, dict) or "measured" not in sensors):
         raise ConfigError(f"sensors: a mapping with a sensor set (measured = [...]) and its observer's "
                           f"options, got {sensors!r}")
+    if sensors is not None:               # before anything is built
+        from codegen.plant.config import load
+        from .sensors import check_set
+        check_set(sensors, load(plant, config_dir).elastic)
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
                         remedies=remedies, reference=reference, adaptation=adaptation,
                         observer=sensors is not None))

@@ -118,12 +118,27 @@ def _vector(v, n: int, what: str, positive=False) -> np.ndarray:
     return a
 
 
+def check_set(sensors: dict, elastic: bool):
+    """The checks of a sensor set that need no library: its names and its observer's keys."""
+    from codegen.plant.config import measured_set
+    measured_set(sensors["measured"], elastic, "sensors: measured")
+    ob = sensors.get("observer") or {}
+    if not isinstance(ob, dict):
+        raise ConfigError(f"sensors: observer must be a mapping with keys {list(OBSERVER_KEYS)}, got {ob!r}")
+    bad = set(ob) - set(OBSERVER_KEYS)
+    if bad:
+        raise ConfigError(f"sensors: observer has unknown key(s) {sorted(bad)}; keys: {list(OBSERVER_KEYS)}")
+    if ob.get("filter", "auto") not in FILTERS:
+        raise ConfigError(f"sensors: observer filter must be one of {list(FILTERS)}, got {ob.get('filter')!r}")
+
+
 def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nominal):
     """(observer tail of the deployed loop's opt, ring width, record length, algebraic) for a
     run whose ``sensors`` name what is ``measured``; ``obs``: the variant's observer (meta.json);
     ``nominal``: the plant parameters the observer's model has (the plant blocks of theta)."""
     meta = lib.meta
     from codegen.plant.config import POSITION_SENSORS, SENSORS, measured_set
+    check_set(sensors, bool(meta["transmissions"]))
     measured = measured_set(sensors["measured"], bool(meta["transmissions"]), "sensors: measured")
     grp = {g: obs["sensors"][g] for g in SENSORS}
     if not any(g in POSITION_SENSORS for g in measured):
@@ -138,17 +153,10 @@ def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nomi
     sigma = _per_signal(sensors.get("noise"), "noise", mine)
     quantum = _per_signal(sensors.get("quantum"), "quantum", mine)
     ob = sensors.get("observer") or {}
-    if not isinstance(ob, dict):
-        raise ConfigError(f"sensors: observer must be a mapping with keys {list(OBSERVER_KEYS)}, got {ob!r}")
-    bad = set(ob) - set(OBSERVER_KEYS)
-    if bad:
-        raise ConfigError(f"sensors: observer has unknown key(s) {sorted(bad)}; keys: {list(OBSERVER_KEYS)}")
     filt, feed = ob.get("filter", "auto"), ob.get("feed", True)
     if not isinstance(feed, bool):
         raise ConfigError(f"sensors: observer feed must be true (the controller reads the observer's state) "
                           f"or false (it reads the plant's, the observer runs beside it), got {feed!r}")
-    if filt not in FILTERS:
-        raise ConfigError(f"sensors: observer filter must be one of {list(FILTERS)}, got {filt!r}")
     R = (_vector(ob["R"], sigma.size, "observer R (measurement variances)", positive=True) if "R" in ob
          else np.maximum(sigma ** 2 + quantum ** 2 / 12.0, R_MIN))
     Q = (_vector(ob["Q"], no, "observer Q (process variances per step)") if "Q" in ob else

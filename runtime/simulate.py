@@ -83,15 +83,17 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
 def _sensor_set(plant, config_dir, mode: str, sensors):
     """The sensors of a run: the plant file's ``[sensors] measured`` where the run names none
     (deployed runs only; the full state where the file names none either)."""
-    if mode != "deployed" or (isinstance(sensors, dict) and "measured" in sensors):
-        return sensors
     if sensors is not None and not isinstance(sensors, dict):
         return sensors                     # (refused with its own message by runtime.sensors)
     from codegen.plant.config import load
-    measured = load(plant, config_dir).measured
-    if measured is None:
+    from .sensors import check_set
+    cfg = load(plant, config_dir)
+    if isinstance(sensors, dict) and "measured" in sensors:
+        check_set(sensors, cfg.elastic)     # before anything is built
         return sensors
-    return {**(sensors or {}), "measured": list(measured)}
+    if mode != "deployed" or cfg.measured is None:
+        return sensors
+    return {**(sensors or {}), "measured": list(cfg.measured)}
 
 
 @dataclass(frozen=True)

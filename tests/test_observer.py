@@ -165,6 +165,17 @@ def test_tomeis_observer_converges_where_every_position_is_measured(plant):
         _deployed(plant, T=0.1, measured=["q", "q_m"], observer={"filter": "tomei", "omega": 2000.0})
 
 
+def test_a_bad_sensor_name_is_refused_before_anything_is_built(tmp_path, monkeypatch):
+    from runtime.export import export
+    monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(tmp_path / "gen"))
+    with pytest.raises(ConfigError, match="'torque' is not a sensor"):
+        simulate("two_mass", "exact", True, T=0.1, mode="deployed", sensors={"measured": ["torque"]})
+    with pytest.raises(ConfigError, match=r"observer has unknown key\(s\) \['gain'\]"):
+        export("two_mass", "exact", True, out=tmp_path / "c", sensors={"measured": ["q"], "observer": {"gain": 1}})
+    assert not (tmp_path / "gen").exists() or not any((tmp_path / "gen").iterdir())
+    assert not (tmp_path / "c").exists()
+
+
 def test_motor_side_only_with_the_stiffness_estimated_is_refused():
     with pytest.raises(ConfigError, match="sees the links only through the stiffness, and the run "
                                           "estimates the stiffness"):
