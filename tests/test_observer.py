@@ -83,7 +83,8 @@ def test_the_observer_converges_from_a_wrong_state(plant, feed):
 
 
 # measured fractions within 3 sigma (50 seeds, samples past 1 s of 2 s, every state), link side
-# (motor side): see the note of issue 32. Before 1 s, from the wrong start, the elastic Panda's
+# (motor side): flexible_tr 0.9998 (refused: unobservable), two_mass 0.9999 (0.9998), rr_elastic
+# 0.9999 (0.9998), ur5_elastic 0.9999 (0.9995), panda_elastic 0.9999 (0.9917). Before 1 s, from the wrong start, the elastic Panda's
 # filter of its motors alone is overconfident (0.78 to 0.84 within 3 sigma in 0.2 s windows
 # over 0.2 to 0.8 s): the extended Kalman filter's linearization error while it converges.
 @pytest.mark.slow
@@ -201,6 +202,7 @@ def _example(d, T, h):
     return rows[0], np.array(rows[1:], float)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant,algorithm,measured", [
     ("flexible_tr", "exact", ["q"]), ("flexible_tr", "approximated", ["q", "tau"]),
     ("flexible_tr", "exact", ["q", "qd", "tau", "taud"]), ("two_mass", "approximated", ["q_m"]),
@@ -223,6 +225,7 @@ def test_the_exported_example_runs_each_sensor_set(tmp_path, plant, algorithm, m
     assert (np.abs(a - ref) / scale).max() <= 1e-12
 
 
+@pytest.mark.slow
 def test_the_single_precision_export_with_an_observer_tracks(tmp_path):
     """In float, controller and observer together: the link error within twice the double
     export's (plus 1e-4 rad)."""
