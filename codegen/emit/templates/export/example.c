@@ -96,6 +96,7 @@ static int closed_loop(double h, long long N, double* times) {
   {{ P }}_plant_default_params(&pp);
 {% if obs %}
   {{ P }}_default_obs_params(&op, x0, P0);
+  for (i = 0; i < {{ M }}_NQ; ++i) { x0[i] = ({{ real }})q[i]; x0[{{ M }}_NQ + i] = ({{ real }})qd[i]; }   /* its start */
   {{ P }}_plant_vector(ppv);
   rc = {{ obs.plant }}_observer_init(&op, &o, x0, P0);
   if (rc) {
