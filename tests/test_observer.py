@@ -148,7 +148,7 @@ def test_bad_sensor_sets_are_refused_in_one_line(sensors, message):
     assert "\n" not in str(e.value)
 
 
-@pytest.mark.parametrize("plant", ["flexible_tr", "two_mass", "rr_elastic"])
+@pytest.mark.parametrize("plant", ["flexible_tr", "two_mass", pytest.param("rr_elastic", marks=pytest.mark.slow)])
 def test_tomeis_observer_converges_where_every_position_is_measured(plant):
     """Tomei (1990): link and motor positions measured, the model's prediction corrected by
     constant gains (a double pole at omega = 200 rad/s): from velocities off by 0.5 rad/s, the
