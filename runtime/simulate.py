@@ -83,15 +83,16 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
 def _sensor_set(plant, config_dir, mode: str, sensors):
     """The sensors of a run: the plant file's ``[sensors] measured`` where the run names none
     (deployed runs only; the full state where the file names none either)."""
-    if sensors is not None and not isinstance(sensors, dict):
-        return sensors                     # (refused with its own message by runtime.sensors)
+    named = isinstance(sensors, dict) and "measured" in sensors
+    if (sensors is not None and not isinstance(sensors, dict)) or (mode != "deployed" and not named):
+        return sensors                     # (a bad value is refused with its own message by runtime.sensors)
     from codegen.plant.config import load
     from .sensors import check_set
     cfg = load(plant, config_dir)
-    if isinstance(sensors, dict) and "measured" in sensors:
+    if named:
         check_set(sensors, cfg.elastic)     # before anything is built
         return sensors
-    if mode != "deployed" or cfg.measured is None:
+    if cfg.measured is None:
         return sensors
     return {**(sensors or {}), "measured": list(cfg.measured)}
 

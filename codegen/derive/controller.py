@@ -189,8 +189,8 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         self.source.motor_reference(self, prog, c, self.q_mr_formula(Y), clip_s, measured, hold)
         return self.mr
 
-    def plant_dynamics(self) -> Program:
-        """The true plant alone: qdd(t, q, qd, u; plant parameters), for deployed runs."""
+    def plant_program(self) -> Program:
+        """A program of the true plant's inputs (t, q, qd, u, pp), no steps yet."""
         prog = Program(rates=self.rates)
         prog.inputs["t"] = [self.t]
         cs = self.m.coordinates
@@ -198,6 +198,11 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         prog.block_input("qd", [("qd", [f"{c}_dot" for c in cs], self.qd)])
         prog.block_input("u", self.u_blocks())
         prog.block_input("pp", self.plant_blocks())
+        return prog
+
+    def plant_dynamics(self) -> Program:
+        """The true plant alone: qdd(t, q, qd, u; plant parameters), for deployed runs."""
+        prog, cs = self.plant_program(), self.m.coordinates
         H_p, n_p = self.plant_terms()
         qdd = prog.solve(_vec(f"{c}_acc" for c in cs), H_p, self.par.dyn.D * sp.Matrix(self.u) - n_p)
         prog.block_output("qdd", [("qdd", [vel_name(c, 2) for c in cs], list(qdd))])

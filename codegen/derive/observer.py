@@ -61,13 +61,7 @@ def plant_sensors(d) -> Program:
 def plant_model(d) -> Program:
     """The plant's H(q) and n(q, qd) = C qd + g + K q at (t, q, qd, pp), and its input map
     D u: what the observer predicts with (at the nominal parameters) and linearizes."""
-    prog = Program(rates=d.rates)
-    prog.inputs["t"] = [d.t]
-    cs = d.m.coordinates
-    prog.block_input("q", [("q", list(cs), d.q)])
-    prog.block_input("qd", [("qd", [f"{c}_dot" for c in cs], d.qd)])
-    prog.block_input("u", d.u_blocks())
-    prog.block_input("pp", d.plant_blocks())
+    prog = d.plant_program()
     H, n = d.plant_terms()
     prog.outputs["H"] = sp.Matrix(H)
     prog.outputs["n"] = sp.Matrix(n) - d.par.dyn.D * sp.Matrix(d.u)
