@@ -31,12 +31,12 @@ class GradientAdaptation:
     def adaptation(self):
         """p_hat' of the variant's law (link rows only; the motor rows of W_r are zero)."""
         q_r, qd_r, qdd_r = self._full_refs()
-        W, _ = self.par.regressor(qd_r, qdd_r, q_r)
         ed_r = qd_r - sp.Matrix(self.qd)
         law = self.v.law
         if law == "desired_compensation":
-            W = self._desired_regressor()
-        g = W.T * ed_r
+            g = self._desired_regressor_times(ed_r)
+        else:
+            g = self.par.regressor_times(ed_r, qd_r, qdd_r, q_r)
         if law == "sigma":
             g = g - sp.Matrix([s * (p - p0) for s, p, p0 in zip(self.sigma, self.p, self.p_prior)])
         elif law == "e_modification":
@@ -49,9 +49,9 @@ class GradientAdaptation:
                              f"references {sorted(map(str, bad))}")
         return pd
 
-    def _desired_regressor(self):
-        """W on the desired path: the links at q_d, qd_d (the motors' references zero: they
-        enter no estimate's column), qd_r = qd_d, qdd_r = qdd_d."""
+    def _desired_regressor_times(self, v):
+        """W_d^T v, W_d the regressor on the desired path: the links at q_d, qd_d (the motors'
+        references zero: they enter no estimate's column), qd_r = qd_d, qdd_r = qdd_d."""
         if self.par.stiffness_estimates:
             raise ModelError(f"plant '{self.m.name}': desired compensation with a stiffness estimate "
                              "(its column needs the motor reference)")
@@ -61,8 +61,7 @@ class GradientAdaptation:
         for j, i in enumerate(self.li):
             qd_r[i], qdd_r[i] = self.des[1][j], self.des[2][j]
             sub[self.q[i]], sub[self.qd[i]] = self.des[0][j], self.des[1][j]
-        W, _ = self.par.regressor(sp.Matrix(qd_r), sp.Matrix(qdd_r), None)
-        return W.xreplace(sub)
+        return self.par.regressor_times(v, sp.Matrix(qd_r), sp.Matrix(qdd_r), None, at=sub)
 
     def clipped(self, inputs=None):
         """Condition: some input (of ``inputs``, default all) at or beyond its limit |u| >= umax."""

@@ -2,10 +2,20 @@
 motor reference q_mr from the elastic-link rows, the plant's and the model's terms."""
 from __future__ import annotations
 
+from functools import lru_cache
+
 import sympy as sp
 
 from codegen.errors import ModelError
 from codegen.derive.program import Program
+
+
+@lru_cache(maxsize=64)
+def _path_derivatives(path: tuple, t, upto: int) -> list:
+    """The desired path and its time derivatives 1 to ``upto`` (columns; each variant's
+    programs take the same ones, derived once)."""
+    base = sp.Matrix(path)
+    return [base.diff(t, k) if k else base for k in range(upto + 1)]
 
 
 class Law:
@@ -15,9 +25,9 @@ class Law:
         """Assign desired trajectory derivatives and qd_lr, qdd_lr."""
         m, t = self.m, self.t
         if not self.v.table:             # else the des symbols are inputs (theta's ref block)
-            base = sp.Matrix([m.desired[c] for c in self.L])
+            ders = _path_derivatives(tuple(m.desired[c] for c in self.L), t, upto)
             for k in range(upto + 1):
-                prog.assign(self.des[k], base.diff(t, k) if k else base)
+                prog.assign(self.des[k], ders[k])
         ql = sp.Matrix([self.q[i] for i in self.li])
         qdl = sp.Matrix([self.qd[i] for i in self.li])
         Lam = sp.diag(*self.Lam)
@@ -54,17 +64,28 @@ class Law:
             raise ModelError(f"plant '{m.name}': the elastic-link rows cannot be solved for q_mr")
         return A.LUsolve(-E.xreplace({s: sp.Integer(0) for s in self.mr[0]}))
 
+    def _plant_sub(self):
+        """The plant's parameter symbols -> their values in theta (varying ones over time)."""
+        sub = dict(self.plant)
+        for s, a, w, d, t0, T in zip(self.varying, self.var_amp, self.var_omega, self.var_change,
+                                     self.var_at, self.var_over):
+            ramp = sp.Piecewise((0, self.t < t0), (1, self.t >= t0 + T), ((self.t - t0) / T, True))
+            sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t)) + d * ramp
+        return sub
+
     def plant_terms(self):
         """True plant H and n = C qd + g + K q, in the plant's own parameter symbols."""
         if getattr(self, "_plant_terms", None) is None:
-            dyn = self.par.dyn
-            sub = dict(self.plant)
-            for s, a, w, d, t0, T in zip(self.varying, self.var_amp, self.var_omega, self.var_change,
-                                         self.var_at, self.var_over):
-                ramp = sp.Piecewise((0, self.t < t0), (1, self.t >= t0 + T), ((self.t - t0) / T, True))
-                sub[s] = self.plant[s] * (1 + a * sp.cos(w * self.t)) + d * ramp
+            dyn, sub = self.par.dyn, self._plant_sub()
             self._plant_terms = dyn.H.xreplace(sub), dyn.n_vec().xreplace(sub)
         return self._plant_terms
+
+    def measurement_rows(self, qdd):
+        """H qdd + n of the measurement model (the true plant's, or the controller's) at the
+        accelerations ``qdd`` (column over every coordinate): a URDF arm's by one RNEA call."""
+        if self.v.measurement == "plant":
+            return self.par.dyn.rows(qdd).xreplace(self._plant_sub())
+        return self.par.model_rows(qdd)
 
     def measurement_terms(self):
         """H and n of the model that gives qdd_l and q3_l: the true plant, or the controller's."""

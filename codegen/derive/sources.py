@@ -73,8 +73,11 @@ class MeasuredAccelerations(AccelerationSource):
                                       (0, True)) for j in stiff_in])
         # link jerks: d/dt (H_ll qdd_l + n_l - D_l u_s) = 0, solved for q3_l
         q3_l = [d.q3[i] for i in d.li]
-        if not measured:
-            F = Hll * sp.Matrix(c["qdd_l"]) + c["n_l"] - Dl * u_col
+        if not measured:     # H_ll qdd_l + n_l - D_l u_s, the links' rows of the inverse dynamics
+            qdd = [0] * d.n
+            for i, a in zip(d.li, c["qdd_l"]):
+                qdd[i] = a
+            F = d.measurement_rows(qdd).extract(d.li, [0]) - Dl * u_col
             rest = _vec(f"{n}_jerk_rhs" for n in d.L)
             prog.derivative(rest, F, zero=q3_l)
             prog.solve(q3_l, Hll, -sp.Matrix(rest))

@@ -30,6 +30,11 @@ class Dynamics:
         """n(q, qd) = C qd + g + K_k q (everything but inertia and input)."""
         return self.C * self.model.deriv(1) + self.g + self.K * self.model.q
 
+    def rows(self, qdd):
+        """H qdd + n(q, qd): the inverse dynamics at the accelerations ``qdd`` (column over
+        every coordinate)."""
+        return self.H * sp.Matrix(qdd) + self.n_vec()
+
 
 def canonical_trig(e):
     """Products of sines and cosines rewritten as sums (a canonical Fourier form).

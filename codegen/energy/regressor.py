@@ -54,6 +54,18 @@ class Parameterization:
         m = self.dyn.model
         return self.C * m.deriv(1) + self.g + self.K * m.q
 
+    def model_rows(self, qdd):
+        """H qdd + n(q, qd, p) of the controller's model (column over every coordinate)."""
+        return self.H * sp.Matrix(qdd) + self.model_n_vec()
+
+    def regressor_times(self, v, qd_r, qdd_r, q_r, at=None):
+        """W_r^T v (len(p) column) for a column ``v`` over every coordinate; ``at``: a
+        substitution of the state (the desired compensation's regressor on the path)."""
+        W, _ = self.regressor(qd_r, qdd_r, q_r)
+        if at:
+            W = W.xreplace(at)
+        return W.T * sp.Matrix(v)
+
     def regressor(self, qd_r=None, qdd_r=None, q_r=None):
         """(W_r, Y_0): W_r is n x len(p), Y_0 the known part, both SymPy matrices."""
         if qd_r is None:

@@ -24,6 +24,11 @@ from codegen.energy.lagrange import Dynamics, derive
 from codegen.energy.regressor import Parameterization
 from codegen.plant.urdf_plant import of_config, plant_table
 
+# the controllers' programs go through recursive passes (issue 31): the inverse dynamics of the
+# measurements as one passivity-RNEA call (its time derivative a forward pass through it), the
+# adaptation's W_r^T v as one reverse pass; False: through H and W_r as matrices (the checks)
+RECURSIVE = True
+
 
 @dataclass
 class Terms:
@@ -31,6 +36,7 @@ class Terms:
     codegen.spatial.opaque.REGISTRY), and the affine map phi = phi0 + A p."""
     tau: str
     Y: str
+    Wt: str
     H: str
     C: str
     g: str
@@ -64,7 +70,11 @@ def terms(sp_plant, key: str) -> Terms:
     p = ca.SX.sym("p", A.shape[1])
     t = rnea.rigid_terms(arm, ca.DM(phi0) + ca.DM(A) @ p, sp_plant.gravity)
     q, qd, qd_r, qdd_r = t["q"], t["qd"], t["qd_r"], t["qdd_r"]
+    v = ca.SX.sym("v", n)
+    # W^T v by reverse mode; tau is affine in p, so its gradient does not depend on p
+    Wt = ca.substitute(ca.jtimes(t["tau"], p, v, True), p, ca.SX.zeros(p.numel()))
     fns = {"tau": ([q, qd, qd_r, qdd_r, p], t["tau"]), "Y": ([q, qd, qd_r, qdd_r], ca.jacobian(t["tau"], p)),
+           "Wt": ([q, qd, qd_r, qdd_r, v], Wt),
            "H": ([q, p], t["H"]), "C": ([q, qd, p], t["C"]), "g": ([q, p], t["g"]), "bias": ([q, qd, p], t["bias"])}
     reg = {}
     for k, (ins, out) in fns.items():
@@ -78,9 +88,19 @@ class SpatialDynamics(Dynamics):
     """Dynamics whose link block is the recursive arm's (opaque entries), plus the rotors and
     springs."""
     bias: sp.Matrix = field(default=None)       # C qd + g + K q, full coordinates
+    tau: str = None                              # the arm's passivity RNEA (opaque name)
+    p: list = None                               # the arm's parameters as the plant has them
+    rotors: sp.Matrix = None                     # the rotors' inertia (motor block)
 
     def n_vec(self):
         return self.bias
+
+    def rows(self, qdd):
+        """H qdd + n by one RNEA call (qd_r = qd, qdd_r = the links' qdd) plus the rotors and
+        springs (with ``RECURSIVE`` False: through the matrices)."""
+        if not RECURSIVE:
+            return super().rows(qdd)
+        return _rows(self.model, self.tau, self.p, self.rotors, self.K, qdd)
 
 
 @dataclass
@@ -109,12 +129,38 @@ class SpatialParameterization(Parameterization):
         bias = opaque.matrix(self.terms.bias, [m.q[i] for i in li] + [m.deriv(1)[i] for i in li] + list(self.p))
         return self._embed(bias, self.K * m.q)
 
+    def model_rows(self, qdd):
+        """H qdd + n of the controller's model by one RNEA call at p_hat."""
+        if not RECURSIVE:
+            return super().model_rows(qdd)
+        return _rows(self.dyn.model, self.terms.tau, list(self.p), self.rotors, self.K, qdd)
+
+    def regressor_times(self, v, qd_r, qdd_r, q_r, at=None):
+        """W_r^T v by one reverse pass of the RNEA in p (the motor rows of W_r are zero)."""
+        if not RECURSIVE:
+            return super().regressor_times(v, qd_r, qdd_r, q_r, at)
+        m = self.dyn.model
+        li = m.index(m.links)
+        args = self._link_args(m.q, m.deriv(1), qd_r, qdd_r)
+        if at:
+            args = [sp.sympify(a).xreplace(at) for a in args]
+        return opaque.matrix(self.terms.Wt, args + [v[i] for i in li])
+
     def _regressor(self, qd_r, qdd_r, q_r):
         m = self.dyn.model
         W_l = opaque.matrix(self.terms.Y, self._link_args(m.q, m.deriv(1), qd_r, qdd_r))
         W = _embed(m.index(m.links), W_l, sp.zeros(len(m.coordinates), len(self.p)))
         Y = self.rigid_rows(qd_r, qdd_r)
         return W, Y.xreplace({s: sp.Integer(0) for s in self.p})
+
+
+def _rows(model, tau, p, rotors, K, qdd):
+    """The arm's RNEA at (q, qd, qd_r = qd, qdd_r = qdd on the links; parameters ``p``) on the
+    link rows, plus rotors qdd and K q."""
+    li = model.index(model.links)
+    ql, qdl = [model.q[i] for i in li], [model.deriv(1)[i] for i in li]
+    arm = opaque.matrix(tau, ql + qdl + qdl + [qdd[i] for i in li] + list(p))
+    return _embed(li, arm, rotors * sp.Matrix(qdd) + K * model.q)
 
 
 def _embed(li, block, into, square=False):
@@ -157,7 +203,7 @@ def derive_spatial(cfg, unknown=None):
         g = _embed(li, opaque.matrix(T.g, ql + p), sp.zeros(n, 1))
         return H, C, g, _embed(li, opaque.matrix(T.bias, ql + qdl + p), rot.K * model.q)
     H, C, g, bias = rigid(p_plant)
-    dyn = SpatialDynamics(model, H, C, g, rot.K, rot.D, bias=bias)
+    dyn = SpatialDynamics(model, H, C, g, rot.K, rot.D, bias=bias, tau=T.tau, p=p_plant, rotors=rot.H)
     H_m, C_m, g_m, _ = rigid(p_model)
     known = [s for s in model.param_symbols() if s not in p_model]
     par = SpatialParameterization(dyn, sp_plant.estimate, p_model, known, to_p, H_m, C_m, g_m, rot.K,

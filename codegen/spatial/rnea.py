@@ -27,50 +27,92 @@ def _skew(v):
     return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0))
 
 
-def crm(v):
-    """Spatial motion cross product matrix v x (v = [omega; v_lin])."""
-    w, u = _skew(v[0:3]), _skew(v[3:6])
-    return ca.vertcat(ca.horzcat(w, ca.SX.zeros(3, 3)), ca.horzcat(u, w))
+def _cross(a, b):
+    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def crf(v):
-    """Spatial force cross product matrix v x* = -(v x)^T."""
-    return -crm(v).T
+# Spatial vectors as pairs of 3-vectors (angular, linear), never as 6x6 matrices: the SX graph
+# then holds only the products that are not structurally zero.
+
+def crm(v, u):
+    """Spatial motion cross product v x u."""
+    return _cross(v[0], u[0]), _cross(v[0], u[1]) + _cross(v[1], u[0])
+
+
+def crf(v, f):
+    """Spatial force cross product v x* f = -(v x)^T f."""
+    return _cross(v[0], f[0]) + _cross(v[1], f[1]), _cross(v[0], f[1])
+
+
+def _add(*vs):
+    return tuple(sum(parts[1:], parts[0]) for parts in zip(*vs))
+
+
+def _scale(c, v):
+    return c * v[0], c * v[1]
 
 
 def spatial_inertia(phi):
-    """6x6 spatial inertia about the body origin from its 10 parameters (angular first)."""
+    """The product u -> I u of the spatial inertia about the body origin from its 10 parameters
+    (mass m, first moment h = m c, rotational inertia I_o about the origin): I u = [I_o w + h x
+    u_lin; m u_lin - h x w]."""
     m, h = phi[0], phi[1:4]
     I = ca.vertcat(ca.horzcat(phi[4], phi[5], phi[7]), ca.horzcat(phi[5], phi[6], phi[8]),
                    ca.horzcat(phi[7], phi[8], phi[9]))
-    hx = _skew(h)
-    return ca.vertcat(ca.horzcat(I, hx), ca.horzcat(hx.T, m * ca.SX.eye(3)))
+
+    def times(u):
+        return I @ u[0] + _cross(h, u[1]), m * u[1] - _cross(h, u[0])
+    return times
+
+
+def snap(a, tol: float = 1e-15) -> np.ndarray:
+    """``a`` with the entries within ``tol`` of 0 or +-1 made exact: the cos(pi/2) = 6e-17 of a
+    URDF's rpy would make every transform dense (the SX graph simplifies exact zeros and ones)."""
+    a = np.array(a, dtype=float)
+    for c in (0.0, 1.0, -1.0):
+        a[np.abs(a - c) <= tol] = c
+    return a
 
 
 def _rotation(axis, angle):
-    K = ca.SX(np.asarray(_np_skew(axis)))
-    return ca.SX.eye(3) + ca.sin(angle) * K + (1 - ca.cos(angle)) * (K @ K)
+    """Rotation by ``angle`` about the unit ``axis``: a a^T + cos (I - a a^T) + sin [a]x, whose
+    constant zeros and ones stay exact for a coordinate axis."""
+    a = snap(axis)
+    aa = np.outer(a, a)
+    return ca.SX(aa) + ca.cos(angle) * ca.SX(np.eye(3) - aa) + ca.sin(angle) * ca.SX(np.asarray(_np_skew(a)))
 
 
 def _np_skew(v):
     return [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
 
 
-def _transform(body, qi):
-    """^iX_parent: spatial motion transform from the parent body frame to body i's."""
-    R = ca.SX(body.R_tree)
-    p = ca.SX(body.p_tree)
-    if body.kind == "revolute":
-        R = R @ _rotation(body.axis, qi)
-    else:
-        p = p + R @ ca.SX(body.axis) * qi
-    E = R.T
-    return ca.vertcat(ca.horzcat(E, ca.SX.zeros(3, 3)), ca.horzcat(-E @ _skew(p), E))
+class Transform:
+    """^iX_parent of a body at its joint position: rotation R (body axes in the parent's) and
+    origin p (in the parent's)."""
+
+    def __init__(self, body, qi):
+        R = ca.SX(snap(body.R_tree))
+        p = ca.SX(snap(body.p_tree))
+        if body.kind == "revolute":
+            R = R @ _rotation(body.axis, qi)
+        else:
+            p = p + R @ ca.SX(snap(body.axis)) * qi
+        self.R, self.E, self.p = R, R.T, p
+
+    def motion(self, v):
+        """X v = [E w; E (v_lin - p x w)] (parent's coordinates to the body's)."""
+        return self.E @ v[0], self.E @ (v[1] - _cross(self.p, v[0]))
+
+    def force_back(self, f):
+        """X^T f = [R n + p x (R f_lin); R f_lin] (the body's coordinates to the parent's)."""
+        fl = self.R @ f[1]
+        return self.R @ f[0] + _cross(self.p, fl), fl
 
 
 def _motion_axis(body):
-    a = ca.SX(body.axis)
-    return ca.vertcat(a, ca.SX.zeros(3, 1)) if body.kind == "revolute" else ca.vertcat(ca.SX.zeros(3, 1), a)
+    """The joint's motion subspace S as (angular, linear) constants."""
+    a, z = ca.SX(snap(body.axis)), ca.SX.zeros(3, 1)
+    return (a, z) if body.kind == "revolute" else (z, a)
 
 
 def passive_rnea(arm: Arm, q, qd, qd_r, qdd_r, phi, gravity):
@@ -78,26 +120,27 @@ def passive_rnea(arm: Arm, q, qd, qd_r, qdd_r, phi, gravity):
     inertial parameters stacked body by body; ``gravity``: (3,) in the root frame [m/s^2]."""
     n = len(arm.bodies)
     X, S, v, vr, ar = [], [], [], [], []
-    v_p = ca.SX.zeros(6, 1)
-    vr_p = ca.SX.zeros(6, 1)
-    ar_p = ca.vertcat(ca.SX.zeros(3, 1), -ca.SX(np.asarray(gravity, float)))    # base accelerates up
+    zero = (ca.SX.zeros(3, 1), ca.SX.zeros(3, 1))
+    v_p, vr_p = zero, zero
+    ar_p = (ca.SX.zeros(3, 1), -ca.SX(np.asarray(gravity, float)))    # base accelerates up
     for i, b in enumerate(arm.bodies):
-        Xi, Si = _transform(b, q[i]), _motion_axis(b)
-        vi = Xi @ v_p + Si * qd[i]
-        vri = Xi @ vr_p + Si * qd_r[i]
-        ari = Xi @ ar_p + Si * qdd_r[i] + crm(vi) @ (Si * qd_r[i])
+        Xi, Si = Transform(b, q[i]), _motion_axis(b)
+        vi = _add(Xi.motion(v_p), _scale(qd[i], Si))
+        vri = _add(Xi.motion(vr_p), _scale(qd_r[i], Si))
+        ari = _add(Xi.motion(ar_p), _scale(qdd_r[i], Si), crm(vi, _scale(qd_r[i], Si)))
         X.append(Xi), S.append(Si), v.append(vi), vr.append(vri), ar.append(ari)
         v_p, vr_p, ar_p = vi, vri, ari
     f = []
     for i in range(n):
         Ii = spatial_inertia(phi[10 * i:10 * i + 10])
-        f.append(Ii @ ar[i] + 0.5 * (crf(v[i]) @ (Ii @ vr[i]) + crf(vr[i]) @ (Ii @ v[i])
-                                     - Ii @ (crm(v[i]) @ vr[i])))
+        # I a_r - 1/2 I (v x v_r) as one product
+        a = _add(ar[i], _scale(-0.5, crm(v[i], vr[i])))
+        f.append(_add(Ii(a), _scale(0.5, _add(crf(v[i], Ii(vr[i])), crf(vr[i], Ii(v[i]))))))
     tau = [None] * n
     for i in reversed(range(n)):
-        tau[i] = S[i].T @ f[i]
+        tau[i] = S[i][0].T @ f[i][0] + S[i][1].T @ f[i][1]
         if i > 0:
-            f[i - 1] = f[i - 1] + X[i].T @ f[i]
+            f[i - 1] = _add(f[i - 1], X[i].force_back(f[i]))
     return ca.vertcat(*tau)
 
 
