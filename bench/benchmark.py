@@ -3,7 +3,7 @@
 Every figure is the median of repeated runs after a warm-up, in one invocation;
 ratios are taken pair by pair. Writes ``results/bench.json``,
 ``docs/benchmarks.md`` and ``results/bench_scaling.png``. The sections live in
-``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
+``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``recursive``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
 """
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ from .generation import bench_generation, bench_scaling, plot_scaling
 from .naive import bench_naive
 from .engine import bench_engine
 from .observer import bench_observer
+from .recursive import bench_recursive, plot as plot_recursive
 from .references import bench_references
 from .report import markdown
 from .runs import bench_eval, bench_figure, bench_modes, bench_remedies, bench_runs, bench_sweep
@@ -57,6 +58,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["engine"] = bench_engine(work, quick)
         print("the observer ...", flush=True)
         res["observer"] = bench_observer(work, quick)
+        print("matrix-free controllers of URDF arms ...", flush=True)
+        res["recursive"] = bench_recursive(work, quick)
         print("sweeps ...", flush=True)
         res["sweep"] = bench_sweep(work, quick)
         print("naive baselines ...", flush=True)
@@ -67,8 +70,10 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["scaling"] = bench_scaling(work, quick)
     (out / "bench.json").write_text(json.dumps(res, indent=1))
     plot_scaling(res["scaling"], out / "bench_scaling.png")
+    plot_recursive(res["recursive"], out / "bench_recursive.png")
     if not quick:
         shutil.copy(out / "bench_scaling.png", docs / "bench_scaling.png")
+        shutil.copy(out / "bench_recursive.png", docs / "bench_recursive.png")
     md = markdown(res)
     (docs / "benchmarks.md" if not quick else out / "benchmarks-quick.md").write_text(md)
     print(md)

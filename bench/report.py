@@ -284,6 +284,9 @@ def markdown(res) -> str:
     if res.get("observer"):
         from .observer import report as observer_report
         L += [""] + observer_report(res["observer"])
+    if res.get("recursive"):
+        from .recursive import report as recursive_report
+        L += [""] + recursive_report(res["recursive"])
     L += _md_sweeps(res)
     L += _md_naive(res)
     L += _md_generation(res)

@@ -1,7 +1,8 @@
 """Matrix-free controllers of URDF arms (issue 31): the law, q_mr and its derivatives, the
 simulated sensors' inverse dynamics and the adaptation go through recursive passes (one
 passivity-RNEA call, forward-mode passes through it, one reverse pass for W_r^T v), and equal
-the matrix-based programs (H, C and W_r formed, ``codegen.spatial.model.RECURSIVE = False``)
+the matrix-based programs (H, C and W_r formed, the plant's H by CasADi's general solve:
+``codegen.spatial.model.RECURSIVE = False``)
 at random states to 1e-12 relative, for every variant; their closed loops agree to 1e-10."""
 from pathlib import Path
 

@@ -204,7 +204,8 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         """The true plant alone: qdd(t, q, qd, u; plant parameters), for deployed runs."""
         prog, cs = self.plant_program(), self.m.coordinates
         H_p, n_p = self.plant_terms()
-        qdd = prog.solve(_vec(f"{c}_acc" for c in cs), H_p, self.par.dyn.D * sp.Matrix(self.u) - n_p)
+        qdd = prog.solve(_vec(f"{c}_acc" for c in cs), H_p, self.par.dyn.D * sp.Matrix(self.u) - n_p,
+                         symmetric=self.par.dyn.SPD_SOLVE)
         prog.block_output("qdd", [("qdd", [vel_name(c, 2) for c in cs], list(qdd))])
         return prog
 
@@ -216,7 +217,7 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         self._references(prog, upto=3 if self.integrate_mr else 2)
         H_p, n_p = self.plant_terms()
         qdd = prog.solve(_vec(f"{c}_acc" for c in self.m.coordinates), H_p,
-                         self.par.dyn.D * sp.Matrix(self.u) - n_p)
+                         self.par.dyn.D * sp.Matrix(self.u) - n_p, symmetric=self.par.dyn.SPD_SOLVE)
         rates = {"q": list(self.qd), "qd": list(qdd)}
         if self.integrate_mr:                 # qd_mr (without k_hat') along the plant
             prog.assign([self.qdd[i] for i in self.li], [qdd[i] for i in self.li])

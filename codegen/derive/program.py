@@ -21,6 +21,7 @@ class Step:
     expr: sp.Matrix | None = None      # column, same length as target
     A: sp.Matrix | None = None         # or: target = A^-1 b
     b: sp.Matrix | None = None
+    symmetric: bool = False            # A symmetric positive definite: an LDL^T solve
     deriv: sp.Matrix | None = None     # or: target = D_t^order deriv, with `zero` set to 0
     order: int = 1
     zero: tuple = ()
@@ -86,8 +87,10 @@ class Program:
         self.steps.append(Step(list(target), expr=expr))
         return sp.Matrix(target)
 
-    def solve(self, target, A, b):
-        self.steps.append(Step(list(target), A=sp.Matrix(A), b=sp.Matrix(b)))
+    def solve(self, target, A, b, symmetric=False):
+        """target = A^-1 b; ``symmetric``: A is symmetric positive definite (an inertia), solved
+        by LDL^T (n^3 / 6 products, no pivoting) instead of CasADi's general solve."""
+        self.steps.append(Step(list(target), A=sp.Matrix(A), b=sp.Matrix(b), symmetric=symmetric))
         return sp.Matrix(target)
 
     def evaluate(self, values: dict):

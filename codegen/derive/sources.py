@@ -61,7 +61,7 @@ class MeasuredAccelerations(AccelerationSource):
 
     def link_accelerations(self, d, prog, c, measured, hold):
         if not measured:              # measured: qdd_l are inputs on the target
-            prog.solve(c["qdd_l"], c["Hll"], c["Dl"] * c["u_col"] - c["n_l"])
+            prog.solve(c["qdd_l"], c["Hll"], c["Dl"] * c["u_col"] - c["n_l"], symmetric=_spd(d))
 
     def motor_reference(self, d, prog, c, q_mr, clip_s, measured, hold):
         stiff_in, Hll, Dl, u_col = c["stiff_in"], c["Hll"], c["Dl"], c["u_col"]
@@ -80,7 +80,7 @@ class MeasuredAccelerations(AccelerationSource):
             F = d.measurement_rows(qdd).extract(d.li, [0]) - Dl * u_col
             rest = _vec(f"{n}_jerk_rhs" for n in d.L)
             prog.derivative(rest, F, zero=q3_l)
-            prog.solve(q3_l, Hll, -sp.Matrix(rest))
+            prog.solve(q3_l, Hll, -sp.Matrix(rest), symmetric=_spd(d))
         prog.assign(d.lr[4], sp.Matrix(d.des[4]) + c["Lam"] * (sp.Matrix(d.des[3]) - sp.Matrix(q3_l)))
         if d.v.adaptive and not d.integrate_mr:
             d.assign_second_rates(prog, clip_s)
@@ -90,6 +90,12 @@ class MeasuredAccelerations(AccelerationSource):
         if d.integrate_mr:          # needs ed_mr: after qd_mr, which ignores k_hat'
             d.assign_rates(prog, clip_s)
         prog.derivative(d.mr[2], q_mr, order=2)
+
+
+def _spd(d) -> bool:
+    """The link block of the true plant's H, solved by LDL^T where the plant says so (a URDF
+    arm); the model-based variant's may be guarded into the identity, and keeps the general solve."""
+    return d.v.measurement == "plant" and d.par.dyn.SPD_SOLVE
 
 
 class IdealMeasurement(MeasuredAccelerations):

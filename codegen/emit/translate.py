@@ -148,10 +148,30 @@ def run_program(prog: Program, inputs: dict):
         elif st.expr is not None:
             vals = tr.matrix(st.expr)
         else:
-            vals = ca.solve(tr.matrix(st.A), tr.matrix(st.b))
+            A, b = tr.matrix(st.A), tr.matrix(st.b)
+            vals = ldl_solve(A, b) if st.symmetric else ca.solve(A, b)
         for i, s in enumerate(st.target):
             tr.env[s] = vals[i]
     return {k: tr.matrix(v) if v.shape[0] else ca.SX(0, 1) for k, v in prog.outputs.items()}
+
+
+def ldl_solve(A, b):
+    """x = A^-1 b for a symmetric positive definite SX matrix A (its lower triangle read) by
+    A = L D L^T without pivoting: the factor n^3 / 6 products, each solve n^2."""
+    n = A.size1()
+    L = [[None] * n for _ in range(n)]
+    D = [None] * n
+    for j in range(n):
+        D[j] = A[j, j] - sum((L[j][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))) / D[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] / D[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)
 
 
 class MissingRate(KeyError):

@@ -22,6 +22,10 @@ class Dynamics:
     K: sp.Matrix      # n x n, stiffness matrix of the elastic transmissions
     D: sp.Matrix      # n x m, input distribution matrix
 
+    # the plant's H solved by LDL^T (Program.solve's ``symmetric``); False: CasADi's general
+    # solve, as the planar plants' generated code always has (their numbers unchanged)
+    SPD_SOLVE = False
+
     @property
     def n(self):
         return self.H.shape[0]

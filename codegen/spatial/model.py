@@ -92,6 +92,10 @@ class SpatialDynamics(Dynamics):
     p: list = None                               # the arm's parameters as the plant has them
     rotors: sp.Matrix = None                     # the rotors' inertia (motor block)
 
+    @property
+    def SPD_SOLVE(self):        # an arm's H by LDL^T (n^3 / 6), with the recursive programs
+        return RECURSIVE
+
     def n_vec(self):
         return self.bias
 

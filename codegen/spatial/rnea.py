@@ -144,6 +144,45 @@ def passive_rnea(arm: Arm, q, qd, qd_r, qdd_r, phi, gravity):
     return ca.vertcat(*tau)
 
 
+def _inertia_params(phi):
+    """(m, h, I_o) of a body's 10 parameters (mass, first moment, inertia about its origin)."""
+    I = ca.vertcat(ca.horzcat(phi[4], phi[5], phi[7]), ca.horzcat(phi[5], phi[6], phi[8]),
+                   ca.horzcat(phi[7], phi[8], phi[9]))
+    return phi[0], phi[1:4], I
+
+
+def _to_parent(X: Transform, body):
+    """A body's (m, h, I_o) in its parent's coordinates about the parent's origin (X^T I X):
+    h' = R h + m p, I_o' = R I_o R^T - [(R h)x px + px (R h)x + m px px]."""
+    m, h, I = body
+    Rh = X.R @ h
+    P, Q = _skew(X.p), _skew(Rh)
+    return m, Rh + m * X.p, X.R @ I @ X.R.T - (Q @ P + P @ Q + m * (P @ P))
+
+
+def crba(arm: Arm, q, phi):
+    """H(q) by the composite-rigid-body algorithm (Featherstone): composite inertias from the
+    tip, each column's force carried to the base; O(n^2), no RNEA differentiated."""
+    n = len(arm.bodies)
+    X = [Transform(b, q[i]) for i, b in enumerate(arm.bodies)]
+    S = [_motion_axis(b) for b in arm.bodies]
+    Ic = [_inertia_params(phi[10 * i:10 * i + 10]) for i in range(n)]
+    for i in reversed(range(1, n)):
+        m, h, I = _to_parent(X[i], Ic[i])
+        mp, hp, Ip = Ic[i - 1]
+        Ic[i - 1] = (mp + m, hp + h, Ip + I)
+    H = ca.SX.zeros(n, n)
+    for i in range(n):
+        m, h, I = Ic[i]
+        w, v = S[i]
+        F = (I @ w + _cross(h, v), m * v - _cross(h, w))      # Ic S_i
+        for j in range(i, -1, -1):
+            if j < i:
+                F = X[j + 1].force_back(F)
+            H[i, j] = H[j, i] = S[j][0].T @ F[0] + S[j][1].T @ F[1]
+    return H
+
+
 def rigid_terms(arm: Arm, phi, gravity) -> dict:
     """SX of the arm's terms in the inertial parameters ``phi`` (10 n, any SX expression, e.g.
     affine in estimates): the symbols ``q, qd, qd_r, qdd_r`` (n each) and ``tau`` (the
@@ -154,7 +193,7 @@ def rigid_terms(arm: Arm, phi, gravity) -> dict:
     tau0 = passive_rnea(arm, q, qd, qd_r, qdd_r, phi, [0.0, 0.0, 0.0])
     zero = ca.SX.zeros(n, 1)
     return {"q": q, "qd": qd, "qd_r": qd_r, "qdd_r": qdd_r, "tau": tau,
-            "H": ca.substitute(ca.jacobian(tau0, qdd_r), ca.vertcat(qd, qd_r), ca.vertcat(zero, zero)),
+            "H": crba(arm, q, phi),
             "C": ca.jacobian(tau0, qd_r),
             "g": ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(zero, zero)),
             "bias": ca.substitute(tau, ca.vertcat(qd_r, qdd_r), ca.vertcat(qd, zero))}

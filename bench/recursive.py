@@ -1,0 +1,250 @@
+"""Matrix-free controllers of URDF arms (issue 31): operations of the exact adaptive controller
+of generated spatial chains of 2 to 12 elastic joints and of the elastic Panda, the recursive
+programs beside the matrix-based ones (``codegen.spatial.model.RECURSIVE = False``: H, C and
+W_r formed), and the Panda's controllers timed side by side in one compiled driver.
+
+Nothing here writes a library: the programs of both forms are CasADi functions in memory, and
+the timing driver is compiled into the benchmark's scratch folder.
+"""
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+
+from .report import _yes
+
+IN = ["t", "x", "z", "theta", "h"]
+
+
+def _forms(par, variant):
+    """{"recursive" | "matrix": (ideal controller, deployed controller, their programs)}."""
+    from codegen.derive.controller import Derivation
+    from codegen.emit.translate import program_function
+    from codegen.spatial import model as spatial
+    out, saved = {}, spatial.RECURSIVE
+    try:
+        for form in ("recursive", "matrix"):
+            spatial.RECURSIVE = form == "recursive"
+            d = Derivation(par, variant)
+            c, dep = d.controller(), d.controller(deployed=True)
+            out[form] = (program_function("ctrl", c, IN, ["u", "y", "z_next"]),
+                         program_function("dep", dep, list(dep.inputs), ["u", "y", "z_next", "xc_dot"]),
+                         c, dep)
+    finally:
+        spatial.RECURSIVE = saved
+    return out
+
+
+def bench_chains(work, quick):
+    """Operations of the exact adaptive controller (with the simulated sensors, and deployed:
+    measurements as inputs) of spatial chains, both forms, with fitted exponents from n = 4."""
+    from codegen.derive.controller import Variant
+    from codegen.emit.build import derive_plant
+    from codegen.plant import config
+    from codegen.plant.chain import write_spatial_chain
+    ns = [2, 3, 4] if quick else [2, 3, 4, 6, 8, 10, 12]
+    rows = []
+    for n in ns:
+        cfg = config.load(str(write_spatial_chain(n, work / "spatial_chains")))
+        _, _, par = derive_plant(cfg, None, None)
+        f = _forms(par, Variant("exact", True))
+        rows.append({"n": n, **{f"{form}_{k}": f[form][i].n_instructions()
+                                for form in f for i, k in ((0, "ctrl"), (1, "deployed"))}})
+    fit = {}
+    big = [r for r in rows if r["n"] >= 4]
+    if len(big) >= 2:
+        lnn = np.log([r["n"] for r in big])
+        for k in rows[0]:
+            if k != "n":
+                fit[k] = float(np.polyfit(lnn, np.log([r[k] for r in big]), 1)[0])
+    return {"rows": rows, "fit": fit}
+
+
+def _values(prog, known: dict, x, z):
+    """The inputs of ``prog`` by name: theta block by block from ``known`` ((block, element) ->
+    value, the ideal controller's), x and z as given, measurements zero."""
+    vals = {"t": 0.3, "h": 1e-3, "x": x, "z": z}
+    for name in prog.inputs:
+        if name in vals:
+            continue
+        vals[name] = np.array([known.get((blk, n), 0.0) for blk, names in prog.signature[name]
+                               for n in names])
+    return [np.atleast_1d(np.asarray(vals[n], float)) for n in prog.inputs]
+
+
+DRIVER = r"""
+#include <math.h>
+#include <stdio.h>
+#include <time.h>
+%(heads)s
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+%(data)s
+int main(void) {
+  static double w[%(nw)d]; static casadi_int iw[%(niw)d]; static double out[%(nout)d];
+  double res_ns[%(nf)d][%(rounds)d];
+  for (int r = 0; r < %(rounds)d; ++r) {
+%(calls)s
+  }
+  for (int f = 0; f < %(nf)d; ++f) {            /* medians, one line per function */
+    for (int i = 1; i < %(rounds)d; ++i) for (int j = i; j > 0 && res_ns[f][j - 1] > res_ns[f][j]; --j) {
+      double s = res_ns[f][j]; res_ns[f][j] = res_ns[f][j - 1]; res_ns[f][j - 1] = s; }
+    printf("%%.1f\n", res_ns[f][%(rounds)d / 2]);
+  }
+  return 0;
+}
+"""
+
+
+def _c(a) -> str:
+    """A double as a C literal (an infinite limit as HUGE_VAL)."""
+    a = float(a)
+    return repr(a) if np.isfinite(a) else ("HUGE_VAL" if a > 0 else "-HUGE_VAL")
+
+
+def time_functions(work, funcs, reps, rounds):
+    """Median ns per call of each (name, casadi.Function, inputs), over interleaved rounds in one
+    compiled driver; each function in its own C file at the library's flags for its size."""
+    import casadi as ca
+    from codegen.emit.build import opt_flags
+    folder = work / "recursive_timing"
+    folder.mkdir(parents=True, exist_ok=True)
+    data, calls, heads, objs, nw, niw, nout = [], [], [], [], 1, 1, 1
+    for k, (name, f, ins) in enumerate(funcs):
+        g = ca.Function(name, f.sx_in(), f.call(f.sx_in()), {"cse": True})     # renamed, same graph
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
+        cg.add(g)
+        cg.generate(str(folder) + "/")
+        subprocess.run(["gcc", *opt_flags((folder / f"{name}.c").stat().st_size), "-c", f"{name}.c"],
+                       cwd=folder, check=True, capture_output=True)
+        heads.append(f'#include "{name}.h"')
+        objs.append(f"{name}.o")
+        nw, niw = max(nw, g.sz_w()), max(niw, g.sz_iw())
+        nout = max(nout, max(g.nnz_out(i) for i in range(g.n_out())))
+        args = []
+        for i, v in enumerate(ins):
+            data.append(f"static const double in{k}_{i}[] = {{{', '.join(_c(a) for a in v) or '0'}}};")
+            args.append(f"in{k}_{i}")
+        data.append(f"static const double* arg{k}[] = {{{', '.join(args)}}};")
+        data.append(f"static double* res{k}[{g.n_out()}];")
+        calls.append(f"    {{ for (int o = 0; o < {g.n_out()}; ++o) res{k}[o] = out; double t0 = now();\n"
+                     f"      for (long i = 0; i < {reps}; ++i) {name}(arg{k}, res{k}, iw, w, 0);\n"
+                     f"      res_ns[{k}][r] = 1e9 * (now() - t0) / {reps}; }}")
+    (folder / "driver.c").write_text(DRIVER % {"heads": "\n".join(heads), "data": "\n".join(data),
+                                               "calls": "\n".join(calls), "nw": nw, "niw": niw,
+                                               "nout": nout, "nf": len(funcs), "rounds": rounds})
+    subprocess.run(["gcc", "-O2", "-o", "timing", "driver.c", *objs, "-lm"], cwd=folder, check=True,
+                   capture_output=True)
+    out = subprocess.run(["./timing"], cwd=folder, check=True, capture_output=True, text=True).stdout
+    return [float(v) for v in out.split()]
+
+
+def bench_panda(work, quick):
+    """The elastic Panda's adaptive controllers, exact and approximated, both forms: operations
+    (with the simulated sensors, and deployed) and ns per call, side by side in one driver."""
+    from codegen.derive.controller import Variant
+    from codegen.emit.build import derive_plant
+    from codegen.plant import config
+    from runtime import prepare
+    from runtime.controller import initial_state
+    cfg = config.load("panda_elastic")
+    _, _, par = derive_plant(cfg, None, None)
+    rows, funcs = [], []
+    for alg in ("exact", "approximated"):
+        s = prepare("panda_elastic", alg, True)
+        x = initial_state(s)
+        f = _forms(par, Variant(alg, True))
+        sig = f["recursive"][2].signature
+        known = {(blk, n): v for (blk, names), v in zip(sig["theta"], _blocks(s.theta, sig["theta"]))
+                 for n, v in zip(names, v)}
+        z = np.zeros(sum(len(n) for _, n in sig["z"]))
+        if "started" in [b for b, _ in sig["z"]]:
+            z[[i for i, (b, n) in enumerate((b, n) for b, ns in sig["z"] for n in ns) if b == "started"]] = 1.0
+        for form, (ctrl, dep, cprog, dprog) in f.items():
+            rows.append({"algorithm": alg, "form": form, "ctrl_ops": ctrl.n_instructions(),
+                         "deployed_ops": dep.n_instructions()})
+            funcs.append((f"{alg}_{form}_ctrl", ctrl, _values(cprog, known, x, z)))
+            funcs.append((f"{alg}_{form}_deployed", dep, _values(dprog, known, x, z)))
+    ns = time_functions(work, funcs, 200 if quick else 20_000, 3 if quick else 9)
+    for r, (a, b) in zip(rows, zip(ns[0::2], ns[1::2])):
+        r["ctrl_ns"], r["deployed_ns"] = a, b
+    return rows
+
+
+def _blocks(theta, blocks):
+    out, at = [], 0
+    for _, names in blocks:
+        out.append(list(theta[at:at + len(names)]))
+        at += len(names)
+    return out
+
+
+def bench_recursive(work, quick):
+    return {"chains": bench_chains(work, quick), "panda": bench_panda(work, quick)}
+
+
+def plot(res, path):
+    """Operations against n (log-log) of both forms, with and without the simulated sensors."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = res["chains"]["rows"]
+    n = np.array([r["n"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6.4, 4.3), constrained_layout=True)
+    for key, lab, style in (("matrix_ctrl", "H, C, W_r as matrices, with the simulated sensors", "s--"),
+                            ("recursive_ctrl", "recursive, with the simulated sensors", "o-"),
+                            ("matrix_deployed", "H, C, W_r as matrices, deployed", "s:"),
+                            ("recursive_deployed", "recursive, deployed (measurements as inputs)", "o-.")):
+        ax.loglog(n, [r[key] for r in rows], style, label=lab)
+    ax.loglog(n, rows[0]["recursive_deployed"] * n / n[0], "k:", lw=0.8, label="n (through n = 2)")
+    ax.set(xlabel="elastic joints n", ylabel="CasADi operations",
+           title="Exact adaptive ACTCRC of spatial chains (make bench)")
+    ax.set_xticks(n, [str(k) for k in n])
+    ax.minorticks_off()
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def report(res) -> list:
+    """The benchmark page's section."""
+    ch, fit = res["chains"], res["chains"]["fit"]
+    L = ["## Matrix-free controllers of URDF arms (issue 31)", "",
+         "The exact adaptive ACTCRC of spatial serial chains (`codegen.plant.chain.write_spatial_chain`: "
+         "joint axes z, y, x in turn, every joint elastic, the tip payload's 10 parameters estimated). "
+         "*recursive*: the law, q_mr and its derivatives through one passivity-RNEA call and forward "
+         "passes through it, the simulated sensors' inverse dynamics as one RNEA call, W_r^T v as one "
+         "reverse pass. *matrix*: the same programs with the sensors' H qdd + n and W_r formed as "
+         "matrices (`codegen.spatial.model.RECURSIVE = False`; the RNEA itself is the same). "
+         "*ctrl*: the controller with the simulated sensors (the library's `ctrl`, which solves the "
+         "plant's H for qdd_l and q3_l); *deployed*: the controller that runs on the robot "
+         "(measurements as inputs).", "",
+         "| n | recursive ctrl | matrix ctrl | recursive deployed | matrix deployed |", "|---|---|---|---|---|"]
+    for r in ch["rows"]:
+        L.append(f"| {r['n']} | {r['recursive_ctrl']} | {r['matrix_ctrl']} | {r['recursive_deployed']} | "
+                 f"{r['matrix_deployed']} |")
+    if fit:
+        L.append(f"\nFitted growth from n = 4 on: recursive deployed n^{fit['recursive_deployed']:.2f} "
+                 f"(target at most 1.2: {_yes(fit['recursive_deployed'] <= 1.2)}), matrix deployed "
+                 f"n^{fit['matrix_deployed']:.2f}; with the simulated sensors recursive n^{fit['recursive_ctrl']:.2f}, "
+                 f"matrix n^{fit['matrix_ctrl']:.2f} (their H solve is O(n^3)).")
+    L += ["", "![recursive](bench_recursive.png)", "",
+          "The elastic Panda's adaptive controllers, both forms, timed side by side in one compiled driver "
+          "(each function in its own file at the library's flags for its size; medians of interleaved rounds):", "",
+          "| algorithm | form | ctrl operations | ctrl [ns] | deployed operations | deployed [ns] |",
+          "|---|---|---|---|---|---|"]
+    for r in res["panda"]:
+        L.append(f"| {r['algorithm']} | {r['form']} | {r['ctrl_ops']} | {r['ctrl_ns']:.0f} | "
+                 f"{r['deployed_ops']} | {r['deployed_ns']:.0f} |")
+    by = {(r["algorithm"], r["form"]): r for r in res["panda"]}
+    if ("exact", "recursive") in by:
+        e, a = by["exact", "recursive"], by["approximated", "recursive"]
+        L.append(f"\nTargets: the exact adaptive controller at most 15000 operations and 4 us: deployed "
+                 f"{e['deployed_ops']} and {e['deployed_ns'] / 1e3:.1f} us ({_yes(e['deployed_ops'] <= 15000 and e['deployed_ns'] <= 4000)}), "
+                 f"with the simulated sensors {e['ctrl_ops']} and {e['ctrl_ns'] / 1e3:.1f} us "
+                 f"({_yes(e['ctrl_ops'] <= 15000 and e['ctrl_ns'] <= 4000)}); the approximated one at most 5000 "
+                 f"operations: {a['ctrl_ops']} ({_yes(a['ctrl_ops'] <= 5000)}). Before this change (commit dc347e6, "
+                 "the old RNEA on 6x6 matrices with URDF round-off kept, H, C and W_r formed): 29303 and 8522 "
+                 "operations (the libraries' `meta.json`).")
+    return L
