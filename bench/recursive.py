@@ -179,8 +179,33 @@ def _blocks(theta, blocks):
     return out
 
 
+def cortex_m4(work, names):
+    """Code (text) and the largest stack frame of each generated function's C for a Cortex-M4
+    (arm-none-eabi-gcc -O2 -mthumb; double as generated, single with casadi_real = float)."""
+    import re
+    import shutil
+    if not shutil.which("arm-none-eabi-gcc"):
+        return []
+    folder, rows = work / "recursive_timing", []
+    for name in names:
+        for precision, extra in (("double", []), ("single", ["-Dcasadi_real=float"])):
+            obj = f"{name}_{precision}_m4.o"
+            subprocess.run(["arm-none-eabi-gcc", "-O2", "-mthumb", "-mcpu=cortex-m4", "-mfloat-abi=hard",
+                            "-mfpu=fpv4-sp-d16", "-fstack-usage", *extra, "-c", f"{name}.c", "-o", obj],
+                           cwd=folder, check=True, capture_output=True)
+            out = subprocess.run(["arm-none-eabi-size", obj], cwd=folder, check=True, capture_output=True,
+                                 text=True).stdout.splitlines()[1].split()
+            su = (folder / obj.replace(".o", ".su")).read_text()
+            frames = [int(m) for m in re.findall(r"\t(\d+)\t", su)]
+            rows.append({"function": name, "precision": precision, "text": int(out[0]),
+                         "stack": max(frames) if frames else 0})
+    return rows
+
+
 def bench_recursive(work, quick):
-    return {"chains": bench_chains(work, quick), "panda": bench_panda(work, quick)}
+    panda = bench_panda(work, quick)
+    names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda]
+    return {"chains": bench_chains(work, quick), "panda": panda, "cortex_m4": cortex_m4(work, names)}
 
 
 def plot(res, path):
@@ -247,4 +272,12 @@ def report(res) -> list:
                  f"operations: {a['ctrl_ops']} ({_yes(a['ctrl_ops'] <= 5000)}). Before this change (commit dc347e6, "
                  "the old RNEA on 6x6 matrices with URDF round-off kept, H, C and W_r formed): 29303 and 8522 "
                  "operations (the libraries' `meta.json`).")
+    if res.get("cortex_m4"):
+        L += ["", "The deployed controllers' generated C for a Cortex-M4 (`arm-none-eabi-gcc -O2 -mthumb "
+              "-mcpu=cortex-m4 -mfpu=fpv4-sp-d16`, the CasADi function alone; single: `casadi_real` = float; "
+              "stack: its largest frame, `-fstack-usage`). The whole export with its loop, defaults and "
+              "helpers is in the Cortex-M table above.", "",
+              "| controller | precision | code [bytes] | largest stack frame [bytes] |", "|---|---|---|---|"]
+        for r in res["cortex_m4"]:
+            L.append(f"| {r['function'].replace('_', ' ')} | {r['precision']} | {r['text']} | {r['stack']} |")
     return L

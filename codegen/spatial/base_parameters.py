@@ -14,6 +14,29 @@ import numpy as np
 import scipy.linalg as sl
 
 RANK_TOL = 1e-8          # relative to the largest |R_kk|
+TIE_TOL = 1e-9           # residual column norms^2 this close (relative) are a tie
+
+
+def pivoted_qr(W, tol: float = TIE_TOL):
+    """(R, piv) of W P = Q R by Householder reflections with column pivoting (Businger and
+    Golub), the residual norms recomputed at each step and a tie (several columns within
+    ``tol`` of the largest) broken towards the first in the list: the choice of base
+    parameters then does not hang on round-off (the UR5 has three such ties, which LAPACK's
+    pivoting broke by the last bits of the regressor)."""
+    A = np.array(W, dtype=float)
+    m, n = A.shape
+    piv = np.arange(n)
+    for k in range(min(m, n)):
+        res = np.sum(A[k:, k:] ** 2, axis=0)
+        if res.max() == 0.0:
+            break
+        j = k + int(np.flatnonzero(res >= res.max() * (1.0 - tol))[0])
+        A[:, [k, j]], piv[[k, j]] = A[:, [j, k]], piv[[j, k]]
+        v = A[k:, k].copy()
+        v[0] += np.copysign(np.linalg.norm(v), v[0])
+        v /= np.linalg.norm(v)
+        A[k:, k:] -= 2.0 * np.outer(v, v @ A[k:, k:])
+    return np.triu(A[:min(m, n)]), piv
 
 
 @dataclass
@@ -73,7 +96,7 @@ def base_parameters(regressor, n: int, names: list[str], samples: int = 60, seed
         q, qd, qd_r, qdd_r = (rng.uniform(-r, r, n) for r in (q_range, v_range, v_range, v_range))
         rows.append(np.asarray(regressor(q, qd, qd_r, qdd_r), float))
     W = np.vstack(rows)
-    _, R, piv = sl.qr(W, mode="economic", pivoting=True)
+    R, piv = pivoted_qr(W)
     d = np.abs(np.diag(R))
     r = int(np.sum(d > RANK_TOL * d[0])) if d.size and d[0] > 0 else 0
     R1, R2 = R[:r, :r], R[:r, r:]
