@@ -12,7 +12,7 @@ import subprocess
 
 import numpy as np
 
-from .report import _yes
+from .common import _yes
 
 IN = ["t", "x", "z", "theta", "h"]
 
@@ -73,29 +73,6 @@ def _values(prog, known: dict, x, z):
     return [np.atleast_1d(np.asarray(vals[n], float)) for n in prog.inputs]
 
 
-DRIVER = r"""
-#include <math.h>
-#include <stdio.h>
-#include <time.h>
-%(heads)s
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
-%(data)s
-int main(void) {
-  static double w[%(nw)d]; static casadi_int iw[%(niw)d]; static double out[%(nout)d];
-  double res_ns[%(nf)d][%(rounds)d];
-  for (int r = 0; r < %(rounds)d; ++r) {
-%(calls)s
-  }
-  for (int f = 0; f < %(nf)d; ++f) {            /* medians, one line per function */
-    for (int i = 1; i < %(rounds)d; ++i) for (int j = i; j > 0 && res_ns[f][j - 1] > res_ns[f][j]; --j) {
-      double s = res_ns[f][j]; res_ns[f][j] = res_ns[f][j - 1]; res_ns[f][j - 1] = s; }
-    printf("%%.1f\n", res_ns[f][%(rounds)d / 2]);
-  }
-  return 0;
-}
-"""
-
-
 def _c(a) -> str:
     """A double as a C literal (an infinite limit as HUGE_VAL)."""
     a = float(a)
@@ -104,35 +81,28 @@ def _c(a) -> str:
 
 def time_functions(work, funcs, reps, rounds):
     """Median ns per call of each (name, casadi.Function, inputs), over interleaved rounds in one
-    compiled driver; each function in its own C file at the library's flags for its size."""
+    compiled driver (codegen/emit/templates/bench_functions.c); each function in its own C file
+    at the library's flags for its size."""
     import casadi as ca
     from codegen.emit.build import opt_flags
+    from codegen.emit.csource import render
     folder = work / "recursive_timing"
     folder.mkdir(parents=True, exist_ok=True)
-    data, calls, heads, objs, nw, niw, nout = [], [], [], [], 1, 1, 1
-    for k, (name, f, ins) in enumerate(funcs):
+    rows, objs, nw, niw, nout = [], [], 1, 1, 1
+    for name, f, ins in funcs:
         g = ca.Function(name, f.sx_in(), f.call(f.sx_in()), {"cse": True})     # renamed, same graph
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
         cg.add(g)
         cg.generate(str(folder) + "/")
         subprocess.run(["gcc", *opt_flags((folder / f"{name}.c").stat().st_size), "-c", f"{name}.c"],
                        cwd=folder, check=True, capture_output=True)
-        heads.append(f'#include "{name}.h"')
         objs.append(f"{name}.o")
         nw, niw = max(nw, g.sz_w()), max(niw, g.sz_iw())
         nout = max(nout, max(g.nnz_out(i) for i in range(g.n_out())))
-        args = []
-        for i, v in enumerate(ins):
-            data.append(f"static const double in{k}_{i}[] = {{{', '.join(_c(a) for a in v) or '0'}}};")
-            args.append(f"in{k}_{i}")
-        data.append(f"static const double* arg{k}[] = {{{', '.join(args)}}};")
-        data.append(f"static double* res{k}[{g.n_out()}];")
-        calls.append(f"    {{ for (int o = 0; o < {g.n_out()}; ++o) res{k}[o] = out; double t0 = now();\n"
-                     f"      for (long i = 0; i < {reps}; ++i) {name}(arg{k}, res{k}, iw, w, 0);\n"
-                     f"      res_ns[{k}][r] = 1e9 * (now() - t0) / {reps}; }}")
-    (folder / "driver.c").write_text(DRIVER % {"heads": "\n".join(heads), "data": "\n".join(data),
-                                               "calls": "\n".join(calls), "nw": nw, "niw": niw,
-                                               "nout": nout, "nf": len(funcs), "rounds": rounds})
+        rows.append({"name": name, "n_out": g.n_out(),
+                     "inputs": [", ".join(_c(a) for a in v) or "0" for v in ins]})
+    (folder / "driver.c").write_text(render("bench_functions.c", funcs=rows, reps=reps, rounds=rounds,
+                                            nw=nw, niw=niw, nout=nout))
     subprocess.run(["gcc", "-O2", "-o", "timing", "driver.c", *objs, "-lm"], cwd=folder, check=True,
                    capture_output=True)
     out = subprocess.run(["./timing"], cwd=folder, check=True, capture_output=True, text=True).stdout

@@ -1,11 +1,9 @@
 """docs/benchmarks.md from the results, one function per section."""
 from __future__ import annotations
 
-from .common import PLAIN_OPS
+from .common import PLAIN_OPS, _yes
 
 
-def _yes(ok):
-    return "yes" if ok else "**no**"
 
 
 def _md_runs(res) -> list:
