@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv generate simulate test test-fast bench figures clean export
+.PHONY: venv generate simulate test test-fast bench figures docs clean export
 
 venv: $(STAMP)
 
@@ -34,8 +34,13 @@ bench: $(STAMP)
 figures: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m actcrc figures --docs
 
+# the documentation site into site/ (mkdocs build --strict): the reference pages generated from
+# the code, every tutorial run for its figures (a few minutes: it builds what they use)
+docs: $(STAMP)
+	OPENBLAS_NUM_THREADS=1 $(PY) -m actcrc.docsite all
+
 clean:
-	rm -rf generated/*/ generated/.tmp-* generated/.objects results
+	rm -rf generated/*/ generated/.tmp-* generated/.objects results site
 
 # a standalone C controller: make export PLANT=flexible_tr ARGS="--algorithm exact --adaptive"
 PLANT ?= flexible_tr

@@ -45,6 +45,7 @@ def _limit(text: str):
 
 
 def cmd_simulate(args):
+    """``actcrc simulate``: the headline job without a plant, else one plant's runs."""
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot or args.saturation or args.update
@@ -140,6 +141,7 @@ def _write_runs(runs, name, args):
 
 
 def cmd_animate(args):
+    """``actcrc animate``: a run as a video (MuJoCo's renderer or matplotlib)."""
     from runtime.video import animate, check_output
     from runtime.results import load_run
     check_output(args.out)
@@ -149,6 +151,7 @@ def cmd_animate(args):
 
 
 def cmd_sweep(args):
+    """``actcrc sweep``: a sweep file's runs on Dask, and its summary."""
     from studies.sweep import load_sweep, run_sweep, summarize
     s = load_sweep(args.file, max_runs=args.max_runs)
     print(f"{len(s.runs)} runs of {s.plant} ({', '.join(s.variables) or 'no variables'})", flush=True)
@@ -159,6 +162,7 @@ def cmd_sweep(args):
 
 
 def cmd_tune(args):
+    """``actcrc tune``: a tune file's study with Optuna."""
     from studies.tune import toml_snippet, tune
     res = tune(args.file, args.out, scheduler=args.scheduler, workers=args.workers, trials=args.trials)
     print(f"best J = {res['J']:.6g} (config's gains: {res['default_J']:.6g}) after {res['trials']} trials")
@@ -171,12 +175,14 @@ def cmd_tune(args):
 
 
 def cmd_clean(args):
+    """``actcrc clean``: remove superseded libraries under generated/ (the newest ``--keep`` kept)."""
     from runtime.library import clean
     removed = clean(keep=max(args.keep, 1))
     print(f"removed {len(removed)} superseded librar{'y' if len(removed) == 1 else 'ies'}")
 
 
 def cmd_figures(args):
+    """``actcrc figures``: run the catalog (or the named experiments) and write the report."""
     from studies.report import figures
     from codegen.plant.config import ROOT
     figures(Path(args.out), only=args.only or None,
@@ -184,6 +190,7 @@ def cmd_figures(args):
 
 
 def cmd_gains(args):
+    """``actcrc gains``: starting kappa and Lambda from an LQR of the linearized plant."""
     from studies.gains import lqr_gains
     g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
                   q0=args.q0)
@@ -199,6 +206,7 @@ def cmd_gains(args):
 
 
 def cmd_export(args):
+    """``actcrc export``: one controller variant as a C99 folder."""
     from runtime.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
@@ -257,6 +265,7 @@ def cmd_trajectory(args):
 
 
 def cmd_show(args):
+    """``actcrc show``: a plant's derived model, parameterization and base parameters."""
     from codegen.derive.show import show
     print(show(args.plant, latex=args.latex, parameterization=args.parameterization,
                config_dir=args.config_dir))
@@ -441,6 +450,7 @@ def _more_commands(sub):
 
 
 def main(argv=None):
+    """The command line's entry point; returns the exit status (errors as one line, status 2)."""
     ap = _parser()
     args = ap.parse_args(argv)
     import warnings

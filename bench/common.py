@@ -49,6 +49,7 @@ def _median(f, repeat, warm=True):
 
 
 def cpu_model() -> str:
+    """The machine's CPU model name (for the benchmark page)."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):

@@ -17,6 +17,7 @@ from .common import Driver, OPT_LEVELS, _median, _round_robin, _time
 
 
 def bench_generation(work, quick):
+    """Cold and unchanged builds of the flexible TR-robot, gcc's optimization levels, the Panda's cold build."""
     from codegen.emit import build as b
     from codegen.plant import config
     out = {}
@@ -68,6 +69,7 @@ def bench_panda_generation(work):
 
 
 def bench_scaling(work, quick):
+    """Derivation, generation and evaluation of planar chains of n elastic links."""
     from codegen.emit import build as b
     from codegen.plant.chain import chain_model, chain_values
     ns = [1, 2] if quick else [1, 2, 3, 4, 5, 6]

@@ -90,6 +90,7 @@ class Naive:
 
 
 def bench_naive(runs, quick):
+    """The naive baselines (SymPy lambdified, CasADi's virtual machine) against the compiled runs."""
     Tn = 0.05 if quick else 1.0
     naive = Naive("flexible_tr", "exact", True)
     rk4 = _median(lambda: _time(lambda: naive.rk4(Tn, 1e-3)), 1 if quick else 3) / Tn

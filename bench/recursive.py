@@ -173,6 +173,7 @@ def cortex_m4(work, names):
 
 
 def bench_recursive(work, quick):
+    """The section on matrix-free controllers: spatial chains, the Panda timed, the Cortex-M4 sizes."""
     panda = bench_panda(work, quick)
     names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda]
     return {"chains": bench_chains(work, quick), "panda": panda, "cortex_m4": cortex_m4(work, names)}

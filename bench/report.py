@@ -258,6 +258,7 @@ def _md_engine(res) -> list:
 
 
 def markdown(res) -> str:
+    """The benchmark page (docs/benchmarks.md) of one invocation's results."""
     L = ["# Benchmarks", "", f"Measured {res['date']} on {res['cpu']} (2 cores, shared), in one "
          "invocation of `make bench`; medians after a warm-up (controller timings: medians of "
          "interleaved rounds); ratios pair by pair."

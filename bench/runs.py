@@ -16,6 +16,7 @@ from .common import Driver, NS_PER_OP, PLAIN_OPS, _interleaved, _median, _round_
 
 
 def bench_eval(work, quick):
+    """ns per controller evaluation of the flexible and rigid TR-robots' variants, round robin."""
     cases = [("flexible_tr", "exact_fixed"), ("flexible_tr", "exact_adaptive"),
              ("flexible_tr", "approximated_adaptive"), ("rigid_tr", "exact_adaptive")]
     prepared = []
@@ -37,6 +38,7 @@ def bench_eval(work, quick):
 
 
 def bench_runs(work, quick):
+    """Whole 60 s runs: simulate() against the pure C loop, exact and approximated."""
     T, h = (2.0, 1e-3) if quick else (60.0, 1e-3)
     N = int(round(T / h))
     rows = []

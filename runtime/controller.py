@@ -34,6 +34,7 @@ class Controller:
         return initial_state(self.setup, q0, qd0, p_hat0, h)
 
     def initial_memory(self):
+        """The memory z of a run's first sample: zeros, shape (nz,)."""
         return np.zeros(self.signature.z.size)
 
     def evaluate(self, t, x, z=None, h=1e-3) -> dict:

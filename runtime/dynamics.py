@@ -40,15 +40,19 @@ class Dynamics:
         return a
 
     def H(self, q) -> np.ndarray:
+        """Inertia matrix H(q), shape (n, n), at the plant's parameters."""
         return np.array(self._H(self._vec(q, "q")))
 
     def C(self, q, qd) -> np.ndarray:
+        """Coriolis matrix C(q, qd), shape (n, n), Christoffel-consistent (dH/dt - 2C skew)."""
         return np.array(self._C(self._vec(q, "q"), self._vec(qd, "qd")))
 
     def g(self, q) -> np.ndarray:
+        """Gravity vector g(q), shape (n,)."""
         return np.array(self._g(self._vec(q, "q"))).ravel()
 
     def regressor(self, q, qd, qd_r, qdd_r) -> np.ndarray:
+        """Regressor W(q, qd, qd_r, qdd_r), shape (n, len(parameters)): W p = H qdd_r + C qd_r + g."""
         return np.array(self._W(self._vec(q, "q"), self._vec(qd, "qd"), self._vec(qd_r, "qd_r"),
                                 self._vec(qdd_r, "qdd_r")))
 

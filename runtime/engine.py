@@ -55,6 +55,7 @@ class EngineOptions:
     plant: str | None = None       # another plant file's model as the engine (a rigid law's elastic arm)
 
     def as_dict(self) -> dict:
+        """The options as plain numbers and lists (a run's metadata)."""
         return {**{k: list(map(float, v)) for k, v in self.values.items()}, "limits": self.limits,
                 "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps,
                 "floor": self.floor, **({"plant": self.plant} if self.plant else {})}
@@ -319,11 +320,13 @@ class MujocoPlant:
 
     # -- state ----------------------------------------------------------------------------
     def set_state(self, q, qd):
+        """Set the MuJoCo model to the plant coordinates q [rad or m] and velocities qd."""
         self.data.qpos[self.q_index] = q
         self.data.qvel[self.v_index] = qd
         self.mj.mj_forward(self.model, self.data)
 
     def state(self):
+        """The plant's (q, qd) read from the MuJoCo model, in the plant's coordinate order."""
         return self.data.qpos[self.q_index].copy(), self.data.qvel[self.v_index].copy()
 
     def step(self, u) -> None:

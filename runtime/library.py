@@ -77,6 +77,7 @@ class Library:
         return f
 
     def variant(self, algorithm: str, adaptive: bool, measurement: str = "plant") -> Variant:
+        """The variant of this library for an algorithm, adaptive flag and measurement (ConfigError if it has none)."""
         name = variant_name(algorithm, adaptive, measurement)
         try:
             return self.variants[name]

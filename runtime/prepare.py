@@ -41,22 +41,27 @@ class Prepared:
 
     @property
     def name(self) -> str:
+        """The variant's name, e.g. ``exact_adaptive``."""
         return self.variant.name
 
     @property
     def signature(self) -> Signature:
+        """The variant's named blocks (x, theta, z, u, y, ...)."""
         return self.variant.signature
 
     @property
     def algorithm(self):
+        """``exact`` or ``approximated``."""
         return self.spec.algorithm
 
     @property
     def adaptive(self):
+        """Whether the run adapts its estimates."""
         return self.spec.adaptive
 
     @property
     def measurement(self):
+        """``plant`` (ideal sensors) or ``model`` (qdd_l, q3_l from p_hat)."""
         return self.spec.measurement
 
     def traj_input(self) -> list:

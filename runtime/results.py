@@ -85,6 +85,7 @@ class Run:
 
     @property
     def T(self) -> float:
+        """The run's length [s] (its last sample's time)."""
         return float(self.t[-1]) if len(self.t) else 0.0
 
     def plot(self, path=None):
@@ -98,14 +99,17 @@ class Run:
 
     @property
     def state_names(self):
+        """Names of the state x's elements, in order."""
         return self.signature.x.names
 
     @property
     def y_names(self):
+        """Names of the outputs y's elements, in order."""
         return self.signature.y.names
 
     @property
     def input_names(self):
+        """Names of the inputs u, in order."""
         return self.signature.u.names
 
     @property

@@ -24,6 +24,7 @@ class Block:
 
     @property
     def slice(self) -> slice:
+        """The block's elements as a slice of its vector."""
         return slice(self.offset, self.offset + self.size)
 
 

@@ -76,6 +76,7 @@ class Trajectory:
 
     @property
     def degree(self) -> int:
+        """The pieces' polynomial degree."""
         return self.coeffs.shape[1] - 1
 
     def __repr__(self):

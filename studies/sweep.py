@@ -100,6 +100,7 @@ def _draw(rng, spec, n, where):
 
 
 def apply_variable(kw: dict, name: str, value):
+    """Set the dotted name (``plant_params.k``, ``h``) in a run's keyword arguments ``kw``."""
     *path, last = name.split(".")
     for key in path:
         kw = kw.setdefault(key, {})
@@ -313,6 +314,7 @@ def _measures(run) -> dict:
 
 
 def dask_client(scheduler=None, workers=None):
+    """(client, cluster): a client of the scheduler at ``scheduler``, or of a local cluster of ``workers`` processes (cluster None for an existing scheduler)."""
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout="20s"), None

@@ -162,6 +162,7 @@ def tune(file, out="results/tune", scheduler=None, workers=None, storage=None, p
 
 
 def toml_snippet(gains: dict) -> str:
+    """The gains as TOML lines for a plant file's ``[gains.adaptive]``."""
     return "\n".join(f"{g} = [{', '.join(f'{x:.6g}' for x in v)}]" for g, v in gains.items())
 
 

@@ -17,6 +17,7 @@ import sympy as sp
 
 @dataclass
 class Step:
+    """One step of a program: an assignment, a linear solve or a total time derivative."""
     target: list[sp.Symbol]
     expr: sp.Matrix | None = None      # column, same length as target
     A: sp.Matrix | None = None         # or: target = A^-1 b

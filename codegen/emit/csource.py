@@ -38,6 +38,7 @@ def render(name: str, **values) -> str:
 
 
 def c_prefix(plant: str) -> str:
+    """The C identifier prefix of a plant's generated functions."""
     return re.sub(r"[^A-Za-z0-9]", "_", plant).upper()
 
 

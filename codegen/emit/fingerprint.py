@@ -60,6 +60,7 @@ def fingerprint(model_table: dict, options: dict) -> str:
 
 
 def file_sha256(path) -> str:
+    """SHA-256 of a file's bytes, hex."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 

@@ -205,6 +205,7 @@ def _derivative(st, rates, env):
 
 
 def sx_inputs(prog: Program, names):
+    """SX symbols for the named inputs of a program, one column each."""
     return {n: ca.SX.sym(n, len(prog.inputs[n])) for n in names}
 
 

@@ -28,6 +28,7 @@ class Dynamics:
 
     @property
     def n(self):
+        """The number of coordinates."""
         return self.H.shape[0]
 
     def n_vec(self):

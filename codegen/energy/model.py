@@ -23,6 +23,7 @@ def vel_name(c: str, order: int = 1) -> str:
 
 @dataclass
 class Transmission:
+    """An elastic joint: its link and motor coordinates and the spring's stiffness expression."""
     link: str
     motor: str
     stiffness: sp.Expr

@@ -87,6 +87,7 @@ def axis_rotation(axis, angle) -> np.ndarray:
 
 
 def skew(v) -> np.ndarray:
+    """The 3x3 cross-product matrix of a 3-vector."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 

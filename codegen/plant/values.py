@@ -15,6 +15,7 @@ def suggest(key, allowed) -> str:
 
 
 def check_keys(table, allowed, where):
+    """ConfigError naming ``where`` if ``table`` has keys outside ``allowed`` (with the closest match)."""
     for key in table:
         if key not in allowed:
             raise ConfigError(f"{where}: unknown key '{key}'{suggest(key, allowed)}; "

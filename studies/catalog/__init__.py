@@ -55,6 +55,7 @@ def load_catalog(path=CATALOG) -> list[Experiment]:
 
 
 def get(experiment_id: str, path=CATALOG) -> Experiment:
+    """The catalog's experiment of this id (ConfigError with the ids if unknown)."""
     for e in load_catalog(path):
         if e.id == experiment_id:
             return e

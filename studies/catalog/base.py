@@ -27,6 +27,7 @@ _EXP_KEYS = {"id", "title", "claim", "plant", "analysis", "T", "runs", "steps", 
 
 @dataclass
 class Experiment:
+    """One experiment of the catalog: its id, title, the thesis's claim and the function that runs it."""
     id: str
     title: str
     claim: str
@@ -40,6 +41,7 @@ class Experiment:
 
 @dataclass
 class Outcome:
+    """What an experiment measured: its numbers, verdict against the claim and figure."""
     experiment: Experiment
     values: dict                 # measured numbers, by name
     rows: list                   # (quantity, measured) for the report table
@@ -119,6 +121,7 @@ def true_p_of_t(run: Run, name, a, w):
 
 
 def rel_err(a, b):
+    """max |a - b| / max |b| (relative error of arrays)."""
     return float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / np.abs(np.asarray(b))))
 
 

@@ -9,6 +9,7 @@ from .base import Outcome, _figure, _verdict, labelled, rel_err, run_all, steady
 
 
 def rigid_adaptive(exp, out, T=None):
+    """Thesis 2.1: the rigid TR-robot, non-adaptive with the true and a 5x payload, and Slotine-Li adaptive."""
     runs = run_all(exp, T)
     true, wrong, ad = labelled(runs, "true m_e1", "5 m_e1 in the controller", "adaptive, m_e1_hat(0) = 0")
     v = {"steady_true": steady(true), "steady_5m": steady(wrong), "steady_adaptive": steady(ad),
@@ -26,6 +27,7 @@ def rigid_adaptive(exp, out, T=None):
 
 
 def mass_gamma(exp, out, T=None):
+    """Thesis 2.2: a mass on a frictionless surface, the choice of Gamma and a non-persistently-exciting input."""
     runs = run_all(exp, T)
     hi, pr, lo, npe = labelled(runs, "Gamma too high (1e4)", "Gamma proper (100)", "Gamma too low (3)",
                                "set point, not PE (Gamma 100)")

@@ -155,6 +155,7 @@ def rigid_on_flexible(exp, out, T=None):
 
 
 def two_mass_ctcrc(exp, out, T=None):
+    """Thesis 3.2: a rigid law (mass m_1 + m_2) on two masses and a spring, against the CTCRC."""
     runs = run_all(exp, T)
     a, b = labelled(runs, "k_c = k", "k_c = 5 k")
     v = {"steady_true": steady(a), "steady_5k": steady(b)}
@@ -168,6 +169,7 @@ def two_mass_ctcrc(exp, out, T=None):
 
 
 def ctcrc(exp, out, T=None):
+    """Thesis 3.4: the non-adaptive CTCRC of the flexible TR-robot."""
     runs = run_all(exp, T)
     (r,) = runs.values()                 # the experiment has one run
     z = spring_torque(r)
@@ -189,6 +191,7 @@ def ctcrc(exp, out, T=None):
 
 
 def actcrc(exp, out, T=None):
+    """Thesis 3.5: the adaptive ACTCRC of the flexible TR-robot from m_e1_hat = 0."""
     runs = run_all(exp, T)
     (r,) = runs.values()                 # the experiment has one run
     v = {"steady": steady(r), "p_err": rel_err(r.p_hat[-1], r.p_true), "p_hat": r.p_hat[-1].tolist()}

@@ -12,6 +12,7 @@ from .base import Outcome, _figure, _verdict, ed_r, labelled, run_all, settle_ti
 
 
 def lambda_influence(exp, out, T=None):
+    """Thesis 4.1: Lambda = 0.5 I against 8 I (non-adaptive)."""
     runs = run_all(exp, T)
     a, b = labelled(runs, "Lambda = 0.5 I", "Lambda = 8 I")
     v = {"settle_05": settle_time(a, 1e-3), "settle_8": settle_time(b, 1e-3)}
@@ -23,6 +24,7 @@ def lambda_influence(exp, out, T=None):
 
 
 def kappa_influence(exp, out, T=None):
+    """Thesis 4.2: kappa = 10 against 250 (non-adaptive)."""
     runs = run_all(exp, T)
     out_v = {}
     for label, r in runs.items():
@@ -38,6 +40,7 @@ def kappa_influence(exp, out, T=None):
 
 
 def soft_spring(exp, out, T=None):
+    """Thesis 4.3: a softer spring, k = 199.2 (2 Hz), against k = 4980."""
     runs = run_all(exp, T)
     peaks = {lab: np.abs(r.u[r.t <= 0.5]).max(axis=0) for lab, r in runs.items()}
     labs = ["non-adaptive, k = 4980", "non-adaptive, k = 199.2", "adaptive, k = 4980", "adaptive, k = 199.2"]
@@ -64,6 +67,7 @@ def soft_spring(exp, out, T=None):
 
 
 def varying_mass(exp, out, T=None):
+    """Thesis 4.4: a time-varying payload mass m_e1 (1 + cos(omega t))."""
     runs = run_all(exp, T)
     v, rows = {}, []
     for label, r in runs.items():
@@ -91,6 +95,7 @@ def varying_mass(exp, out, T=None):
 
 
 def saturation(exp, out, T=None):
+    """Thesis 4.5: actuator saturation |u_s| <= 15 N, |u_e| <= 10 Nm, and the adaptive law's remedies."""
     runs = run_all(exp, T)
     labs = ["non-adaptive", "non-adaptive, saturated", "adaptive", "adaptive, saturated"]
     remedies = ["adaptive, saturated, projection", "adaptive, saturated, freeze"]
@@ -152,6 +157,7 @@ def saturation(exp, out, T=None):
 
 
 def stiffness_estimate(exp, out, T=None):
+    """Thesis 4.6: estimating the stiffness k from k_hat = 1000."""
     runs = run_all(exp, T)
     (r,) = runs.values()                 # the experiment has one run
     z = spring_torque(r)
@@ -168,6 +174,7 @@ def stiffness_estimate(exp, out, T=None):
 
 
 def lqr_gains(exp, out, T=None):
+    """Thesis 4.1 with gains from an LQR design of the linearized plant."""
     from studies.gains import lqr_gains as design
     g = design(exp.plant)
     r = simulate(exp.plant, "exact", False, T=T or exp.T,

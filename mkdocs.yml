@@ -1,0 +1,61 @@
+site_name: ACTCRC toolchain
+site_description: Adaptive computed-torque computed-reference control of robots with elastic joints, as compiled controllers
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            members_order: source
+            heading_level: 3
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+nav:
+  - Getting started: index.md
+  - Tutorials:
+      - A new planar plant: tutorials/planar-plant.md
+      - A URDF arm with elastic joints: tutorials/urdf-arm.md
+      - A path through waypoints: tutorials/waypoints.md
+      - Export to a Cortex-M: tutorials/cortex-m.md
+      - A sweep on a Dask cluster: tutorials/sweep.md
+      - Tuning gains with Optuna: tutorials/tuning.md
+  - Concepts:
+      - The algorithms: concepts/algorithms.md
+      - Conventions: conventions.md
+      - Adding a variant: adding-a-variant.md
+  - Reference:
+      - Plant files: reference/plant-files.md
+      - Sweep and tune files: reference/study-files.md
+      - Run options: reference/run-options.md
+      - Command line: reference/cli.md
+      - Python API: reference/python.md
+      - C API of the export: reference/c-api.md
+  - Results:
+      - Experiment report: experiments/report.md
+      - Benchmarks: benchmarks.md
+      - Tuning study: tuning/saturation_4_5.md

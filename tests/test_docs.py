@@ -1,0 +1,105 @@
+"""The documentation site (issue 29): every key the loaders accept is documented, every public
+name has a docstring, and (slow) the tutorials run, make their figures, and the site builds
+with ``mkdocs build --strict``."""
+import ast
+import shutil
+from pathlib import Path
+
+import pytest
+
+from actcrc import docsite
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("runtime", "codegen", "studies", "actcrc", "bench")
+
+
+def test_every_key_the_loaders_accept_has_a_line_in_the_reference():
+    """The pages are made from the loaders' own key sets (codegen.plant.config, urdf_plant,
+    studies.sweep, studies.tune): a key added there without a line here fails."""
+    assert docsite.undocumented() == []
+    assert docsite.undocumented_study_keys() == []
+    page = docsite.plant_files_page() + docsite.study_files_page()
+    for keys in list(docsite.VALIDATED.values()) + list(docsite._validated_studies().values()):
+        for k in keys:
+            assert f"`{k}`".replace("<", "&lt;").replace(">", "&gt;") in page, k
+
+
+def test_a_key_without_documentation_is_caught(monkeypatch):
+    monkeypatch.setitem(docsite.VALIDATED, "[simulation]", docsite.VALIDATED["[simulation]"] | {"dt"})
+    assert docsite.undocumented() == ["[simulation]: dt"]
+    with pytest.raises(SystemExit, match="dt"):
+        docsite.plant_files_page()
+
+
+def _undocumented_names():
+    import runtime
+    public = {getattr(runtime, n).__name__ for n in runtime.__all__ if isinstance(getattr(runtime, n), type)}
+    out = []
+    for pkg in PACKAGES:
+        for f in sorted((ROOT / pkg).rglob("*.py")):
+            tree = ast.parse(f.read_text())
+            rel = f.relative_to(ROOT)
+            if f.name != "__main__.py" and not ast.get_docstring(tree):
+                out.append(f"{rel}: module")
+            for node in tree.body:
+                if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_"):
+                    if not ast.get_docstring(node):
+                        out.append(f"{rel}: {node.name}")
+                    if isinstance(node, ast.ClassDef) and (node.name in public or pkg == "runtime"):
+                        out += [f"{rel}: {node.name}.{m.name}" for m in node.body
+                                if isinstance(m, ast.FunctionDef) and not m.name.startswith("_")
+                                and not ast.get_docstring(m)]
+    return out
+
+
+def test_every_module_public_function_and_class_and_the_runtime_methods_have_a_docstring():
+    assert _undocumented_names() == []
+
+
+def test_every_name_of_the_public_api_is_on_the_python_page():
+    import runtime
+    page = docsite.python_page()
+    assert [ln.split("runtime.")[1] for ln in page.splitlines() if ln.startswith("::: ")] == runtime.__all__
+
+
+def test_the_tutorials_blocks_are_python_and_every_page_is_in_the_nav():
+    import yaml
+    nav = yaml.safe_load((ROOT / "mkdocs.yml").read_text())["nav"]
+    files = set()
+
+    def walk(x):
+        if isinstance(x, str):
+            files.add(x)
+        elif isinstance(x, list):
+            for y in x:
+                walk(y)
+        elif isinstance(x, dict):
+            for y in x.values():
+                walk(y)
+    walk(nav)
+    for name in docsite.TUTORIAL_PAGES:
+        assert f"tutorials/{name}.md" in files
+        blocks = docsite.python_blocks(ROOT / "docs" / "tutorials" / f"{name}.md")
+        assert blocks, name
+        for b in blocks:
+            compile(b, name, "exec")
+    for f in files:
+        assert (ROOT / "docs" / f).exists() or f.startswith("reference/"), f
+
+
+@pytest.mark.slow          # every tutorial (builds a planar plant, a URDF arm, exports, a sweep, a tuning)
+def test_the_tutorials_run_and_the_site_builds_strict(tmp_path):
+    """In a copy of docs/: the reference pages generated, every tutorial run (its asserts are
+    the tutorial's claims; its figures written), then ``mkdocs build --strict``: no warning,
+    no broken link, no missing reference or image."""
+    docs = tmp_path / "docs"
+    shutil.copytree(ROOT / "docs", docs, ignore=shutil.ignore_patterns("reference", "figures"))
+    shutil.copytree(ROOT / "docs" / "experiments" / "figures", docs / "experiments" / "figures")
+    docsite.pages(docs / "reference")
+    docsite.tutorials(docs=docs)
+    for name in docsite.TUTORIAL_PAGES:
+        for img in (docs / "tutorials" / f"{name}.md").read_text().split("](figures/")[1:]:
+            assert (docs / "tutorials" / "figures" / img.split(")")[0]).stat().st_size > 10_000
+    docsite.build_site(docs, tmp_path / "site")
+    assert (tmp_path / "site" / "index.html").exists()
+    assert (tmp_path / "site" / "reference" / "python" / "index.html").read_text().count("simulate") > 3
