@@ -31,6 +31,7 @@ plugins:
             show_source: false
             members_order: source
             heading_level: 3
+            preload_modules: [codegen]
 validation:
   omitted_files: warn
   absolute_links: warn

@@ -9,6 +9,7 @@ tutorials. Neither the pages nor the figures are committed (``.gitignore``)."""
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import os
 import re
 import shutil
@@ -281,6 +282,7 @@ def run_options_page() -> str:
 def cli_page() -> str:
     """Every command and option of ``actcrc``, from its parser's help."""
     from actcrc.cli import _parser
+    os.environ["COLUMNS"] = "100"                # argparse wraps to the terminal: the same everywhere
     ap = _parser()
     L = ["# Command line", "", "`actcrc` (or `python -m actcrc`); generated from its argument parser.", "",
          "```text", ap.format_help().strip(), "```", ""]
@@ -309,8 +311,10 @@ def python_page() -> str:
     L = ["# Python API", "", "`import runtime`: everything public, in the order of `runtime.__all__`, from the "
          "docstrings (units in brackets, shapes in parentheses).", ""]
     for name in runtime.__all__:
-        L += [f"::: runtime.{name}", "    options:", "      show_root_heading: true",
-              "      show_root_full_path: false", ""]
+        obj = getattr(runtime, name)      # where it is defined (runtime.simulate is also a module)
+        path = obj.__name__ if inspect.ismodule(obj) else f"{obj.__module__}.{obj.__qualname__}"
+        L += [f"## runtime.{name}", "", f"::: {path}", "    options:", "      show_root_heading: false",
+              "      show_root_toc_entry: false", ""]
     return "\n".join(L)
 
 
@@ -395,7 +399,6 @@ def build_site(docs: Path = DOCS, site: Path = config.ROOT / "site") -> None:
 def main(argv=None):
     """``pages``, ``tutorials``, ``site`` or ``all`` (the three)."""
     what = (argv if argv is not None else sys.argv[1:]) or ["all"]
-    os.environ.setdefault("COLUMNS", "100")      # the CLI's help, wrapped the same everywhere
     if what[0] in ("pages", "all"):
         pages()
     if what[0] in ("tutorials", "all"):

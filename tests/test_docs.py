@@ -59,7 +59,8 @@ def test_every_module_public_function_and_class_and_the_runtime_methods_have_a_d
 def test_every_name_of_the_public_api_is_on_the_python_page():
     import runtime
     page = docsite.python_page()
-    assert [ln.split("runtime.")[1] for ln in page.splitlines() if ln.startswith("::: ")] == runtime.__all__
+    assert [ln[len("## runtime."):] for ln in page.splitlines() if ln.startswith("## runtime.")] == runtime.__all__
+    assert page.count("\n::: ") == len(runtime.__all__)
 
 
 def test_the_tutorials_blocks_are_python_and_every_page_is_in_the_nav():
