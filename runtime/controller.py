@@ -59,17 +59,54 @@ class Controller:
 def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_params=None,
                     trajectory=None, config_dir=None, estimate=None, measurement="plant",
                     remedies=False) -> Controller:
-    """Load (generating if needed) a compiled controller of ``plant`` (see :class:`RunSpec`;
-    ``remedies``: the variant generated with them, as ``actcrc export`` writes it)."""
+    """A compiled controller of a plant, generating its library if needed.
+
+    Parameters
+    ----------
+    plant : str
+        A plant name or the path of a plant file.
+    algorithm : {"exact", "approximated"}
+        The ACTCRC's algorithm (a rigid plant: Slotine and Li's law with "exact").
+    adaptive : bool
+        The adaptive law (True) or the fixed CTCRC (False).
+    params, gains, plant_params, trajectory, estimate, measurement
+        As in :class:`RunSpec`.
+    config_dir : path, optional
+        Where plant names are looked up.
+    remedies : bool
+        The variant generated with the remedies (projection, freezing, low-pass), as
+        ``actcrc export`` writes it.
+
+    Returns
+    -------
+    Controller
+        ``evaluate(t, x, z)`` calls it once; ``initial_state()`` gives x0; ``signature`` its
+        named blocks.
+    """
     return Controller(prepare(RunSpec(plant, algorithm, adaptive, params, plant_params, gains,
                                       trajectory, None, estimate, None, measurement, config_dir,
                                       remedies=remedies)))
 
 
 def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
-    """x0 of docs/conventions.md: plant at q0, qd0 (default rest at zero), p_hat0 (default the
-    config's [estimate.start]), q_lr(0) = q_l(0); an integrated q_mr starts on the law's e-row.
-    ``s``: a :class:`Prepared` or a loaded controller."""
+    """x0 of a run (docs/conventions.md).
+
+    Parameters
+    ----------
+    s : Prepared or Controller
+        What the state is of.
+    q0, qd0 : array_like, optional
+        The plant's start [rad or m, and per s] (default at rest at zero, or on the path).
+    p_hat0 : array_like, optional
+        The estimates' start (default the plant file's ``[estimate.start]``).
+    h : float
+        The step [s] (an integrated q_mr starts on the law's elastic-link rows).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (nx,), in the layout of ``s.signature.x``: q, qd, p_hat, q_lr (q_lr(0) = q_l(0)).
+    """
     s = getattr(s, "setup", s)
     meta, sig = s.lib.meta, s.signature
     coords = meta["coordinates"]

@@ -58,8 +58,34 @@ class Dynamics:
 
 
 def dynamics(plant: str, params: dict | None = None, config_dir=None) -> Dynamics:
-    """The dynamics of ``plant`` (a name or TOML path) at its parameters (``params`` override
-    the plant file's, TOML plants only)."""
+    """The rigid-body dynamics of a plant at its parameters.
+
+    Parameters
+    ----------
+    plant : str
+        A plant name (``configs/plants/<name>.toml``) or the path of a plant file.
+    params : dict, optional
+        Parameter name -> value [SI], overriding the plant file's (TOML plants only).
+    config_dir : path, optional
+        Where plant names are looked up (default the shipped plants).
+
+    Returns
+    -------
+    Dynamics
+        ``H(q)``, ``C(q, qd)``, ``g(q)`` and ``regressor(q, qd, qd_r, qdd_r)`` over the link
+        coordinates [rad or m], and the parameters with their values.
+
+    Raises
+    ------
+    ConfigError
+        An unknown plant, parameter or a value that is not a number.
+
+    Examples
+    --------
+    >>> d = runtime.dynamics("panda_elastic")
+    >>> d.H(np.zeros(7)).shape
+    (7, 7)
+    """
     from codegen.plant import config as cfgmod
     cfg = cfgmod.load(plant, config_dir)
     from codegen.plant.urdf_plant import of_config

@@ -72,15 +72,38 @@ class Prepared:
         return [self.trajectory[p] for p in self.lib.meta["trajectory"]]
 
 
+def _file_waypoints(spec: RunSpec, cfg) -> RunSpec:
+    """The spec with the plant file's ``[trajectory] waypoints`` as its reference, where it has
+    neither its own reference nor trajectory parameters."""
+    if spec.reference is None and cfg.waypoints is not None and not spec.trajectory:
+        from dataclasses import replace
+        from .trajectory import from_waypoints
+        spec = replace(spec, reference=from_waypoints(cfg, cfg.waypoints, cfg.waypoint_method))
+    return spec
+
+
 def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
-    """Resolve a run request (a :class:`RunSpec`, or its fields) against the plant's library."""
+    """Resolve a run request against the plant's library, once.
+
+    Parameters
+    ----------
+    plant : str or RunSpec
+        A plant name or path (``algorithm``, ``adaptive``, ``**kw``: a RunSpec's fields).
+
+    Returns
+    -------
+    Prepared
+        Library, variant, validated numbers, packed theta: :func:`run` it with SimOptions.
+
+    Raises
+    ------
+    ConfigError, ModelError
+        An invalid request, named.
+    """
     from codegen.plant import config as cfgmod
     spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
     cfg = cfgmod.load(spec.plant, spec.config_dir)
-    if spec.reference is None and cfg.waypoints is not None and not spec.trajectory:
-        from dataclasses import replace              # the plant file's [trajectory] waypoints
-        from .trajectory import from_waypoints
-        spec = replace(spec, reference=from_waypoints(cfg, cfg.waypoints, cfg.waypoint_method))
+    spec = _file_waypoints(spec, cfg)
     if spec.reference is not None:                   # before anything is built
         from .reference import check_joints
         check_joints(spec.reference, cfg.name, cfg.links)

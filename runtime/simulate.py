@@ -53,20 +53,60 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
              remedies=False, update=None, reference=None, engine=None, engine_options=None,
              adaptation=None) -> Run:
-    """Simulate the closed loop over [0, T] s with fixed step h [s], all in compiled code.
+    """Simulate the closed loop over [0, T] s, all in compiled code.
 
-    ``mode="sampled"``: controller once per step, input held; ``"continuous"``: the
-    controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
-    controller (its own states advanced at the samples by Euler or, ``update="ab2"``, by
-    Adams-Bashforth 2) against the plant, its measurements degraded by ``sensors``
-    (:mod:`runtime.sensors`); ``"variable"``: the
-    Dormand-Prince 5(4) pair at ``rtol``, ``atol`` (``max_step``), the controller in every
-    stage, output on the grid of step h (the accepted steps in ``.steps``, counts in
-    ``.stats``); the approximated algorithm's differences there ``differences="held"``
-    (default) or ``"stage"`` (:class:`SimOptions`). ``p_hat0`` defaults to the config's ``[estimate.start]`` (m_e1_hat = 0).
-    Other arguments: :class:`RunSpec`.
-    A state that becomes non-finite or exceeds ``bound`` (an input: ``input_bound``)
-    raises :class:`SimulationError` naming time and signal; its ``.result`` is the run up to there.
+    Parameters
+    ----------
+    plant : str
+        A plant name or the path of a plant file.
+    algorithm : {"exact", "approximated"}
+        The ACTCRC's algorithm.
+    adaptive : bool
+        The adaptive law or the fixed CTCRC.
+    T, h : float, optional
+        Length and step [s] (default the plant file's ``[simulation]``; T a whole number of h).
+    mode : {"sampled", "continuous", "deployed", "variable"}
+        ``"sampled"``: the controller once per step, its input held; ``"continuous"``: the
+        controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
+        controller (its own states advanced at the samples by Euler or, ``update="ab2"``, by
+        Adams-Bashforth 2) against the plant, its measurements degraded by ``sensors``
+        (:mod:`runtime.sensors`); ``"variable"``: Dormand-Prince 5(4) at ``rtol``, ``atol``
+        (``max_step``), the controller in every stage, output on the grid of step h, the
+        approximated algorithm's differences ``differences="held"`` (default) or ``"stage"``.
+    p_hat0 : array_like, optional
+        The estimates' start (default the plant file's ``[estimate.start]``).
+    q0, qd0 : dict or array_like, optional
+        The start [rad or m, and per s] (default at rest on the path's start).
+    bound, input_bound : float
+        A state or an input beyond these stops the run.
+    reference : Trajectory or path, optional
+        The desired path as data, read at run time (the plant's table library).
+    engine : {"model", "mujoco"}, optional
+        The plant the loop closes on; ``engine_options``: what MuJoCo adds.
+    adaptation : str, optional
+        The adaptive law (``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``).
+    params, gains, plant_params, saturation, trajectory, estimate, plant_variation, measurement, projection, freeze, lowpass, remedies, config_dir
+        As the fields of :class:`RunSpec` (what to run).
+    rtol, atol, max_step, sensors, differences, update, engine_options
+        As the fields of :class:`SimOptions` (how to run).
+
+    Returns
+    -------
+    Run
+        One row per sample t_n = n h: ``t``, ``x``, ``u``, ``y``, ``p_hat``, ``link_error``,
+        signals by name (``run["u_s"]``), ``plot()``, ``save()``.
+
+    Raises
+    ------
+    ConfigError, ModelError
+        Bad input, named, before anything runs.
+    SimulationError
+        A state became non-finite or left ``bound``; ``.result`` holds the run up to there.
+
+    Examples
+    --------
+    >>> run = runtime.simulate("flexible_tr", "exact", adaptive=True, T=60.0)
+    >>> run.p_hat[-1]            # [m1, m2, m3] against the true [15, 3.5, 3] kg
     """
     sensors = _sensor_set(plant, config_dir, mode, sensors)
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
@@ -112,10 +152,28 @@ class Plan:
 
 
 def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
-    """Every check a run makes before its loop starts (the combination of spec and options,
-    the step count, the memory the results need, x0, the trajectory's domain, the mode's
-    options); raises the project's error, or returns the :class:`Plan`. Sweeps validate
-    their runs with it."""
+    """Every check a run makes before its loop starts.
+
+    The combination of spec and options, the step count, the memory the results need, x0, the
+    trajectory's domain and the mode's options. Sweeps validate their runs with it.
+
+    Parameters
+    ----------
+    s : Prepared
+        From :func:`prepare`.
+    opts : SimOptions
+        How the run would go.
+
+    Returns
+    -------
+    Plan
+        What the run is: its length, step, start and the mode's settings.
+
+    Raises
+    ------
+    ConfigError, ModelError, SimulationError
+        The first problem, named.
+    """
     spec, sig = s.spec, s.signature
     check_combination(spec, opts)
     sim = s.cfg.simulation
@@ -149,9 +207,23 @@ def check_engine(s: Prepared, opts: SimOptions) -> tuple[str, dict]:
 
 
 def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run:
-    """Simulate a prepared spec with the given options (see :func:`simulate`). ``check``:
-    warn first when the step or, in the deployed mode, the controller's update of its
-    own states is likely to make the loop grow (:class:`StepSizeWarning`)."""
+    """Simulate a prepared spec.
+
+    Parameters
+    ----------
+    s : Prepared
+        From :func:`prepare`.
+    opts : SimOptions
+        How to run (length, step, mode, start, sensors, engine).
+    check : bool
+        Warn first (:class:`StepSizeWarning`) when the step, or in the deployed mode the
+        controller's update of its own states, is likely to make the loop grow.
+
+    Returns
+    -------
+    Run
+        As :func:`simulate` returns it.
+    """
     spec, sig, meta = s.spec, s.signature, s.lib.meta
     p = preflight(s, opts)
     h, N, x0, opt, out = p.h, p.N, p.x0, p.opt, p.out

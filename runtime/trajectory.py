@@ -507,9 +507,22 @@ def parse_limits(limits, joints, require=("velocity", "acceleration", "jerk")) -
 
 
 def plant_limits(plant, config_dir=None) -> dict:
-    """The limits of a plant's links from its file (``[limits]``; a URDF's joint ranges and
-    velocity limits where the file gives none), as the mapping the constructors take: each
-    kind given for every link, in the order of the links; ``"joints"``: the links."""
+    """The limits of a plant's links, as the mapping the Trajectory constructors take.
+
+    Parameters
+    ----------
+    plant : str
+        A plant name or the path of a plant file.
+    config_dir : path, optional
+        Where plant names are looked up.
+
+    Returns
+    -------
+    dict
+        ``position`` (links, 2) [rad or m] and ``velocity`` to ``snap`` (links,) per kind
+        the file gives (``[limits]``; a URDF's joint ranges and velocity limits where the file
+        has none), and ``"joints"``: the links, in order.
+    """
     from codegen.plant import config
     cfg = plant if isinstance(plant, config.PlantConfig) else config.load(plant, config_dir)
     links = cfg.links

@@ -104,3 +104,22 @@ def test_the_tutorials_run_and_the_site_builds_strict(tmp_path):
     docsite.build_site(docs, tmp_path / "site")
     assert (tmp_path / "site" / "index.html").exists()
     assert (tmp_path / "site" / "reference" / "python" / "index.html").read_text().count("simulate") > 3
+
+
+def test_the_public_functions_have_numpy_style_parameters_and_returns():
+    """runtime.__all__'s functions: a Parameters and a Returns section (NumPy docstring style),
+    naming only parameters the signature has."""
+    import inspect
+    import runtime
+    for name in runtime.__all__:
+        obj = getattr(runtime, name)
+        if not inspect.isfunction(obj):
+            continue
+        doc = inspect.getdoc(obj)
+        assert "Parameters\n----------" in doc and "Returns\n-------" in doc, name
+        params = set(inspect.signature(obj).parameters)
+        section = doc.split("Parameters\n----------\n")[1].split("\n\n")[0].split("Returns")[0]
+        for line in section.splitlines():
+            if line and not line.startswith(" "):
+                for p in line.split(" : ")[0].split(", "):
+                    assert p.lstrip("*") in params, (name, p)
