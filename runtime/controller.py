@@ -20,7 +20,16 @@ def _real_vector(a, n, what):
 
 
 class Controller:
-    """A compiled controller; ``evaluate`` calls it once (for checks, not for loops)."""
+    """A compiled controller (from :func:`load_controller`); ``evaluate`` calls it once, for
+    checks, not for loops.
+
+    Attributes
+    ----------
+    signature : Signature
+        Its named blocks.
+    state_names, y_names : list of str
+        The names of x's and y's elements.
+    """
 
     def __init__(self, prepared: Prepared):
         self.setup = prepared

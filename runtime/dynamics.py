@@ -19,9 +19,22 @@ from codegen.errors import ConfigError
 
 @dataclass
 class Dynamics:
-    """H(q) (n, n), C(q, qd) (n, n), g(q) (n,), regressor(q, qd, qd_r, qdd_r) (n, len(values)),
-    over the n link coordinates ``coordinates`` [rad or m]; ``parameters``, ``values`` (the
-    plant's); ``base``: the base parameters' report (URDF plants)."""
+    """A plant's rigid-body dynamics at its parameters (from :func:`dynamics`).
+
+    Attributes
+    ----------
+    coordinates : list of str
+        The n link coordinates [rad or m].
+    parameters : list of str
+        The parameters the regressor's columns belong to.
+    values : numpy.ndarray
+        Their values in the plant, (len(parameters),).
+    base : object
+        The base parameters' report (URDF plants with ``estimate = "base"``).
+
+    ``H(q)`` (n, n), ``C(q, qd)`` (n, n), ``g(q)`` (n,) and ``regressor(q, qd, qd_r, qdd_r)``
+    (n, len(values)) evaluate them.
+    """
     plant: str
     coordinates: list[str]
     parameters: list[str]

@@ -24,7 +24,24 @@ from .spec import RunSpec
 
 @dataclass
 class Prepared:
-    """Everything a run of one spec needs: library, variant, validated values and theta."""
+    """Everything a run of one spec needs (from :func:`prepare`).
+
+    Attributes
+    ----------
+    spec : RunSpec
+        What to run.
+    lib : Library
+        The compiled library.
+    cfg : PlantConfig
+        The plant file, validated.
+    theta : numpy.ndarray
+        Every parameter of the compiled functions, packed in the variant's layout.
+    params, plant_params, gains, trajectory, saturation : dict
+        The validated numbers of the controller's model, the true plant, the gains, the path
+        and the input limits.
+    p_model, p_true : numpy.ndarray
+        The estimates' model and true values.
+    """
     spec: RunSpec
     lib: Library
     cfg: PlantConfig

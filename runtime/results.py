@@ -18,7 +18,28 @@ from .signature import Signature
 
 @dataclass
 class Run:
-    """A simulated run: arrays with one row per sample t_n = n h."""
+    """A simulated run: arrays with one row per sample t_n = n h.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        (N + 1,) [s].
+    x : numpy.ndarray
+        (N + 1, nx) the states in the layout of ``signature.x`` (q, qd, p_hat, q_lr, ...).
+    u : numpy.ndarray
+        (N + 1, nu) the inputs held over [t_n, t_n+1) [N or Nm].
+    y : numpy.ndarray
+        (N + 1, ny) the controller's outputs (``signature.y``: q_mr and its derivatives,
+        p_hat_dot, the desired path).
+    p_true, p_model : numpy.ndarray
+        The estimates' true values and the model's.
+    signature : Signature
+        Every vector's named blocks.
+
+    ``run["name"]`` gives a signal by name (a state, an input, an output or ``e_<link>``);
+    ``p_hat``, ``link_error``, ``q_d``, ``qd_d`` are properties; ``plot()``, ``save()`` and
+    ``excitation()`` are methods.
+    """
     plant: str
     algorithm: str
     adaptive: bool

@@ -99,7 +99,14 @@ class Layout:
 
 
 class Signature:
-    """All vectors of one variant: ``x``, ``xdot``, ``theta``, ``z``, ``u``, ``y``."""
+    """All vectors of one variant, as named blocks.
+
+    Attributes
+    ----------
+    x, xdot, theta, z, u, y : Layout
+        Each vector's blocks: ``sig.x["p_hat"]`` is a Block (name, offset, size, names);
+        ``sig.x.get(array, "p_hat")`` its columns of an array.
+    """
 
     VECTORS = ("x", "theta", "z", "u", "y")
 

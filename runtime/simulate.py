@@ -139,8 +139,20 @@ def _sensor_set(plant, config_dir, mode: str, sensors):
 
 @dataclass(frozen=True)
 class Plan:
-    """What a run is, checked before it starts: length T and step h [s], N steps, x0, and the
-    compiled loop's mode options (``opt``, ``out``), the plant's engine and its options."""
+    """What a run is, checked before it starts (from :func:`preflight`).
+
+    Attributes
+    ----------
+    T, h : float
+        Length and step [s].
+    N : int
+        The number of steps.
+    x0 : numpy.ndarray
+        The start state.
+
+    Also the compiled loop's mode options (``opt``, ``out``), the plant's engine and its
+    options.
+    """
     T: float
     h: float
     N: int

@@ -33,24 +33,52 @@ def _mapping(value, what):
 
 @dataclass(frozen=True)
 class RunSpec:
-    """What to run: plant, controller variant and every number that overrides the config.
+    """What to run: the plant, the controller variant and every number that overrides the plant file.
 
-    ``params``: the controller model's physical parameters; ``plant_params``: the true
-    plant's (default ``params``); ``gains``: Lambda (per link), kappa (per coordinate),
-    Gamma (per estimate); ``saturation``: input name -> limit; ``estimate``: physical
-    parameters to estimate instead of the default parameterization; ``plant_variation``:
-    {name: (a, omega)}, a true parameter P (1 + a cos(omega t)); ``measurement``:
-    "plant" (ideal) or "model" (qdd_l, q3_l from p_hat). Remedies of the adaptive law:
-    ``projection``: {estimate: (low, high)}, a box the estimates stay in; ``freeze``: hold the
-    estimates while an input is clipped. ``lowpass``: cut-off [Hz] of a first-order low-pass
-    on the approximated algorithm's two-point differences. ``remedies``: run the variant
-    generated with the remedies even when none is switched on (as the export does); a run that
-    asks for one runs it anyway (:attr:`guarded`), and a run that asks for none the plain one.
-    ``adaptation``: the adaptive law, one of ``LAW_GAINS`` ("gradient", "sigma",
-    "e_modification", "desired_compensation"; default the plant file's ``[adaptation] law``).
-    ``observer``: the deployed controller reads the state an observer gives from a sensor set
-    (``sensors["measured"]``, :mod:`runtime.sensors`): the library whose deployed variants carry
-    it (the exact algorithm's qdd_l, q3_l then come from the nominal model at that state).
+    Parameters
+    ----------
+    plant : str
+        A plant name or the path of a plant file.
+    algorithm : {"exact", "approximated"}
+        The ACTCRC's algorithm (a rigid plant: Slotine and Li's law).
+    adaptive : bool
+        The adaptive law, or the fixed CTCRC.
+    params : dict, optional
+        The controller model's physical parameters [SI], by name.
+    plant_params : dict, optional
+        The true plant's (default ``params``).
+    gains : dict, optional
+        ``Lambda`` (per link) [1/s], ``kappa`` (per coordinate), ``Gamma`` (per estimate).
+    trajectory : dict, optional
+        The desired path's parameters, by name.
+    saturation : dict, optional
+        Input name -> limit of its magnitude [N or Nm].
+    estimate : list of str, optional
+        Physical parameters to estimate instead of the plant file's parameterization.
+    plant_variation : dict, optional
+        Name -> ``(a, omega)`` (P (1 + a cos(omega t))) or ``{"change", "at", "over"}`` (a step
+        or ramp added to the true parameter at ``at`` [s]).
+    measurement : {"plant", "model"}
+        The exact algorithm's qdd_l, q3_l: the true plant's (ideal) or the model's at p_hat.
+    config_dir : path, optional
+        Where plant names are looked up.
+    projection : dict, optional
+        Estimate -> ``(low, high)``: a box the estimates stay in (a remedy).
+    freeze : bool
+        Hold the estimates while an input is clipped (a remedy).
+    lowpass : float, optional
+        Cut-off [Hz] of a first-order low-pass on the approximated algorithm's differences.
+    remedies : bool
+        Run the variant generated with the remedies even when none is switched on (as the
+        export does); a run that asks for one runs it anyway (``guarded``).
+    reference : Trajectory or path, optional
+        The desired path as data (the plant's table library).
+    adaptation : str, optional
+        The adaptive law: ``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``
+        (default the plant file's ``[adaptation] law``).
+    observer : bool
+        The deployed controller reads the state an observer gives from a sensor set
+        (``sensors["measured"]``, :mod:`runtime.sensors`).
     """
     plant: str
     algorithm: str = "exact"
@@ -125,16 +153,39 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class SimOptions:
-    """How to run: length ``T`` [s] and step ``h`` [s] (None: the config's ``[simulation]``),
-    ``mode``, the initial state and the stop bounds. Mode "variable": ``rtol``, ``atol``
-    (default 1e-3 rtol), ``max_step`` [s] (default none) and ``max_steps``; ``h`` is then the
-    output grid; ``differences``: how the approximated algorithm's stages see its two-point
-    differences, "held" (default: formed at accepted steps and held through the next, a
-    sampled memory block) or "stage" (formed anew in every stage, dividing by the stage's time
-    since the last accepted step). ``sensors``: see :mod:`runtime.sensors` (mode "deployed").
-    ``update``: how the deployed controller advances its own states (estimates, integrated
-    references) between samples, "euler" (default) or "ab2" (second-order Adams-Bashforth
-    over this and the last sample's rates; mode "deployed")."""
+    """How to run.
+
+    Parameters
+    ----------
+    T, h : float, optional
+        Length and step [s] (default the plant file's ``[simulation]``).
+    mode : {"sampled", "continuous", "deployed", "variable"}
+        See :func:`simulate`.
+    q0, qd0 : dict or array_like, optional
+        The plant's start [rad or m, and per s].
+    p_hat0 : array_like, optional
+        The estimates' start (default the plant file's ``[estimate.start]``).
+    bound, input_bound : float
+        A state, an input beyond these stops the run.
+    extra : dict
+        Options of the compiled loop passed through (internal).
+    rtol, atol, max_step, max_steps : float, float, float, int
+        The variable-step mode's tolerances (default rtol 1e-3), largest step [s] and step
+        budget; ``h`` is then the output grid.
+    sensors : dict, optional
+        The deployed mode's measured set, noise, quantum, delay and observer
+        (:mod:`runtime.sensors`).
+    differences : {"held", "stage"}, optional
+        The variable mode's two-point differences: formed at accepted steps and held
+        (default), or formed anew in every stage.
+    update : {"euler", "ab2"}, optional
+        How the deployed controller advances its own states between samples: Euler (default)
+        or second-order Adams-Bashforth.
+    engine : {"model", "mujoco"}, optional
+        The plant the loop closes on (MuJoCo: the deployed mode).
+    engine_options : dict, optional
+        What MuJoCo adds that the model leaves out (:mod:`runtime.engine`).
+    """
     T: float | None = None
     h: float | None = None
     mode: str = "sampled"

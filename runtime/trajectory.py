@@ -41,9 +41,23 @@ STEP9_PEAKS = {1: 2.4609375, 2: 9.371976216962981, 3: 78.75, 4: 622.532735497760
 
 
 class Trajectory:
-    """Per joint a piecewise polynomial: ``knots`` (S + 1,) [s], increasing; ``coeffs``
-    (S, D + 1, J): coefficient k of segment s, joint j multiplies (t - knots[s])^k; ``joints``
-    their names; ``units`` per joint ("rad" or "m")."""
+    """A desired path as data: per joint a piecewise polynomial.
+
+    Parameters
+    ----------
+    knots : numpy.ndarray
+        (S + 1,) increasing [s].
+    coeffs : numpy.ndarray
+        (S, D + 1, J): coefficient k of segment s, joint j multiplies (t - knots[s])^k.
+    joints : list of str
+        The joints' names.
+    units : list of str
+        Per joint "rad" or "m".
+
+    Made by ``rest_to_rest``, ``through``, ``from_samples`` or ``hermite`` (derivatives 0 to 4
+    continuous); ``evaluate(t)`` gives the path and its derivatives 1 to 4, shape
+    (len(t), 5, J).
+    """
 
     def __init__(self, knots, coeffs, joints=None, units=None):
         knots = np.asarray(knots, float)

@@ -123,3 +123,15 @@ def test_the_public_functions_have_numpy_style_parameters_and_returns():
             if line and not line.startswith(" "):
                 for p in line.split(" : ")[0].split(", "):
                     assert p.lstrip("*") in params, (name, p)
+
+
+def test_the_public_classes_document_their_parameters_or_attributes():
+    """runtime.__all__'s classes (the errors and the warning aside): a NumPy Parameters or
+    Attributes section."""
+    import inspect
+    import runtime
+    for name in runtime.__all__:
+        obj = getattr(runtime, name)
+        if isinstance(obj, type) and not issubclass(obj, (Exception, Warning)):
+            doc = inspect.getdoc(obj)
+            assert "Parameters\n----------" in doc or "Attributes\n----------" in doc, name
