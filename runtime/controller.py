@@ -20,7 +20,7 @@ def _real_vector(a, n, what):
 
 
 class Controller:
-    """A compiled controller (from :func:`load_controller`); ``evaluate`` calls it once, for
+    """A compiled controller (from `load_controller`); ``evaluate`` calls it once, for
     checks, not for loops.
 
     Attributes
@@ -79,7 +79,7 @@ def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_p
     adaptive : bool
         The adaptive law (True) or the fixed CTCRC (False).
     params, gains, plant_params, trajectory, estimate, measurement
-        As in :class:`RunSpec`.
+        As in `RunSpec`.
     config_dir : path, optional
         Where plant names are looked up.
     remedies : bool

@@ -19,7 +19,7 @@ from codegen.errors import ConfigError
 
 @dataclass
 class Dynamics:
-    """A plant's rigid-body dynamics at its parameters (from :func:`dynamics`).
+    """A plant's rigid-body dynamics at its parameters (from `dynamics`).
 
     Attributes
     ----------

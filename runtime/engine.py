@@ -62,7 +62,7 @@ class EngineOptions:
 
 
 def parse_options(options, links, where: str = "engine_options") -> EngineOptions:
-    """Check ``options`` (a mapping of :data:`KEYS`) for a plant with these links."""
+    """Check ``options`` (a mapping of `KEYS`) for a plant with these links."""
     options = dict(options or {})
     bad = set(options) - set(KEYS)
     if bad:
@@ -176,7 +176,7 @@ def _mujoco():
 class MujocoPlant:
     """The MuJoCo model of a URDF plant with its true parameters ``plant_params`` (the
     elastic joints, the payload), or a planar plant's own MJCF (``[engine] mjcf``), with
-    ``options`` (:class:`EngineOptions`), stepped at
+    ``options`` (`EngineOptions`), stepped at
     ``h / substeps``. ``q_index``, ``v_index``: for each of the plant's coordinates its
     position and velocity address in MuJoCo; ``u_index``: the actuator of each input."""
 

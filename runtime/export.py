@@ -41,7 +41,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     "single" (the controller computes in float; the example's plant stays in double).
     ``update``: the default rule advancing the controller's own states, "euler" or "ab2"
     (Adams-Bashforth 2; the params field ``update``, changeable on the target).
-    ``reference``: a :class:`runtime.Trajectory` (or its ``.npz``): the controller of the
+    ``reference``: a `runtime.Trajectory` (or its ``.npz``): the controller of the
     plant's table library, whose init and step take the desired path from the caller
     (``<P>_reference`` evaluates a table), and the path's table as ``reference.txt``, which
     the example reads."""

@@ -1,5 +1,5 @@
 """An expression path (a plant's ``[model.trajectory]``, compiled into its library) sampled
-into a :class:`runtime.Trajectory`, so that it can be given as data (a reference)."""
+into a `runtime.Trajectory`, so that it can be given as data (a reference)."""
 from __future__ import annotations
 
 import numpy as np

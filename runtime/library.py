@@ -101,7 +101,7 @@ class Library:
         exactly ``x0``, ``z0``, ``theta`` and writes exactly ``N + 1`` rows of X, U, Y.
         ``opt``: the mode's options (variable: [rtol, atol, max step, first step, max steps,
         per-stage differences (1) or held (0)];
-        deployed: the sensors, :func:`runtime.sensors.options`); ``out``: a float64 array the
+        deployed: the sensors, `runtime.sensors.options`); ``out``: a float64 array the
         loop may write (variable: statistics and accepted steps; deployed: the delay line).
         """
         opt = np.zeros(1) if opt is None else np.ascontiguousarray(opt, dtype=np.float64)

@@ -1,8 +1,8 @@
-"""Preparation of a run: resolve a :class:`RunSpec` against its plant's library.
+"""Preparation of a run: resolve a `RunSpec` against its plant's library.
 
-:func:`prepare` loads (building if needed) the library, merges the config's
+`prepare` loads (building if needed) the library, merges the config's
 defaults with the overrides, validates them once and packs theta by the
-variant's signature. :func:`initial_state` gives x0 (docs/conventions.md).
+variant's signature. `initial_state` gives x0 (docs/conventions.md).
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from .spec import RunSpec
 
 @dataclass
 class Prepared:
-    """Everything a run of one spec needs (from :func:`prepare`).
+    """Everything a run of one spec needs (from `prepare`).
 
     Attributes
     ----------
@@ -110,7 +110,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     Returns
     -------
     Prepared
-        Library, variant, validated numbers, packed theta: :func:`run` it with SimOptions.
+        Library, variant, validated numbers, packed theta: `run` it with SimOptions.
 
     Raises
     ------

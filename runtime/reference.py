@@ -1,6 +1,6 @@
 """A run's desired path given as data (``simulate(..., reference=traj)``): the trajectory
 resolved, checked against the plant and packed into the table its library reads
-(:mod:`codegen.derive.reference`), and the start pose it implies.
+(`codegen.derive.reference`), and the start pose it implies.
 
 With a reference the run uses the plant's library built with ``reference="table"`` (once;
 a new path then builds nothing), and starts at the path's first pose at rest, the motors
@@ -20,8 +20,8 @@ from .trajectory import Trajectory, check_limits
 
 
 def resolve(reference) -> Trajectory:
-    """A :class:`Trajectory`, the path of one saved as ``.npz``, or its plain lists
-    (:meth:`Trajectory.to_dict`)."""
+    """A `Trajectory`, the path of one saved as ``.npz``, or its plain lists
+    (`Trajectory.to_dict`)."""
     if isinstance(reference, Trajectory):
         return reference
     if isinstance(reference, dict):

@@ -1,7 +1,7 @@
 """Run files: self-describing compressed NPZ (arrays, names and the run's metadata), CSV.
 
-A saved run holds what a fresh :class:`runtime.simulate.Run` holds (its layout, the
-library's description, every number), so :func:`load_run` gives back a ``Run`` with the
+A saved run holds what a fresh `runtime.simulate.Run` holds (its layout, the
+library's description, every number), so `load_run` gives back a ``Run`` with the
 same fields and methods (``plot()``; ``excitation()`` while its library exists)."""
 from __future__ import annotations
 
@@ -110,7 +110,7 @@ class Run:
         return float(self.t[-1]) if len(self.t) else 0.0
 
     def plot(self, path=None):
-        """The run's figure (matplotlib): see :func:`runtime.plot.plot_run`."""
+        """The run's figure (matplotlib): see `runtime.plot.plot_run`."""
         from .plot import plot_run
         return plot_run(self, path)
 
@@ -214,7 +214,7 @@ def save_run(run, path, csv=False) -> list[Path]:
 
 
 def load_run(path):
-    """The saved run at ``path`` as a :class:`runtime.simulate.Run` (same fields and methods
+    """The saved run at ``path`` as a `runtime.simulate.Run` (same fields and methods
     as a fresh one; ``run.metadata`` is the saved metadata)."""
     try:
         with np.load(path) as z:

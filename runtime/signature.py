@@ -1,7 +1,7 @@
 """The layout contract of a compiled variant: named blocks of x, theta, z, u, y (from meta.json).
 
 Every consumer reads vectors by block name through this module; nothing slices
-by counts. ``sig.x["p_hat"]`` is a :class:`Block`; ``sig.theta.pack({...})`` builds
+by counts. ``sig.x["p_hat"]`` is a `Block`; ``sig.theta.pack({...})`` builds
 the flat parameter vector from values given per block.
 """
 from __future__ import annotations

@@ -70,7 +70,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
         controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
         controller (its own states advanced at the samples by Euler or, ``update="ab2"``, by
         Adams-Bashforth 2) against the plant, its measurements degraded by ``sensors``
-        (:mod:`runtime.sensors`); ``"variable"``: Dormand-Prince 5(4) at ``rtol``, ``atol``
+        (`runtime.sensors`); ``"variable"``: Dormand-Prince 5(4) at ``rtol``, ``atol``
         (``max_step``), the controller in every stage, output on the grid of step h, the
         approximated algorithm's differences ``differences="held"`` (default) or ``"stage"``.
     p_hat0 : array_like, optional
@@ -86,9 +86,9 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     adaptation : str, optional
         The adaptive law (``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``).
     params, gains, plant_params, saturation, trajectory, estimate, plant_variation, measurement, projection, freeze, lowpass, remedies, config_dir
-        As the fields of :class:`RunSpec` (what to run).
+        As the fields of `RunSpec` (what to run).
     rtol, atol, max_step, sensors, differences, update, engine_options
-        As the fields of :class:`SimOptions` (how to run).
+        As the fields of `SimOptions` (how to run).
 
     Returns
     -------
@@ -139,7 +139,7 @@ def _sensor_set(plant, config_dir, mode: str, sensors):
 
 @dataclass(frozen=True)
 class Plan:
-    """What a run is, checked before it starts (from :func:`preflight`).
+    """What a run is, checked before it starts (from `preflight`).
 
     Attributes
     ----------
@@ -172,7 +172,7 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
     Parameters
     ----------
     s : Prepared
-        From :func:`prepare`.
+        From `prepare`.
     opts : SimOptions
         How the run would go.
 
@@ -224,17 +224,17 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
     Parameters
     ----------
     s : Prepared
-        From :func:`prepare`.
+        From `prepare`.
     opts : SimOptions
         How to run (length, step, mode, start, sensors, engine).
     check : bool
-        Warn first (:class:`StepSizeWarning`) when the step, or in the deployed mode the
+        Warn first (`StepSizeWarning`) when the step, or in the deployed mode the
         controller's update of its own states, is likely to make the loop grow.
 
     Returns
     -------
     Run
-        As :func:`simulate` returns it.
+        As `simulate` returns it.
     """
     spec, sig, meta = s.spec, s.signature, s.lib.meta
     p = preflight(s, opts)
@@ -281,7 +281,7 @@ class StepSizeWarning(UserWarning):
 def warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float, stacklevel: int = 3):
     """Warn (the run still goes ahead) when the step h makes the closed loop of the run's mode
     (the deployed one with its estimates advanced by its update), linearized at its start, unstable
-    (:mod:`runtime.stability`): what grows, the gain to lower and the largest safe h; in the
+    (`runtime.stability`): what grows, the gain to lower and the largest safe h; in the
     deployed mode, also when its pilot run does much worse than the sampled one's."""
     import warnings
     from .stability import diagnose

@@ -1,8 +1,8 @@
-"""A run request as objects: what to run (:class:`RunSpec`) and how (:class:`SimOptions`).
+"""A run request as objects: what to run (`RunSpec`) and how (`SimOptions`).
 
 Both validate themselves on construction (types, names, enums, numbers); what
 needs the plant's library (lengths of gains and vectors, parameter names) is
-checked once, in :func:`runtime.prepare.prepare`.
+checked once, in `runtime.prepare.prepare`.
 """
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ class RunSpec:
         (default the plant file's ``[adaptation] law``).
     observer : bool
         The deployed controller reads the state an observer gives from a sensor set
-        (``sensors["measured"]``, :mod:`runtime.sensors`).
+        (``sensors["measured"]``, `runtime.sensors`).
     """
     plant: str
     algorithm: str = "exact"
@@ -160,7 +160,7 @@ class SimOptions:
     T, h : float, optional
         Length and step [s] (default the plant file's ``[simulation]``).
     mode : {"sampled", "continuous", "deployed", "variable"}
-        See :func:`simulate`.
+        See `simulate`.
     q0, qd0 : dict or array_like, optional
         The plant's start [rad or m, and per s].
     p_hat0 : array_like, optional
@@ -174,7 +174,7 @@ class SimOptions:
         budget; ``h`` is then the output grid.
     sensors : dict, optional
         The deployed mode's measured set, noise, quantum, delay and observer
-        (:mod:`runtime.sensors`).
+        (`runtime.sensors`).
     differences : {"held", "stage"}, optional
         The variable mode's two-point differences: formed at accepted steps and held
         (default), or formed anew in every stage.
@@ -184,7 +184,7 @@ class SimOptions:
     engine : {"model", "mujoco"}, optional
         The plant the loop closes on (MuJoCo: the deployed mode).
     engine_options : dict, optional
-        What MuJoCo adds that the model leaves out (:mod:`runtime.engine`).
+        What MuJoCo adds that the model leaves out (`runtime.engine`).
     """
     T: float | None = None
     h: float | None = None

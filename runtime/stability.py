@@ -95,7 +95,7 @@ def step_too_large(lib, step, theta, x0, h, euler=None, t0=0.0) -> bool:
 
 
 def largest_safe_step(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
-    """The largest h' <= h [s] (to 5 %) that :func:`step_too_large` does not flag."""
+    """The largest h' <= h [s] (to 5 %) that `step_too_large` does not flag."""
     lo, hi = 0.0, h
     while hi - lo > 0.05 * hi:
         mid = 0.5 * (lo + hi) if lo > 0 else hi / 4
@@ -121,11 +121,11 @@ def step_map(s, mode: str, update: str | None = None):
 
 
 def diagnose(s, x0, h: float, mode: str, T: float | None = None, update: str | None = None):
-    """None if h passes :func:`step_too_large` in ``mode`` at the start (x0) and, with ``T``,
-    at :func:`path_states` along the desired path; else a sentence: where, what grows (the
+    """None if h passes `step_too_large` in ``mode`` at the start (x0) and, with ``T``,
+    at `path_states` along the desired path; else a sentence: where, what grows (the
     state directions of the growing eigenvector), the gains whose lowering restores the loop
     at every point (each with its largest safe value) and the largest safe step. ``update``:
-    the deployed controller's update of its own states (see :func:`step_map`)."""
+    the deployed controller's update of its own states (see `step_map`)."""
     step, euler = step_map(s, mode, update)
     points = [(0.0, np.asarray(x0, float))] + (path_states(s, x0, T) if T else [])
 

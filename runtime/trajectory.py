@@ -2,22 +2,22 @@
 
 The exact ACTCRC needs the desired path q_d and its derivatives 1 to 4: the motor reference
 q_mr = q_r + K^-1 (H qdd_r + C qd_r + g) enters the law through its second derivative. A
-:class:`Trajectory` holds per joint a piecewise polynomial (knots t_0 < ... < t_S [s],
+`Trajectory` holds per joint a piecewise polynomial (knots t_0 < ... < t_S [s],
 coefficients of (t - t_s)^k in the joint's unit) and evaluates it and its derivatives exactly.
 Its constructors make paths whose derivatives 0 to 4 are continuous:
 
-- :meth:`Trajectory.rest_to_rest`: degree-9 segments at rest (derivatives 1 to 4 zero) at
+- `Trajectory.rest_to_rest`: degree-9 segments at rest (derivatives 1 to 4 zero) at
   every waypoint, each as short as the limits allow;
-- :meth:`Trajectory.through`: one degree-9 interpolating spline (C^8) through every
+- `Trajectory.through`: one degree-9 interpolating spline (C^8) through every
   waypoint, at rest at both ends, its time scaled until every limit holds;
-- :meth:`Trajectory.from_samples`: time-stamped positions fitted by a degree-5 (C^4)
+- `Trajectory.from_samples`: time-stamped positions fitted by a degree-5 (C^4)
   least-squares spline within a tolerance;
-- :meth:`Trajectory.hermite`: derivatives 0 to 4 given at knots (say, an expression path
+- `Trajectory.hermite`: derivatives 0 to 4 given at knots (say, an expression path
   sampled), joined by degree-9 Hermite segments.
 
 Limits are a mapping ``{"velocity": [...], "acceleration": [...], "jerk": [...],
 "snap": [...] (optional), "position": [(lower, upper), ...] (optional)}``, one entry per joint.
-The limits of a constructed path are verified exactly (:meth:`Trajectory.peaks`: the extrema
+The limits of a constructed path are verified exactly (`Trajectory.peaks`: the extrema
 of each polynomial piece, at the roots of the next derivative). Before ``t_0`` and after the
 end the path holds its first and last pose at rest.
 """
@@ -121,7 +121,7 @@ class Trajectory:
 
     def table(self, cap: int = CAP) -> np.ndarray:
         """The flat reference table a library built with ``reference="table"`` and the
-        exported C read (layout: :mod:`codegen.derive.reference`), at most ``cap`` segments."""
+        exported C read (layout: `codegen.derive.reference`), at most ``cap`` segments."""
         return table_of(self, cap)
 
     def peaks(self) -> np.ndarray:
@@ -163,7 +163,7 @@ class Trajectory:
 
     @classmethod
     def load(cls, path) -> "Trajectory":
-        """Read a table written by :meth:`save` (no pickled objects are read)."""
+        """Read a table written by `save` (no pickled objects are read)."""
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as f:
@@ -204,7 +204,7 @@ class Trajectory:
         without stopping, derivatives 1 to 4 zero at both ends. The waypoints' times start as
         the rest-to-rest segments' and are then scaled by one factor until the binding limit
         is reached exactly (scaling time by s divides the k-th derivative by s^k), verified on
-        the result by :meth:`peaks` (exact extrema)."""
+        the result by `peaks` (exact extrema)."""
         from scipy.interpolate import make_interp_spline
         W, joints, lim = _prepared(waypoints, limits, joints)
         times = cls.rest_to_rest(W, limits, joints, units).knots
@@ -255,7 +255,7 @@ class Trajectory:
 
 
 def table_of(tr, cap: int = CAP) -> np.ndarray:
-    """:meth:`Trajectory.table`: the flat table, refused beyond ``cap`` segments or degree 9."""
+    """`Trajectory.table`: the flat table, refused beyond ``cap`` segments or degree 9."""
     S, J = tr.knots.size - 1, tr.coeffs.shape[2]
     if S > cap:
         raise ConfigError(f"trajectory: {S} segments, more than the {cap} a reference table holds "
@@ -335,7 +335,7 @@ def _extreme(tr, j, side):
 
 
 def _fit_samples(cls, t, q, tolerance, joints, units, limits):
-    """The fit of :meth:`Trajectory.from_samples`."""
+    """The fit of `Trajectory.from_samples`."""
     from scipy.interpolate import make_lsq_spline
     t = np.asarray(t, float)
     q = np.asarray(q, float)
@@ -567,7 +567,7 @@ def read_csv(path, columns) -> np.ndarray:
 def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Trajectory:
     """The path through ``rows`` (points, links), or a CSV of them naming the links, within
     the plant file's [limits] (velocity, acceleration, jerk needed): ``method`` "through"
-    (:meth:`Trajectory.through`) or "rest" (:meth:`Trajectory.rest_to_rest`)."""
+    (`Trajectory.through`) or "rest" (`Trajectory.rest_to_rest`)."""
     lim = plant_limits(plant, config_dir)
     if isinstance(rows, (str, Path)):
         rows = read_csv(rows, lim["joints"])

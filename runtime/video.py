@@ -50,7 +50,7 @@ def frame_times(run, fps: float, speed: float) -> np.ndarray:
 
 
 def animate(run, out, fps: float = 25.0, speed: float = 1.0, size=(640, 480), progress: bool = True) -> Path:
-    """Render ``run`` (a :class:`runtime.Run`, or the path of a saved one) to ``out`` (.mp4 or
+    """Render ``run`` (a `runtime.Run`, or the path of a saved one) to ``out`` (.mp4 or
     .gif) at ``fps`` frames per second, ``speed`` run seconds per video second, ``size``
     (width, height) [px]; shows a progress bar. Returns the file."""
     import imageio.v2 as imageio
