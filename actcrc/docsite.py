@@ -272,8 +272,13 @@ def run_options_page() -> str:
     for cls in (runtime.RunSpec, runtime.SimOptions):
         L += [f"## {cls.__name__}", "", "| option | default |", "|---|---|"]
         for f in dataclasses.fields(cls):
-            default = f.default if f.default is not dataclasses.MISSING else "required"
-            L.append(f"| `{f.name}` | `{default!r}` |")
+            if f.default is not dataclasses.MISSING:
+                default = f"`{f.default!r}`"
+            elif f.default_factory is not dataclasses.MISSING:
+                default = f"`{f.default_factory()!r}`"
+            else:
+                default = "required"
+            L.append(f"| `{f.name}` | {default} |")
         L += ["", f"::: runtime.{cls.__name__}", "    options:", "      show_root_heading: false",
               "      members: false", ""]
     return "\n".join(L)
