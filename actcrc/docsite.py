@@ -302,8 +302,7 @@ def c_api_page() -> str:
     from runtime.export import export
     with tempfile.TemporaryDirectory() as d:
         out = Path(export("flexible_tr", "exact", True, out=Path(d) / "export"))
-        head = (out / "controller.h").read_text() if (out / "controller.h").exists() else \
-            next(out.glob("*controller*.h")).read_text()
+        head = (out / "controller.h").read_text()
     return "\n".join(["# C API of the export", "", "`actcrc export flexible_tr` writes a C99 folder (no heap, fixed "
                       "sizes) with this header; every plant's has the same functions with its own sizes and "
                       "parameter fields. `--precision single` gives the same in float, `--sensors` adds the "

@@ -124,12 +124,11 @@ def bench_panda(work, quick):
         s = prepare("panda_elastic", alg, True)
         x = initial_state(s)
         f = _forms(par, Variant(alg, True))
-        sig = f["recursive"][2].signature
-        known = {(blk, n): v for (blk, names), v in zip(sig["theta"], _blocks(s.theta, sig["theta"]))
-                 for n, v in zip(names, v)}
-        z = np.zeros(sum(len(n) for _, n in sig["z"]))
-        if "started" in [b for b, _ in sig["z"]]:
-            z[[i for i, (b, n) in enumerate((b, n) for b, ns in sig["z"] for n in ns) if b == "started"]] = 1.0
+        th, zl = s.signature.theta, s.signature.z      # the library's layout is the programs'
+        known = {(b.name, n): v for b in th for n, v in zip(b.names, s.theta[b.slice])}
+        z = np.zeros(zl.size)
+        if "started" in zl:                            # a memory of earlier samples
+            z[zl["started"].slice] = 1.0
         for form, (ctrl, dep, cprog, dprog) in f.items():
             rows.append({"algorithm": alg, "form": form, "ctrl_ops": ctrl.n_instructions(),
                          "deployed_ops": dep.n_instructions()})
@@ -139,14 +138,6 @@ def bench_panda(work, quick):
     for r, (a, b) in zip(rows, zip(ns[0::2], ns[1::2])):
         r["ctrl_ns"], r["deployed_ns"] = a, b
     return rows
-
-
-def _blocks(theta, blocks):
-    out, at = [], 0
-    for _, names in blocks:
-        out.append(list(theta[at:at + len(names)]))
-        at += len(names)
-    return out
 
 
 def cortex_m4(work, names):
