@@ -97,6 +97,16 @@ def load_controller(plant, algorithm, adaptive, params=None, gains=None, plant_p
                                       remedies=remedies)))
 
 
+def _prediction_start(sig, theta) -> dict:
+    """The composite law's filters start at zero; least squares' gain at P(0) = diag(Gamma)."""
+    out = {b: np.zeros(sig.x[b].size) for b in ("W_f", "tau_f") if b in sig.x}
+    if "P" in sig.x:
+        Gamma = np.ravel(sig.theta.get(theta, "Gamma"))
+        n = len(Gamma)
+        out["P"] = [Gamma[i] if i == j else 0.0 for i in range(n) for j in range(i, n)]
+    return out
+
+
 def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.ndarray:
     """x0 of a run (docs/conventions.md).
 
@@ -147,6 +157,7 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
         raise ConfigError("p_hat0 is given, but the run is not adaptive")
     if "q_mr" in sig.x:
         blocks["q_mr"] = [at[c] for c in meta["motors"]]
+    blocks.update(_prediction_start(sig, s.theta))
     x0 = sig.x.pack(blocks)
     if "q_mr" in sig.x:
         y0 = Controller(s).evaluate(0.0, x0, h=h)["q_mr_alg"]

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from codegen.plant.config import (ConfigError, PlantConfig, gain_sizes, number, suggest, validate_gains,
+from codegen.plant.config import (ConfigError, PlantConfig, check_law, gain_sizes, number, suggest, validate_gains,
                                   validate_parameters, vector)
 
 from codegen.derive.names import algorithm as algorithm_of
@@ -233,6 +233,8 @@ def precheck(spec: RunSpec, cfg: PlantConfig):
     if not model.get("transmissions") and (algorithm_of(spec.algorithm).needs_elastic or spec.measurement == "model"):
         raise ConfigError(f"{cfg.name} is rigid (no elastic transmission): it has only the exact "
                           "algorithm with ideal measurements (Slotine-Li)")
+    if spec.adaptive:
+        check_law(law_of(spec, cfg), spec.algorithm, spec.measurement, cfg.elastic)
     est = list(spec.estimate) if spec.estimate else list(model.get("lumped") or model.get("unknown", []))
     bad = set(spec.projection or {}) - set(est)
     if bad:
@@ -275,9 +277,7 @@ def law_of(spec: RunSpec, cfg) -> str:
 
 def _law_values(gains: dict, lib: Library, params: dict, cfg) -> dict:
     """Theta's blocks of the law's own gains; p_prior defaults to the start estimate."""
-    out = {k: gains[k] for k in ("sigma", "nu") if k in gains}
-    if "eps_e" in gains:
-        out["eps_e"] = gains["eps_e"]
+    out = {k: gains[k] for k in ("sigma", "nu", "eps_e", "R", "lambda_f", "lambda_0", "k_0") if k in gains}
     if "sigma" in gains or "nu" in gains:
         start = {**params, **cfg.estimate_start}
         out["p_prior"] = gains.get("p_prior") or np.array(lib.function("to_p")(

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.plant.config import ConfigError
+from codegen.plant.config import ConfigError, check_bandwidth
 from codegen.errors import SimulationError
 
 from codegen.derive.names import PLANT_BLOCKS, UPDATES, mode as mode_of
@@ -192,6 +192,8 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
     T = opts.T if opts.T is not None else float(sim.get("T", 10.0))
     h = opts.h if opts.h is not None else float(sim.get("h", 1e-3))
     N = steps_of(T, h)
+    if "lambda_f" in sig.theta:
+        check_bandwidth(float(sig.theta.get(s.theta, "lambda_f")[0]), h, "gains")
     need = (N + 1) * (sig.x.size + sig.u.size + sig.y.size) * 8
     if need > _memory_limit():
         raise ConfigError(f"a run of {N + 1} samples needs {need / 2**30:.1f} GiB for its results, "

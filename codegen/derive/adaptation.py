@@ -20,6 +20,7 @@ import sympy as sp
 
 from codegen.errors import ModelError
 from codegen.derive.program import Program
+from codegen.plant.config import PREDICTION_LAWS
 
 
 class GradientAdaptation:
@@ -37,6 +38,12 @@ class GradientAdaptation:
             g = self._desired_regressor_times(ed_r)
         else:
             g = self.par.regressor_times(ed_r, qd_r, qdd_r, q_r)
+        if law in PREDICTION_LAWS:          # minus W_f^T R e_p, e_p = W_f p_hat - tau_f
+            Wf = sp.Matrix(self.Wf)
+            e_p = Wf * sp.Matrix(self.p) - sp.Matrix(self.tauw)
+            g = g - Wf.T * (sp.diag(*self.R) * e_p)
+        if law == "least_squares":
+            return self.gain_matrix() * g
         if law == "sigma":
             g = g - sp.Matrix([s * (p - p0) for s, p, p0 in zip(self.sigma, self.p, self.p_prior)])
         elif law == "e_modification":
@@ -48,6 +55,41 @@ class GradientAdaptation:
             raise ModelError(f"plant '{self.m.name}': the adaptation law needs the motor "
                              f"references {sorted(map(str, bad))}")
         return pd
+
+    def gain_matrix(self) -> sp.Matrix:
+        """Least squares' gain P, symmetric, from the states of its upper triangle."""
+        n = len(self.p)
+        P = sp.zeros(n, n)
+        for (i, j), s in zip(self.P_pairs, self.Pu):
+            P[i, j] = P[j, i] = s
+        return P
+
+    def prediction(self):
+        """(W, tau) on the link rows: W(q, qd, qdd_l) p = tau, the link rows of the model
+        H qdd + C qd + g + K q = D u at the measured state, link accelerations and applied input,
+        so tau is the spring torque K (q_m - q) less the known part (plus D u on a stiff link)."""
+        li, n = self.li, self.n
+        qdd = sp.Matrix([self.qdd[i] if i in li else 0 for i in range(n)])
+        W, Y0 = self.par.regressor(sp.Matrix(self.qd), qdd, sp.Matrix(self.q))
+        D = self.par.dyn.D.extract(li, list(range(len(self.u))))
+        u = sp.Matrix([sp.Min(sp.Max(self.u[j], -self.umax[j]), self.umax[j]) if any(D[:, j]) else 0
+                       for j in range(len(self.u))])
+        tau = D * u - (self.par.K * sp.Matrix(self.q)).extract(li, [0]) - Y0.extract(li, [0])
+        return W.extract(li, list(range(len(self.p)))), tau
+
+    def assign_prediction_rates(self, prog):
+        """The filters' rates W_f' = lambda_f (W - W_f), tau_f' = lambda_f (tau - tau_f) and least
+        squares' P' = lambda(t) P - P W_f^T R W_f P, lambda(t) = lambda_0 (1 - |P|_F / k_0) (weighted by
+        R: with R = I the published law; d/dt P^-1 = -lambda P^-1 + W_f^T R W_f)."""
+        W, tau = self.prediction()
+        Wf = sp.Matrix(self.Wf)
+        prog.assign(sum(self.Wfd, []), list(self.lam_f * (W - Wf)))
+        prog.assign(self.tauwd, list(self.lam_f * (tau - sp.Matrix(self.tauw))))
+        if self.P_pairs:
+            P = self.gain_matrix()
+            lam = self.lam0 * (1 - sp.sqrt(sum(P.applyfunc(lambda e: e ** 2))) / self.k0)
+            Pd = lam * P - P * (Wf.T * sp.diag(*self.R) * Wf) * P
+            prog.assign(self.Pud, [Pd[i, j] for i, j in self.P_pairs])
 
     def _desired_regressor_times(self, v):
         """W_d^T v, W_d the regressor on the desired path: the links at q_d, qd_d (the motors'
@@ -82,6 +124,8 @@ class GradientAdaptation:
     def assign_rates(self, prog, clipped=sp.false):
         """p_hat' into ``prog``: the adaptation law's rate, zero where :meth:`_stop` holds.
         With the default infinite box and freeze = 0 it is the plain law's, to the bit."""
+        if self.Wf:
+            self.assign_prediction_rates(prog)
         if not self.v.remedies:
             prog.assign(self.pd, self.adaptation())
             return
@@ -136,8 +180,11 @@ class NoAdaptation:
     def x_blocks(self, d) -> list:
         return []
 
-    def rate_blocks(self, d) -> list:
+    def rate_blocks(self, d, deployed=False) -> list:
         return []
+
+    def rates_by_block(self, d) -> dict:
+        return {}
 
 
 class Gradient(NoAdaptation):
@@ -157,10 +204,34 @@ class Gradient(NoAdaptation):
         return b
 
     def x_blocks(self, d):
-        return [("p_hat", [f"{s.name}_hat" for s in d.p], d.p)]
+        b = [("p_hat", [f"{s.name}_hat" for s in d.p], d.p)]
+        if d.Wf:
+            b += [("W_f", [s.name for s in sum(d.Wf, [])], sum(d.Wf, [])),
+                  ("tau_f", [s.name for s in d.tauw], d.tauw)]
+        if d.Pu:
+            b.append(("P", [s.name for s in d.Pu], d.Pu))
+        return b
 
-    def rate_blocks(self, d):
-        return [("p_hat_dot", [f"{s.name}_hat_dot" for s in d.p], d.pda)]
+    def rate_blocks(self, d, deployed=False):
+        """The own states' rates; ``deployed``: the filters' as the Euler step of their exact
+        discretization under a held input, (1 - exp(-lambda_f h)) / h (W - W_f)."""
+        b = [("p_hat_dot", [f"{s.name}_hat_dot" for s in d.p], d.pda)]
+        if d.Wf:
+            a = (1 - sp.exp(-d.lam_f * d.h)) / (d.lam_f * d.h) if deployed else 1
+            b += [("W_f_dot", [s.name for s in sum(d.Wfd, [])], [a * s for s in sum(d.Wfd, [])]),
+                  ("tau_f_dot", [s.name for s in d.tauwd], [a * s for s in d.tauwd])]
+        if d.Pu:
+            b.append(("P_dot", [s.name for s in d.Pud], d.Pud))
+        return b
+
+    def rates_by_block(self, d) -> dict:
+        """x block -> its rate along the closed loop (for the dynamics' x')."""
+        r = {"p_hat": list(d.pd)}
+        if d.Wf:
+            r.update(W_f=sum(d.Wfd, []), tau_f=list(d.tauwd))
+        if d.Pu:
+            r["P"] = list(d.Pud)
+        return r
 
 
 ADAPTATIONS = {False: NoAdaptation(), True: Gradient()}     # by the variant's ``adaptive``
@@ -172,4 +243,7 @@ LAWS = {
     "e_modification": lambda d, names: [("nu", names, d.nu), ("eps_e", ["eps_e"], [d.eps_e]),
                                         ("p_prior", names, d.p_prior)],
     "desired_compensation": lambda d, names: [],
+    "composite": lambda d, names: [("R", list(d.L), d.R), ("lambda_f", ["lambda_f"], [d.lam_f])],
+    "least_squares": lambda d, names: [("R", list(d.L), d.R), ("lambda_f", ["lambda_f"], [d.lam_f]),
+                                       ("lambda_0", ["lambda_0"], [d.lam0]), ("k_0", ["k_0"], [d.k0])],
 }

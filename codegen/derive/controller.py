@@ -25,6 +25,7 @@ import sympy as sp
 
 from codegen.derive.adaptation import ADAPTATIONS, LAWS, GradientAdaptation
 from codegen.errors import ModelError
+from codegen.plant.config import ConfigError, check_law
 from codegen.derive.law import Law
 from codegen.derive.layout import Blocks
 from codegen.energy.model import vel_name
@@ -88,6 +89,12 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
             raise ModelError(f"measurement must be 'plant' or 'model', got {variant.measurement!r}")
         if variant.law not in LAWS:
             raise ModelError(f"adaptation must be one of {list(LAWS)}, got {variant.law!r}")
+        if variant.adaptive:
+            try:
+                check_law(variant.law, variant.algorithm, variant.measurement, m.elastic,
+                          bool(self.par.stiffness_estimates))
+            except ConfigError as e:
+                raise ModelError(f"plant '{m.name}': {e}") from None
         if variant.measurement == "model" and (not algorithm_of(variant.algorithm).measured or not m.elastic):
             raise ModelError("model-based measurements belong to the exact algorithm of an elastic plant")
         if algorithm_of(variant.algorithm).needs_elastic and not m.elastic:
@@ -219,15 +226,16 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         qdd = prog.solve(_vec(f"{c}_acc" for c in self.m.coordinates), H_p,
                          self.par.dyn.D * sp.Matrix(self.u) - n_p, symmetric=self.par.dyn.SPD_SOLVE)
         rates = {"q": list(self.qd), "qd": list(qdd)}
-        if self.integrate_mr:                 # qd_mr (without k_hat') along the plant
+        if self.integrate_mr or self.Wf:      # the links' accelerations (qd_mr, the prediction)
             prog.assign([self.qdd[i] for i in self.li], [qdd[i] for i in self.li])
+        if self.integrate_mr:                 # qd_mr (without k_hat') along the plant
             Lam = sp.diag(*self.Lam)
             prog.assign(self.lr[3], sp.Matrix(self.des[3]) + Lam * (
                 sp.Matrix(self.des[2]) - sp.Matrix([self.qdd[i] for i in self.li])))
             prog.derivative(self.mr[1], self.q_mr_formula(self.law()))
         if self.v.adaptive:      # u is the applied (clipped) input: freezing sees every input
             self.assign_rates(prog, self.clipped())
-            rates["p_hat"] = list(self.pd)
+            rates.update(self.adapter.rates_by_block(self))
         rates["q_lr"] = self.lr[1]
         if self.integrate_mr:
             rates["q_mr"] = self.mr[1]

@@ -71,8 +71,9 @@ class Blocks:
         return self.source.meas_blocks(self)
 
     def own_rate_blocks(self):
-        """Rates of the controller's own states (p_hat, q_lr, q_mr): x' blocks past q, qd."""
-        b = list(self.adapter.rate_blocks(self))
+        """Rates of the controller's own states (p_hat, the law's filters, q_lr, q_mr) for the
+        deployed controller's Euler step: x' blocks past q, qd."""
+        b = list(self.adapter.rate_blocks(self, deployed=True))
         b.append(("q_lr_dot", [ref_name(c, 1) for c in self.L], self.lr[1]))
         if self.integrate_mr:
             b.append(("q_mr_dot", [ref_name(c, 1) for c in self.M], self.mr[1]))

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import sympy as sp
 
+from codegen.plant.config import PREDICTION_LAWS
+
 
 def _S(name):
     return sp.Symbol(name, real=True)
@@ -48,6 +50,7 @@ class Symbols:
         self.nu = _vec(f"nu_{s.name}" for s in self.p)
         self.eps_e = _S("eps_e")
         self.p_prior = _vec(f"{s.name}_prior" for s in self.p)
+        self._prediction_symbols()
         self.u = _vec(m.inputs)
         self.ud = _vec(f"{u}_dot" for u in m.inputs)
         self.ua = _vec(f"{u}_applied" for u in m.inputs)        # after actuator saturation
@@ -83,6 +86,23 @@ class Symbols:
         self.var_at = _vec(f"{s.name}__at" for s in self.varying)
         self.var_over = _vec(f"{s.name}__over" for s in self.varying)
 
+    def _prediction_symbols(self):
+        """Composite adaptation's filtered regressor W_f (link rows x estimates) and torque tau_f,
+        least squares' gain P (its upper triangle), their rates and gains; empty for other laws."""
+        law = self.v.law if self.v.adaptive else "gradient"
+        links, names = self.L, [s.name for s in self.p]
+        on = law in PREDICTION_LAWS
+        self.Wf = [_vec(f"W_f_{c}_{n}" for n in names) for c in links] if on else []
+        self.Wfd = [_vec(f"W_f_{c}_{n}_dot" for n in names) for c in links] if on else []
+        self.tauw = _vec(f"tau_f_{c}" for c in links) if on else []
+        self.tauwd = _vec(f"tau_f_{c}_dot" for c in links) if on else []
+        self.R = _vec(f"R_{c}" for c in links)
+        self.lam_f, self.lam0, self.k0 = _S("lambda_f"), _S("lambda_0"), _S("k_0")
+        self.P_pairs = [(i, j) for i in range(len(names)) for j in range(i, len(names))] \
+            if law == "least_squares" else []
+        self.Pu = [_S(f"P_{names[i]}_{names[j]}") for i, j in self.P_pairs]
+        self.Pud = [_S(f"P_{names[i]}_{names[j]}_dot") for i, j in self.P_pairs]
+
     def _rates(self):
         """Symbol -> its time derivative along the closed loop (for total derivatives)."""
         r = {self.t: sp.Integer(1)}
@@ -95,6 +115,10 @@ class Symbols:
         if self.v.adaptive and not self.integrate_mr:
             r.update(zip(self.p, self.pd))
             r.update(zip(self.pd, self.pdd))
+        for row, rrow in zip(self.Wf, self.Wfd):
+            r.update(zip(row, rrow))
+        r.update(zip(self.tauw, self.tauwd))
+        r.update(zip(self.Pu, self.Pud))
         r.update(zip(self.u, self.ud))
         r.update(zip(self.ua, self.uad))
         return r

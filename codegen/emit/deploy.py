@@ -37,7 +37,11 @@ _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed cont
         "p_max": "upper bound of {n}_hat (projection; HUGE_VAL: none)",
         "freeze": "nonzero: hold the estimates while an input is clipped",
         "lowpass": "time constant of the low-pass on the differences [s] (0: none)",
-        "update": "update of the own states: 0 Euler, 1 Adams-Bashforth 2"}
+        "update": "update of the own states: 0 Euler, 1 Adams-Bashforth 2",
+        "R": "weight of link {n}'s prediction error (composite and least squares)",
+        "lambda_f": "bandwidth of the prediction filter [rad/s] (at most pi / h)",
+        "lambda_0": "forgetting rate of least squares [1/s] (>= 0)",
+        "k_0": "bound of |P|_F in least squares (above |diag(Gamma)|_F)"}
 
 
 # the libm functions CasADi's generated code may call, and their float parameters
@@ -181,7 +185,17 @@ class DeployedVariant:
                       integrate_mr=d.integrate_mr, motors=d.M, q_mr_alg_offset=y_off.get("q_mr_alg", 0),
                       sz_arg=max(dctrl.sz_arg(), 6), sz_res=max(dctrl.sz_res(), 4),
                       sz_iw=max(dctrl.sz_iw(), 1), sz_w=max(dctrl.sz_w(), 1),
-                      nominal_theta=self.nominal_theta(), **(_sizes("s_", sense) if sense is not None else {}))
+                      nominal_theta=self.nominal_theta(), **self._law_checks(real),
+                      **(_sizes("s_", sense) if sense is not None else {}))
+
+    def _law_checks(self, real) -> dict:
+        """The prediction laws' start (own_start: filters 0, P = diag(Gamma)) and checks
+        (bandwidth: lambda_f h <= pi; gamma_squares: |diag(Gamma)|_F^2 below k_0^2)."""
+        d, zero = self.d, "0.0f" if real == "float" else "0.0"
+        start = {s.name: zero for s in sum(d.Wf, []) + d.tauw}
+        start.update({s.name: (f"p->Gamma_{d.p[i].name}" if i == j else zero) for (i, j), s in zip(d.P_pairs, d.Pu)})
+        squares = " + ".join(f"p->Gamma_{s.name} * p->Gamma_{s.name}" for s in d.p) if d.Pu else ""
+        return dict(own_start=start, bandwidth=bool(d.Wf), gamma_squares=squares)
 
     def plant_sources(self, plant_dyn, sense=None):
         c = self.common()

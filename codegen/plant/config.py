@@ -8,6 +8,7 @@ The loader validates a file once and gives a :class:`PlantConfig`, read by attri
 from __future__ import annotations
 
 import copy
+import math
 import os
 import pickle
 import re
@@ -44,9 +45,14 @@ def generated_dir(out_dir=None) -> Path:
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits",
         "engine", "adaptation", "sensors"}
 # the adaptive laws (codegen.derive.adaptation) and the gains of each besides Lambda, kappa, Gamma:
-# sigma, nu >= 0 per estimate, eps_e > 0, p_prior (per estimate, any sign; default the start estimate)
+# sigma, nu >= 0 per estimate, eps_e > 0, p_prior (per estimate, any sign; default the start estimate);
+# R > 0 per link (the prediction error's weight), lambda_f > 0 [rad/s] (the filter's bandwidth, at
+# most pi / h), lambda_0 >= 0 [1/s] (the forgetting rate), k_0 > |Gamma| (the bound of |P|_F)
 LAW_GAINS = {"gradient": (), "sigma": ("sigma", "p_prior"), "e_modification": ("nu", "eps_e", "p_prior"),
-             "desired_compensation": ()}
+             "desired_compensation": (), "composite": ("R", "lambda_f"),
+             "least_squares": ("R", "lambda_f", "lambda_0", "k_0")}
+# the laws whose prediction error needs the link accelerations (composite adaptation's filter)
+PREDICTION_LAWS = ("composite", "least_squares")
 ENGINES = ("model", "mujoco")            # the plant a run closes its loop on (runtime.engine)
 ENGINE_KEYS = ("damping", "friction", "motor_damping", "motor_friction", "spring_damping", "armature",
                "limits", "contact", "floor", "integrator", "substeps", "plant", "mjcf")
@@ -495,7 +501,8 @@ def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:
     if n_estimates is None:
         n_estimates = len(model.get("lumped") or model.get("unknown", []))
     return {"Lambda": len(_links(model)), "kappa": len(model.get("coordinates", [])), "Gamma": n_estimates,
-            "sigma": n_estimates, "nu": n_estimates, "p_prior": n_estimates, "eps_e": 1}
+            "sigma": n_estimates, "nu": n_estimates, "p_prior": n_estimates, "eps_e": 1,
+            "R": len(_links(model)), "lambda_f": 1, "lambda_0": 1, "k_0": 1}
 
 
 def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False, law="gradient") -> dict:
@@ -517,12 +524,48 @@ def validate_gains(g, sizes: dict, where: str, adaptive: bool, partial=False, la
             if partial or k == "p_prior":
                 continue
             raise ConfigError(f"{where}: missing '{k}' ({sizes[k]} values)")
-        if k in ("sigma", "nu"):
+        if k in ("sigma", "nu", "lambda_0"):
             out[k] = [number(v, f"{where} {k}[{i}]", nonnegative=True)
                       for i, v in enumerate(vector(g[k], sizes[k], f"{where} {k}"))]
         else:
             out[k] = vector(g[k], sizes[k], f"{where} {k}", positive=k != "p_prior")
+    if "k_0" in out and "Gamma" in out:
+        check_forgetting_bound(out["k_0"][0], out["Gamma"], where)
     return out
+
+
+def check_forgetting_bound(k_0: float, Gamma, where: str) -> None:
+    """Bounded-gain forgetting starts at P(0) = diag(Gamma): its bound k_0 must exceed |P(0)|_F."""
+    norm = math.sqrt(sum(float(g) ** 2 for g in Gamma))
+    if not k_0 > norm:
+        raise ConfigError(f"{where}: k_0 = {k_0:g} is not above the initial gain's norm |diag(Gamma)|_F = "
+                          f"{norm:g} (least squares starts at P(0) = diag(Gamma) and keeps |P|_F below k_0)")
+
+
+def check_law(law: str, algorithm: str, measurement: str, elastic: bool, stiffness_estimated=False) -> None:
+    """Refuse, in one line, an adaptive law the variant cannot use (ConfigError)."""
+    if law not in PREDICTION_LAWS:
+        return
+    why = None
+    if not elastic:
+        why = "its prediction error is on the spring torque K (q_m - q), and the plant is rigid"
+    elif algorithm != "exact":
+        why = (f"its prediction error needs the link accelerations, which the {algorithm} algorithm "
+               "does not measure (use the exact algorithm)")
+    elif measurement != "plant":
+        why = ("with the model's own link accelerations its prediction error W p_hat - tau is "
+               "zero by construction (use measurement='plant')")
+    elif stiffness_estimated:
+        why = "a stiffness estimate enters the spring torque it predicts"
+    if why:
+        raise ConfigError(f"adaptation {law!r}: {why}")
+
+
+def check_bandwidth(lambda_f: float, h: float, where: str) -> None:
+    """The prediction filter's bandwidth lambda_f [rad/s] below half the sample rate (pi / h)."""
+    if not lambda_f <= math.pi / h:
+        raise ConfigError(f"{where}: lambda_f = {lambda_f:g} rad/s is beyond half the sample rate "
+                          f"(pi / h = {math.pi / h:g} rad/s at h = {h:g} s)")
 
 
 def validate_parameters(values, names, where, partial=False, signed=()):

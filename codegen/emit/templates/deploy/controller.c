@@ -68,12 +68,16 @@ static int all_finite(const {{ real }}* v, int n) {
 int {{ P }}_check_params(const {{ P }}_params* p) {
 {% for b, f in param_rows %}
 {% set v = "p->" ~ f %}
-  if ({% if b in ("Lambda", "kappa", "Gamma") %}!finite_bits({{ v }}) || !({{ v }} > {{ zero }}){% elif b == "umax" %}nan_bits({{ v }}) || !({{ v }} > {{ zero }}){% elif b == "p_min" %}nan_bits({{ v }}) || inf_bits({{ v }}, 0){% elif b == "p_max" %}nan_bits({{ v }}) || inf_bits({{ v }}, 1){% elif b == "lowpass" %}!finite_bits({{ v }}) || {{ v }} < {{ zero }}{% else %}!finite_bits({{ v }}){% endif %}) return {{ M }}_BAD_PARAMETER;
+  if ({% if b in ("Lambda", "kappa", "Gamma", "R", "lambda_f", "k_0") %}!finite_bits({{ v }}) || !({{ v }} > {{ zero }}){% elif b == "umax" %}nan_bits({{ v }}) || !({{ v }} > {{ zero }}){% elif b == "p_min" %}nan_bits({{ v }}) || inf_bits({{ v }}, 0){% elif b == "p_max" %}nan_bits({{ v }}) || inf_bits({{ v }}, 1){% elif b in ("lowpass", "sigma", "nu", "lambda_0") %}!finite_bits({{ v }}) || {{ v }} < {{ zero }}{% else %}!finite_bits({{ v }}){% endif %}) return {{ M }}_BAD_PARAMETER;
 {% endfor %}
 {% for e in boxes %}
   if (!(p->p_min_{{ e }} < p->p_max_{{ e }})) return {{ M }}_BAD_PARAMETER;
 {% endfor %}
   if (!(p->update == {{ zero }} || p->update == {{ one }})) return {{ M }}_BAD_PARAMETER;
+{% if gamma_squares %}
+  /* least squares starts at P(0) = diag(Gamma): k_0 bounds |P|_F from above */
+  if (!(p->k_0_k_0 * p->k_0_k_0 > {{ gamma_squares }})) return {{ M }}_BAD_PARAMETER;
+{% endif %}
   (void)nan_bits;
   (void)inf_bits;
   return {{ M }}_OK;
@@ -104,6 +108,9 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
+{% if bandwidth %}
+  if (!(p->lambda_f_lambda_f * h <= {{ f }}(3.14159265358979323846))) return {{ M }}_BAD_PARAMETER;   /* lambda_f beyond half the sample rate */
+{% endif %}
   theta_of(p{{ ", ref" if table }}, th);
   x_of(s, q, qd, x);
 {% for n in memory %}
@@ -165,6 +172,9 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
   if (!finite_bits(h) || !(h > {{ zero }})) return {{ M }}_BAD_SAMPLE_PERIOD;
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
+{% if bandwidth %}
+  if (!(p->lambda_f_lambda_f * h <= {{ f }}(3.14159265358979323846))) return {{ M }}_BAD_PARAMETER;   /* lambda_f beyond half the sample rate */
+{% endif %}
 {% for e in p_hat0 %}
   if (!finite_bits(p->p_hat0_{{ e }}){% if boxes %} || p->p_hat0_{{ e }} < p->p_min_{{ e }} || p->p_hat0_{{ e }} > p->p_max_{{ e }}{% endif %}) return {{ M }}_BAD_PARAMETER;
 {% else %}
@@ -179,6 +189,8 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
   n.{{ n }} = q[{{ coords.index(n[:-2]) }}];
 {% elif b == "q_mr" %}
   n.{{ n }} = q[{{ coords.index(n[:-2]) }}];   /* placeholder, see below */
+{% else %}
+  n.{{ n }} = {{ own_start[n] }};
 {% endif %}
 {% endfor %}
 {% for n in memory %}

@@ -1,0 +1,171 @@
+"""Composite adaptation and least squares with bounded-gain forgetting (issue 27): their right-hand
+sides are the published equations at any state (against numpy here), the prediction's regressor
+and torque satisfy W(q, qd, qdd_l) p = tau at the true parameters, the deployed filters are the
+exact discretization under a held input, P stays symmetric, positive definite and bounded by k_0,
+and with a persistently exciting path both converge faster than the gradient law with the same
+Gamma. Bad requests get one line each."""
+import numpy as np
+import pytest
+
+import runtime
+from codegen.plant.config import ConfigError
+from runtime import Controller, initial_state, prepare
+
+pytestmark = pytest.mark.slow      # every test builds a law's library (make test-fast skips them)
+
+URDF = "tests/data/rr_elastic_urdf.toml"
+PLANTS = ["flexible_tr", URDF]
+
+
+def _at(s, x_other, s_other):
+    """The state ``x_other`` of ``s_other``'s layout moved into ``s``'s (blocks by name)."""
+    x = initial_state(s)
+    for b in s.signature.x:
+        if b.name in s_other.signature.x:
+            x[b.slice] = x_other[s_other.signature.x[b.name].slice]
+    return x
+
+
+def _random_states(s, rng, n=4):
+    """States near the start, the links and motors moved, the filters and P random (P
+    symmetric positive definite around diag(Gamma))."""
+    sig = s.signature
+    out = []
+    for _ in range(n):
+        x = initial_state(s)
+        nq = sig.x["q"].size
+        x[sig.x["q"].slice] += rng.normal(0, 0.2, nq)
+        x[sig.x["qd"].slice] += rng.normal(0, 0.5, nq)
+        x[sig.x["p_hat"].slice] *= 1 + rng.normal(0, 0.2, sig.x["p_hat"].size)
+        for b in ("W_f", "tau_f"):
+            x[sig.x[b].slice] = rng.normal(0, 1.0, sig.x[b].size)
+        if "P" in sig.x:
+            G = np.asarray(s.gains["Gamma"], float)
+            A = rng.normal(0, 0.3, (G.size, G.size)) * np.sqrt(np.outer(G, G))
+            P = np.diag(G) + A @ A.T / G.size
+            x[sig.x["P"].slice] = P[np.triu_indices(G.size)]
+        out.append(x)
+    return out
+
+
+def _P(x, sig, n):
+    P = np.zeros((n, n))
+    P[np.triu_indices(n)] = x[sig.x["P"].slice]
+    return P + np.triu(P, 1).T
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+@pytest.mark.parametrize("law", ["composite", "least_squares"])
+def test_the_rates_are_the_published_equations_at_any_state(plant, law):
+    """p_hat' = Gamma (W_r^T ed_r - W_f^T R e_p) (composite), P (W_r^T ed_r - W_f^T R e_p)
+    (least squares), e_p = W_f p_hat - tau_f; P' = lambda(t) P - P W_f^T R W_f P with lambda(t) =
+    lambda_0 (1 - |P|_F / k_0); W_f' = lambda_f (W - W_f), tau_f' = lambda_f (tau - tau_f). W_r^T
+    ed_r is the gradient law's rate over its Gamma (the gradient law is checked elsewhere)."""
+    s, g = prepare(plant, "exact", True, adaptation=law), prepare(plant, "exact", True)
+    sig, gains = s.signature, s.gains
+    Gam, R = np.asarray(g.gains["Gamma"], float), np.asarray(gains["R"], float)
+    lam_f = gains["lambda_f"][0]
+    n_p, n_l = Gam.size, len(s.lib.meta["links"])
+    rng = np.random.default_rng(7)
+    for k, x in enumerate(_random_states(s, rng)):
+        t = 0.37 * k
+        y = Controller(s).evaluate(t, x)
+        grad = Controller(g).evaluate(t, _at(g, x, s))["p_hat_dot"] / Gam      # W_r^T ed_r
+        p = x[sig.x["p_hat"].slice]
+        Wf = x[sig.x["W_f"].slice].reshape(n_l, n_p)
+        tf = x[sig.x["tau_f"].slice]
+        e_p = Wf @ p - tf
+        drive = grad - Wf.T @ (R * e_p)
+        if law == "composite":
+            want = Gam * drive
+        else:
+            P = _P(x, sig, n_p)
+            want = P @ drive
+            lam = gains["lambda_0"][0] * (1 - np.linalg.norm(P) / gains["k_0"][0])
+            Pd = lam * P - P @ Wf.T @ np.diag(R) @ Wf @ P
+            np.testing.assert_allclose(y["P_dot"], Pd[np.triu_indices(n_p)], rtol=1e-12,
+                                       atol=1e-12 * np.abs(Pd).max())
+        np.testing.assert_allclose(y["p_hat_dot"], want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+        # the filters' inputs: from the rates, W = W_f + W_f' / lambda_f, tau likewise
+        W = Wf + y["W_f_dot"].reshape(n_l, n_p) / lam_f
+        tau = tf + y["tau_f_dot"] / lam_f
+        x0 = x.copy()
+        x0[sig.x["W_f"].slice], x0[sig.x["tau_f"].slice] = 0.0, 0.0
+        y0 = Controller(s).evaluate(t, x0)
+        np.testing.assert_allclose(y0["W_f_dot"] / lam_f, W.ravel(), rtol=1e-12, atol=1e-12 * np.abs(W).max())
+        # the prediction is exact at the true parameters: W(q, qd, qdd_l) p = tau
+        np.testing.assert_allclose(W @ s.p_true, tau, rtol=1e-11, atol=1e-11 * np.abs(tau).max())
+
+
+@pytest.mark.parametrize("law", ["composite", "least_squares"])
+def test_the_deployed_filters_are_the_exact_discretization_under_a_held_input(law):
+    """In the deployed mode W_f[k+1] = exp(-lambda_f h) W_f[k] + (1 - exp(-lambda_f h)) W[k],
+    W[k] the sample's regressor (from y's continuous rate, W_f + W_f' / lambda_f)."""
+    h = 1e-3
+    r = runtime.simulate("flexible_tr", "exact", True, T=0.5, h=h, mode="deployed", adaptation=law)
+    sig = r.signature
+    lam = r.gains["lambda_f"][0]
+    Wf, tf = sig.x.get(r.x, "W_f"), sig.x.get(r.x, "tau_f")
+    W = Wf + sig.y.get(r.y, "W_f_dot") / lam
+    tau = tf + sig.y.get(r.y, "tau_f_dot") / lam
+    a = np.exp(-lam * h)
+    for F, U in ((Wf, W), (tf, tau)):
+        want = a * F[:-1] + (1 - a) * U[:-1]
+        np.testing.assert_allclose(F[1:], want, rtol=1e-12, atol=1e-12 * np.abs(U).max())
+    assert np.abs(W).max() > 0.1 and np.abs(tau).max() > 1.0        # the filters are driven
+
+
+def _settle(r, tol=0.01):
+    """First time from which every estimate stays within ``tol`` of its true value (inf: never)."""
+    rel = np.abs(r.p_hat - r.p_true) / np.abs(r.p_true)
+    bad = np.flatnonzero(rel.max(axis=1) > tol)
+    if not len(bad):
+        return 0.0
+    return np.inf if bad[-1] == len(r.t) - 1 else float(r.t[bad[-1] + 1])
+
+
+def test_with_a_persistently_exciting_path_prediction_laws_converge_faster():
+    """Case 3.5's path (the flexible TR-robot's circle) is persistently exciting: with the same
+    Gamma (and P(0) = diag(Gamma)) composite adaptation and least squares reach 1 % of every
+    true value sooner than the gradient law, which does not within the run."""
+    T = 30.0
+    t = {law: _settle(runtime.simulate("flexible_tr", "exact", True, T=T, adaptation=law))
+         for law in ("gradient", "composite", "least_squares")}
+    print(t)
+    assert t["composite"] < T and t["least_squares"] < T
+    assert t["least_squares"] < t["composite"] < t["gradient"]
+
+
+def test_P_stays_symmetric_positive_definite_and_below_k_0():
+    """Forgetting faster than the path excites (lambda_0 = 5 1/s, R small) drives |P|_F up to its
+    bound k_0 and not beyond; P stays positive definite (its upper triangle is the state, so it is
+    symmetric by construction)."""
+    k_0 = 2e4
+    r = runtime.simulate("flexible_tr", "exact", True, T=10.0, adaptation="least_squares",
+                         gains={"R": [1e-7, 1e-7], "lambda_0": 5.0, "k_0": k_0})
+    sig, n = r.signature, len(r.p_true)
+    Ps = [_P(x, sig, n) for x in r.x[::50]]
+    norms = np.array([np.linalg.norm(P) for P in Ps])
+    assert norms.max() <= k_0 * (1 + 1e-9), norms.max()
+    assert norms[-1] > 0.99 * k_0                       # the bound is reached: it is what holds P
+    assert min(np.linalg.eigvalsh(P).min() for P in Ps) > 0
+
+
+def test_bad_requests_get_one_line_each():
+    for kw, match in [
+            (dict(algorithm="approximated"), "link accelerations, which the approximated algorithm"),
+            (dict(measurement="model"), "zero by construction"),
+            (dict(gains={"lambda_0": -1.0}), r"lambda_0\[0\]: must not be negative"),
+            (dict(gains={"lambda_0": float("nan")}), "lambda_0"),
+            (dict(gains={"k_0": 100.0}), r"k_0 = 100 is not above the initial gain's norm"),
+            (dict(gains={"lambda_f": 0.0}), "lambda_f"),
+            (dict(gains={"R": [1.0, -1.0]}), "R"),
+    ]:
+        alg = kw.pop("algorithm", "exact")
+        with pytest.raises(ConfigError, match=match):
+            prepare("flexible_tr", alg, True, adaptation="least_squares", **kw)
+    with pytest.raises(ConfigError, match="beyond half the sample rate"):
+        runtime.simulate("flexible_tr", "exact", True, T=0.1, h=1e-2, adaptation="composite",
+                         gains={"lambda_f": 400.0})
+    with pytest.raises(ConfigError, match="the plant is rigid"):
+        prepare("rigid_tr", "exact", True, adaptation="composite")
