@@ -1,5 +1,6 @@
-"""Adaptive laws beyond the gradient law (issue 27, in part: sigma-modification,
-e-modification, desired compensation): each is declared once, selected by name from a run, a
+"""Adaptive laws beyond the gradient law (issue 27: sigma-modification, e-modification, desired
+compensation, composite adaptation and least squares, the last two also in
+tests/test_prediction_laws.py): each is declared once, selected by name from a run, a
 plant file, the CLI or a sweep; its modification is the formula at any state; with its
 modification off it is the gradient law; the exact algorithm's derivatives of q_mr stay the
 time derivatives along the loop (p_hat' and p_hat'' of every law are smooth and right); every
@@ -9,7 +10,7 @@ import pytest
 
 import runtime
 from codegen.derive.adaptation import LAWS
-from codegen.plant.config import LAW_GAINS, ConfigError
+from codegen.plant.config import LAW_GAINS, ConfigError, check_law
 from runtime import Controller, initial_state, prepare
 
 MODIFIED = [law for law in LAWS if law != "gradient"]
@@ -115,6 +116,12 @@ def test_every_shipped_energy_plants_gains_for_each_law_track(plant, law):
     cfg = cfgmod.load(plant)
     T = float(cfg.simulation.get("T", 10.0))
     for alg in algorithms_for(cfg.elastic):
+        try:
+            check_law(law, alg, "plant", cfg.elastic)
+        except ConfigError:               # a law the algorithm cannot use: refused before a build
+            with pytest.raises(ConfigError, match=f"adaptation '{law}'"):
+                prepare(plant, alg, True, adaptation=law)
+            continue
         base = runtime.metrics.final_error(runtime.simulate(plant, alg, True, T=T))
         r = runtime.simulate(plant, alg, True, T=T, adaptation=law)
         assert runtime.metrics.final_error(r) <= max(10 * base, 1e-4), (plant, alg, base)

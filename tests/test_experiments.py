@@ -29,7 +29,7 @@ def test_catalog_is_valid_and_complete():
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
                 "extra-sensors", "extra-panda", "extra-grasp", "extra-references", "extra-mujoco",
-                "extra-observer"]:
+                "extra-observer", "extra-adaptation"]:
         assert eid in ids
 
 
@@ -284,3 +284,28 @@ def test_extra_observer_each_sensor_set_tracks_or_is_refused(tmp_path_factory):
                 assert r["final_error"] < 2 * full["final_error"], (plant, alg, name)
                 assert r["obs_final"] < 3e-4, (plant, alg, name)
             assert v[f"{plant}|{alg}|link_motor_tomei"]["status"] == "ok"
+
+
+def test_extra_adaptation_compares_every_law_on_the_energy_cases(tmp_path):
+    """Issue 27's study on case 3.5 and 2.2's set point (the Panda's case runs in make figures;
+    here it would build five more Panda libraries): on 3.5 least squares settles first, then
+    composite adaptation, and the gradient law not within the run; the prediction laws are
+    refused for the approximated algorithm with one line; desired compensation's regressor at a
+    set point is zero, so noise moves nothing."""
+    import dataclasses
+    exp = get("extra-adaptation")
+    exp = dataclasses.replace(exp, options={**exp.options, "cases": exp.options["cases"][:2]})
+    o = run_experiment(exp, tmp_path)
+    assert o.figure.stat().st_size > 10_000
+    v = o.values
+    t = {law: v[f"3.5 flexible TR-robot|{law}|exact|ideal"]["settle_norm"]
+         for law in ("gradient", "composite", "least_squares")}
+    assert t["least_squares"] < t["composite"] < 30.0 and math.isinf(t["gradient"]), t
+    for case in ("3.5 flexible TR-robot", "2.2 set point (two masses)"):
+        for law in ("composite", "least_squares"):
+            r = v[f"{case}|{law}|approximated|ideal"]
+            assert r["status"] == "refused" and "approximated algorithm" in r["why"]
+        for law in ("gradient", "sigma", "e_modification", "desired_compensation"):
+            for alg in ("exact", "approximated"):
+                assert v[f"{case}|{law}|{alg}|noisy"]["status"] == "ok", (case, law, alg)
+    assert v["2.2 set point (two masses)|desired_compensation|exact|noisy"]["noise_shift"] == 0.0

@@ -1,9 +1,8 @@
 """Composite adaptation and least squares with bounded-gain forgetting (issue 27): their right-hand
 sides are the published equations at any state (against numpy here), the prediction's regressor
 and torque satisfy W(q, qd, qdd_l) p = tau at the true parameters, the deployed filters are the
-exact discretization under a held input, P stays symmetric, positive definite and bounded by k_0,
-and with a persistently exciting path both converge faster than the gradient law with the same
-Gamma. Bad requests get one line each."""
+exact discretization under a held input. Bad requests get one line each. (What the laws are known
+for: tests/test_law_properties.py.)"""
 import numpy as np
 import pytest
 
@@ -113,42 +112,6 @@ def test_the_deployed_filters_are_the_exact_discretization_under_a_held_input(la
         want = a * F[:-1] + (1 - a) * U[:-1]
         np.testing.assert_allclose(F[1:], want, rtol=1e-12, atol=1e-12 * np.abs(U).max())
     assert np.abs(W).max() > 0.1 and np.abs(tau).max() > 1.0        # the filters are driven
-
-
-def _settle(r, tol=0.01):
-    """First time from which every estimate stays within ``tol`` of its true value (inf: never)."""
-    rel = np.abs(r.p_hat - r.p_true) / np.abs(r.p_true)
-    bad = np.flatnonzero(rel.max(axis=1) > tol)
-    if not len(bad):
-        return 0.0
-    return np.inf if bad[-1] == len(r.t) - 1 else float(r.t[bad[-1] + 1])
-
-
-def test_with_a_persistently_exciting_path_prediction_laws_converge_faster():
-    """Case 3.5's path (the flexible TR-robot's circle) is persistently exciting: with the same
-    Gamma (and P(0) = diag(Gamma)) composite adaptation and least squares reach 1 % of every
-    true value sooner than the gradient law, which does not within the run."""
-    T = 30.0
-    t = {law: _settle(runtime.simulate("flexible_tr", "exact", True, T=T, adaptation=law))
-         for law in ("gradient", "composite", "least_squares")}
-    print(t)
-    assert t["composite"] < T and t["least_squares"] < T
-    assert t["least_squares"] < t["composite"] < t["gradient"]
-
-
-def test_P_stays_symmetric_positive_definite_and_below_k_0():
-    """Forgetting faster than the path excites (lambda_0 = 5 1/s, R small) drives |P|_F up to its
-    bound k_0 and not beyond; P stays positive definite (its upper triangle is the state, so it is
-    symmetric by construction)."""
-    k_0 = 2e4
-    r = runtime.simulate("flexible_tr", "exact", True, T=10.0, adaptation="least_squares",
-                         gains={"R": [1e-7, 1e-7], "lambda_0": 5.0, "k_0": k_0})
-    sig, n = r.signature, len(r.p_true)
-    Ps = [_P(x, sig, n) for x in r.x[::50]]
-    norms = np.array([np.linalg.norm(P) for P in Ps])
-    assert norms.max() <= k_0 * (1 + 1e-9), norms.max()
-    assert norms[-1] > 0.99 * k_0                       # the bound is reached: it is what holds P
-    assert min(np.linalg.eigvalsh(P).min() for P in Ps) > 0
 
 
 def test_bad_requests_get_one_line_each():
