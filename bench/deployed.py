@@ -18,37 +18,11 @@ from .common import Driver, _dbl, _interleaved, _time
 
 def bench_deployed(work, quick):
     """ns per exported step against the law alone; the example's closed loop against the C loops."""
-    from codegen.emit.csource import render
-    from runtime.export import export
     T, h = (2.0, 1e-3) if quick else (60.0, 1e-3)
     N = int(round(T / h))
     rows = []
     for alg in ("exact", "approximated"):
-        s = prepare("flexible_tr", alg, True)
-        d = export("flexible_tr", alg, True, out=work / f"export_{alg}")
-        dep = s.lib.meta["variants"][s.name]["deployed"]
-        P, M = dep["prefix"], dep["prefix"].upper()
-        import casadi as ca
-        dl = ca.external(f"{P}_dctrl", str(s.lib.path))
-        exact = s.variant.capabilities["takes_measurements"]
-        nth = sum(b["size"] for b in dep["signature"]["theta"])
-        src = render("bench_deployed.c", P=P, M=M, exact=exact, nl=len(s.lib.meta["links"]),
-                     sz_arg=max(dl.sz_arg(), 6), sz_res=max(dl.sz_res(), 4), sz_iw=max(dl.sz_iw(), 1),
-                     sz_w=max(dl.sz_w(), 1), nx=dl.size1_in(1), nz1=max(dl.size1_in(2), 1),
-                     nmeas1=max(dl.size1_in(3), 1), nth=nth, ny1=max(dl.size1_out(1), 1),
-                     nxc1=max(dl.size1_out(3), 1))
-        (d / "bench_deployed.c").write_text(src)
-        srcs = [str(f) for f in d.glob("*.c") if f.name not in ("example.c", "controller.c")]
-        proc = subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-o", "bench.so", *srcs, "-lm"],
-                              cwd=d, capture_output=True, text=True)
-        if proc.returncode:
-            raise RuntimeError(f"compiling the deployed bench driver failed:\n{proc.stderr[-3000:]}")
-        cd = ctypes.CDLL(str(d / "bench.so"))
-        for fn in ("bench_step", "bench_law"):
-            getattr(cd, fn).restype = ctypes.c_double
-            getattr(cd, fn).argtypes = [ctypes.c_longlong]
-        cd.bench_closed_loop.restype = ctypes.c_double
-        cd.bench_closed_loop.argtypes = [ctypes.c_longlong, ctypes.c_double, _dbl]
+        s, d, cd = compiled_export("flexible_tr", alg, work / f"export_{alg}")
         lib, _ = get_library("flexible_tr")
         drv = Driver(lib, s.name, ["-O2"], work)
         reps = 2000 if quick else 100_000
@@ -64,6 +38,38 @@ def bench_deployed(work, quick):
                      "step_over_law": med["step"] / med["law"],
                      "meets": med["step"] <= 1.2 * med["law"]})
     return rows
+
+
+def compiled_export(plant: str, alg: str, folder: Path, law: str = "gradient"):
+    """(prepared run, export folder, ctypes library) of the adaptive controller's export with the
+    bench driver (templates/bench_deployed.c: ``bench_step``, ``bench_law``, ``bench_closed_loop``)
+    compiled in, -O2."""
+    import casadi as ca
+    from codegen.emit.csource import render
+    from runtime.export import export
+    s = prepare(plant, alg, True, adaptation=law)
+    d = export(plant, alg, True, out=folder, adaptation=law)
+    dep = s.lib.meta["variants"][s.name]["deployed"]
+    P, M = dep["prefix"], dep["prefix"].upper()
+    dl = ca.external(f"{P}_dctrl", str(s.lib.path))
+    nth = sum(b["size"] for b in dep["signature"]["theta"])
+    src = render("bench_deployed.c", P=P, M=M, exact=s.variant.capabilities["takes_measurements"],
+                 nl=len(s.lib.meta["links"]), sz_arg=max(dl.sz_arg(), 6), sz_res=max(dl.sz_res(), 4),
+                 sz_iw=max(dl.sz_iw(), 1), sz_w=max(dl.sz_w(), 1), nx=dl.size1_in(1), nz1=max(dl.size1_in(2), 1),
+                 nmeas1=max(dl.size1_in(3), 1), nth=nth, ny1=max(dl.size1_out(1), 1), nxc1=max(dl.size1_out(3), 1))
+    (d / "bench_deployed.c").write_text(src)
+    srcs = [str(f) for f in d.glob("*.c") if f.name not in ("example.c", "controller.c")]
+    proc = subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-o", "bench.so", *srcs, "-lm"],
+                          cwd=d, capture_output=True, text=True)
+    if proc.returncode:
+        raise RuntimeError(f"compiling the deployed bench driver failed:\n{proc.stderr[-3000:]}")
+    cd = ctypes.CDLL(str(d / "bench.so"))
+    for fn in ("bench_step", "bench_law"):
+        getattr(cd, fn).restype = ctypes.c_double
+        getattr(cd, fn).argtypes = [ctypes.c_longlong]
+    cd.bench_closed_loop.restype = ctypes.c_double
+    cd.bench_closed_loop.argtypes = [ctypes.c_longlong, ctypes.c_double, _dbl]
+    return s, d, cd
 
 
 def example_errors(d: Path, s, T: float):

@@ -283,6 +283,9 @@ def markdown(res) -> str:
     if res.get("observer"):
         from .observer import report as observer_report
         L += [""] + observer_report(res["observer"])
+    if res.get("laws"):
+        from .laws import report as laws_report
+        L += [""] + laws_report(res["laws"])
     if res.get("recursive"):
         from .recursive import report as recursive_report
         L += [""] + recursive_report(res["recursive"])
