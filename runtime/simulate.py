@@ -84,7 +84,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     engine : {"model", "mujoco"}, optional
         The plant the loop closes on; ``engine_options``: what MuJoCo adds.
     adaptation : str, optional
-        The adaptive law (``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``).
+        The adaptive law (``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``,
+        ``composite``, ``least_squares``; the last two for the exact algorithm of an elastic plant).
     params, gains, plant_params, saturation, trajectory, estimate, plant_variation, measurement, projection, freeze, lowpass, remedies, config_dir
         As the fields of `RunSpec` (what to run).
     rtol, atol, max_step, sensors, differences, update, engine_options

@@ -74,8 +74,8 @@ class RunSpec:
     reference : Trajectory or path, optional
         The desired path as data (the plant's table library).
     adaptation : str, optional
-        The adaptive law: ``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``
-        (default the plant file's ``[adaptation] law``).
+        The adaptive law: ``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``,
+        ``composite``, ``least_squares`` (default the plant file's ``[adaptation] law``).
     observer : bool
         The deployed controller reads the state an observer gives from a sensor set
         (``sensors["measured"]``, `runtime.sensors`).

@@ -132,3 +132,21 @@ def test_bad_requests_get_one_line_each():
                          gains={"lambda_f": 400.0})
     with pytest.raises(ConfigError, match="the plant is rigid"):
         prepare("rigid_tr", "exact", True, adaptation="composite")
+
+
+def test_the_exported_controller_checks_the_prediction_gains(tmp_path):
+    """The export's init refuses (BAD_PARAMETER) a filter bandwidth beyond half the sample rate,
+    a negative forgetting rate and a bound k_0 below |diag(Gamma)|_F; its defaults pass."""
+    import subprocess
+    from pathlib import Path
+    from runtime.export import export
+    d = export("flexible_tr", "exact", True, out=tmp_path / "c", adaptation="least_squares")
+    P = next(f.name[:-len("_ctrl_casadi.c")] for f in d.glob("*_ctrl_casadi.c"))
+    src = (Path(__file__).parent / "data" / "law_checks.c").read_text()
+    (d / "law_checks.c").write_text(src.replace("@P@", P).replace("@M@", P.upper()))
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-o", "law_checks", "law_checks.c", "controller.c",
+                    "defaults.c", f"{P}_ctrl_casadi.c", "-lm"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./law_checks"], cwd=d, check=True, capture_output=True, text=True).stdout.split()
+    ok, bad = int(out[0]), int(out[1])
+    assert ok == 0 and bad != 0
+    assert [int(v) for v in out[2:]] == [bad, bad, bad]

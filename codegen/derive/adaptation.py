@@ -23,6 +23,10 @@ from codegen.derive.program import Program
 from codegen.plant.config import PREDICTION_LAWS
 
 
+def _vec_of(prefix: str, n: int) -> list:
+    return [sp.Symbol(f"{prefix}_{i}", real=True) for i in range(n)]
+
+
 class GradientAdaptation:
     """The gradient law (theta block Gamma) and, with ``self.v.remedies``, its remedies
     (theta blocks p_min, p_max, freeze)."""
@@ -85,11 +89,14 @@ class GradientAdaptation:
         Wf = sp.Matrix(self.Wf)
         prog.assign(sum(self.Wfd, []), list(self.lam_f * (W - Wf)))
         prog.assign(self.tauwd, list(self.lam_f * (tau - sp.Matrix(self.tauw))))
-        if self.P_pairs:
-            P = self.gain_matrix()
-            lam = self.lam0 * (1 - sp.sqrt(sum(P.applyfunc(lambda e: e ** 2))) / self.k0)
-            Pd = lam * P - P * (Wf.T * sp.diag(*self.R) * Wf) * P
-            prog.assign(self.Pud, [Pd[i, j] for i, j in self.P_pairs])
+        if self.P_pairs:              # with M = W_f P: P' = lambda P - M^T R M, O(n_l n_p^2)
+            P, nl, n_p = self.gain_matrix(), len(self.li), len(self.p)
+            M = sp.Matrix(nl, n_p, _vec_of("P_M", nl * n_p))
+            prog.assign(list(M), list(Wf * P))
+            lam, = prog.assign([sp.Symbol("P_lambda", real=True)],
+                               [self.lam0 * (1 - sp.sqrt(sum(P.applyfunc(lambda e: e ** 2))) / self.k0)])
+            prog.assign(self.Pud, [lam * P[i, j] - sum((self.R[k] * M[k, i] * M[k, j] for k in range(nl)),
+                                                       sp.Integer(0)) for i, j in self.P_pairs])
 
     def _desired_regressor_times(self, v):
         """W_d^T v, W_d the regressor on the desired path: the links at q_d, qd_d (the motors'

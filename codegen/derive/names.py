@@ -63,13 +63,27 @@ class Algorithm:
                      remedies=(), law: str = "gradient") -> dict:
         """What a variant of this algorithm declares in meta.json (read by every consumer);
         ``remedies``: the remedies it was generated with (projection, freeze, lowpass);
-        ``law``: an adaptive variant's law (codegen.derive.adaptation.LAWS)."""
+        ``law``: an adaptive variant's law (codegen.derive.adaptation.LAWS), ``laws`` every law it
+        can take."""
         modes = [m for m in self.modes if not MODES[m].deployed or measurement == "plant"]
         return {"algorithm": self.name, "adaptive": bool(adaptive), "measurement": measurement,
                 "takes_measurements": self.takes_measurements(elastic, measurement),
                 "differences": self.differences, "modes": modes,
                 "deployable": measurement == "plant", "remedies": list(remedies),
-                "adaptation": law if adaptive else None}
+                "adaptation": law if adaptive else None,
+                "laws": self.laws(elastic, measurement) if adaptive else []}
+
+    def laws(self, elastic: bool, measurement: str = "plant") -> list:
+        """The adaptive laws an adaptive variant of this algorithm can take (each a library)."""
+        from codegen.plant.config import LAW_GAINS, ConfigError, check_law
+        out = []
+        for law in LAW_GAINS:
+            try:
+                check_law(law, self.name, measurement, elastic)
+            except ConfigError:
+                continue
+            out.append(law)
+        return out
 
 
 REGISTRY = {
