@@ -158,14 +158,41 @@ def test_a_sweep_compares_the_laws_by_name():
     assert [r["kw"]["adaptation"] for r in sw.runs] == list(LAWS)
 
 
+URDF = "tests/data/rr_elastic_urdf.toml"
+
+
+@pytest.mark.parametrize("plant", ["flexible_tr", URDF])
+@pytest.mark.parametrize("law", list(LAWS))
+def test_every_law_runs_in_every_mode_it_declares(plant, law):
+    """Each law, each algorithm that takes it, each mode its variant declares (capabilities),
+    on a TOML and a URDF plant: a short run that tracks and moves its estimates; an algorithm
+    the law cannot serve is refused before anything is built."""
+    from codegen.derive.names import ALGORITHMS
+    for alg in ALGORITHMS:
+        try:
+            check_law(law, alg, "plant", True)
+        except ConfigError:
+            with pytest.raises(ConfigError, match=f"adaptation '{law}'"):
+                prepare(plant, alg, True, adaptation=law)
+            continue
+        s = prepare(plant, alg, True, adaptation=law)
+        assert law in s.variant.capabilities["laws"]
+        for mode in s.variant.capabilities["modes"]:
+            r = runtime.simulate(plant, alg, True, T=0.2, h=1e-3, mode=mode, adaptation=law)
+            assert r.adaptation == law and np.all(np.isfinite(r.x)), (alg, mode)
+            assert np.abs(r.p_hat[-1] - r.p_hat[0]).max() > 0 or law == "desired_compensation", (alg, mode)
+
+
 @pytest.mark.slow                 # compiles exports
+@pytest.mark.parametrize("plant", ["flexible_tr", URDF])
 @pytest.mark.parametrize("law", MODIFIED)
-def test_the_export_carries_the_laws_gains_and_runs_the_deployed_run(tmp_path, law):
+def test_the_export_carries_the_laws_gains_and_runs_the_deployed_run(tmp_path, law, plant):
     """The exported params struct has the law's gains (defaults from the plant file) and the
-    example's closed loop is simulate(mode="deployed") of that law to 1e-12."""
+    example's closed loop is simulate(mode="deployed") of that law to 1e-12, on a TOML and a
+    URDF plant."""
     import subprocess
     from runtime.export import export
-    d = export("flexible_tr", "exact", True, out=tmp_path / "c", adaptation=law)
+    d = export(plant, "exact", True, out=tmp_path / "c", adaptation=law)
     header = (d / "controller.h").read_text()
     for g in LAW_GAINS[law]:
         assert f"double {g}_" in header or f"double {g};" in header or f"double {g} " in header, g
@@ -173,7 +200,7 @@ def test_the_export_carries_the_laws_gains_and_runs_the_deployed_run(tmp_path, l
                    capture_output=True)
     out = subprocess.run(["./example", "1.0", "1e-3"], cwd=d, check=True, capture_output=True, text=True)
     a = np.loadtxt(out.stdout.splitlines()[1:], delimiter=",", ndmin=2)
-    r = runtime.simulate("flexible_tr", "exact", True, T=1.0, h=1e-3, mode="deployed", adaptation=law)
+    r = runtime.simulate(plant, "exact", True, T=1.0, h=1e-3, mode="deployed", adaptation=law)
     ref = np.column_stack([r.t, r.x, r.u])
     scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)
     assert (np.abs(a - ref) / scale).max() <= 1e-12
