@@ -43,11 +43,22 @@ def _states(s, n=5, seed=4):
     return [x0 + rng.normal(0.0, 0.3, x0.size) for _ in range(n)]
 
 
+def _ed_r(s, t, x):
+    """ed_r = qd_d + Lambda (q_d - q_l) - qd_l of a prepared run at (t, x), in numpy."""
+    meta, sig = s.lib.meta, s.signature
+    li = [meta["coordinates"].index(c) for c in meta["links"]]
+    path = s.lib.function("desired")(t, [s.params[n] for n in meta["parameters"]],
+                                     [s.trajectory[n] for n in meta["trajectory"]])
+    q_d, qd_d = (np.array(path[i]).ravel() for i in range(2))
+    q, qd = x[sig.x["q"].slice][li], x[sig.x["qd"].slice][li]
+    return qd_d + np.asarray(s.gains["Lambda"], float) * (q_d - q) - qd
+
+
 @pytest.mark.parametrize("algorithm", ["exact", "approximated"])
 def test_the_sigma_and_e_modifications_are_their_formulas_at_any_state(algorithm):
     """p_hat' of the law minus the gradient law's at the same (t, x): -Gamma sigma (p_hat -
-    p_prior), and -Gamma nu |ed_r|_eps (p_hat - p_prior) (one factor |ed_r|_eps >= eps_e for
-    every estimate)."""
+    p_prior), and -Gamma nu |ed_r|_eps (p_hat - p_prior), |ed_r|_eps = sqrt(ed_r^T ed_r + eps_e^2)
+    with ed_r from numpy, to 1e-12."""
     g = prepare("flexible_tr", algorithm, True)
     sg = prepare("flexible_tr", algorithm, True, adaptation="sigma")
     se = prepare("flexible_tr", algorithm, True, adaptation="e_modification")
@@ -60,10 +71,10 @@ def test_the_sigma_and_e_modifications_are_their_formulas_at_any_state(algorithm
         t = 0.3 * k
         p = g.signature.x.get(x[None, :], "p_hat")[0]
         rate = {law: Controller(s).evaluate(t, x)["p_hat_dot"] for law, s in (("g", g), ("s", sg), ("e", se))}
-        np.testing.assert_allclose(rate["s"] - rate["g"], -Gam * sigma * (p - prior), rtol=1e-9,
-                                   atol=1e-9 * np.abs(rate["g"]).max())
+        np.testing.assert_allclose(rate["s"] - rate["g"], -Gam * sigma * (p - prior), rtol=1e-12,
+                                   atol=1e-12 * np.abs(rate["g"]).max())
         factor = (rate["e"] - rate["g"]) / (-Gam * nu * (p - prior))
-        assert np.all(factor >= eps) and np.ptp(factor) <= 1e-9 * factor.max(), factor
+        np.testing.assert_allclose(factor, np.sqrt(np.sum(_ed_r(se, t, x) ** 2) + eps ** 2), rtol=1e-12)
 
 
 def test_desired_compensation_reads_no_measured_state_in_its_regressor():

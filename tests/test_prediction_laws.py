@@ -150,3 +150,30 @@ def test_the_exported_controller_checks_the_prediction_gains(tmp_path):
     ok, bad = int(out[0]), int(out[1])
     assert ok == 0 and bad != 0
     assert [int(v) for v in out[2:]] == [bad, bad, bad]
+
+
+def test_desired_compensation_is_its_formula_at_any_state():
+    """p_hat' = Gamma W_d^T ed_r with W_d = W(q_d, qd_d, qd_d, qdd_d), the regressor on the desired
+    path (runtime.dynamics's, the matrix form), and ed_r = qd_d + Lambda (q_d - q_l) - qd_l, at
+    random states of the URDF arm (whose controller takes W^T v by a reverse pass instead)."""
+    s = prepare(URDF, "exact", True, adaptation="desired_compensation")
+    meta, sig = s.lib.meta, s.signature
+    dyn = runtime.dynamics(URDF)
+    cols = [dyn.parameters.index(n) for n in meta["p"]]
+    li = [meta["coordinates"].index(c) for c in meta["links"]]
+    Gam, Lam = np.asarray(s.gains["Gamma"], float), np.asarray(s.gains["Lambda"], float)
+    desired = s.lib.function("desired")
+    rng = np.random.default_rng(3)
+    for k in range(4):
+        t = 0.41 * k + 0.1
+        x = initial_state(s)
+        x[sig.x["q"].slice] += rng.normal(0, 0.2, sig.x["q"].size)
+        x[sig.x["qd"].slice] += rng.normal(0, 0.5, sig.x["qd"].size)
+        path = desired(t, [s.params[n] for n in meta["parameters"]], [s.trajectory[n] for n in meta["trajectory"]])
+        q_d, qd_d, qdd_d = (np.array(path[i]).ravel() for i in range(3))
+        q_l, qd_l = x[sig.x["q"].slice][li], x[sig.x["qd"].slice][li]
+        ed_r = qd_d + Lam * (q_d - q_l) - qd_l
+        W_d = dyn.regressor(q_d, qd_d, qd_d, qdd_d)[:, cols]
+        want = Gam * (W_d.T @ ed_r)
+        got = Controller(s).evaluate(t, x)["p_hat_dot"]
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
