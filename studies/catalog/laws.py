@@ -68,6 +68,7 @@ def _one(case: dict, law: str, alg: str, o: dict, T: float, noisy: bool) -> dict
     return {"status": "ok", "t": r.t, "p_hat": r.p_hat, "p_true": r.p_true,
             "p_error": np.linalg.norm(r.p_hat - r.p_true, axis=1) / np.linalg.norm(r.p_true),
             "settle_each": each, "settle_norm": norm, "e_rms": float(np.sqrt(np.mean(e ** 2))),
+            "p_error_T": float(np.linalg.norm(r.p_hat[-1] - r.p_true) / np.linalg.norm(r.p_true)),
             "e_peak": float(e.max()), "u_peak": float(np.abs(um).max()), "u_rms": float(np.sqrt(np.mean(um ** 2))),
             "ops": int(ops), "us_per_step": 1e6 * r.wall_time / len(r.t)}
 
@@ -84,7 +85,7 @@ def law_study(exp, out, T=None):
                     c = runs[(case["name"], law, alg, noisy)] = _one(case, law, alg, o, Tc, noisy)
                     v[f"{case['name']}|{law}|{alg}|{'noisy' if noisy else 'ideal'}"] = {
                         k: c[k] for k in ("status", "why", "stopped_at", "settle_each", "settle_norm", "e_rms",
-                                          "e_peak", "u_peak", "u_rms", "ops", "us_per_step") if k in c}
+                                          "e_peak", "u_peak", "u_rms", "ops", "us_per_step", "p_error_T") if k in c}
                 clean, noise = runs[(case["name"], law, alg, False)], runs[(case["name"], law, alg, True)]
                 if clean["status"] == noise["status"] == "ok":
                     v[f"{case['name']}|{law}|{alg}|noisy"]["noise_shift"] = float(
@@ -120,16 +121,20 @@ def _row(case, law, alg, v):
 def _statement(o, v):
     parts = []
     for case in o["cases"]:
-        best = []
+        name, T = case["name"], float(case["T"])
+        bits = []
         for alg in ALGS:
-            ok = [(v[f"{case['name']}|{law}|{alg}|ideal"]["settle_norm"], law) for law in LAWS
-                  if v[f"{case['name']}|{law}|{alg}|ideal"]["status"] == "ok"]
-            if ok:
-                t, law = min(ok)
-                best.append(f"{alg}: {law} first ({_fmt_t(t)}; gradient "
-                            f"{_fmt_t(v[case['name'] + '|gradient|' + alg + '|ideal']['settle_norm'])})")
-        parts.append(f"{case['name']}: the estimates within 1 % of |p| soonest with " + ", ".join(best))
-    return ("; ".join(parts) + ". Composite adaptation and least squares need the link accelerations, so "
+            ok = {law: v[f"{name}|{law}|{alg}|ideal"] for law in LAWS
+                  if v[f"{name}|{law}|{alg}|ideal"]["status"] == "ok"}
+            within = sorted((c["settle_norm"], law) for law, c in ok.items() if not math.isinf(c["settle_norm"]))
+            if within:
+                bits.append(f"{alg}: " + ", ".join(f"{law} {t:.2f} s" for t, law in within)
+                            + (", the others not within the run" if len(within) < len(ok) else ""))
+            else:
+                best = min(ok, key=lambda law: ok[law]["p_error_T"])
+                bits.append(f"{alg}: none within the run (closest at T: {best}, {100 * ok[best]['p_error_T']:.2g} %)")
+        parts.append(f"{name} ({T:g} s), |p_hat - p| <= 1 % |p| from: " + "; ".join(bits))
+    return (". ".join(parts) + ". Composite adaptation and least squares need the link accelerations, so "
             "they serve the exact algorithm only, and are refused on a rigid plant.")
 
 
