@@ -14,13 +14,15 @@ PLANTS = ("flexible_tr", "panda_elastic")
 
 def bench_laws(work, quick):
     """Rows (plant, algorithm, law): operations, ns of the deployed law and step (interleaved
-    over the laws of one plant and algorithm), or why the law is refused."""
+    over the laws of one plant and algorithm), or why the law is refused. ``quick`` (the test):
+    flexible_tr and three laws only (each law's export builds a library of its own)."""
     rows = []
-    for plant in PLANTS:
+    plants, laws = (PLANTS[:1], ("gradient", "composite", "least_squares")) if quick else (PLANTS, LAWS)
+    for plant in plants:
         elastic = load(plant).elastic
         for alg in ("exact", "approximated"):
             cases, ops, refused = {}, {}, {}
-            for law in LAWS:
+            for law in laws:
                 try:
                     check_law(law, alg, "plant", elastic)
                 except ConfigError as e:
@@ -32,7 +34,7 @@ def bench_laws(work, quick):
                 cases[f"{law}|law"] = lambda cd=cd, r=reps: cd.bench_law(r)
                 cases[f"{law}|step"] = lambda cd=cd, r=reps: cd.bench_step(r)
             med = _interleaved(cases, 3 if quick else 7)
-            for law in LAWS:
+            for law in laws:
                 if law in refused:
                     rows.append(refused[law])
                     continue
