@@ -96,6 +96,12 @@ KEYS = {
         "Gamma": ("number or list per estimate", "", "required (adaptive)", "the adaptation gain Gamma"),
         **{g: ("number or list", "", "required for its law", f"gain of the `{law}` law")
            for law, gs in LAW_GAINS.items() for g in gs},
+        "R": ("number or list, one per link", "(rad/s) / Nm", "required (composite, least_squares)",
+              "the prediction error's weight"),
+        "lambda_f": ("number", "rad/s", "required (composite, least_squares)",
+                     "the prediction filter's bandwidth, at most pi / h"),
+        "lambda_0": ("number", "1/s", "required (least_squares)", "the forgetting rate, >= 0"),
+        "k_0": ("number", "", "required (least_squares)", "the bound of |P|_F, above |diag(Gamma)|_F"),
     },
     "[simulation]": {
         "h": ("number", "s", "1e-3", "the step (the sample period of the discrete controller)"),
