@@ -153,9 +153,10 @@ def _draw(exp, o, runs, path):
                 for alg in ALGS:
                     c = runs[(case["name"], law, alg, noisy)]
                     if c["status"] == "ok":
+                        # the gradient law wide and below: sigma's small pull often lies on it
                         a.semilogy(c["t"], np.maximum(c["p_error"], 1e-8), color="k" if law == "gradient" else f"C{k}",
-                                   ls=ls[alg], lw=1.8 if law == "gradient" else 1.0, label=f"{law}, {alg}",
-                                   zorder=3 if law == "gradient" else 2)
+                                   ls=ls[alg], lw=2.6 if law == "gradient" else 1.0, label=f"{law}, {alg}",
+                                   zorder=1 if law == "gradient" else 2)
             a.axhline(0.01, color="k", lw=0.6, ls=":")
             a.set(ylabel="|p_hat - p| / |p|", title=f"{case['name']}, " + ("noisy sensors" if noisy else "exact sensors"))
             a.grid(True, which="both", alpha=0.3)
