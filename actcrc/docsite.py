@@ -94,8 +94,10 @@ KEYS = {
         "Lambda": ("list, one per link", "1/s", "required", "the reference's bandwidth Lambda"),
         "kappa": ("list, one per coordinate", "Nm s/rad", "required", "the damping gain kappa"),
         "Gamma": ("number or list per estimate", "", "required (adaptive)", "the adaptation gain Gamma"),
-        **{g: ("number or list", "", "required for its law", f"gain of the `{law}` law")
-           for law, gs in LAW_GAINS.items() for g in gs},
+        "sigma": ("number or list per estimate", "", "required (sigma)", "sigma-modification's pull, >= 0"),
+        "nu": ("number or list per estimate", "", "required (e_modification)", "e-modification's pull, >= 0"),
+        "eps_e": ("number", "rad/s", "required (e_modification)", "the smoothing of |ed_r|, > 0"),
+        "p_prior": ("number or list per estimate", "", "the start estimate", "the value sigma and e pull towards"),
         "R": ("number or list, one per link", "(rad/s) / Nm", "required (composite, least_squares)",
               "the prediction error's weight"),
         "lambda_f": ("number", "rad/s", "required (composite, least_squares)",

@@ -3,12 +3,13 @@ flexible TR-robot and elastic Panda), its CasADi operations, ns per evaluation o
 law and of the exported step that wraps it, against the gradient law's."""
 from __future__ import annotations
 
-from codegen.plant.config import ConfigError, check_law, load
+from codegen.derive.names import algorithm
+from codegen.plant.config import LAW_GAINS, law_refusal, load
 
 from .common import _interleaved
 from .deployed import compiled_export
 
-LAWS = ("gradient", "sigma", "e_modification", "desired_compensation", "composite", "least_squares")
+LAWS = tuple(LAW_GAINS)
 PLANTS = ("flexible_tr", "panda_elastic")
 
 
@@ -23,10 +24,9 @@ def bench_laws(work, quick):
         for alg in ("exact", "approximated"):
             cases, ops, refused = {}, {}, {}
             for law in laws:
-                try:
-                    check_law(law, alg, "plant", elastic)
-                except ConfigError as e:
-                    refused[law] = {"plant": plant, "algorithm": alg, "law": law, "refused": str(e)}
+                why = law_refusal(law, alg, algorithm(alg).measured, "plant", elastic)
+                if why:
+                    refused[law] = {"plant": plant, "algorithm": alg, "law": law, "refused": why}
                     continue
                 s, _, cd = compiled_export(plant, alg, work / f"laws_{plant}_{alg}_{law}", law)
                 ops[law] = s.lib.meta["variants"][s.name]["n_instructions"][f"ctrl_{s.name}"]

@@ -10,7 +10,8 @@ import pytest
 
 import runtime
 from codegen.derive.adaptation import LAWS
-from codegen.plant.config import LAW_GAINS, ConfigError, check_law
+from codegen.derive.names import algorithm
+from codegen.plant.config import LAW_GAINS, ConfigError, law_refusal
 from runtime import Controller, initial_state, prepare
 
 MODIFIED = [law for law in LAWS if law != "gradient"]
@@ -127,9 +128,7 @@ def test_every_shipped_energy_plants_gains_for_each_law_track(plant, law):
     cfg = cfgmod.load(plant)
     T = float(cfg.simulation.get("T", 10.0))
     for alg in algorithms_for(cfg.elastic):
-        try:
-            check_law(law, alg, "plant", cfg.elastic)
-        except ConfigError:               # a law the algorithm cannot use: refused before a build
+        if law_refusal(law, alg, algorithm(alg).measured, "plant", cfg.elastic):   # refused before a build
             with pytest.raises(ConfigError, match=f"adaptation '{law}'"):
                 prepare(plant, alg, True, adaptation=law)
             continue
@@ -180,9 +179,7 @@ def test_every_law_runs_in_every_mode_it_declares(plant, law):
     the law cannot serve is refused before anything is built."""
     from codegen.derive.names import ALGORITHMS
     for alg in ALGORITHMS:
-        try:
-            check_law(law, alg, "plant", True)
-        except ConfigError:
+        if law_refusal(law, alg, algorithm(alg).measured, "plant", True):
             with pytest.raises(ConfigError, match=f"adaptation '{law}'"):
                 prepare(plant, alg, True, adaptation=law)
             continue

@@ -20,11 +20,8 @@ import sympy as sp
 
 from codegen.errors import ModelError
 from codegen.derive.program import Program
+from codegen.derive.symbols import _vec
 from codegen.plant.config import PREDICTION_LAWS
-
-
-def _vec_of(prefix: str, n: int) -> list:
-    return [sp.Symbol(f"{prefix}_{i}", real=True) for i in range(n)]
 
 
 class GradientAdaptation:
@@ -46,14 +43,12 @@ class GradientAdaptation:
             Wf = sp.Matrix(self.Wf)
             e_p = Wf * sp.Matrix(self.p) - sp.Matrix(self.tauw)
             g = g - Wf.T * (sp.diag(*self.R) * e_p)
-        if law == "least_squares":
-            return self.gain_matrix() * g
         if law == "sigma":
             g = g - sp.Matrix([s * (p - p0) for s, p, p0 in zip(self.sigma, self.p, self.p_prior)])
         elif law == "e_modification":
             norm = sp.sqrt(sum((ed_r[i] ** 2 for i in self.li), sp.Integer(0)) + self.eps_e ** 2)   # link rows
             g = g - sp.Matrix([v * norm * (p - p0) for v, p, p0 in zip(self.nu, self.p, self.p_prior)])
-        pd = sp.diag(*self.Gam) * g
+        pd = (self.gain_matrix() if law == "least_squares" else sp.diag(*self.Gam)) * g
         bad = pd.free_symbols & set(self.mr[1] + self.mr[2] + self.mr[0])
         if bad and not self.integrate_mr:
             raise ModelError(f"plant '{self.m.name}': the adaptation law needs the motor "
@@ -91,7 +86,7 @@ class GradientAdaptation:
         prog.assign(self.tauwd, list(self.lam_f * (tau - sp.Matrix(self.tauw))))
         if self.P_pairs:              # with M = W_f P: P' = lambda P - M^T R M, O(n_l n_p^2)
             P, nl, n_p = self.gain_matrix(), len(self.li), len(self.p)
-            M = sp.Matrix(nl, n_p, _vec_of("P_M", nl * n_p))
+            M = sp.Matrix(nl, n_p, _vec(f"P_M_{i}" for i in range(nl * n_p)))
             prog.assign(list(M), list(Wf * P))
             lam, = prog.assign([sp.Symbol("P_lambda", real=True)],
                                [self.lam0 * (1 - sp.sqrt(sum(P.applyfunc(lambda e: e ** 2))) / self.k0)])
@@ -210,35 +205,29 @@ class Gradient(NoAdaptation):
             b += [("p_min", names, d.pmin), ("p_max", names, d.pmax), ("freeze", ["freeze"], [d.freeze])]
         return b
 
+    @staticmethod
+    def _prediction_blocks(d) -> list:
+        """(block, states, rates, discretized) of the prediction laws' own states: the filters
+        W_f, tau_f (their deployed Euler step the exact discretization) and least squares' P."""
+        W, Wd = sum(d.Wf, []), sum(d.Wfd, [])
+        b = [("W_f", W, Wd, True), ("tau_f", d.tauw, d.tauwd, True)] if W else []
+        return b + ([("P", d.Pu, d.Pud, False)] if d.Pu else [])
+
     def x_blocks(self, d):
-        b = [("p_hat", [f"{s.name}_hat" for s in d.p], d.p)]
-        if d.Wf:
-            b += [("W_f", [s.name for s in sum(d.Wf, [])], sum(d.Wf, [])),
-                  ("tau_f", [s.name for s in d.tauw], d.tauw)]
-        if d.Pu:
-            b.append(("P", [s.name for s in d.Pu], d.Pu))
-        return b
+        return [("p_hat", [f"{s.name}_hat" for s in d.p], d.p)] + [
+            (blk, [s.name for s in xs], xs) for blk, xs, _, _ in self._prediction_blocks(d)]
 
     def rate_blocks(self, d, deployed=False):
         """The own states' rates; ``deployed``: the filters' as the Euler step of their exact
         discretization under a held input, (1 - exp(-lambda_f h)) / h (W - W_f)."""
-        b = [("p_hat_dot", [f"{s.name}_hat_dot" for s in d.p], d.pda)]
-        if d.Wf:
-            a = (1 - sp.exp(-d.lam_f * d.h)) / (d.lam_f * d.h) if deployed else 1
-            b += [("W_f_dot", [s.name for s in sum(d.Wfd, [])], [a * s for s in sum(d.Wfd, [])]),
-                  ("tau_f_dot", [s.name for s in d.tauwd], [a * s for s in d.tauwd])]
-        if d.Pu:
-            b.append(("P_dot", [s.name for s in d.Pud], d.Pud))
-        return b
+        a = (1 - sp.exp(-d.lam_f * d.h)) / (d.lam_f * d.h) if deployed else 1
+        return [("p_hat_dot", [f"{s.name}_hat_dot" for s in d.p], d.pda)] + [
+            (f"{blk}_dot", [s.name for s in rs], [a * r for r in rs] if disc else rs)
+            for blk, _, rs, disc in self._prediction_blocks(d)]
 
     def rates_by_block(self, d) -> dict:
         """x block -> its rate along the closed loop (for the dynamics' x')."""
-        r = {"p_hat": list(d.pd)}
-        if d.Wf:
-            r.update(W_f=sum(d.Wfd, []), tau_f=list(d.tauwd))
-        if d.Pu:
-            r["P"] = list(d.Pud)
-        return r
+        return {"p_hat": list(d.pd), **{blk: list(rs) for blk, _, rs, _ in self._prediction_blocks(d)}}
 
 
 ADAPTATIONS = {False: NoAdaptation(), True: Gradient()}     # by the variant's ``adaptive``

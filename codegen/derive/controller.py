@@ -25,7 +25,7 @@ import sympy as sp
 
 from codegen.derive.adaptation import ADAPTATIONS, LAWS, GradientAdaptation
 from codegen.errors import ModelError
-from codegen.plant.config import ConfigError, check_law
+from codegen.plant.config import law_refusal
 from codegen.derive.law import Law
 from codegen.derive.layout import Blocks
 from codegen.energy.model import vel_name
@@ -89,12 +89,10 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
             raise ModelError(f"measurement must be 'plant' or 'model', got {variant.measurement!r}")
         if variant.law not in LAWS:
             raise ModelError(f"adaptation must be one of {list(LAWS)}, got {variant.law!r}")
-        if variant.adaptive:
-            try:
-                check_law(variant.law, variant.algorithm, variant.measurement, m.elastic,
-                          bool(self.par.stiffness_estimates))
-            except ConfigError as e:
-                raise ModelError(f"plant '{m.name}': {e}") from None
+        why = variant.adaptive and law_refusal(variant.law, variant.algorithm, algorithm_of(variant.algorithm).measured,
+                                               variant.measurement, m.elastic, bool(self.par.stiffness_estimates))
+        if why:
+            raise ModelError(f"plant '{m.name}': {why}")
         if variant.measurement == "model" and (not algorithm_of(variant.algorithm).measured or not m.elastic):
             raise ModelError("model-based measurements belong to the exact algorithm of an elastic plant")
         if algorithm_of(variant.algorithm).needs_elastic and not m.elastic:

@@ -75,15 +75,8 @@ class Algorithm:
 
     def laws(self, elastic: bool, measurement: str = "plant") -> list:
         """The adaptive laws an adaptive variant of this algorithm can take (each a library)."""
-        from codegen.plant.config import LAW_GAINS, ConfigError, check_law
-        out = []
-        for law in LAW_GAINS:
-            try:
-                check_law(law, self.name, measurement, elastic)
-            except ConfigError:
-                continue
-            out.append(law)
-        return out
+        from codegen.plant.config import LAW_GAINS, law_refusal
+        return [law for law in LAW_GAINS if law_refusal(law, self.name, self.measured, measurement, elastic) is None]
 
 
 REGISTRY = {

@@ -21,7 +21,7 @@ import casadi as ca
 import sympy as sp
 
 from codegen.plant import config as cfgmod
-from codegen.plant.config import ConfigError, check_law
+from codegen.plant.config import law_refusal
 from codegen.derive.controller import Derivation, Variant
 from codegen.emit.csource import STATUS, c_prefix, loop_source, loops_header, loops_source, render, variable_source
 from codegen.derive.reference import CAP, DEGREE_1, table_size
@@ -52,16 +52,8 @@ def variants(model, par=None, measurement="plant", remedies=False, table=False, 
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
         out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient") for ad in (False, True)]
-    return [v for v in out if not v.adaptive or _serves(v, model, k_est)]
-
-
-def _serves(v: Variant, model, k_est: bool) -> bool:
-    """Whether the variant's law serves its algorithm and measurement (else it is not built)."""
-    try:
-        check_law(v.law, v.algorithm, v.measurement, model.elastic, k_est)
-    except ConfigError:
-        return False
-    return True
+    return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).measured,
+                                                            v.measurement, model.elastic, k_est) is None]
 
 
 def build(plant: str, config_dir=None, out_dir=None, log=None, estimate=None,

@@ -192,10 +192,11 @@ class DeployedVariant:
         """The prediction laws' start (own_start: filters 0, P = diag(Gamma)) and checks
         (bandwidth: lambda_f h <= pi; gamma_squares: |diag(Gamma)|_F^2 below k_0^2)."""
         d, zero = self.d, "0.0f" if real == "float" else "0.0"
+        gamma = [f"p->{field('Gamma', s.name)}" for s in d.p]
         start = {s.name: zero for s in sum(d.Wf, []) + d.tauw}
-        start.update({s.name: (f"p->Gamma_{d.p[i].name}" if i == j else zero) for (i, j), s in zip(d.P_pairs, d.Pu)})
-        squares = " + ".join(f"p->Gamma_{s.name} * p->Gamma_{s.name}" for s in d.p) if d.Pu else ""
-        return dict(own_start=start, bandwidth=bool(d.Wf), gamma_squares=squares)
+        start.update({s.name: (gamma[i] if i == j else zero) for (i, j), s in zip(d.P_pairs, d.Pu)})
+        return dict(own_start=start, bandwidth=f"p->{field('lambda_f', 'lambda_f')}" if d.Wf else "",
+                    k_0=f"p->{field('k_0', 'k_0')}", gamma_squares=" + ".join(f"{g} * {g}" for g in gamma) if d.Pu else "")
 
     def plant_sources(self, plant_dyn, sense=None):
         c = self.common()

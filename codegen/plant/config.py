@@ -542,14 +542,15 @@ def check_forgetting_bound(k_0: float, Gamma, where: str) -> None:
                           f"{norm:g} (least squares starts at P(0) = diag(Gamma) and keeps |P|_F below k_0)")
 
 
-def check_law(law: str, algorithm: str, measurement: str, elastic: bool, stiffness_estimated=False) -> None:
-    """Refuse, in one line, an adaptive law the variant cannot use (ConfigError)."""
+def law_refusal(law: str, algorithm: str, measured: bool, measurement: str, elastic: bool,
+                stiffness_estimated=False) -> str | None:
+    """Why an adaptive variant cannot use ``law`` (one line), or None if it can. ``measured``: the
+    algorithm measures the link accelerations (its registry entry, codegen.derive.names)."""
     if law not in PREDICTION_LAWS:
-        return
-    why = None
+        return None
     if not elastic:
         why = "its prediction error is on the spring torque K (q_m - q), and the plant is rigid"
-    elif algorithm != "exact":
+    elif not measured:
         why = (f"its prediction error needs the link accelerations, which the {algorithm} algorithm "
                "does not measure (use the exact algorithm)")
     elif measurement != "plant":
@@ -557,8 +558,17 @@ def check_law(law: str, algorithm: str, measurement: str, elastic: bool, stiffne
                "zero by construction (use measurement='plant')")
     elif stiffness_estimated:
         why = "a stiffness estimate enters the spring torque it predicts"
+    else:
+        return None
+    return f"adaptation {law!r}: {why}"
+
+
+def check_law(law: str, algorithm: str, measured: bool, measurement: str, elastic: bool,
+              stiffness_estimated=False) -> None:
+    """Refuse, in one line, an adaptive law the variant cannot use (ConfigError; :func:`law_refusal`)."""
+    why = law_refusal(law, algorithm, measured, measurement, elastic, stiffness_estimated)
     if why:
-        raise ConfigError(f"adaptation {law!r}: {why}")
+        raise ConfigError(why)
 
 
 def check_bandwidth(lambda_f: float, h: float, where: str) -> None:

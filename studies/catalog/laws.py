@@ -12,13 +12,13 @@ import math
 import numpy as np
 
 from codegen.errors import ConfigError, SimulationError
-from codegen.plant.config import load
+from codegen.plant.config import LAW_GAINS, load
 
 from runtime import simulate
 
 from .base import Outcome, _fig_path, _save
 
-LAWS = ("gradient", "sigma", "e_modification", "desired_compensation", "composite", "least_squares")
+LAWS = tuple(LAW_GAINS)
 ALGS = ("exact", "approximated")
 
 

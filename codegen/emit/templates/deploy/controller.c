@@ -76,7 +76,7 @@ int {{ P }}_check_params(const {{ P }}_params* p) {
   if (!(p->update == {{ zero }} || p->update == {{ one }})) return {{ M }}_BAD_PARAMETER;
 {% if gamma_squares %}
   /* least squares starts at P(0) = diag(Gamma): k_0 bounds |P|_F from above */
-  if (!(p->k_0_k_0 * p->k_0_k_0 > {{ gamma_squares }})) return {{ M }}_BAD_PARAMETER;
+  if (!({{ k_0 }} * {{ k_0 }} > {{ gamma_squares }})) return {{ M }}_BAD_PARAMETER;
 {% endif %}
   (void)nan_bits;
   (void)inf_bits;
@@ -109,7 +109,7 @@ int {{ P }}_step_y(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} t,
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
 {% if bandwidth %}
-  if (!(p->lambda_f_lambda_f * h <= {{ f }}(3.14159265358979323846))) return {{ M }}_BAD_PARAMETER;   /* lambda_f beyond half the sample rate */
+  if (!({{ bandwidth }} * h <= {{ f }}(3.14159265358979323846))) return {{ M }}_BAD_PARAMETER;   /* lambda_f beyond half the sample rate */
 {% endif %}
   theta_of(p{{ ", ref" if table }}, th);
   x_of(s, q, qd, x);
@@ -173,7 +173,7 @@ int {{ P }}_init(const {{ P }}_params* p, {{ P }}_state* s, {{ real }} h, {{ rea
   rc = {{ P }}_check_params(p);
   if (rc) return rc;
 {% if bandwidth %}
-  if (!(p->lambda_f_lambda_f * h <= {{ f }}(3.14159265358979323846))) return {{ M }}_BAD_PARAMETER;   /* lambda_f beyond half the sample rate */
+  if (!({{ bandwidth }} * h <= {{ f }}(3.14159265358979323846))) return {{ M }}_BAD_PARAMETER;   /* lambda_f beyond half the sample rate */
 {% endif %}
 {% for e in p_hat0 %}
   if (!finite_bits(p->p_hat0_{{ e }}){% if boxes %} || p->p_hat0_{{ e }} < p->p_min_{{ e }} || p->p_hat0_{{ e }} > p->p_max_{{ e }}{% endif %}) return {{ M }}_BAD_PARAMETER;
