@@ -11,7 +11,8 @@ recursive reference acceleration a_r = J qdd_r + dJ/dt qd_r + v x v_r,
     f = I a_r + 1/2 [ v x* (I v_r) + v_r x* (I v) - I (v x v_r) ],
 
 so that f = I (J qdd_r + dJ/dt qd_r) + B(v) v_r with B(v) u = 1/2 [v x* I u + u x* I v +
-I (v x u)], skew in u. With qd_r = qd it is the ordinary RNEA. Everything is linear in the
+I (v x u)], skew in u; :func:`passive_force` computes it in 3-vectors (the linear velocity of
+v_r drops out). With qd_r = qd it is the ordinary RNEA. Everything is linear in the
 inertial parameters phi (10 per body, :data:`codegen.plant.urdf.PHI`), so the regressor is the
 Jacobian with respect to phi. Never a SymPy closed form.
 """
@@ -39,11 +40,6 @@ def crm(v, u):
     return _cross(v[0], u[0]), _cross(v[0], u[1]) + _cross(v[1], u[0])
 
 
-def crf(v, f):
-    """Spatial force cross product v x* f = -(v x)^T f."""
-    return _cross(v[0], f[0]) + _cross(v[1], f[1]), _cross(v[0], f[1])
-
-
 def _add(*vs):
     return tuple(sum(parts[1:], parts[0]) for parts in zip(*vs))
 
@@ -52,17 +48,23 @@ def _scale(c, v):
     return c * v[0], c * v[1]
 
 
-def spatial_inertia(phi):
-    """The product u -> I u of the spatial inertia about the body origin from its 10 parameters
-    (mass m, first moment h = m c, rotational inertia I_o about the origin): I u = [I_o w + h x
-    u_lin; m u_lin - h x w]."""
-    m, h = phi[0], phi[1:4]
-    I = ca.vertcat(ca.horzcat(phi[4], phi[5], phi[7]), ca.horzcat(phi[5], phi[6], phi[8]),
-                   ca.horzcat(phi[7], phi[8], phi[9]))
+def passive_force(phi, v, v_r, a_r):
+    """A body's force f = I a_r + 1/2 [v x* (I v_r) + v_r x* (I v) - I (v x v_r)] in 3-vectors
+    (angular, linear) about its origin, linear in its 10 parameters (m, h, I_o): with
+    beta = a_r,lin + w_r x v_lin,
 
-    def times(u):
-        return I @ u[0] + _cross(h, u[1]), m * u[1] - _cross(h, u[0])
-    return times
+        f_ang = I_o (alpha_r - 1/2 w x w_r) + 1/2 [w x I_o w_r + w_r x I_o w] + h x beta
+        f_lin = m beta - h x alpha_r + w_r x (w x h)
+
+    (the spatial products expanded; the mass terms of the two cross products cancel), three
+    3 x 3 products instead of three spatial ones and two spatial cross products."""
+    m, h, I = _inertia_params(phi)
+    (w, v_lin), (w_r, _), (alpha_r, a_lin) = v, v_r, a_r
+    beta = a_lin + _cross(w_r, v_lin)
+    f_ang = I @ (alpha_r - 0.5 * _cross(w, w_r)) + 0.5 * (_cross(w, I @ w_r) + _cross(w_r, I @ w)) \
+        + _cross(h, beta)
+    f_lin = m * beta - _cross(h, alpha_r) + _cross(w_r, _cross(w, h))
+    return f_ang, f_lin
 
 
 def snap(a, tol: float = 1e-15) -> np.ndarray:
@@ -130,12 +132,7 @@ def passive_rnea(arm: Arm, q, qd, qd_r, qdd_r, phi, gravity):
         ari = _add(Xi.motion(ar_p), _scale(qdd_r[i], Si), crm(vi, _scale(qd_r[i], Si)))
         X.append(Xi), S.append(Si), v.append(vi), vr.append(vri), ar.append(ari)
         v_p, vr_p, ar_p = vi, vri, ari
-    f = []
-    for i in range(n):
-        Ii = spatial_inertia(phi[10 * i:10 * i + 10])
-        # I a_r - 1/2 I (v x v_r) as one product
-        a = _add(ar[i], _scale(-0.5, crm(v[i], vr[i])))
-        f.append(_add(Ii(a), _scale(0.5, _add(crf(v[i], Ii(vr[i])), crf(vr[i], Ii(v[i]))))))
+    f = [passive_force(phi[10 * i:10 * i + 10], v[i], vr[i], ar[i]) for i in range(n)]
     tau = [None] * n
     for i in reversed(range(n)):
         tau[i] = S[i][0].T @ f[i][0] + S[i][1].T @ f[i][1]
