@@ -79,6 +79,29 @@ def test_recursive_terms_equal_pinocchio(name):
     assert max(worst.values()) < 1e-10, worst
 
 
+def _x(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def test_the_body_force_in_3_vectors_is_the_spatial_passivity_force():
+    """rnea.passive_force (3-vectors, expanded) against f = I a_r + 1/2 [v x* I v_r + v_r x* I v
+    - I (v x v_r)] with 6 x 6 spatial matrices, at random (not necessarily physical) parameters."""
+    rng = np.random.default_rng(31)
+    phi_s, v_s, vr_s, ar_s = (ca.SX.sym(k, m) for k, m in (("phi", 10), ("v", 6), ("vr", 6), ("ar", 6)))
+    split = lambda u: (u[:3], u[3:])
+    f = ca.Function("f", [phi_s, v_s, vr_s, ar_s], [ca.vertcat(*rnea.passive_force(
+        phi_s, split(v_s), split(vr_s), split(ar_s)))])
+    for _ in range(50):
+        phi, v, vr, ar = rng.normal(size=10), rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)
+        m, h = phi[0], phi[1:4]
+        I_o = np.array([[phi[4], phi[5], phi[7]], [phi[5], phi[6], phi[8]], [phi[7], phi[8], phi[9]]])
+        I6 = np.block([[I_o, _x(h)], [_x(h).T, m * np.eye(3)]])
+        crm = lambda u: np.block([[_x(u[:3]), np.zeros((3, 3))], [_x(u[3:]), _x(u[:3])]])
+        crf = lambda u: -crm(u).T
+        ref = I6 @ ar + 0.5 * (crf(v) @ I6 @ vr + crf(vr) @ I6 @ v - I6 @ crm(v) @ vr)
+        assert _rel(np.array(f(phi, v, vr, ar)).ravel(), ref) < 1e-14
+
+
 @pytest.mark.parametrize("name", ["panda_elastic", "ur5_elastic"])
 def test_the_public_dynamics_close_the_regressor_identity(name):
     """runtime.dynamics: regressor @ values == H qdd_r + C qd_r + g, with Pinocchio's terms."""
