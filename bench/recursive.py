@@ -61,16 +61,17 @@ def bench_chains(work, quick):
     return {"rows": rows, "fit": fit}
 
 
-def _values(prog, known: dict, x, z):
-    """The inputs of ``prog`` by name: theta block by block from ``known`` ((block, element) ->
-    value, the ideal controller's), x and z as given, measurements zero."""
+def _values(prog, known: dict, x, z, order):
+    """The inputs of ``prog`` in the function's ``order`` of input names: theta block by block
+    from ``known`` ((block, element) -> value, the ideal controller's), x and z as given,
+    measurements zero."""
     vals = {"t": 0.3, "h": 1e-3, "x": x, "z": z}
     for name in prog.inputs:
         if name in vals:
             continue
         vals[name] = np.array([known.get((blk, n), 0.0) for blk, names in prog.signature[name]
                                for n in names])
-    return [np.atleast_1d(np.asarray(vals[n], float)) for n in prog.inputs]
+    return [np.atleast_1d(np.asarray(vals[n], float)) for n in order]
 
 
 def _c(a) -> str:
@@ -80,21 +81,25 @@ def _c(a) -> str:
 
 
 def time_functions(work, funcs, reps, rounds):
-    """Median ns per call of each (name, casadi.Function, inputs), over interleaved rounds in one
-    compiled driver (codegen/emit/templates/bench_functions.c); each function in its own C file
-    at the library's flags for its size."""
+    """Median ns per call of each (name, casadi.Function, inputs[, gcc flags]), over interleaved
+    rounds in one compiled driver (codegen/emit/templates/bench_functions.c); each function in
+    its own C file, at the flags given or else the library's flags for its size."""
     import casadi as ca
     from codegen.emit.build import opt_flags
     from codegen.emit.csource import render
     folder = work / "recursive_timing"
     folder.mkdir(parents=True, exist_ok=True)
     rows, objs, nw, niw, nout = [], [], 1, 1, 1
-    for name, f, ins in funcs:
+    for name, f, ins, *flags in funcs:
+        if [len(v) for v in ins] != [f.nnz_in(i) for i in range(f.n_in())]:     # C would read past them
+            raise ValueError(f"{name}: inputs of sizes {[len(v) for v in ins]}, the function takes "
+                             f"{[f.nnz_in(i) for i in range(f.n_in())]}")
         g = ca.Function(name, f.sx_in(), f.call(f.sx_in()), {"cse": True})     # renamed, same graph
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": True})
         cg.add(g)
         cg.generate(str(folder) + "/")
-        subprocess.run(["gcc", *opt_flags((folder / f"{name}.c").stat().st_size), "-c", f"{name}.c"],
+        flags = flags[0] if flags else opt_flags((folder / f"{name}.c").stat().st_size)
+        subprocess.run(["gcc", *flags, "-c", f"{name}.c"],
                        cwd=folder, check=True, capture_output=True)
         objs.append(f"{name}.o")
         nw, niw = max(nw, g.sz_w()), max(niw, g.sz_iw())
@@ -114,6 +119,7 @@ def bench_panda(work, quick):
     (with the simulated sensors, and deployed) and ns per call, side by side in one driver."""
     from codegen.derive.controller import Variant
     from codegen.emit.build import derive_plant
+    from codegen.emit.fingerprint import PORTABLE_CFLAGS
     from codegen.plant import config
     from runtime import prepare
     from runtime.controller import initial_state
@@ -132,8 +138,15 @@ def bench_panda(work, quick):
         for form, (ctrl, dep, cprog, dprog) in f.items():
             rows.append({"algorithm": alg, "form": form, "ctrl_ops": ctrl.n_instructions(),
                          "deployed_ops": dep.n_instructions()})
-            funcs.append((f"{alg}_{form}_ctrl", ctrl, _values(cprog, known, x, z)))
-            funcs.append((f"{alg}_{form}_deployed", dep, _values(dprog, known, x, z)))
+            funcs.append((f"{alg}_{form}_ctrl", ctrl, _values(cprog, known, x, z, IN)))
+            funcs.append((f"{alg}_{form}_deployed", dep, _values(dprog, known, x, z, list(dprog.inputs))))
+        # the recursive form at the portable flags (no -march=native), side by side
+        ctrl, dep, cprog, dprog = f["recursive"]
+        portable = [fl for fl in PORTABLE_CFLAGS if fl != "-shared"]
+        rows.append({"algorithm": alg, "form": "recursive, portable flags", "ctrl_ops": ctrl.n_instructions(),
+                     "deployed_ops": dep.n_instructions()})
+        funcs.append((f"{alg}_portable_ctrl", ctrl, _values(cprog, known, x, z, IN), portable))
+        funcs.append((f"{alg}_portable_deployed", dep, _values(dprog, known, x, z, list(dprog.inputs)), portable))
     ns = time_functions(work, funcs, 200 if quick else 20_000, 3 if quick else 9)
     for r, (a, b) in zip(rows, zip(ns[0::2], ns[1::2])):
         r["ctrl_ns"], r["deployed_ns"] = a, b
@@ -166,7 +179,7 @@ def cortex_m4(work, names):
 def bench_recursive(work, quick):
     """The section on matrix-free controllers: spatial chains, the Panda timed, the Cortex-M4 sizes."""
     panda = bench_panda(work, quick)
-    names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda]
+    names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda if r["form"] in ("recursive", "matrix")]
     return {"chains": bench_chains(work, quick), "panda": panda, "cortex_m4": cortex_m4(work, names)}
 
 
@@ -218,7 +231,10 @@ def report(res) -> list:
                  f"matrix n^{fit['matrix_ctrl']:.2f} (their H solve is O(n^3)).")
     L += ["", "![recursive](bench_recursive.png)", "",
           "The elastic Panda's adaptive controllers, both forms, timed side by side in one compiled driver "
-          "(each function in its own file at the library's flags for its size; medians of interleaved rounds):", "",
+          "(each function in its own file at the library's flags for its size, which take the host's "
+          "instruction set without fused multiply-adds, `-march=native -ffp-contract=off`: the same "
+          "arithmetic to the bit; *portable flags*: the recursive form at `-O2` alone; medians of "
+          "interleaved rounds):", "",
           "| algorithm | form | ctrl operations | ctrl [ns] | deployed operations | deployed [ns] |",
           "|---|---|---|---|---|---|"]
     for r in res["panda"]:
@@ -233,7 +249,12 @@ def report(res) -> list:
                  f"({_yes(e['ctrl_ops'] <= 15000 and e['ctrl_ns'] <= 4000)}); the approximated one at most 5000 "
                  f"operations: {a['ctrl_ops']} ({_yes(a['ctrl_ops'] <= 5000)}). Before this change (commit dc347e6, "
                  "the old RNEA on 6x6 matrices with URDF round-off kept, H, C and W_r formed): 29303 and 8522 "
-                 "operations (the libraries' `meta.json`).")
+                 "operations (the libraries' `meta.json`); with the recursive programs and the body force as "
+                 "spatial products (commit cafe819, before `rnea.passive_force`): 14968 and 5400.")
+        p = by.get(("exact", "recursive, portable flags"))
+        if p:
+            L.append(f"\nThe library's flags against the portable ones, exact with the simulated sensors: "
+                     f"{e['ctrl_ns'] / p['ctrl_ns']:.2f} of the time; deployed {e['deployed_ns'] / p['deployed_ns']:.2f}.")
     if res.get("cortex_m4"):
         L += ["", "The deployed controllers' generated C for a Cortex-M4 (`arm-none-eabi-gcc -O2 -mthumb "
               "-mcpu=cortex-m4 -mfpu=fpv4-sp-d16`, the CasADi function alone; single: `casadi_real` = float; "

@@ -31,7 +31,7 @@ from codegen.emit.translate import Translator, program_function, rk4_step, stage
 from codegen.errors import ToolchainError
 from codegen.derive.names import MODES, algorithm, algorithms_for, step_name
 from codegen.processes import pid_alive
-from codegen.emit.fingerprint import (CFLAGS, file_sha256, is_valid, library_dir, same_content,
+from codegen.emit.fingerprint import (cflags, host_target, file_sha256, is_valid, library_dir, same_content,
                           library_options, write_meta)
 from codegen.derive.dynamics import derive_plant
 
@@ -175,7 +175,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
         "coordinates": model.coordinates, "links": model.links, "motors": model.motors,
         "transmissions": [[tr.link, tr.motor] for tr in model.transmissions],
         "inputs": list(model.inputs), "parameters": model.parameters, "units": model.units,
-        "trajectory": [] if table else model.traj_parameters, "variants": meta_variants, "cflags": CFLAGS,
+        "trajectory": [] if table else model.traj_parameters, "variants": meta_variants, "cflags": cflags(),
         "reference": ({"kind": "table", "segments": CAP, "size": table_size(J), "degree": DEGREE_1 - 1}
                       if table else {"kind": "expression"}),
         "status": {k.lower(): v for k, v in STATUS.items()}, "header": f"{name}_loops.h",
@@ -342,9 +342,9 @@ OBJECT_CACHE = True         # reuse objects by content from generated/.objects (
 
 
 def opt_flags(size: int) -> list[str]:
-    """gcc's optimization level for a generated file of ``size`` bytes (CFLAGS' -O2 below
+    """gcc's optimization level for a generated file of ``size`` bytes (cflags()' -O2 below
     LARGE_SOURCE, -O1 above: CasADi's CSE has done the work; -O2 only costs compile time)."""
-    base = [f for f in CFLAGS if f != "-shared"]
+    base = [f for f in cflags() if f != "-shared"]
     return base if size < LARGE_SOURCE else ["-O1" if f == "-O2" else f for f in base]
 
 
@@ -364,7 +364,7 @@ def _compile(tmp: Path, name: str, sources) -> str:
     for src, proc in done:
         if proc.returncode != 0:
             raise ToolchainError(f"compiling the generated code of '{name}' failed ({src}):\n{proc.stderr[-2000:]}")
-    proc = subprocess.run(["gcc", *CFLAGS, "-o", lib, *objs, "-lm"], cwd=tmp, capture_output=True, text=True)
+    proc = subprocess.run(["gcc", *cflags(), "-o", lib, *objs, "-lm"], cwd=tmp, capture_output=True, text=True)
     if proc.returncode != 0:
         raise ToolchainError(f"linking the generated code of '{name}' failed:\n{proc.stderr[-2000:]}")
     for obj in objs:
@@ -381,7 +381,8 @@ def _object(tmp: Path, src: str, obj: str, cache: Path):
     pre = subprocess.run(["gcc", *flags, "-E", "-P", src], cwd=tmp, capture_output=True)
     if pre.returncode != 0:
         return subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)
-    key = hashlib.sha256(" ".join(flags + [_gcc_version()]).encode() + b"\0" + pre.stdout).hexdigest()
+    key = hashlib.sha256(" ".join(flags + [_gcc_version(), host_target()]).encode() + b"\0"
+                         + pre.stdout).hexdigest()
     hit = cache / f"{key}.o"
     if OBJECT_CACHE and hit.is_file():
         shutil.copyfile(hit, tmp / obj)

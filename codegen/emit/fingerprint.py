@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import os
 import json
+import subprocess
 from functools import lru_cache
 from importlib.metadata import version
 from pathlib import Path
@@ -16,7 +17,10 @@ from codegen.plant.config import PlantConfig, check_name
 
 GENERATOR_VERSION = "2"
 REFERENCES = ("expression", "table")     # the desired path compiled in, or a table read at run time
-CFLAGS = ["-O2", "-fPIC", "-shared", "-fno-semantic-interposition"]
+PORTABLE_CFLAGS = ["-O2", "-fPIC", "-shared", "-fno-semantic-interposition"]
+# the host's instruction set, without fused multiply-adds: the same arithmetic to the bit as the
+# portable flags (and as the export), about 1.3 times faster on the Panda's controllers (make bench)
+HOST_CFLAGS = ["-march=native", "-ffp-contract=off"]
 HERE = Path(__file__).resolve().parents[1]       # all of codegen/
 
 
@@ -33,6 +37,24 @@ def _sources() -> list[Path]:
 def _listing(dirs) -> list[Path]:
     return sorted(p for p in HERE.rglob("*") if p.is_file() and "__pycache__" not in p.parts
                   and p.suffix in (".py", ".c", ".h", ".md", ".txt", ".in"))
+
+
+@lru_cache(maxsize=None)
+def host_target() -> str:
+    """What gcc's -march=native means on this machine (its target options, hashed; "" when gcc
+    does not take -march=native): a library or object built for one CPU is never used on another."""
+    try:
+        proc = subprocess.run(["gcc", *HOST_CFLAGS, "-Q", "--help=target"], capture_output=True, text=True)
+    except OSError:
+        return ""
+    return hashlib.sha256(proc.stdout.encode()).hexdigest()[:16] if proc.returncode == 0 else ""
+
+
+@lru_cache(maxsize=None)
+def cflags() -> list[str]:
+    """gcc's flags for a generated library: the portable ones, and the host's instruction set
+    where gcc takes it (never contracted into fused multiply-adds)."""
+    return PORTABLE_CFLAGS + (HOST_CFLAGS if host_target() else ["-ffp-contract=off"])
 
 
 @lru_cache(maxsize=None)
@@ -54,7 +76,7 @@ def fingerprint(model_table: dict, options: dict) -> str:
     stamps = tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in _sources())
     casadi_v, sympy_v = _versions()
     payload = {"model": model_table, "options": options, "generator": GENERATOR_VERSION,
-               "casadi": casadi_v, "sympy": sympy_v, "cflags": CFLAGS,
+               "casadi": casadi_v, "sympy": sympy_v, "cflags": cflags(), "host": host_target(),
                "sources": _source_digest(stamps)}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
