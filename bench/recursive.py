@@ -61,6 +61,28 @@ def bench_chains(work, quick):
     return {"rows": rows, "fit": fit}
 
 
+PLANAR = [("rr_elastic", "planar TOML, energy path", "m_p"),
+          ("tests/data/rr_elastic_urdf.toml", "the same arm as a URDF, recursive", "the payload's 10")]
+
+
+def bench_planar(work, quick):
+    """Requirement 3: the planar two-link elastic arm's energy path (its TOML plant) beside the same
+    arm as a URDF plant through the recursive programs; operations, both algorithms."""
+    from pathlib import Path
+    from codegen.derive.controller import Variant
+    from codegen.emit.build import derive_plant
+    from codegen.plant import config
+    rows = []
+    for name, path, estimated in PLANAR:
+        name = str(Path(__file__).resolve().parents[1] / name) if name.endswith(".toml") else name
+        _, _, par = derive_plant(config.load(name), None, None)
+        for alg in ("exact", "approximated"):
+            ctrl, dep, _, _ = _forms(par, Variant(alg, True))["recursive"]
+            rows.append({"plant": path, "estimated": estimated, "algorithm": alg,
+                         "ctrl_ops": ctrl.n_instructions(), "deployed_ops": dep.n_instructions()})
+    return rows
+
+
 def _values(prog, known: dict, x, z, order):
     """The inputs of ``prog`` in the function's ``order`` of input names: theta block by block
     from ``known`` ((block, element) -> value, the ideal controller's), x and z as given,
@@ -180,7 +202,8 @@ def bench_recursive(work, quick):
     """The section on matrix-free controllers: spatial chains, the Panda timed, the Cortex-M4 sizes."""
     panda = bench_panda(work, quick)
     names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda if r["form"] in ("recursive", "matrix")]
-    return {"chains": bench_chains(work, quick), "panda": panda, "cortex_m4": cortex_m4(work, names)}
+    return {"chains": bench_chains(work, quick), "planar": bench_planar(work, quick), "panda": panda,
+            "cortex_m4": cortex_m4(work, names)}
 
 
 def plot(res, path):
@@ -229,6 +252,20 @@ def report(res) -> list:
                  f"(target at most 1.2: {_yes(fit['recursive_deployed'] <= 1.2)}), matrix deployed "
                  f"n^{fit['matrix_deployed']:.2f}; with the simulated sensors recursive n^{fit['recursive_ctrl']:.2f}, "
                  f"matrix n^{fit['matrix_ctrl']:.2f} (their H solve is O(n^3)).")
+    if res.get("planar"):
+        L += ["", "The planar plants' energy path against the recursive programs, on the one arm both can "
+              "describe (the two-link elastic arm: `configs/plants/rr_elastic.toml` and "
+              "`tests/data/rr_elastic_urdf.toml`); operations:", "",
+              "| plant | estimated | algorithm | ctrl operations | deployed operations |", "|---|---|---|---|---|"]
+        L += [f"| {r['plant']} | {r['estimated']} | {r['algorithm']} | {r['ctrl_ops']} | {r['deployed_ops']} |"
+              for r in res["planar"]]
+        e = {r["plant"]: r for r in res["planar"] if r["algorithm"] == "exact"}
+        toml, urdf = (e[path] for _, path, _ in PLANAR)
+        L.append(f"\nThe recursive programs against the energy path, exact: {urdf['ctrl_ops'] / toml['ctrl_ops']:.2f} "
+                 f"of the operations with the simulated sensors, {urdf['deployed_ops'] / toml['deployed_ops']:.2f} "
+                 "deployed (with ten estimates against one). The planar plants keep the energy path: no "
+                 "cheaper form to gain at their size, and their dynamics are given as energies, with no "
+                 "kinematic tree to recurse over.")
     L += ["", "![recursive](bench_recursive.png)", "",
           "The elastic Panda's adaptive controllers, both forms, timed side by side in one compiled driver "
           "(each function in its own file at the library's flags for its size, which take the host's "

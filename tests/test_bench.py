@@ -18,7 +18,7 @@ def test_bench_runs_and_writes_json_and_markdown(tmp_path):
     assert [r["n"] for r in data["scaling"]] == [1, 2]
     md = (tmp_path / "results" / "benchmarks-quick.md").read_text()
     for heading in ("Controller evaluation", "Whole run", "Integration modes", "naive baseline",
-                    "Generation", "Scaling"):
+                    "Generation", "Scaling", "Matrix-free controllers", "energy path against the recursive"):
         assert heading in md
     modes = {r["case"]: r for r in data["modes"]}
     # the variable mode's error follows its tolerance (against the rtol 1e-11 reference)
