@@ -47,3 +47,17 @@ def test_the_library_flags_give_the_portable_arithmetic_to_the_bit(tmp_path, mon
     assert "-march=native" in HOST_CFLAGS
     if "fma" in open("/proc/cpuinfo").read():      # the check can fail: contraction changes bits
         assert differs > 0
+
+
+def test_the_host_target_is_the_same_whatever_the_terminal(monkeypatch):
+    """gcc lays out its help for the terminal's width: a child process with another COLUMNS (or
+    language) must name the same target, or it would rebuild every library its parent built."""
+    names = []
+    for columns, lang in (("80", "C.UTF-8"), ("151", "C.UTF-8"), ("80", "de_DE.UTF-8")):
+        monkeypatch.setenv("COLUMNS", columns)
+        monkeypatch.setenv("LANG", lang)
+        host_target.cache_clear()
+        names.append(host_target())
+    monkeypatch.undo()
+    host_target.cache_clear()
+    assert names[0] == names[1] == names[2] == host_target()

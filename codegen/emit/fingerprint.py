@@ -43,11 +43,15 @@ def _listing(dirs) -> list[Path]:
 def host_target() -> str:
     """What gcc's -march=native means on this machine (its target options, hashed; "" when gcc
     does not take -march=native): a library or object built for one CPU is never used on another."""
+    # gcc lays its help out for the terminal's width (COLUMNS) and language: read in the C locale
+    # at a fixed width, and hashed by its words alone, it names the same target in every process
+    env = {**os.environ, "LC_ALL": "C", "COLUMNS": "200"}
     try:
-        proc = subprocess.run(["gcc", *HOST_CFLAGS, "-Q", "--help=target"], capture_output=True, text=True)
+        proc = subprocess.run(["gcc", *HOST_CFLAGS, "-Q", "--help=target"], capture_output=True, text=True, env=env)
     except OSError:
         return ""
-    return hashlib.sha256(proc.stdout.encode()).hexdigest()[:16] if proc.returncode == 0 else ""
+    words = " ".join(proc.stdout.split())
+    return hashlib.sha256(words.encode()).hexdigest()[:16] if proc.returncode == 0 else ""
 
 
 @lru_cache(maxsize=None)
