@@ -61,6 +61,11 @@ def bench_chains(work, quick):
     return {"rows": rows, "fit": fit}
 
 
+# the elastic Panda's whole export on a Cortex-M4 at commit dc347e6 (before issue 31), from its
+# docs/benchmarks.md (git show dc347e6:docs/benchmarks.md): (algorithm, precision) -> (code, stack of step)
+BEFORE_M4 = {("exact", "double"): (302575, 19536), ("exact", "single"): (172535, 10232),
+             ("approximated", "double"): (144867, 11560), ("approximated", "single"): (73175, 5808)}
+
 PLANAR = [("rr_elastic", "planar TOML, energy path", "m_p"),
           ("tests/data/rr_elastic_urdf.toml", "the same arm as a URDF, recursive", "the payload's 10")]
 
@@ -296,7 +301,10 @@ def report(res) -> list:
         L += ["", "The deployed controllers' generated C for a Cortex-M4 (`arm-none-eabi-gcc -O2 -mthumb "
               "-mcpu=cortex-m4 -mfpu=fpv4-sp-d16`, the CasADi function alone; single: `casadi_real` = float; "
               "stack: its largest frame, `-fstack-usage`). The whole export with its loop, defaults and "
-              "helpers is in the Cortex-M table above.", "",
+              "helpers is in the Cortex-M table above; before this change (commit dc347e6, measured by "
+              "`make bench` at that commit) that table read, for the elastic Panda on a Cortex-M4, code / stack of "
+              "step in bytes: " + "; ".join(f"{a} {pr} {c} / {st}" for (a, pr), (c, st) in BEFORE_M4.items())
+              + ".", "",
               "| controller | precision | code [bytes] | largest stack frame [bytes] |", "|---|---|---|---|"]
         for r in res["cortex_m4"]:
             L.append(f"| {r['function'].replace('_', ' ')} | {r['precision']} | {r['text']} | {r['stack']} |")
