@@ -295,20 +295,16 @@ def run_options_page() -> str:
 def cli_page() -> str:
     """Every command and option of ``actcrc``, from its parser's help."""
     from actcrc.cli import _parser
-    saved = os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = "100"                # argparse wraps to the terminal: the same everywhere
-    try:
+    from unittest import mock
+    # argparse wraps to the terminal: the same everywhere, and the caller's COLUMNS back afterwards
+    # (child processes inherit it)
+    with mock.patch.dict(os.environ, {"COLUMNS": "100"}):
         ap = _parser()
         L = ["# Command line", "", "`actcrc` (or `python -m actcrc`); generated from its argument parser.", "",
              "```text", ap.format_help().strip(), "```", ""]
         sub = next(a for a in ap._actions if a.__class__.__name__ == "_SubParsersAction")
         for name, p in sub.choices.items():
             L += [f"## actcrc {name}", "", "```text", p.format_help().strip(), "```", ""]
-    finally:                                     # the caller's terminal as it was (child processes inherit it)
-        if saved is None:
-            os.environ.pop("COLUMNS")
-        else:
-            os.environ["COLUMNS"] = saved
     return "\n".join(L)
 
 

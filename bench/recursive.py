@@ -67,20 +67,19 @@ BEFORE_M4 = {("exact", "double"): (302575, 19536), ("exact", "single"): (172535,
              ("approximated", "double"): (144867, 11560), ("approximated", "single"): (73175, 5808)}
 
 PLANAR = [("rr_elastic", "planar TOML, energy path", "m_p"),
-          ("tests/data/rr_elastic_urdf.toml", "the same arm as a URDF, recursive", "the payload's 10")]
+          ("tests/data/rr_elastic_urdf.toml", "the same arm as a URDF, recursive", "the payload's 10")]   # from the repo's root
 
 
-def bench_planar(work, quick):
+def bench_planar():
     """Requirement 3: the planar two-link elastic arm's energy path (its TOML plant) beside the same
     arm as a URDF plant through the recursive programs; operations, both algorithms."""
-    from pathlib import Path
     from codegen.derive.controller import Variant
     from codegen.emit.build import derive_plant
     from codegen.plant import config
     rows = []
     for name, path, estimated in PLANAR:
-        name = str(Path(__file__).resolve().parents[1] / name) if name.endswith(".toml") else name
-        _, _, par = derive_plant(config.load(name), None, None)
+        where = config.ROOT / name
+        _, _, par = derive_plant(config.load(str(where) if where.is_file() else name), None, None)
         for alg in ("exact", "approximated"):
             ctrl, dep, _, _ = _forms(par, Variant(alg, True))["recursive"]
             rows.append({"plant": path, "estimated": estimated, "algorithm": alg,
@@ -207,7 +206,7 @@ def bench_recursive(work, quick):
     """The section on matrix-free controllers: spatial chains, the Panda timed, the Cortex-M4 sizes."""
     panda = bench_panda(work, quick)
     names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda if r["form"] in ("recursive", "matrix")]
-    return {"chains": bench_chains(work, quick), "planar": bench_planar(work, quick), "panda": panda,
+    return {"chains": bench_chains(work, quick), "planar": bench_planar(), "panda": panda,
             "cortex_m4": cortex_m4(work, names)}
 
 
