@@ -40,7 +40,7 @@ docs: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m actcrc.docsite all
 
 clean:
-	rm -rf generated/*/ generated/.tmp-* generated/.objects results site
+	rm -rf generated/*/ generated/.tmp-* generated/.lock-* generated/.objects results site
 
 # a standalone C controller: make export PLANT=flexible_tr ARGS="--algorithm exact --adaptive"
 PLANT ?= flexible_tr

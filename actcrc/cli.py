@@ -58,11 +58,11 @@ def cmd_simulate(args):
         from studies.headline import headline
         headline(T=args.T, h=args.h, out=Path(args.out), config_dir=args.config_dir)
         return
-    from runtime.simulate import simulate
+    from runtime.simulation.simulate import simulate
     from codegen.errors import SimulationError
     cfg = cfgmod.load(args.plant, args.config_dir)
     if args.video:
-        from runtime.video import check_output
+        from runtime.media.video import check_output
         check_output(args.video, made=args.out)             # before anything runs
     # every algorithm the plant has (a rigid plant has no approximated algorithm), or the one asked
     algorithms = algorithms_for(cfg.elastic) if args.algorithm == "both" \
@@ -100,7 +100,7 @@ def cmd_simulate(args):
     if runs:
         _write_runs(runs, name, args)
         if args.video:
-            from runtime.video import animate
+            from runtime.media.video import animate
             print(f"wrote {animate(runs[0], args.video)} ({runs[0].algorithm})")
     if failed:
         raise ToolchainError(f"{len(failed)} of {len(algorithms)} run(s) failed (see above)"
@@ -109,7 +109,7 @@ def cmd_simulate(args):
 
 def _write_runs(runs, name, args):
     """Save, plot and print the table of the runs of ``simulate PLANT``."""
-    from runtime.outputs import staged
+    from runtime.results.outputs import staged
     with staged(args.out) as tmp:
         files = []
         for r in runs:
@@ -118,7 +118,7 @@ def _write_runs(runs, name, args):
             if not args.no_plot:
                 r.plot(tmp / f"{stem}.png")
                 files.append(f"{stem}.png")
-    from runtime.metrics import final_error, peak_inputs
+    from runtime.compiled.metrics import final_error, peak_inputs
     rows = [("run", "max |e| last 10 %", "peak |u|", "p_hat(T)")]
     for r in runs:
         peak = ", ".join(f"{u}={v:.3g}" for u, v in zip(r.input_names, peak_inputs(r)))
@@ -142,8 +142,8 @@ def _write_runs(runs, name, args):
 
 def cmd_animate(args):
     """``actcrc animate``: a run as a video (MuJoCo's renderer or matplotlib)."""
-    from runtime.video import animate, check_output
-    from runtime.results import load_run
+    from runtime.media.video import animate, check_output
+    from runtime.results.record import load_run
     check_output(args.out)
     run = load_run(args.run)
     path = animate(run, args.out, fps=args.fps, speed=args.speed, size=tuple(args.size))
@@ -176,7 +176,7 @@ def cmd_tune(args):
 
 def cmd_clean(args):
     """``actcrc clean``: remove superseded libraries under generated/ (the newest ``--keep`` kept)."""
-    from runtime.library import clean
+    from runtime.compiled.library import clean
     removed = clean(keep=max(args.keep, 1))
     print(f"removed {len(removed)} superseded librar{'y' if len(removed) == 1 else 'ies'}")
 
@@ -207,7 +207,7 @@ def cmd_gains(args):
 
 def cmd_export(args):
     """``actcrc export``: one controller variant as a C99 folder."""
-    from runtime.export import export
+    from runtime.standalone.export import export
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
                precision=args.precision, update=args.update, reference=_reference_arg(args),
@@ -218,7 +218,9 @@ def cmd_export(args):
 def _path_from(plant, file, method, tolerance=1e-3, config_dir=None):
     """(trajectory, limits) from a waypoint (or, ``method="samples"``, a sample) CSV within
     the plant file's [limits]."""
-    from runtime.trajectory import Trajectory, from_waypoints, plant_limits, read_csv
+    from runtime.paths.trajectory import Trajectory
+    from runtime.paths.waypoints import from_waypoints, read_csv
+    from runtime.paths.limits import plant_limits
     lim = plant_limits(plant, config_dir)
     if method != "samples":
         return from_waypoints(plant, file, method, config_dir), lim
@@ -239,7 +241,7 @@ def _reference_arg(args):
             raise ToolchainError("--waypoints needs a PLANT")
         return _path_from(args.plant, args.waypoints, args.method, config_dir=args.config_dir)[0]
     if args.reference:
-        from runtime.reference import resolve
+        from runtime.paths.reference import resolve
         return resolve(args.reference)
     return None
 
@@ -247,7 +249,7 @@ def _reference_arg(args):
 def cmd_trajectory(args):
     """Make a path from a waypoint (or sample) CSV within a plant's limits; check, plot, save."""
     import numpy as np
-    from runtime.trajectory import RATE_LIMITS
+    from runtime.paths.limits import RATE_LIMITS
     tr, lim = _path_from(args.plant, args.file, args.method, args.tolerance, args.config_dir)
     joints = lim["joints"]
     ratio = tr.check(lim, args.file)
@@ -260,7 +262,7 @@ def cmd_trajectory(args):
     if args.out:
         print(f"wrote {tr.save(args.out)}")
     if args.plot:
-        from runtime.plot import trajectory_figure
+        from runtime.results.plot import trajectory_figure
         print(f"wrote {trajectory_figure(tr, lim, args.plot, f'{args.plant} {args.method}')}")
 
 

@@ -310,7 +310,7 @@ def cli_page() -> str:
 
 def c_api_page() -> str:
     """The exported controller's header (flexible TR-robot, exact adaptive ACTCRC)."""
-    from runtime.export import export
+    from runtime.standalone.export import export
     with tempfile.TemporaryDirectory() as d:
         out = Path(export("flexible_tr", "exact", True, out=Path(d) / "export"))
         head = (out / "controller.h").read_text()

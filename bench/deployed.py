@@ -11,7 +11,7 @@ import numpy as np
 
 
 from runtime import prepare, simulate
-from runtime.library import get_library
+from runtime.compiled.library import get_library
 
 from .common import Driver, _dbl, _interleaved, _time
 
@@ -46,7 +46,7 @@ def compiled_export(plant: str, alg: str, folder: Path, law: str = "gradient"):
     compiled in, -O2."""
     import casadi as ca
     from codegen.emit.csource import render
-    from runtime.export import export
+    from runtime.standalone.export import export
     s = prepare(plant, alg, True, adaptation=law)
     d = export(plant, alg, True, out=folder, adaptation=law)
     dep = s.lib.meta["variants"][s.name]["deployed"]
@@ -93,7 +93,7 @@ def bench_targets(work, quick):
     adaptive controllers (not in quick mode)."""
     import re
     from codegen.plant.config import data_dir
-    from runtime.export import export
+    from runtime.standalone.export import export
     T = 4.0 if quick else 60.0
     rows, arm = [], []
     for alg in ("exact", "approximated"):

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from runtime import initial_state, prepare, simulate
-from runtime.engine import engine_plant, parse_options
+from runtime.simulation.engine import engine_plant
+from runtime.simulation.engine_options import parse_options
 
 from .common import _interleaved
 
@@ -41,7 +42,7 @@ def _engine_alone(s, options, N, h) -> float:
 
 def _render_fps(run, frames) -> dict:
     """Frames per second at 640x480: rendering alone, and into an MP4 file (encoding too)."""
-    from runtime.video import _ArmFrames, _PlanarFrames, animate, frame_times, plant_config
+    from runtime.media.video import _ArmFrames, _PlanarFrames, animate, frame_times, plant_config
     cfg = plant_config(run)
     idx = frame_times(run, frames / run.T, 1.0)
     f = (_ArmFrames if cfg.is_urdf else _PlanarFrames)(run, cfg, idx, 640, 480)

@@ -10,8 +10,8 @@ import numpy as np
 
 from codegen.derive.names import PLANT_BLOCKS
 from runtime import prepare
-from runtime.library import get_library
-from runtime.prepare import plain_law
+from runtime.compiled.library import get_library
+from runtime.simulation.prepare import plain_law
 
 from .common import Driver, OPT_LEVELS, _median, _round_robin, _time
 
@@ -86,7 +86,7 @@ def bench_scaling(work, quick):
         meta = json.loads((d / "meta.json").read_text())
         ops = meta["variants"]["exact_adaptive"]["n_instructions"]["ctrl_exact_adaptive"]
         row = {"n": n, "total_s": total, **{k: v for k, v in b.LAST_TIMINGS.items()}, "ops": ops}
-        from runtime.library import Library
+        from runtime.compiled.library import Library
         lib = Library(d)
         theta = _chain_theta(lib, cfg)
         drv = Driver(lib, "exact_adaptive", ["-O2"], work)

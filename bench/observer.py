@@ -33,7 +33,7 @@ def _arm(d: Path, cpu: str) -> dict:
 def bench_observer(work: Path, quick: bool) -> dict:
     """Per plant and precision: median ns per sample of the exported exact adaptive controller
     with and without the observer (one run each), and the Cortex builds in single precision."""
-    from runtime.export import export
+    from runtime.standalone.export import export
     plants = ["flexible_tr"] if quick else ["flexible_tr", "panda_elastic"]
     n = 2000 if quick else 20_000
     rows, arm = [], []

@@ -148,7 +148,7 @@ def bench_panda(work, quick):
     from codegen.emit.fingerprint import PORTABLE_CFLAGS
     from codegen.plant import config
     from runtime import prepare
-    from runtime.controller import initial_state
+    from runtime.simulation.controller import initial_state
     cfg = config.load("panda_elastic")
     _, _, par = derive_plant(cfg, None, None)
     rows, funcs = [], []

@@ -15,8 +15,9 @@ import numpy as np
 
 from codegen.emit.csource import render
 from runtime import prepare, simulate
-from runtime.library import get_library
-from runtime.trajectory import Trajectory, from_waypoints, read_csv
+from runtime.compiled.library import get_library
+from runtime.paths.trajectory import Trajectory
+from runtime.paths.waypoints import from_waypoints, read_csv
 
 from .common import _interleaved
 

@@ -10,7 +10,7 @@ import numpy as np
 
 
 from runtime import prepare, simulate
-from runtime.library import get_library
+from runtime.compiled.library import get_library
 
 from .common import Driver, NS_PER_OP, PLAIN_OPS, _interleaved, _median, _round_robin, _time
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from runtime import Run, simulate
-from runtime.outputs import staged
+from runtime.results.outputs import staged
 
 PLANT = "flexible_tr"
 

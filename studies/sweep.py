@@ -208,7 +208,7 @@ def engine_base(data, path) -> dict:
 def waypoint_reference(data, cfg_file, path) -> dict:
     """The sweep (or tune) file's ``waypoints`` (rows, or a CSV beside the sweep file) and ``method``
     as the path's table in plain lists (:meth:`runtime.Trajectory.to_dict`; runs travel as JSON)."""
-    from runtime.trajectory import from_waypoints
+    from runtime.paths.waypoints import from_waypoints
     w = data["waypoints"]
     if isinstance(w, str):
         w = str(Path(path).parent / w) if not Path(w).is_absolute() else w

@@ -12,8 +12,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 # The suite never writes into the user's generated/: every library it builds goes to a
 # temporary folder (ACTCRC_TEST_GENERATED_DIR names a folder to reuse between local runs).
+# pytest-xdist's workers inherit it from the controller, so that they share one folder: a library
+# two workers need is built once (the build lock, codegen.processes.build_lock), the other waits.
+_OWNED = not os.environ.get("ACTCRC_TEST_GENERATED_DIR")       # made here: removed at the end
 TEST_GENERATED = Path(os.environ.get("ACTCRC_TEST_GENERATED_DIR")
                       or tempfile.mkdtemp(prefix="actcrc-test-generated-"))
+os.environ["ACTCRC_TEST_GENERATED_DIR"] = str(TEST_GENERATED)
 os.environ["ACTCRC_GENERATED_DIR"] = str(TEST_GENERATED)
 _USER_GENERATED = Path(__file__).resolve().parent.parent / "generated"
 
@@ -26,12 +30,15 @@ _USER_BEFORE = _listing(_USER_GENERATED)
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """Fail the run if any test wrote into the user's generated/ folder."""
+    """Fail the run if any test wrote into the user's generated/ folder; the controller (not an
+    xdist worker) removes the suite's own temporary folder."""
     after = _listing(_USER_GENERATED)
     if after != _USER_BEFORE:
         print(f"\nerror: the test suite changed {_USER_GENERATED}: {sorted(set(after) ^ set(_USER_BEFORE))}",
               file=sys.stderr)
         session.exitstatus = 1
+    if _OWNED and "PYTEST_XDIST_WORKER" not in os.environ:
+        shutil.rmtree(TEST_GENERATED, ignore_errors=True)
 
 from codegen.plant import config  # noqa: E402
 

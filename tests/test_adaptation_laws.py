@@ -199,7 +199,7 @@ def test_the_export_carries_the_laws_gains_and_runs_the_deployed_run(tmp_path, l
     example's closed loop is simulate(mode="deployed") of that law to 1e-12, on a TOML and a
     URDF plant."""
     import subprocess
-    from runtime.export import export
+    from runtime.standalone.export import export
     d = export(plant, "exact", True, out=tmp_path / "c", adaptation=law)
     header = (d / "controller.h").read_text()
     for g in LAW_GAINS[law]:

@@ -207,7 +207,7 @@ def test_a_step_that_makes_the_loop_diverge_is_warned_with_the_largest_safe_step
 def test_the_stability_estimate_of_a_known_loop():
     """The criterion on a loop whose answer is known: x' = -a x (a = 1000/s) in RK4 is stable
     for h a <= 2.785; the compiled step's map is 1 + z + z^2/2 + z^3/6 + z^4/24, z = -h a."""
-    from runtime.stability import largest_safe_step, step_too_large
+    from runtime.simulation.stability import largest_safe_step, step_too_large
 
     class Lib:                       # a stand-in library with one step function
         def __init__(self, a):

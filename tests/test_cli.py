@@ -67,7 +67,7 @@ def test_the_gains_note_names_the_operating_point_it_used():
 
 def test_one_failing_algorithm_does_not_stop_the_other(tmp_path, monkeypatch, capsys):
     import importlib
-    rs = importlib.import_module("runtime.simulate")      # the module (runtime.simulate is the function)
+    rs = importlib.import_module("runtime.simulation.simulate")      # the module of runtime.simulate
     from actcrc import cli as cmd
     real = rs.simulate
 

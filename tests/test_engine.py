@@ -8,8 +8,9 @@ import pytest
 
 import runtime
 from codegen.plant.config import ConfigError
-from runtime.engine import MujocoPlant, parse_options
-from runtime.prepare import prepare
+from runtime.simulation.mujoco_plant import MujocoPlant
+from runtime.simulation.engine_options import parse_options
+from runtime.simulation.prepare import prepare
 
 ROOT = Path(__file__).resolve().parent.parent
 RR = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
@@ -171,7 +172,7 @@ def test_the_plant_files_engine_table_and_the_cli_choose_mujoco(tmp_path):
                         "--engine", "mujoco", "--T", "0.2", "--no-plot", "--out", str(tmp_path / "out")],
                        cwd=ROOT, env=env, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    from runtime.results import load_run
+    from runtime.results.record import load_run
     saved = load_run(tmp_path / "out" / "rr_elastic_urdf_exact_adaptive_deployed.npz")
     assert saved.engine["name"] == "mujoco"
 
@@ -236,7 +237,7 @@ def test_a_rigid_law_runs_on_the_elastic_arms_model_its_springs_holding_the_link
     with each spring holding its link against gravity (the links' accelerations zero at rest),
     reads the links, and differs from the same law on the rigid arm's model."""
     from runtime import initial_state
-    from runtime.engine import engine_plant
+    from runtime.simulation.engine import engine_plant
     s = prepare("panda", "exact", True)
     plant = engine_plant(s, parse_options({"plant": "panda_elastic"}, s.lib.meta["links"]), 1e-3, initial_state(s))
     assert plant.model.nv == 14 and len(plant.q_index) == 7
@@ -258,7 +259,7 @@ def test_a_locked_joint_is_welded_where_the_joint_would_hold_its_body(joint, val
     import re
     import mujoco
     from codegen.plant.urdf import resolve
-    from runtime.engine import _weld
+    from runtime.simulation.mujoco_plant import _weld
     text = resolve("example-robot-data:robots/panda_description/urdf/panda.urdf", ROOT).read_text()
     text = re.sub(r"<(visual|collision)\b.*?</\1>", "", text, flags=re.S)
 

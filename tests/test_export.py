@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import runtime
-from runtime.export import export
+from runtime.standalone.export import export
 
 pytestmark = pytest.mark.slow     # compiles every export (make test-fast skips it)
 
@@ -218,7 +218,7 @@ def test_export_cli_refuses_bad_requests_in_one_line_and_writes_atomically(tmp_p
                            text=True)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "x").exists()
-    import runtime.export as ex
+    import runtime.standalone.export as ex
 
     def boom(*a, **k):
         raise KeyboardInterrupt
@@ -325,7 +325,7 @@ def test_an_export_never_deletes_what_it_did_not_write(tmp_path):
 
 
 def _waypoint_path():
-    from runtime.trajectory import Trajectory
+    from runtime.paths.trajectory import Trajectory
     W = np.cumsum(np.random.default_rng(0).uniform(-0.3, 0.3, (5, 2)), axis=0)
     return Trajectory.through(W, {"velocity": [1.0, 1.0], "acceleration": [4.0, 4.0], "jerk": [40.0, 40.0]},
                               joints=["q_s", "q_e"])

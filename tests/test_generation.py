@@ -136,3 +136,23 @@ def test_a_rebuild_whose_c_is_unchanged_reuses_every_object_and_gives_the_same_l
     d2 = b.build("flexible_tr", out_dir=tmp_path)
     assert not calls and (d2 / "libflexible_tr.so").read_bytes() == cold
     assert b.opt_flags(b.LARGE_SOURCE)[0] == "-O1" and b.opt_flags(b.LARGE_SOURCE - 1)[0] == "-O2"
+
+
+@pytest.mark.slow                   # one cold build, two processes
+def test_two_processes_asking_for_one_library_at_once_both_get_it_and_one_builds_it(tmp_path):
+    """A file lock around each build (codegen.processes.build_lock): the second process waits
+    for the first's build and loads it; no second build, no second folder, both the same one."""
+    code = ("import sys; from runtime.compiled.library import get_library; "
+            f"lib, _ = get_library('flexible_tr', out_dir={str(tmp_path)!r}); print(lib.dir)")
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e for _, e in outs]
+    dirs = {o.strip() for o, _ in outs}
+    assert len(dirs) == 1, dirs
+    errs = "".join(e for _, e in outs)
+    assert errs.count("building flexible_tr (") == 1, errs
+    assert errs.count("waiting for another process building flexible_tr") == 1, errs
+    libs = [d for d in tmp_path.iterdir() if d.is_dir() and d.name.startswith("flexible_tr-")]
+    assert [str(d) for d in libs] == list(dirs) and not list(tmp_path.glob(".tmp-*"))

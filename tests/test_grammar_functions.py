@@ -11,7 +11,7 @@ from codegen.derive.names import MODES
 from codegen.energy.expr import FUNCTIONS, NON_SMOOTH
 from codegen.errors import ModelError, ToolchainError
 from codegen.plant import config
-from runtime.export import export
+from runtime.standalone.export import export
 
 OLD = 'desired = { q_e = "asin((x_M + r*cos(omega*t))/l_t)" }'
 # each documented function once, smooth along the whole run (arguments inside their domains)

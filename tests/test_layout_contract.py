@@ -14,7 +14,7 @@ import runtime
 from codegen.plant import config
 from codegen.emit.fingerprint import fingerprint, is_valid, library_dir
 from conftest import BUILT_PLANTS
-from runtime.library import get_library
+from runtime.compiled.library import get_library
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -138,6 +138,12 @@ RANK = {n: i for i, n in enumerate(LAYERS)}      # bench times the studies' swee
 # it; the shared modules at codegen's top (errors, limits, processes) come first
 STAGES = ["codegen", "codegen.plant", "codegen.energy", "codegen.spatial", "codegen.derive", "codegen.emit"]
 STAGE_RANK = {n: i for i, n in enumerate(STAGES)}
+# runtime's subpackages in the order a run flows (runtime/__init__.py): each imports only those
+# before it; runtime/__init__.py (the public API) may import them all
+RUNTIME = ["runtime.compiled", "runtime.paths", "runtime.results", "runtime.simulation", "runtime.media",
+           "runtime.standalone"]
+RUNTIME_RANK = {n: i for i, n in enumerate(RUNTIME)}
+MAX_MODULE_LINES = 400
 
 
 def _modules(pkg):
@@ -172,6 +178,13 @@ def _stage(mod):
     return head if head in STAGE_RANK else "codegen"
 
 
+def _room(mod):
+    """The runtime subpackage a dotted name belongs to (runtime.paths.limits -> runtime.paths),
+    None for runtime's own __init__ (and the names it exports)."""
+    head = ".".join(mod.split(".")[:2])
+    return head if head in RUNTIME_RANK else None
+
+
 def test_layers_run_one_way_and_modules_import_no_circle():
     """codegen <- runtime <- studies, bench <- actcrc, and within codegen plant <- energy <-
     spatial <- derive <- emit: no import (not even a lazy one) runs back up, with no
@@ -185,12 +198,20 @@ def test_layers_run_one_way_and_modules_import_no_circle():
                 assert RANK[top] <= RANK[pkg], (mod, m)
                 if pkg == top == "codegen":
                     assert STAGE_RANK[_stage(m)] <= STAGE_RANK[_stage(mod)], (mod, m)
+                if pkg == top == "runtime" and _room(mod) is not None:
+                    # a subpackage imports its own modules and those of earlier ones, never
+                    # runtime's public names (runtime/__init__.py imports every subpackage)
+                    assert _room(m) is not None, (mod, m)
+                    assert RUNTIME_RANK[_room(m)] <= RUNTIME_RANK[_room(mod)], (mod, m)
     mods = set(graph)
     for a, deps in graph.items():
         for b in deps & mods:
             if b != a and not b.endswith("__init__"):
                 assert a not in graph.get(b, set()), f"{a} and {b} import each other"
     assert {_stage(m) for m in mods if m.startswith("codegen.")} == set(STAGES)
+    # every runtime module lives in one of the subpackages (none left at runtime's top)
+    assert {_room(m) for m in mods if m.startswith("runtime.") and m != "runtime.__init__"} == set(RUNTIME), \
+        sorted(m for m in mods if m.startswith("runtime.") and _room(m) is None and m != "runtime.__init__")
     # every import names a module that exists (a moved module leaves no stale import behind)
     known = {m.removesuffix(".__init__") for m in mods} | set(LAYERS)
     stale = sorted((a, m) for a, deps in graph.items() for m in deps
@@ -198,8 +219,13 @@ def test_layers_run_one_way_and_modules_import_no_circle():
     assert not stale, stale
 
 
+def test_no_module_of_runtime_is_longer_than_400_lines():
+    sizes = {str(f.relative_to(ROOT)): len(f.read_text().splitlines()) for _, f in _modules("runtime")}
+    assert len(sizes) > 20 and not {f: n for f, n in sizes.items() if n > MAX_MODULE_LINES}, sizes
+
+
 def test_every_stage_says_what_it_takes_and_gives():
-    for stage in STAGES:
+    for stage in STAGES + ["runtime"] + RUNTIME:
         doc = (ROOT / Path(*stage.split(".")) / "__init__.py").read_text()
         assert doc.startswith('"""') and len(doc.splitlines()) >= 3, stage
 

@@ -167,7 +167,7 @@ def test_tomeis_observer_converges_where_every_position_is_measured(plant):
 
 
 def test_a_bad_sensor_name_is_refused_before_anything_is_built(tmp_path, monkeypatch):
-    from runtime.export import export
+    from runtime.standalone.export import export
     monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(tmp_path / "gen"))
     with pytest.raises(ConfigError, match="'torque' is not a sensor"):
         simulate("two_mass", "exact", True, T=0.1, mode="deployed", sensors={"measured": ["torque"]})
@@ -211,7 +211,7 @@ def _example(d, T, h):
 def test_the_exported_example_runs_each_sensor_set(tmp_path, plant, algorithm, measured):
     """The export with an observer (observer.c, sensors.c and their CasADi files) compiles
     strictly and its example equals simulate(mode="deployed", sensors=...) to 1e-12."""
-    from runtime.export import export
+    from runtime.standalone.export import export
     sensors = measured if isinstance(measured, dict) else {"measured": measured}
     d = export(plant, algorithm, True, out=tmp_path / "c", sensors=sensors)
     assert (d / "observer.c").is_file() and (d / "sensors.c").is_file()
@@ -229,7 +229,7 @@ def test_the_exported_example_runs_each_sensor_set(tmp_path, plant, algorithm, m
 def test_the_single_precision_export_with_an_observer_tracks(tmp_path):
     """In float, controller and observer together: the link error within twice the double
     export's (plus 1e-4 rad)."""
-    from runtime.export import export
+    from runtime.standalone.export import export
     errs = {}
     for prec in ("double", "single"):
         d = export("flexible_tr", "exact", True, out=tmp_path / prec, sensors={"measured": ["q"]}, precision=prec)

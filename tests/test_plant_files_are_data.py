@@ -19,7 +19,7 @@ from codegen.plant import config
 from codegen.derive.dynamics import derive_plant
 from codegen.errors import ConfigError, ModelError
 from codegen.energy.expr import parse_expression
-from runtime.outputs import staged
+from runtime.results.outputs import staged
 
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "actcrc"]

@@ -25,7 +25,7 @@ def test_the_shipped_panda_path_is_inside_franka_limits_and_starts_at_its_first_
     c = config.load("panda_elastic")
     assert c.limits["panda_joint4"] == (-3.0718, -0.0698) and c.limits["panda_joint6"] == (-0.0175, 3.7525)
     s = runtime.prepare("panda_elastic", "exact", True)
-    from runtime.prepare import check_trajectory
+    from runtime.simulation.prepare import check_trajectory
     check_trajectory(s, 10.0)                                     # raises if outside
     x0 = runtime.initial_state(s)
     q = dict(zip(s.lib.meta["coordinates"], x0[:len(s.lib.meta["coordinates"])]))

@@ -139,7 +139,7 @@ def test_the_exported_controller_checks_the_prediction_gains(tmp_path):
     a negative forgetting rate and a bound k_0 below |diag(Gamma)|_F; its defaults pass."""
     import subprocess
     from pathlib import Path
-    from runtime.export import export
+    from runtime.standalone.export import export
     d = export("flexible_tr", "exact", True, out=tmp_path / "c", adaptation="least_squares")
     P = next(f.name[:-len("_ctrl_casadi.c")] for f in d.glob("*_ctrl_casadi.c"))
     src = (Path(__file__).parent / "data" / "law_checks.c").read_text()

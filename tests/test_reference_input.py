@@ -13,9 +13,9 @@ import pytest
 import runtime
 from codegen.derive.reference import CAP
 from codegen.plant.config import ConfigError
-from runtime.library import get_library
-from runtime.results import load_run
-from runtime.trajectory import Trajectory
+from runtime.compiled.library import get_library
+from runtime.results.record import load_run
+from runtime.paths.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 POLY = str(ROOT / "tests" / "data" / "poly_tr.toml")     # flexible_tr with a polynomial path
@@ -244,7 +244,7 @@ def test_an_expression_path_sampled_into_a_table_is_the_same_path_and_the_same_r
     """flexible_tr's circle (sin, cos through its inverse kinematics) as 40 Hermite segments
     over 4 s: the path on the run's grid to 1e-12 (measured 4.4e-16), and the adaptive run
     the expression's to 1e-10 relative (measured 7.8e-14)."""
-    from runtime.expression import sample_expression
+    from runtime.simulation.expression import sample_expression
     tr = sample_expression("flexible_tr", 4.0, 40)
     assert tr.joints == ["q_s", "q_e"] and tr.units == ["m", "rad"]
     a = runtime.simulate("flexible_tr", "exact", True, T=4.0, h=1e-3)

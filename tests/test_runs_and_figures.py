@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import runtime
-from runtime.library import clean, prune
-from runtime.results import load_run
+from runtime.compiled.library import clean, prune
+from runtime.results.record import load_run
 
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "actcrc"]

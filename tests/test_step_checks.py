@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import runtime
-from runtime.stability import _next, step_map
+from runtime.simulation.stability import _next, step_map
 
 G30 = [1000.0 * 30, 4500.0 * 30, 4000.0 * 30]      # flexible_tr's adaptive Gamma, thirty times
 
@@ -93,7 +93,7 @@ def test_the_step_warning_names_what_grows_and_a_gain_whose_safe_value_restores_
 @pytest.mark.slow                   # compiles nothing, but prepares an export
 def test_export_warns_as_the_deployed_run_does(tmp_path, cfg_dir):
     from conftest import edit
-    from runtime.export import export
+    from runtime.standalone.export import export
     edit(cfg_dir, "flexible_tr", "Gamma = [1000.0, 4500.0, 4000.0]", f"Gamma = {G30}")
     with pytest.warns(runtime.StepSizeWarning, match="closes the gap"):
         export("flexible_tr", "exact", True, out=tmp_path / "c", config_dir=cfg_dir)

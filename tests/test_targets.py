@@ -13,7 +13,7 @@ import pytest
 import runtime
 from codegen.plant.config import data_dir
 from bench.deployed import example_errors
-from runtime.export import export
+from runtime.standalone.export import export
 
 pytestmark = pytest.mark.slow          # cross compiles every shipped plant's controllers
 TOOLS = {"arm-none-eabi-gcc": "gcc-arm-none-eabi", "aarch64-linux-gnu-gcc": "gcc-aarch64-linux-gnu",

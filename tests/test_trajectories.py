@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from codegen.plant.config import ConfigError
-from runtime.trajectory import STEP9, STEP9_PEAKS, Trajectory, parse_limits
+from runtime.paths.trajectory import STEP9, STEP9_PEAKS, Trajectory
+from runtime.paths.limits import parse_limits
 
 # Franka's published limits of joints 1, 2 and 4 (velocity, acceleration, jerk)
 LIM = {"velocity": [2.175, 2.175, 2.175], "acceleration": [15.0, 7.5, 12.5],

@@ -12,7 +12,7 @@ from codegen.emit import dopri
 from codegen.plant.config import ConfigError
 from codegen.errors import SimulationError
 from runtime import initial_state, prepare, simulate
-from runtime.controller import Controller
+from runtime.simulation.controller import Controller
 
 
 def test_tables_satisfy_the_order_conditions_and_equal_scipys():
@@ -184,13 +184,13 @@ def test_variable_mode_options_are_checked():
     with pytest.raises(ConfigError, match="rtol must be between"):
         simulate("flexible_tr", "exact", False, T=0.1, mode="variable", rtol=1.0)
     with pytest.raises(SimulationError, match="more than 20 steps"):
-        from runtime.simulate import run
-        from runtime.spec import SimOptions
+        from runtime.simulation.simulate import run
+        from runtime.simulation.spec import SimOptions
         run(prepare("flexible_tr", "exact", False), SimOptions(T=1.0, mode="variable", max_steps=20))
 
 
 def test_a_saved_variable_run_keeps_its_accepted_steps(tmp_path, exact_runs):
-    from runtime.results import load_run
+    from runtime.results.record import load_run
     _, loose, _, _, _ = exact_runs
     loose.save(tmp_path / "v.npz")
     d = load_run(tmp_path / "v.npz")

@@ -12,7 +12,7 @@ import pytest
 
 import runtime
 from codegen.plant.config import ConfigError
-from runtime.video import animate, body_positions, frame_times, plant_config
+from runtime.media.video import animate, body_positions, frame_times, plant_config
 
 ROOT = Path(__file__).resolve().parent.parent
 

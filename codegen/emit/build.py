@@ -30,7 +30,7 @@ from codegen.emit.reference import evaluator, external, ref_offset, tabled
 from codegen.emit.translate import Translator, program_function, rk4_step, stage_rhs
 from codegen.errors import ToolchainError
 from codegen.derive.names import MODES, algorithm, algorithms_for, step_name
-from codegen.processes import pid_alive
+from codegen.processes import build_lock, pid_alive
 from codegen.emit.fingerprint import (cflags, host_target, file_sha256, is_valid, library_dir, same_content,
                           library_options, write_meta)
 from codegen.derive.dynamics import derive_plant
@@ -86,10 +86,17 @@ def build_config(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None,
                            reference, law, observer)
     if is_valid(dest, fp):
         return dest
+    with build_lock(dest):      # two processes asking for one library: one builds, the other waits
+        return _build_locked(cfg, dest, fp, log, opts)
+
+
+def _build_locked(cfg, dest: Path, fp: str, log, opts) -> Path:
+    """`build_config` with the build lock of ``dest`` held: built by now, or build it."""
+    if is_valid(dest, fp):
+        return dest
     same = same_content(dest.parent, fp)          # the same model under another file name
     if same is not None:
         return same
-    dest.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(dest.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{os.getpid()}-{dest.name}-", dir=dest.parent))
     try:

@@ -53,7 +53,7 @@ LAW_GAINS = {"gradient": (), "sigma": ("sigma", "p_prior"), "e_modification": ("
              "least_squares": ("R", "lambda_f", "lambda_0", "k_0")}
 # the laws whose prediction error needs the link accelerations (composite adaptation's filter)
 PREDICTION_LAWS = ("composite", "least_squares")
-ENGINES = ("model", "mujoco")            # the plant a run closes its loop on (runtime.engine)
+ENGINES = ("model", "mujoco")            # the plant a run closes its loop on (runtime.simulation.engine)
 ENGINE_KEYS = ("damping", "friction", "motor_damping", "motor_friction", "spring_damping", "armature",
                "limits", "contact", "floor", "integrator", "substeps", "plant", "mjcf")
 _MODEL = {"coordinates", "parameters", "known", "unknown", "inputs", "gravity", "bodies",
@@ -100,7 +100,7 @@ class PlantConfig:
     q0: dict = field(default_factory=dict)                # [simulation] q0: coordinate -> start [rad or m]
     waypoints: Any = None      # [trajectory] waypoints: rows (one value per link), a CSV path, or None
     waypoint_method: str = "through"                      # [trajectory] method: "through" or "rest"
-    engine: dict = field(default_factory=dict)            # [engine]: name and options (runtime.engine)
+    engine: dict = field(default_factory=dict)            # [engine]: name and options (runtime.simulation.engine)
     adaptation: str = "gradient"                          # [adaptation] law: the adaptive runs' law
     measured: tuple | None = None      # [sensors] measured: what the robot measures (None: the full state)
 
@@ -298,7 +298,7 @@ def _adaptation_table(table, where: str) -> str:
 
 def _engine_table(table, where: str) -> dict:
     """``[engine]``: ``name`` (one of ENGINES) and the engine's options (checked by name here,
-    by value where the engine is built: runtime.engine)."""
+    by value where the engine is built: runtime.simulation.engine)."""
     if not isinstance(table, dict):
         raise ConfigError(f"{where} [engine]: must be a table, got {table!r}")
     check_keys(table, {"name", *ENGINE_KEYS}, f"{where} [engine]")

@@ -10,8 +10,8 @@ import numpy as np
 from codegen.plant.config import ConfigError, data_dir
 
 from runtime import Run, metrics, simulate
-from runtime.library import get_library
-from runtime.plot import robust_ylim as _robust_ylim
+from runtime.compiled.library import get_library
+from runtime.results.plot import robust_ylim as _robust_ylim
 
 
 CATALOG = data_dir() / "experiments.toml"

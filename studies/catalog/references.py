@@ -11,7 +11,8 @@ import numpy as np
 from codegen.plant.config import ConfigError
 
 from runtime import limits, simulate
-from runtime.trajectory import Trajectory, from_waypoints
+from runtime.paths.trajectory import Trajectory
+from runtime.paths.waypoints import from_waypoints
 
 from .base import Outcome, _fig_path, _save
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from codegen.derive.names import mode as mode_of
 
-from .metrics import spring_forces
+from ..compiled.metrics import spring_forces
 
 
 def robust_ylim(ax, series, t, true=()):
@@ -136,7 +136,7 @@ def trajectory_figure(tr, limits: dict, path, title: str = "desired path"):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from .trajectory import DERIVATIVES, parse_limits
+    from ..paths.limits import DERIVATIVES, parse_limits
     lim = parse_limits(limits, tr.joints, require=())
     t = np.linspace(tr.knots[0], tr.knots[-1], 2000)
     d = tr.evaluate(t)

@@ -19,6 +19,7 @@ import numpy as np
 from codegen.plant import config as cfgmod
 from codegen.plant.config import generated_dir
 from codegen.errors import ConfigError
+from codegen.processes import build_lock
 from codegen.emit.fingerprint import is_valid, library_dir, read_meta, same_content
 from codegen.derive.names import mode as mode_of, variant_name
 
@@ -101,7 +102,7 @@ class Library:
         exactly ``x0``, ``z0``, ``theta`` and writes exactly ``N + 1`` rows of X, U, Y.
         ``opt``: the mode's options (variable: [rtol, atol, max step, first step, max steps,
         per-stage differences (1) or held (0)];
-        deployed: the sensors, `runtime.sensors.options`); ``out``: a float64 array the
+        deployed: the sensors, `runtime.simulation.sensors.options`); ``out``: a float64 array the
         loop may write (variable: statistics and accepted steps; deployed: the delay line).
         """
         opt = np.zeros(1) if opt is None else np.ascontiguousarray(opt, dtype=np.float64)
@@ -163,15 +164,19 @@ def library_for(cfg: cfgmod.PlantConfig, out_dir=None, log=None, estimate=None, 
     if not is_valid(dest, fp):
         dest = same_content(out, fp) or dest        # the same model under another file name
     if not is_valid(dest, fp):
-        from codegen.emit.build import build_config      # SymPy only when something must be generated
         stem = dest.name[:-17]
-        older = _siblings(out, stem)
-        why = ("library damaged" if dest.exists() else
-               "model, options or generator changed" if older else "no library yet")
-        print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
-        dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement,
-                            remedies=remedies, reference=reference, law=law, observer=observer)
-        prune(out, stem, keep=KEEP)
+        with build_lock(dest, lambda: print(f"waiting for another process building {stem} ...",
+                                            file=sys.stderr, flush=True)):
+            dest = same_content(out, fp) or dest    # built meanwhile, perhaps under another name
+            if not is_valid(dest, fp):
+                from codegen.emit.build import build_config      # SymPy only when something must be generated
+                older = _siblings(out, stem)
+                why = ("library damaged" if dest.exists() else
+                       "model, options or generator changed" if older else "no library yet")
+                print(f"building {stem} ({why}) ...", file=sys.stderr, flush=True)
+                dest = build_config(cfg, out_dir=out, log=log, estimate=estimate, measurement=measurement,
+                                    remedies=remedies, reference=reference, law=law, observer=observer)
+                prune(out, stem, keep=KEEP)
     return _load(str(dest), fp)
 
 

@@ -55,7 +55,7 @@ def animate(run, out, fps: float = 25.0, speed: float = 1.0, size=(640, 480), pr
     (width, height) [px]; shows a progress bar. Returns the file."""
     import imageio.v2 as imageio
     from tqdm import tqdm
-    from .results import load_run
+    from ..results.record import load_run
     if isinstance(run, (str, os.PathLike)):
         run = load_run(run)
     out = check_output(out)
@@ -103,7 +103,8 @@ class _ArmFrames:
     sample, with the hand's desired (green) and actual (red) paths."""
 
     def __init__(self, run, cfg, idx, w, h):
-        from .engine import MujocoPlant, parse_options
+        from ..simulation.mujoco_plant import MujocoPlant
+        from ..simulation.engine_options import parse_options
         self.run, self.idx = run, idx
         self.plant = MujocoPlant(cfg, run.meta, run.plant_params, parse_options({}, run.meta["links"]), run.h,
                                  geometry=True)

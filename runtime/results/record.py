@@ -1,6 +1,6 @@
 """Run files: self-describing compressed NPZ (arrays, names and the run's metadata), CSV.
 
-A saved run holds what a fresh `runtime.simulate.Run` holds (its layout, the
+A saved run holds what a fresh `runtime.Run` holds (its layout, the
 library's description, every number), so `load_run` gives back a ``Run`` with the
 same fields and methods (``plot()``; ``excitation()`` while its library exists)."""
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 
 from codegen.plant.config import ConfigError
 
-from .signature import Signature
+from ..compiled.signature import Signature
 
 
 @dataclass
@@ -82,7 +82,7 @@ class Run:
         (the regressor along the run). Returns M, its eigenvalues (ascending), condition
         number, and ``unexcited``: eigen-directions (as {estimate: weight}) whose eigenvalue is
         below ``rel`` times the largest, i.e. combinations of parameters the run cannot learn."""
-        from .library import _load
+        from ..compiled.library import _load
         if not self.adaptive:
             raise ConfigError("excitation() is for adaptive runs (they have estimates)")
         lib = _load(self.lib_dir, self.meta["fingerprint"])
@@ -110,7 +110,7 @@ class Run:
         return float(self.t[-1]) if len(self.t) else 0.0
 
     def plot(self, path=None):
-        """The run's figure (matplotlib): see `runtime.plot.plot_run`."""
+        """The run's figure (matplotlib): see `runtime.results.plot.plot_run`."""
         from .plot import plot_run
         return plot_run(self, path)
 
@@ -214,7 +214,7 @@ def save_run(run, path, csv=False) -> list[Path]:
 
 
 def load_run(path):
-    """The saved run at ``path`` as a `runtime.simulate.Run` (same fields and methods
+    """The saved run at ``path`` as a `runtime.Run` (same fields and methods
     as a fresh one; ``run.metadata`` is the saved metadata)."""
     try:
         with np.load(path) as z:

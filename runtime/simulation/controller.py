@@ -131,7 +131,7 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
     coords = meta["coordinates"]
     n = len(coords)
     if q0 is None and getattr(s, "reference", None) is not None:      # the path's start at rest
-        from .reference import rest_pose
+        from ..paths.reference import rest_pose
         q0 = rest_pose(s.lib, s.plant_params, s.reference)
     if q0 is None:                     # the plant file's start pose; a motor follows its link
         pose = dict(getattr(s.cfg, "q0", {}) or {})

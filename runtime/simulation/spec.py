@@ -2,7 +2,7 @@
 
 Both validate themselves on construction (types, names, enums, numbers); what
 needs the plant's library (lengths of gains and vectors, parameter names) is
-checked once, in `runtime.prepare.prepare`.
+checked once, in `runtime.prepare`.
 """
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ class RunSpec:
         ``composite``, ``least_squares`` (default the plant file's ``[adaptation] law``).
     observer : bool
         The deployed controller reads the state an observer gives from a sensor set
-        (``sensors["measured"]``, `runtime.sensors`).
+        (``sensors["measured"]``, `runtime.simulation.sensors`).
     """
     plant: str
     algorithm: str = "exact"
@@ -126,7 +126,7 @@ class RunSpec:
             if not self.adaptive and self.adaptation != "gradient":
                 raise ConfigError(f"adaptation={self.adaptation!r} names the adaptive law; the run is not adaptive")
         if self.reference is not None:
-            from .reference import resolve
+            from ..paths.reference import resolve
             object.__setattr__(self, "reference", resolve(self.reference))
             if self.trajectory:
                 raise ConfigError("trajectory parameters belong to the plant's expression path; a run "
@@ -174,7 +174,7 @@ class SimOptions:
         budget; ``h`` is then the output grid.
     sensors : dict, optional
         The deployed mode's measured set, noise, quantum, delay and observer
-        (`runtime.sensors`).
+        (`runtime.simulation.sensors`).
     differences : {"held", "stage"}, optional
         The variable mode's two-point differences: formed at accepted steps and held
         (default), or formed anew in every stage.
@@ -184,7 +184,7 @@ class SimOptions:
     engine : {"model", "mujoco"}, optional
         The plant the loop closes on (MuJoCo: the deployed mode).
     engine_options : dict, optional
-        What MuJoCo adds that the model leaves out (`runtime.engine`).
+        What MuJoCo adds that the model leaves out (`runtime.simulation.engine`).
     """
     T: float | None = None
     h: float | None = None

@@ -23,84 +23,16 @@ sample (default 10).
 """
 from __future__ import annotations
 
-import ctypes
-import math
 import os
 import re
 import sys
-from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from codegen.plant.config import ENGINE_KEYS, ConfigError
+from codegen.plant.config import ConfigError
 
-INTEGRATORS = {"rk4": "mjINT_RK4", "euler": "mjINT_EULER", "implicitfast": "mjINT_IMPLICITFAST"}
-PER_JOINT = ENGINE_KEYS[:6]
-FLAGS = ("limits", "contact")
-KEYS = tuple(k for k in ENGINE_KEYS if k != "mjcf")     # a run's options (mjcf is the plant file's)
-
-
-@dataclass(frozen=True)
-class EngineOptions:
-    """Validated ``[engine]`` options: per-joint arrays for the left-out effects (one value per
-    link), the integrator's name and the substeps per sample."""
-    values: dict = field(default_factory=dict)
-    limits: bool = False
-    contact: bool = False
-    integrator: str = "rk4"
-    substeps: int = 10
-    floor: float = 0.0             # [m] the floor's height under the arm (with contact)
-    plant: str | None = None       # another plant file's model as the engine (a rigid law's elastic arm)
-
-    def as_dict(self) -> dict:
-        """The options as plain numbers and lists (a run's metadata)."""
-        return {**{k: list(map(float, v)) for k, v in self.values.items()}, "limits": self.limits,
-                "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps,
-                "floor": self.floor, **({"plant": self.plant} if self.plant else {})}
-
-
-def parse_options(options, links, where: str = "engine_options") -> EngineOptions:
-    """Check ``options`` (a mapping of `KEYS`) for a plant with these links."""
-    options = dict(options or {})
-    bad = set(options) - set(KEYS)
-    if bad:
-        raise ConfigError(f"{where}: unknown option(s) {sorted(bad)}; options: {list(KEYS)}")
-    values = {}
-    for k in PER_JOINT:
-        if k not in options:
-            continue
-        v = options[k]
-        arr = [v] * len(links) if not isinstance(v, (list, tuple)) else list(v)
-        if len(arr) != len(links):
-            raise ConfigError(f"{where} {k}: one number for all joints or one per link ({len(links)}: "
-                              f"{links}), got {len(arr)}")
-        out = []
-        for j, x in zip(links, arr):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
-                raise ConfigError(f"{where} {k} of {j}: must be a finite number >= 0, got {x!r}")
-            out.append(float(x))
-        values[k] = np.array(out)
-    flags = {}
-    for k in FLAGS:
-        v = options.get(k, False)
-        if not isinstance(v, bool):
-            raise ConfigError(f"{where} {k}: must be true or false, got {v!r}")
-        flags[k] = v
-    floor = options.get("floor", 0.0)
-    if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not math.isfinite(floor):
-        raise ConfigError(f"{where} floor: a height [m], got {floor!r}")
-    integ = options.get("integrator", "rk4")
-    if integ not in INTEGRATORS:
-        raise ConfigError(f"{where} integrator: one of {list(INTEGRATORS)}, got {integ!r}")
-    sub = options.get("substeps", 10)
-    if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
-        raise ConfigError(f"{where} substeps: a whole number of at least 1, got {sub!r}")
-    plant = options.get("plant")
-    if plant is not None and not isinstance(plant, str):
-        raise ConfigError(f"{where} plant: a plant name or plant file, got {plant!r}")
-    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub, float(floor), plant)
+from .engine_options import INTEGRATORS, EngineOptions
 
 
 POINT_INERTIA = 1e-12      # [kg m^2] added to the payload's inertia (MuJoCo needs it positive)
@@ -343,83 +275,3 @@ class MujocoPlant:
         mj.mj_fullM(self.model, self.data, M)
         v = self.v_index
         return (M[np.ix_(v, v)], self.data.qfrc_bias[v].copy(), self.data.qfrc_passive[v].copy())
-
-
-_ENGINE_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                              ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
-
-
-def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
-    """(engine name, options) of a run: the run's, else the plant file's ``[engine]``; the
-    run's options over the file's."""
-    table = dict(cfg.engine)
-    name = engine or table.pop("name", "model")
-    table.pop("name", None)
-    table.pop("mjcf", None)                 # the plant's model file, not an option
-    return name, {**(table if name == "mujoco" else {}), **(engine_options or {})}
-
-
-def engine_plant(s, o: EngineOptions, h: float, x0) -> MujocoPlant:
-    """The MuJoCo plant of prepared run ``s`` at its initial state ``x0``: its own model, or
-    (option ``plant``) another plant file's whose links are this plant's coordinates and whose
-    inputs are this plant's (a rigid law on the elastic arm): that plant's true parameters, its
-    motors where the springs hold the links at rest; the loop reads its links only."""
-    meta = s.lib.meta
-    nq = len(meta["coordinates"])
-    if o.plant is None:
-        plant = MujocoPlant(s.cfg, meta, s.plant_params, o, h)
-        plant.set_state(x0[:nq], x0[nq:2 * nq])
-        return plant
-    from .prepare import prepare
-    from .reference import held_by_springs
-    e = prepare(o.plant, "exact", False)
-    em = e.lib.meta
-    if em["links"] != meta["coordinates"] or em["inputs"] != meta["inputs"]:
-        raise ConfigError(f"engine option plant = {o.plant!r}: its links {em['links']} and inputs {em['inputs']} "
-                          f"must be this plant's coordinates {meta['coordinates']} and inputs {meta['inputs']}")
-    plant = MujocoPlant(e.cfg, em, e.plant_params, o, h)
-    q = held_by_springs(e.lib, e.plant_params, x0[:nq])
-    qd = np.zeros(len(q))
-    links = [em["coordinates"].index(c) for c in em["links"]]
-    qd[links] = x0[nq:2 * nq]
-    for link, motor in em["transmissions"]:
-        qd[em["coordinates"].index(motor)] = x0[nq + meta["coordinates"].index(link)]
-    plant.set_state(q, qd)
-    plant.q_index, plant.v_index = plant.q_index[links], plant.v_index[links]
-    return plant
-
-
-@contextmanager
-def attached(s, options: dict, h: float, x0):
-    """The MuJoCo plant of prepared run ``s`` in place of the model's RK4 in its deployed loop
-    for the run (the hook cleared after it); yields the plant."""
-    meta = s.lib.meta
-    plant = engine_plant(s, parse_options(options, meta["links"]), h, x0)
-    nq, nu = len(meta["coordinates"]), len(meta["inputs"])
-
-    views = {}
-
-    def view(addr, n):
-        """The C loop's array at ``addr`` as numpy (made once per address)."""
-        v = views.get(addr)
-        if v is None:
-            v = views[addr] = np.frombuffer((ctypes.c_double * n).from_address(addr))
-        return v
-
-    def step(ctx, t, hh, q, qd, u):
-        try:
-            plant.step(np.frombuffer((ctypes.c_double * nu).from_address(u)))
-            qq, vv = view(q, nq), view(qd, nq)
-            qq[:] = plant.data.qpos[plant.q_index]
-            vv[:] = plant.data.qvel[plant.v_index]
-            return 0 if np.isfinite(qq).all() and np.isfinite(vv).all() else 1
-        except Exception:               # an exception cannot cross the C loop: stop it instead
-            return 1
-    fn = _ENGINE_FN(step)
-    hook = getattr(s.lib._cdll, f"set_engine_deployed_{s.name}")
-    hook.restype, hook.argtypes = None, [_ENGINE_FN, ctypes.c_void_p]
-    hook(fn, None)
-    try:
-        yield plant
-    finally:
-        hook(_ENGINE_FN(0), None)

@@ -17,9 +17,9 @@ from codegen.plant.config import ConfigError
 from codegen.derive.names import PLANT_BLOCKS, UPDATES
 from codegen.emit.csource import c_prefix, render
 
-from .controller import initial_state
-from .prepare import prepare
-from .spec import RunSpec
+from ..simulation.controller import initial_state
+from ..simulation.prepare import prepare
+from ..simulation.spec import RunSpec
 
 
 PRECISIONS = ("double", "single")
@@ -34,17 +34,47 @@ def _c(v: float, single: bool = False) -> str:
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
            precision="double", update="euler", reference=None, adaptation=None, sensors=None) -> Path:
-    """Write the C folder of one controller variant; returns its path (default ``exports/<P>``
-    of the working directory). ``remedies``: the controller carries the projection box,
-    freezing (adaptive) and the low-pass (approximated) as parameters a target may switch on;
-    False: the plain law, without their operations or fields. ``precision``: "double", or
-    "single" (the controller computes in float; the example's plant stays in double).
-    ``update``: the default rule advancing the controller's own states, "euler" or "ab2"
-    (Adams-Bashforth 2; the params field ``update``, changeable on the target).
-    ``reference``: a `runtime.Trajectory` (or its ``.npz``): the controller of the
-    plant's table library, whose init and step take the desired path from the caller
-    (``<P>_reference`` evaluates a table), and the path's table as ``reference.txt``, which
-    the example reads."""
+    """Write the C folder of one controller variant (C99, no heap, no Python, no CasADi).
+
+    Parameters
+    ----------
+    plant : str
+        A plant name or the path of a plant file.
+    algorithm : str
+        "exact" or "approximated" (on a rigid plant, "exact" is the Slotine-Li law).
+    adaptive : bool
+        The adaptive controller (estimates p_hat) or the fixed one.
+    estimate : list of str, optional
+        The parameters the adaptive controller estimates (default: the plant file's).
+    out : path, optional
+        The folder to write (default ``exports/<P>`` of the working directory).
+    config_dir : path, optional
+        Where plant names are looked up.
+    remedies : bool
+        True: the controller carries the projection box, freezing (adaptive) and the low-pass
+        (approximated) as parameters a target may switch on; False: the plain law, without
+        their operations or fields.
+    precision : str
+        "double", or "single" (the controller computes in float; the example's plant stays in
+        double).
+    update : str
+        The default rule advancing the controller's own states, "euler" or "ab2"
+        (Adams-Bashforth 2; the params field ``update``, changeable on the target).
+    reference : Trajectory or path, optional
+        A `runtime.Trajectory` (or its ``.npz``): the controller of the plant's table library,
+        whose init and step take the desired path from the caller (``<P>_reference`` evaluates
+        a table), and the path's table as ``reference.txt``, which the example reads.
+    adaptation : str, optional
+        The adaptive law (default the gradient law).
+    sensors : dict, optional
+        A sensor set (``measured = [...]``) and its observer's options: the controller with
+        the observer of that set.
+
+    Returns
+    -------
+    pathlib.Path
+        The folder written.
+    """
     if precision not in PRECISIONS:
         raise ConfigError(f"precision must be 'single' or 'double', got {precision!r}")
     if update not in UPDATES:
@@ -54,7 +84,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
                           f"options, got {sensors!r}")
     if sensors is not None:               # before anything is built
         from codegen.plant.config import load
-        from .sensors import check_set
+        from ..simulation.sensors import check_set
         check_set(sensors, load(plant, config_dir).elastic)
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
                         remedies=remedies, reference=reference, adaptation=adaptation,
@@ -130,9 +160,9 @@ def _previous_export(dest: Path, P: str):
 
 def _warn_deployed_step(s, update="euler"):
     """The exported controller's loop at the plant file's step (its default): warn as a
-    deployed run does when that step makes it grow (runtime.stability)."""
-    from .simulate import warn_step
-    from .spec import SimOptions
+    deployed run does when that step makes it grow (runtime.simulation.stability)."""
+    from ..simulation.simulate import warn_step
+    from ..simulation.spec import SimOptions
     h, T = float(s.cfg.simulation.get("h", 1e-3)), float(s.cfg.simulation.get("T", 10.0))
     warn_step(s, initial_state(s, h=h), SimOptions(mode="deployed", update=update), h, T, stacklevel=4)
 
@@ -146,9 +176,9 @@ def _source(cfg) -> str:
 
 def _observer_defaults(s, sensors: dict) -> dict:
     """The observer's defaults of an export: those of a deployed run of the plant file's step
-    from its start state with these ``sensors`` (runtime.sensors.observed), by field."""
-    from .sensors import observed
-    from .simulate import _nominal_plant
+    from its start state with these ``sensors`` (runtime.simulation.sensors.observed), by field."""
+    from ..simulation.sensors import observed
+    from ..simulation.loop_options import nominal_plant as _nominal_plant
     obs = s.lib.meta["variants"][s.name]["deployed"]["observer"]
     h = float(s.cfg.simulation.get("h", 1e-3))
     nq = len(s.lib.meta["coordinates"])

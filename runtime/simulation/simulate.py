@@ -17,13 +17,16 @@ import numpy as np
 from codegen.plant.config import ConfigError, check_bandwidth
 from codegen.errors import SimulationError
 
-from codegen.derive.names import PLANT_BLOCKS, UPDATES, mode as mode_of
+from codegen.derive.names import mode as mode_of
 
 from .controller import initial_state
-from .engine import attached, parse_options, resolve_engine
+from .engine import attached
+from .engine_options import parse_options, resolve_engine
 from .prepare import Prepared, check_trajectory, prepare
-from .results import Run
+from ..results.record import Run
 from .spec import RunSpec, SimOptions, check_combination
+from .loop_options import mode_options
+from .stops import raise_stop
 
 
 def _memory_limit() -> int:
@@ -70,7 +73,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
         controller in every RK4 stage (exact algorithm only); ``"deployed"``: the exported C
         controller (its own states advanced at the samples by Euler or, ``update="ab2"``, by
         Adams-Bashforth 2) against the plant, its measurements degraded by ``sensors``
-        (`runtime.sensors`); ``"variable"``: Dormand-Prince 5(4) at ``rtol``, ``atol``
+        (`runtime.simulation.sensors`); ``"variable"``: Dormand-Prince 5(4) at ``rtol``, ``atol``
         (``max_step``), the controller in every stage, output on the grid of step h, the
         approximated algorithm's differences ``differences="held"`` (default) or ``"stage"``.
     p_hat0 : array_like, optional
@@ -126,7 +129,7 @@ def _sensor_set(plant, config_dir, mode: str, sensors):
     (deployed runs only; the full state where the file names none either)."""
     named = isinstance(sensors, dict) and "measured" in sensors
     if (sensors is not None and not isinstance(sensors, dict)) or (mode != "deployed" and not named):
-        return sensors                     # (a bad value is refused with its own message by runtime.sensors)
+        return sensors                     # (a bad value is refused with its own message by runtime.simulation.sensors)
     from codegen.plant.config import load
     from .sensors import check_set
     cfg = load(plant, config_dir)
@@ -201,7 +204,7 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
                           f"more than half of this machine's memory; shorten T or lengthen h")
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
-    opt, out, obs = _mode_options(s, opts, h, x0, N)
+    opt, out, obs = mode_options(s, opts, h, x0, N)
     return Plan(T, h, N, x0, opt, out, check_engine(s, opts), obs)
 
 
@@ -273,7 +276,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
                         "h_max": float(out[4]) if acc else math.nan}
     status = s.lib.status[int(info[1])]
     if status != "ok":
-        _raise_stop(s, opts, result, status, int(info[2]), rows, N, X, Y)
+        raise_stop(s, opts, result, status, int(info[2]), rows, N, X, Y)
     return result
 
 
@@ -284,7 +287,7 @@ class StepSizeWarning(UserWarning):
 def warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float, stacklevel: int = 3):
     """Warn (the run still goes ahead) when the step h makes the closed loop of the run's mode
     (the deployed one with its estimates advanced by its update), linearized at its start, unstable
-    (`runtime.stability`): what grows, the gain to lower and the largest safe h; in the
+    (`runtime.simulation.stability`): what grows, the gain to lower and the largest safe h; in the
     deployed mode, also when its pilot run does much worse than the sampled one's."""
     import warnings
     from .stability import diagnose
@@ -354,104 +357,3 @@ def deployed_gap(s: Prepared, opts: SimOptions, h: float, T: float) -> str | Non
     return (f"{s.spec.plant} {s.name} (deployed): at h = {h:g} s the deployed controller, which "
             f"advances its estimates by {rule} steps, does much worse than the sampled loop in a "
             f"pilot run over {Tp:g} s (its link error {what} against {sam:.3g}); {fix}")
-
-
-STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (the first ones)
-
-
-def _mode_options(s: Prepared, opts: SimOptions, h: float, x0=None, N: int = 0):
-    """(opt, out) arrays of the compiled loop of ``opts.mode`` (see Library.run)."""
-    if mode_of(opts.mode).variable_step:
-        hmax = math.inf if opts.max_step is None else opts.max_step
-        per_stage = 1.0 if opts.differences == "stage" else 0.0
-        opt = np.array([opts.rtol, opts.atol, hmax, min(h, hmax), float(opts.max_steps), per_stage])
-        return opt, np.zeros(5 + min(opts.max_steps, STEP_RECORD)), None
-    if mode_of(opts.mode).deployed:
-        from .sensors import no_observer, observed, options
-        obs = (s.lib.meta["variants"][s.name].get("deployed") or {}).get("observer")
-        sensors, update = opts.sensors, UPDATES[opts.update or "euler"]
-        if sensors is None or not isinstance(sensors, dict) or sensors.get("measured") is None:
-            if isinstance(sensors, dict) and "observer" in sensors:
-                raise ConfigError("sensors: observer options need a sensor set (sensors['measured'])")
-            opt, ring = options(sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
-            return np.r_[opt, update, no_observer(s.lib.meta, obs)], np.zeros(ring), None
-        if not obs:
-            raise ConfigError(f"{s.spec.plant} {s.name}: sensors['measured'] needs the observer's library "
-                              "(simulate(..., sensors=...) chooses it; a prepared run: RunSpec(observer=True))")
-        opt, _ = options({k: sensors[k] for k in ("seed", "delay") if k in sensors}, s.lib.meta,
-                         s.variant.capabilities["takes_measurements"])
-        tail, nys, record, algebraic = observed(sensors, s.lib, obs, list(s.signature.x.blocks),
-                                                x0, h, N, _nominal_plant(s))
-        nm = (opt.size - 3) // 2
-        ring = (int(opt[2]) + 1) * max(nm, nys)
-        return (np.r_[opt, update, tail], np.zeros(ring + record),
-                (ring, 2 * len(s.lib.meta["coordinates"]), algebraic))
-    return None, None, None
-
-
-def _nominal_plant(s: Prepared) -> np.ndarray:
-    """The plant blocks of theta at the controller's nominal parameters, without variation: the
-    model an observer predicts with."""
-    out = []
-    for b, names in ((b, s.signature.theta.blocks[b].names) for b in PLANT_BLOCKS
-                     if b in s.signature.theta.blocks):
-        out += [float(s.params[n]) for n in names] if b == "plant" else [0.0] * len(names)
-    return np.array(out)
-
-
-def _raise_stop(s: Prepared, opts, result, status, sig_index, rows, N, X, Y):
-    """The SimulationError (or ConfigError) that says why the compiled loop stopped."""
-    spec, sig = s.spec, s.signature
-    h, where = result.h, f"{spec.plant} {s.name} ({opts.mode})"
-    if status in ("step_size", "max_steps"):
-        st = result.stats
-        cause = ("the approximated algorithm's differences formed in every stage cannot meet a "
-                 "tight tolerance (docs/conventions.md, 'The thesis's own integration setting'); "
-                 "loosen rtol or hold the differences (differences='held')"
-                 if s.variant.capabilities["differences"] and opts.differences == "stage" else
-                 "a stiff or diverging closed loop?")
-        t_acc = float(np.sum(result.steps)) if result.steps is not None else 0.0
-        why = (f"its step size fell below the smallest step after t = {t_acc:.6g} s, the last "
-               f"accepted step ({cause})" if status == "step_size" else
-               f"it needed more than {opts.max_steps} steps before t = {t_acc:.6g} s")
-        raise SimulationError(f"{where}: the variable-step integrator stopped: {why}; "
-                              f"{st.get('accepted', 0)} steps accepted, {st.get('rejected', 0)} "
-                              f"rejected at rtol = {opts.rtol:g}",
-                              result)
-    if rows <= N:
-        # the desired path at the stop, evaluated afresh (the loop's row there may be unwritten)
-        meta = s.lib.meta
-        des = np.concatenate([np.array(a).ravel() for a in s.lib.function("desired")(
-            rows * h, [s.params[p] for p in meta["parameters"]], s.traj_input())])
-        if not np.all(np.isfinite(des)):
-            raise ConfigError(f"the desired trajectory is not defined at t = {rows * h:.6g} s: the "
-                              "inverse kinematics leaves its domain (can the arm reach the "
-                              "[trajectory] it is given?)")
-        check = sig.y.get(Y[rows], "model_check")
-        if check is not None and check[2] != 1.0:
-            det, scale = check[0], check[1]
-            rel = f"det / product of diagonal = {det / scale:.3g}" if scale > 0 else f"det = {det:.3g}"
-            p = sig.x.get(X[rows], "p_hat")
-            p_hat = p if p is not None else s.p_model
-            raise SimulationError(
-                f"{where}: at t = {rows * h:.6g} s the estimates p_hat = {np.round(p_hat, 6).tolist()} "
-                f"make the model's link inertia matrix singular or indefinite ({rel}); the "
-                "model-based accelerations are not computed", result)
-    nx = sig.x.size
-    what = (sig.x.names[sig_index] if 0 <= sig_index < nx else
-            sig.u.names[sig_index - nx] if sig_index >= nx else "?")
-    limit = opts.bound if 0 <= sig_index < nx else opts.input_bound
-    reason = {"non_finite": "became non-finite", "bound": f"exceeded the bound {limit:g}",
-              "eval_error": "could not be evaluated"}[status]
-    raise SimulationError(f"{where}: {what} {reason} at t = {rows * h:.6g} s" + _step_hint(s, h),
-                          result)
-
-
-def _step_hint(s: Prepared, h: float) -> str:
-    """A sentence if h is longer than a tenth of the plant's fastest elastic period (at rest)."""
-    from .metrics import elastic_period
-    period = elastic_period(s.lib, s.plant_params)
-    if h > period / 10:
-        return (f". The step h = {h:g} s is longer than a tenth of the fastest elastic period "
-                f"({period:.3g} s at rest): the step is likely too large")
-    return ""

@@ -15,15 +15,11 @@ Its constructors make paths whose derivatives 0 to 4 are continuous:
 - `Trajectory.hermite`: derivatives 0 to 4 given at knots (say, an expression path
   sampled), joined by degree-9 Hermite segments.
 
-Limits are a mapping ``{"velocity": [...], "acceleration": [...], "jerk": [...],
-"snap": [...] (optional), "position": [(lower, upper), ...] (optional)}``, one entry per joint.
-The limits of a constructed path are verified exactly (`Trajectory.peaks`: the extrema
-of each polynomial piece, at the roots of the next derivative). Before ``t_0`` and after the
-end the path holds its first and last pose at rest.
+Limits (`runtime.paths.limits`) are verified exactly on a constructed path (`Trajectory.peaks`);
+before ``t_0`` and after the end the path holds its first and last pose at rest.
 """
 from __future__ import annotations
 
-import math
 from math import factorial
 from pathlib import Path
 
@@ -32,8 +28,9 @@ import numpy as np
 from codegen.derive.reference import CAP, DEGREE_1, table_size, taylor_shift
 from codegen.plant.config import ConfigError
 
-DERIVATIVES = ("position", "velocity", "acceleration", "jerk", "snap")
-RATE_LIMITS = DERIVATIVES[1:]
+from .fit import fit_samples
+from .limits import RATE_LIMITS, _candidates, check_limits, joint_names, parse_limits
+
 # peaks of the k-th derivative of the degree-9 rest-to-rest step p(s) = 126 s^5 - 420 s^6 +
 # 540 s^7 - 315 s^8 + 70 s^9 on [0, 1] (p(0) = 0, p(1) = 1, derivatives 1 to 4 zero at both ends)
 STEP9 = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], float)
@@ -224,7 +221,7 @@ class Trajectory:
         least-squares spline (continuous derivatives up to the fourth) with the fewest uniform
         knots, at most one per two samples, whose largest deviation from the samples is within
         ``tolerance``; refused when no such fit exists. ``.deviation`` holds the largest one."""
-        return _fit_samples(cls, t, q, tolerance, joints, units, limits)
+        return fit_samples(cls, t, q, tolerance, joints, units, limits)
 
     @classmethod
     def hermite(cls, t, derivatives, joints=None, units=None) -> "Trajectory":
@@ -271,117 +268,6 @@ def table_of(tr, cap: int = CAP) -> np.ndarray:
     return out
 
 
-def check_limits(tr, limits, what: str = "trajectory"):
-    """Refuse (ConfigError naming joint, derivative, time and value) a path that leaves
-    ``limits`` (see the module); returns the ratios peak / limit, shape (4, joints) for
-    velocity to snap (nan where no limit is given)."""
-    lim = parse_limits(limits, tr.joints, require=())
-    peaks = tr.peaks()
-    ratio = np.full((4, len(tr.joints)), np.nan)
-    for k, name in enumerate(RATE_LIMITS, start=1):
-        if name not in lim:
-            continue
-        ratio[k - 1] = peaks[k] / lim[name]
-        j = int(np.argmax(ratio[k - 1]))
-        if ratio[k - 1, j] > 1 + 1e-9:
-            t = _where(tr, k, j)
-            raise ConfigError(f"{what}: joint {tr.joints[j]} {name} {tr.evaluate(t)[k, j]:.6g} "
-                              f"{_unit(tr.units[j], k)} at t = {t:.6g} s exceeds its limit "
-                              f"{lim[name][j]:g}")
-    if "position" in lim:
-        lo, hi = lim["position"][:, 0], lim["position"][:, 1]
-        for j in range(len(tr.joints)):
-            for bound, side in ((lo[j], -1), (hi[j], 1)):
-                t, v = _extreme(tr, j, side)
-                if side * (v - bound) > 1e-12 * max(1.0, abs(bound)):
-                    raise ConfigError(f"{what}: joint {tr.joints[j]} position {v:.6g} "
-                                      f"{tr.units[j]} at t = {t:.6g} s is outside its range "
-                                      f"[{lo[j]:g}, {hi[j]:g}]")
-    return ratio
-
-
-def _candidates(tr, k, j):
-    """(times, values) of the extrema candidates of q_j^(k) (kept on the object: a path's
-    table is not changed after it is made)."""
-    memo = tr.__dict__.setdefault("_candidates", {})
-    if (k, j) not in memo:
-        memo[(k, j)] = _extrema(tr, k, j)
-    return memo[(k, j)]
-
-
-def _extrema(tr, k, j):
-    ts, vs = [], []
-    for s in range(tr.knots.size - 1):
-        T = tr.knots[s + 1] - tr.knots[s]
-        p = np.polynomial.Polynomial(tr.coeffs[s, :, j])
-        d = p.deriv(k) if k else p
-        pts = [0.0, T] + ([x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T)
-                           and 0 < x.real < T] if d.degree() > 0 else [])
-        ts += [tr.knots[s] + x for x in pts]
-        vs += list(d(np.array(pts)))
-    return np.array(ts), np.array(vs)
-
-
-def _where(tr, k, j):
-    """The time of the largest |q_j^(k)|."""
-    ts, vs = _candidates(tr, k, j)
-    return float(ts[int(np.argmax(np.abs(vs)))])
-
-
-def _extreme(tr, j, side):
-    ts, vs = _candidates(tr, 0, j)
-    i = int(np.argmax(side * vs))
-    return float(ts[i]), float(vs[i])
-
-
-def _fit_samples(cls, t, q, tolerance, joints, units, limits):
-    """The fit of `Trajectory.from_samples`."""
-    from scipy.interpolate import make_lsq_spline
-    t = np.asarray(t, float)
-    q = np.asarray(q, float)
-    if q.ndim == 1:
-        q = q[:, None]
-    if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size:
-        raise ConfigError(f"trajectory samples: t has shape {t.shape} and q {q.shape}; expected "
-                          "(samples,) and (samples, joints)")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
-        raise ConfigError("trajectory samples: a time or a position is NaN or infinite")
-    if not np.all(np.diff(t) > 0):
-        i = int(np.argmax(~(np.diff(t) > 0)))
-        raise ConfigError(f"trajectory samples: times must be strictly increasing (sample {i + 1} at "
-                          f"t = {t[i + 1]:g} s follows t = {t[i]:g} s)")
-    if t.size < 12:
-        raise ConfigError(f"trajectory samples: a degree-5 fit needs at least 12 samples, got {t.size}")
-    tolerance = _positive(tolerance, "tolerance")
-    joints = _names(joints, q.shape[1])
-    k = 5
-    best = None
-    lo, hi = 0, t.size // 2 - k - 1          # interior knots: the fewest that meet the tolerance
-    while lo <= hi:
-        n = (lo + hi) // 2
-        inner = np.linspace(t[0], t[-1], n + 2)[1:-1]
-        kn = np.r_[[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)]
-        try:
-            spl = make_lsq_spline(t, q, kn, k=k)
-            dev = float(np.max(np.abs(spl(t) - q)))
-        except (ValueError, np.linalg.LinAlgError):
-            dev = math.inf
-        if dev <= tolerance:
-            best, hi = (spl, np.r_[t[0], inner, t[-1]], dev), n - 1
-        else:
-            lo = n + 1
-    if best is None:
-        raise ConfigError(f"trajectory samples: no degree-5 spline with at most one knot per two "
-                          f"samples fits within the tolerance {tolerance:g} (the samples are noisier "
-                          "or sharper than that; raise the tolerance)")
-    spl, breaks, dev = best
-    traj = cls._from_bspline(spl, breaks, joints, units)
-    traj.deviation = dev
-    if limits is not None:
-        traj.check(limits, "fitted trajectory")
-    return traj
-
-
 def _hermite9(a, b, T):
     """Coefficients (10, J) of the degree-9 polynomial on [0, T] with derivatives 0 to 4
     a (5, J) at 0 and b (5, J) at T."""
@@ -408,39 +294,16 @@ def _time_scale(peaks, lim) -> float:
     return s
 
 
-def _unit(u, k):
-    return u if k == 0 else f"{u}/s" if k == 1 else f"{u}/s^{k}"
-
-
-def _positive(v, what):
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(f"trajectory: {what} must be a number, got {v!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"trajectory: {what} must be positive and finite, got {v!r}")
-    return v
-
-
 def _prepared(waypoints, limits, joints):
     """(waypoints (points, joints), joint names, parsed limits), every waypoint inside its
     joint's range; the names default to the limits mapping's ``joints``."""
     W = _waypoints(waypoints)
     if joints is None and isinstance(limits, dict) and "joints" in limits:
         joints = list(limits["joints"])
-    joints = _names(joints, W.shape[1])
+    joints = joint_names(joints, W.shape[1])
     lim = parse_limits(limits, joints)
     _inside(W, lim, joints)
     return W, joints, lim
-
-
-def _names(joints, J):
-    if joints is None:
-        return [f"q{j + 1}" for j in range(J)]
-    joints = [str(j) for j in joints]
-    if len(joints) != J:
-        raise ConfigError(f"trajectory: {J} joints in the waypoints, {len(joints)} joint names {joints}")
-    return joints
 
 
 def _waypoints(W):
@@ -469,114 +332,3 @@ def _inside(W, lim, joints):
             if not lo[j] <= w[j] <= hi[j]:
                 raise ConfigError(f"trajectory: waypoint {i + 1} puts joint {joints[j]} at {w[j]:g}, "
                                   f"outside its range [{lo[j]:g}, {hi[j]:g}]")
-
-
-def parse_limits(limits, joints, require=("velocity", "acceleration", "jerk")) -> dict:
-    """Validate a limits mapping for ``joints``: name -> array (joints,) (position: (joints, 2)).
-    Each rate limit a positive finite number per joint (or one for all); ``require``: the
-    keys that must be there."""
-    if not isinstance(limits, dict):
-        raise ConfigError(f"trajectory limits must be a mapping with keys {list(DERIVATIVES)}, got "
-                          f"{type(limits).__name__}")
-    bad = set(limits) - set(DERIVATIVES) - {"joints"}
-    if bad:
-        raise ConfigError(f"trajectory limits: unknown key(s) {sorted(bad)}; keys: {list(DERIVATIVES)}")
-    if "joints" in limits and list(limits["joints"]) != list(joints):
-        raise ConfigError(f"trajectory limits are for the joints {list(limits['joints'])}, the path's are "
-                          f"{list(joints)}")
-    missing = [k for k in require if limits.get(k) is None]
-    if missing:
-        raise ConfigError(f"trajectory limits: {', '.join(missing)} missing (a limit per joint for "
-                          f"{joints})")
-    J = len(joints)
-    out = {}
-    for name in RATE_LIMITS:
-        v = limits.get(name)
-        if v is None:
-            continue
-        a = np.atleast_1d(np.asarray(v, dtype=object))
-        if a.size == 1:
-            a = np.repeat(a, J)
-        if a.size != J:
-            raise ConfigError(f"trajectory limits: {name} needs {J} values (for {joints}), got {a.size}")
-        try:
-            a = a.astype(float)
-        except (TypeError, ValueError):
-            raise ConfigError(f"trajectory limits: {name} must be numbers, got {v!r}") from None
-        for j in range(J):
-            if not (math.isfinite(a[j]) and a[j] > 0):
-                raise ConfigError(f"trajectory limits: {name} of joint {joints[j]} must be positive and "
-                                  f"finite, got {a[j]}")
-        out[name] = a
-    if limits.get("position") is not None:
-        try:
-            p = np.asarray(limits["position"], float).reshape(J, 2)
-        except (TypeError, ValueError):
-            raise ConfigError(f"trajectory limits: position must be one (lower, upper) per joint "
-                              f"({J}), got {limits['position']!r}") from None
-        if not (np.all(np.isfinite(p)) and np.all(p[:, 0] < p[:, 1])):
-            raise ConfigError("trajectory limits: every position range must be finite with lower < upper")
-        out["position"] = p
-    return out
-
-
-def plant_limits(plant, config_dir=None) -> dict:
-    """The limits of a plant's links, as the mapping the Trajectory constructors take.
-
-    Parameters
-    ----------
-    plant : str
-        A plant name or the path of a plant file.
-    config_dir : path, optional
-        Where plant names are looked up.
-
-    Returns
-    -------
-    dict
-        ``position`` (links, 2) [rad or m] and ``velocity`` to ``snap`` (links,) per kind
-        the file gives (``[limits]``; a URDF's joint ranges and velocity limits where the file
-        has none), and ``"joints"``: the links, in order.
-    """
-    from codegen.plant import config
-    cfg = plant if isinstance(plant, config.PlantConfig) else config.load(plant, config_dir)
-    links = cfg.links
-    out = {"joints": links}
-    if links and all(c in cfg.limits for c in links):
-        out["position"] = [tuple(cfg.limits[c]) for c in links]
-    for kind, per_link in cfg.rate_limits.items():
-        if all(c in per_link for c in links):
-            out[kind] = [per_link[c] for c in links]
-    return out
-
-
-def read_csv(path, columns) -> np.ndarray:
-    """The rows of a CSV of numbers whose header names ``columns``, in that order."""
-    try:
-        with open(path) as fh:
-            header = [c.strip() for c in fh.readline().strip().split(",")]
-            rows = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
-    except ValueError as e:
-        raise ConfigError(f"{path}: not a CSV of numbers after its header ({e})") from None
-    if header != list(columns):
-        raise ConfigError(f"{path}: the header must name the columns {list(columns)}, got {header}")
-    return rows
-
-
-def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Trajectory:
-    """The path through ``rows`` (points, links), or a CSV of them naming the links, within
-    the plant file's [limits] (velocity, acceleration, jerk needed): ``method`` "through"
-    (`Trajectory.through`) or "rest" (`Trajectory.rest_to_rest`)."""
-    lim = plant_limits(plant, config_dir)
-    if isinstance(rows, (str, Path)):
-        rows = read_csv(rows, lim["joints"])
-    missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
-    if missing:
-        where = getattr(plant, "where", plant)
-        raise ConfigError(f"{where}: its [limits] give no {', '.join(missing)} for every link; a path "
-                          "from waypoints needs them (add them to the plant file)")
-    if method not in ("through", "rest"):
-        raise ConfigError(f"waypoint method must be 'through' or 'rest', got {method!r}")
-    make = Trajectory.through if method == "through" else Trajectory.rest_to_rest
-    return make(rows, lim, joints=lim["joints"])

@@ -17,8 +17,8 @@ from codegen.plant.config import (ConfigError, PlantConfig, check_law, gain_size
 
 from codegen.derive.names import algorithm as algorithm_of
 
-from .library import Library, Variant, library_for
-from .signature import Signature
+from ..compiled.library import Library, Variant, library_for
+from ..compiled.signature import Signature
 from .spec import RunSpec
 
 
@@ -94,7 +94,7 @@ def _file_waypoints(spec: RunSpec, cfg) -> RunSpec:
     neither its own reference nor trajectory parameters."""
     if spec.reference is None and cfg.waypoints is not None and not spec.trajectory:
         from dataclasses import replace
-        from .trajectory import from_waypoints
+        from ..paths.waypoints import from_waypoints
         spec = replace(spec, reference=from_waypoints(cfg, cfg.waypoints, cfg.waypoint_method))
     return spec
 
@@ -122,7 +122,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     cfg = cfgmod.load(spec.plant, spec.config_dir)
     spec = _file_waypoints(spec, cfg)
     if spec.reference is not None:                   # before anything is built
-        from .reference import check_joints
+        from ..paths.reference import check_joints
         check_joints(spec.reference, cfg.name, cfg.links)
     precheck(spec, cfg)
     law = law_of(spec, cfg)
@@ -170,7 +170,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
               "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
               "traj": traj, "umax": umax, **_law_values(gains, lib, params, cfg)}
     if spec.reference is not None:
-        from .reference import table_for
+        from ..paths.reference import table_for
         values["table"] = table_for(spec.reference, meta)
     layout = var.signature.theta          # a fixed-parameter variant has "model", not "Gamma"
     theta = layout.pack({b: v for b, v in values.items() if b in layout})
@@ -336,7 +336,7 @@ def check_trajectory(s: Prepared, T: float):
     acceleration limit ([limits] velocity, acceleration; a URDF's velocity limits) on a grid."""
     meta = s.lib.meta
     if s.reference is not None:
-        from .reference import check_reference
+        from ..paths.reference import check_reference
         check_reference(s.reference, s.cfg, meta["links"], T)
         return
     rates = tuple((k, tuple(sorted(v.items()))) for k, v in sorted(s.cfg.rate_limits.items())

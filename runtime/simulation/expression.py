@@ -8,7 +8,7 @@ from codegen.derive.reference import CAP
 from codegen.plant.config import ConfigError
 
 from .prepare import prepare
-from .trajectory import Trajectory
+from ..paths.trajectory import Trajectory
 
 
 def sample_expression(plant, T: float, segments: int, config_dir=None, trajectory=None) -> Trajectory:

@@ -16,7 +16,8 @@ import numpy as np
 from codegen.derive.reference import CAP
 from codegen.plant.config import ConfigError
 
-from .trajectory import Trajectory, check_limits
+from .trajectory import Trajectory
+from .limits import check_limits
 
 
 def resolve(reference) -> Trajectory:

@@ -1,0 +1,89 @@
+"""The options of engine = "mujoco" (one number for all joints or one per joint), checked.
+
+What each option means: `runtime.simulation.mujoco_plant`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from codegen.plant.config import ENGINE_KEYS, ConfigError
+
+
+INTEGRATORS = {"rk4": "mjINT_RK4", "euler": "mjINT_EULER", "implicitfast": "mjINT_IMPLICITFAST"}
+PER_JOINT = ENGINE_KEYS[:6]
+FLAGS = ("limits", "contact")
+KEYS = tuple(k for k in ENGINE_KEYS if k != "mjcf")     # a run's options (mjcf is the plant file's)
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Validated ``[engine]`` options: per-joint arrays for the left-out effects (one value per
+    link), the integrator's name and the substeps per sample."""
+    values: dict = field(default_factory=dict)
+    limits: bool = False
+    contact: bool = False
+    integrator: str = "rk4"
+    substeps: int = 10
+    floor: float = 0.0             # [m] the floor's height under the arm (with contact)
+    plant: str | None = None       # another plant file's model as the engine (a rigid law's elastic arm)
+
+    def as_dict(self) -> dict:
+        """The options as plain numbers and lists (a run's metadata)."""
+        return {**{k: list(map(float, v)) for k, v in self.values.items()}, "limits": self.limits,
+                "contact": self.contact, "integrator": self.integrator, "substeps": self.substeps,
+                "floor": self.floor, **({"plant": self.plant} if self.plant else {})}
+
+
+def parse_options(options, links, where: str = "engine_options") -> EngineOptions:
+    """Check ``options`` (a mapping of `KEYS`) for a plant with these links."""
+    options = dict(options or {})
+    bad = set(options) - set(KEYS)
+    if bad:
+        raise ConfigError(f"{where}: unknown option(s) {sorted(bad)}; options: {list(KEYS)}")
+    values = {}
+    for k in PER_JOINT:
+        if k not in options:
+            continue
+        v = options[k]
+        arr = [v] * len(links) if not isinstance(v, (list, tuple)) else list(v)
+        if len(arr) != len(links):
+            raise ConfigError(f"{where} {k}: one number for all joints or one per link ({len(links)}: "
+                              f"{links}), got {len(arr)}")
+        out = []
+        for j, x in zip(links, arr):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
+                raise ConfigError(f"{where} {k} of {j}: must be a finite number >= 0, got {x!r}")
+            out.append(float(x))
+        values[k] = np.array(out)
+    flags = {}
+    for k in FLAGS:
+        v = options.get(k, False)
+        if not isinstance(v, bool):
+            raise ConfigError(f"{where} {k}: must be true or false, got {v!r}")
+        flags[k] = v
+    floor = options.get("floor", 0.0)
+    if isinstance(floor, bool) or not isinstance(floor, (int, float)) or not math.isfinite(floor):
+        raise ConfigError(f"{where} floor: a height [m], got {floor!r}")
+    integ = options.get("integrator", "rk4")
+    if integ not in INTEGRATORS:
+        raise ConfigError(f"{where} integrator: one of {list(INTEGRATORS)}, got {integ!r}")
+    sub = options.get("substeps", 10)
+    if isinstance(sub, bool) or not isinstance(sub, int) or sub < 1:
+        raise ConfigError(f"{where} substeps: a whole number of at least 1, got {sub!r}")
+    plant = options.get("plant")
+    if plant is not None and not isinstance(plant, str):
+        raise ConfigError(f"{where} plant: a plant name or plant file, got {plant!r}")
+    return EngineOptions(values, flags["limits"], flags["contact"], integ, sub, float(floor), plant)
+
+
+def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
+    """(engine name, options) of a run: the run's, else the plant file's ``[engine]``; the
+    run's options over the file's."""
+    table = dict(cfg.engine)
+    name = engine or table.pop("name", "model")
+    table.pop("name", None)
+    table.pop("mjcf", None)                 # the plant's model file, not an option
+    return name, {**(table if name == "mujoco" else {}), **(engine_options or {})}
