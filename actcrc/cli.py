@@ -143,7 +143,7 @@ def _write_runs(runs, name, args):
 def cmd_animate(args):
     """``actcrc animate``: a run as a video (MuJoCo's renderer or matplotlib)."""
     from runtime.media.video import animate, check_output
-    from runtime.results.record import load_run
+    from runtime.results.reader import load_run
     check_output(args.out)
     run = load_run(args.run)
     path = animate(run, args.out, fps=args.fps, speed=args.speed, size=tuple(args.size))

@@ -126,7 +126,7 @@ KEYS = {
         "contact": ("bool", "", "false", "the URDF's collision meshes collide (a parent never with its child) and with a floor"),
         "floor": ("number", "m", "0", "the floor's height under the arm (with contact)"),
         "integrator": ("\"rk4\", \"euler\" or \"implicitfast\"", "", "\"rk4\"", "MuJoCo's integrator"),
-        "substeps": ("integer", "", "10", "MuJoCo steps per controller sample"),
+        "substeps": ("integer", "", "10", "MuJoCo steps per controller sample (at most 10,000)"),
         "plant": ("plant name", "", "none", "another plant file's model as the engine (a rigid law on an elastic arm)"),
     },
     "[limits]": {

@@ -2,3 +2,15 @@
 
 # det(H_ll) / prod(diag H_ll) at or below this: the model's link inertia matrix is singular
 SINGULAR_REL_DET = 1e-9
+
+# Upper bounds on every count a user gives (docs: the plant-file and run references). A value
+# beyond one is refused at once, naming it, before anything is built or run.
+MAX_SUBSTEPS = 10_000          # MuJoCo (or model-plant) substeps per controller sample
+MAX_FPS = 240.0                # frames per second of a video
+MAX_FRAMES = 20_000            # frames of one video (13 minutes at 25 fps)
+MAX_VIDEO_SIDE = 4096          # [px] width or height of a video
+MAX_CSV_ROWS = 100_000         # rows of a CSV read (waypoints, samples)
+MAX_MJCF_BODIES = 1_000        # bodies of an MJCF file, its <replicate> copies counted
+MAX_MJCF_BYTES = 16 << 20      # size of an MJCF file and the files it includes
+MAX_WAYPOINT = 1e6             # [rad or m] magnitude of a waypoint coordinate
+MAX_PATH_SECONDS = 1e6         # [s] duration of a constructed path

@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
+
+from codegen.files import write_text
 
 from .catalog import load_catalog, run_experiment
 
@@ -51,10 +52,8 @@ def write_report(outcomes, out: Path, seconds: dict) -> Path:
         if o.figure:
             lines += ["", f"![{e.id}](figures/{o.figure.name})"]
     path = out / "report.md"
-    tmp = out / ".report.md.tmp"
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-    (out / "experiments.json").write_text(json.dumps(
+    write_text(path, "\n".join(lines) + "\n")
+    write_text(out / "experiments.json", json.dumps(
         {o.experiment.id: {"verdict": o.agrees, "values": _jsonable(o.values)} for o in outcomes},
         indent=1))
     return path

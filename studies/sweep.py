@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.files import atomic_path, private_folder, write_text
 from codegen.plant.config import ENGINES, ConfigError, check_keys, config_path, is_real
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random", "waypoints", "method",
@@ -262,14 +263,13 @@ def config_dir_for(name: str, text: str, files: dict | None = None) -> str:
     import tempfile
     files = {f"{name}.toml": text, **(files or {})}
     digest = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
-    d = Path(tempfile.gettempdir()) / f"actcrc-sweep-configs-{os.getuid()}" / digest
+    base = private_folder(Path(tempfile.gettempdir()) / f"actcrc-sweep-configs-{os.getuid()}")
+    d = base / digest
     for fname, content in files.items():
         f = d / fname
-        if not f.exists() or f.read_text() != content:
-            d.mkdir(parents=True, exist_ok=True)
-            tmp = d / f".{fname}.{os.getpid()}.tmp"
-            tmp.write_text(content)
-            os.replace(tmp, f)
+        if not f.is_file() or f.is_symlink() or f.read_text() != content:
+            d.mkdir(mode=0o700, exist_ok=True)
+            write_text(f, content)
     return str(d)
 
 
@@ -323,6 +323,12 @@ def dask_client(scheduler=None, workers=None):
     return Client(cluster), cluster
 
 
+def save_figure(fig, path: Path, dpi: int):
+    """``fig`` written to ``path`` through `codegen.files.atomic_path`."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+
+
 def _read_table(path: Path):
     import pyarrow.parquet as pq
     return pq.read_table(path).to_pylist() if path.exists() else []
@@ -335,9 +341,8 @@ def _write_table(path: Path, rows: list[dict], seed):
     table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
     table = table.append_column("seed", pa.array([seed] * len(rows), pa.int64())) \
         if "seed" not in cols else table
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
 
 
 def run_sweep(sweep: Sweep, out, scheduler=None, workers=None, batch=None, progress=True,
@@ -473,8 +478,7 @@ def summarize(sweep: Sweep, rows: list[dict], out) -> Path:
     if sweep.seed is not None:
         figs.append(_draws_histogram(plt, sweep, rows, groups, levels, ylab, out))
     path = out / "summary.md"
-    path.write_text(_summary_text(sweep, rows, groups, levels, figs))
-    return path
+    return write_text(path, _summary_text(sweep, rows, groups, levels, figs))
 
 
 def _group_label(g):
@@ -509,7 +513,7 @@ def _plot_against(plt, sweep, rows, groups, levels, v, units, ylab, out) -> str:
     ax.legend(fontsize=7)
     fig.tight_layout()
     name = f"final_error_vs_{v.replace('.', '_')}.png"
-    fig.savefig(out / name, dpi=90)
+    save_figure(fig, out / name, 90)
     plt.close(fig)
     return name
 
@@ -537,7 +541,7 @@ def _heatmaps(plt, sweep, rows, groups, levels, units, out, meta_links=()) -> li
         fig.colorbar(im, ax=ax, label=f"log10 {_error_label(units, meta_links)}")
         fig.tight_layout()
         name = f"heatmap_{g[0]}_{'adaptive' if g[1] else 'fixed'}.png"
-        fig.savefig(out / name, dpi=90)
+        save_figure(fig, out / name, 90)
         plt.close(fig)
         names.append(name)
     return names
@@ -570,7 +574,7 @@ def _draws_histogram(plt, sweep, rows, groups, levels, ylab, out) -> str:
     ax.grid(True, axis="x", which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "final_error_distribution.png", dpi=90)
+    save_figure(fig, out / "final_error_distribution.png", 90)
     plt.close(fig)
     return "final_error_distribution.png"
 

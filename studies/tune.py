@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.files import write_text
 from codegen.plant.config import ConfigError, check_keys, config_path, is_real, number
 
 from .sweep import (RUN_OPTIONS, apply_variable, check_variable, companions, config_dir_for, dask_client,
@@ -185,6 +186,4 @@ def _report(spec, study, tuned, default, best, out: Path) -> Path:
         *(["Tuned gains (paste into the plant's [gains] table):", "", "```toml",
            toml_snippet({**spec["defaults"], **tuned}), "```"] if best.value < default["J"] else
           ["The config's gains are the best found: nothing to paste."]), "", *rows, ""])
-    path = out / "tune.md"
-    path.write_text(text)
-    return path
+    return write_text(out / "tune.md", text)

@@ -126,7 +126,7 @@ def test_a_joint_stops_at_its_urdf_limit_only_with_limits_on():
     ({"engine": "mujoco", "mode": "deployed", "engine_options": {"frictoin": 1.0}}, "unknown option"),
     ({"engine": "mujoco", "mode": "deployed", "engine_options": {"friction": -1.0}}, "finite number >= 0"),
     ({"engine": "mujoco", "mode": "deployed", "engine_options": {"friction": float("nan")}}, "finite number >= 0"),
-    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"substeps": 0}}, "at least 1"),
+    ({"engine": "mujoco", "mode": "deployed", "engine_options": {"substeps": 0}}, "a whole number from 1 to 10000"),
     ({"engine": "mujoco", "mode": "deployed", "engine_options": {"damping": [1.0]}}, "one per link"),
     ({"engine": "mujoco", "mode": "deployed", "engine_options": {"integrator": "leapfrog"}}, "integrator: one of"),
 ])
@@ -172,7 +172,7 @@ def test_the_plant_files_engine_table_and_the_cli_choose_mujoco(tmp_path):
                         "--engine", "mujoco", "--T", "0.2", "--no-plot", "--out", str(tmp_path / "out")],
                        cwd=ROOT, env=env, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    from runtime.results.record import load_run
+    from runtime.results.reader import load_run
     saved = load_run(tmp_path / "out" / "rr_elastic_urdf_exact_adaptive_deployed.npz")
     assert saved.engine["name"] == "mujoco"
 

@@ -59,7 +59,7 @@ def test_the_cli_takes_saturation_and_refuses_a_malformed_one(tmp_path):
                           "--T", "1", "--saturation", "u_s=15", "--saturation", "u_e=10", "--no-plot",
                           "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    from runtime.results.record import load_run
+    from runtime.results.reader import load_run
     r = load_run(next(tmp_path.glob("flexible_tr_exact_*.npz")))
     assert np.abs(r.u).max(axis=0).tolist() <= [15.0, 10.0] and r.saturation == {"u_s": 15.0, "u_e": 10.0}
     bad = subprocess.run([sys.executable, "-m", "actcrc", "simulate", "flexible_tr", "--saturation", "u_s"],

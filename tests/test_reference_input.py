@@ -14,7 +14,7 @@ import runtime
 from codegen.derive.reference import CAP
 from codegen.plant.config import ConfigError
 from runtime.compiled.library import get_library
-from runtime.results.record import load_run
+from runtime.results.reader import load_run
 from runtime.paths.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -11,7 +11,7 @@ import pytest
 
 import runtime
 from runtime.compiled.library import clean, prune
-from runtime.results.record import load_run
+from runtime.results.reader import load_run
 
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "actcrc"]

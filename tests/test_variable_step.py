@@ -190,7 +190,7 @@ def test_variable_mode_options_are_checked():
 
 
 def test_a_saved_variable_run_keeps_its_accepted_steps(tmp_path, exact_runs):
-    from runtime.results.record import load_run
+    from runtime.results.reader import load_run
     _, loose, _, _, _ = exact_runs
     loose.save(tmp_path / "v.npz")
     d = load_run(tmp_path / "v.npz")

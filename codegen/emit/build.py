@@ -29,6 +29,7 @@ from codegen.emit.deploy import DeployedVariant
 from codegen.emit.reference import evaluator, external, ref_offset, tabled
 from codegen.emit.translate import Translator, program_function, rk4_step, stage_rhs
 from codegen.errors import ToolchainError
+from codegen.files import atomic_path
 from codegen.derive.names import MODES, algorithm, algorithms_for, step_name
 from codegen.processes import build_lock, pid_alive
 from codegen.emit.fingerprint import (cflags, host_target, file_sha256, is_valid, library_dir, same_content,
@@ -398,9 +399,8 @@ def _object(tmp: Path, src: str, obj: str, cache: Path):
     proc = subprocess.run(["gcc", *flags, "-c", "-o", obj, src], cwd=tmp, capture_output=True, text=True)
     if proc.returncode == 0 and OBJECT_CACHE:
         cache.mkdir(exist_ok=True)
-        part = cache / f".{key}.{os.getpid()}.part"       # whole or absent: renamed into place
-        shutil.copyfile(tmp / obj, part)
-        os.replace(part, hit)
+        with atomic_path(hit) as part:                   # whole or absent: renamed into place
+            shutil.copyfile(tmp / obj, part)
     return proc
 
 

@@ -7,6 +7,8 @@ the unknown; desired joint angles are sinusoids.
 """
 from __future__ import annotations
 
+from codegen.files import write_text
+
 
 def chain_model(n: int) -> dict:
     """``[model]`` table of an n-link planar elastic-joint chain (n >= 1)."""
@@ -75,7 +77,7 @@ def write_spatial_chain(n: int, folder) -> "Path":
     from pathlib import Path
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / f"chain{n}.urdf").write_text(spatial_chain_urdf(n))
+    write_text(folder / f"chain{n}.urdf", spatial_chain_urdf(n))
     js = [f"j{i}" for i in range(1, n + 1)]
     lines = ["[model]", f'urdf = "chain{n}.urdf"', f"joints = {js!r}".replace("'", '"'), 'elastic = "all"',
              "gravity = [0.0, 0.0, -9.81]", 'estimate = "payload"', 'payload = "payload"', "",
@@ -87,5 +89,4 @@ def write_spatial_chain(n: int, folder) -> "Path":
               "[gains.fixed]", f"Lambda = {[10.0] * n}", f"kappa = {[10.0] * (2 * n)}", "",
               "[gains.adaptive]", f"Lambda = {[10.0] * n}", f"kappa = {[10.0] * (2 * n)}", "Gamma = 1.0"]
     path = folder / f"schain{n}.toml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(path, "\n".join(lines) + "\n")

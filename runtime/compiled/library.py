@@ -207,6 +207,22 @@ def clean(out_dir=None, keep: int = 1) -> list[Path]:
     return removed
 
 
+FINGERPRINT = re.compile(r"[0-9a-f]{64}\Z")
+
+
+def run_library(run, out_dir=None) -> Library | None:
+    """The library a run ran on: a fresh run's own folder (``run.lib_dir``, set by `simulate`),
+    a loaded run's found under the generated folder by its fingerprint (a run file names no path
+    that is loaded); None where no intact library of that fingerprint is there."""
+    fp = str(run.meta.get("fingerprint", ""))
+    if not FINGERPRINT.match(fp):
+        return None
+    if run.lib_dir:
+        return _load(str(run.lib_dir), fp)
+    found = same_content(generated_dir(out_dir), fp)
+    return None if found is None else _load(str(found), fp)
+
+
 @lru_cache(maxsize=None)
 def _load(directory: str, fp: str) -> Library:
     return Library(Path(directory))

@@ -85,13 +85,13 @@ def _stiffness(lib, plant_params: dict) -> tuple:
 def spring_forces(run, lib=None):
     """(N+1, n_transmissions) spring force on each motor, (K_k q)_motor, of the true plant
     [Nm or N]; None for a rigid plant or a loaded run whose library is gone."""
-    from .library import _load
+    from .library import run_library
     meta = run.meta
     if not meta.get("transmissions"):
         return None
     if lib is None:
         try:
-            lib = _load(run.lib_dir, meta["fingerprint"]) if run.lib_dir else None
+            lib = run_library(run)
         except (OSError, ToolchainError):
             return None
     if lib is None:

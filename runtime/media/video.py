@@ -3,16 +3,19 @@ desired and the actual hand paths as traces, a time stamp), a planar plant as a 
 matplotlib animation of its bodies; written to MP4 or GIF with imageio.
 
 The frames show the run's own states (kinematics only: nothing is simulated again). The
-file is written under a temporary name in its folder and renamed when complete, so an
-interrupted render leaves nothing half-written.
+file is written through `codegen.files.atomic_path` (a fresh temporary file in its folder,
+renamed when complete), so an interrupted render leaves nothing half-written.
 """
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from codegen.files import atomic_path
+from codegen.limits import MAX_FPS, MAX_FRAMES, MAX_VIDEO_SIDE
 from codegen.plant.config import ConfigError
 
 FORMATS = (".mp4", ".gif")
@@ -41,10 +44,19 @@ def check_output(out, made=None) -> Path:
 def frame_times(run, fps: float, speed: float) -> np.ndarray:
     """Indices of the run's samples shown at ``fps`` frames per second of video, ``speed``
     seconds of the run per second of video."""
-    if not (np.isfinite(fps) and fps > 0) or not (np.isfinite(speed) and speed > 0):
-        raise ConfigError(f"video: fps and speed must be positive numbers, got fps={fps!r}, speed={speed!r}")
+    try:
+        fps, speed = float(fps), float(speed)
+    except (TypeError, ValueError):
+        raise ConfigError(f"video: fps and speed must be numbers, got fps={fps!r}, speed={speed!r}") from None
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS) or not (math.isfinite(speed) and speed > 0):
+        raise ConfigError(f"video: fps must be a number in (0, {MAX_FPS:g}] and speed a positive number, "
+                          f"got fps={fps!r}, speed={speed!r}")
     if len(run.t) < 2:
         raise ConfigError("video: the run has fewer than two samples")
+    n = math.floor(run.t[-1] * fps / speed) + 1
+    if n > MAX_FRAMES:
+        raise ConfigError(f"video: {n} frames ({run.t[-1]:g} s of run at {fps:g} fps and speed {speed:g}), "
+                          f"more than {MAX_FRAMES}; lower fps or raise speed")
     t = np.arange(0.0, run.t[-1] + 1e-12, speed / fps)
     return np.minimum(np.round(t / run.h).astype(int), len(run.t) - 1)
 
@@ -55,27 +67,35 @@ def animate(run, out, fps: float = 25.0, speed: float = 1.0, size=(640, 480), pr
     (width, height) [px]; shows a progress bar. Returns the file."""
     import imageio.v2 as imageio
     from tqdm import tqdm
-    from ..results.record import load_run
+    from ..results.reader import load_run
     if isinstance(run, (str, os.PathLike)):
         run = load_run(run)
     out = check_output(out)
     idx = frame_times(run, fps, speed)
     cfg = plant_config(run)
-    w, h = (int(v) for v in size)
-    if w < 16 or h < 16 or w % 2 or h % 2:
-        raise ConfigError(f"video size: even numbers of at least 16 px, got {size!r}")
-    frames = (_ArmFrames if cfg.is_urdf else _PlanarFrames)(run, cfg, idx, w, h)
-    tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
+    w, h = video_size(size)
     kw = {"fps": fps, "macro_block_size": 1} if out.suffix.lower() == ".mp4" else {"duration": 1000.0 / fps, "loop": 0}
-    try:
-        with imageio.get_writer(tmp, **kw) as writer:
-            for k in tqdm(range(len(idx)), desc=f"rendering {out.name}", unit="frame", disable=not progress):
-                writer.append_data(frames.frame(k))
-        os.replace(tmp, out)
-    finally:
-        frames.close()
-        tmp.unlink(missing_ok=True)
+    with atomic_path(out) as tmp:             # the folder checked writable before any frame
+        frames = (_ArmFrames if cfg.is_urdf else _PlanarFrames)(run, cfg, idx, w, h)
+        try:
+            with imageio.get_writer(tmp, **kw) as writer:
+                for k in tqdm(range(len(idx)), desc=f"rendering {out.name}", unit="frame", disable=not progress):
+                    writer.append_data(frames.frame(k))
+        finally:
+            frames.close()
     return out
+
+
+def video_size(size) -> tuple[int, int]:
+    """(width, height) [px]: even whole numbers from 16 to MAX_VIDEO_SIDE."""
+    try:
+        w, h = size
+        ok = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in (w, h))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or not all(16 <= v <= MAX_VIDEO_SIDE and v % 2 == 0 for v in (w, h)):
+        raise ConfigError(f"video size: two even whole numbers from 16 to {MAX_VIDEO_SIDE} px, got {size!r}")
+    return int(w), int(h)
 
 
 def plant_config(run):

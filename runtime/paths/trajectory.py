@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from codegen.derive.reference import CAP, DEGREE_1, table_size, taylor_shift
+from codegen.files import atomic_path
+from codegen.limits import MAX_PATH_SECONDS, MAX_WAYPOINT
 from codegen.plant.config import ConfigError
 
 from .fit import fit_samples
@@ -57,12 +59,18 @@ class Trajectory:
     """
 
     def __init__(self, knots, coeffs, joints=None, units=None):
-        knots = np.asarray(knots, float)
-        coeffs = np.asarray(coeffs, float)
+        try:
+            knots = np.asarray(knots, float)
+            coeffs = np.asarray(coeffs, float)
+        except (TypeError, ValueError):
+            raise ConfigError("trajectory: knots and coefficients must be numbers") from None
         if knots.ndim != 1 or knots.size < 2:
             raise ConfigError(f"trajectory: knots must be a vector of at least 2 times, got shape {knots.shape}")
         if not np.all(np.isfinite(knots)) or not np.all(np.diff(knots) > 0):
             raise ConfigError("trajectory: knot times must be finite and strictly increasing")
+        if knots[-1] - knots[0] > MAX_PATH_SECONDS or np.abs(knots).max() > 1e3 * MAX_PATH_SECONDS:
+            raise ConfigError(f"trajectory: {knots[-1] - knots[0]:.3g} s from the first knot to the last, more "
+                              f"than {MAX_PATH_SECONDS:g} s (are the waypoints or limits in their units?)")
         if coeffs.ndim != 3 or coeffs.shape[0] != knots.size - 1:
             raise ConfigError(f"trajectory: coefficients must have shape (segments {knots.size - 1}, "
                               f"degree + 1, joints), got {coeffs.shape}")
@@ -152,10 +160,9 @@ class Trajectory:
         path = Path(path)
         if path.suffix != ".npz":
             raise ConfigError(f"trajectory: save to a .npz file, got {path.name!r}")
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, format=np.array("actcrc-trajectory-1"), knots=self.knots, coeffs=self.coeffs,
-                 joints=np.array(self.joints), units=np.array(self.units))
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            np.savez(tmp, format=np.array("actcrc-trajectory-1"), knots=self.knots, coeffs=self.coeffs,
+                     joints=np.array(self.joints), units=np.array(self.units))
         return path
 
     @classmethod
@@ -320,6 +327,10 @@ def _waypoints(W):
     if not np.all(np.isfinite(W)):
         i, j = np.argwhere(~np.isfinite(W))[0]
         raise ConfigError(f"trajectory: waypoint {i + 1}, joint {j + 1} is not finite ({W[i, j]})")
+    if np.any(np.abs(W) > MAX_WAYPOINT):
+        i, j = np.argwhere(np.abs(W) > MAX_WAYPOINT)[0]
+        raise ConfigError(f"trajectory: waypoint {i + 1}, joint {j + 1} is {W[i, j]:g}, beyond +-{MAX_WAYPOINT:g} "
+                          "(rad or m)")
     return W
 
 

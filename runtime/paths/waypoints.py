@@ -1,28 +1,40 @@
-"""A path from waypoints, given as rows or as a CSV file naming the links, within a plant's limits."""
+"""A path from waypoints, given as rows or as a CSV file naming the links, within a plant's limits.
+
+A waypoint CSV holds at most as many rows as a reference table has knots (CAP + 1)."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
+from codegen.derive.reference import CAP
+from codegen.limits import MAX_CSV_ROWS
 from codegen.plant.config import ConfigError
 
 from .limits import plant_limits
 from .trajectory import Trajectory
 
 
-def read_csv(path, columns) -> np.ndarray:
-    """The rows of a CSV of numbers whose header names ``columns``, in that order."""
+def read_csv(path, columns, max_rows: int = MAX_CSV_ROWS) -> np.ndarray:
+    """The rows (at most ``max_rows``) of a CSV of finite numbers whose header names ``columns``,
+    in that order (UTF-8, with or without the byte-order mark a spreadsheet writes)."""
     try:
-        with open(path) as fh:
+        with open(path, encoding="utf-8-sig") as fh:
             header = [c.strip() for c in fh.readline().strip().split(",")]
-            rows = np.loadtxt(fh, delimiter=",", ndmin=2)
+            if header != list(columns):
+                raise ConfigError(f"{path}: the header must name the columns {list(columns)}, got {header}")
+            rows = np.loadtxt(fh, delimiter=",", ndmin=2, max_rows=max_rows + 1)
     except OSError as e:
         raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
-    except ValueError as e:
+    except (ValueError, UnicodeDecodeError) as e:
         raise ConfigError(f"{path}: not a CSV of numbers after its header ({e})") from None
-    if header != list(columns):
-        raise ConfigError(f"{path}: the header must name the columns {list(columns)}, got {header}")
+    if rows.shape[0] > max_rows:
+        raise ConfigError(f"{path}: more than {max_rows} rows")
+    if rows.size and rows.shape[1] != len(columns):
+        raise ConfigError(f"{path}: {rows.shape[1]} numbers a row for the {len(columns)} columns {list(columns)}")
+    if not np.all(np.isfinite(rows)):
+        i = int(np.argwhere(~np.isfinite(rows))[0][0])
+        raise ConfigError(f"{path}: row {i + 2} holds a number that is not finite")
     return rows
 
 
@@ -32,7 +44,7 @@ def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Tra
     (`Trajectory.through`) or "rest" (`Trajectory.rest_to_rest`)."""
     lim = plant_limits(plant, config_dir)
     if isinstance(rows, (str, Path)):
-        rows = read_csv(rows, lim["joints"])
+        rows = read_csv(rows, lim["joints"], max_rows=CAP + 1)
     missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
     if missing:
         where = getattr(plant, "where", plant)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from codegen.derive.names import mode as mode_of
+from codegen.files import atomic_path
 
 from ..compiled.metrics import spring_forces
 
@@ -125,7 +126,8 @@ def plot_run(run, path=None):
                         bottom=0.45 / fig.get_figheight(), hspace=0.12)
     fig.align_ylabels()
     if path is not None:
-        fig.savefig(path, dpi=100)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=100)
         plt.close(fig)
     return fig
 
@@ -159,6 +161,7 @@ def trajectory_figure(tr, limits: dict, path, title: str = "desired path"):
     axes[0].set_title(f"{title}: {len(tr.joints)} joints, {tr.duration:.3g} s (grey: knots)")
     axes[-1].set_xlabel("t [s]")
     axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path

@@ -2,7 +2,8 @@
 
 A saved run holds what a fresh `runtime.Run` holds (its layout, the
 library's description, every number), so `load_run` gives back a ``Run`` with the
-same fields and methods (``plot()``; ``excitation()`` while its library exists)."""
+same fields and methods (``plot()``; ``excitation()`` while its library exists). Reading
+one back, checked field by field: `runtime.results.reader`."""
 from __future__ import annotations
 
 import json
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.files import atomic_path
 from codegen.plant.config import ConfigError
 
 from ..compiled.signature import Signature
@@ -82,10 +84,14 @@ class Run:
         (the regressor along the run). Returns M, its eigenvalues (ascending), condition
         number, and ``unexcited``: eigen-directions (as {estimate: weight}) whose eigenvalue is
         below ``rel`` times the largest, i.e. combinations of parameters the run cannot learn."""
-        from ..compiled.library import _load
+        from ..compiled.library import run_library
         if not self.adaptive:
             raise ConfigError("excitation() is for adaptive runs (they have estimates)")
-        lib = _load(self.lib_dir, self.meta["fingerprint"])
+        lib = run_library(self)
+        if lib is None:
+            raise ConfigError(f"excitation(): the library of this run (fingerprint "
+                              f"{str(self.meta.get('fingerprint'))[:16]}) is not in the generated folder; "
+                              f"build it again (actcrc generate {self.plant}, or simulate the run again)")
         n, r = len(self.t), len(self.meta["p"])
         f = lib.mapped(f"wtw_{self.variant}", n)
         z = np.zeros((self.signature.z.size, n))
@@ -179,23 +185,37 @@ def metadata(run) -> dict:
             "estimates": list(run.meta.get("p", [])), "fingerprint": run.meta.get("fingerprint"),
             "wall_time_s": run.wall_time, "step_stats": run.stats, "p_model": run.p_model.tolist(),
             "p_hat0": run.p_hat[0].tolist() if run.adaptive and len(run.t) else None,
-            "variant": run.variant, "lib_dir": run.lib_dir,
+            "variant": run.variant,
             "theta": None if run.theta is None else [float(v) for v in run.theta],
             "signature": run.meta["variants"][run.variant]["signature"] if run.variant in
             run.meta.get("variants", {}) else None,
-            "library": {k: run.meta[k] for k in _LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
+            "library": {k: run.meta[k] for k in LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
             "plant_file": run.plant_file, "adaptation": run.adaptation,
             "observer": None if run.observer is None else {k: run.observer[k] for k in ("algebraic", "measured")}}
 
 
 # what of the library's meta.json a run needs (layout of links and estimates, names)
-_LIBRARY_KEYS = ("plant", "coordinates", "links", "motors", "inputs", "parameters", "p", "transmissions",
+LIBRARY_KEYS = ("plant", "coordinates", "links", "motors", "inputs", "parameters", "p", "transmissions",
                  "fingerprint", "trajectory", "varying", "parameterization", "units")
 
 
 def save_run(run, path, csv=False) -> list[Path]:
     """Write ``path`` (.npz) and, with ``csv``, the same path with .csv; returns the files."""
     path = Path(path)
+    with atomic_path(path) as tmp:
+        _write_npz(run, tmp)
+    out = [path]
+    if csv:
+        c = path.with_suffix(".csv")
+        header = ",".join(["t"] + run.state_names + run.input_names)
+        with atomic_path(c) as tmp:
+            np.savetxt(tmp, np.column_stack([run.t, run.x, run.u]), delimiter=",", header=header,
+                       comments="", fmt="%.17g")
+        out.append(c)
+    return out
+
+
+def _write_npz(run, path: Path):
     np.savez_compressed(path, t=run.t, x=run.x, u=run.u, y=run.y,
                         state_names=np.array(run.state_names), input_names=np.array(run.input_names),
                         y_names=np.array(run.y_names), estimate_names=np.array(run.meta.get("p", [])),
@@ -203,35 +223,3 @@ def save_run(run, path, csv=False) -> list[Path]:
                         **({"steps": run.steps} if run.steps is not None else {}),
                         **({"observer_x_hat": run.observer["x_hat"], "observer_P_diag": run.observer["P_diag"]}
                            if run.observer is not None else {}))
-    out = [path]
-    if csv:
-        c = path.with_suffix(".csv")
-        header = ",".join(["t"] + run.state_names + run.input_names)
-        np.savetxt(c, np.column_stack([run.t, run.x, run.u]), delimiter=",", header=header,
-                   comments="", fmt="%.17g")
-        out.append(c)
-    return out
-
-
-def load_run(path):
-    """The saved run at ``path`` as a `runtime.Run` (same fields and methods
-    as a fresh one; ``run.metadata`` is the saved metadata)."""
-    try:
-        with np.load(path) as z:
-            d = {k: z[k] for k in z.files}
-        m = json.loads(str(d["metadata"]))
-    except (OSError, ValueError, KeyError) as exc:
-        raise ConfigError(f"{path}: not a saved run ({exc})") from None
-    if m.get("signature") is None:
-        raise ConfigError(f"{path}: saved by an older version (no layout); simulate it again")
-    meta = {**m["library"], "variants": {m["variant"]: {"signature": m["signature"]}}}
-    theta = None if m.get("theta") is None else np.array(m["theta"])
-    run = Run(m["plant"], m["algorithm"], m["adaptive"], m["mode"], m["h"], d["t"], d["x"], d["u"],
-              d["y"], Signature(m["variant"], m["signature"]), np.array(m["p_true"]),
-              np.array(m["p_model"]), m["wall_time_s"], meta, m["params"], m["plant_params"],
-              m["gains"], m["saturation"], m["lib_dir"],
-              m["variant"], theta, d.get("steps"), m["step_stats"], m.get("engine", {"name": "model"}),
-              m.get("plant_file", ""), m.get("adaptation", "gradient" if m["adaptive"] else None))
-    if m.get("observer") is not None and "observer_x_hat" in d:
-        run.observer = {**m["observer"], "x_hat": d["observer_x_hat"], "P_diag": d["observer_P_diag"]}
-    return run

@@ -69,7 +69,7 @@ def attached(s, options: dict, h: float, x0):
             qq, vv = view(q, nq), view(qd, nq)
             qq[:] = plant.data.qpos[plant.q_index]
             vv[:] = plant.data.qvel[plant.v_index]
-            return 0 if np.isfinite(qq).all() and np.isfinite(vv).all() else 1
+            return 0 if np.isfinite(qq).all() and np.isfinite(vv).all() and not plant.diverged else 1
         except Exception:               # an exception cannot cross the C loop: stop it instead
             return 1
     fn = _ENGINE_FN(step)

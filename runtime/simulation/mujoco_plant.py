@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.limits import MAX_MJCF_BODIES, MAX_MJCF_BYTES
 from codegen.plant.config import ConfigError
 
 from .engine_options import INTEGRATORS, EngineOptions
@@ -95,6 +96,15 @@ def _rotate(mj, quat, v):
     return out
 
 
+MESSAGES: list = []         # MuJoCo's warnings since the process started (the last 100)
+
+
+def _warned(text: str) -> None:
+    """MuJoCo's warning handler: kept here (never printed, never a MUJOCO_LOG.TXT)."""
+    MESSAGES.append(str(text).strip())
+    del MESSAGES[:-100]
+
+
 def _mujoco():
     if sys.platform.startswith("linux"):
         os.environ.setdefault("MUJOCO_GL", "egl")     # offscreen rendering without a display
@@ -102,7 +112,68 @@ def _mujoco():
         import mujoco
     except ImportError:
         raise ConfigError("engine 'mujoco' needs the mujoco package (pip install mujoco)") from None
+    if mujoco.get_mju_user_warning() is not _warned:
+        mujoco.set_mju_user_warning(_warned)
     return mujoco
+
+
+def mjcf_bodies(path: Path, depth: int = 0) -> int:
+    """The bodies an MJCF file makes, each ``<replicate count>`` multiplied out and every
+    ``<include>`` counted, read as XML (no MuJoCo): refused beyond MAX_MJCF_BODIES, a file
+    over MAX_MJCF_BYTES or includes nested more than 8 deep, before MuJoCo expands anything."""
+    import xml.etree.ElementTree as ET
+    path = Path(path)
+    if depth > 8:
+        raise ConfigError(f"{path}: <include> nested more than 8 deep")
+    try:
+        if path.stat().st_size > MAX_MJCF_BYTES:
+            raise ConfigError(f"{path}: larger than {MAX_MJCF_BYTES >> 20} MB")
+        root = ET.parse(path).getroot()
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
+    except ET.ParseError as e:
+        raise ConfigError(f"{path}: not well-formed XML ({e})") from None
+    return _bodies(root, path, depth)
+
+
+def _bodies(el, path: Path, depth: int) -> int:
+    n = 0
+    for ch in el:
+        sub = _bodies(ch, path, depth)
+        if ch.tag == "body":
+            sub += 1
+        elif ch.tag == "replicate":
+            try:
+                count = int(ch.get("count", "1"))
+            except ValueError:
+                raise ConfigError(f"{path}: <replicate count={ch.get('count')!r}> is not a whole number") from None
+            sub *= max(count, 0)
+        elif ch.tag == "include":
+            sub += mjcf_bodies(path.parent / str(ch.get("file", "")), depth + 1)
+        n += sub
+        if n > MAX_MJCF_BODIES:
+            raise ConfigError(f"{path}: more than {MAX_MJCF_BODIES} bodies (its <replicate> copies counted)")
+    return n
+
+
+def _check_mjcf(mj, spec, meta: dict, path: Path) -> None:
+    """An MJCF file against the plant: a joint of the coordinate's kind (hinge for rad, slide
+    for m) for every coordinate, an actuator ``act_<input>`` for every input."""
+    joints = {j.name: j for j in spec.joints}
+    missing = [c for c in meta["coordinates"] if c not in joints]
+    if missing:
+        raise ConfigError(f"{path}: no joint for the plant's coordinate(s) {missing} (joints: {sorted(joints)})")
+    kinds = {"rad": mj.mjtJoint.mjJNT_HINGE, "m": mj.mjtJoint.mjJNT_SLIDE}
+    for c in meta["coordinates"]:
+        unit = meta.get("units", {}).get(c, "rad")
+        want = kinds.get(unit, mj.mjtJoint.mjJNT_HINGE)
+        if joints[c].type != want:
+            raise ConfigError(f"{path}: joint {c!r} is a {str(joints[c].type).split('_')[-1].lower()} joint; the "
+                              f"coordinate ({unit}) needs a {'slide' if unit == 'm' else 'hinge'} joint")
+    acts = {a.name for a in spec.actuators}
+    missing = [f"act_{u}" for u in meta["inputs"] if f"act_{u}" not in acts]
+    if missing:
+        raise ConfigError(f"{path}: no actuator {missing} for the plant's inputs (actuators: {sorted(acts)})")
 
 
 class MujocoPlant:
@@ -149,8 +220,11 @@ class MujocoPlant:
         path = Path(cfg.engine["mjcf"])
         if not path.is_absolute():
             path = (Path(cfg.path).parent if cfg.path else Path(".")) / path
+        if path.suffix.lower() != ".xml":
+            raise ConfigError(f"{cfg.where} [engine] mjcf: {str(path)!r} must be an .xml file")
         if not path.is_file():
             raise ConfigError(f"{cfg.where} [engine] mjcf: no file {str(path)!r}")
+        mjcf_bodies(path)
         changed = sorted(k for k in cfg.parameters if abs(float(pp.get(k, cfg.parameters[k])) - float(cfg.parameters[k])) > 0)
         if changed:
             raise ConfigError(f"{cfg.where} [engine] mjcf: {path.name} holds the plant file's parameters; "
@@ -159,10 +233,7 @@ class MujocoPlant:
             spec = mj.MjSpec.from_file(str(path))
         except ValueError as e:
             raise ConfigError(f"{path}: not a MuJoCo model ({str(e).splitlines()[0]})") from None
-        names = {j.name for j in spec.joints}
-        missing = [c for c in meta["coordinates"] if c not in names]
-        if missing:
-            raise ConfigError(f"{path}: no joint for the plant's coordinate(s) {missing} (joints: {sorted(names)})")
+        _check_mjcf(mj, spec, meta, path)
         links, motors = meta["links"], {m: l for l, m in meta["transmissions"]}
         for j in spec.joints:
             if j.name in links:
@@ -265,6 +336,12 @@ class MujocoPlant:
         """Advance one controller sample with the input ``u`` held."""
         self.data.ctrl[self.u_index] = u
         self.mj.mj_step(self.model, self.data, nstep=self.substeps)
+
+    @property
+    def diverged(self) -> bool:
+        """True once MuJoCo met a non-finite or huge acceleration (it then resets the state:
+        what follows is not the plant's motion)."""
+        return self.data.warning[self.mj.mjtWarning.mjWARN_BADQACC].number > 0
 
     def terms(self, q, qd):
         """(M, bias, spring) in the plant's coordinates at (q, qd): the mass matrix, C qd + g

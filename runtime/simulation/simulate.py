@@ -213,6 +213,9 @@ def check_engine(s: Prepared, opts: SimOptions) -> tuple[str, dict]:
     on a URDF plant or the plant file's MJCF, with valid options."""
     eng, eng_opts = resolve_engine(s.cfg, opts.engine, opts.engine_options)
     if eng != "mujoco":
+        if opts.engine_options:
+            raise ConfigError("engine_options belong to engine='mujoco' (neither the run nor "
+                              f"{s.cfg.where} [engine] names it)")
         return eng, eng_opts
     if not mode_of(opts.mode).deployed:
         raise ConfigError(f"{s.cfg.where} [engine] name = 'mujoco' closes the loop as the deployed "

@@ -12,6 +12,8 @@ from typing import Any
 from codegen.plant.config import ENGINES, LAW_GAINS, ConfigError, check_name, is_real, number
 from codegen.derive.names import MEASUREMENTS, MODES, REGISTRY, UPDATES, algorithm as algorithm_of, mode as mode_of
 
+from .engine_options import PER_JOINT, parse_options
+
 DIFFERENCES = ("held", "stage")      # the variable-step mode's stages and the approximated memory
 
 def _flag(value, what):
@@ -211,8 +213,12 @@ class SimOptions:
         if self.engine == "mujoco" and self.mode != "deployed":
             raise ConfigError("engine 'mujoco' closes the loop as the deployed mode does: pass "
                               f"mode='deployed' (the run's mode is {self.mode!r})")
-        if self.engine_options is not None and self.engine != "mujoco":
-            raise ConfigError("engine_options belong to engine='mujoco'")
+        if self.engine_options is not None and self.engine not in (None, "mujoco"):
+            raise ConfigError("engine_options belong to engine='mujoco'")   # (None: the plant file's)
+        if self.engine_options is not None:        # what needs no links, checked before any build
+            if not isinstance(self.engine_options, dict):
+                raise ConfigError(f"engine_options must be a mapping, got {type(self.engine_options).__name__}")
+            parse_options({k: v for k, v in self.engine_options.items() if k not in PER_JOINT}, [])
         if self.mode not in MODES:
             raise ConfigError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
         for key in ("T", "h"):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.files import atomic_path
 from codegen.plant.config import ConfigError, data_dir
 
 from runtime import Run, metrics, simulate
@@ -191,7 +192,8 @@ def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
     return path
 
