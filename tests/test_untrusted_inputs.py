@@ -354,3 +354,21 @@ def test_a_plant_file_naming_mujoco_takes_engine_options(tmp_path):
     assert r.engine["name"] == "mujoco" and r.engine["options"]["substeps"] == 4
     with pytest.raises(ConfigError, match="engine_options belong to engine='mujoco'"):
         runtime.simulate("flexible_tr", "exact", True, T=0.05, mode="deployed", engine_options={"substeps": 4})
+
+
+def test_the_documented_bounds_are_the_codes():
+    import codegen.limits as L
+    from codegen.derive.reference import CAP
+    page = (ROOT / "docs" / "concepts" / "untrusted-inputs.md").read_text()
+    rows = {line.split("|")[1].strip(): line.split("|")[2].strip() for line in page.splitlines()
+            if line.startswith("| ") and not line.startswith("| what")}
+    assert rows["MuJoCo substeps per controller sample (`substeps`)"] == str(L.MAX_SUBSTEPS)
+    assert rows["frames per second of a video (`--fps`)"] == f"{L.MAX_FPS:g}"
+    assert rows["frames of one video"] == str(L.MAX_FRAMES)
+    assert rows["width or height of a video (`--size`) [px]"] == str(L.MAX_VIDEO_SIDE)
+    assert rows["rows of a CSV read"] == str(L.MAX_CSV_ROWS)
+    assert rows["rows of a waypoint CSV"].startswith(f"{CAP + 1} ")
+    assert rows["bodies of an MJCF file"] == str(L.MAX_MJCF_BODIES)
+    assert rows["size of an MJCF file"] == f"{L.MAX_MJCF_BYTES >> 20} MB"
+    assert rows["magnitude of a waypoint coordinate [rad or m]"] == f"{L.MAX_WAYPOINT:g}"
+    assert rows["duration of a constructed path [s]"] == f"{L.MAX_PATH_SECONDS:g}"
