@@ -48,10 +48,10 @@ def cmd_simulate(args):
     """``actcrc simulate``: the headline job without a plant, else one plant's runs."""
     if args.plant is None:
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
-                or args.rtol is not None or args.no_plot or args.saturation or args.update
+                or args.rtol is not None or args.no_plot or args.excitation or args.saturation or args.update
                 or args.waypoints or args.reference or args.engine or args.video or args.adaptation
                 or args.sensors):
-            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --saturation, "
+            raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --excitation, --saturation, "
                                  "--update, --waypoints, --reference, --engine, --video, --adaptation and --sensors "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
@@ -130,7 +130,7 @@ def _write_runs(runs, name, args):
         print(f"{row[0]:<{w[0]}}  {row[1]:>{w[1]}}  {row[2]:>{w[2]}}  {row[3]}")
     print(f"T = {runs[0].T:g} s, h = {runs[0].h:g} s; wrote " + ", ".join(f"{args.out}/{f}" for f in files))
     for r in runs:
-        if r.adaptive:
+        if r.adaptive and args.excitation:
             ex = r.excitation()
             print(f"excitation of the estimates ({r.algorithm}): eigenvalues of sum W_r^T W_r h = "
                   f"[{', '.join(f'{v:.3g}' for v in ex['eigenvalues'])}], condition {ex['condition']:.3g}")
@@ -318,6 +318,10 @@ def _parser():
     s.add_argument("--out", default="results", help="output folder (default results/)")
     s.add_argument("--csv", action="store_true", help="also write each run as CSV")
     s.add_argument("--no-plot", action="store_true", help="write no figure (faster)")
+    s.add_argument("--excitation", action="store_true",
+                   help="after an adaptive run, print the excitation of its estimates (eigenvalues of "
+                        "sum W_r^T W_r h, run.excitation()) and warn of directions it cannot learn; "
+                        "costs one regressor evaluation per sample")
     s.add_argument("--saturation", action="append", type=_limit, metavar="INPUT=LIMIT", default=[],
                    help="clip an input to |u| <= LIMIT [N or Nm] (repeat per input; overrides the "
                         "plant file's [saturation])")

@@ -104,3 +104,15 @@ def test_the_result_table_keeps_its_columns_apart_and_names_every_value(tmp_path
         float(err)                  # a number of its own, not run into the next column
         assert peak.startswith("u_s=") and ", u_e=" in peak
         assert all(f"{n}=" in p_hat for n in ("m1", "m2", "m3")), p_hat
+
+
+def test_the_excitation_report_is_printed_only_when_asked(tmp_path):
+    """An adaptive run's excitation (one regressor evaluation per sample) costs more than the run
+    on a 7-axis arm: ``simulate`` computes it with ``--excitation`` only."""
+    args = ("simulate", "rigid_tr", "--T", "0.5", "--no-plot", "--out", str(tmp_path))
+    p = cli(*args)
+    assert p.returncode == 0, p.stderr
+    assert "excitation of the estimates" not in p.stdout and "rigid_tr exact adaptive" in p.stdout
+    p = cli(*args, "--excitation")
+    assert p.returncode == 0, p.stderr
+    assert "excitation of the estimates (exact): eigenvalues of sum W_r^T W_r h = [" in p.stdout

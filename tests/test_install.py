@@ -14,13 +14,20 @@ ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow
 
 
+def _outputs(folder, names):
+    """What the copy leaves out: tools' folders anywhere, the checkout's outputs at its top only
+    (runtime/results is a package)."""
+    top = Path(folder) == ROOT
+    return [n for n in names if n in (".venv", ".git", "build", "__pycache__") or n.endswith(".egg-info")
+            or (top and n in ("generated", "results", "exports", "site"))]
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """(the venv's bin folder, an environment for it) with the project's wheel installed."""
     tmp = tmp_path_factory.mktemp("install")
     src = tmp / "src"                 # built from a copy: the build writes build/ and egg-info
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        ".venv", ".git", "generated", "results", "exports", "build", "*.egg-info", "__pycache__"))
+    shutil.copytree(ROOT, src, ignore=_outputs)
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(src)],
                    check=True, capture_output=True, timeout=600)
     wheel = next((tmp / "dist").glob("actcrc-*.whl"))

@@ -238,9 +238,9 @@ def test_counts_beyond_their_bounds_are_refused_at_once(saved, tmp_path):
         with pytest.raises(ConfigError, match=match):
             runtime.SimOptions(mode="deployed", engine="mujoco", engine_options=opts)
     from runtime.media.video import animate
-    with pytest.raises(ConfigError, match=r"fps must be a number in \(0, 240\]"):
+    with pytest.raises(ConfigError, match=r"fps a number in \(0, 240\]"):
         animate(load_run(path), tmp_path / "v.gif", fps=1e6)
-    with pytest.raises(ConfigError, match="from 16 to 4096 px"):
+    with pytest.raises(ConfigError, match="whole, from 16 to 4096"):
         animate(load_run(path), tmp_path / "v.gif", size=(100000, 100000))
     with pytest.raises(ConfigError, match="frames"):
         animate(load_run(path), tmp_path / "v.gif", fps=240, speed=1e-6)

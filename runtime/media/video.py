@@ -49,7 +49,7 @@ def frame_times(run, fps: float, speed: float) -> np.ndarray:
     except (TypeError, ValueError):
         raise ConfigError(f"video: fps and speed must be numbers, got fps={fps!r}, speed={speed!r}") from None
     if not (math.isfinite(fps) and 0 < fps <= MAX_FPS) or not (math.isfinite(speed) and speed > 0):
-        raise ConfigError(f"video: fps must be a number in (0, {MAX_FPS:g}] and speed a positive number, "
+        raise ConfigError(f"video: fps and speed must be positive (fps a number in (0, {MAX_FPS:g}]), "
                           f"got fps={fps!r}, speed={speed!r}")
     if len(run.t) < 2:
         raise ConfigError("video: the run has fewer than two samples")
@@ -94,7 +94,8 @@ def video_size(size) -> tuple[int, int]:
     except (TypeError, ValueError):
         ok = False
     if not ok or not all(16 <= v <= MAX_VIDEO_SIDE and v % 2 == 0 for v in (w, h)):
-        raise ConfigError(f"video size: two even whole numbers from 16 to {MAX_VIDEO_SIDE} px, got {size!r}")
+        raise ConfigError(f"video size: width and height must be even numbers of pixels (whole, from 16 to "
+                          f"{MAX_VIDEO_SIDE}), got {size!r}")
     return int(w), int(h)
 
 

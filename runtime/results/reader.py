@@ -132,6 +132,11 @@ def _library(m: dict) -> dict:
     return {k: lib[k] for k in LIBRARY_KEYS if k in lib}
 
 
+def _name_in(v, names) -> bool:
+    """Whether ``v`` is a string among ``names`` (a list or a dict of unhashable JSON is not)."""
+    return isinstance(v, str) and v in names
+
+
 def _checked(d: dict, m) -> Run:
     """The Run of arrays ``d`` and metadata ``m``, every field checked."""
     if not isinstance(m, dict):
@@ -140,11 +145,11 @@ def _checked(d: dict, m) -> Run:
     if not plant or len(plant) > 4096:
         raise _Bad("plant must be a plant name or file")
     algorithm = m.get("algorithm")
-    if algorithm not in REGISTRY:
+    if not _name_in(algorithm, REGISTRY):
         raise _Bad(f"algorithm must be one of {sorted(REGISTRY)}, got {algorithm!r}")
     if not isinstance(m.get("adaptive"), bool):
         raise _Bad("adaptive must be true or false")
-    if m.get("mode") not in MODES:
+    if not _name_in(m.get("mode"), MODES):
         raise _Bad(f"mode must be one of {sorted(MODES)}, got {m.get('mode')!r}")
     h = _num(m, "h", 1e-9, 10.0)
     sig = _signature(m, variant)
@@ -168,7 +173,7 @@ def _checked(d: dict, m) -> Run:
     p_true, p_model = _numbers(m.get("p_true"), "p_true", n_p), _numbers(m.get("p_model"), "p_model", n_p)
     theta = None if m.get("theta") is None else _numbers(m["theta"], "theta", sig.theta.size, inf_ok=True)
     engine = m.get("engine", {"name": "model"})
-    if not isinstance(engine, dict) or engine.get("name") not in ENGINES:
+    if not isinstance(engine, dict) or not _name_in(engine.get("name"), ENGINES):
         raise _Bad(f"engine must be a mapping whose name is one of {list(ENGINES)}")
     stats = m.get("step_stats", {})
     if not isinstance(stats, dict):

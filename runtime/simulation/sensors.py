@@ -128,21 +128,26 @@ def check_set(sensors: dict, elastic: bool):
     bad = set(ob) - set(OBSERVER_KEYS)
     if bad:
         raise ConfigError(f"sensors: observer has unknown key(s) {sorted(bad)}; keys: {list(OBSERVER_KEYS)}")
-    if ob.get("filter", "auto") not in FILTERS:
+    if not isinstance(ob.get("filter", "auto"), str) or ob.get("filter", "auto") not in FILTERS:
         raise ConfigError(f"sensors: observer filter must be one of {list(FILTERS)}, got {ob.get('filter')!r}")
     # every value's type, before any library is built (its sizes need the library: `observed`)
     if "feed" in ob and not isinstance(ob["feed"], bool):
         raise ConfigError(f"sensors: observer feed must be true or false, got {ob['feed']!r}")
     if "omega" in ob and not (is_real(ob["omega"]) and math.isfinite(ob["omega"]) and ob["omega"] > 0):
         raise ConfigError(f"sensors: observer omega must be a positive bandwidth [rad/s], got {ob['omega']!r}")
-    for key in ("R", "Q", "P0", "x0"):
+    for key, what in (("R", "measurement variances"), ("Q", "process variances per step"),
+                      ("P0", "start covariance"), ("x0", "start estimate [q; qd]")):
         v = ob.get(key)
         if v is None:
             continue
         seq = v if isinstance(v, (list, tuple)) else [v] if key != "x0" else None
-        if seq is None or not seq or not all(is_real(e) and math.isfinite(e) for e in seq):
-            raise ConfigError(f"sensors: observer {key} must be {'a list of' if key == 'x0' else 'a number or'} "
-                              f"finite numbers, got {v!r}")
+        if seq is None or not seq or not all(is_real(e) for e in seq):
+            raise ConfigError(f"sensors: observer {key} ({what}) must be "
+                              f"{'a list of' if key == 'x0' else 'a number or'} numbers, got {v!r}")
+        sign = {"R": (" and positive", lambda e: e > 0), "x0": ("", lambda e: True)}.get(
+            key, (" and not negative", lambda e: e >= 0))
+        if not all(math.isfinite(e) and sign[1](e) for e in seq):
+            raise ConfigError(f"sensors: observer {key} ({what}) must be finite{sign[0]}, got {v!r}")
 
 
 def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nominal):

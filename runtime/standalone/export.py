@@ -100,11 +100,19 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     dest = Path(out) if out else Path("exports") / P
     if dest.exists() and not dest.is_dir():
         raise ConfigError(f"--out {dest}: is a file, not a folder")
+    _write_folder(s, src, dest, (P, M), precision == "single", update, observer)
+    return dest
+
+
+def _write_folder(s, src: Path, dest: Path, prefixes, single: bool, update: str, observer):
+    """Write the export's files into a new folder beside ``dest`` and move them in: a new
+    ``dest`` is renamed into place; a previous export of this controller has only its own files
+    replaced (and those the new one no longer has removed)."""
+    P, M = prefixes
     previous = _previous_export(dest, P)
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-export-{os.getpid()}-", dir=dest.parent))
     try:
-        single = precision == "single"
         for f in sorted(src.iterdir()):
             if f.is_file() and f.name != "deployed_loop.c":
                 shutil.copy(src / "single" / f.name if single and (src / "single" / f.name).exists() else f,
@@ -132,7 +140,6 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return dest
 
 
 CORTEX = {"cortex-m4": "-mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard -mthumb",
