@@ -21,12 +21,16 @@ generate: $(STAMP)
 simulate: $(STAMP)
 	$(PY) -m actcrc simulate
 
+# pytest-xdist over every core (work stealing: a worker whose tests are done takes some of the
+# other's); the workers share one folder of libraries, each built once under a file lock
+XDIST := -n auto --dist worksteal
+
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q --durations=20
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST) --durations=20
 
 # the contributor's quick loop: no cold builds of large plants, no exports compiled, no catalog
 test-fast: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -m "not slow" --durations=10
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q $(XDIST) -m "not slow" --durations=10
 
 bench: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m bench

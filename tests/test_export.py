@@ -372,3 +372,30 @@ def test_the_single_precision_export_with_a_reference_compiles_strictly_and_trac
     e_single = np.abs(a[:, 1:3] - r.q_d).max()
     e_double = np.abs(r.x[:, :2] - r.q_d).max()
     assert e_single < 2 * e_double + 1e-4, (e_single, e_double)
+
+
+def _readme_snippet(d: Path) -> str:
+    """The C block of an export's README (its 1 kHz loop)."""
+    text = (d / "README.md").read_text()
+    start = text.index("```c\n") + 5
+    return text[start:text.index("```", start)]
+
+
+@pytest.mark.parametrize("algorithm", ["exact", "approximated"])
+def test_every_export_variant_and_its_readme_loop_compile_with_every_warning_an_error(tmp_path, algorithm):
+    """Precision x sensor set x reference (issue 45.7: the single-precision export with a path
+    set a variable it never read): each folder builds under -Wall -Wextra -Werror -pedantic, and
+    the README's loop, as printed, compiles against its controller.h."""
+    tr = _waypoint_path()
+    for precision in ("double", "single"):
+        for sensors in (None, {"measured": ["q"]}):
+            for reference in (None, tr):
+                name = f"{precision}-{'q' if sensors else 'full'}-{'path' if reference else 'expr'}"
+                d = export("flexible_tr", algorithm, True, out=tmp_path / name, precision=precision,
+                           sensors=sensors, reference=reference)
+                p = subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, capture_output=True, text=True)
+                assert p.returncode == 0, (name, p.stderr)
+                (d / "loop.c").write_text(_readme_snippet(d))
+                p = subprocess.run(["gcc", *STRICT.split(), "-c", "-o", "loop.o", "loop.c"], cwd=d,
+                                   capture_output=True, text=True)
+                assert p.returncode == 0, (name, _readme_snippet(d), p.stderr)

@@ -245,6 +245,6 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     (tmp / "README.md").write_text(render(
         "export/README.md", P=P, M=M, plant=s.cfg.name, source=source, algorithm=s.spec.algorithm,
         plant_arg=s.spec.plant, kind="adaptive" if s.spec.adaptive else "non-adaptive",
-        adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact,
+        adaptive=s.spec.adaptive, fingerprint=meta["fingerprint"][:16], exact=exact, table=table,
         differences=s.variant.capabilities["differences"], single=single, remedies=bool(s.variant.capabilities["remedies"]),
         integrated_mr="q_mr" in sig.x, update=UPDATES[update], coords=meta["coordinates"], links=meta["links"]))

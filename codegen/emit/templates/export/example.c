@@ -74,11 +74,12 @@ static int closed_loop(double h, long long N, double* times) {
   {{ P }}_plant_params pp;
   {{ P }}_state s;
   double q[{{ M }}_NQ] = {{ "{" }}{{ q0 | join(", ") }}{{ "}" }}, qd[{{ M }}_NQ] = {0}, u[{{ M }}_NU]{% if exact and not (obs and real == "float") %}, qdd_l[{{ nl }}], q3_l[{{ nl }}]{% endif %};
+{% set refd = table and real == "float" and exact and not obs %}{# the double copy the plant's sensor reads #}
 {% if table %}
   {{ real }} ref[{{ M }}_NREF];
-{% if real == "float" %}
-  double refd[{{ M }}_NREF];
 {% endif %}
+{% if refd %}
+  double refd[{{ M }}_NREF];
 {% endif %}
 {% if real == "float" %}
   float qc[{{ M }}_NQ], qdc[{{ M }}_NQ], uc[{{ M }}_NU]{% if exact %}, qdd_lc[{{ nl }}], q3_lc[{{ nl }}]{% endif %};
@@ -135,7 +136,7 @@ static int closed_loop(double h, long long N, double* times) {
       fprintf(stderr, "error: reference at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
       return 1;
     }
-{% if real == "float" %}
+{% if refd %}
     for (i = 0; i < {{ M }}_NREF; ++i) refd[i] = (double)ref[i];
 {% endif %}
 {% endif %}
