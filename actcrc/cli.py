@@ -118,16 +118,17 @@ def _write_runs(runs, name, args):
             if not args.no_plot:
                 r.plot(tmp / f"{stem}.png")
                 files.append(f"{stem}.png")
-    from runtime.compiled.metrics import final_error, peak_inputs
-    rows = [("run", "max |e| last 10 %", "peak |u|", "p_hat(T)")]
+    from runtime.compiled.metrics import final_error, path_and_rest_errors, peak_inputs
+    rows = [("run", "max |e| on the path", "at rest", "last 10 %", "peak |u|", "p_hat(T)")]
     for r in runs:
         peak = ", ".join(f"{u}={v:.3g}" for u, v in zip(r.input_names, peak_inputs(r)))
         ph = ", ".join(f"{p}={v:.5g}" for p, v in zip(r.meta["p"], r.p_hat[-1])) if r.adaptive else "-"
+        path, rest = (f"{v:.3e}" if v == v else "-" for v in path_and_rest_errors(r))
         rows.append((f"{name} {r.algorithm} {'adaptive' if r.adaptive else 'fixed'} ({r.mode})",
-                     f"{final_error(r):.3e}", peak, ph))
-    w = [max(len(row[k]) for row in rows) for k in range(3)]      # columns as wide as their text
+                     path, rest, f"{final_error(r):.3e}", peak, ph))
+    w = [max(len(row[k]) for row in rows) for k in range(5)]      # columns as wide as their text
     for row in rows:
-        print(f"{row[0]:<{w[0]}}  {row[1]:>{w[1]}}  {row[2]:>{w[2]}}  {row[3]}")
+        print(f"{row[0]:<{w[0]}}" + "".join(f"  {row[k]:>{w[k]}}" for k in range(1, 5)) + f"  {row[5]}")
     print(f"T = {runs[0].T:g} s, h = {runs[0].h:g} s; wrote " + ", ".join(f"{args.out}/{f}" for f in files))
     for r in runs:
         if r.adaptive and args.excitation:

@@ -205,7 +205,8 @@ def cortex_m4(work, names):
 def bench_recursive(work, quick):
     """The section on matrix-free controllers: spatial chains, the Panda timed, the Cortex-M4 sizes."""
     panda = bench_panda(work, quick)
-    names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda if r["form"] in ("recursive", "matrix")]
+    forms = ("recursive",) if quick else ("recursive", "matrix")      # quick: the plumbing, half the compiles
+    names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda if r["form"] in forms]
     return {"chains": bench_chains(work, quick), "planar": bench_planar(), "panda": panda,
             "cortex_m4": cortex_m4(work, names)}
 

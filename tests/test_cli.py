@@ -99,9 +99,10 @@ def test_the_result_table_keeps_its_columns_apart_and_names_every_value(tmp_path
     assert p.returncode == 0, p.stderr
     import re
     rows = [re.split(r"\s{2,}", ln.strip()) for ln in p.stdout.splitlines()[:3]]
-    assert rows[0] == ["run", "max |e| last 10 %", "peak |u|", "p_hat(T)"]
-    for run, err, peak, p_hat in rows[1:]:
-        float(err)                  # a number of its own, not run into the next column
+    assert rows[0] == ["run", "max |e| on the path", "at rest", "last 10 %", "peak |u|", "p_hat(T)"]
+    for run, err, rest, last, peak, p_hat in rows[1:]:
+        float(err), float(last)     # numbers of their own, not run into the next column
+        assert rest == "-"          # the circle never rests
         assert peak.startswith("u_s=") and ", u_e=" in peak
         assert all(f"{n}=" in p_hat for n in ("m1", "m2", "m3")), p_hat
 

@@ -181,3 +181,25 @@ def test_simulate_no_plot_writes_no_figure(tmp_path):
     p = cli("simulate", "mass", "--T", "1", "--out", str(tmp_path), "--no-plot")
     assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in tmp_path.iterdir()) == ["mass_exact_adaptive_sampled.npz"]
+
+
+def test_a_run_reports_its_error_on_the_path_and_at_rest_apart():
+    """Issue 45.11: the last 10 % of a run whose path ended long before shows the arm at rest;
+    the error on the path is reported beside it. The rest starts at the path's end (knots)."""
+    import numpy as np
+    import runtime
+    from runtime.compiled.metrics import final_error, path_and_rest_errors
+    tr = runtime.Trajectory.through(np.array([[0.0, 0.0], [0.4, 0.3], [0.1, -0.2]]),
+                                    {"velocity": [1.0, 1.0], "acceleration": [4.0, 4.0], "jerk": [40.0, 40.0]},
+                                    joints=["q_s", "q_e"])
+    T = round(tr.knots[-1] + 2.0, 3)
+    r = runtime.simulate("flexible_tr", "exact", False, T=T, reference=tr)
+    path, rest = path_and_rest_errors(r)
+    e = np.abs(r.link_error).max(axis=1)
+    after = r.t >= tr.knots[-1] - 1e-12                  # the path holds its end pose from its end
+    first_rest = int(np.argmax(after))
+    assert path == e[:first_rest].max() and rest == e[first_rest:].max()
+    assert rest < path and final_error(r) <= rest
+    circle = runtime.simulate("flexible_tr", "exact", False, T=1.0)     # the thesis's circle never rests
+    path, rest = path_and_rest_errors(circle)
+    assert np.isnan(rest) and path == np.abs(circle.link_error).max()

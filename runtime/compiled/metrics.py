@@ -34,6 +34,21 @@ def final_error(run, fraction: float = 0.1) -> float:
     return float(np.nanmax(e)) if e.size and not np.all(np.isnan(e)) else math.nan
 
 
+def path_and_rest_errors(run) -> tuple[float, float]:
+    """(max |q_ld - q_l| while the desired path moves, max after it has come to rest): the rest
+    is the trailing samples whose desired pose is exactly the last one and whose desired
+    velocity is zero (a path holds its end pose after its end); NaN for a part the run does not have (a circle never rests)."""
+    if run is None or len(run.t) == 0:
+        return math.nan, math.nan
+    e = np.abs(run.link_error)
+    still = np.all(run.q_d == run.q_d[-1], axis=1) & np.all(run.qd_d == 0.0, axis=1)
+    moving = np.flatnonzero(~still)
+    end = int(moving[-1]) + 1 if moving.size else 0           # the first sample of the rest
+    path = float(np.nanmax(e[:end])) if end else math.nan
+    rest = float(np.nanmax(e[end:])) if end < len(run.t) else math.nan
+    return path, rest
+
+
 def rms_error(run, last: float = 10.0) -> float:
     """RMS of q_ld - q_l over the last ``last`` seconds, the worst link."""
     e = run.link_error[last_seconds(run, last)]
