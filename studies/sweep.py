@@ -242,18 +242,32 @@ def _validate(sweep: Sweep):
 
 # -- running ------------------------------------------------------------------------------
 
+COMPANION_KEYS = (("model", "urdf"), ("engine", "mjcf"), ("trajectory", "waypoints"))
+
+
 def companions(cfg_file) -> dict:
     """The files a plant file names by a path relative to its folder (a URDF, an MJCF, a
-    waypoint CSV): name -> text, for workers that get the plant file as text."""
+    waypoint CSV, in the folder or below it): relative name -> text, for workers that get the
+    plant file as text. Each is opened here, before any run (ConfigError naming it if it
+    cannot be); a name that leaves the folder (``..``) is refused."""
     from codegen.plant import config as cfgmod
-    cfg = cfgmod.load(str(cfg_file))
-    names = [cfg.model.get("urdf"), cfg.engine.get("mjcf"), cfg.waypoints]
+    cfgmod.load(str(cfg_file))                       # the plant file itself is valid
+    data = tomllib.loads(Path(cfg_file).read_text())
     out = {}
-    for n in names:
-        if isinstance(n, str) and not Path(n).is_absolute() and ":" not in n and "/" not in n:
-            f = Path(cfg_file).parent / n
-            if f.is_file():
-                out[n] = f.read_text()
+    for table, key in COMPANION_KEYS:
+        n = (data.get(table) or {}).get(key)
+        if not isinstance(n, str) or Path(n).is_absolute() or n.startswith("package:"):
+            continue                                 # rows, absolute paths, ROS packages: as they are
+        if ".." in Path(n).parts:
+            raise ConfigError(f"{cfg_file} [{table}] {key}: {n!r} leaves the plant file's folder; a sweep "
+                              "sends the files beside the plant file (or below it) to its workers: move the "
+                              "file there or give its absolute path")
+        f = Path(cfg_file).parent / n
+        try:
+            out[Path(n).as_posix()] = f.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{cfg_file} [{table}] {key}: cannot read {str(f)!r} "
+                              f"({getattr(exc, 'strerror', None) or exc})") from None
     return out
 
 
@@ -268,7 +282,7 @@ def config_dir_for(name: str, text: str, files: dict | None = None) -> str:
     for fname, content in files.items():
         f = d / fname
         if not f.is_file() or f.is_symlink() or f.read_text() != content:
-            d.mkdir(mode=0o700, exist_ok=True)
+            f.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
             write_text(f, content)
     return str(d)
 

@@ -313,3 +313,33 @@ jerk = { q_e1 = 60.0, q_e2 = 60.0 }
     assert res["trials"] == 2 and np.isfinite(res["J"])
     with pytest.raises(ConfigError, match="'method' belongs to 'waypoints'"):
         load_tune(_write(tmp_path / "b.toml", text.replace("waypoints = [[0.3, -0.4], [0.9, 0.2]]\n", "")))
+
+
+def test_a_sweep_of_a_plant_whose_own_path_is_a_csv_beside_it_runs_every_point(tmp_path):
+    """Issue 45.3: the plant file's ``[trajectory] waypoints`` (a CSV in a folder below it)
+    goes with the plant file to the workers; one outside the plant file's folder, or missing,
+    is refused before any run, naming it."""
+    base = (ROOT / "configs" / "plants" / "rr_elastic.toml").read_text() + """
+[limits]
+velocity = { q_e1 = 1.5, q_e2 = 1.5 }
+acceleration = { q_e1 = 6.0, q_e2 = 6.0 }
+jerk = { q_e1 = 60.0, q_e2 = 60.0 }
+"""
+    assert "[trajectory]" in base
+    text = base.replace("[trajectory]", '[trajectory]\nwaypoints = "paths/pick.csv"\nmethod = "rest"', 1)
+    (tmp_path / "paths").mkdir()
+    (tmp_path / "paths" / "pick.csv").write_text("q_e1,q_e2\n0.3,-0.4\n0.9,0.2\n")
+    plant = _write(tmp_path / "rr_path.toml", text)
+    f = _write(tmp_path / "s.toml", f'plant = "{plant}"\nadaptive = true\nT = 0.5\n'
+                                    '[grid]\n"plant_params.m_p" = [0.5, 1.0]\n')
+    sw = load_sweep(f)
+    assert list(sw.companions) == ["paths/pick.csv"]
+    rows = run_sweep(sw, tmp_path / "o", workers=1, progress=False)
+    assert [r["status"] for r in rows] == ["ok", "ok"], rows
+    (tmp_path / "sub").mkdir()
+    outside = _write(tmp_path / "sub" / "rr_out.toml", text.replace('"paths/pick.csv"', '"../paths/pick.csv"'))
+    with pytest.raises(ConfigError, match="leaves the plant file's folder"):
+        load_sweep(_write(tmp_path / "s2.toml", f'plant = "{outside}"\nT = 0.5\n'))
+    (tmp_path / "paths" / "pick.csv").unlink()
+    with pytest.raises(ConfigError, match=r"waypoints: (no file|cannot read) .*pick.csv"):
+        load_sweep(f)
