@@ -49,6 +49,7 @@ nav:
       - The algorithms: concepts/algorithms.md
       - Conventions: conventions.md
       - Adding a variant: adding-a-variant.md
+      - Friction: concepts/friction.md
       - Files from others: concepts/untrusted-inputs.md
   - Reference:
       - Plant files: reference/plant-files.md

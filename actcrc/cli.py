@@ -50,9 +50,9 @@ def cmd_simulate(args):
         if (args.algorithm != "both" or args.fixed or args.mode is not None or args.csv
                 or args.rtol is not None or args.no_plot or args.excitation or args.saturation or args.update
                 or args.waypoints or args.reference or args.engine or args.video or args.adaptation
-                or args.sensors):
+                or args.sensors or args.friction):
             raise ToolchainError("--algorithm, --fixed, --mode, --rtol, --csv, --no-plot, --excitation, --saturation, "
-                                 "--update, --waypoints, --reference, --engine, --video, --adaptation and --sensors "
+                                 "--update, --waypoints, --reference, --engine, --video, --adaptation, --sensors and --friction "
                                  "need a PLANT; "
                                  "without one simulate runs the headline job")
         from studies.headline import headline
@@ -77,6 +77,8 @@ def cmd_simulate(args):
         if args.fixed:
             raise ToolchainError("--adaptation names the adaptive law; --fixed runs the non-adaptive controller")
         tol["adaptation"] = args.adaptation
+    if args.friction:
+        tol["friction"] = args.friction
     if args.sensors:
         if (args.mode or "sampled") != "deployed":
             raise ToolchainError("--sensors declares what a deployed controller measures: add --mode deployed")
@@ -212,7 +214,8 @@ def cmd_export(args):
     d = export(args.plant, args.algorithm, not args.fixed, estimate=args.estimate or None,
                out=args.out, config_dir=args.config_dir, remedies=not args.no_remedies,
                precision=args.precision, update=args.update, reference=_reference_arg(args),
-               adaptation=args.adaptation, sensors={"measured": args.sensors} if args.sensors else None)
+               adaptation=args.adaptation, sensors={"measured": args.sensors} if args.sensors else None,
+               friction=args.friction)
     print(f"wrote {d} (build: make -C {d}; run: {d}/example T h)")
 
 
@@ -331,6 +334,7 @@ def _parser():
                         "samples: euler (default) or ab2 (Adams-Bashforth 2: larger Gamma at the same h)")
     _reference_args(s, "run")
     _adaptation_arg(s)
+    _friction_arg(s)
     _sensors_arg(s, "deployed runs: the controller reads an observer's state")
     s.add_argument("--engine", choices=["model", "mujoco"], default=None,
                    help="the plant the loop closes on: the controller's own model (default), or MuJoCo's "
@@ -350,6 +354,14 @@ def _sensors_arg(p, what):
     p.add_argument("--sensors", type=lambda s: [v.strip() for v in s.split(",") if v.strip()], default=None,
                    metavar="NAME,...", help=f"{what}: what the robot measures, of {', '.join(SENSORS)} "
                                             "(default: the plant file's [sensors], else the whole state)")
+
+
+def _friction_arg(p):
+    """--friction of simulate and export."""
+    from codegen.plant.friction import COMPENSATE
+    p.add_argument("--friction", choices=list(COMPENSATE), default=None,
+                   help="what the law does with the plant file's [friction]: none, or cancel the friction "
+                        "of its model ([friction.model], else the truth's); default: the file's compensate")
 
 
 def _adaptation_arg(p):
@@ -416,6 +428,7 @@ def _more_commands(sub):
                          "or ab2 (Adams-Bashforth 2; default euler)")
     _reference_args(ex, "export")
     _adaptation_arg(ex)
+    _friction_arg(ex)
     _sensors_arg(ex, "the controller reads an observer (observer.c) of these sensors")
     ex.set_defaults(func=cmd_export)
     sh = sub.add_parser("show", help="print H, C, g, K_k, D and W_r of an energy plant; a URDF plant: its chain, "

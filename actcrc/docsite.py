@@ -19,7 +19,7 @@ import tempfile
 import tomllib
 from pathlib import Path
 
-from codegen.plant import config, urdf_plant
+from codegen.plant import config, friction, urdf_plant
 from codegen.plant.config import ENGINE_KEYS, LAW_GAINS, RATE_LIMITS, WAYPOINT_METHODS
 
 DOCS = config.ROOT / "docs"
@@ -40,6 +40,7 @@ KEYS = {
         "sensors": ("table", "", "the whole state", "`measured`: the sensor set the deployed controller reads"),
         "adaptation": ("table", "", "law = \"gradient\"", "`law`: the adaptive law of adaptive runs"),
         "engine": ("table", "", "name = \"model\"", "the plant a run closes its loop on, and what MuJoCo adds"),
+        "friction": ("table", "", "none", "the plant's friction (smooth Coulomb and viscous) and what the law does with it"),
     },
     "[model] of an energy plant": {
         "coordinates": ("list of names", "", "required", "the generalized coordinates, links first"),
@@ -113,6 +114,15 @@ KEYS = {
     "[estimate]": {"start": ("table", "", "the model's values", "estimate = its initial value")},
     "[sensors]": {"measured": ("list of " + ", ".join(config.SENSORS), "", "the whole state", "what the robot measures")},
     "[adaptation]": {"law": (" or ".join(f'"{law}"' for law in LAW_GAINS), "", "\"gradient\"", "the adaptive law")},
+    "[friction]": {
+        "motor_coulomb": ("number or table per motor", "Nm", "0", "f_c of F = f_c tanh(qd / v_s) + f_v qd on each rotor (a motor named by its coordinate or its link)"),
+        "motor_viscous": ("number or table per motor", "Nm s/rad", "0", "f_v on each rotor"),
+        "link_coulomb": ("number or table per link", "N or Nm", "0", "f_c on each link"),
+        "link_viscous": ("number or table per link", "N s/m or Nm s/rad", "0", "f_v on each link"),
+        "velocity_scale": ("number or table per coordinate", "rad/s or m/s", "0.01", "v_s, where the smooth Coulomb term reaches 0.76 f_c"),
+        "compensate": ("\"none\" or \"model\"", "", "\"none\"", "what the law does: nothing, or cancel the friction of its model"),
+        "model": ("table", "", "the truth's", "`[friction.model]`: the law's numbers where they differ from the truth (the same keys)"),
+    },
     "[engine]": {
         "name": ("\"model\" or \"mujoco\"", "", "\"model\"", "close the loop on the model or on MuJoCo"),
         "mjcf": ("path", "", "from the URDF", "an MJCF file instead of the generated model"),
@@ -148,6 +158,7 @@ VALIDATED = {
     "[gains.fixed], [gains.adaptive], [gains.<law>]": config._GAINS | {g for gs in LAW_GAINS.values() for g in gs},
     "[simulation]": config._SIM, "[estimate]": {"start"}, "[sensors]": {"measured"},
     "[adaptation]": {"law"}, "[engine]": {"name", *ENGINE_KEYS},
+    "[friction]": set(friction.SIDES) | {"velocity_scale", "compensate", "model"},
     "[limits]": {"position", "source", *RATE_LIMITS},
     "[trajectory]": {"<parameter>", "waypoints", "method"}, "[parameters], [saturation]": {"<name>"},
 }

@@ -111,7 +111,7 @@ def _chain_theta(lib, cfg):
     layout = lib.variants["exact_adaptive"].signature.theta
     return layout.pack({
         "ctrl": p, "plant": p,
-        **{b: [0.0] * len(meta["varying"]) for b in PLANT_BLOCKS if b != "plant"}, "Lambda": g["Lambda"], "kappa": g["kappa"],
+        **{b: [0.0] * len(meta["varying"]) for b in PLANT_BLOCKS if b not in ("plant", "friction")}, "Lambda": g["Lambda"], "kappa": g["kappa"],
         "Gamma": g["Gamma"], "traj": cfg.trajectory, "umax": {u: 1e300 for u in meta["inputs"]},
         **plain_law(meta, layout)})
 

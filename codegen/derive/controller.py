@@ -45,6 +45,7 @@ class Variant:
     remedies: bool = False       # generate the adaptation's and the source's remedies
     table: bool = False          # the desired path as an input (the ref block), not an expression
     law: str = "gradient"        # the adaptive law (codegen.derive.adaptation.LAWS)
+    friction: tuple = ()         # the coordinates with friction (codegen.plant.friction)
 
     @property
     def name(self):

@@ -51,7 +51,16 @@ class Law:
         q_r, qd_r, qdd_r = self._full_refs()
         P = self.par
         ed_r = qd_r - sp.Matrix(self.qd)
-        return P.rigid_rows(qd_r, qdd_r) + P.K * q_r + sp.diag(*self.kap) * ed_r
+        return P.rigid_rows(qd_r, qdd_r) + P.K * q_r + sp.diag(*self.kap) * ed_r + self.friction("model")
+
+    def friction(self, which: str = "truth"):
+        """F(qd), a column over every coordinate: f_c tanh(qd / v_s) + f_v qd on each that has
+        friction (codegen.plant.friction), at the true plant's or the law's (``"model"``) numbers."""
+        col = [sp.Integer(0)] * self.n
+        for c, (fc, fv, vs) in zip(self.fr, self.fr_true if which == "truth" else self.fr_model):
+            i = self.m.coordinates.index(c)
+            col[i] = fc * sp.tanh(self.qd[i] / vs) + fv * self.qd[i]
+        return sp.Matrix(col)
 
     def q_mr_formula(self, Y):
         """q_mr solved from the elastic-link rows of the law (column of expressions)."""
@@ -74,21 +83,21 @@ class Law:
         return sub
 
     def plant_terms(self):
-        """True plant H and n = C qd + g + K q, in the plant's own parameter symbols."""
+        """True plant H and n = C qd + g + K q + F(qd), in the plant's own parameter symbols."""
         if getattr(self, "_plant_terms", None) is None:
             dyn, sub = self.par.dyn, self._plant_sub()
-            self._plant_terms = dyn.H.xreplace(sub), dyn.n_vec().xreplace(sub)
+            self._plant_terms = dyn.H.xreplace(sub), dyn.n_vec().xreplace(sub) + self.friction()
         return self._plant_terms
 
     def measurement_rows(self, qdd):
         """H qdd + n of the measurement model (the true plant's, or the controller's) at the
         accelerations ``qdd`` (column over every coordinate): a URDF arm's by one RNEA call."""
         if self.v.measurement == "plant":
-            return self.par.dyn.rows(qdd).xreplace(self._plant_sub())
-        return self.par.model_rows(qdd)
+            return self.par.dyn.rows(qdd).xreplace(self._plant_sub()) + self.friction()
+        return self.par.model_rows(qdd) + self.friction("model")
 
     def measurement_terms(self):
         """H and n of the model that gives qdd_l and q3_l: the true plant, or the controller's."""
         if self.v.measurement == "plant":
             return self.plant_terms()
-        return self.par.H, self.par.model_n_vec()
+        return self.par.H, self.par.model_n_vec() + self.friction("model")

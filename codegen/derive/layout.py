@@ -5,6 +5,7 @@ from __future__ import annotations
 from codegen.derive.program import Program
 from codegen.derive.reference import ref_names
 from codegen.derive.symbols import ref_name
+from codegen.plant.friction import names as friction_names
 
 
 class Blocks:
@@ -18,7 +19,11 @@ class Blocks:
         return [("plant", list(m.parameters), [self.plant[s] for s in m.param_symbols()]),
                 ("vary_amp", names, self.var_amp), ("vary_omega", names, self.var_omega),
                 ("vary_change", names, self.var_change), ("vary_at", names, self.var_at),
-                ("vary_over", names, self.var_over)]
+                ("vary_over", names, self.var_over)] + self._friction_blocks(self.fr_true, "friction")
+
+    def _friction_blocks(self, syms, block):
+        """The friction block (truth's or model's), or none where the plant has no friction."""
+        return [(block, friction_names(self.fr), [s for row in syms for s in row])] if self.fr else []
 
     def theta_blocks(self, deployed=False):
         """Blocks of the flat parameter vector theta: (block, element names, symbols).
@@ -26,6 +31,7 @@ class Blocks:
         ``deployed``: the deployed controller's, without the true plant's parameters."""
         m = self.m
         b = [("ctrl", [s.name for s in self.par.known], list(self.par.known))]
+        b += self._friction_blocks(self.fr_model, "friction_model")
         b += self.adapter.model_blocks(self)
         if not deployed:
             b += self.plant_blocks()

@@ -105,7 +105,7 @@ def variant_name(algorithm: str, adaptive: bool, measurement: str = "plant") -> 
 
 
 # theta's blocks of the true plant (the simulation's, never the controller's)
-PLANT_BLOCKS = ("plant", "vary_amp", "vary_omega", "vary_change", "vary_at", "vary_over")
+PLANT_BLOCKS = ("plant", "vary_amp", "vary_omega", "vary_change", "vary_at", "vary_over", "friction")
 
 
 def step_name(variant: str, mode_name: str) -> str:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import sympy as sp
 
 from codegen.plant.config import PREDICTION_LAWS
+from codegen.plant.friction import FIELDS as FRICTION_FIELDS
 
 
 def _S(name):
@@ -56,6 +57,10 @@ class Symbols:
         self.ua = _vec(f"{u}_applied" for u in m.inputs)        # after actuator saturation
         self.uad = _vec(f"{u}_applied_dot" for u in m.inputs)
         self.plant = {s: _S(f"{s.name}__plant") for s in m.param_symbols()}
+        # friction (codegen.plant.friction): (f_c, f_v, v_s) per coordinate, the truth's and the law's
+        self.fr = list(self.v.friction)
+        self.fr_true = [[_S(f"{c}_{f}__plant") for f in FRICTION_FIELDS] for c in self.fr]
+        self.fr_model = [[_S(f"{c}_{f}") for f in FRICTION_FIELDS] for c in self.fr]
         self.umax = _vec(f"umax_{u}" for u in m.inputs)
         self.h = _S("h")
         self.zq = _vec(f"{c}_dot_prev" for c in self.L)

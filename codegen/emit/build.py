@@ -40,7 +40,7 @@ INLINE_LIMIT = 5000         # controller operations above which the continuous s
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
 
-def variants(model, par=None, measurement="plant", remedies=False, table=False, law="gradient"):
+def variants(model, par=None, measurement="plant", remedies=False, table=False, law="gradient", friction=()):
     """Controller variants generated for a plant (no approximated k estimation).
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
@@ -48,11 +48,13 @@ def variants(model, par=None, measurement="plant", remedies=False, table=False, 
     the adaptive variants' law (codegen.derive.adaptation.LAWS).
     """
     k_est = bool(par and par.stiffness_estimates)
-    out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient")
+    friction = tuple(friction)
+    out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient", friction=friction)
            for a in algorithms_for(model.elastic) for ad in (False, True)
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
-        out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient") for ad in (False, True)]
+        out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient", friction)
+                for ad in (False, True)]
     return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).measured,
                                                             v.measurement, model.elastic, k_est) is None]
 
@@ -198,7 +200,8 @@ def _derive_variants(model, par, options) -> dict:
     """variant name -> (derivation, controller program, dynamics program)."""
     programs = {}
     for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False),
-                      options.get("reference") == "table", options.get("law", "gradient")):
+                      options.get("reference") == "table", options.get("law", "gradient"),
+                      options.get("friction", ())):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)

@@ -109,6 +109,8 @@ def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="pla
         opts["law"] = law
     if observer:
         opts["observer"] = True
+    if cfg.friction is not None:          # which coordinates have friction (its values are theta's)
+        opts["friction"] = list(cfg.friction.coordinates)
     return opts
 
 

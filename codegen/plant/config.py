@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from codegen.plant.values import check_keys, is_real, number, suggest, vector  # noqa: F401 (re-exported: callers import them from here)
+from codegen.plant.friction import parse as friction_table
 from codegen.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]      # the source checkout (or site-packages)
@@ -43,7 +44,7 @@ def generated_dir(out_dir=None) -> Path:
     return Path(out_dir or os.environ.get("ACTCRC_GENERATED_DIR") or Path.cwd() / "generated")
 
 _TOP = {"model", "parameters", "trajectory", "gains", "estimate", "simulation", "saturation", "limits",
-        "engine", "adaptation", "sensors"}
+        "engine", "adaptation", "sensors", "friction"}
 # the adaptive laws (codegen.derive.adaptation) and the gains of each besides Lambda, kappa, Gamma:
 # sigma, nu >= 0 per estimate, eps_e > 0, p_prior (per estimate, any sign; default the start estimate);
 # R > 0 per link (the prediction error's weight), lambda_f > 0 [rad/s] (the filter's bandwidth, at
@@ -103,6 +104,7 @@ class PlantConfig:
     engine: dict = field(default_factory=dict)            # [engine]: name and options (runtime.simulation.engine)
     adaptation: str = "gradient"                          # [adaptation] law: the adaptive runs' law
     measured: tuple | None = None      # [sensors] measured: what the robot measures (None: the full state)
+    friction: Any = None               # [friction]: codegen.plant.friction.Friction, or None
 
     @property
     def where(self) -> str:
@@ -257,7 +259,8 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        simulation=dict(sim), saturation=saturation, limits=limits, rate_limits=rate_limits, q0=q0,
                        waypoints=waypoints, waypoint_method=method,
                        engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation,
-                       measured=_sensors_table(tables.get("sensors", {}), model, where))
+                       measured=_sensors_table(tables.get("sensors", {}), model, where),
+                       friction=friction_table(tables.get("friction"), model, where))
 
 
 def _sensors_table(table, model: dict, where: str):

@@ -82,9 +82,30 @@ def parse_options(options, links, where: str = "engine_options") -> EngineOption
 
 def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
     """(engine name, options) of a run: the run's, else the plant file's ``[engine]``; the
-    run's options over the file's."""
+    run's options over the file's, the file's over its ``[friction]`` (MuJoCo takes the plant's
+    friction by default: `friction_options`)."""
     table = dict(cfg.engine)
     name = engine or table.pop("name", "model")
     table.pop("name", None)
     table.pop("mjcf", None)                 # the plant's model file, not an option
-    return name, {**(table if name == "mujoco" else {}), **(engine_options or {})}
+    if name != "mujoco":
+        return name, dict(engine_options or {})
+    return name, {**friction_options(cfg), **table, **(engine_options or {})}
+
+
+def friction_options(cfg) -> dict:
+    """MuJoCo's options for the plant's ``[friction]`` truth, one value per link: ``friction``
+    (frictionloss, a dry Coulomb friction) and ``damping`` on the link joints, ``motor_friction``
+    and ``motor_damping`` on the rotor of each elastic joint ({} without friction)."""
+    fr = cfg.friction
+    if fr is None:
+        return {}
+    motor_of = {tr["link"]: tr["motor"] for tr in cfg.model.get("transmissions", [])}
+    none = {"coulomb": 0.0, "viscous": 0.0}
+    out = {}
+    for key, side, f in (("friction", False, "coulomb"), ("damping", False, "viscous"),
+                         ("motor_friction", True, "coulomb"), ("motor_damping", True, "viscous")):
+        vals = [fr.truth.get(motor_of.get(link) if side else link, none)[f] for link in cfg.links]
+        if any(vals):
+            out[key] = vals
+    return out

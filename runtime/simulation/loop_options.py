@@ -51,5 +51,6 @@ def nominal_plant(s: Prepared) -> np.ndarray:
     out = []
     for b, names in ((b, s.signature.theta.blocks[b].names) for b in PLANT_BLOCKS
                      if b in s.signature.theta.blocks):
-        out += [float(s.params[n]) for n in names] if b == "plant" else [0.0] * len(names)
+        out += ([float(s.params[n]) for n in names] if b == "plant" else
+                list(s.signature.theta.get(s.theta, "friction_model")) if b == "friction" else [0.0] * len(names))
     return np.array(out)

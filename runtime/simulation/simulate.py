@@ -55,7 +55,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
              remedies=False, update=None, reference=None, engine=None, engine_options=None,
-             adaptation=None) -> Run:
+             adaptation=None, friction=None) -> Run:
     """Simulate the closed loop over [0, T] s, all in compiled code.
 
     Parameters
@@ -89,6 +89,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     adaptation : str, optional
         The adaptive law (``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``,
         ``composite``, ``least_squares``; the last two for the exact algorithm of an elastic plant).
+    friction : {"none", "model"}, optional
+        What the law does with the plant's ``[friction]`` (default its ``compensate``).
     params, gains, plant_params, saturation, trajectory, estimate, plant_variation, measurement, projection, freeze, lowpass, remedies, config_dir
         As the fields of `RunSpec` (what to run).
     rtol, atol, max_step, sensors, differences, update, engine_options
@@ -116,7 +118,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     spec = RunSpec(plant, algorithm, adaptive, params, plant_params, gains, trajectory, saturation,
                    estimate, plant_variation, measurement, config_dir, projection, freeze, lowpass,
                    remedies, reference, adaptation,
-                   observer=isinstance(sensors, dict) and sensors.get("measured") is not None)
+                   observer=isinstance(sensors, dict) and sensors.get("measured") is not None,
+                   friction=friction)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences,
                       update=update, engine=engine, engine_options=engine_options)

@@ -81,6 +81,9 @@ class RunSpec:
     observer : bool
         The deployed controller reads the state an observer gives from a sensor set
         (``sensors["measured"]``, `runtime.simulation.sensors`).
+    friction : {"none", "model"}, optional
+        What the law does with the plant's ``[friction]`` (default the file's ``compensate``):
+        nothing, or cancel the friction of its model (``[friction.model]``, else the truth's).
     """
     plant: str
     algorithm: str = "exact"
@@ -101,6 +104,7 @@ class RunSpec:
     reference: Any = None
     adaptation: str | None = None        # the adaptive law (None: the plant file's [adaptation] law)
     observer: bool = False               # the controller reads an observer's state (issue 32)
+    friction: str | None = None          # compensate: "none" | "model" (None: the plant file's)
 
     @property
     def guarded(self) -> bool:
@@ -122,6 +126,9 @@ class RunSpec:
             _mapping(getattr(self, key), key)
         object.__setattr__(self, "freeze", _flag(self.freeze, "freeze"))
         object.__setattr__(self, "observer", _flag(self.observer, "observer"))
+        if self.friction is not None:
+            from codegen.plant.friction import check_compensate
+            check_compensate(self.friction, "friction")
         if self.adaptation is not None:
             if self.adaptation not in LAW_GAINS:
                 raise ConfigError(f"adaptation must be one of {list(LAW_GAINS)}, got {self.adaptation!r}")

@@ -33,7 +33,8 @@ def _c(v: float, single: bool = False) -> str:
 
 
 def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None, remedies=True,
-           precision="double", update="euler", reference=None, adaptation=None, sensors=None) -> Path:
+           precision="double", update="euler", reference=None, adaptation=None, sensors=None,
+           friction=None) -> Path:
     """Write the C folder of one controller variant (C99, no heap, no Python, no CasADi).
 
     Parameters
@@ -69,6 +70,9 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     sensors : dict, optional
         A sensor set (``measured = [...]``) and its observer's options: the controller with
         the observer of that set.
+    friction : {"none", "model"}, optional
+        What the law does with the plant's ``[friction]`` (default its ``compensate``): the
+        params carry the model's numbers (``friction_model_*``), the example's plant the truth's.
 
     Returns
     -------
@@ -88,7 +92,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
         check_set(sensors, load(plant, config_dir).elastic)
     s = prepare(RunSpec(plant, algorithm, adaptive, estimate=estimate, config_dir=config_dir,
                         remedies=remedies, reference=reference, adaptation=adaptation,
-                        observer=sensors is not None))
+                        observer=sensors is not None, friction=friction))
     observer = _observer_defaults(s, sensors) if sensors is not None else None
     dep = s.lib.meta["variants"][s.name].get("deployed")
     if not dep or not s.variant.capabilities["deployable"]:
@@ -216,7 +220,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     if p_hat0 is not None:
         params += [(f"p_hat0_{n}", _c(v, single)) for n, v in zip(meta["p"], p_hat0)]
     params += [("update", _c(UPDATES[update], single))]
-    plant = [(field(blk, n), _c(v)) for blk in PLANT_BLOCKS
+    plant = [(field(blk, n), _c(v)) for blk in PLANT_BLOCKS if blk in sig.theta.blocks
              for n, v in zip(sig.theta[blk].names, th[blk])]
     obs = None
     if observer is not None:

@@ -1,0 +1,144 @@
+"""Friction as plant data (issue 42): a plant file's ``[friction]`` table.
+
+On every coordinate that has friction, the generalized force it takes from the motion is
+
+    F_i(qd_i) = f_c,i tanh(qd_i / v_s,i) + f_v,i qd_i
+
+(a smooth Coulomb term, so that every time derivative the exact algorithm takes exists, and a
+viscous one), added to the plant's H qdd + C qd + g + K_k q. The table::
+
+    [friction]
+    motor_coulomb = 1.0                       # [Nm] every rotor, or { q_m = 1.0 } per motor
+    motor_viscous = { q_m = 0.3 }             # [Nm s/rad]; a motor is named by its own
+    link_coulomb = 0.0                        # coordinate or by the link it drives
+    link_viscous = 0.0                        # [N or Nm (s/m or s/rad)] on the links
+    velocity_scale = 0.01                     # v_s [rad/s or m/s]: one value or per coordinate
+    compensate = "none"                       # what the controller does with it: none | model
+
+    [friction.model]                          # the controller's numbers where they differ from
+    motor_coulomb = 0.9                       # the truth (default: the truth's)
+
+The values are the plant's truth (theta's ``friction`` block, never the deployed controller's);
+``compensate = "model"`` gives the law the model's numbers (theta's ``friction_model`` block),
+``"none"`` gives it zeros: switching needs no new library. Which coordinates have friction
+(every motor where a motor_* key is given, every link where a link_* key is) is the only part
+that enters the generated code.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from codegen.errors import ConfigError
+
+SIDES = {"motor_coulomb": ("motor", "coulomb"), "motor_viscous": ("motor", "viscous"),
+         "link_coulomb": ("link", "coulomb"), "link_viscous": ("link", "viscous")}
+FIELDS = ("coulomb", "viscous", "velocity_scale")
+COMPENSATE = ("none", "model")
+VELOCITY_SCALE = 0.01       # [rad/s or m/s] v_s's default: tanh reaches 0.76 of f_c at 0.01 rad/s
+_KEYS = set(SIDES) | {"velocity_scale"}
+
+
+@dataclass(frozen=True)
+class Friction:
+    """A plant's friction: the coordinates that have it, the truth's and the model's
+    (f_c, f_v, v_s) per coordinate, and what the controller does with it by default."""
+    coordinates: tuple
+    truth: dict = field(default_factory=dict)        # coordinate -> {coulomb, viscous, velocity_scale}
+    model: dict = field(default_factory=dict)
+    compensate: str = "none"
+
+
+def names(coordinates) -> list[str]:
+    """theta's element names of a friction block: <coordinate>_<field>, coordinate by coordinate."""
+    return [f"{c}_{f}" for c in coordinates for f in FIELDS]
+
+
+def values(fr: Friction, which: str, compensate: str | None = None) -> dict:
+    """The ``friction`` (``which="truth"``) or ``friction_model`` block's values by name; the
+    model's are zero (v_s kept) unless ``compensate`` (default the plant file's) is "model"."""
+    comp = fr.compensate if compensate is None else compensate
+    src = fr.truth if which == "truth" else fr.model
+    out = {}
+    for c in fr.coordinates:
+        for f in FIELDS:
+            v = src[c][f]
+            out[f"{c}_{f}"] = 0.0 if which == "model" and comp == "none" and f != "velocity_scale" else v
+    return out
+
+
+def check_compensate(value, where: str) -> str:
+    """``value`` if it is one of COMPENSATE, else a ConfigError naming ``where``."""
+    if not isinstance(value, str) or value not in COMPENSATE:
+        raise ConfigError(f"{where}: compensate must be one of {list(COMPENSATE)}, got {value!r}"
+                          + (" (adaptive friction estimates are not built yet)" if value == "adaptive" else ""))
+    return value
+
+
+def parse(table, model: dict, where: str) -> Friction | None:
+    """The checked ``[friction]`` table of a plant file (None where it has none)."""
+    if table is None or table == {}:
+        return None
+    where = f"{where} [friction]"
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: must be a table, got {table!r}")
+    bad = set(table) - _KEYS - {"compensate", "model"}
+    if bad:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(bad)}; keys: {sorted(_KEYS) + ['compensate', 'model']}")
+    coords = list(model.get("coordinates", []))
+    drives = {tr.get("link"): tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
+    motors = [c for c in coords if c in drives.values()]
+    side = {"motor": motors, "link": [c for c in coords if c not in motors]}
+    given = [s for k, (s, _) in SIDES.items() if k in table]
+    if not given:
+        raise ConfigError(f"{where}: names no friction; give any of {sorted(SIDES)}")
+    if "motor" in given and not motors:
+        raise ConfigError(f"{where}: motor friction, and the plant has no motors (no transmissions)")
+    with_friction = tuple(c for c in coords if any(c in side[s] for s in given))
+    truth = _numbers(table, with_friction, side, drives, where, None)
+    mtable = table.get("model", {})
+    if not isinstance(mtable, dict):
+        raise ConfigError(f"{where}.model: must be a table, got {mtable!r}")
+    bad = set(mtable) - _KEYS
+    if bad:
+        raise ConfigError(f"{where}.model: unknown key(s) {sorted(bad)}; keys: {sorted(_KEYS)}")
+    model_values = _numbers(mtable, with_friction, side, drives, f"{where}.model", truth)
+    return Friction(with_friction, truth, model_values, check_compensate(table.get("compensate", "none"), where))
+
+
+def _numbers(table: dict, coords: tuple, side: dict, drives: dict, where: str, default) -> dict:
+    """coordinate -> {coulomb, viscous, velocity_scale} of one table (``default``: the values
+    of a key it does not give)."""
+    out = {c: dict(default[c]) if default else {"coulomb": 0.0, "viscous": 0.0, "velocity_scale": VELOCITY_SCALE}
+           for c in coords}
+    for key, (s, f) in SIDES.items():
+        if key in table:
+            for c, v in _per(table[key], side[s], drives, f"{where} {key}", positive=False).items():
+                out[c][f] = v
+    if "velocity_scale" in table:
+        for c, v in _per(table["velocity_scale"], list(coords), drives, f"{where} velocity_scale",
+                         positive=True).items():
+            out[c]["velocity_scale"] = v
+    return out
+
+
+def _per(value, coords: list, drives: dict, where: str, positive: bool) -> dict:
+    """One number for every coordinate of ``coords`` or ``{coordinate = number}`` (a motor also
+    by the link it drives): coordinate -> checked value."""
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            c = drives.get(k, k) if k not in coords else k
+            if c not in coords:
+                raise ConfigError(f"{where}: {k!r} is not one of its coordinates {coords}")
+            out[c] = _number(v, f"{where} {k}", positive)
+        return out
+    v = _number(value, where, positive)
+    return {c: v for c in coords}
+
+
+def _number(v, where: str, positive: bool) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
+            v <= 0 if positive else v < 0):
+        raise ConfigError(f"{where}: must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
+    return float(v)
