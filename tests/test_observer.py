@@ -237,3 +237,57 @@ def test_the_single_precision_export_with_an_observer_tracks(tmp_path):
         r = simulate("flexible_tr", "exact", True, T=5.0, mode="deployed", sensors={"measured": ["q"]})
         errs[prec] = np.abs(a[-500:, 1:3] - r.q_d[-500:]).max()
     assert errs["single"] < 2 * errs["double"] + 1e-4, errs
+
+
+def _observability(plant, stiffness=None):
+    """measured set -> observable?, for every set with a position sensor, at the start of the
+    plant's deployed run (the nominal model; ``stiffness``: every spring's k set to it)."""
+    import itertools
+    from codegen.plant.config import POSITION_SENSORS, SENSORS
+    from runtime import prepare
+    from runtime.simulation.controller import initial_state
+    from runtime.simulation.loop_options import nominal_plant
+    from runtime.simulation.sensors import check_observable
+    s = prepare(plant, "exact", True, observer=True)
+    meta = s.lib.meta
+    grp = meta["variants"]["exact_adaptive"]["deployed"]["observer"]["sensors"]
+    nominal = nominal_plant(s)
+    if stiffness is not None:
+        names = s.signature.theta.blocks["plant"].names
+        for i, n in enumerate(names):
+            if n.startswith("k"):
+                nominal[i] = stiffness
+    groups = [g for g in SENSORS if grp.get(g)]
+    out = {}
+    for r in range(1, len(groups) + 1):
+        for S in itertools.combinations(groups, r):
+            if not set(S) & set(POSITION_SENSORS):
+                continue
+            mask = np.concatenate([np.ones(len(grp[g])) if g in S else np.zeros(len(grp[g])) for g in SENSORS])
+            try:
+                check_observable(s.lib, mask, initial_state(s), nominal, S, "test")
+                out[S] = True
+            except ConfigError:
+                out[S] = False
+    return out
+
+
+@pytest.mark.parametrize("plant, stiffness", [
+    ("flexible_tr", None), ("two_mass", None), pytest.param("rr_elastic", None, marks=pytest.mark.slow),
+    pytest.param("panda_elastic", None, marks=pytest.mark.slow),
+    pytest.param("panda_elastic", 15000.0, marks=pytest.mark.slow)])      # an iiwa-stiff arm
+def test_a_superset_of_an_observable_sensor_set_is_observable(plant, stiffness):
+    """Issue 45.1: adding a sensor never makes the state less observable (the test is blind to
+    the sensors' units: a torque-rate row is k times a position row). On the arms, the link
+    side with the spring torques and their rates, what a Panda or an iiwa measures, is observable."""
+    obs = _observability(plant, stiffness)
+    for S, ok in obs.items():
+        if ok:
+            for T in obs:
+                if set(S) < set(T):
+                    assert obs[T], (plant, stiffness, S, T)
+    assert obs[("q", "q_m")]                             # every position: always observable
+    if plant == "panda_elastic":
+        assert obs[("q",)] and obs[("q", "tau", "taud")] and obs[("q", "taud")] and obs[("q_m",)]
+    if plant == "flexible_tr":
+        assert not obs[("q_m",)] and obs[("q",)]        # the carriage is not seen from the motor

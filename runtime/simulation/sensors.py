@@ -229,13 +229,38 @@ def no_observer(meta: dict, obs: dict | None) -> np.ndarray:
     return np.zeros(2 + 4 * nys + 6 * nq + int(obs["npp"]) + 3)
 
 
-OBSERVABLE_TOL = 1e-9      # singular values of the observability matrix below this times the largest
+OBSERVABLE_TOL = 1e-9      # singular values of the unit-row observability matrix below this: unseen
+
+
+def _unit_rows(M: np.ndarray) -> np.ndarray:
+    norms = np.linalg.norm(M, axis=1)
+    return M[norms > 0] / norms[norms > 0, None]
+
+
+def unobservable(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (columns) of the unobservable subspace of (A, C): the null space
+    of the observability matrix [C; C A_s; ...; C A_s^(n-1)] of the time-scaled A_s = A / rho
+    (rho: A's spectral radius; the same subspace, without the factors rho^k of a stiff spring)
+    with every row scaled to unit length. The test does not depend on the sensors' units or
+    gains (a torque-rate row is k times a position row), and adding a sensor adds rows, which
+    can only raise each singular value against the absolute threshold: a superset of an
+    observable set is observable."""
+    n = A.shape[0]
+    rho = float(np.abs(np.linalg.eigvals(A)).max())
+    As = A / rho if rho > 0 else A
+    blocks, M = [], _unit_rows(C)
+    for _ in range(n):
+        blocks.append(M)
+        M = _unit_rows(M @ As)
+    _, sv, Vt = np.linalg.svd(np.vstack(blocks))
+    rank = int(np.sum(sv > OBSERVABLE_TOL))
+    return Vt[rank:].T
 
 
 def check_observable(lib, mask: np.ndarray, x0, nominal, measured, what: str):
     """Refuse a sensor set whose linearization at the start (the nominal model at x0, input 0)
-    is not observable: rank [C; C A; ...; C A^(n-1)] < n, A = d [qd; qdd] / d [q; qd], C the
-    measured rows (each block row scaled to unit size)."""
+    is not observable (`unobservable`: A = d [qd; qdd] / d [q; qd], C the measured rows); the
+    rank named is that of the observability matrix, n less the unseen directions."""
     meta = lib.meta
     coords, plant = meta["coordinates"], meta["plant"]
     nq = len(coords)
@@ -245,14 +270,10 @@ def check_observable(lib, mask: np.ndarray, x0, nominal, measured, what: str):
     C = np.array(lib.function(f"{plant}_obs_rows")(nominal)).T   # (stored transposed)
     A = np.block([[np.zeros((nq, nq)), np.eye(nq)], [-np.linalg.solve(H, JT.T)]])
     n = 2 * nq
-    blocks, M = [], C[mask > 0]
-    for _ in range(n):
-        blocks.append(M / max(np.abs(M).max(), 1e-300))
-        M = M @ A
-    _, s, Vt = np.linalg.svd(np.vstack(blocks))
-    rank = int(np.sum(s > OBSERVABLE_TOL * s[0]))
+    basis = unobservable(A, C[mask > 0])
+    rank = n - basis.shape[1]
     if rank < n:
-        unseen = np.abs(Vt[rank:]).max(axis=0)
+        unseen = np.abs(basis).max(axis=1)
         names = [nm for nm, w in zip(list(coords) + [f"{c}_dot" for c in coords], unseen) if w > 1e-6]
         raise ConfigError(f"{what}: the sensor set {list(measured)} does not observe the state: the "
                           f"observability matrix at the start has rank {rank} of {n}; unseen: "
