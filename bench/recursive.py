@@ -17,14 +17,14 @@ from .common import _yes
 IN = ["t", "x", "z", "theta", "h"]
 
 
-def _forms(par, variant):
+def _forms(par, variant, forms=("recursive", "matrix")):
     """{"recursive" | "matrix": (ideal controller, deployed controller, their programs)}."""
     from codegen.derive.controller import Derivation
     from codegen.emit.translate import program_function
     from codegen.spatial import model as spatial
     out, saved = {}, spatial.RECURSIVE
     try:
-        for form in ("recursive", "matrix"):
+        for form in forms:
             spatial.RECURSIVE = form == "recursive"
             d = Derivation(par, variant)
             c, dep = d.controller(), d.controller(deployed=True)
@@ -81,7 +81,7 @@ def bench_planar():
         where = config.ROOT / name
         _, _, par = derive_plant(config.load(str(where) if where.is_file() else name), None, None)
         for alg in ("exact", "approximated"):
-            ctrl, dep, _, _ = _forms(par, Variant(alg, True))["recursive"]
+            ctrl, dep, _, _ = _forms(par, Variant(alg, True), ("recursive",))["recursive"]
             rows.append({"plant": path, "estimated": estimated, "algorithm": alg,
                          "ctrl_ops": ctrl.n_instructions(), "deployed_ops": dep.n_instructions()})
     return rows
@@ -155,7 +155,9 @@ def bench_panda(work, quick):
     for alg in ("exact", "approximated"):
         s = prepare("panda_elastic", alg, True)
         x = initial_state(s)
-        f = _forms(par, Variant(alg, True))
+        # quick mode (the suite's): the recursive form alone, at the library's flags (the plumbing;
+        # the matrix form and the portable flags are a third of the compiles each)
+        f = _forms(par, Variant(alg, True), ("recursive",) if quick else ("recursive", "matrix"))
         th, zl = s.signature.theta, s.signature.z      # the library's layout is the programs'
         known = {(b.name, n): v for b in th for n, v in zip(b.names, s.theta[b.slice])}
         z = np.zeros(zl.size)
@@ -166,6 +168,8 @@ def bench_panda(work, quick):
                          "deployed_ops": dep.n_instructions()})
             funcs.append((f"{alg}_{form}_ctrl", ctrl, _values(cprog, known, x, z, IN)))
             funcs.append((f"{alg}_{form}_deployed", dep, _values(dprog, known, x, z, list(dprog.inputs))))
+        if quick:
+            continue
         # the recursive form at the portable flags (no -march=native), side by side
         ctrl, dep, cprog, dprog = f["recursive"]
         portable = [fl for fl in PORTABLE_CFLAGS if fl != "-shared"]

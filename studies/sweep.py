@@ -256,8 +256,8 @@ def companions(cfg_file) -> dict:
     out = {}
     for table, key in COMPANION_KEYS:
         n = (data.get(table) or {}).get(key)
-        if not isinstance(n, str) or Path(n).is_absolute() or n.startswith("package:"):
-            continue                                 # rows, absolute paths, ROS packages: as they are
+        if not isinstance(n, str) or Path(n).is_absolute() or ":" in n:
+            continue                   # rows, absolute paths, packages (example-robot-data:...): as they are
         if ".." in Path(n).parts:
             raise ConfigError(f"{cfg_file} [{table}] {key}: {n!r} leaves the plant file's folder; a sweep "
                               "sends the files beside the plant file (or below it) to its workers: move the "

@@ -343,3 +343,9 @@ jerk = { q_e1 = 60.0, q_e2 = 60.0 }
     (tmp_path / "paths" / "pick.csv").unlink()
     with pytest.raises(ConfigError, match=r"waypoints: (no file|cannot read) .*pick.csv"):
         load_sweep(f)
+
+
+def test_a_plant_whose_urdf_comes_from_a_package_sends_no_companion():
+    """A URDF named by a package (example-robot-data:...) is found on every worker as it is."""
+    from studies.sweep import companions
+    assert companions(ROOT / "configs" / "plants" / "panda_elastic.toml") == {}
