@@ -6,7 +6,7 @@ import numpy as np
 
 from codegen.plant.config import ConfigError, vector
 
-from .prepare import Prepared, prepare
+from .prepare import Prepared, prepare, start_values
 from .spec import RunSpec
 
 
@@ -144,7 +144,7 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
     blocks = {"q": q0, "qd": qd0, "q_lr": [at[c] for c in meta["links"]]}
     if "p_hat" in sig.x:
         if p_hat0 is None:
-            start = {**s.params, **s.cfg.estimate_start}
+            start = start_values(s.cfg, s.params)
             p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
         blocks["p_hat"] = vector(np.ravel(p_hat0), sig.x["p_hat"].size, "p_hat0")
         n_p = sig.x["p_hat"].size

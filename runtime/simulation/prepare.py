@@ -289,11 +289,19 @@ def law_of(spec: RunSpec, cfg) -> str:
     return spec.adaptation or cfg.adaptation
 
 
+def start_values(cfg, params: dict) -> dict:
+    """The estimates' start by physical parameter: the plant file's ``[estimate] start``, else
+    the controller's model value: ``params``, except a URDF arm's payload, which its model
+    does not have (zero for every payload parameter the start does not name), never the truth."""
+    payload = [p for p in cfg.model.get("unknown", []) if cfg.is_urdf and p.startswith("payload_")]
+    return {**params, **{p: 0.0 for p in payload}, **cfg.estimate_start}
+
+
 def _law_values(gains: dict, lib: Library, params: dict, cfg) -> dict:
     """Theta's blocks of the law's own gains; p_prior defaults to the start estimate."""
     out = {k: gains[k] for k in ("sigma", "nu", "eps_e", "R", "lambda_f", "lambda_0", "k_0") if k in gains}
     if "sigma" in gains or "nu" in gains:
-        start = {**params, **cfg.estimate_start}
+        start = start_values(cfg, params)
         out["p_prior"] = gains.get("p_prior") or np.array(lib.function("to_p")(
             [start[p] for p in lib.meta["parameters"]])).ravel().tolist()
     return out
