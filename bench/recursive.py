@@ -149,11 +149,14 @@ def bench_panda(work, quick):
     from codegen.plant import config
     from runtime import prepare
     from runtime.simulation.controller import initial_state
-    cfg = config.load("panda_elastic")
+    # quick mode (the suite's, which checks the plumbing): the two-link URDF arm in the Panda's
+    # place, so that no Panda is derived or compiled for it
+    arm = str(config.ROOT / PLANAR[1][0]) if quick else "panda_elastic"
+    cfg = config.load(arm)
     _, _, par = derive_plant(cfg, None, None)
     rows, funcs = [], []
     for alg in ("exact", "approximated"):
-        s = prepare("panda_elastic", alg, True)
+        s = prepare(arm, alg, True)
         x = initial_state(s)
         # quick mode (the suite's): the recursive form alone, at the library's flags (the plumbing;
         # the matrix form and the portable flags are a third of the compiles each)
@@ -211,7 +214,7 @@ def bench_recursive(work, quick):
     panda = bench_panda(work, quick)
     forms = ("recursive",) if quick else ("recursive", "matrix")      # quick: the plumbing, half the compiles
     names = [f"{r['algorithm']}_{r['form']}_deployed" for r in panda if r["form"] in forms]
-    return {"chains": bench_chains(work, quick), "planar": bench_planar(), "panda": panda,
+    return {"quick": quick, "chains": bench_chains(work, quick), "planar": bench_planar(), "panda": panda,
             "cortex_m4": cortex_m4(work, names)}
 
 
@@ -276,6 +279,7 @@ def report(res) -> list:
                  "cheaper form to gain at their size, and their dynamics are given as energies, with no "
                  "kinematic tree to recurse over.")
     L += ["", "![recursive](bench_recursive.png)", "",
+          ("QUICK MODE: the two-link URDF arm (tests/data/rr_elastic_urdf.toml) in the Panda's place. " if res.get("quick") else "") +
           "The elastic Panda's adaptive controllers, both forms, timed side by side in one compiled driver "
           "(each function in its own file at the library's flags for its size, which take the host's "
           "instruction set without fused multiply-adds, `-march=native -ffp-contract=off`: the same "

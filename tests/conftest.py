@@ -77,3 +77,10 @@ def edit(cfg_dir, plant, old, new):
     text = p.read_text()
     assert old in text, old
     p.write_text(text.replace(old, new, 1))
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The slow tests (cold builds of arms, the catalog, exports, the benchmark) first, the quick
+    ones after: pytest-xdist's workers then end on short tests, not one of them on a long one
+    while the other idles. The order within each group is the collection's."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -67,6 +67,17 @@ def values(fr: Friction, which: str, compensate: str | None = None) -> dict:
     return out
 
 
+def theta_blocks(fr: Friction | None, compensate: str | None, where: str) -> dict:
+    """theta's friction blocks of a run: the plant's truth and what the law is told (zeros for
+    ``compensate = "none"``); a run that asks to compensate the friction of a plant without
+    any is refused."""
+    if fr is None:
+        if compensate not in (None, "none"):
+            raise ConfigError(f"friction={compensate!r}: {where} has no [friction] table to compensate")
+        return {}
+    return {"friction": values(fr, "truth"), "friction_model": values(fr, "model", compensate)}
+
+
 def check_compensate(value, where: str) -> str:
     """``value`` if it is one of COMPENSATE, else a ConfigError naming ``where``."""
     if not isinstance(value, str) or value not in COMPENSATE:

@@ -84,11 +84,14 @@ def _numbers(v, key: str, n: int | None = None, inf_ok: bool = False) -> np.ndar
     return a
 
 
-def _values(v, key: str, inf_ok: bool = False) -> dict:
-    """A mapping name -> finite number (or list of them; ``inf_ok``: bounds, infinite allowed)."""
+def _values(v, key: str, inf_ok: bool = False, lists: bool = False) -> dict:
+    """A mapping name -> finite number (or list of them; ``lists``: lists only, as the gains
+    are saved; ``inf_ok``: bounds, infinite allowed)."""
     if not isinstance(v, dict):
         raise _Bad(f"{key} must be a mapping, got {type(v).__name__}")
     for k, x in v.items():
+        if lists and not isinstance(x, list):
+            raise _Bad(f"{key}.{k} must be a list of numbers, got {x!r}")
         if isinstance(x, list):
             _numbers(x, f"{key}.{k}", inf_ok=inf_ok)
         elif (isinstance(x, bool) or not isinstance(x, (int, float)) or math.isnan(x)
@@ -190,7 +193,7 @@ def _checked(d: dict, m) -> Run:
     meta = {**lib, "variants": {variant: {"signature": m["signature"]}}}
     run = Run(plant, algorithm, m["adaptive"], m["mode"], h, d["t"], d["x"], d["u"], d["y"], sig,
               p_true, p_model, _num(m, "wall_time_s", 0.0), meta, _values(m.get("params", {}), "params"),
-              _values(m.get("plant_params", {}), "plant_params"), _values(m.get("gains", {}), "gains"),
+              _values(m.get("plant_params", {}), "plant_params"), _values(m.get("gains", {}), "gains", lists=True),
               _values(m.get("saturation", {}), "saturation", inf_ok=True), "", variant, theta, steps, stats, engine,
               plant_file, adaptation)
     run.observer = _observer(d, m, rows, len(lib["coordinates"]))

@@ -12,6 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from codegen.plant.friction import theta_blocks
 from codegen.plant.config import (ConfigError, PlantConfig, check_law, gain_sizes, number, suggest, validate_gains,
                                   validate_parameters, vector)
 
@@ -169,7 +170,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
               "freeze": [1.0 if spec.freeze else 0.0],
               "lowpass": [0.0 if spec.lowpass is None else 1.0 / (2 * math.pi * spec.lowpass)],
               "traj": traj, "umax": umax, **_law_values(gains, lib, params, cfg)}
-    values.update(_friction_values(cfg, spec))
+    values.update(theta_blocks(cfg.friction, spec.friction, cfg.where))
     if spec.reference is not None:
         from ..paths.reference import table_for
         values["table"] = table_for(spec.reference, meta)
@@ -179,18 +180,6 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     _check_inertia(lib, params, "params")
     return Prepared(spec, lib, cfg, var, theta, params, plant_params, p_model, p_true, gains,
                     traj, sat, spec.reference)
-
-
-def _friction_values(cfg, spec) -> dict:
-    """theta's friction blocks: the plant's truth and what the law is told (zeros for
-    ``compensate = "none"``); a run that asks for compensation of a plant without friction is refused."""
-    from codegen.plant.friction import values
-    if cfg.friction is None:
-        if spec.friction not in (None, "none"):
-            raise ConfigError(f"friction={spec.friction!r}: {cfg.where} has no [friction] table to compensate")
-        return {}
-    return {"friction": values(cfg.friction, "truth"),
-            "friction_model": values(cfg.friction, "model", spec.friction)}
 
 
 _VARIATION = {"amplitude", "omega", "change", "at", "over"}
