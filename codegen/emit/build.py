@@ -45,16 +45,19 @@ def variants(model, par=None, measurement="plant", remedies=False, table=False, 
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
     ``remedies``: every variant with its remedies (projection, freezing, low-pass); ``law``:
-    the adaptive variants' law (codegen.derive.adaptation.LAWS).
+    the adaptive variants' law (codegen.derive.adaptation.LAWS); a law's library holds its
+    adaptive variants only (a fixed run always takes the gradient law's library, whose fixed
+    variants are the same).
     """
     k_est = bool(par and par.stiffness_estimates)
     friction = tuple(friction)
+    kinds = (False, True) if law == "gradient" else (True,)
     out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient", friction=friction)
-           for a in algorithms_for(model.elastic) for ad in (False, True)
+           for a in algorithms_for(model.elastic) for ad in kinds
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
         out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient", friction)
-                for ad in (False, True)]
+                for ad in kinds]
     return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).measured,
                                                             v.measurement, model.elastic, k_est) is None]
 
