@@ -1,6 +1,7 @@
 """Shared fixtures: derived plants (cached per session) and default configs."""
 import functools
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -27,6 +28,22 @@ def _listing(d: Path):
 
 
 _USER_BEFORE = _listing(_USER_GENERATED)
+_LIBRARY = re.compile(r"[A-Za-z][A-Za-z0-9_]*(-[A-Za-z0-9_]+)*-[0-9a-f]{16}")
+
+
+def _seed_from_user_generated():
+    """A new suite folder starts with copies of the libraries ``make generate`` built into
+    generated/ (read, never written): a library is found by its content's fingerprint (the model,
+    the generator's sources, the flags) and loaded after its checksum, so a copy serves only
+    where nothing changed, and the suite builds the rest. A fresh clone (CI) has none: all cold."""
+    if not _OWNED or "PYTEST_XDIST_WORKER" in os.environ or not _USER_GENERATED.is_dir():
+        return
+    for d in sorted(_USER_GENERATED.iterdir()):
+        if d.is_dir() and not d.is_symlink() and _LIBRARY.fullmatch(d.name) and (d / "meta.json").is_file():
+            shutil.copytree(d, TEST_GENERATED / d.name, symlinks=True)
+
+
+_seed_from_user_generated()
 
 
 def pytest_sessionfinish(session, exitstatus):
