@@ -30,6 +30,7 @@ def toy(monkeypatch, tmp_path):
     monkeypatch.setenv("ACTCRC_GENERATED_DIR", str(tmp_path / "gen"))   # a library with the toy
 
 
+@pytest.mark.slow                   # a cold build of a library with the toy source
 def test_a_registered_source_is_generated_compiled_and_run(toy):
     s = runtime.prepare("two_mass", "toy", False)
     cap = s.variant.capabilities

@@ -45,6 +45,7 @@ def test_main_job_writes_table_runs_and_plots(tmp_path):
         assert z["x"].shape == (2001, 11) and list(z["state_names"])[6:9] == ["m1_hat", "m2_hat", "m3_hat"]
 
 
+@pytest.mark.slow                   # derives the plant in a new process
 def test_gains_command_prints_lqr_gains_and_refuses_a_bad_point():
     p = cli("gains", "flexible_tr")
     assert p.returncode == 0 and "Lambda = [" in p.stdout and "kappa = [" in p.stdout and "LQR" in p.stdout
@@ -84,6 +85,7 @@ def test_one_failing_algorithm_does_not_stop_the_other(tmp_path, monkeypatch, ca
     assert sorted(f.name for f in tmp_path.iterdir()) == ["flexible_tr_exact_adaptive_sampled.npz"]
 
 
+@pytest.mark.slow                   # CLI runs and an export
 def test_simulate_and_export_default_to_the_adaptive_controller(tmp_path):
     p = cli("simulate", "--help")
     assert "the adaptive controller (default)" in p.stdout and "default: both" in p.stdout

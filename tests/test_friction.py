@@ -37,6 +37,7 @@ def _hand(qd):
     return fc * np.tanh(qd / vs) + fv * qd
 
 
+@pytest.mark.slow                   # builds the friction plant's library
 def test_the_plants_friction_forces_are_the_hand_formula(plant):
     """qdd with the friction against qdd with its truth set to zero (one library, theta alone):
     H (qdd_0 - qdd_F) = F(qd) to round-off, at random states and inputs."""
@@ -61,6 +62,7 @@ def test_the_plants_friction_forces_are_the_hand_formula(plant):
         np.testing.assert_allclose(H @ (qdd_0 - qdd_f), _hand(qd), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow                   # builds the friction plant's library
 def test_model_compensation_with_the_truth_gives_the_frictionless_runs_tracking(plant):
     """Continuous mode (the law in every RK4 stage): the law cancels the plant's friction, so the
     link motion is the frictionless plant's to round-off; without compensation it is not."""
@@ -74,6 +76,7 @@ def test_model_compensation_with_the_truth_gives_the_frictionless_runs_tracking(
     assert np.abs(rm["u_e"] - r0["u_e"]).max() > 0.5
 
 
+@pytest.mark.slow                   # builds the friction plant's library
 @pytest.mark.parametrize("mode", ["sampled", "deployed", "variable"])
 def test_every_mode_runs_the_plant_with_its_friction(plant, mode):
     """The truth is in every mode's plant: the uncompensated fixed run tracks worse than the
@@ -145,6 +148,7 @@ def test_a_motor_is_named_by_its_own_coordinate_or_by_the_link_it_drives(tmp_pat
         runtime.simulate(str(f), "exact", False, T=0.01, friction="adaptive")
 
 
+@pytest.mark.slow                   # builds the friction plant's library
 def test_mujoco_takes_the_plants_friction_by_default_and_engine_options_override_it(plant):
     """The same numbers on the same joints: frictionloss and damping on the links, on the rotor
     of each elastic joint (MuJoCo's dry friction: the controller's smooth model of it is close,
@@ -167,6 +171,7 @@ def test_mujoco_takes_the_plants_friction_by_default_and_engine_options_override
     assert e["mujoco"] < 0.3 * e["none"] and e["model"] < e["mujoco"], e
 
 
+@pytest.mark.slow                   # builds the friction plant's library
 def test_the_cli_takes_friction_and_refuses_it_where_the_plant_has_none(plant, tmp_path):
     import sys
     args = [sys.executable, "-m", "actcrc", "simulate", plant, "--algorithm", "exact", "--fixed", "--T", "0.5",

@@ -38,6 +38,7 @@ CASES = [("sampled", "exact"), ("sampled", "approximated"), ("continuous", "exac
          ("variable", "exact"), ("deployed", "exact"), ("deployed", "approximated")]
 
 
+@pytest.mark.slow                   # builds the table library, every mode
 @pytest.mark.parametrize("mode, algorithm", CASES)
 def test_the_same_polynomial_as_an_expression_and_as_a_table_gives_the_same_run(mode, algorithm):
     kw = dict(T=2.0, h=1e-3, mode=mode)
