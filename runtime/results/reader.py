@@ -172,6 +172,8 @@ def _checked(d: dict, m) -> Run:
         raise _Bad("t is not the grid n h of the run's step h")
     if "q" not in sig.x or sig.x["q"].size != len(lib["coordinates"]):
         raise _Bad("the state's layout has no block q of the library's coordinates")
+    if "q_ld" not in sig.y or sig.y["q_ld"].size != len(lib["links"]):
+        raise _Bad("the outputs' layout has no block q_ld of the library's links")
     n_p = len(lib["p"])
     p_true, p_model = _numbers(m.get("p_true"), "p_true", n_p), _numbers(m.get("p_model"), "p_model", n_p)
     theta = None if m.get("theta") is None else _numbers(m["theta"], "theta", sig.theta.size, inf_ok=True)
