@@ -144,10 +144,10 @@ def check_set(sensors: dict, elastic: bool):
         if seq is None or not seq or not all(is_real(e) for e in seq):
             raise ConfigError(f"sensors: observer {key} ({what}) must be "
                               f"{'a list of' if key == 'x0' else 'a number or'} numbers, got {v!r}")
-        sign = {"R": (" and positive", lambda e: e > 0), "x0": ("", lambda e: True)}.get(
-            key, (" and not negative", lambda e: e >= 0))
-        if not all(math.isfinite(e) and sign[1](e) for e in seq):
-            raise ConfigError(f"sensors: observer {key} ({what}) must be finite{sign[0]}, got {v!r}")
+        signs = [e > 0 if key == "R" else e >= 0 if key != "x0" else True for e in seq]  # x0: any sign
+        if not all(math.isfinite(e) for e in seq) or not all(signs):
+            rule = {"R": " and positive", "x0": ""}.get(key, " and not negative")
+            raise ConfigError(f"sensors: observer {key} ({what}) must be finite{rule}, got {v!r}")
 
 
 def observed(sensors, lib, obs: dict, x_blocks: list, x0, h: float, N: int, nominal):
