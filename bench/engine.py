@@ -24,8 +24,8 @@ PANDA = "panda_elastic"
 QUICK = "flexible_tr"              # quick mode (the tests): the planar plant's own MJCF
 
 
-CASES = {"rk4, 10 substeps": {}, "rk4, 1 substep": {"substeps": 1},
-         "implicitfast, 10 substeps": {"integrator": "implicitfast"}}      # the default first
+CASES = {"rk4, the rule's substeps": {}, "rk4, 10 substeps": {"substeps": 10}, "rk4, 1 substep": {"substeps": 1},
+         "implicitfast, 10 substeps": {"integrator": "implicitfast", "substeps": 10}}
 
 
 def _engine_alone(s, options, N, h) -> float:

@@ -154,9 +154,10 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
     timings["derive_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     groups = {"plant": _plant_functions(model, dyn, par, ref_eval)}     # one C file each, compiled in parallel
-    steps, variable, meta_variants = [], [], {}
+    steps, variable, meta_variants, parts = [], [], {}, {}
     for vname, (d, cprog, dprog) in programs.items():
-        vfuncs, vsteps, vvar = _variant_functions(vname, d, cprog, dprog, ref_eval)
+        vfuncs, vsteps, vvar, vparts = _variant_functions(vname, d, cprog, dprog, ref_eval)
+        parts.update(vparts)
         groups[vname] = vfuncs
         steps += vsteps
         variable.append(vvar)
@@ -165,6 +166,9 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
                                                                   d.v.remedy_names(), d.v.law),
             "signature": {**_signature(external(cprog.signature, J)), "xdot": _signature(dprog.signature)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
+            "substeps": {k: {"ctrl": v["ctrl"].name(), "dyn": v["dyn"].name(), "continuous": v["continuous"],
+                             "proj": v["proj"].name() if v["proj"] is not None else None}
+                         for k, v in vparts.items()},
             "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES
                          if step_name(vname, m) in {s.name() for s in vsteps} and not MODES[m].deployed},
                       "variable": f"run_{vvar[3]}",
@@ -175,7 +179,7 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
                                        "npp": sum(len(n) for _, n in deployed[vname].pprog.signature["pp"])}
                                       if deployed[vname].observer else None)} if vname in deployed else None,
         }
-    sources = _write_sources(tmp, name, groups, steps, variable, meta_variants, deployed)
+    sources = _write_sources(tmp, name, groups, steps, variable, meta_variants, deployed, parts)
     timings["codegen_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     lib = _compile(tmp, name, sources)
@@ -258,7 +262,7 @@ def _plant_functions(model, dyn, par, ref_eval=None) -> list:
 
 def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
     """(functions, RK4 step functions, (stage rhs, held stage rhs, projection, variable loop
-    name)) of one variant: controller, dynamics, the estimates' projection, steps and stage
+    name), each step's substep parts (`codegen.emit.csource.loop_source`)) of one variant: controller, dynamics, the estimates' projection, steps and stage
     right-hand side. ``ref_eval``: every function reads the desired path from theta's table
     block (:func:`codegen.emit.reference.tabled`); the steps and stages compose the
     programs' own functions, the path evaluated once per stage time (``theta_at``)."""
@@ -287,6 +291,8 @@ def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
     if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
         steps.append(rk4_step(step_name(vname, "continuous"), ctrl_i, dyn_i, continuous=True,
                               inline=inline, project=project, **kw))
+    parts = {s.name(): {"ctrl": ctrl, "dyn": dynf, "proj": proj if project is not None else None,
+                        "continuous": i > 0} for i, s in enumerate(steps)}     # the loops' substeps
     rhs = stage_rhs(f"rhs_{vname}", ctrl_i, dyn_i, inline=inline, **kw)
     rhsh = rhs
     if d.v.differences:     # stages with the differences held (variable mode)
@@ -295,7 +301,7 @@ def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
         rhsh = stage_rhs(f"rhsh_{vname}", ctrlh, dyn_i, inline=inline, **kw)
         extra.append(rhsh)
     return ([ctrl, dynf, proj, rhs] + extra + steps, steps,
-            (rhs, rhsh, proj, step_name(vname, "variable")))
+            (rhs, rhsh, proj, step_name(vname, "variable")), parts)
 
 
 def _theta_size(prog) -> int:
@@ -315,7 +321,8 @@ def _signature(signature) -> dict:
     return out
 
 
-def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_variants, deployed) -> list[str]:
+def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_variants, deployed,
+                   parts) -> list[str]:
     """The CasADi C files (one per group: the plant's functions, each variant's) with their
     headers and ``<name>.h`` including them all, the loops, the layout header and the
     deployable C of every variant (``deploy/<variant>/``) into ``tmp``; returns the C files
@@ -330,7 +337,7 @@ def _write_sources(tmp: Path, name: str, groups: dict, steps, variable, meta_var
     sigs = {v: {k: b for k, b in m["signature"].items() if k != "xdot"} for v, m in meta_variants.items()}
     loop_names = [s.name() for s in steps] + [v[3] for v in variable] + [f"deployed_{v}" for v in deployed]
     (tmp / f"{name}_loops.h").write_text(loops_header(name, sigs, loop_names))
-    loops = [loop_source(s, name) for s in steps]
+    loops = [loop_source(s, name, parts[s.name()]) for s in steps]
     loops += [variable_source(rhs, rhsh, proj, step, step[len("stepv_"):], name)
               for rhs, rhsh, proj, step in variable]
     (tmp / "loops.c").write_text(loops_source(name, loops, bool(variable)))

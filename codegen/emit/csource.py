@@ -42,13 +42,20 @@ def c_prefix(plant: str) -> str:
     return re.sub(r"[^A-Za-z0-9]", "_", plant).upper()
 
 
-def loop_source(step, plant: str) -> str:
-    """C source of the whole-run loop over a generated step function (a CasADi Function)."""
+def loop_source(step, plant: str, parts: dict) -> str:
+    """C source of the whole-run loop over a generated step function (a CasADi Function), with
+    its substeps (``parts``: the library's ``ctrl``, ``dyn`` and ``proj`` (or None) Functions the
+    sampled step composes, ``continuous``: the step is its own substep)."""
     nz, ny = step.size1_in(2), step.size1_out(2)
+    fs = [step] + [f for f in (parts["ctrl"], parts["dyn"], parts["proj"]) if f is not None]
+    assert parts["ctrl"].size1_in(3) == step.size1_in(3)        # umax: the last nu of theta
     return render("loop.c", args=LOOP_ARGS, step=step.name(), PREFIX=c_prefix(plant), plant=plant,
-                  sz_arg=max(step.sz_arg(), 5), sz_res=max(step.sz_res(), 4),
-                  sz_iw=max(step.sz_iw(), 1), sz_w=max(step.sz_w(), 1), nx=step.size1_in(1),
-                  nz=nz, nz1=max(nz, 1), nu=step.size1_out(1), ny=ny, ny1=max(ny, 1))
+                  sz_arg=max(max(f.sz_arg() for f in fs), 5), sz_res=max(max(f.sz_res() for f in fs), 4),
+                  sz_iw=max(max(f.sz_iw() for f in fs), 1), sz_w=max(max(f.sz_w() for f in fs), 1),
+                  nx=step.size1_in(1), nz=nz, nz1=max(nz, 1), nu=step.size1_out(1),
+                  nu1=max(step.size1_out(1), 1), ny=ny, ny1=max(ny, 1), nth=step.size1_in(3),
+                  continuous=parts["continuous"], ctrl=parts["ctrl"].name(), dyn=parts["dyn"].name(),
+                  proj=parts["proj"].name() if parts["proj"] is not None else None)
 
 
 def variable_source(rhs, rhsh, project, step: str, variant: str, plant: str) -> str:

@@ -65,7 +65,7 @@ _TRANSMISSION = {"link", "motor", "stiffness"}
 _TRAJECTORY = {"parameters", "signed", "define", "desired"}
 _GAINS = {"Lambda", "kappa", "Gamma"}
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-_SIM = {"h", "T", "q0"}
+_SIM = {"h", "T", "q0", "plant_substeps"}
 
 
 # what a robot may measure, per joint (issue 32): link position and velocity (every link), motor
@@ -242,6 +242,12 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     sim = dict(tables.get("simulation", {}))
     check_keys(sim, _SIM, f"{where} [simulation]")
     q0 = _start_pose(sim.pop("q0", {}), model, f"{where} [simulation] q0")
+    if "plant_substeps" in sim:
+        from codegen.limits import MAX_SUBSTEPS
+        m = sim["plant_substeps"]
+        if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= MAX_SUBSTEPS:
+            raise ConfigError(f"{where} [simulation] plant_substeps: a whole number from 1 to "
+                              f"{MAX_SUBSTEPS}, got {m!r}")
     for k, v in sim.items():
         number(v, f"{where} [simulation] {k}", positive=True)
     est = tables.get("estimate", {})

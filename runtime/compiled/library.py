@@ -69,12 +69,53 @@ class Library:
             f = self._funcs[name] = ca.external(name, str(self.path.resolve()))
         return f
 
+    def substepped(self, step: str, m: int):
+        """The compiled ``step`` (t, x, z, theta, h) -> (x_next, u, y, z_next) with the plant's RK4
+        in ``m`` substeps of h / m, as the C loops take it (opt[0] = m): the sampled step's
+        controller once, its input clipped and held, the closed loop's right-hand side in every
+        stage (each substep projected where the step projects); the continuous step m times."""
+        key = (step, "substeps", m)
+        f = self._funcs.get(key)
+        if f is not None:
+            return f
+        import casadi as ca
+        part = next(v["substeps"][step] for v in self.meta["variants"].values() if step in v.get("substeps", {}))
+        base = self.function(step)
+        t, h = ca.MX.sym("t"), ca.MX.sym("h")
+        x, z, th = (ca.MX.sym(n, base.size1_in(i)) for n, i in (("x", 1), ("z", 2), ("theta", 3)))
+        hs = h / m
+        if part["continuous"]:
+            xn, u, y, zn = base(t, x, z, th, hs)
+            for j in range(1, m):
+                xn = base(t + j * hs, xn, z, th, hs)[0]
+        else:
+            ctrl, dyn = self.function(part["ctrl"]), self.function(part["dyn"])
+            u, y, zn = ctrl(t, x, z, th, h)
+            umax = th[base.size1_in(3) - base.size1_out(1):]
+            u = ca.fmin(ca.fmax(u, -umax), umax)
+            xn = x
+            for j in range(m):
+                tj = t + j * hs
+                k1 = dyn(tj, xn, u, th)
+                k2 = dyn(tj + hs / 2, xn + hs / 2 * k1, u, th)
+                k3 = dyn(tj + hs / 2, xn + hs / 2 * k2, u, th)
+                k4 = dyn(tj + hs, xn + hs * k3, u, th)
+                xn = xn + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                if part["proj"]:
+                    xn = self.function(part["proj"])(xn, th)
+        f = self._funcs[key] = ca.Function(f"{step}_x{m}", [t, x, z, th, h], [xn, u, y, zn],
+                                           base.name_in(), base.name_out())
+        return f
+
     def mapped(self, name, n):
         """``function(name).map(n)``, built once per size."""
         key = (name, n)
         f = self._funcs.get(key)
         if f is None:
-            f = self._funcs[key] = self.function(name).map(n)
+            if isinstance(name, tuple):           # (step, m): `substepped`
+                f = self._funcs[key] = self.substepped(*name).map(n)
+            else:
+                f = self._funcs[key] = self.function(name).map(n)
         return f
 
     def variant(self, algorithm: str, adaptive: bool, measurement: str = "plant") -> Variant:

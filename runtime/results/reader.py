@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from codegen.derive.names import MODES, REGISTRY
+from codegen.limits import MAX_SUBSTEPS
 from codegen.plant.config import ENGINES, ConfigError
 
 from ..compiled.signature import Signature
@@ -199,6 +200,13 @@ def _checked(d: dict, m) -> Run:
               _values(m.get("saturation", {}), "saturation", inf_ok=True), "", variant, theta, steps, stats, engine,
               plant_file, adaptation)
     run.observer = _observer(d, m, rows, len(lib["coordinates"]))
+    sub, fast = m.get("substeps"), m.get("fastest_mode")
+    if sub is not None:
+        run.substeps = int(_num(m, "substeps", 1, MAX_SUBSTEPS))
+        if run.substeps != m["substeps"]:
+            raise _Bad("substeps must be a whole number")
+    if fast is not None:
+        run.fastest_mode = _num(m, "fastest_mode", 0.0, 1e300)
     return run
 
 

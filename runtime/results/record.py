@@ -70,6 +70,10 @@ class Run:
     adaptation: str | None = None                                 # the adaptive law (None: fixed)
     # a run whose controller read an observer (issue 32): x_hat, P_diag (rows, 2 nq), measured
     observer: dict | None = field(default=None, repr=False)
+    # the plant's RK4 substeps per sample and the fastest linearized mode |lambda|_max [1/s] they
+    # were chosen from (runtime.simulation.substeps; None: the variable-step mode)
+    substeps: int | None = None
+    fastest_mode: float | None = None
 
     @property
     def observer_error(self) -> np.ndarray:
@@ -191,6 +195,7 @@ def metadata(run) -> dict:
             run.meta.get("variants", {}) else None,
             "library": {k: run.meta[k] for k in LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
             "plant_file": run.plant_file, "adaptation": run.adaptation,
+            "substeps": run.substeps, "fastest_mode": run.fastest_mode,
             "observer": None if run.observer is None else {k: run.observer[k] for k in ("algebraic", "measured")}}
 
 

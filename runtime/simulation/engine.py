@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import ctypes
 from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 
@@ -47,11 +48,15 @@ def engine_plant(s, o: EngineOptions, h: float, x0) -> MujocoPlant:
 
 
 @contextmanager
-def attached(s, options: dict, h: float, x0):
+def attached(s, options: dict, h: float, x0, substeps: int | None = None):
     """The MuJoCo plant of prepared run ``s`` in place of the model's RK4 in its deployed loop
-    for the run (the hook cleared after it); yields the plant."""
+    for the run (the hook cleared after it); yields the plant. ``substeps``: MuJoCo's steps per
+    sample where the options name none (`runtime.simulation.substeps`' rule)."""
     meta = s.lib.meta
-    plant = engine_plant(s, parse_options(options, meta["links"]), h, x0)
+    o = parse_options(options, meta["links"])
+    if o.substeps is None:
+        o = replace(o, substeps=substeps or 1)
+    plant = engine_plant(s, o, h, x0)
     nq, nu = len(meta["coordinates"]), len(meta["inputs"])
 
     views = {}

@@ -27,7 +27,7 @@ class EngineOptions:
     limits: bool = False
     contact: bool = False
     integrator: str = "rk4"
-    substeps: int = 10
+    substeps: int | None = None    # None: the plant's rule (runtime.simulation.substeps)
     floor: float = 0.0             # [m] the floor's height under the arm (with contact)
     plant: str | None = None       # another plant file's model as the engine (a rigid law's elastic arm)
 
@@ -71,8 +71,8 @@ def parse_options(options, links, where: str = "engine_options") -> EngineOption
     integ = options.get("integrator", "rk4")
     if integ not in INTEGRATORS:
         raise ConfigError(f"{where} integrator: one of {list(INTEGRATORS)}, got {integ!r}")
-    sub = options.get("substeps", 10)
-    if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= MAX_SUBSTEPS:
+    sub = options.get("substeps")
+    if sub is not None and (isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= MAX_SUBSTEPS):
         raise ConfigError(f"{where} substeps: a whole number from 1 to {MAX_SUBSTEPS}, got {sub!r}")
     plant = options.get("plant")
     if plant is not None and not isinstance(plant, str):

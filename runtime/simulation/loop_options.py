@@ -15,8 +15,10 @@ from .spec import SimOptions
 STEP_RECORD = 1 << 20        # accepted step sizes a variable-step run keeps (the first ones)
 
 
-def mode_options(s: Prepared, opts: SimOptions, h: float, x0=None, N: int = 0):
-    """(opt, out) arrays of the compiled loop of ``opts.mode`` (see Library.run)."""
+def mode_options(s: Prepared, opts: SimOptions, h: float, x0=None, N: int = 0, substeps=None):
+    """(opt, out, observer record) of the compiled loop of ``opts.mode`` (see Library.run);
+    ``substeps``: the plant's RK4 substeps per sample (`runtime.simulation.substeps`)."""
+    m = float(substeps or 1)
     if mode_of(opts.mode).variable_step:
         hmax = math.inf if opts.max_step is None else opts.max_step
         per_stage = 1.0 if opts.differences == "stage" else 0.0
@@ -30,7 +32,7 @@ def mode_options(s: Prepared, opts: SimOptions, h: float, x0=None, N: int = 0):
             if isinstance(sensors, dict) and "observer" in sensors:
                 raise ConfigError("sensors: observer options need a sensor set (sensors['measured'])")
             opt, ring = options(sensors, s.lib.meta, s.variant.capabilities["takes_measurements"])
-            return np.r_[opt, update, no_observer(s.lib.meta, obs)], np.zeros(ring), None
+            return np.r_[opt, update, m, no_observer(s.lib.meta, obs)], np.zeros(ring), None
         if not obs:
             raise ConfigError(f"{s.spec.plant} {s.name}: sensors['measured'] needs the observer's library "
                               "(simulate(..., sensors=...) chooses it; a prepared run: RunSpec(observer=True))")
@@ -40,9 +42,9 @@ def mode_options(s: Prepared, opts: SimOptions, h: float, x0=None, N: int = 0):
                                                 x0, h, N, nominal_plant(s))
         nm = (opt.size - 3) // 2
         ring = (int(opt[2]) + 1) * max(nm, nys)
-        return (np.r_[opt, update, tail], np.zeros(ring + record),
+        return (np.r_[opt, update, m, tail], np.zeros(ring + record),
                 (ring, 2 * len(s.lib.meta["coordinates"]), algebraic))
-    return None, None, None
+    return np.array([m]), None, None
 
 
 def nominal_plant(s: Prepared) -> np.ndarray:

@@ -196,7 +196,8 @@ class MujocoPlant:
         else:
             raise ConfigError(f"{cfg.where}: engine 'mujoco' needs a URDF plant or an MJCF file of the "
                               "plant's own ([engine] mjcf = \"file.xml\")")
-        spec.option.timestep = h / options.substeps
+        self.substeps = options.substeps or 1     # (None: a posed model, never stepped by a run)
+        spec.option.timestep = h / self.substeps
         spec.option.integrator = getattr(mj.mjtIntegrator, INTEGRATORS[options.integrator])
         if cfg.is_urdf:
             spec.option.gravity = [float(x) for x in cfg.model.get("gravity", [0.0, 0.0, -9.81])]
@@ -207,7 +208,6 @@ class MujocoPlant:
         self.q_index = np.array([self.model.jnt_qposadr[jid[c]] for c in coords])
         self.v_index = np.array([self.model.jnt_dofadr[jid[c]] for c in coords])
         self.u_index = np.array([self.model.actuator(f"act_{u}").id for u in meta["inputs"]])
-        self.substeps = options.substeps
 
     # -- the model ---------------------------------------------------------------------------
     def _joint_name(self, c: str) -> str:

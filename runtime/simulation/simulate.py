@@ -27,6 +27,7 @@ from ..results.record import Run
 from .spec import RunSpec, SimOptions, check_combination
 from .loop_options import mode_options
 from .stops import raise_stop
+from .substeps import substeps
 
 
 def _memory_limit() -> int:
@@ -55,7 +56,7 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
              plant_variation=None, measurement="plant", rtol=None, atol=None, max_step=None,
              sensors=None, projection=None, freeze=False, lowpass=None, differences=None,
              remedies=False, update=None, reference=None, engine=None, engine_options=None,
-             adaptation=None, friction=None) -> Run:
+             adaptation=None, friction=None, plant_substeps=None) -> Run:
     """Simulate the closed loop over [0, T] s, all in compiled code.
 
     Parameters
@@ -91,6 +92,10 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
         ``composite``, ``least_squares``; the last two for the exact algorithm of an elastic plant).
     friction : {"none", "model"}, optional
         What the law does with the plant's ``[friction]`` (default its ``compensate``).
+    plant_substeps : int, optional
+        The plant's RK4 substeps per sample h (fixed-step modes; default the plant file's
+        ``[simulation] plant_substeps``, else from its fastest linearized mode,
+        `runtime.simulation.substeps`); recorded as ``run.substeps``.
     params, gains, plant_params, saturation, trajectory, estimate, plant_variation, measurement, projection, freeze, lowpass, remedies, config_dir
         As the fields of `RunSpec` (what to run).
     rtol, atol, max_step, sensors, differences, update, engine_options
@@ -122,7 +127,8 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
                    friction=friction)
     opts = SimOptions(T, h, mode, q0, qd0, p_hat0, bound, input_bound, rtol=rtol, atol=atol,
                       max_step=max_step, sensors=sensors, differences=differences,
-                      update=update, engine=engine, engine_options=engine_options)
+                      update=update, engine=engine, engine_options=engine_options,
+                      plant_substeps=plant_substeps)
     check_combination(spec, opts)
     return run(prepare(spec), opts)
 
@@ -168,6 +174,8 @@ class Plan:
     out: np.ndarray | None
     engine: tuple = ("model", {})
     observer: tuple | None = None      # (offset of its record in out, NO, algebraic 0/1/2), or None
+    substeps: int | None = None        # the plant's RK4 substeps per sample (None: variable step)
+    fastest_mode: float | None = None  # the plant's |lambda|_max at the start [1/s]
 
 
 def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
@@ -207,8 +215,15 @@ def preflight(s: Prepared, opts: SimOptions = SimOptions()) -> Plan:
                           f"more than half of this machine's memory; shorten T or lengthen h")
     x0 = initial_state(s, opts.q0, opts.qd0, opts.p_hat0, h)
     check_trajectory(s, T)
-    opt, out, obs = mode_options(s, opts, h, x0, N)
-    return Plan(T, h, N, x0, opt, out, check_engine(s, opts), obs)
+    engine = check_engine(s, opts)
+    m, omega = None, None
+    if not mode_of(opts.mode).variable_step:
+        given = opts.plant_substeps if opts.plant_substeps is not None else sim.get("plant_substeps")
+        if engine[0] == "mujoco" and engine[1].get("substeps") is not None:
+            given = engine[1]["substeps"]
+        m, omega = substeps(s, x0, h, given)
+    opt, out, obs = mode_options(s, opts, h, x0, N, m)
+    return Plan(T, h, N, x0, opt, out, engine, obs, m, omega)
 
 
 def check_engine(s: Prepared, opts: SimOptions) -> tuple[str, dict]:
@@ -253,12 +268,12 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
     h, N, x0, opt, out = p.h, p.N, p.x0, p.opt, p.out
     mode = mode_of(opts.mode)
     if check and not mode.variable_step:
-        warn_step(s, x0, opts, h, p.T)
+        warn_step(s, x0, opts, h, p.T, substeps=p.substeps)
     nx, nu, ny = sig.x.size, sig.u.size, sig.y.size
     X, U, Y = np.empty((N + 1, nx)), np.empty((N + 1, nu)), np.empty((N + 1, ny))
     eng, eng_opts = p.engine                      # checked once, in preflight
     t0 = time.perf_counter()
-    with (attached(s, eng_opts, h, x0) if eng == "mujoco" else nullcontext()):
+    with (attached(s, eng_opts, h, x0, p.substeps) if eng == "mujoco" else nullcontext()):
         info = s.lib.run(s.variant, opts.mode, N, h, x0, np.zeros(sig.z.size), s.theta, X, U, Y,
                          opts.bound, opts.input_bound, opt, out)
     wall = time.perf_counter() - t0
@@ -269,6 +284,7 @@ def run(s: Prepared, opts: SimOptions = SimOptions(), check: bool = True) -> Run
                  engine={"name": eng, **({"options": eng_opts} if eng != "model" else {})},
                  plant_file=str(Path(s.cfg.path).resolve()) if s.cfg.path else "",
                  adaptation=s.variant.capabilities.get("adaptation"))
+    result.substeps, result.fastest_mode = p.substeps, p.fastest_mode
     if p.observer is not None:
         ring, no, algebraic = p.observer
         rec = out[ring:ring + 2 * (N + 1) * no].reshape(2, N + 1, no)
@@ -290,14 +306,15 @@ class StepSizeWarning(UserWarning):
     """A fixed step h beyond the integrator's stability for the closed loop's fastest mode."""
 
 
-def warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float, stacklevel: int = 3):
+def warn_step(s: Prepared, x0, opts: SimOptions, h: float, T: float, stacklevel: int = 3,
+              substeps: int | None = None):
     """Warn (the run still goes ahead) when the step h makes the closed loop of the run's mode
     (the deployed one with its estimates advanced by its update), linearized at its start, unstable
     (`runtime.simulation.stability`): what grows, the gain to lower and the largest safe h; in the
     deployed mode, also when its pilot run does much worse than the sampled one's."""
     import warnings
     from .stability import diagnose
-    msg = diagnose(s, x0, h, opts.mode, T=T, update=opts.update)
+    msg = diagnose(s, x0, h, opts.mode, T=T, update=opts.update, substeps=substeps)
     if msg is None and mode_of(opts.mode).deployed:
         msg = deployed_gap(s, opts, h, T)
     if msg is not None:

@@ -194,6 +194,9 @@ class SimOptions:
         The plant the loop closes on (MuJoCo: the deployed mode).
     engine_options : dict, optional
         What MuJoCo adds that the model leaves out (`runtime.simulation.engine`).
+    plant_substeps : int, optional
+        The plant's RK4 substeps per sample (default the plant file's ``[simulation]
+        plant_substeps``, else the rule of `runtime.simulation.substeps`); fixed-step modes.
     """
     T: float | None = None
     h: float | None = None
@@ -213,6 +216,7 @@ class SimOptions:
     update: str | None = None
     engine: str | None = None
     engine_options: dict | None = None
+    plant_substeps: int | None = None
 
     def __post_init__(self):
         if self.engine is not None and self.engine not in ENGINES:
@@ -228,6 +232,11 @@ class SimOptions:
             parse_options({k: v for k, v in self.engine_options.items() if k not in PER_JOINT}, [])
         if self.mode not in MODES:
             raise ConfigError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
+        if self.plant_substeps is not None:
+            from .substeps import check_substeps
+            check_substeps(self.plant_substeps)
+            if mode_of(self.mode).variable_step:
+                raise ConfigError("plant_substeps: the variable-step mode controls its own step")
         for key in ("T", "h"):
             v = getattr(self, key)
             if v is not None:

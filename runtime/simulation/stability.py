@@ -40,7 +40,7 @@ def _next(lib, step, X, Z, th, t, h, euler, first=False):
     deployed one: its own states by Euler or, ``euler[2]``, by Adams-Bashforth 2 from the
     last rates, carried as rows of z past the memory; ``first``: no last rates yet)."""
     m = X.shape[1]
-    nzm = lib.function(step).size1_in(2)
+    nzm = _function(lib, step).size1_in(2)
     out = lib.mapped(step, m)(t, X, Z[:nzm] if nzm else np.zeros((0, m)), th, h)
     Xn, Zn = np.array(out[0]), np.array(out[3]).reshape(nzm, m)
     if euler is not None:
@@ -53,10 +53,15 @@ def _next(lib, step, X, Z, th, t, h, euler, first=False):
     return Xn, Zn
 
 
+def _function(lib, step):
+    """The compiled step ``step``, or ``(step, m)``: it with the plant in m substeps."""
+    return lib.substepped(*step) if isinstance(step, tuple) else lib.function(step)
+
+
 @lru_cache(maxsize=512)
 def _eig(lib, step, theta, x0, h, euler, t0):
     th, x0 = np.frombuffer(theta), np.frombuffer(x0)
-    f = lib.function(step)
+    f = _function(lib, step)
     nx, nz = x0.size, f.size1_in(2)
     X1, Z1 = _next(lib, step, x0[:, None], np.zeros((nz, 1)), th, t0, h, euler, first=True)
     v = np.r_[X1.ravel(), Z1.ravel()]
@@ -106,12 +111,14 @@ def largest_safe_step(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
     return lo
 
 
-def step_map(s, mode: str, update: str | None = None):
-    """(step function name, euler) of a prepared run's fixed-step mode: the deployed loop is
-    the sampled step with the controller's own states (x outside q, qd) advanced by Euler
-    or, ``update`` "ab2", by Adams-Bashforth 2; euler = (dyn, own indices, ab2)."""
+def step_map(s, mode: str, update: str | None = None, substeps: int | None = None):
+    """(step, euler) of a prepared run's fixed-step mode: the step function's name (with the
+    plant in m = ``substeps`` > 1 substeps: (name, m)); the deployed loop is the sampled step
+    with the controller's own states (x outside q, qd) advanced by Euler or, ``update`` "ab2",
+    by Adams-Bashforth 2; euler = (dyn, own indices, ab2)."""
     from codegen.derive.names import MODES, step_name
-    step = step_name(s.name, mode)
+    step = step_name(s.name, "sampled" if MODES[mode].deployed else mode)
+    step = (step, int(substeps)) if substeps and substeps > 1 else step
     if not MODES[mode].deployed:
         return step, None
     x = s.signature.x
@@ -120,13 +127,14 @@ def step_map(s, mode: str, update: str | None = None):
     return step, (f"dyn_{s.name}", own, update == "ab2") if own else None
 
 
-def diagnose(s, x0, h: float, mode: str, T: float | None = None, update: str | None = None):
+def diagnose(s, x0, h: float, mode: str, T: float | None = None, update: str | None = None,
+             substeps: int | None = None):
     """None if h passes `step_too_large` in ``mode`` at the start (x0) and, with ``T``,
     at `path_states` along the desired path; else a sentence: where, what grows (the
     state directions of the growing eigenvector), the gains whose lowering restores the loop
     at every point (each with its largest safe value) and the largest safe step. ``update``:
-    the deployed controller's update of its own states (see `step_map`)."""
-    step, euler = step_map(s, mode, update)
+    the deployed controller's update of its own states, ``substeps`` the plant's (see `step_map`)."""
+    step, euler = step_map(s, mode, update, substeps)
     points = [(0.0, np.asarray(x0, float))] + (path_states(s, x0, T) if T else [])
 
     def flagged(theta, hh=h):

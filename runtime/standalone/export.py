@@ -178,6 +178,14 @@ def _warn_deployed_step(s, update="euler"):
     warn_step(s, initial_state(s, h=h), SimOptions(mode="deployed", update=update), h, T, stacklevel=4)
 
 
+def _substeps(s) -> int:
+    """The example plant's RK4 substeps per sample: the plant file's ``[simulation]
+    plant_substeps``, else the rule's (`runtime.simulation.substeps`) at its step h."""
+    from ..simulation.substeps import substeps
+    h = float(s.cfg.simulation.get("h", 1e-3))
+    return substeps(s, initial_state(s, h=h), h, s.cfg.simulation.get("plant_substeps"))[0]
+
+
 def _source(cfg) -> str:
     """The plant file as given, with its SHA-256: what the defaults were taken from."""
     from codegen.emit.fingerprint import file_sha256
@@ -240,7 +248,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
         "export/example.c", P=P, M=M, exact=exact, real="float" if single else "double", nl=len(meta["links"]), nq=nq,
         nx=sig.x.size, own=own, header=["t"] + sig.x.names + sig.u.names, table=table, q0=q0,
         tsize=meta["reference"]["size"] if table else 0, obs=obs, nu=len(meta["inputs"]),
-        npp=len(plant)))
+        npp=len(plant), substeps=_substeps(s)))
     (tmp / "Makefile").write_text(render("export/Makefile", P=P, obs=obs, exact=exact))
     (tmp / "stack.awk").write_text(render("export/stack.awk"))
     (tmp / "CMakeLists.txt").write_text(render("export/CMakeLists.txt", P=P, obs=obs))

@@ -6,7 +6,8 @@
    its sigma (if > 0; counter seed, n {{ nm }} + j) and reaches the controller k samples late
    (the first reading before that). out: the delay line, (k + 1) {{ nm }} doubles. With on = 0
    the controller reads the plant's values themselves. opt[3 + 2 NM]: the params' update
-   (0: the own states by Euler, 1: by Adams-Bashforth 2). */
+   (0: the own states by Euler, 1: by Adams-Bashforth 2); opt[4 + 2 NM] = m: the model plant's
+   RK4 in m substeps of h / m (runtime.simulation.substeps; an engine takes its own). */
 #include <math.h>
 #include "controller.h"
 #include "plant.h"
@@ -54,13 +55,13 @@ long long run_deployed_{{ variant }}({{ args }}) {
   long long n;
   int i, rc, on = opt[0] != 0.0;
   unsigned long long seed = (unsigned long long)opt[1];
-  long long k = (long long)opt[2];
+  long long k = (long long)opt[2], sub = opt[4 + 2 * NM] > 1.0 ? (long long)opt[4 + 2 * NM] : 1, j;
 {% if observer %}
   /* the observer (opt past the update): [on, algebraic, mask, sigma, quantum, R (NYS each),
      Q, x0, P0 (NO each), the nominal plant parameters ({{ npp }}), feed (0: the controller reads
      the plant's state, the observer runs beside it, open loop), Tomei's gains L1, L2]; out past the ring: its
      estimate, then its covariance's diagonal, (N + 1) NO each */
-  const double* ob = opt + 4 + 2 * NM;
+  const double* ob = opt + 5 + 2 * NM;
   int obs = ob[0] != 0.0, feed = ob[2 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + {{ npp }}] != 0.0;
   double yo[{{ PREFIX }}_OBS_NYS], qo[{{ M }}_NQ], qdo[{{ M }}_NQ];
   const double *qin, *qdin;
@@ -169,8 +170,11 @@ long long run_deployed_{{ variant }}({{ args }}) {
     if (obs) {{ plant }}_observer_input(&o, U + n * {{ M }}_NU);
 {% endif %}
     if (n == N) break;
-    if (engine_fn ? engine_fn(engine_ctx, t, h, q, qd, U + n * {{ M }}_NU)
-                  : {{ P }}_plant_rk4(&pp, t, h, q, qd, U + n * {{ M }}_NU)) {
+    rc = engine_fn ? engine_fn(engine_ctx, t, h, q, qd, U + n * {{ M }}_NU) : 0;
+    for (j = 0; !engine_fn && !rc && j < sub; ++j)
+      rc = {{ P }}_plant_rk4(&pp, sub > 1 ? t + (double)j * (h / (double)sub) : t, sub > 1 ? h / (double)sub : h,
+                           q, qd, U + n * {{ M }}_NU);
+    if (rc) {
       info[0] = n; info[1] = {{ PREFIX }}_EVAL_ERROR; info[2] = -1; return n;
     }
     {

@@ -5,7 +5,10 @@
    the reference table, one per line, as actcrc export writes them) into static storage.{% endif %}
    ./example --bench [N]: the same loop, N samples (default 100000, at most 1000000) at h = 1 ms,
    timing each call of step{% if obs %} with the observer's (and the model's measurements) before it{% endif %}; prints the median and the maximum per step [ns] instead of the CSV.{% if real == "float" %}
-   The controller computes in float, the plant in double: the example converts at the interface.{% endif %} */
+   The controller computes in float, the plant in double: the example converts at the interface.{% endif %}
+   The plant advances each sample in PLANT_SUBSTEPS RK4 substeps of h / PLANT_SUBSTEPS (actcrc's rule
+   at the plant file's step: its fastest linearized mode resolved, h_sub |lambda| <= 0.2). */
+#define PLANT_SUBSTEPS {{ substeps }}
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
@@ -92,7 +95,7 @@ static int closed_loop(double h, long long N, double* times) {
   double ppv[{{ npp }}], ys[{{ obs.mask | length }}];
 {% endif %}
   long long n;
-  int i, rc;
+  int i, j, rc;
   {{ P }}_default_params(&p);
   {{ P }}_plant_default_params(&pp);
 {% if obs %}
@@ -202,7 +205,9 @@ static int closed_loop(double h, long long N, double* times) {
       printf("\n");
     }
     if (n == N) break;
-    rc = {{ P }}_plant_rk4(&pp, t, h, q, qd, u);
+    for (j = 0, rc = 0; !rc && j < PLANT_SUBSTEPS; ++j)      /* the plant: RK4 in substeps of h / m */
+      rc = {{ P }}_plant_rk4(&pp, PLANT_SUBSTEPS > 1 ? t + j * (h / PLANT_SUBSTEPS) : t,
+                           PLANT_SUBSTEPS > 1 ? h / PLANT_SUBSTEPS : h, q, qd, u);
     if (rc) {
       fprintf(stderr, "error: plant step at t = %.17g s: %s\n", t, {{ P }}_status_message(rc));
       return 1;
