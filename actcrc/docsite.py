@@ -110,6 +110,7 @@ KEYS = {
         "h": ("number", "s", "1e-3", "the step (the sample period of the discrete controller)"),
         "T": ("number", "s", "10", "the run's length"),
         "q0": ("table", "rad or m", "0", "coordinate = its initial position (at rest)"),
+        "plant_substeps": ("integer", "", "the rule's", "the plant's RK4 substeps per sample (default: the smallest m with h / m |lambda|_max <= 0.2; at most 10,000)"),
     },
     "[estimate]": {"start": ("table", "", "the model's values", "estimate = its initial value")},
     "[sensors]": {"measured": ("list of " + ", ".join(config.SENSORS), "", "the whole state", "what the robot measures")},
@@ -120,7 +121,7 @@ KEYS = {
         "link_coulomb": ("number or table per link", "N or Nm", "0", "f_c on each link"),
         "link_viscous": ("number or table per link", "N s/m or Nm s/rad", "0", "f_v on each link"),
         "velocity_scale": ("number or table per coordinate", "rad/s or m/s", "0.01", "v_s, where the smooth Coulomb term reaches 0.76 f_c"),
-        "compensate": ("\"none\" or \"model\"", "", "\"none\"", "what the law does: nothing, or cancel the friction of its model"),
+        "compensate": ("\"none\", \"model\" or \"adaptive\"", "", "\"none\"", "what the law does: nothing, cancel the friction of its model, or estimate the rotors' f_c and f_v online (from zero; gains `[gains.friction] Gamma`, one number or one per estimate, default 10)"),
         "model": ("table", "", "the truth's", "`[friction.model]`: the law's numbers where they differ from the truth (the same keys)"),
     },
     "[engine]": {
@@ -136,7 +137,7 @@ KEYS = {
         "contact": ("bool", "", "false", "the URDF's collision meshes collide (a parent never with its child) and with a floor"),
         "floor": ("number", "m", "0", "the floor's height under the arm (with contact)"),
         "integrator": ("\"rk4\", \"euler\" or \"implicitfast\"", "", "\"rk4\"", "MuJoCo's integrator"),
-        "substeps": ("integer", "", "10", "MuJoCo steps per controller sample (at most 10,000)"),
+        "substeps": ("integer", "", "the rule's", "MuJoCo steps per controller sample (default as the model plant's, h / m |lambda|_max <= 0.2; at most 10,000)"),
         "plant": ("plant name", "", "none", "another plant file's model as the engine (a rigid law on an elastic arm)"),
     },
     "[limits]": {

@@ -22,7 +22,8 @@ ARMS = [pytest.param(RR, marks=SLOW), "flexible_tr", pytest.param("panda_elastic
 def _plant(name, options=None, params=None):
     s = prepare(name, "exact", True)
     pp = {**s.plant_params, **(params or {})}
-    return s, pp, MujocoPlant(s.cfg, s.lib.meta, pp, parse_options(options or {}, s.lib.meta["links"]), 1e-3)
+    opts = {"substeps": 10, **(options or {})}          # MuJoCo stepped by itself: 0.1 ms steps
+    return s, pp, MujocoPlant(s.cfg, s.lib.meta, pp, parse_options(opts, s.lib.meta["links"]), 1e-3)
 
 
 @pytest.mark.parametrize("plant", ARMS)

@@ -121,7 +121,12 @@ def test_no_friction_table_changes_nothing_of_a_thesis_plant():
     ("motor_coulomb = 1.0\nvelocity_scale = 0.0", r"velocity_scale: must be a finite number > 0"),
     ("motor_coulomb = { q_x = 1.0 }", r"'q_x' is not one of its coordinates \['q_m'\]"),
     ("link_coulomb = { q_m = 1.0 }", r"'q_m' is not one of its coordinates \['q_s', 'q_e'\]"),
-    ("motor_coulomb = 1.0\ncompensate = \"adaptive\"", r"compensate must be one of \['none', 'model'\]"),
+    ("link_coulomb = 1.0\ncompensate = \"adaptive\"", r"no motor friction \(link-side estimates are not built: use compensate = 'model'\)"),
+    ("motor_coulomb = 1.0\nlink_viscous = 0.1\ncompensate = \"adaptive\"",
+     r"the link-side friction of \['q_s', 'q_e'\] would need estimates of its own"),
+    ("motor_coulomb = 1.0\n[gains.friction]\nGamma = [1.0, 2.0, 3.0]", r"\[gains.friction\] Gamma: one number or 2"),
+    ("motor_coulomb = 1.0\n[gains.friction]\nGamma = -1.0", r"\[gains.friction\] Gamma\[0\]: must be a finite number > 0"),
+    ("motor_coulomb = 1.0\n[gains.friction]\nkappa = 1.0", r"\[gains.friction\]: a table with Gamma only"),
     ("motor_coulomb = 1.0\ncompensate = \"mdoel\"", r"compensate must be one of"),
     ("stribeck = 1.0", r"unknown key\(s\) \['stribeck'\]"),
     ("compensate = \"model\"", r"names no friction"),
@@ -133,6 +138,7 @@ def test_bad_friction_is_refused_in_one_line_before_anything_is_built(tmp_path, 
     f.write_text((ROOT / "configs" / "plants" / "flexible_tr.toml").read_text() + "\n[friction]\n" + text + "\n")
     with pytest.raises(ConfigError, match=message) as e:
         config.load(str(f))
+        runtime.prepare(str(f), "exact", True)         # what needs the run (adaptive: its side)
     assert "\n" not in str(e.value)
     assert not list(tmp_path.glob("*/meta.json"))
 
@@ -145,6 +151,8 @@ def test_a_motor_is_named_by_its_own_coordinate_or_by_the_link_it_drives(tmp_pat
         fr = config.load(str(f)).friction
         assert fr.coordinates == ("q_m",) and fr.truth["q_m"]["coulomb"] == 0.7
     with pytest.raises(ConfigError, match="compensate must be one of"):
+        runtime.simulate(str(f), "exact", False, T=0.01, friction="adaptiv")
+    with pytest.raises(ConfigError, match="estimates the friction online: it needs an adaptive run"):
         runtime.simulate(str(f), "exact", False, T=0.01, friction="adaptive")
 
 

@@ -46,6 +46,7 @@ class Variant:
     table: bool = False          # the desired path as an input (the ref block), not an expression
     law: str = "gradient"        # the adaptive law (codegen.derive.adaptation.LAWS)
     friction: tuple = ()         # the coordinates with friction (codegen.plant.friction)
+    friction_estimates: tuple = ()   # the rotors whose f_c, f_v the law estimates ("adaptive")
 
     @property
     def name(self):
@@ -143,11 +144,15 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
                   for k, blk in enumerate(("q_mr", "qd_mr", "qdd_mr"))]
             mot_in = [driven[i] for i in self.mi]
             prog.assign([self.u[j] for j in mot_in], [Y[i] for i in self.mi])
+            if self.fe:
+                prog.assign(sum(self.frh_d, []), self.friction_rates())
         elif v.adaptive:
             self.assign_rates(prog, self.clipped())
         if v.adaptive:
             self.assign_applied_rates(prog)
         y += self.adapter.rate_blocks(self)
+        if self.fe:                     # held over each sample by the steps (codegen.emit.translate)
+            y.append(("fr_hat_dot", [f"{s.name}" for s in sum(self.frh_d, [])], sum(self.frh_d, [])))
         if self.integrate_mr:           # the algebraic q_mr, to start the integrated one on it
             y.append(("q_mr_alg", [f"{c}_r_alg" for c in self.M], list(self.q_mr_formula(Y))))
         # desired link positions and velocities, for the record
@@ -238,6 +243,8 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         rates["q_lr"] = self.lr[1]
         if self.integrate_mr:
             rates["q_mr"] = self.mr[1]
+        if self.fe:        # their rate needs qd_mr: the controller's, held (the steps put it in)
+            rates["fr_hat"] = [sp.Integer(0)] * (2 * len(self.fe))
         prog.block_output("xdot", [(f"{blk}_dot", [f"{n}'" for n in names], rates[blk])
                                    for blk, names, _ in self.x_blocks()])
         return prog

@@ -57,10 +57,24 @@ class Law:
         """F(qd), a column over every coordinate: f_c tanh(qd / v_s) + f_v qd on each that has
         friction (codegen.plant.friction), at the true plant's or the law's (``"model"``) numbers."""
         col = [sp.Integer(0)] * self.n
+        est = dict(zip(self.fe, self.frh)) if which == "model" else {}
         for c, (fc, fv, vs) in zip(self.fr, self.fr_true if which == "truth" else self.fr_model):
             i = self.m.coordinates.index(c)
+            fc, fv = est.get(c, (fc, fv))          # the adaptive law's estimates in the model's place
             col[i] = fc * sp.tanh(self.qd[i] / vs) + fv * self.qd[i]
         return sp.Matrix(col)
+
+    def friction_rates(self):
+        """The friction estimates' rates, Gamma Y(qd_m)^T ed_m per rotor with ed_m = qd_mr - qd_m
+        (the motor's own error; Y = [tanh(qd_m / v_s), qd_m]): the gradient law of the rotor's
+        Lyapunov term 1/2 f~^T Gamma^-1 f~ (docs/concepts/friction.md)."""
+        vs = dict(zip(self.fr, (row[2] for row in self.fr_model)))
+        out = []
+        for c, (gc, gv) in zip(self.fe, self.Gam_fr):
+            i, j = self.m.coordinates.index(c), self.M.index(c)
+            ed = self.mr[1][j] - self.qd[i]
+            out += [gc * sp.tanh(self.qd[i] / vs[c]) * ed, gv * self.qd[i] * ed]
+        return out
 
     def q_mr_formula(self, Y):
         """q_mr solved from the elastic-link rows of the law (column of expressions)."""

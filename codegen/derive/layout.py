@@ -5,7 +5,7 @@ from __future__ import annotations
 from codegen.derive.program import Program
 from codegen.derive.reference import ref_names
 from codegen.derive.symbols import ref_name
-from codegen.plant.friction import names as friction_names
+from codegen.plant.friction import estimate_names, names as friction_names
 
 
 class Blocks:
@@ -38,6 +38,8 @@ class Blocks:
         b.append(("Lambda", list(self.L), self.Lam))
         b.append(("kappa", list(m.coordinates), self.kap))
         b += self.adapter.gain_blocks(self)
+        if self.fe:
+            b.append(("Gamma_friction", estimate_names(self.fe), [g for row in self.Gam_fr for g in row]))
         b += self.source.theta_blocks(self)
         if self.v.table:                 # the desired path and derivatives 1 to 4 at t, given
             b.append(("ref", ref_names(self.L), [s for k in range(5) for s in self.des[k]]))
@@ -54,6 +56,8 @@ class Blocks:
         b.append(("q_lr", [ref_name(c) for c in self.L], self.lr[0]))
         if self.integrate_mr:
             b.append(("q_mr", [ref_name(c) for c in self.M], self.mr[0]))
+        if self.fe:                      # the friction estimates (their rates held over a sample)
+            b.append(("fr_hat", [f"{n}_hat" for n in estimate_names(self.fe)], sum(self.frh, [])))
         return b
 
     def z_blocks(self):
@@ -83,6 +87,8 @@ class Blocks:
         b.append(("q_lr_dot", [ref_name(c, 1) for c in self.L], self.lr[1]))
         if self.integrate_mr:
             b.append(("q_mr_dot", [ref_name(c, 1) for c in self.M], self.mr[1]))
+        if self.fe:
+            b.append(("fr_hat_dot", [f"{n}_hat_dot" for n in estimate_names(self.fe)], sum(self.frh_d, [])))
         return b
 
     def _common_inputs(self, prog: Program, deployed=False):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import sympy as sp
 
 from codegen.plant.config import PREDICTION_LAWS
-from codegen.plant.friction import FIELDS as FRICTION_FIELDS
+from codegen.plant.friction import ESTIMATED, FIELDS as FRICTION_FIELDS
 
 
 def _S(name):
@@ -61,6 +61,12 @@ class Symbols:
         self.fr = list(self.v.friction)
         self.fr_true = [[_S(f"{c}_{f}__plant") for f in FRICTION_FIELDS] for c in self.fr]
         self.fr_model = [[_S(f"{c}_{f}") for f in FRICTION_FIELDS] for c in self.fr]
+        # the adaptive compensation's estimates of the rotors' (f_c, f_v), their rates and gains
+        fe = list(self.v.friction_estimates) if self.v.adaptive else []
+        self.fe = fe
+        self.frh = [[_S(f"{c}_{f}_hat") for f in ESTIMATED] for c in fe]
+        self.frh_d = [[_S(f"{c}_{f}_hat_dot") for f in ESTIMATED] for c in fe]
+        self.Gam_fr = [[_S(f"Gamma_{c}_{f}") for f in ESTIMATED] for c in fe]
         self.umax = _vec(f"umax_{u}" for u in m.inputs)
         self.h = _S("h")
         self.zq = _vec(f"{c}_dot_prev" for c in self.L)

@@ -40,23 +40,27 @@ INLINE_LIMIT = 5000         # controller operations above which the continuous s
 LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compiling, last build
 
 
-def variants(model, par=None, measurement="plant", remedies=False, table=False, law="gradient", friction=()):
+def variants(model, par=None, measurement="plant", remedies=False, table=False, law="gradient", friction=(),
+             friction_estimates=()):
     """Controller variants generated for a plant (no approximated k estimation).
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
     ``remedies``: every variant with its remedies (projection, freezing, low-pass); ``law``:
     the adaptive variants' law (codegen.derive.adaptation.LAWS); a law's library holds its
     adaptive variants only (a fixed run always takes the gradient law's library, whose fixed
-    variants are the same).
+    variants are the same). ``friction_estimates``: the rotors whose friction the adaptive
+    variants estimate (a library of adaptive variants only: the fixed ones cannot estimate).
     """
     k_est = bool(par and par.stiffness_estimates)
-    friction = tuple(friction)
-    kinds = (False, True) if law == "gradient" else (True,)
-    out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient", friction=friction)
+    friction, fe = tuple(friction), tuple(friction_estimates)
+    kinds = (True,) if law != "gradient" or fe else (False, True)
+    out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient", friction=friction,
+                   friction_estimates=fe if ad else ())
            for a in algorithms_for(model.elastic) for ad in kinds
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
-        out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient", friction)
+        out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient", friction,
+                        fe if ad else ())
                 for ad in kinds]
     return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).measured,
                                                             v.measurement, model.elastic, k_est) is None]
@@ -167,7 +171,8 @@ def _generate(cfg, tmp: Path, fp: str, log, options):
             "signature": {**_signature(external(cprog.signature, J)), "xdot": _signature(dprog.signature)["xdot"]},
             "n_instructions": {f.name(): f.n_instructions() for f in vfuncs},
             "substeps": {k: {"ctrl": v["ctrl"].name(), "dyn": v["dyn"].name(), "continuous": v["continuous"],
-                             "proj": v["proj"].name() if v["proj"] is not None else None}
+                             "proj": v["proj"].name() if v["proj"] is not None else None,
+                             "rows": list(v["rows"]) if v["rows"] else None}
                          for k, v in vparts.items()},
             "loops": {**{m: f"run_{step_name(vname, m)}" for m in MODES
                          if step_name(vname, m) in {s.name() for s in vsteps} and not MODES[m].deployed},
@@ -208,7 +213,7 @@ def _derive_variants(model, par, options) -> dict:
     programs = {}
     for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False),
                       options.get("reference") == "table", options.get("law", "gradient"),
-                      options.get("friction", ())):
+                      options.get("friction", ()), options.get("friction_estimates", ())):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)
@@ -287,12 +292,14 @@ def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
     proj = fn(f"proj_{vname}", d.projection(), ["x", "theta"], ["x_proj"])[0]
     project = proj if d.v.adaptive and d.v.remedies else None
     inline = ctrl_i.n_instructions() < INLINE_LIMIT
+    rows = _held_rows(cprog.signature)
+    kw["rows"] = rows
     steps = [rk4_step(step_name(vname, "sampled"), ctrl_i, dyn_i, continuous=False, project=project, **kw)]
     if "continuous" in algorithm(d.v.algorithm).modes:     # four controllers per step: inline only while small
         steps.append(rk4_step(step_name(vname, "continuous"), ctrl_i, dyn_i, continuous=True,
                               inline=inline, project=project, **kw))
     parts = {s.name(): {"ctrl": ctrl, "dyn": dynf, "proj": proj if project is not None else None,
-                        "continuous": i > 0} for i, s in enumerate(steps)}     # the loops' substeps
+                        "continuous": i > 0, "rows": rows} for i, s in enumerate(steps)}     # the loops' substeps
     rhs = stage_rhs(f"rhs_{vname}", ctrl_i, dyn_i, inline=inline, **kw)
     rhsh = rhs
     if d.v.differences:     # stages with the differences held (variable mode)
@@ -302,6 +309,20 @@ def _variant_functions(vname, d, cprog, dprog, ref_eval=None):
         extra.append(rhsh)
     return ([ctrl, dynf, proj, rhs] + extra + steps, steps,
             (rhs, rhsh, proj, step_name(vname, "variable")), parts)
+
+
+def _held_rows(signature) -> tuple | None:
+    """(x offset, y offset, n) of the states whose rate the controller gives (``fr_hat``, its
+    y block ``fr_hat_dot``), or None."""
+    def offset(vec, block):
+        off = 0
+        for b, names in signature[vec]:
+            if b == block:
+                return off, len(names)
+            off += len(names)
+        return None, 0
+    xo, n = offset("x", "fr_hat")
+    return None if xo is None else (xo, offset("y", "fr_hat_dot")[0], n)
 
 
 def _theta_size(prog) -> int:

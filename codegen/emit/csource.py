@@ -55,6 +55,7 @@ def loop_source(step, plant: str, parts: dict) -> str:
                   nx=step.size1_in(1), nz=nz, nz1=max(nz, 1), nu=step.size1_out(1),
                   nu1=max(step.size1_out(1), 1), ny=ny, ny1=max(ny, 1), nth=step.size1_in(3),
                   continuous=parts["continuous"], ctrl=parts["ctrl"].name(), dyn=parts["dyn"].name(),
+                  rows=parts["rows"],
                   proj=parts["proj"].name() if parts["proj"] is not None else None)
 
 

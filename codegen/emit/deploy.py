@@ -24,7 +24,8 @@ from codegen.derive.names import PLANT_BLOCKS, algorithm
 
 _DOC = {"ctrl": "model parameter the controller knows", "model": "the fixed controller's model value",
         "Lambda": "Lambda of link {n} [1/s]", "kappa": "kappa of coordinate {n} (force or torque per velocity)",
-        "Gamma": "adaptation gain of {n}_hat", "traj": "desired-trajectory parameter {n}",
+        "Gamma": "adaptation gain of {n}_hat", "Gamma_friction": "adaptation gain of the friction estimate {n}_hat",
+        "traj": "desired-trajectory parameter {n}",
         "sigma": "sigma-modification gain of {n}_hat [1/s]", "nu": "e-modification gain of {n}_hat",
         "eps_e": "smoothing of |ed_r| in the e-modification", "p_prior": "prior value of {n} the modification pulls to",
         "umax": "limit of |{n}| (HUGE_VAL: none)", "p_hat0": "initial estimate of {n} (read by init)",
@@ -194,7 +195,7 @@ class DeployedVariant:
         (bandwidth: lambda_f h <= pi; gamma_squares: |diag(Gamma)|_F^2 below k_0^2)."""
         d, zero = self.d, "0.0f" if real == "float" else "0.0"
         gamma = [f"p->{field('Gamma', s.name)}" for s in d.p]
-        start = {s.name: zero for s in sum(d.Wf, []) + d.tauw}
+        start = {s.name: zero for s in sum(d.Wf, []) + d.tauw + sum(d.frh, [])}   # friction estimates from 0
         start.update({s.name: (gamma[i] if i == j else zero) for (i, j), s in zip(d.P_pairs, d.Pu)})
         return dict(own_start=start, bandwidth=f"p->{field('lambda_f', 'lambda_f')}" if d.Wf else "",
                     k_0=f"p->{field('k_0', 'k_0')}", gamma_squares=" + ".join(f"{g} * {g}" for g in gamma) if d.Pu else "")

@@ -234,8 +234,17 @@ def _theta_at(theta_at, th):
     return at
 
 
+def _patch(xdot, y, held):
+    """x' with the rows ``held`` = (x offset, y offset, n) taken from the controller's y (the
+    rates the plant's stages cannot form: the friction estimates', which need qd_mr)."""
+    if held is None:
+        return xdot
+    xo, yo, n = held
+    return ca.vertcat(xdot[:xo], y[yo:yo + n], xdot[xo + n:])
+
+
 def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline: bool = True,
-             project: ca.Function | None = None, theta_at=None, nth: int | None = None):
+             project: ca.Function | None = None, theta_at=None, nth: int | None = None, rows=None):
     """One fixed step: controller at t_n held over the step (sampled) or in every stage.
 
     ``inline``: expand the controller and plant into one SX function (fastest, the
@@ -245,6 +254,9 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
     ``project``: (x, theta) -> x applied to the step's result (estimates kept in their box).
     ``theta_at``: (t, theta) -> the theta ``ctrl`` and ``dyn`` take at t (a table library: its
     desired path evaluated there, once per stage time), theta ``nth`` long; else theta itself.
+    ``rows`` = (x offset, y offset, n): states whose rate is the controller's (the friction
+    estimates'): in every stage where the controller is (continuous), else its rate at t_n held
+    over the step (an Euler step, as the deployed controller takes it).
     """
     nx, nz = ctrl.size1_in(1), ctrl.size1_in(2)
     nth = nth or ctrl.size1_in(3)
@@ -261,7 +273,8 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
     u0, y0, zn = held(t, x)
     if continuous:
         def f(tt, xx):
-            return dyn(tt, xx, held(tt, xx)[0], at(tt))
+            uu, yy, _ = held(tt, xx)
+            return _patch(dyn(tt, xx, uu, at(tt)), yy, rows)
     else:
         def f(tt, xx):
             return dyn(tt, xx, u0, at(tt))
@@ -271,6 +284,9 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
     k3 = f(t2, x + h / 2 * k2)
     k4 = f(t4, x + h * k3)
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    if rows is not None and not continuous:
+        xo, yo, n = rows
+        xn = ca.vertcat(xn[:xo], x[xo:xo + n] + h * y0[yo:yo + n], xn[xo + n:])
     if project is not None:
         xn = project(xn, th)
     return ca.Function(name, [t, x, z, th, h], [ca.densify(v) for v in (xn, u0, y0, zn)],
@@ -279,14 +295,14 @@ def rk4_step(name, ctrl: ca.Function, dyn: ca.Function, continuous: bool, inline
 
 
 def stage_rhs(name, ctrl: ca.Function, dyn: ca.Function, inline: bool = True, theta_at=None,
-              nth: int | None = None):
+              nth: int | None = None, rows=None):
     """The closed loop's right-hand side in one stage of a variable-step integrator:
     (t, x, z, theta, hdiv) -> (xdot, u, y, z_next), the controller evaluated at (t, x) with
     the memory z and the difference quotient's divisor hdiv, its input clipped to umax.
 
     ``inline`` as in :func:`rk4_step`: one expanded SX function (controller and dynamics
     share subexpressions), or an MX function calling them (less C for large plants);
-    ``theta_at``, ``nth`` as in :func:`rk4_step`."""
+    ``theta_at``, ``nth``, ``rows`` as in :func:`rk4_step` (the stage's own controller's rates)."""
     nx, nz = ctrl.size1_in(1), ctrl.size1_in(2)
     nth = nth or ctrl.size1_in(3)
     X = ca.SX if inline else ca.MX
@@ -296,6 +312,7 @@ def stage_rhs(name, ctrl: ca.Function, dyn: ca.Function, inline: bool = True, th
     thi = _theta_at(theta_at, th)(t)
     u, y, zn = ctrl(t, x, z, thi, hd)
     u = ca.fmin(ca.fmax(u, -umax), umax)
-    return ca.Function(name, [t, x, z, th, hd], [ca.densify(v) for v in (dyn(t, x, u, thi), u, y, zn)],
+    xdot = _patch(dyn(t, x, u, thi), y, rows)
+    return ca.Function(name, [t, x, z, th, hd], [ca.densify(v) for v in (xdot, u, y, zn)],
                        ["t", "x", "z", "theta", "hdiv"], ["xdot", "u", "y", "z_next"],
                        {"cse": True} if inline else {})

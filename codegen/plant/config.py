@@ -233,7 +233,13 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
         number(tr[p], f"{where} [trajectory] {p}",
                positive=p not in model.get("trajectory", {}).get("signed", []))
     gains = tables.get("gains", {})
-    check_keys(gains, {"fixed", "adaptive", *(law for law in LAW_GAINS if law != "gradient")}, f"{where} [gains]")
+    check_keys(gains, {"fixed", "adaptive", "friction", *(law for law in LAW_GAINS if law != "gradient")},
+               f"{where} [gains]")
+    gains = dict(gains)
+    fr_gains = gains.pop("friction", None)
+    if fr_gains is not None and (not isinstance(fr_gains, dict) or set(fr_gains) - {"Gamma"}):
+        raise ConfigError(f"{where} [gains.friction]: a table with Gamma only (the friction estimates' "
+                          f"gains), got {fr_gains!r}")
     sizes = gain_sizes(model)
     for gkind, g in gains.items():
         validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
@@ -266,7 +272,20 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        waypoints=waypoints, waypoint_method=method,
                        engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation,
                        measured=_sensors_table(tables.get("sensors", {}), model, where),
-                       friction=friction_table(tables.get("friction"), model, where))
+                       friction=_friction(tables.get("friction"), fr_gains, model, where))
+
+
+def _friction(table, gains, model: dict, where: str):
+    """``[friction]`` with the estimates' gains of ``[gains.friction]`` (default GAMMA each)."""
+    from dataclasses import replace
+    from codegen.plant.friction import estimated, friction_gains
+    fr = friction_table(table, model, where)
+    if gains is not None and fr is None:
+        raise ConfigError(f"{where} [gains.friction]: the plant has no [friction] table")
+    if fr is None:
+        return None
+    return replace(fr, gamma=tuple(friction_gains((gains or {}).get("Gamma"), estimated(fr, model),
+                                                  f"{where} [gains.friction]")))
 
 
 def _sensors_table(table, model: dict, where: str):

@@ -13,7 +13,7 @@ viscous one), added to the plant's H qdd + C qd + g + K_k q. The table::
     link_coulomb = 0.0                        # coordinate or by the link it drives
     link_viscous = 0.0                        # [N or Nm (s/m or s/rad)] on the links
     velocity_scale = 0.01                     # v_s [rad/s or m/s]: one value or per coordinate
-    compensate = "none"                       # what the controller does with it: none | model
+    compensate = "none"                       # what the controller does: none | model | adaptive
 
     [friction.model]                          # the controller's numbers where they differ from
     motor_coulomb = 0.9                       # the truth (default: the truth's)
@@ -22,7 +22,9 @@ The values are the plant's truth (theta's ``friction`` block, never the deployed
 ``compensate = "model"`` gives the law the model's numbers (theta's ``friction_model`` block),
 ``"none"`` gives it zeros: switching needs no new library. Which coordinates have friction
 (every motor where a motor_* key is given, every link where a link_* key is) is the only part
-that enters the generated code.
+that enters the generated code, with ``"adaptive"``: the rotors' f_c, f_v are estimated online
+(the law's own states ``fr_hat``, from zero, gains ``[gains.friction] Gamma``: a library of
+their own; see docs/concepts/friction.md for the law and its Lyapunov function).
 """
 from __future__ import annotations
 
@@ -34,7 +36,9 @@ from codegen.errors import ConfigError
 SIDES = {"motor_coulomb": ("motor", "coulomb"), "motor_viscous": ("motor", "viscous"),
          "link_coulomb": ("link", "coulomb"), "link_viscous": ("link", "viscous")}
 FIELDS = ("coulomb", "viscous", "velocity_scale")
-COMPENSATE = ("none", "model")
+COMPENSATE = ("none", "model", "adaptive")
+ESTIMATED = ("coulomb", "viscous")     # what the adaptive compensation estimates per rotor
+GAMMA = 10.0                # [gains.friction] Gamma by default (f_c_hat' = Gamma tanh(qd_m / v_s) ed_m, Nm/rad)
 VELOCITY_SCALE = 0.01       # [rad/s or m/s] v_s's default: tanh reaches 0.76 of f_c at 0.01 rad/s
 _KEYS = set(SIDES) | {"velocity_scale"}
 
@@ -47,6 +51,7 @@ class Friction:
     truth: dict = field(default_factory=dict)        # coordinate -> {coulomb, viscous, velocity_scale}
     model: dict = field(default_factory=dict)
     compensate: str = "none"
+    gamma: tuple = ()                                # [gains.friction] Gamma, one per estimate
 
 
 def names(coordinates) -> list[str]:
@@ -54,9 +59,70 @@ def names(coordinates) -> list[str]:
     return [f"{c}_{f}" for c in coordinates for f in FIELDS]
 
 
+def estimated(fr: Friction | None, model: dict) -> tuple:
+    """The coordinates whose friction the adaptive compensation estimates: every rotor with
+    friction (their error signal is the motor's own, qd_mr - qd_m)."""
+    if fr is None:
+        return ()
+    motors = {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
+    return tuple(c for c in fr.coordinates if c in motors)
+
+
+def estimate_names(coords) -> list[str]:
+    """The friction estimates' names: <motor>_coulomb, <motor>_viscous, motor by motor."""
+    return [f"{c}_{f}" for c in coords for f in ESTIMATED]
+
+
+def check_adaptive(fr: Friction | None, model: dict, adaptive: bool, where: str):
+    """Why ``compensate = "adaptive"`` cannot run (a ConfigError), else nothing: it estimates the
+    rotors' friction; link-side friction would need its own estimates in W_r (not built)."""
+    if fr is None:
+        raise ConfigError(f"friction='adaptive': {where} has no [friction] table to estimate")
+    est = estimated(fr, model)
+    links = [c for c in fr.coordinates if c not in est]
+    if not est:
+        raise ConfigError(f"{where} [friction] compensate = 'adaptive' estimates the rotors' friction, "
+                          "and the plant has no motor friction (link-side estimates are not built: "
+                          "use compensate = 'model')")
+    if links:
+        raise ConfigError(f"{where} [friction] compensate = 'adaptive' estimates the rotors' friction; "
+                          f"the link-side friction of {links} would need estimates of its own in W_r "
+                          "(not built): use compensate = 'model', or leave it out")
+    if not adaptive:
+        raise ConfigError("friction='adaptive' estimates the friction online: it needs an adaptive run")
+
+
+def compensated(cfg, compensate: str | None, adaptive: bool):
+    """The plant config with a run's friction compensation (None: the file's) in place of the
+    file's: the library of ``"adaptive"`` holds the estimates (its refusals first)."""
+    if cfg.friction is None:
+        return cfg
+    comp = compensate or cfg.friction.compensate
+    if comp == "adaptive":
+        check_adaptive(cfg.friction, cfg.model, adaptive, cfg.where)
+    from dataclasses import replace
+    return replace(cfg, friction=replace(cfg.friction, compensate=comp))
+
+
+def friction_gains(value, coords, where: str) -> list[float]:
+    """``[gains.friction] Gamma``: one positive number for every estimate, or one per estimate
+    (<motor>_coulomb, <motor>_viscous, motor by motor); default GAMMA."""
+    n = 2 * len(coords)
+    if value is None:
+        return [GAMMA] * n
+    vals = value if isinstance(value, (list, tuple)) else [value]
+    if len(vals) == 1:
+        vals = list(vals) * n
+    if len(vals) != n:
+        raise ConfigError(f"{where} Gamma: one number or {n} (one per estimate: "
+                          f"{estimate_names(coords)}), got {len(vals)}")
+    return [_number(v, f"{where} Gamma[{i}]", positive=True) for i, v in enumerate(vals)]
+
+
 def values(fr: Friction, which: str, compensate: str | None = None) -> dict:
     """The ``friction`` (``which="truth"``) or ``friction_model`` block's values by name; the
-    model's are zero (v_s kept) unless ``compensate`` (default the plant file's) is "model"."""
+    model's are zero (v_s kept) unless ``compensate`` (default the plant file's) is "model" (with
+    "adaptive" the law reads only its v_s: the coefficients are its estimates)."""
     comp = fr.compensate if compensate is None else compensate
     src = fr.truth if which == "truth" else fr.model
     out = {}
@@ -69,20 +135,22 @@ def values(fr: Friction, which: str, compensate: str | None = None) -> dict:
 
 def theta_blocks(fr: Friction | None, compensate: str | None, where: str) -> dict:
     """theta's friction blocks of a run: the plant's truth and what the law is told (zeros for
-    ``compensate = "none"``); a run that asks to compensate the friction of a plant without
+    ``compensate = "none"``; "adaptive": the estimates' gains too); a run that asks to compensate the friction of a plant without
     any is refused."""
     if fr is None:
         if compensate not in (None, "none"):
             raise ConfigError(f"friction={compensate!r}: {where} has no [friction] table to compensate")
         return {}
-    return {"friction": values(fr, "truth"), "friction_model": values(fr, "model", compensate)}
+    out = {"friction": values(fr, "truth"), "friction_model": values(fr, "model", compensate)}
+    if (compensate or fr.compensate) == "adaptive":       # the estimates' gains
+        out["Gamma_friction"] = list(fr.gamma)
+    return out
 
 
 def check_compensate(value, where: str) -> str:
     """``value`` if it is one of COMPENSATE, else a ConfigError naming ``where``."""
     if not isinstance(value, str) or value not in COMPENSATE:
-        raise ConfigError(f"{where}: compensate must be one of {list(COMPENSATE)}, got {value!r}"
-                          + (" (adaptive friction estimates are not built yet)" if value == "adaptive" else ""))
+        raise ConfigError(f"{where}: compensate must be one of {list(COMPENSATE)}, got {value!r}")
     return value
 
 

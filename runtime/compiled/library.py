@@ -103,6 +103,9 @@ class Library:
                 xn = xn + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 if part["proj"]:
                     xn = self.function(part["proj"])(xn, th)
+            if part.get("rows"):                    # rates held over the sample (Euler)
+                xo, yo, n = part["rows"]
+                xn = ca.vertcat(xn[:xo], x[xo:xo + n] + h * y[yo:yo + n], xn[xo + n:])
         f = self._funcs[key] = ca.Function(f"{step}_x{m}", [t, x, z, th, h], [xn, u, y, zn],
                                            base.name_in(), base.name_out())
         return f

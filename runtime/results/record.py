@@ -195,7 +195,8 @@ def metadata(run) -> dict:
             run.meta.get("variants", {}) else None,
             "library": {k: run.meta[k] for k in LIBRARY_KEYS if k in run.meta}, "engine": run.engine,
             "plant_file": run.plant_file, "adaptation": run.adaptation,
-            "substeps": run.substeps, "fastest_mode": run.fastest_mode,
+            "substeps": run.substeps,
+            "fastest_mode": run.fastest_mode if run.fastest_mode is not None and np.isfinite(run.fastest_mode) else None,
             "observer": None if run.observer is None else {k: run.observer[k] for k in ("algebraic", "measured")}}
 
 

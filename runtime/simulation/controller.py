@@ -158,6 +158,8 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
     if "q_mr" in sig.x:
         blocks["q_mr"] = [at[c] for c in meta["motors"]]
     blocks.update(_prediction_start(sig, s.theta))
+    if "fr_hat" in sig.x:               # the friction estimates start from zero
+        blocks["fr_hat"] = np.zeros(sig.x["fr_hat"].size)
     x0 = sig.x.pack(blocks)
     if "q_mr" in sig.x:
         y0 = Controller(s).evaluate(0.0, x0, h=h)["q_mr_alg"]

@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from codegen.plant.friction import theta_blocks
+from codegen.plant.friction import compensated, theta_blocks
 from codegen.plant.config import (ConfigError, PlantConfig, check_law, gain_sizes, number, suggest, validate_gains,
                                   validate_parameters, vector)
 
@@ -120,7 +120,7 @@ def prepare(plant, algorithm="exact", adaptive=False, **kw) -> Prepared:
     """
     from codegen.plant import config as cfgmod
     spec = plant if isinstance(plant, RunSpec) else RunSpec(plant, algorithm, adaptive, **kw)
-    cfg = cfgmod.load(spec.plant, spec.config_dir)
+    cfg = compensated(cfgmod.load(spec.plant, spec.config_dir), spec.friction, spec.adaptive)
     spec = _file_waypoints(spec, cfg)
     if spec.reference is not None:                   # before anything is built
         from ..paths.reference import check_joints

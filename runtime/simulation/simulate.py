@@ -90,12 +90,10 @@ def simulate(plant, algorithm, adaptive, params=None, gains=None, T=None, h=None
     adaptation : str, optional
         The adaptive law (``gradient``, ``sigma``, ``e_modification``, ``desired_compensation``,
         ``composite``, ``least_squares``; the last two for the exact algorithm of an elastic plant).
-    friction : {"none", "model"}, optional
+    friction : {"none", "model", "adaptive"}, optional
         What the law does with the plant's ``[friction]`` (default its ``compensate``).
     plant_substeps : int, optional
-        The plant's RK4 substeps per sample h (fixed-step modes; default the plant file's
-        ``[simulation] plant_substeps``, else from its fastest linearized mode,
-        `runtime.simulation.substeps`); recorded as ``run.substeps``.
+        The plant's RK4 substeps per sample (default from its fastest mode: `runtime.simulation.substeps`).
     params, gains, plant_params, saturation, trajectory, estimate, plant_variation, measurement, projection, freeze, lowpass, remedies, config_dir
         As the fields of `RunSpec` (what to run).
     rtol, atol, max_step, sensors, differences, update, engine_options

@@ -81,9 +81,11 @@ class RunSpec:
     observer : bool
         The deployed controller reads the state an observer gives from a sensor set
         (``sensors["measured"]``, `runtime.simulation.sensors`).
-    friction : {"none", "model"}, optional
+    friction : {"none", "model", "adaptive"}, optional
         What the law does with the plant's ``[friction]`` (default the file's ``compensate``):
-        nothing, or cancel the friction of its model (``[friction.model]``, else the truth's).
+        nothing, cancel the friction of its model (``[friction.model]``, else the truth's), or
+        estimate the rotors' Coulomb and viscous coefficients online (from zero, gains
+        ``[gains.friction] Gamma``; an adaptive run).
     """
     plant: str
     algorithm: str = "exact"
@@ -104,7 +106,7 @@ class RunSpec:
     reference: Any = None
     adaptation: str | None = None        # the adaptive law (None: the plant file's [adaptation] law)
     observer: bool = False               # the controller reads an observer's state (issue 32)
-    friction: str | None = None          # compensate: "none" | "model" (None: the plant file's)
+    friction: str | None = None          # compensate: "none" | "model" | "adaptive" (None: the file's)
 
     @property
     def guarded(self) -> bool:

@@ -46,7 +46,14 @@ def _next(lib, step, X, Z, th, t, h, euler, first=False):
     if euler is not None:
         dyn, own, ab2 = euler
         own = list(own)
-        rate = np.array(lib.mapped(dyn, m)(t, X, np.array(out[1]), th))[own]
+        rate = np.array(lib.mapped(dyn, m)(t, X, np.array(out[1]), th))
+        name = step[0] if isinstance(step, tuple) else step
+        rows = next((v["substeps"][name].get("rows") for v in lib.meta["variants"].values()
+                     if name in v.get("substeps", {})), None)
+        if rows:                        # the friction estimates' rates: the controller's (y)
+            xo, yo, n = rows
+            rate[xo:xo + n] = np.array(out[2])[yo:yo + n]
+        rate = rate[own]
         Xn[own] = X[own] + h * (rate if first or not ab2 else 1.5 * rate - 0.5 * Z[nzm:])
         if ab2:
             Zn = np.vstack([Zn, rate])

@@ -51,18 +51,21 @@ def fastest_mode(s, x0, h: float) -> float:
     X[np.arange(n), np.arange(n)] += d
     X[np.arange(n), n + np.arange(n)] -= d
     F = np.array(lib.mapped(f"dyn_{v}", 2 * n)(0.0, X, np.tile(u[:, None], (1, 2 * n)), s.theta))[:n]
-    J = (F[:, :n] - F[:, n:]) / (2 * d)
-    if not np.all(np.isfinite(J)):
-        raise ConfigError(f"{s.spec.plant}: the plant's linearization at the start is not finite; "
-                          "give plant_substeps")
+    with np.errstate(invalid="ignore", over="ignore"):
+        J = (F[:, :n] - F[:, n:]) / (2 * d)
+    if not np.all(np.isfinite(J)):       # (the run itself reports why, e.g. a singular model)
+        return math.nan
     return float(np.max(np.abs(np.linalg.eigvals(J))))
 
 
 def substeps(s, x0, h: float, given=None) -> tuple[int, float]:
-    """(m, |lambda|_max) of a fixed-step run at step h [s]: ``given`` (checked) or the rule's."""
+    """(m, |lambda|_max) of a fixed-step run at step h [s]: ``given`` (checked) or the rule's (one
+    substep, |lambda| NaN, where the start's linearization is not finite)."""
     omega = fastest_mode(s, x0, h)
     if given is not None:
         return check_substeps(given), omega
+    if not math.isfinite(omega):
+        return 1, omega
     m = max(1, math.ceil(h * omega / RULE - 1e-9))
     if m > MAX_SUBSTEPS:
         raise ConfigError(f"{s.spec.plant}: the plant's fastest mode, |lambda| = {omega:.3g} 1/s, needs "

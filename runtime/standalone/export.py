@@ -70,7 +70,7 @@ def export(plant, algorithm, adaptive, estimate=None, out=None, config_dir=None,
     sensors : dict, optional
         A sensor set (``measured = [...]``) and its observer's options: the controller with
         the observer of that set.
-    friction : {"none", "model"}, optional
+    friction : {"none", "model", "adaptive"}, optional
         What the law does with the plant's ``[friction]`` (default its ``compensate``): the
         params carry the model's numbers (``friction_model_*``), the example's plant the truth's.
 
@@ -211,6 +211,7 @@ def _observer_defaults(s, sensors: dict) -> dict:
         parts[name] = tail[k:k + size]
         k += size
     return {**parts, "algebraic": float(algebraic), "measured": list(sensors["measured"]),
+            "substeps": _substeps(s),
             "groups": obs["sensors"], "plant": s.lib.meta["plant"]}
 
 

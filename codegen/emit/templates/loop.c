@@ -39,6 +39,10 @@ static int sub_{{ step }}(double t, double h, long long m, const double* x, cons
     if ({{ proj }}(arg, res, iw, w, 0)) return 1;
 {% endif %}
   }
+{% if rows %}
+  /* the states whose rate is the controller's (held over the sample: an Euler step) */
+  for (i = 0; i < {{ rows[2] }}; ++i) xn[{{ rows[0] }} + i] = x[{{ rows[0] }} + i] + h * y[{{ rows[1] }} + i];
+{% endif %}
   return 0;
 }
 {% else %}
@@ -66,7 +70,7 @@ long long run_{{ step }}({{ args }}) {
   casadi_int iw[{{ sz_iw }}];
   casadi_real w[{{ sz_w }}];
   double z[{{ nz1 }}], zn[{{ nz1 }}], xs[{{ nx }}], ys[{{ ny1 }}], t;
-  long long n, m = opt[0] > 1.0 ? (long long)opt[0] : 1;
+  long long n, m = (opt && opt[0] > 1.0) ? (long long)opt[0] : 1;   /* (opt NULL: one) */
   int i, rc;
   (void)out; (void)nout;
   for (i = 0; i < {{ nx }}; ++i) X[i] = x0[i];

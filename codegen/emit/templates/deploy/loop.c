@@ -100,6 +100,7 @@ long long run_deployed_{{ variant }}({{ args }}) {
     for (i = 0; i < {{ PREFIX }}_OBS_NYS; ++i) { op.mask[i] = ob[2 + i]; op.R[i] = ob[2 + 3 * {{ PREFIX }}_OBS_NYS + i]; }
     for (i = 0; i < {{ PREFIX }}_OBS_NO; ++i) op.Q[i] = ob[2 + 4 * {{ PREFIX }}_OBS_NYS + i];
     op.algebraic = ob[1];
+    op.substeps = (double)sub;           /* the observer's model stepped as the model plant is */
     op.gain[0] = ob[3 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + {{ npp }}];
     op.gain[1] = ob[4 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + {{ npp }}];
     for (i = 0; i < {{ npp }}; ++i) op.pp[i] = ob[2 + 4 * {{ PREFIX }}_OBS_NYS + 3 * {{ PREFIX }}_OBS_NO + i];

@@ -100,6 +100,26 @@ static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }}
   return 0;
 }
 
+/* predict in op->substeps RK4 steps of h / substeps; F the product of their Jacobians */
+static int predict_sub(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }} t, {{ real }} h, {{ real }}* F) {
+  {{ real }} Fj[NO * NO], G[NO * NO], hs;
+  int m = op->substeps > {{ one }} ? (int)op->substeps : 1, j, i, k, l;
+  if (m == 1) return predict(op, o, t, h, F);
+  hs = h / ({{ real }})m;
+  for (j = 0; j < m; ++j) {
+    if (predict(op, o, t + ({{ real }})j * hs, hs, F ? (j ? Fj : F) : 0)) return 1;
+    if (!F || !j) continue;
+    for (i = 0; i < NO; ++i)               /* F <- Fj F */
+      for (k = 0; k < NO; ++k) {
+        {{ real }} a = {{ zero }};
+        for (l = 0; l < NO; ++l) a += Fj[i * NO + l] * F[l * NO + k];
+        G[i * NO + k] = a;
+      }
+    for (i = 0; i < NO * NO; ++i) F[i] = G[i];
+  }
+  return 0;
+}
+
 int {{ P }}_observer_init(const {{ P }}_obs_params* op, {{ P }}_observer* o, const {{ real }} x0[NO],
                        const {{ real }} P0[NO]) {
   const casadi_real* arg[{{ r_sz_arg }}];
@@ -254,7 +274,7 @@ int {{ P }}_observe(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }
     for (i = 0; i < NO * NO; ++i) o->P[i] = {{ zero }};
   } else if (op->algebraic == {{ f }}(3.0)) {   /* Tomei's: the model and constant gains */
     {{ real }} qm[NO];
-    if (o->started != {{ zero }} && predict(op, o, t - h, h, 0)) return {{ M }}_OBS_NON_FINITE_RESULT;
+    if (o->started != {{ zero }} && predict_sub(op, o, t - h, h, 0)) return {{ M }}_OBS_NON_FINITE_RESULT;
     for (i = 0; i < NO; ++i) qm[i] = o->x[i];
     if (algebraic(o->C, op, y, qm, 1)) return {{ M }}_OBS_NON_FINITE_RESULT;   /* measured positions */
     for (i = 0; i < NQ; ++i) {
@@ -265,7 +285,7 @@ int {{ P }}_observe(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }
     }
   } else {
     if (o->started != {{ zero }}) {          /* predict from the last sample, t - h */
-      if (predict(op, o, t - h, h, F)) return {{ M }}_OBS_NON_FINITE_RESULT;
+      if (predict_sub(op, o, t - h, h, F)) return {{ M }}_OBS_NON_FINITE_RESULT;
       propagate(o, op, F);
     }
     for (i = 0; i < NYS; ++i)

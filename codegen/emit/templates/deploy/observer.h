@@ -51,6 +51,8 @@ typedef struct {
                                     3 Tomei's observer (every position measured, gain[] below) */
   {{ real }} gain[2];              /* Tomei's: L1, L2 [1/s, 1/s^2] of q_hat' = .. + L1 e, qd_hat' = .. + L2 e */
   {{ real }} pp[{{ M }}_OBS_NPP];     /* the nominal plant parameters (plant.h's order) */
+  {{ real }} substeps;             /* RK4 steps of the prediction per sample (>= 1: the plant's
+                                    fastest mode resolved, h / substeps |lambda| <= 0.2) */
 } {{ P }}_obs_params;
 
 typedef struct {

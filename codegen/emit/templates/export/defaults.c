@@ -38,6 +38,7 @@ void {{ P }}_default_obs_params({{ obs.plant }}_obs_params* op, {{ real }} x0[],
   op->algebraic = {{ obs.algebraic }};
   op->gain[0] = {{ obs.gain[0] }};
   op->gain[1] = {{ obs.gain[1] }};
+  op->substeps = {{ obs.substeps }};
   {
     static const {{ real }} x[] = { {{ obs.x0 | join(", ") }} }, p[] = { {{ obs.P0 | join(", ") }} };
     for (i = 0; i < {{ obs.x0 | length }}; ++i) { x0[i] = x[i]; P0[i] = p[i]; }

@@ -1,0 +1,144 @@
+"""Adaptive friction compensation (issue 42.2): the rotors' Coulomb and viscous coefficients
+estimated online, f_hat' = Gamma Y(qd_m)^T (qd_mr - qd_m), Y = [tanh(qd_m / v_s), qd_m].
+
+The Lyapunov function of the ideal continuous loop gains the term 1/2 f~^T Gamma_f^-1 f~ and its
+derivative stays -ed_r^T kappa ed_r (docs/concepts/friction.md)."""
+import subprocess
+
+import numpy as np
+import pytest
+
+import runtime
+from runtime import prepare
+
+from conftest import ROOT
+from test_lyapunov import lyapunov
+
+FRICTION = """
+[friction]
+motor_coulomb = 1.0
+motor_viscous = 0.3
+velocity_scale = 0.05
+compensate = "adaptive"
+
+[gains.friction]
+Gamma = [40.0, 20.0]
+"""
+TRUTH = np.array([1.0, 0.3])          # the rotor's f_c [Nm], f_v [Nm s/rad]
+
+
+@pytest.fixture(scope="module")
+def plant(tmp_path_factory):
+    """The flexible TR-robot with Coulomb and viscous friction on its rotor, estimated."""
+    d = tmp_path_factory.mktemp("friction_adaptive")
+    f = d / "ftr_adaptive_friction.toml"
+    f.write_text((ROOT / "configs" / "plants" / "flexible_tr.toml").read_text() + FRICTION)
+    return str(f)
+
+
+def _fr(run):
+    return run.signature.x.get(run.x, "fr_hat")
+
+
+@pytest.mark.slow                   # builds the plant's library with the estimates
+def test_the_lyapunov_function_with_the_friction_estimates_never_increases(plant):
+    """V = 1/2 (ed_r^T H ed_r + e_r^T K e_r + p~^T Gamma^-1 p~ + f~^T Gamma_f^-1 f~) along the
+    continuous loop (h = 0.1 ms, the controller in every stage): it never rises beyond round-off
+    and V(t) - V(0) is the integral of -ed_r^T kappa ed_r; the friction term is a real part of
+    it (the estimates start at zero, 1 and 0.3 off)."""
+    h = 1e-4
+    run = runtime.simulate(plant, "exact", True, T=4.0, h=h, mode="continuous")
+    s = prepare(plant, "exact", True)
+    V, Vdot = lyapunov(run, s)
+    ft = _fr(run) - TRUTH
+    gam = np.array(s.signature.theta.get(s.theta, "Gamma_friction"))
+    Vf = 0.5 * np.einsum("ni,i,ni->n", ft, 1 / gam, ft)
+    V = V + Vf
+    assert Vf[0] > 1e-3 and V[0] > 1.0
+    assert np.diff(V).max() < 1e-9 * V[0], np.diff(V).max()
+    integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
+    assert np.abs(V - V[0] - integral).max() < 1e-5 * V[0]
+    # without the friction term the same V is not a Lyapunov function of this loop
+    Vn = V - Vf
+    assert np.abs(Vn - Vn[0] - integral).max() > 1e-3 * Vf[0]
+
+
+@pytest.mark.slow
+def test_the_friction_estimates_rates_are_their_derivatives_along_a_run(plant):
+    """Continuous mode: the controller's f_hat' against central differences of f_hat along the
+    run (O(h^2); past the first 20 ms, where the rotor starts through the tanh's knee and the
+    rate's third derivative is 1e8 times larger); sampled mode: f_hat advances by its rate at t_n over the step (Euler), to the
+    bit. Along 30 s of the thesis's path the estimated friction force F_hat(qd_m) approaches the
+    rotor's (rms error 1.80 Nm over the first 5 s, 0.26 over the last, measured; the coefficients
+    themselves need not converge: the path does not excite f_v apart from f_c), and the links
+    track 3.7 times closer than with the friction left uncompensated (3.2e-4 against 1.2e-3 rad)."""
+    h = 1e-4
+    run = runtime.simulate(plant, "exact", True, T=1.0, h=h, mode="continuous")
+    rate = run.signature.y.get(run.y, "fr_hat_dot")
+    f = _fr(run)
+    cd = (f[2:] - f[:-2]) / (2 * h)
+    scale = np.abs(rate).max()
+    later = run.t[1:-1] >= 0.02
+    assert scale > 1e-2 and np.abs(cd - rate[1:-1])[later].max() < 1e-4 * scale
+    s = runtime.simulate(plant, "approximated", True, T=0.5)
+    fs, rs = _fr(s), s.signature.y.get(s.y, "fr_hat_dot")
+    assert np.array_equal(fs[1:], fs[:-1] + s.h * rs[:-1])
+    long = runtime.simulate(plant, "exact", True, T=30.0)
+    qd = long.signature.x.get(long.x, "qd")[:, 2]
+    Y = np.column_stack([np.tanh(qd / 0.05), qd])
+    err = Y @ TRUTH - np.einsum("ni,ni->n", Y, _fr(long))
+
+    def rms(a, b):
+        m = (long.t >= a) & (long.t < b)
+        return np.sqrt(np.mean(err[m] ** 2))
+    assert rms(25, 30) < 0.25 * rms(0, 5)
+    none = runtime.simulate(plant, "exact", True, T=30.0, friction="none")
+    assert np.abs(long.link_error[-5000:]).max() < 0.5 * np.abs(none.link_error[-5000:]).max()
+
+
+@pytest.mark.slow
+def test_adaptive_friction_runs_in_every_mode_and_law_and_the_export_is_the_deployed_run(plant, tmp_path):
+    """Both algorithms in every mode each declares, the sigma law beside the gradient one (the
+    friction estimates keep the gradient law), and the export: its params carry the friction
+    gains, its example (double; and single precision compiled) equals the deployed run to 1e-12."""
+    for alg in ("exact", "approximated"):
+        for mode in runtime.prepare(plant, alg, True).variant.loops:
+            r = runtime.simulate(plant, alg, True, T=0.2, mode=mode)
+            assert np.abs(_fr(r)[-1]).max() > 0, (alg, mode)
+    sig = runtime.simulate(plant, "exact", True, T=0.2, adaptation="sigma")
+    assert np.abs(_fr(sig)[-1]).max() > 0
+    d = runtime.export(plant, "exact", True, out=tmp_path / "c")
+    assert "Gamma_friction_q_m_coulomb" in (d / "controller.h").read_text()
+    subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
+    out = subprocess.run(["./example", "1", "1e-3"], cwd=d, check=True, capture_output=True, text=True)
+    (tmp_path / "out.csv").write_text(out.stdout)
+    a = np.loadtxt(tmp_path / "out.csv", delimiter=",", skiprows=1)
+    r = runtime.simulate(plant, "exact", True, T=1.0, mode="deployed")
+    ref = np.column_stack([r.t, r.x, r.u])
+    scale = np.maximum(np.abs(ref).max(axis=0), 1e-12)
+    assert (np.abs(a - ref) / scale).max() <= 1e-12
+    f = runtime.export(plant, "approximated", True, out=tmp_path / "f", precision="single")
+    subprocess.run(["make", "-s", "example"], cwd=f, check=True, capture_output=True)
+
+
+@pytest.mark.slow
+def test_on_mujoco_the_panda_with_rotor_friction_tracks_closer_when_the_law_estimates_it():
+    """The elastic Panda on MuJoCo (its friction dry, as it is), 1 Nm Coulomb and 0.3 Nm s/rad
+    viscous friction on every rotor, every payload parameter unknown from zero, 10 s of its
+    path: adaptive compensation brings max |e| after the first 2 s from 0.10 rad (none) to
+    1.0e-2 (measured, both algorithms) and the payload mass to 1.10 kg (of 1.00). Issue 42's
+    aim, 1e-3 rad and 5 %, is not met: compensation with the friction's true numbers does not
+    reach it either on MuJoCo (8.2e-3: its dry friction sticks at the path's reversals, where the
+    law's smooth tanh(qd / 0.01) does not), while on the model plant (the smooth friction) the
+    adaptive law reaches 1.0e-3 after 18 s and the model's numbers 1.5e-4 after 4 s."""
+    p = "tests/data/panda_friction.toml"
+    kw = dict(T=10.0, mode="deployed", engine="mujoco")
+    for alg in ("exact", "approximated"):
+        r = runtime.simulate(p, alg, True, **kw)
+        e = np.abs(r.link_error[r.t >= 2.0]).max()
+        m = r.p_hat[-1][r.meta["p"].index("payload_m")]
+        none = runtime.simulate(p, alg, True, friction="none", **kw)
+        e0 = np.abs(none.link_error[none.t >= 2.0]).max()
+        m0 = none.p_hat[-1][none.meta["p"].index("payload_m")]
+        assert e < 0.15 * e0 and e < 0.02, (alg, e, e0)
+        assert abs(m - 1.0) < 0.15 and abs(m - 1.0) < abs(m0 - 1.0), (alg, m, m0)
