@@ -5,9 +5,21 @@ site_dir: site
 strict: true
 theme:
   name: material
+  font: false              # the system's fonts: no request to Google Fonts (offline, file://)
   features:
     - navigation.sections
     - content.code.copy
+  palette:
+    - media: "(prefers-color-scheme: light)"
+      scheme: default
+      toggle:
+        icon: material/brightness-7
+        name: Switch to the dark palette
+    - media: "(prefers-color-scheme: dark)"
+      scheme: slate
+      toggle:
+        icon: material/brightness-4
+        name: Switch to the light palette
 markdown_extensions:
   - admonition
   - tables
@@ -19,9 +31,10 @@ markdown_extensions:
   - pymdownx.highlight
 extra_javascript:
   - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax/tex-mml-chtml.js     # MathJax 3 served by the site itself (actcrc.docsite)
 plugins:
   - search
+  - offline                # navigation and search from file:// (site/index.html opened as a file)
   - mkdocstrings:
       handlers:
         python:
@@ -38,6 +51,7 @@ validation:
   unrecognized_links: warn
 nav:
   - Getting started: index.md
+  - Installation: installation.md
   - Tutorials:
       - A new planar plant: tutorials/planar-plant.md
       - A URDF arm with elastic joints: tutorials/urdf-arm.md

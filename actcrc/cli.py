@@ -270,6 +270,42 @@ def cmd_trajectory(args):
         print(f"wrote {trajectory_figure(tr, lim, args.plot, f'{args.plant} {args.method}')}")
 
 
+def cmd_excite(args):
+    """``actcrc excite``: an exciting Fourier path of a plant within its limits (identification)."""
+    from runtime.paths.excitation import excitation
+    ex = excitation(args.plant, duration=args.duration, harmonics=args.harmonics, samples=args.samples,
+                    seed=args.seed, config_dir=args.config_dir)
+    print(f"# {ex.plant}: a Fourier path of {ex.a.shape[1]} harmonics per joint, period {ex.T:g} s, "
+          f"at rest at t = 0 and T, exciting {len(ex.parameters)} parameters")
+    print(f"condition number of the stacked regressor: {ex.condition:.4g} "
+          f"(a random path of the same form within the limits: {ex.random_condition:.4g})")
+    for name in ("velocity", "acceleration", "jerk"):
+        j = max(range(len(ex.joints)), key=lambda i: ex.peaks[name][i])
+        print(f"{name:>12}: largest {100 * ex.peaks[name][j]:.1f} % of its limit ({ex.joints[j]})")
+    if args.out:
+        ex.to_csv(args.out)
+        print(f"wrote {args.out}")
+
+
+def cmd_identify(args):
+    """``actcrc identify``: a plant's parameters from logs (weighted least squares, standard errors)."""
+    from runtime.identification.fit import identify
+    r = identify(args.plant, args.logs, cutoff=args.cutoff, decimate=args.decimate, validate=args.validate,
+                 config_dir=args.config_dir)
+    print(f"# {r.plant}: from {len(args.logs)} log(s), low-pass {r.cutoff:g} Hz, weighted least squares")
+    for side, s in r.sides.items():
+        extra = "".join(f", {k.replace('_', ' ')} {v:.3g}" for k, v in s.items() if k != "rows")
+        print(f"# {side}: {s['rows']} rows{extra}")
+    w = max(len(n) for n in r.values)
+    for n, v in r.values.items():
+        print(f"{n:<{w}}  {v:14.6g}  +- {r.se[n]:.3g}")
+    if r.validation is not None:
+        print("validation (link torque rms error, relative): " +
+              ", ".join(f"{e:.3g}" for e in r.validation["relative"]))
+    if args.out:
+        print(f"wrote {r.to_toml(args.out)}")
+
+
 def cmd_show(args):
     """``actcrc show``: a plant's derived model, parameterization and base parameters."""
     from codegen.derive.show import show
@@ -450,6 +486,26 @@ def _more_commands(sub):
     tj.add_argument("--plot", help="write a figure (.png)")
     tj.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
     tj.set_defaults(func=cmd_trajectory)
+    xc = sub.add_parser("excite", help="an exciting periodic Fourier path within a plant's [limits] whose "
+                                       "regressor is best conditioned (for identification)")
+    xc.add_argument("plant")
+    xc.add_argument("--duration", type=float, default=10.0, help="the period [s] (default 10)")
+    xc.add_argument("--harmonics", type=int, default=5, help="harmonics per joint (default 5, at least 5)")
+    xc.add_argument("--samples", type=int, default=200, help="samples of a period in the regressor (default 200)")
+    xc.add_argument("--seed", type=int, default=0, help="the random start (default 0)")
+    xc.add_argument("--out", help="write the path sampled at 1 ms (.csv: t, q_, qd_, qdd_ per joint)")
+    xc.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
+    xc.set_defaults(func=cmd_excite)
+    idf = sub.add_parser("identify", help="identify a plant's parameters from logs (CSV: t, q_, q_m_, tau_, "
+                                          "u_ per joint), with standard errors")
+    idf.add_argument("plant")
+    idf.add_argument("logs", nargs="+", help="CSV logs")
+    idf.add_argument("--out", help="write the identified numbers as a plant-file fragment (.toml)")
+    idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
+    idf.add_argument("--cutoff", type=float, default=10.0, help="zero-phase low-pass cut-off [Hz] (default 10)")
+    idf.add_argument("--decimate", type=int, default=10, help="keep every n-th filtered sample (default 10)")
+    idf.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
+    idf.set_defaults(func=cmd_identify)
     _animate_command(sub)
     sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
     sw.add_argument("file", help="sweep file (TOML)")

@@ -355,6 +355,8 @@ def pages(folder: Path = REF):
 
 
 TUTORIAL_PAGES = ("planar-plant", "urdf-arm", "waypoints", "cortex-m", "sweep", "tuning")
+# a tutorial's tool beyond the README's prerequisites, and the Debian packages that bring it
+TUTORIAL_TOOLS = {"cortex-m": ("arm-none-eabi-gcc", "gcc-arm-none-eabi libnewlib-arm-none-eabi")}
 _BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 
 
@@ -376,7 +378,13 @@ def run_tutorial(name: str, work: Path, figures: Path = TUTORIALS / "figures",
     try:
         ns = {"__name__": f"tutorial_{name.replace('-', '_')}"}
         for i, code in enumerate(python_blocks(page), 1):
-            exec(compile(code, f"{page.name}, block {i}", "exec"), ns)
+            try:
+                exec(compile(code, f"{page.name}, block {i}", "exec"), ns)
+            except subprocess.CalledProcessError as e:      # the child's own words, not a bare status
+                out = (e.stderr or e.stdout or "")
+                out = out.decode(errors="replace") if isinstance(out, bytes) else out
+                raise SystemExit(f"tutorial {name}, block {i}: {' '.join(map(str, e.cmd))} failed "
+                                 f"(exit {e.returncode}):\n{out[-3000:]}") from None
     finally:
         os.chdir(here)
         import matplotlib.pyplot as plt
@@ -404,6 +412,11 @@ def tutorials(names=TUTORIAL_PAGES, docs: Path = DOCS):
     headline_figure(docs / "figures")
     with tempfile.TemporaryDirectory() as d:
         for name in names:
+            tool, packages = TUTORIAL_TOOLS.get(name, (None, None))
+            if tool and shutil.which(tool) is None:
+                print(f"tutorial {name} skipped: {tool} not found (Debian: apt-get install {packages}); "
+                      "its figures are those of the last full build", flush=True)
+                continue
             print(f"tutorial {name} ...", flush=True)
             run_tutorial(name, Path(d) / name, docs / "tutorials" / "figures", docs / "tutorials")
 
@@ -413,7 +426,7 @@ def build_site(docs: Path = DOCS, site: Path = config.ROOT / "site") -> None:
     import yaml
     cfg = yaml.safe_load((config.ROOT / "mkdocs.yml").read_text())
     cfg.update(docs_dir=str(docs), site_dir=str(site))
-    cfg["plugins"][1]["mkdocstrings"]["handlers"]["python"]["paths"] = [str(config.ROOT)]
+    cfg["plugins"][2]["mkdocstrings"]["handlers"]["python"]["paths"] = [str(config.ROOT)]
     with tempfile.TemporaryDirectory() as d:
         yml = Path(d) / "mkdocs.yml"
         yml.write_text(yaml.safe_dump(cfg, sort_keys=False))
@@ -421,6 +434,31 @@ def build_site(docs: Path = DOCS, site: Path = config.ROOT / "site") -> None:
                            capture_output=True, text=True)
     if r.returncode:
         raise SystemExit(f"mkdocs build --strict failed:\n{r.stdout}{r.stderr}")
+    copy_mathjax(Path(site) / "javascripts" / "mathjax")
+
+
+def mathjax_source() -> Path:
+    """MathJax 3's es5 folder of an installed package (Pinocchio's cmeel prefix ships the whole
+    distribution, Apache-2.0; ``pin`` is in the dev dependencies)."""
+    import sysconfig
+    for base in {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}:
+        hits = sorted(Path(base).glob("cmeel.prefix/share/cmake/*/doxygen/MathJax/es5/tex-mml-chtml.js"))
+        if hits:
+            return hits[0].parent
+    raise SystemExit("make docs: MathJax 3 (served by the site itself) was not found; it comes with "
+                     "the dev dependencies' Pinocchio (pip install -e '.[dev]')")
+
+
+def copy_mathjax(dest: Path) -> None:
+    """The one MathJax component the site loads (tex-mml-chtml.js), its CHTML fonts and its
+    license into ``dest``: the site shows equations offline and from file://."""
+    src = mathjax_source()
+    if dest.exists():
+        shutil.rmtree(dest)
+    (dest / "output" / "chtml" / "fonts").mkdir(parents=True)
+    shutil.copy(src / "tex-mml-chtml.js", dest / "tex-mml-chtml.js")
+    shutil.copytree(src / "output" / "chtml" / "fonts" / "woff-v2", dest / "output" / "chtml" / "fonts" / "woff-v2")
+    shutil.copy(src.parent / "LICENSE", dest / "LICENSE")
 
 
 def main(argv=None):

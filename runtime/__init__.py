@@ -1,8 +1,8 @@
 """Run-time side: load compiled controllers and simulate (no SymPy, SciPy or matplotlib here).
 
 Subpackages, each importing only those before it: ``compiled`` (the library and its contract)
--> ``paths`` (trajectories, limits, reference tables) -> ``results`` (the run's record, plots,
-files) -> ``simulation`` (spec, prepare, the loop, sensors, engine) -> ``media`` (videos) ->
+-> ``paths`` (trajectories, limits, reference tables, exciting paths) -> ``results`` (the run's
+record, plots, files) -> ``identification`` (logs, least squares) -> ``simulation`` (spec, prepare, the loop, sensors, engine) -> ``media`` (videos) ->
 ``standalone`` (the C export).
 """
 from codegen.errors import ConfigError, ModelError, SimulationError, ToolchainError
@@ -10,8 +10,10 @@ from codegen.errors import ConfigError, ModelError, SimulationError, ToolchainEr
 from .compiled import metrics
 from .compiled.dynamics import Dynamics, dynamics
 from .compiled.signature import Signature
+from .paths.excitation import Excitation, excitation
 from .paths.limits import plant_limits as limits
 from .paths.trajectory import Trajectory
+from .identification.fit import Identified, identify
 from .results.record import Run
 from .simulation.controller import Controller, initial_state, load_controller
 from .simulation.prepare import Prepared, prepare
@@ -22,4 +24,4 @@ from .standalone.export import export
 __all__ = ["dynamics", "Dynamics", "load_controller", "simulate", "prepare", "run", "initial_state", "Controller", "Run",
            "Prepared", "RunSpec", "SimOptions", "Signature", "ToolchainError", "ConfigError",
            "ModelError", "SimulationError", "StepSizeWarning", "preflight", "Plan", "metrics",
-           "Trajectory", "limits", "export"]
+           "Trajectory", "limits", "export", "excitation", "Excitation", "identify", "Identified"]

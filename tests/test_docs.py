@@ -103,7 +103,40 @@ def test_the_tutorials_run_and_the_site_builds_strict(tmp_path):
             assert (docs / "tutorials" / "figures" / img.split(")")[0]).stat().st_size > 10_000
     docsite.build_site(docs, tmp_path / "site")
     assert (tmp_path / "site" / "index.html").exists()
-    assert (tmp_path / "site" / "reference" / "python" / "index.html").read_text().count("simulate") > 3
+    assert (tmp_path / "site" / "reference" / "python.html").read_text().count("simulate") > 3
+    # offline and from file://: every script and stylesheet the pages load is the site's own
+    import re
+    external = re.compile(r"<(?:script[^>]*\ssrc|link[^>]*\shref)=\"(https?:)?//", re.I)
+    pages = list((tmp_path / "site").rglob("*.html"))
+    assert len(pages) > 20 and not [p for p in pages if external.search(p.read_text())]
+    assert (tmp_path / "site" / "javascripts" / "mathjax" / "tex-mml-chtml.js").stat().st_size > 500_000
+    assert list((tmp_path / "site" / "javascripts" / "mathjax" / "output" / "chtml" / "fonts" / "woff-v2").glob("*.woff"))
+
+
+def test_make_docs_skips_a_tutorial_whose_tool_is_missing_and_says_which_package(tmp_path, monkeypatch, capsys):
+    """A machine without arm-none-eabi-gcc: the Cortex-M tutorial is skipped in one line naming
+    the Debian packages (its figures kept from the last full build), nothing else is run."""
+    import shutil as sh
+    real = sh.which
+    monkeypatch.setattr(docsite.shutil, "which", lambda t: None if t == "arm-none-eabi-gcc" else real(t))
+    ran = []
+    monkeypatch.setattr(docsite, "run_tutorial", lambda name, *a, **k: ran.append(name))
+    monkeypatch.setattr(docsite, "headline_figure", lambda folder: None)
+    docsite.tutorials(("planar-plant", "cortex-m"), docs=tmp_path)
+    out = capsys.readouterr().out
+    assert ran == ["planar-plant"]
+    assert ("tutorial cortex-m skipped: arm-none-eabi-gcc not found (Debian: apt-get install "
+            "gcc-arm-none-eabi libnewlib-arm-none-eabi)") in out
+
+
+def test_a_failing_tutorial_step_shows_the_childs_error(tmp_path):
+    """A tutorial block whose subprocess fails ends with the command and what the child said."""
+    page = tmp_path / "broken.md"
+    page.write_text("```python\nimport subprocess, sys\nsubprocess.run([sys.executable, '-c', "
+                    "'import sys; sys.exit(\\'the compiler said no\\')'], check=True, capture_output=True, "
+                    "text=True)\n```\n")
+    with pytest.raises(SystemExit, match="(?s)broken, block 1: .* failed \\(exit 1\\):.*the compiler said no"):
+        docsite.run_tutorial("broken", tmp_path / "work", tmp_path / "figs", tmp_path)
 
 
 def test_the_public_functions_have_numpy_style_parameters_and_returns():

@@ -140,7 +140,8 @@ STAGES = ["codegen", "codegen.plant", "codegen.energy", "codegen.spatial", "code
 STAGE_RANK = {n: i for i, n in enumerate(STAGES)}
 # runtime's subpackages in the order a run flows (runtime/__init__.py): each imports only those
 # before it; runtime/__init__.py (the public API) may import them all
-RUNTIME = ["runtime.compiled", "runtime.paths", "runtime.results", "runtime.simulation", "runtime.media",
+RUNTIME = ["runtime.compiled", "runtime.paths", "runtime.results", "runtime.identification",
+           "runtime.simulation", "runtime.media",
            "runtime.standalone"]
 RUNTIME_RANK = {n: i for i, n in enumerate(RUNTIME)}
 MAX_MODULE_LINES = 400

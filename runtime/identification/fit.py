@@ -1,0 +1,247 @@
+"""Least-squares identification from logs (issue 43), per side of an elastic joint:
+
+- **links** (``q`` and ``tau``; a rigid plant: ``q`` and ``u``): the link rows
+  W(q, qd, qd, qdd) p + Y_0 + F_l(qd) = tau, W the regressor of the plant's estimated parameters
+  (`runtime.dynamics`: a URDF arm's payload, a planar plant's lumped parameters), F_l the links'
+  friction f_c tanh(qd / v_s) + f_v qd;
+- **springs** (``q``, ``q_m``, ``tau``): tau = k (q_m - q), joint by joint;
+- **rotors** (``q_m``, ``u``, ``tau``): J_m qdd_m + f_c tanh(qd_m / v_s) + f_v qd_m = u - tau.
+
+Each log is low-passed without phase (a 4th-order Butterworth by SciPy's filtfilt at ``cutoff``
+Hz), differentiated by Savitzky-Golay filters of the same band (degree 4, window about
+fs / cutoff), its first and last windows dropped and decimated. The fit is weighted least
+squares: an ordinary fit first, then each joint's rows weighted by the inverse of its residual
+standard deviation; the standard errors are those of the weighted fit, sqrt(diag(s^2 (A^T A)^-1)).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from codegen.plant.config import ConfigError
+
+from .logs import read_log
+
+
+@dataclass
+class Identified:
+    """What `identify` found: values and standard errors by name, per side the residual's rms,
+    the rows and the regressor's condition number; ``to_toml`` writes a plant-file fragment."""
+    plant: str
+    values: dict = field(default_factory=dict)
+    se: dict = field(default_factory=dict)
+    sides: dict = field(default_factory=dict)         # side -> {rows, condition, residual_rms}
+    cutoff: float = 10.0
+    velocity_scale: float = 0.01
+    plant_keys: set = field(default_factory=set)
+    validation: dict | None = None
+
+    def to_toml(self, path) -> Path:
+        """The identified numbers as a plant file's ``[parameters]`` and ``[friction]`` tables,
+        each standard error in a comment."""
+        from codegen.files import atomic_path
+        lines = [f"# identified by actcrc from logs of {self.plant}: zero-phase low-pass at {self.cutoff:g} Hz, "
+                 "weighted least squares;", "# each value's standard error after it.", "", "[parameters]"]
+        other = []
+        for n, v in self.values.items():
+            if n.startswith(("link_", "motor_")):
+                continue
+            (lines if n in self.plant_keys else other).append(f"{n} = {v!r}    # +- {self.se[n]:.3g}")
+        fr = {}
+        for n, v in self.values.items():
+            if n.startswith(("link_", "motor_")):
+                key, joint = n.rsplit("__", 1)
+                fr.setdefault(key, []).append(f"{joint} = {max(v, 0.0)!r}")
+        if fr:
+            lines += ["", "[friction]"] + [f"{k} = {{ {', '.join(v)} }}" for k, v in fr.items()]
+            lines.append(f"velocity_scale = {self.velocity_scale!r}")
+        if other:
+            lines += ["", "# estimates that are not plant-file parameters (the plant's base or lumped ones):"]
+            lines += [f"# {o}" for o in other]
+        with atomic_path(path) as part:
+            Path(part).write_text("\n".join(lines) + "\n")
+        return Path(path)
+
+
+def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_scale: float | None = None,
+             validate=None, config_dir=None) -> Identified:
+    """Identify a plant's parameters from logs (see the module).
+
+    Parameters
+    ----------
+    plant : str
+        A plant name or plant file: its links, model and what it estimates.
+    logs : list of path
+        CSV logs (`runtime.identification.logs`).
+    cutoff : float
+        The low-pass cut-off [Hz].
+    decimate : int
+        Keep every decimate-th filtered sample.
+    velocity_scale : float, optional
+        v_s of the friction's tanh [rad/s] (default the plant file's, else 0.01).
+    validate : path, optional
+        A log not fitted: its link torques predicted, the rms error per joint.
+
+    Returns
+    -------
+    Identified
+        Values, standard errors, per side the rows, condition number and residual.
+
+    Raises
+    ------
+    ConfigError
+        A bad log, a missing column, logs that do not excite the parameters.
+    """
+    from codegen.plant import config as cfgmod
+    from ..compiled.dynamics import dynamics
+    cfg = cfgmod.load(plant, config_dir)
+    if isinstance(logs, (str, Path)):
+        logs = [logs]
+    if not logs:
+        raise ConfigError("identify: give at least one log")
+    if not (isinstance(cutoff, (int, float)) and 0 < cutoff < 1e4):
+        raise ConfigError(f"cutoff: a frequency in Hz above 0, got {cutoff!r}")
+    if isinstance(decimate, bool) or not isinstance(decimate, int) or not 1 <= decimate <= 1000:
+        raise ConfigError(f"decimate: a whole number from 1 to 1000, got {decimate!r}")
+    vs = velocity_scale or _file_velocity_scale(cfg)
+    d = dynamics(plant, config_dir=config_dir)
+    joints = list(d.coordinates)
+    elastic = bool(cfg.model.get("transmissions"))
+    raw = [read_log(p, joints) for p in logs]
+    need = ["tau"] if elastic else ["u"]
+    for p, x in zip(logs, raw):
+        missing = [s for s in need if s not in x]
+        if missing:
+            raise ConfigError(f"log {p}: the link side needs {missing[0]}_<joint> (" + (
+                "the joint torque sensors: link and motor sides together are not identified)" if elastic
+                else "the joint torques)"))
+    data = [_prepared(x, cutoff, decimate, p) for p, x in zip(logs, raw)]
+    out = Identified(cfg.name, cutoff=float(cutoff), velocity_scale=vs, plant_keys=set(cfg.parameters))
+    _links(out, d, data, "tau" if elastic else "u", vs)
+    if elastic and all("q_m" in x for x in data):
+        _springs(out, joints, data)
+        if all("u" in x for x in data):
+            _rotors(out, joints, data, vs)
+    if validate is not None:
+        out.validation = _validate(out, d, _prepared(read_log(validate, joints), cutoff, decimate, validate),
+                                   "tau" if elastic else "u", vs)
+    return out
+
+
+def _file_velocity_scale(cfg) -> float:
+    fr = cfg.friction
+    if fr is None or not fr.truth:
+        return 0.01
+    return float(next(iter(fr.truth.values()))["velocity_scale"])
+
+
+def _prepared(log: dict, cutoff: float, decimate: int, where) -> dict:
+    """Every signal low-passed (filtfilt), q and q_m with their first two derivatives
+    (Savitzky-Golay), the ends dropped, decimated."""
+    from scipy.signal import butter, filtfilt, savgol_filter
+    t = log["t"]
+    dt = float(np.mean(np.diff(t)))
+    fs = 1.0 / dt
+    if cutoff >= 0.5 * fs:
+        raise ConfigError(f"log {where}: the cut-off {cutoff:g} Hz is not below half its sample rate {fs:g} Hz")
+    win = max(7, 2 * int(round(0.5 * fs / cutoff)) + 1)
+    if t.size < 4 * win:
+        raise ConfigError(f"log {where}: {t.size} rows, too few for a filter window of {win}")
+    b, a = butter(4, cutoff / (0.5 * fs))
+    out = {}
+    for s, v in log.items():
+        if s == "t":
+            continue
+        f = filtfilt(b, a, v, axis=0)
+        out[s] = f
+        if s in ("q", "q_m"):
+            out[s + "d"] = savgol_filter(f, win, 4, deriv=1, delta=dt, axis=0)
+            out[s + "dd"] = savgol_filter(f, win, 4, deriv=2, delta=dt, axis=0)
+    keep = slice(win, t.size - win, decimate)
+    return {s: v[keep] for s, v in out.items()}
+
+
+def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):
+    """(p, se, residual rms, condition): weighted least squares, each group of rows (``rows_of``:
+    a group index per row) weighted by 1 / its residual standard deviation of the ordinary fit."""
+    s = np.linalg.svd(A, compute_uv=False)
+    cond = s[0] / max(s[-1], 1e-300)
+    if not s[-1] > 1e-10 * s[0]:
+        raise ConfigError(f"the logs do not excite every parameter (the regressor's condition number "
+                          f"{cond:.3g}): record along an exciting path (actcrc excite PLANT)")
+    p0 = np.linalg.lstsq(A, y, rcond=None)[0]
+    r0 = y - A @ p0
+    sd = np.array([max(np.std(r0[rows_of == g]), 1e-300) for g in range(rows_of.max() + 1)])
+    w = 1.0 / sd[rows_of]
+    Aw, yw = A * w[:, None], y * w
+    p = np.linalg.lstsq(Aw, yw, rcond=None)[0]
+    rw = yw - Aw @ p
+    dof = max(A.shape[0] - A.shape[1], 1)
+    cov = (rw @ rw / dof) * np.linalg.inv(Aw.T @ Aw)
+    return p, np.sqrt(np.diag(cov)), float(np.sqrt(np.mean((y - A @ p) ** 2))), float(cond)
+
+
+def _link_rows(d, x: dict, torque: str, vs: float):
+    """(A, y, joint index per row, column names) of one log's link rows."""
+    q, qd, qdd = x["q"], x["qd"], x["qdd"]
+    M, J = q.shape
+    W = np.array(d._W.map(M)(q.T, qd.T, qd.T, qdd.T)).reshape(J, M, -1).transpose(1, 0, 2)   # (M, J, P)
+    cols = [i for i, n in enumerate(d.parameters) if n != "known"]
+    y = x[torque] - (W[:, :, d.parameters.index("known")] if "known" in d.parameters else 0.0)
+    fr = np.zeros((M, J, 2 * J))
+    for j in range(J):
+        fr[:, j, 2 * j] = np.tanh(qd[:, j] / vs)
+        fr[:, j, 2 * j + 1] = qd[:, j]
+    A = np.concatenate([W[:, :, cols], fr], axis=2).reshape(M * J, -1)
+    names = [d.parameters[i] for i in cols] + [f"{k}__{c}" for c in d.coordinates
+                                                for k in ("link_coulomb", "link_viscous")]
+    return A, y.reshape(-1), np.tile(np.arange(J), M), names
+
+
+def _links(out: Identified, d, data, torque, vs):
+    parts = [_link_rows(d, x, torque, vs) for x in data]
+    A = np.vstack([p[0] for p in parts])
+    y = np.concatenate([p[1] for p in parts])
+    g = np.concatenate([p[2] for p in parts])
+    p, se, rms, cond = _wls(A, y, g)
+    for n, v, e in zip(parts[0][3], p, se):
+        out.values[n], out.se[n] = float(v), float(e)
+    out.sides["links"] = {"rows": int(A.shape[0]), "condition": cond, "residual_rms": rms}
+
+
+def _springs(out: Identified, joints, data):
+    for j, c in enumerate(joints):
+        dq = np.concatenate([x["q_m"][:, j] - x["q"][:, j] for x in data])[:, None]
+        tau = np.concatenate([x["tau"][:, j] for x in data])
+        p, se, rms, cond = _wls(dq, tau, np.zeros(tau.size, int))
+        out.values[f"k_{c}"], out.se[f"k_{c}"] = float(p[0]), float(se[0])
+    out.sides["springs"] = {"rows": int(sum(x["q"].shape[0] for x in data))}
+
+
+def _rotors(out: Identified, joints, data, vs):
+    rms = []
+    for j, c in enumerate(joints):
+        qd = np.concatenate([x["q_md"][:, j] for x in data])
+        qdd = np.concatenate([x["q_mdd"][:, j] for x in data])
+        y = np.concatenate([x["u"][:, j] - x["tau"][:, j] for x in data])
+        A = np.column_stack([qdd, np.tanh(qd / vs), qd])
+        p, se, r, cond = _wls(A, y, np.zeros(y.size, int))
+        for n, v, e in zip((f"J_m_{c}", f"motor_coulomb__{c}", f"motor_viscous__{c}"), p, se):
+            out.values[n], out.se[n] = float(v), float(e)
+        rms.append(r)
+    out.sides["rotors"] = {"rows": int(sum(x["q"].shape[0] for x in data)), "residual_rms": float(max(rms))}
+
+
+def _validate(out: Identified, d, x: dict, torque: str, vs: float) -> dict:
+    """The validation log's link torques predicted by the identified link side: rms error per
+    joint, absolute and relative to the torque's rms."""
+    A, y, g, names = _link_rows(d, x, torque, vs)
+    pred = A @ np.array([out.values[n] for n in names])
+    J = len(d.coordinates)
+    err = (y - pred).reshape(-1, J)
+    ref = y.reshape(-1, J)
+    return {"rms": np.sqrt(np.mean(err ** 2, axis=0)).tolist(),
+            "relative": (np.sqrt(np.mean(err ** 2, axis=0)) / np.maximum(np.sqrt(np.mean(ref ** 2, axis=0)), 1e-300)).tolist()}

@@ -1,0 +1,159 @@
+"""From a robot's logs to its plant file (issue 43): the exciting Fourier path within the plant's
+limits, and the weighted least-squares identification of the link, spring and rotor sides from
+logs of a simulated elastic Panda with sensor noise."""
+import math
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+import runtime
+from codegen.errors import ConfigError
+from runtime.identification.logs import write_log
+from runtime.paths.excitation import excitation
+
+from conftest import ROOT
+
+NOISE = {"q": 1e-5, "q_m": 1e-5, "tau": 0.05, "u": 0.05}       # encoders [rad], torques [Nm]
+
+
+@pytest.fixture(scope="module")
+def paths():
+    """Two exciting paths of the elastic Panda (seeds 0 and 1), 10 s, 5 harmonics."""
+    return [excitation("panda_elastic", duration=10.0, harmonics=5, samples=100, maxiter=60, seed=s)
+            for s in (0, 1)]
+
+
+@pytest.mark.slow
+def test_the_exciting_path_is_at_rest_periodic_within_the_limits_and_well_conditioned(paths):
+    """At rest at t = 0 and T (q = q0, qd..q4 = 0), periodic, within Franka's limits by its exact
+    extrema (the roots of the next derivative: no grid point between misses one), and the
+    stacked payload regressor's condition number below a random feasible path's (measured 2.08
+    against 11.1)."""
+    ex = paths[0]
+    v = ex.evaluate([0.0, ex.T])
+    assert np.allclose(v[0, 0], ex.q0) and np.allclose(v[0, 1], ex.q0)
+    assert np.abs(v[1:]).max() < 1e-9
+    lim = runtime.limits("panda_elastic")
+    assert max(max(ex.peaks[k]) for k in ("velocity", "acceleration", "jerk")) <= 1.0 + 1e-12
+    assert ex.peaks["position_inside"]
+    dense = ex.evaluate(np.linspace(0, ex.T, 200_001))
+    for k, name in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
+        assert np.all(np.abs(dense[k]).max(axis=0) <= np.array(lim[name]) * (1 + 1e-9)), name
+        assert np.allclose(np.abs(dense[k]).max(axis=0) / np.array(lim[name]), ex.peaks[name], rtol=1e-6)
+    pos = np.array(lim["position"])
+    assert np.all(dense[0].min(axis=0) >= pos[:, 0]) and np.all(dense[0].max(axis=0) <= pos[:, 1])
+    assert ex.condition < 0.5 * ex.random_condition
+    assert ex.parameters[0] == "payload_m" and len(ex.parameters) == 10
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"harmonics": 4}, "harmonics: a whole number from 5 to 50"),
+    ({"duration": 0.0}, "duration: a number from 0.01"),
+    ({"samples": 2.5}, "samples: a whole number"),
+    ({"plant": "flexible_tr"}, r"needs the links' \[limits\]"),
+])
+def test_bad_excitation_requests_are_refused_in_one_line(kw, message):
+    kw = {"plant": "panda_elastic", **kw}
+    with pytest.raises(ConfigError, match=message) as e:
+        excitation(**kw)
+    assert "\n" not in str(e.value)
+
+
+@pytest.fixture(scope="module")
+def logs(paths, tmp_path_factory):
+    """The elastic Panda (1 kg payload, springs 2000-5000 Nm/rad, rotors 0.1-0.6 kg m^2) driven
+    along each path by the fixed CTCRC (deployed, model plant), logged with sensor noise."""
+    d = tmp_path_factory.mktemp("logs")
+    out = []
+    for i, ex in enumerate(paths):
+        r = runtime.simulate("panda_elastic", "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory())
+        out.append((write_log(r, d / f"log{i}.csv", noise=NOISE, seed=i), r))
+    return out
+
+
+@pytest.mark.slow
+def test_the_panda_is_identified_from_its_logs(logs):
+    """From one noisy log (validated on the other): the payload's mass to 0.05 %, its first
+    moment to 1e-4 kg m, its inertia to 1e-4 kg m^2 (measured 0.99987 kg, 0.10002 kg m,
+    within 5e-5); the springs of joints 1-6 to 0.05 % (the wrist's, barely loaded, to 3 %); the
+    rotors' inertias to 0.5 %; friction where there is none within 0.02; the other log's link
+    torques predicted within 1 % of their rms on joints 1-6."""
+    (log, run), (val, _) = logs
+    r = runtime.identify("panda_elastic", [log], validate=val)
+    truth = run.plant_params
+    v = r.values
+    assert abs(v["payload_m"] - 1.0) < 5e-4
+    for n in ("payload_mcx", "payload_mcy", "payload_mcz"):
+        assert abs(v[n] - truth[n]) < 1e-4, n
+    for n in ("payload_Ixx", "payload_Iyy", "payload_Izz", "payload_Ixy", "payload_Ixz", "payload_Iyz"):
+        assert abs(v[n] - truth[n]) < 1e-4, n
+    joints = run.meta["links"]
+    for j in joints:
+        tol = 0.03 if j == "panda_joint7" else 5e-4
+        assert abs(v[f"k_{j}"] / truth[f"k_{j}"] - 1) < tol, j
+        assert abs(v[f"J_m_{j}"] / truth[f"J_m_{j}"] - 1) < 5e-3, j
+        for side in ("link_coulomb", "link_viscous", "motor_coulomb", "motor_viscous"):
+            assert abs(v[f"{side}__{j}"]) < 0.02, (side, j)
+    assert max(r.validation["relative"][:6]) < 0.01
+    assert all(r.se[n] > 0 for n in v)
+    assert r.sides["links"]["condition"] < 1e3
+
+
+@pytest.mark.slow
+def test_rotor_friction_is_identified_and_the_fragment_is_a_plant_file(tmp_path):
+    """The Panda with 1 Nm Coulomb and 0.3 Nm s/rad viscous friction on every rotor, the law
+    cancelling it: identified within 5 %; the written fragment is TOML whose [parameters] are
+    the plant's keys and whose [friction] loads as the plant file's table."""
+    ex = excitation("panda_elastic", duration=10.0, harmonics=5, samples=100, maxiter=60)
+    p = str(ROOT / "tests" / "data" / "panda_friction.toml")
+    run = runtime.simulate(p, "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory(), friction="model")
+    log = write_log(run, tmp_path / "log.csv", noise=NOISE)
+    r = runtime.identify(p, [log])
+    for j in run.meta["links"]:
+        assert abs(r.values[f"motor_coulomb__{j}"] - 1.0) < 0.05, j
+        assert abs(r.values[f"motor_viscous__{j}"] - 0.3) < 0.05 * 0.3 + 0.01, j
+    frag = tomllib.loads(r.to_toml(tmp_path / "identified.toml").read_text())
+    assert set(frag["parameters"]) <= set(run.plant_params)
+    text = (ROOT / "configs" / "plants" / "panda_elastic.toml").read_text()
+    (tmp_path / "ident_panda.toml").write_text(text + "\n" + "\n".join(
+        (tmp_path / "identified.toml").read_text().split("[friction]")[1:]).join(["[friction]", ""]))
+    from codegen.plant import config
+    fr = config.load(str(tmp_path / "ident_panda.toml")).friction
+    assert abs(fr.truth["panda_joint1_m"]["coulomb"] - 1.0) < 0.05
+
+
+def _log(tmp_path, header, rows):
+    f = tmp_path / "log.csv"
+    f.write_text(",".join(header) + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n")
+    return f
+
+
+@pytest.mark.parametrize("header, rows, message", [
+    (["t", "q_q_e1", "q_q_e2"], [[0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]], "needs tau_<joint>"),
+    (["t", "q_q_e1"], [[0, 0], [0.001, 0], [0.002, 0]], "q_ is given for some joints only"),
+    (["t", "q_q_e1", "q_q_e2", "speed_q_e1"], [[0, 0, 0, 0]] * 3, r"unknown: \[.speed_q_e1.\]"),
+    (["t", "q_q_e1", "q_q_e2"], [[0, 0, 0], [0.001, 0, 0], [0.003, 0, 0]], "uniform step"),
+    (["t", "q_q_e1", "q_q_e2"], [[0, 0, 0], [0.001, "nan", 0], [0.002, 0, 0]], "finite numbers"),
+    (["t", "q_q_e1", "q_q_e2"], [[0, 0, 0], [0.001, "1+1", 0], [0.002, 0, 0]], "not a number"),
+])
+def test_a_bad_log_is_refused_in_one_line(tmp_path, header, rows, message):
+    f = _log(tmp_path, header, rows)
+    with pytest.raises(ConfigError, match=message) as e:
+        runtime.identify(str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml"), [f])
+    assert "\n" not in str(e.value).strip()
+
+
+@pytest.mark.slow
+def test_the_cli_excites_and_identifies(logs, tmp_path):
+    (log, _), (val, _) = logs
+    base = [sys.executable, "-m", "actcrc"]
+    p = subprocess.run(base + ["identify", "panda_elastic", str(log), "--validate", str(val), "--out",
+                               str(tmp_path / "id.toml")], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "payload_m" in p.stdout and "validation" in p.stdout and (tmp_path / "id.toml").is_file()
+    p = subprocess.run(base + ["identify", "panda_elastic", str(tmp_path / "missing.csv")], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "cannot be read" in p.stderr and "Traceback" not in p.stderr
