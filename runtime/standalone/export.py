@@ -234,7 +234,7 @@ def _write_generated(tmp: Path, s, P: str, M: str, single: bool = False, update:
     obs = None
     if observer is not None:
         obs = {k: [_c(v, single) for v in observer[k]] for k in ("mask", "R", "Q", "x0", "P0", "pp", "gain")}
-        obs.update(algebraic=_c(observer["algebraic"], single), plant=observer["plant"],
+        obs.update(algebraic=_c(observer["algebraic"], single), plant=observer["plant"], substeps=observer["substeps"],
                    measured=observer["measured"], pp_double=[v for _, v in plant])
     (tmp / "defaults.c").write_text(render("export/defaults.c", P=P, source=source, params=params,
                                            plant_params=plant, obs=obs, real="float" if single else "double"))
