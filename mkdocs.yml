@@ -64,6 +64,7 @@ nav:
       - Conventions: conventions.md
       - Adding a variant: adding-a-variant.md
       - Friction: concepts/friction.md
+      - Identification: concepts/identification.md
       - Files from others: concepts/untrusted-inputs.md
   - Reference:
       - Plant files: reference/plant-files.md

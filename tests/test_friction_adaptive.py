@@ -122,7 +122,7 @@ def test_adaptive_friction_runs_in_every_mode_and_law_and_the_export_is_the_depl
 
 
 @pytest.mark.slow
-def test_on_mujoco_the_panda_with_rotor_friction_tracks_closer_when_the_law_estimates_it():
+def test_on_mujoco_the_panda_with_rotor_friction_tracks_closer_when_the_law_estimates_it(tmp_path):
     """The elastic Panda on MuJoCo (its friction dry, as it is), 1 Nm Coulomb and 0.3 Nm s/rad
     viscous friction on every rotor, every payload parameter unknown from zero, 10 s of its
     path: adaptive compensation brings max |e| after the first 2 s from 0.10 rad (none) to
@@ -132,12 +132,15 @@ def test_on_mujoco_the_panda_with_rotor_friction_tracks_closer_when_the_law_esti
     law's smooth tanh(qd / 0.01) does not), while on the model plant (the smooth friction) the
     adaptive law reaches 1.0e-3 after 18 s and the model's numbers 1.5e-4 after 4 s."""
     p = "tests/data/panda_friction.toml"
+    frozen = tmp_path / "panda_friction_frozen.toml"          # the same library, the estimates held at
+    frozen.write_text((ROOT / p).read_text() + "\n[gains.friction]\nGamma = 1e-12\n")     # zero: none
     kw = dict(T=10.0, mode="deployed", engine="mujoco")
     for alg in ("exact", "approximated"):
         r = runtime.simulate(p, alg, True, **kw)
         e = np.abs(r.link_error[r.t >= 2.0]).max()
         m = r.p_hat[-1][r.meta["p"].index("payload_m")]
-        none = runtime.simulate(p, alg, True, friction="none", **kw)
+        none = runtime.simulate(str(frozen), alg, True, **kw)
+        assert np.abs(none.signature.x.get(none.x, "fr_hat")).max() < 1e-6
         e0 = np.abs(none.link_error[none.t >= 2.0]).max()
         m0 = none.p_hat[-1][none.meta["p"].index("payload_m")]
         assert e < 0.15 * e0 and e < 0.02, (alg, e, e0)

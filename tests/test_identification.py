@@ -102,27 +102,46 @@ def test_the_panda_is_identified_from_its_logs(logs):
     assert r.sides["links"]["condition"] < 1e3
 
 
+RR_FRICTION = """
+[friction]
+motor_coulomb = 0.5
+motor_viscous = 0.2
+compensate = "model"
+
+[limits]
+position = { q_e1 = [-1.0, 2.0], q_e2 = [0.2, 2.6] }
+velocity = { q_e1 = 2.0, q_e2 = 2.0 }
+acceleration = { q_e1 = 10.0, q_e2 = 10.0 }
+jerk = { q_e1 = 200.0, q_e2 = 200.0 }
+"""
+
+
 @pytest.mark.slow
 def test_rotor_friction_is_identified_and_the_fragment_is_a_plant_file(tmp_path):
-    """The Panda with 1 Nm Coulomb and 0.3 Nm s/rad viscous friction on every rotor, the law
-    cancelling it: identified within 5 %; the written fragment is TOML whose [parameters] are
-    the plant's keys and whose [friction] loads as the plant file's table."""
-    ex = excitation("panda_elastic", duration=10.0, harmonics=5, samples=100, maxiter=60)
-    p = str(ROOT / "tests" / "data" / "panda_friction.toml")
-    run = runtime.simulate(p, "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory(), friction="model")
+    """The two-link elastic arm (URDF) with 0.5 Nm Coulomb and 0.2 Nm s/rad viscous friction on
+    each rotor, the law cancelling it, along its own exciting path: the rotors' friction and
+    inertia identified within 5 %; the written fragment is TOML whose [parameters] are the
+    plant's keys and whose [friction] loads as a plant file's table."""
+    import shutil
+    shutil.copy(ROOT / "tests" / "data" / "rr_elastic.urdf", tmp_path / "rr_elastic.urdf")
+    text = (ROOT / "tests" / "data" / "rr_elastic_urdf.toml").read_text()
+    p = tmp_path / "rr_friction.toml"
+    p.write_text(text.replace("[simulation]", "[simulation]\nq0 = { q_e1 = 0.3, q_e2 = 1.2 }") + RR_FRICTION)
+    ex = excitation(str(p), duration=10.0, harmonics=5, samples=100, maxiter=60)
+    run = runtime.simulate(str(p), "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory())
     log = write_log(run, tmp_path / "log.csv", noise=NOISE)
-    r = runtime.identify(p, [log])
+    r = runtime.identify(str(p), [log])
     for j in run.meta["links"]:
-        assert abs(r.values[f"motor_coulomb__{j}"] - 1.0) < 0.05, j
-        assert abs(r.values[f"motor_viscous__{j}"] - 0.3) < 0.05 * 0.3 + 0.01, j
+        assert abs(r.values[f"motor_coulomb__{j}"] / 0.5 - 1) < 0.05, (j, r.values[f"motor_coulomb__{j}"])
+        assert abs(r.values[f"motor_viscous__{j}"] / 0.2 - 1) < 0.05, (j, r.values[f"motor_viscous__{j}"])
+        assert abs(r.values[f"J_m_{j}"] / run.plant_params[f"J_m_{j}"] - 1) < 0.05, j
     frag = tomllib.loads(r.to_toml(tmp_path / "identified.toml").read_text())
     assert set(frag["parameters"]) <= set(run.plant_params)
-    text = (ROOT / "configs" / "plants" / "panda_elastic.toml").read_text()
-    (tmp_path / "ident_panda.toml").write_text(text + "\n" + "\n".join(
-        (tmp_path / "identified.toml").read_text().split("[friction]")[1:]).join(["[friction]", ""]))
+    ident = tmp_path / "ident_rr.toml"
+    ident.write_text(text + "\n[friction]" + (tmp_path / "identified.toml").read_text().split("[friction]")[1])
     from codegen.plant import config
-    fr = config.load(str(tmp_path / "ident_panda.toml")).friction
-    assert abs(fr.truth["panda_joint1_m"]["coulomb"] - 1.0) < 0.05
+    fr = config.load(str(ident)).friction
+    assert abs(fr.truth["q_e1_m"]["coulomb"] / 0.5 - 1) < 0.05
 
 
 def _log(tmp_path, header, rows):

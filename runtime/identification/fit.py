@@ -49,10 +49,13 @@ class Identified:
         for n, v in self.values.items():
             if n.startswith(("link_", "motor_")):
                 continue
+            if not math.isfinite(v):
+                other.append(f"{n}: not identified from these logs (a combination of the others, or not excited)")
+                continue
             (lines if n in self.plant_keys else other).append(f"{n} = {v!r}    # +- {self.se[n]:.3g}")
         fr = {}
         for n, v in self.values.items():
-            if n.startswith(("link_", "motor_")):
+            if n.startswith(("link_", "motor_")) and math.isfinite(v):
                 key, joint = n.rsplit("__", 1)
                 fr.setdefault(key, []).append(f"{joint} = {max(v, 0.0)!r}")
         if fr:
@@ -164,14 +167,32 @@ def _prepared(log: dict, cutoff: float, decimate: int, where) -> dict:
     return {s: v[keep] for s, v in out.items()}
 
 
+IDENTIFIABLE = 1e-6      # a column whose pivot is below this times the largest is not identified
+
+
+def _identifiable(A: np.ndarray) -> np.ndarray:
+    """The columns the rows determine: QR with column pivoting (Gautier's numerical base
+    parameters), those whose pivot |R_ii| is at least IDENTIFIABLE times the largest; the others
+    are linear combinations of them (or never excited) and are not identified."""
+    from scipy.linalg import qr
+    _, R, piv = qr(A, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > IDENTIFIABLE * d[0])) if d.size and d[0] > 0 else 0
+    return np.sort(piv[:rank])
+
+
 def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):
     """(p, se, residual rms, condition): weighted least squares, each group of rows (``rows_of``:
-    a group index per row) weighted by 1 / its residual standard deviation of the ordinary fit."""
+    a group index per row) weighted by 1 / its residual standard deviation of the ordinary fit;
+    over the identifiable columns (`_identifiable`), the others NaN (standard error infinite)."""
+    keep = _identifiable(A)
+    if keep.size == 0:
+        raise ConfigError("the logs do not excite any parameter: record along an exciting path "
+                          "(actcrc excite PLANT)")
+    full = A.shape[1]
+    A = A[:, keep]
     s = np.linalg.svd(A, compute_uv=False)
     cond = s[0] / max(s[-1], 1e-300)
-    if not s[-1] > 1e-10 * s[0]:
-        raise ConfigError(f"the logs do not excite every parameter (the regressor's condition number "
-                          f"{cond:.3g}): record along an exciting path (actcrc excite PLANT)")
     p0 = np.linalg.lstsq(A, y, rcond=None)[0]
     r0 = y - A @ p0
     sd = np.array([max(np.std(r0[rows_of == g]), 1e-300) for g in range(rows_of.max() + 1)])
@@ -181,7 +202,9 @@ def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):
     rw = yw - Aw @ p
     dof = max(A.shape[0] - A.shape[1], 1)
     cov = (rw @ rw / dof) * np.linalg.inv(Aw.T @ Aw)
-    return p, np.sqrt(np.diag(cov)), float(np.sqrt(np.mean((y - A @ p) ** 2))), float(cond)
+    pf, sef = np.full(full, np.nan), np.full(full, np.inf)
+    pf[keep], sef[keep] = p, np.sqrt(np.diag(cov))
+    return pf, sef, float(np.sqrt(np.mean((y - A @ p) ** 2))), float(cond)
 
 
 def _link_rows(d, x: dict, torque: str, vs: float):
@@ -239,7 +262,7 @@ def _validate(out: Identified, d, x: dict, torque: str, vs: float) -> dict:
     """The validation log's link torques predicted by the identified link side: rms error per
     joint, absolute and relative to the torque's rms."""
     A, y, g, names = _link_rows(d, x, torque, vs)
-    pred = A @ np.array([out.values[n] for n in names])
+    pred = A @ np.nan_to_num(np.array([out.values[n] for n in names]))     # (not identified: absorbed)
     J = len(d.coordinates)
     err = (y - pred).reshape(-1, J)
     ref = y.reshape(-1, J)

@@ -100,19 +100,22 @@ static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }}
   return 0;
 }
 
-/* predict in op->substeps RK4 steps of h / substeps; F the product of their Jacobians */
+/* predict in op->substeps RK4 steps of h / substeps (the plant's fastest mode resolved, as the
+   model plant steps it); F, the covariance's transition, F_1^m: the first substep's Jacobian to
+   the m-th power (its Jacobian chain once per sample; m - 1 products) */
 static int predict_sub(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }} t, {{ real }} h, {{ real }}* F) {
-  {{ real }} Fj[NO * NO], G[NO * NO], hs;
+  {{ real }} F1[NO * NO], G[NO * NO], hs;
   int m = op->substeps > {{ one }} ? (int)op->substeps : 1, j, i, k, l;
   if (m == 1) return predict(op, o, t, h, F);
   hs = h / ({{ real }})m;
   for (j = 0; j < m; ++j) {
-    if (predict(op, o, t + ({{ real }})j * hs, hs, F ? (j ? Fj : F) : 0)) return 1;
-    if (!F || !j) continue;
-    for (i = 0; i < NO; ++i)               /* F <- Fj F */
+    if (predict(op, o, t + ({{ real }})j * hs, hs, (F && !j) ? F1 : 0)) return 1;
+    if (!F) continue;
+    if (!j) { for (i = 0; i < NO * NO; ++i) F[i] = F1[i]; continue; }
+    for (i = 0; i < NO; ++i)               /* F <- F1 F */
       for (k = 0; k < NO; ++k) {
         {{ real }} a = {{ zero }};
-        for (l = 0; l < NO; ++l) a += Fj[i * NO + l] * F[l * NO + k];
+        for (l = 0; l < NO; ++l) a += F1[i * NO + l] * F[l * NO + k];
         G[i * NO + k] = a;
       }
     for (i = 0; i < NO * NO; ++i) F[i] = G[i];
