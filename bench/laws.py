@@ -1,4 +1,4 @@
-"""The adaptive laws (issue 27) side by side: each law's controller (exact and approximated,
+"""The adaptive laws side by side: each law's controller (exact and approximated,
 flexible TR-robot and elastic Panda), its CasADi operations, ns per evaluation of the deployed
 law and of the exported step that wraps it, against the gradient law's."""
 from __future__ import annotations
@@ -48,7 +48,7 @@ def bench_laws(work, quick):
 
 def report(rows) -> list:
     """The benchmark page's section."""
-    L = ["## Adaptive laws side by side (issue 27)", "",
+    L = ["## Adaptive laws side by side", "",
          "Each law's adaptive controller, exported and compiled at -O2 with the bench driver: `law` "
          "the generated deployed function alone, `step` one call of the exported `*_step` that wraps "
          "it (checks, packing, clipping, the Euler step of its states, the filters and P included). "

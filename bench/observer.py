@@ -1,4 +1,4 @@
-"""The observer (issue 32): what it costs per step on top of the controller, in double and in
+"""The observer: what it costs per step on top of the controller, in double and in
 single precision (the exported example's --bench: the observer, the model's measurements and
 the step, against the step alone, side by side), and the Cortex-M4/M7 code size and stack of
 the exported controller with it.
@@ -58,7 +58,7 @@ def bench_observer(work: Path, quick: bool) -> dict:
 
 def report(res: dict) -> list[str]:
     """The markdown of this section."""
-    L = ["## The observer (issue 32)", "",
+    L = ["## The observer", "",
          "The exported example's `--bench` (one run each, at h = 1 ms): median ns per sample of the "
          "controller's step with the full state measured, and of the observer (an extended Kalman filter "
          "of the link positions), the model's accelerations (exact algorithm) and the step with the link "

@@ -1,4 +1,4 @@
-"""Matrix-free controllers of URDF arms (issue 31): operations of the exact adaptive controller
+"""Matrix-free controllers of URDF arms: operations of the exact adaptive controller
 of generated spatial chains of 2 to 12 elastic joints and of the elastic Panda, the recursive
 programs beside the matrix-based ones (``codegen.spatial.model.RECURSIVE = False``: H, C and
 W_r formed), and the Panda's controllers timed side by side in one compiled driver.
@@ -245,7 +245,7 @@ def plot(res, path):
 def report(res) -> list:
     """The benchmark page's section."""
     ch, fit = res["chains"], res["chains"]["fit"]
-    L = ["## Matrix-free controllers of URDF arms (issue 31)", "",
+    L = ["## Matrix-free controllers of URDF arms", "",
          "The exact adaptive ACTCRC of spatial serial chains (`codegen.plant.chain.write_spatial_chain`: "
          "joint axes z, y, x in turn, every joint elastic, the tip payload's 10 parameters estimated). "
          "*recursive*: the law, q_mr and its derivatives through one passivity-RNEA call and forward "

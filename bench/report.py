@@ -215,7 +215,7 @@ def _md_references(res) -> list:
     rf = res.get("references")
     if not rf:
         return []
-    return ["", "## The desired path as data (elastic Panda, pick-and-place waypoints, issue 25)", "",
+    return ["", "## The desired path as data (elastic Panda, pick-and-place waypoints)", "",
             "| quantity | measured | target | met |", "|---|---|---|---|",
             f"| C evaluator of the table, 7 joints x 5 derivatives [ns / sample] | {rf['evaluator_ns']:.0f} | "
             f"<= 100 | {_yes(rf['evaluator_ns'] <= 100)} |",
@@ -238,7 +238,7 @@ def _md_engine(res) -> list:
     if not en:
         return []
     L = ["", f"## The plant as MuJoCo ({en['plant']}, exact adaptive ACTCRC deployed, {en['T']:g} s at "
-         f"{1 / en['h']:g} Hz, issue 26)", "",
+         f"{1 / en['h']:g} Hz)", "",
          "| engine (per controller sample) | run [s] | x real time | engine alone [s] | controller and loop [s] "
          "| engine share | max link difference from the model's run [rad] | target | met |",
          "|---|---|---|---|---|---|---|---|---|"]

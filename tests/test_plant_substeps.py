@@ -1,4 +1,4 @@
-"""A plant that resolves its springs (issue 42.3): the model plant's RK4 in substeps chosen from
+"""A plant that resolves its springs: the model plant's RK4 in substeps chosen from
 its fastest linearized mode, the rule h_sub |lambda|_max <= 0.2, recorded in the run."""
 import math
 

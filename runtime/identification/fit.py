@@ -1,4 +1,4 @@
-"""Least-squares identification from logs (issue 43), per side of an elastic joint:
+"""Least-squares identification from logs, per side of an elastic joint:
 
 - **links** (``q`` and ``tau``; a rigid plant: ``q`` and ``u``): the link rows
   W(q, qd, qd, qdd) p + Y_0 + F_l(qd) = tau, W the regressor of the plant's estimated parameters

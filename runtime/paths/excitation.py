@@ -1,4 +1,4 @@
-"""Exciting paths for identification (issue 43): a finite Fourier series per joint.
+"""Exciting paths for identification: a finite Fourier series per joint.
 
 Swevers et al. (1997): each link follows
 
