@@ -29,6 +29,10 @@ markdown_extensions:
       generic: true
   - pymdownx.superfences
   - pymdownx.highlight
+extra:
+  # the offline plugin's polyfill slot (it skips its unpkg.com shim where an iframe-worker entry
+  # exists): nothing from the network; search from file:// needs the site served
+  polyfills: [javascripts/iframe-worker-none.js]
 extra_javascript:
   - javascripts/mathjax.js
   - javascripts/mathjax/tex-mml-chtml.js     # MathJax 3 served by the site itself (actcrc.docsite)

@@ -433,6 +433,30 @@ def _animate_command(sub):
     an.set_defaults(func=cmd_animate)
 
 
+def _identification_commands(sub):
+    """excite, identify."""
+    xc = sub.add_parser("excite", help="an exciting periodic Fourier path within a plant's [limits] whose "
+                                       "regressor is best conditioned (for identification)")
+    xc.add_argument("plant")
+    xc.add_argument("--duration", type=float, default=10.0, help="the period [s] (default 10)")
+    xc.add_argument("--harmonics", type=int, default=5, help="harmonics per joint (default 5, at least 5)")
+    xc.add_argument("--samples", type=int, default=200, help="samples of a period in the regressor (default 200)")
+    xc.add_argument("--seed", type=int, default=0, help="the random start (default 0)")
+    xc.add_argument("--out", help="write the path sampled at 1 ms (.csv: t, q_, qd_, qdd_ per joint)")
+    xc.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
+    xc.set_defaults(func=cmd_excite)
+    idf = sub.add_parser("identify", help="identify a plant's parameters from logs (CSV: t, q_, q_m_, tau_, "
+                                          "u_ per joint), with standard errors")
+    idf.add_argument("plant")
+    idf.add_argument("logs", nargs="+", help="CSV logs")
+    idf.add_argument("--out", help="write the identified numbers as a plant-file fragment (.toml)")
+    idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
+    idf.add_argument("--cutoff", type=float, default=10.0, help="zero-phase low-pass cut-off [Hz] (default 10)")
+    idf.add_argument("--decimate", type=int, default=10, help="keep every n-th filtered sample (default 10)")
+    idf.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
+    idf.set_defaults(func=cmd_identify)
+
+
 def _more_commands(sub):
     """figures, gains, export, show, animate, sweep, tune, clean."""
     f = sub.add_parser("figures", help="run the thesis's experiments, write results/report.md")
@@ -486,26 +510,7 @@ def _more_commands(sub):
     tj.add_argument("--plot", help="write a figure (.png)")
     tj.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
     tj.set_defaults(func=cmd_trajectory)
-    xc = sub.add_parser("excite", help="an exciting periodic Fourier path within a plant's [limits] whose "
-                                       "regressor is best conditioned (for identification)")
-    xc.add_argument("plant")
-    xc.add_argument("--duration", type=float, default=10.0, help="the period [s] (default 10)")
-    xc.add_argument("--harmonics", type=int, default=5, help="harmonics per joint (default 5, at least 5)")
-    xc.add_argument("--samples", type=int, default=200, help="samples of a period in the regressor (default 200)")
-    xc.add_argument("--seed", type=int, default=0, help="the random start (default 0)")
-    xc.add_argument("--out", help="write the path sampled at 1 ms (.csv: t, q_, qd_, qdd_ per joint)")
-    xc.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
-    xc.set_defaults(func=cmd_excite)
-    idf = sub.add_parser("identify", help="identify a plant's parameters from logs (CSV: t, q_, q_m_, tau_, "
-                                          "u_ per joint), with standard errors")
-    idf.add_argument("plant")
-    idf.add_argument("logs", nargs="+", help="CSV logs")
-    idf.add_argument("--out", help="write the identified numbers as a plant-file fragment (.toml)")
-    idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
-    idf.add_argument("--cutoff", type=float, default=10.0, help="zero-phase low-pass cut-off [Hz] (default 10)")
-    idf.add_argument("--decimate", type=int, default=10, help="keep every n-th filtered sample (default 10)")
-    idf.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
-    idf.set_defaults(func=cmd_identify)
+    _identification_commands(sub)
     _animate_command(sub)
     sw = sub.add_parser("sweep", help="run a sweep / Monte Carlo file on a local or a Dask cluster")
     sw.add_argument("file", help="sweep file (TOML)")

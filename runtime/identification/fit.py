@@ -28,8 +28,21 @@ from .logs import read_log
 
 @dataclass
 class Identified:
-    """What `identify` found: values and standard errors by name, per side the residual's rms,
-    the rows and the regressor's condition number; ``to_toml`` writes a plant-file fragment."""
+    """What `identify` found; ``to_toml`` writes a plant-file fragment.
+
+    Attributes
+    ----------
+    values, se : dict
+        Each identified parameter's value and standard error [SI] by name (NaN and inf: not
+        identified from these logs); friction as ``<side>_<kind>__<joint>``.
+    sides : dict
+        Per side (links, springs, rotors) the rows fitted and, where one fit serves it, the
+        regressor's condition number and the residual's rms [Nm].
+    cutoff, velocity_scale : float
+        The low-pass cut-off [Hz] and the friction's v_s [rad/s].
+    validation : dict or None
+        The validation log's link-torque rms error per joint, absolute and relative.
+    """
     plant: str
     values: dict = field(default_factory=dict)
     se: dict = field(default_factory=dict)

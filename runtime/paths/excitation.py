@@ -60,6 +60,7 @@ class Excitation:
 
     @property
     def omega(self) -> float:
+        """The fundamental frequency w = 2 pi / T [rad/s]."""
         return 2 * math.pi / self.T
 
     def evaluate(self, t) -> np.ndarray:
@@ -151,41 +152,14 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
                           "(and position ranges where the joints have them)")
     d = dynamics(plant, config_dir=config_dir)
     cols = [i for i, n in enumerate(d.parameters) if n != "known"]
-    J = len(d.coordinates)
+    J, N2 = len(d.coordinates), 2 * N - 4
     q0 = np.array([float(cfg.q0.get(c, 0.0)) for c in d.coordinates])
     limits = np.array([lim["velocity"], lim["acceleration"], lim["jerk"]], float)     # (3, J)
     pos = np.array(lim["position"], float) if "position" in lim else None
+    unpack, cond, margins = _problem(d, q0, 2 * math.pi / T, T, N, M, limits, pos)
     w = 2 * math.pi / T
-    t = (np.arange(M) + 0.5) * T / M
-    grid = np.linspace(0.0, T, 20 * N * 4 + 1)
-    Wm = d._W.map(M)
-    E = _rest_matrix(N)
-    Z = np.linalg.svd(E)[2][4:].T                        # (2N, 2N - 4): the null space of the rest conditions
-
-    def unpack(x):
-        c = (Z @ x.reshape(J, -1).T).T                   # (J, 2N)
-        return c[:, :N], c[:, N:]
-
-    def W_of(a, b):
-        v = _series(a, b, q0, w, t)
-        args = [v[0].T, v[1].T, v[1].T, v[2].T]
-        Wv = np.array(Wm(*args))
-        return Wv.reshape(J, M, -1).transpose(1, 0, 2).reshape(M * J, -1)[:, cols]
-
-    def cond(a, b):
-        s = np.linalg.svd(W_of(a, b), compute_uv=False)
-        return s[0] / max(s[-1], 1e-300)
-
-    def margins(x):
-        a, b = unpack(x)
-        v = _series(a, b, q0, w, grid)
-        out = [(1 - np.abs(v[k]) / limits[k - 1]).ravel() for k in (1, 2, 3)]
-        if pos is not None:
-            out += [(v[0] - pos[:, 0]).ravel(), (pos[:, 1] - v[0]).ravel()]
-        return np.concatenate(out)
-
     rng = np.random.default_rng(seed)
-    x0 = _feasible(rng.normal(size=J * (2 * N - 4)), margins)
+    x0 = _feasible(rng.normal(size=J * N2), margins)
     a_r, b_r = unpack(x0)
     random_cond = cond(*_exact_scale(a_r, b_r, q0, w, limits, pos))
     res = minimize(lambda x: math.log(cond(*unpack(x))), x0, method="SLSQP",
@@ -196,6 +170,36 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
                     [d.parameters[i] for i in cols])
     ex.peaks = _peaks(a, b, q0, w, limits, pos)
     return ex
+
+
+def _problem(d, q0, w, T, N, M, limits, pos):
+    """(unpack, cond, margins) of the design: x -> (a, b) over the null space of the rest
+    conditions; cond(W) of the estimated parameters' regressor at M samples of a period; the
+    limits' margins (>= 0 inside) on a dense grid."""
+    cols = [i for i, n in enumerate(d.parameters) if n != "known"]
+    J = len(d.coordinates)
+    t = (np.arange(M) + 0.5) * T / M
+    grid = np.linspace(0.0, T, 80 * N + 1)
+    Wm = d._W.map(M)
+    Z = np.linalg.svd(_rest_matrix(N))[2][4:].T          # (2N, 2N - 4): the rest conditions' null space
+
+    def unpack(x):
+        c = (Z @ x.reshape(J, -1).T).T                   # (J, 2N)
+        return c[:, :N], c[:, N:]
+
+    def cond(a, b):
+        v = _series(a, b, q0, w, t)
+        W = np.array(Wm(v[0].T, v[1].T, v[1].T, v[2].T)).reshape(J, M, -1).transpose(1, 0, 2)
+        s = np.linalg.svd(W.reshape(M * J, -1)[:, cols], compute_uv=False)
+        return s[0] / max(s[-1], 1e-300)
+
+    def margins(x):
+        v = _series(*unpack(x), q0, w, grid)
+        out = [(1 - np.abs(v[k]) / limits[k - 1]).ravel() for k in (1, 2, 3)]
+        if pos is not None:
+            out += [(v[0] - pos[:, 0]).ravel(), (pos[:, 1] - v[0]).ravel()]
+        return np.concatenate(out)
+    return unpack, cond, margins
 
 
 def _feasible(x, margins, shrink: float = 0.7) -> np.ndarray:
