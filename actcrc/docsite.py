@@ -124,6 +124,10 @@ KEYS = {
         "compensate": ("\"none\", \"model\" or \"adaptive\"", "", "\"none\"", "what the law does: nothing, cancel the friction of its model, or estimate the rotors' f_c and f_v online (from zero; gains `[gains.friction] Gamma`, one number or one per estimate, default 10)"),
         "model": ("table", "", "the truth's", "`[friction.model]`: the law's numbers where they differ from the truth (the same keys)"),
     },
+    "[gains.friction]": {
+        "Gamma": ("number or list, one per estimate", "Nm/rad; Nm s^2/rad^3", str(friction.GAMMA),
+                  "compensate = \"adaptive\": the gain of each rotor's f_c and f_v estimate (<motor>_coulomb, <motor>_viscous, motor by motor)"),
+    },
     "[engine]": {
         "name": ("\"model\" or \"mujoco\"", "", "\"model\"", "close the loop on the model or on MuJoCo"),
         "mjcf": ("path", "", "from the URDF", "an MJCF file instead of the generated model"),
@@ -160,6 +164,7 @@ VALIDATED = {
     "[simulation]": config._SIM, "[estimate]": {"start"}, "[sensors]": {"measured"},
     "[adaptation]": {"law"}, "[engine]": {"name", *ENGINE_KEYS},
     "[friction]": set(friction.SIDES) | {"velocity_scale", "compensate", "model"},
+    "[gains.friction]": {"Gamma"},
     "[limits]": {"position", "source", *RATE_LIMITS},
     "[trajectory]": {"<parameter>", "waypoints", "method"}, "[parameters], [saturation]": {"<name>"},
 }
@@ -253,7 +258,8 @@ def _example(label: str, key: str, docs) -> str:
 def _table_page(title: str, intro: str, keys: dict, docs) -> str:
     L = [f"# {title}", "", intro, ""]
     for label, rows in keys.items():
-        L += [f"## {label}", "", "| key | type | unit | default | meaning | example (a shipped file) |",
+        L += [f"## {label}".replace("<", "&lt;").replace(">", "&gt;"), "",
+              "| key | type | unit | default | meaning | example (a shipped file) |",
               "|---|---|---|---|---|---|"]
         for key, (typ, unit, default, meaning) in rows.items():
             L.append(f"| `{key}` | {typ} | {unit or '-'} | {default} | {meaning} | "
