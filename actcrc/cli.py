@@ -468,7 +468,7 @@ def _more_commands(sub):
     gn.add_argument("plant")
     gn.add_argument("--q", type=float, default=1e4, help="weight on link positions")
     gn.add_argument("--r", type=float, default=1e-2, help="weight on inputs")
-    gn.add_argument("--q0", type=float, nargs="+", help="operating point (default: q = 0)")
+    gn.add_argument("--q0", type=float, nargs="+", help="operating point: one value per link (the motors where the springs hold them) or per coordinate (default: q = 0)")
     gn.set_defaults(func=cmd_gains)
     ex = sub.add_parser("export", help="write a standalone C99 folder of one controller")
     ex.add_argument("plant", help="plant name (configs/plants) or path to a TOML file")

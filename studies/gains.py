@@ -26,7 +26,7 @@ def linearize(plant: str, q0=None, config_dir=None):
     cfg = config.load(plant, config_dir)
     model, dyn, _ = derive_plant(cfg)
     n, m = len(model.q), len(model.inputs)
-    q0 = np.zeros(n) if q0 is None else np.array(config.vector(list(q0), n, "q0"))
+    q0 = _start(model, q0)
     q, qd, u = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("u", m)
     env = {s: ca.SX(float(cfg.parameters[s.name])) for s in model.param_symbols()}
     env.update(zip(model.q, ca.vertsplit(q)))
@@ -44,6 +44,24 @@ def linearize(plant: str, q0=None, config_dir=None):
     A, B, _, _ = (np.array(v, float) for v in F(x0, u0))
     residual = float(np.abs(Dn @ u0 - g0).max())     # > 0: no input holds the plant at rest there
     return A, B, model, residual, q0
+
+
+def _start(model, q0) -> np.ndarray:
+    """q0 over every coordinate: given for each (n values), or for the links alone (each motor
+    starting at its link's position; the springs' deflection is then solved), default zero."""
+    n = len(model.q)
+    if q0 is None:
+        return np.zeros(n)
+    v = list(q0) if isinstance(q0, (list, tuple, np.ndarray)) else q0
+    links = list(model.links)
+    if isinstance(v, list) and len(v) == len(links) != n:
+        at = dict(zip(links, config.vector(v, len(links), "q0")))
+        motor_of = {tr.motor: tr.link for tr in model.transmissions}
+        return np.array([at.get(c, at.get(motor_of.get(c), 0.0)) for c in model.coordinates])
+    if isinstance(v, list) and len(v) not in (n, len(links)):
+        raise config.ConfigError(f"q0: one value per link ({len(links)}: {links}) or per coordinate "
+                                 f"({n}: {list(model.coordinates)}), got {len(v)}")
+    return np.array(config.vector(v, n, "q0"))
 
 
 def _motors_holding(F, model, q0, m):

@@ -30,3 +30,20 @@ def test_gains_command_works_on_the_shipped_urdf_arm():
              and not ln.startswith("#")}
     lam, kap = (np.array(json.loads(lines[k])) for k in ("Lambda", "kappa"))
     assert lam.shape == (7,) and kap.shape == (14,) and np.all(lam > 0) and np.all(kap > 0)
+
+
+def test_the_operating_point_is_given_by_the_links_alone():
+    """--q0 with one value per link (what a user of a 7-axis arm types): each motor starts at its
+    link and the springs' deflection is solved, the same design as the whole q0 given; a wrong
+    count is refused in one line naming both lengths."""
+    links = lqr_gains("rr_elastic", q0=[0.2, 0.4])
+    whole = lqr_gains("rr_elastic", q0=[0.2, 0.4, 0.2, 0.4])
+    assert links["q0"] == whole["q0"] and links["equilibrium"]
+    np.testing.assert_allclose(links["L"], whole["L"], rtol=1e-12)
+    assert links["q0"]["q_e1"] == 0.2 and links["q0"]["q_e2"] == 0.4
+    from codegen.errors import ConfigError
+    with pytest.raises(ConfigError, match=r"q0: one value per link \(2: .*\) or per coordinate \(4: .*\), got 3"):
+        lqr_gains("rr_elastic", q0=[0.1, 0.2, 0.3])
+    out = subprocess.run([sys.executable, "-m", "actcrc", "gains", "rr_elastic", "--q0", "0.2", "0.4"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0 and "Lambda = " in out.stdout, out.stderr
