@@ -49,8 +49,8 @@ def test_main_job_writes_table_runs_and_plots(tmp_path):
 def test_gains_command_prints_lqr_gains_and_refuses_a_bad_point():
     p = cli("gains", "flexible_tr")
     assert p.returncode == 0 and "Lambda = [" in p.stdout and "kappa = [" in p.stdout and "LQR" in p.stdout
-    p = cli("gains", "flexible_tr", "--q0", "1", "2")
-    assert p.returncode == 2 and "q0: expected 3 values, got 2" in p.stderr
+    p = cli("gains", "flexible_tr", "--q0", "1")          # neither one per link (2) nor per coordinate (3)
+    assert p.returncode == 2 and "q0: one value per link (2: ['q_s', 'q_e']) or per coordinate (3:" in p.stderr
 
 
 def test_negative_numbers_parse_and_are_refused_by_the_check_that_owns_them(tmp_path):
