@@ -98,8 +98,9 @@ def test_the_panda_is_identified_from_its_logs(logs):
         for side in ("link_coulomb", "link_viscous", "motor_coulomb", "motor_viscous"):
             assert abs(v[f"{side}__{j}"]) < 0.02, (side, j)
     assert max(r.validation["relative"][:6]) < 0.01
-    assert all(r.se[n] > 0 for n in v)
-    assert r.sides["links"]["condition"] < 1e3
+    assert all(r.se[n] > 0 for n in v) and r.stderr is r.se
+    assert r.condition == r.sides["links"]["condition"] < 1e3
+    assert r.validation_rms == r.validation["rms"] and len(r.validation_rms) == 7
 
 
 RR_FRICTION = """

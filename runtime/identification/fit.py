@@ -52,6 +52,25 @@ class Identified:
     plant_keys: set = field(default_factory=set)
     validation: dict | None = None
 
+    @property
+    def stderr(self) -> dict:
+        """The standard errors by name (``se``)."""
+        return self.se
+
+    @property
+    def condition(self) -> float:
+        """The link side's regressor's condition number (over its identified columns)."""
+        return self.sides["links"]["condition"]
+
+    @property
+    def validation_rms(self) -> list | None:
+        """The validation log's link-torque rms error per joint [Nm] (None without one)."""
+        return None if self.validation is None else self.validation["rms"]
+
+    def write(self, path) -> Path:
+        """The plant-file fragment (`to_toml`)."""
+        return self.to_toml(path)
+
     def to_toml(self, path) -> Path:
         """The identified numbers as a plant file's ``[parameters]`` and ``[friction]`` tables,
         each standard error in a comment."""
