@@ -14,3 +14,13 @@ MAX_MJCF_BODIES = 1_000        # bodies of an MJCF file, its <replicate> copies 
 MAX_MJCF_BYTES = 16 << 20      # size of an MJCF file and the files it includes
 MAX_WAYPOINT = 1e6             # [rad or m] magnitude of a waypoint coordinate
 MAX_PATH_SECONDS = 1e6         # [s] duration of a constructed path
+
+
+def check_substeps(m, where: str = "plant_substeps") -> int:
+    """A substep count (the model plant's or MuJoCo's): a whole number from 1 to MAX_SUBSTEPS,
+    else one ConfigError line naming ``where``."""
+    import numbers
+    from codegen.errors import ConfigError
+    if isinstance(m, bool) or not isinstance(m, numbers.Integral) or not 1 <= m <= MAX_SUBSTEPS:
+        raise ConfigError(f"{where}: a whole number from 1 to {MAX_SUBSTEPS}, got {m!r}")
+    return int(m)

@@ -249,11 +249,8 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     check_keys(sim, _SIM, f"{where} [simulation]")
     q0 = _start_pose(sim.pop("q0", {}), model, f"{where} [simulation] q0")
     if "plant_substeps" in sim:
-        from codegen.limits import MAX_SUBSTEPS
-        m = sim["plant_substeps"]
-        if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= MAX_SUBSTEPS:
-            raise ConfigError(f"{where} [simulation] plant_substeps: a whole number from 1 to "
-                              f"{MAX_SUBSTEPS}, got {m!r}")
+        from codegen.limits import check_substeps
+        check_substeps(sim["plant_substeps"], f"{where} [simulation] plant_substeps")
     for k, v in sim.items():
         number(v, f"{where} [simulation] {k}", positive=True)
     est = tables.get("estimate", {})

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from codegen.limits import MAX_SUBSTEPS
+from codegen.limits import check_substeps
 from codegen.plant.config import ENGINE_KEYS, ConfigError
 
 
@@ -72,8 +72,8 @@ def parse_options(options, links, where: str = "engine_options") -> EngineOption
     if integ not in INTEGRATORS:
         raise ConfigError(f"{where} integrator: one of {list(INTEGRATORS)}, got {integ!r}")
     sub = options.get("substeps")
-    if sub is not None and (isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= MAX_SUBSTEPS):
-        raise ConfigError(f"{where} substeps: a whole number from 1 to {MAX_SUBSTEPS}, got {sub!r}")
+    if sub is not None:
+        check_substeps(sub, f"{where} substeps")
     plant = options.get("plant")
     if plant is not None and not isinstance(plant, str):
         raise ConfigError(f"{where} plant: a plant name or plant file, got {plant!r}")

@@ -235,7 +235,7 @@ class SimOptions:
         if self.mode not in MODES:
             raise ConfigError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
         if self.plant_substeps is not None:
-            from .substeps import check_substeps
+            from codegen.limits import check_substeps
             check_substeps(self.plant_substeps)
             if mode_of(self.mode).variable_step:
                 raise ConfigError("plant_substeps: the variable-step mode controls its own step")

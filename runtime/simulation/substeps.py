@@ -21,17 +21,10 @@ import math
 
 import numpy as np
 
-from codegen.limits import MAX_SUBSTEPS
+from codegen.limits import MAX_SUBSTEPS, check_substeps
 from codegen.plant.config import ConfigError
 
 RULE = 0.2          # h_sub |lambda|_max, the largest the automatic substeps allow
-
-
-def check_substeps(m, where: str = "plant_substeps") -> int:
-    """A given substep count: a whole number from 1 to MAX_SUBSTEPS, else one ConfigError line."""
-    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 1 <= m <= MAX_SUBSTEPS:
-        raise ConfigError(f"{where}: a whole number from 1 to {MAX_SUBSTEPS}, got {m!r}")
-    return int(m)
 
 
 def fastest_mode(s, x0, h: float) -> float:
