@@ -3,6 +3,7 @@ the generated C header and the runtime; meta.json is covered by a checksum; the 
 stays thin."""
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -108,16 +109,21 @@ def test_an_edited_meta_json_is_not_loaded(tmp_path):
     assert not is_valid(dest, fp)
 
 
-def test_every_file_of_codegen_enters_the_fingerprint():
+def test_every_file_of_codegen_enters_the_fingerprint(tmp_path):
+    # on a copy of codegen/: a probe in the tree itself would change the fingerprint that the
+    # suite's other workers compute at the same moment
     model = config.load("two_mass").model
+    tree = tmp_path / "codegen"
+    shutil.copytree(ROOT / "codegen", tree, ignore=shutil.ignore_patterns("__pycache__"))
     before = fingerprint(model, {})
-    probe = ROOT / "codegen" / "emit" / "templates" / "deploy" / "_fingerprint_probe.h"
-    try:
-        probe.write_text("/* probe */\n")
-        assert fingerprint(model, {}) != before
-    finally:
-        probe.unlink()
-    assert fingerprint(model, {}) == before
+    assert fingerprint(model, {}, root=tree) == before      # names and bytes, not where it lies
+    probe = tree / "emit" / "templates" / "deploy" / "_fingerprint_probe.h"
+    probe.write_text("/* probe */\n")
+    assert fingerprint(model, {}, root=tree) != before
+    probe.unlink()
+    assert fingerprint(model, {}, root=tree) == before
+    (tree / "emit" / "fingerprint.py").write_text((tree / "emit" / "fingerprint.py").read_text() + "#\n")
+    assert fingerprint(model, {}, root=tree) != before
 
 
 def test_a_run_imports_neither_sympy_nor_scipy_nor_matplotlib():

@@ -24,18 +24,19 @@ HOST_CFLAGS = ["-march=native", "-ffp-contract=off"]
 HERE = Path(__file__).resolve().parents[1]       # all of codegen/
 
 
-def _sources() -> list[Path]:
-    """Every source of the generator: all of ``codegen/`` and its templates (no hand-kept list).
+def _sources(root: Path = HERE) -> list[Path]:
+    """Every source of the generator: all of ``codegen/`` (or a copy at ``root``) and its
+    templates (no hand-kept list).
 
-    The listing is re-read when a folder of ``codegen/`` changes (a file added or removed)."""
-    dirs = tuple(sorted((d, os.stat(d).st_mtime_ns) for d, sub, _ in os.walk(HERE)
+    The listing is re-read when a folder of the tree changes (a file added or removed)."""
+    dirs = tuple(sorted((d, os.stat(d).st_mtime_ns) for d, sub, _ in os.walk(root)
                         if "__pycache__" not in d))
-    return _listing(dirs)
+    return _listing(root, dirs)
 
 
 @lru_cache(maxsize=8)
-def _listing(dirs) -> list[Path]:
-    return sorted(p for p in HERE.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+def _listing(root: Path, dirs) -> list[Path]:
+    return sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts
                   and p.suffix in (".py", ".c", ".h", ".md", ".txt", ".in"))
 
 
@@ -67,21 +68,23 @@ def _versions():
 
 
 @lru_cache(maxsize=None)
-def _source_digest(stamps) -> str:
+def _source_digest(root: Path, stamps) -> str:
     h = hashlib.sha256()
     for path, _, _ in stamps:
-        h.update(Path(path).relative_to(HERE).as_posix().encode())
+        h.update(Path(path).relative_to(root).as_posix().encode())
         h.update(Path(path).read_bytes())
     return h.hexdigest()
 
 
-def fingerprint(model_table: dict, options: dict) -> str:
-    """Hex SHA-256 of everything that determines the generated code of a plant."""
-    stamps = tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in _sources())
+def fingerprint(model_table: dict, options: dict, root: Path | None = None) -> str:
+    """Hex SHA-256 of everything that determines the generated code of a plant (``root``: the
+    generator's tree, ``codegen/`` itself unless a test hashes a copy)."""
+    root = HERE if root is None else Path(root).resolve()
+    stamps = tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in _sources(root))
     casadi_v, sympy_v = _versions()
     payload = {"model": model_table, "options": options, "generator": GENERATOR_VERSION,
                "casadi": casadi_v, "sympy": sympy_v, "cflags": cflags(), "host": host_target(),
-               "sources": _source_digest(stamps)}
+               "sources": _source_digest(root, stamps)}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
