@@ -3,7 +3,7 @@
 Every figure is the median of repeated runs after a warm-up, in one invocation;
 ratios are taken pair by pair. Writes ``results/bench.json``,
 ``docs/benchmarks.md`` and ``results/bench_scaling.png``. The sections live in
-``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``laws``, ``recursive``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
+``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``laws``, ``friction``, ``recursive``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ from .naive import bench_naive
 from .engine import bench_engine
 from .observer import bench_observer
 from .laws import bench_laws
+from .friction import bench_friction
 from .recursive import bench_recursive, plot as plot_recursive
 from .references import bench_references
 from .report import markdown
@@ -61,6 +62,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["observer"] = bench_observer(work, quick)
         print("adaptive laws ...", flush=True)
         res["laws"] = bench_laws(work, quick)
+        print("friction ...", flush=True)
+        res["friction"] = bench_friction(work, quick)
         print("matrix-free controllers of URDF arms ...", flush=True)
         res["recursive"] = bench_recursive(work, quick)
         print("sweeps ...", flush=True)

@@ -40,15 +40,15 @@ def bench_deployed(work, quick):
     return rows
 
 
-def compiled_export(plant: str, alg: str, folder: Path, law: str = "gradient"):
+def compiled_export(plant: str, alg: str, folder: Path, law: str = "gradient", friction=None):
     """(prepared run, export folder, ctypes library) of the adaptive controller's export with the
     bench driver (templates/bench_deployed.c: ``bench_step``, ``bench_law``, ``bench_closed_loop``)
-    compiled in, -O2."""
+    compiled in, -O2 (``friction``: its compensation, default the plant file's)."""
     import casadi as ca
     from codegen.emit.csource import render
     from runtime.standalone.export import export
-    s = prepare(plant, alg, True, adaptation=law)
-    d = export(plant, alg, True, out=folder, adaptation=law)
+    s = prepare(plant, alg, True, adaptation=law, friction=friction)
+    d = export(plant, alg, True, out=folder, adaptation=law, friction=friction)
     dep = s.lib.meta["variants"][s.name]["deployed"]
     P, M = dep["prefix"], dep["prefix"].upper()
     dl = ca.external(f"{P}_dctrl", str(s.lib.path))

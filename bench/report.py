@@ -286,6 +286,9 @@ def markdown(res) -> str:
     if res.get("laws"):
         from .laws import report as laws_report
         L += [""] + laws_report(res["laws"])
+    if res.get("friction"):
+        from .friction import report as friction_report
+        L += [""] + friction_report(res["friction"])
     if res.get("recursive"):
         from .recursive import report as recursive_report
         L += [""] + recursive_report(res["recursive"])

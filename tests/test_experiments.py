@@ -11,6 +11,8 @@ import pytest
 from studies.catalog import get, load_catalog, run_experiment
 from studies.report import write_report
 
+from conftest import ROOT
+
 pytestmark = pytest.mark.slow     # runs the thesis's catalog (make test-fast skips it)
 
 _cache = {}
@@ -29,7 +31,7 @@ def test_catalog_is_valid_and_complete():
     for eid in ["2.1", "2.2", "3.1", "3.2", "3.3", "3.4", "3.5", "4.1", "4.1-lqr", "4.2", "4.3",
                 "4.4", "4.5", "4.6", "4.7-4.10", "4.7-4.10-variable", "extra-model",
                 "extra-sensors", "extra-panda", "extra-grasp", "extra-references", "extra-mujoco",
-                "extra-observer", "extra-adaptation"]:
+                "extra-observer", "extra-adaptation", "extra-friction"]:
         assert eid in ids
 
 
@@ -263,6 +265,36 @@ def test_extra_mujoco_the_loop_on_mujoco_is_the_models_and_friction_it_is_not_to
     m = v["panda_elastic|exact ACTCRC|motor_friction"]["m_hat"]
     assert abs(m[0] - 1.0) < 0.05 and abs(m[-1] - 1.0) > 0.2
     assert v["panda_elastic|rigid Slotine-Li law|motor_friction"]["tracks_to"] is None
+
+
+def test_extra_friction_the_truths_numbers_cancel_it_and_the_estimates_recover_part_of_it(tmp_path):
+    """Issue 42's study, its plumbing and its claims on the two-link URDF arm (the catalog runs
+    the Panda and the UR5): 1 Nm / 0.3 Nm s/rad on both rotors along a rest-to-rest path through
+    four waypoints. Without friction the model plant's run is MuJoCo's; told the truth's numbers
+    the law gives the frictionless run's tracking on the model plant (measured 5.32e-4 against
+    5.31e-4 rad) and most of it on MuJoCo's dry friction (6.1e-4); told nothing it lags 6 times
+    further (3.3e-3); estimating the rotors' friction it recovers part (2.3e-3, both engines)."""
+    import dataclasses
+    e = get("extra-friction")
+    o = {**e.options, "cases": [c for c in e.options["cases"] if c["name"] == "1 / 0.3"],
+         "arms": [{"plant": str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml"),
+                   "waypoints": [[0.0, 1.0], [0.8, 0.5], [-0.3, 1.4], [0.0, 1.0]]}]}
+    out = run_experiment(dataclasses.replace(e, options=o), tmp_path)
+    assert out.figure.stat().st_size > 10_000
+    v, P = out.values, o["arms"][0]["plant"]
+    for alg in ("exact", "approximated"):
+        free = {eng: v[f"{P}|frictionless|{eng}|{alg}"] for eng in ("model", "mujoco")}
+        assert abs(free["model"]["path_error"] - free["mujoco"]["path_error"]) < 1e-6 * free["model"]["path_error"]
+        run = {(eng, c): v[f"{P}|1 / 0.3|{eng}|{c}|{alg}"] for eng in ("model", "mujoco")
+               for c in ("none", "model", "adaptive")}
+        assert all(r["status"] == "ok" for r in run.values()), run
+        base = free["model"]["path_error"]
+        assert abs(run["model", "model"]["path_error"] - base) < 0.01 * base
+        assert abs(run["model", "model"]["payload_m"] - free["model"]["payload_m"]) < 1e-3
+        for eng in ("model", "mujoco"):
+            assert run[eng, "none"]["path_error"] > 4 * base, (alg, eng)
+            assert run[eng, "adaptive"]["path_error"] < 0.8 * run[eng, "none"]["path_error"], (alg, eng)
+        assert run["mujoco", "model"]["path_error"] < 0.25 * run["mujoco", "none"]["path_error"]
 
 
 def test_extra_observer_each_sensor_set_tracks_or_is_refused(tmp_path_factory):

@@ -122,8 +122,6 @@ def test_no_friction_table_changes_nothing_of_a_thesis_plant():
     ("motor_coulomb = { q_x = 1.0 }", r"'q_x' is not one of its coordinates \['q_m'\]"),
     ("link_coulomb = { q_m = 1.0 }", r"'q_m' is not one of its coordinates \['q_s', 'q_e'\]"),
     ("link_coulomb = 1.0\ncompensate = \"adaptive\"", r"no motor friction \(link-side estimates are not built: use compensate = 'model'\)"),
-    ("motor_coulomb = 1.0\nlink_viscous = 0.1\ncompensate = \"adaptive\"",
-     r"the link-side friction of \['q_s', 'q_e'\] would need estimates of its own"),
     ("motor_coulomb = 1.0\n[gains.friction]\nGamma = [1.0, 2.0, 3.0]", r"\[gains.friction\] Gamma: one number or 2"),
     ("motor_coulomb = 1.0\n[gains.friction]\nGamma = -1.0", r"\[gains.friction\] Gamma\[0\]: must be a finite number > 0"),
     ("motor_coulomb = 1.0\n[gains.friction]\nkappa = 1.0", r"\[gains.friction\]: a table with Gamma only"),
@@ -189,3 +187,38 @@ def test_the_cli_takes_friction_and_refuses_it_where_the_plant_has_none(plant, t
     p = subprocess.run(args[:4] + ["flexible_tr"] + args[5:] + ["--friction", "model"], cwd=ROOT,
                        capture_output=True, text=True)
     assert p.returncode == 2 and "has no [friction] table" in p.stderr and "Traceback" not in p.stderr
+
+
+def _urdf_plant(d, dynamics: str, friction: str | None):
+    """tests/data/rr_elastic_urdf.toml in ``d`` with ``dynamics`` on joint q_e1 of its URDF and
+    ``friction`` as its [friction] table (None: no table)."""
+    urdf = (ROOT / "tests" / "data" / "rr_elastic.urdf").read_text()
+    (d / "rr_elastic.urdf").write_text(urdf.replace(
+        '<limit lower="-3.14" upper="3.14" effort="100" velocity="10"/>\n  </joint>\n  <joint name="q_e2"',
+        f'<limit lower="-3.14" upper="3.14" effort="100" velocity="10"/>\n    {dynamics}\n  </joint>\n'
+        '  <joint name="q_e2"', 1))
+    f = d / "rr_urdf_dyn.toml"
+    f.write_text((ROOT / "tests" / "data" / "rr_elastic_urdf.toml").read_text()
+                 + ("" if friction is None else "\n[friction]\n" + friction + "\n"))
+    return f
+
+
+def test_a_urdfs_dynamics_are_the_link_sides_defaults_and_the_table_overrides_them(tmp_path):
+    """ROS's <dynamics damping friction> of a URDF joint: its link's f_v and f_c wherever the plant
+    file has a [friction] table (a plant without one has no friction, as before); a table key
+    for the link side overrides them; a negative value is refused in one line naming the joint."""
+    dyn = '<dynamics damping="0.25" friction="0.7"/>'
+    fr = config.load(str(_urdf_plant(tmp_path, dyn, "motor_coulomb = 0.4"))).friction
+    assert fr.coordinates == ("q_e1", "q_e1_m", "q_e2_m")           # q_e2 has no <dynamics>
+    assert fr.truth["q_e1"] == {"coulomb": 0.7, "viscous": 0.25, "velocity_scale": 0.01}
+    assert fr.truth["q_e1_m"]["coulomb"] == 0.4 and fr.model == fr.truth
+    fr = config.load(str(_urdf_plant(tmp_path, dyn, "link_viscous = { q_e1 = 0.1 }"))).friction
+    assert fr.coordinates == ("q_e1", "q_e2")
+    assert fr.truth["q_e1"]["viscous"] == 0.1 and fr.truth["q_e1"]["coulomb"] == 0.7
+    assert fr.truth["q_e2"] == {"coulomb": 0.0, "viscous": 0.0, "velocity_scale": 0.01}
+    assert config.load(str(_urdf_plant(tmp_path, dyn, None))).friction is None
+    zero = config.load(str(_urdf_plant(tmp_path, '<dynamics damping="0" friction="0"/>', "motor_coulomb = 0.4")))
+    assert zero.friction.coordinates == ("q_e1_m", "q_e2_m")
+    with pytest.raises(ConfigError, match=r"joint 'q_e1' dynamics damping = -0.1 Nm s/rad or N s/m: "
+                                          r"must be finite and >= 0"):
+        config.load(str(_urdf_plant(tmp_path, '<dynamics damping="-0.1"/>', "motor_coulomb = 0.4")))

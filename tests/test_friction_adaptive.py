@@ -64,6 +64,37 @@ def test_the_lyapunov_function_with_the_friction_estimates_never_increases(plant
 
 
 @pytest.mark.slow
+def test_with_link_friction_too_the_links_take_the_models_numbers_and_v_still_never_increases(tmp_path):
+    """Link-side friction beside the rotor's (the TR-robot's two links, Coulomb and viscous):
+    "adaptive" estimates the rotor's and compensates the links' by the model's numbers (here
+    the truth's), so the same V with the rotor's term never rises along the continuous loop and
+    V(t) - V(0) is the integral of -ed_r^T kappa ed_r; the law told only the rotor's estimates
+    (the links' model numbers zero) leaves V's balance off by more than its friction term."""
+    link = "link_coulomb = { q_s = 0.5 }\nlink_viscous = { q_s = 0.2, q_e = 0.1 }\n"
+    text = (ROOT / "configs" / "plants" / "flexible_tr.toml").read_text() + FRICTION.replace(
+        "compensate", link + "compensate")
+    files = [tmp_path / "ftr_link_friction.toml", tmp_path / "ftr_link_friction_untold.toml"]
+    files[0].write_text(text)
+    files[1].write_text(text.replace("[gains.friction]", "[friction.model]\nlink_coulomb = 0.0\n"
+                                     "link_viscous = 0.0\n\n[gains.friction]"))
+    h = 1e-4
+    s = prepare(str(files[0]), "exact", True)
+    assert s.signature.x["fr_hat"].names == ("q_m_coulomb_hat", "q_m_viscous_hat")
+    gam = np.array(s.signature.theta.get(s.theta, "Gamma_friction"))
+    balance = []
+    for told, f in zip((True, False), files):
+        run = runtime.simulate(str(f), "exact", True, T=2.0, h=h, mode="continuous")
+        V, Vdot = lyapunov(run, s)
+        ft = _fr(run) - TRUTH
+        V = V + 0.5 * np.einsum("ni,i,ni->n", ft, 1 / gam, ft)
+        integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
+        balance.append(np.abs(V - V[0] - integral).max() / V[0])
+        if told:
+            assert np.diff(V).max() < 1e-9 * V[0], np.diff(V).max()
+    assert balance[0] < 1e-5 and balance[1] > 1e-3, balance
+
+
+@pytest.mark.slow
 def test_the_friction_estimates_rates_are_their_derivatives_along_a_run(plant):
     """Continuous mode: the controller's f_hat' against central differences of f_hat along the
     run (O(h^2); past the first 20 ms, where the rotor starts through the tanh's knee and the

@@ -269,14 +269,16 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        waypoints=waypoints, waypoint_method=method,
                        engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation,
                        measured=_sensors_table(tables.get("sensors", {}), model, where),
-                       friction=_friction(tables.get("friction"), fr_gains, model, where))
+                       friction=_friction(tables.get("friction"), fr_gains, model, where,
+                                         sp.arm.dynamics if kind == "urdf" else None))
 
 
-def _friction(table, gains, model: dict, where: str):
-    """``[friction]`` with the estimates' gains of ``[gains.friction]`` (default GAMMA each)."""
+def _friction(table, gains, model: dict, where: str, urdf_dynamics=None):
+    """``[friction]`` with the estimates' gains of ``[gains.friction]`` (default GAMMA each) and
+    a URDF's ``<dynamics>`` as its link-side defaults."""
     from dataclasses import replace
     from codegen.plant.friction import estimated, friction_gains
-    fr = friction_table(table, model, where)
+    fr = friction_table(table, model, where, urdf_dynamics)
     if gains is not None and fr is None:
         raise ConfigError(f"{where} [gains.friction]: the plant has no [friction] table")
     if fr is None:

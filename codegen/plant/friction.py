@@ -24,7 +24,9 @@ The values are the plant's truth (theta's ``friction`` block, never the deployed
 (every motor where a motor_* key is given, every link where a link_* key is) is the only part
 that enters the generated code, with ``"adaptive"``: the rotors' f_c, f_v are estimated online
 (the law's own states ``fr_hat``, from zero, gains ``[gains.friction] Gamma``: a library of
-their own; see docs/concepts/friction.md for the law and its Lyapunov function).
+their own; the links' friction compensated by the model's numbers; see
+docs/concepts/friction.md for the law and its Lyapunov function). A URDF plant's
+``<dynamics damping friction>`` are its links' defaults where the file has a [friction] table.
 """
 from __future__ import annotations
 
@@ -75,19 +77,14 @@ def estimate_names(coords) -> list[str]:
 
 def check_adaptive(fr: Friction | None, model: dict, adaptive: bool, where: str):
     """Why ``compensate = "adaptive"`` cannot run (a ConfigError), else nothing: it estimates the
-    rotors' friction; link-side friction would need its own estimates in W_r (not built)."""
+    rotors' friction (the link side's, where a plant has it, is compensated by the model's
+    numbers: link-side estimates would be columns of W_r, not built)."""
     if fr is None:
         raise ConfigError(f"friction='adaptive': {where} has no [friction] table to estimate")
-    est = estimated(fr, model)
-    links = [c for c in fr.coordinates if c not in est]
-    if not est:
+    if not estimated(fr, model):
         raise ConfigError(f"{where} [friction] compensate = 'adaptive' estimates the rotors' friction, "
                           "and the plant has no motor friction (link-side estimates are not built: "
                           "use compensate = 'model')")
-    if links:
-        raise ConfigError(f"{where} [friction] compensate = 'adaptive' estimates the rotors' friction; "
-                          f"the link-side friction of {links} would need estimates of its own in W_r "
-                          "(not built): use compensate = 'model', or leave it out")
     if not adaptive:
         raise ConfigError("friction='adaptive' estimates the friction online: it needs an adaptive run")
 
@@ -154,8 +151,11 @@ def check_compensate(value, where: str) -> str:
     return value
 
 
-def parse(table, model: dict, where: str) -> Friction | None:
-    """The checked ``[friction]`` table of a plant file (None where it has none)."""
+def parse(table, model: dict, where: str, urdf_dynamics: dict | None = None) -> Friction | None:
+    """The checked ``[friction]`` table of a plant file (None where it has none). A URDF's
+    ``<dynamics damping friction>`` (``urdf_dynamics``: joint -> (damping, friction), ROS's
+    viscous [Nm s/rad] and Coulomb [Nm]) are the link side's defaults where the plant file has a
+    [friction] table (a plant without one has no friction); the table's keys override them."""
     if table is None or table == {}:
         return None
     where = f"{where} [friction]"
@@ -168,13 +168,19 @@ def parse(table, model: dict, where: str) -> Friction | None:
     drives = {tr.get("link"): tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
     motors = [c for c in coords if c in drives.values()]
     side = {"motor": motors, "link": [c for c in coords if c not in motors]}
-    given = [s for k, (s, _) in SIDES.items() if k in table]
+    urdf = {j: v for j, v in (urdf_dynamics or {}).items() if j in side["link"] and any(v)}
+    given = [s for k, (s, _) in SIDES.items() if k in table] + (["link"] if urdf else [])
     if not given:
         raise ConfigError(f"{where}: names no friction; give any of {sorted(SIDES)}")
     if "motor" in given and not motors:
         raise ConfigError(f"{where}: motor friction, and the plant has no motors (no transmissions)")
-    with_friction = tuple(c for c in coords if any(c in side[s] for s in given))
-    truth = _numbers(table, with_friction, side, drives, where, None)
+    link_keys = any(k in table for k in ("link_coulomb", "link_viscous"))
+    with_friction = tuple(c for c in coords if any(c in side[s] for s in given if s == "motor" or link_keys)
+                          or c in urdf)
+    side = {s: [c for c in cs if c in with_friction] for s, cs in side.items()}
+    defaults = {c: {"coulomb": urdf.get(c, (0.0, 0.0))[1], "viscous": urdf.get(c, (0.0, 0.0))[0],
+                    "velocity_scale": VELOCITY_SCALE} for c in with_friction}
+    truth = _numbers(table, with_friction, side, drives, where, defaults)
     mtable = table.get("model", {})
     if not isinstance(mtable, dict):
         raise ConfigError(f"{where}.model: must be a table, got {mtable!r}")

@@ -48,6 +48,7 @@ class Arm:
     all_links: list = field(default_factory=list)   # every link of the URDF
     joint_child: dict = field(default_factory=dict) # every joint -> its child link
     joint_types: dict = field(default_factory=dict) # every joint -> its URDF type
+    dynamics: dict = field(default_factory=dict)    # chain joint -> its <dynamics> (damping, friction)
     label: str = ""                                 # what errors name the URDF by
 
     @property
@@ -165,7 +166,9 @@ def load(path: Path, joints: list[str], locked: dict | None = None, label: str |
                    limits={j.name: j.limit for j in robot.joints if j.name in joints},
                    all_links=[ln.name for ln in robot.links],
                    joint_child={j.name: j.child for j in robot.joints},
-                   joint_types={j.name: j.type for j in robot.joints})
+                   joint_types={j.name: j.type for j in robot.joints},
+                   dynamics={j.name: (float(j.dynamics.damping or 0.0), float(j.dynamics.friction or 0.0))
+                             for j in robot.joints if j.name in joints and j.dynamics is not None})
 
 
 TOL = 1e-9      # relative slack of the inertia checks (URDF numbers are rounded when written)
@@ -175,7 +178,8 @@ def check_physical(robot, label: str):
     """Refuse, in one line naming the link or joint and the value, every number of a URDF that
     no physical body or joint has: a negative or non-finite mass, an inertia tensor that is not
     positive semi-definite or breaks the triangle inequality, a non-finite origin, a zero or
-    non-finite axis, joint limits with lower > upper or a negative effort or velocity."""
+    non-finite axis, joint limits with lower > upper or a negative effort or velocity, a
+    negative or non-finite <dynamics> damping or friction."""
     def finite(v, what):
         a = np.asarray(v, float)
         if not np.all(np.isfinite(a)):
@@ -216,6 +220,11 @@ def check_physical(robot, label: str):
             a = finite(j.axis, f"{where} axis")
             if np.linalg.norm(a) < 1e-12:
                 raise ConfigError(f"{label}: {where} axis {a.tolist()} has no direction (zero length)")
+        dyn = getattr(j, "dynamics", None)
+        for key, unit in (("damping", "Nm s/rad or N s/m"), ("friction", "Nm or N")):
+            v = getattr(dyn, key, None) if dyn is not None else None
+            if v is not None and (not np.isfinite(float(v)) or float(v) < 0):
+                raise ConfigError(f"{label}: {where} dynamics {key} = {float(v):g} {unit}: must be finite and >= 0")
         lim = j.limit
         if lim is None or j.type not in MOVABLE:
             continue
