@@ -195,8 +195,12 @@ def cmd_figures(args):
 def cmd_gains(args):
     """``actcrc gains``: starting kappa and Lambda from an LQR of the linearized plant."""
     from studies.gains import lqr_gains
+    h = None
+    if not args.continuous:
+        from codegen.plant.config import load
+        h = args.h if args.h is not None else float(load(args.plant, args.config_dir).simulation.get("h", 1e-3))
     g = lqr_gains(args.plant, q_weight=args.q, r_weight=args.r, config_dir=args.config_dir,
-                  q0=args.q0)
+                  q0=args.q0, h=h)
     if not g["equilibrium"]:
         at = f"q0 = {args.q0}" if args.q0 is not None else "q = 0"
         print(f"note: {at} is not an equilibrium: no input holds the plant at rest there "
@@ -469,6 +473,8 @@ def _more_commands(sub):
     gn.add_argument("--q", type=float, default=1e4, help="weight on link positions")
     gn.add_argument("--r", type=float, default=1e-2, help="weight on inputs")
     gn.add_argument("--q0", type=float, nargs="+", help="operating point: one value per link (the motors where the springs hold them) or per coordinate (default: q = 0)")
+    gn.add_argument("--h", type=float, help="the sampling step [s] the gains are designed and verified for (default: the plant file's [simulation] h)")
+    gn.add_argument("--continuous", action="store_true", help="the thesis's continuous LQR (section 4.1), not verified at any h")
     gn.set_defaults(func=cmd_gains)
     ex = sub.add_parser("export", help="write a standalone C99 folder of one controller")
     ex.add_argument("plant", help="plant name (configs/plants) or path to a TOML file")

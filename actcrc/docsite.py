@@ -118,10 +118,10 @@ KEYS = {
     "[friction]": {
         "motor_coulomb": ("number or table per motor", "Nm", "0", "f_c of F = f_c tanh(qd / v_s) + f_v qd on each rotor (a motor named by its coordinate or its link)"),
         "motor_viscous": ("number or table per motor", "Nm s/rad", "0", "f_v on each rotor"),
-        "link_coulomb": ("number or table per link", "N or Nm", "0", "f_c on each link"),
-        "link_viscous": ("number or table per link", "N s/m or Nm s/rad", "0", "f_v on each link"),
+        "link_coulomb": ("number or table per link", "N or Nm", "0 (a URDF's `<dynamics friction>`)", "f_c on each link"),
+        "link_viscous": ("number or table per link", "N s/m or Nm s/rad", "0 (a URDF's `<dynamics damping>`)", "f_v on each link"),
         "velocity_scale": ("number or table per coordinate", "rad/s or m/s", "0.01", "v_s, where the smooth Coulomb term reaches 0.76 f_c"),
-        "compensate": ("\"none\", \"model\" or \"adaptive\"", "", "\"none\"", "what the law does: nothing, cancel the friction of its model, or estimate the rotors' f_c and f_v online (from zero; gains `[gains.friction] Gamma`, one number or one per estimate, default 10)"),
+        "compensate": ("\"none\", \"model\" or \"adaptive\"", "", "\"none\"", "what the law does: nothing, cancel the friction of its model, or estimate the rotors' f_c and f_v online (from zero; gains `[gains.friction] Gamma`, one number or one per estimate, default 10; the links' friction, if any, by the model's numbers)"),
         "model": ("table", "", "the truth's", "`[friction.model]`: the law's numbers where they differ from the truth (the same keys)"),
     },
     "[gains.friction]": {

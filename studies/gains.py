@@ -85,14 +85,25 @@ def _motors_holding(F, model, q0, m):
     return q0
 
 
-def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None) -> dict:
-    """Lambda (per link) and kappa (per coordinate) from an LQR design of the linearization."""
+def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None, h=None) -> dict:
+    """Lambda (per link) and kappa (per coordinate) from an LQR design of the linearization.
+
+    ``h`` [s]: design for the sampled plant (the linearization discretized with the input held
+    over h, python-control's discrete LQR with weights Q h, R h) and verify the gains there: where
+    the fixed CTCRC (each algorithm the plant has) does not run the plant file's path at h
+    without stopping or a step warning, Lambda and kappa are scaled down by the largest
+    common factor that makes every algorithm run it (``"scaled"``). Without ``h``: the thesis's
+    continuous design (section 4.1), unverified."""
     import control
     A, B, model, residual, q_op = linearize(plant, q0=q0, config_dir=config_dir)
     n = len(model.coordinates)
     Q = np.diag([q_weight if c in model.links else 1.0 for c in model.coordinates] + [1.0] * n)
     R = r_weight * np.eye(B.shape[1])
-    L, _, _ = control.lqr(A, B, Q, R)
+    if h is None:
+        L, _, _ = control.lqr(A, B, Q, R)
+    else:
+        d = control.c2d(control.ss(A, B, np.eye(2 * n), np.zeros((2 * n, B.shape[1]))), h, method="zoh")
+        L, _, _ = control.dlqr(d.A, d.B, Q * h, R * h)
     inputs = list(model.inputs.values())
     motor_of = {tr.link: tr.motor for tr in model.transmissions}
     kappa, Lam = [], []
@@ -101,11 +112,56 @@ def lqr_gains(plant: str, q_weight=1e4, r_weight=1e-2, config_dir=None, q0=None)
         kappa.append(float(abs(L[j, n + i])))
         if c in model.links:
             Lam.append(float(abs(L[j, i]) / max(abs(L[j, n + i]), 1e-12)))
-    return {"Lambda": Lam, "kappa": kappa, "L": L, "A": A, "B": B, "residual": residual,
+    scale = 1.0 if h is None else _scale_to_step(plant, Lam, kappa, h, config_dir)
+    kappa, Lam = [k * scale for k in kappa], [v * scale for v in Lam]
+    design = ("the thesis's continuous LQR" if h is None else
+              f"discrete LQR at h = {h:g} s (input held over h; Q h, R h)"
+              + ("; verified: every algorithm's fixed CTCRC runs the plant file's path at h" if scale == 1.0 else
+                 f", Lambda and kappa then scaled by {scale:.3g} so that every algorithm's fixed CTCRC runs the "
+                 "plant file's path at h (the design's own gains do not)"))
+    return {"Lambda": Lam, "kappa": kappa, "L": L, "A": A, "B": B, "residual": residual, "h": h,
+            "scaled": scale,
             "equilibrium": residual <= 1e-9 * max(1.0, float(np.abs(A).max())),
             "q0": dict(zip(model.coordinates, map(float, q_op))),
-            "how": f"LQR of the plant linearized at rest at q0 = [{', '.join(f'{v:.6g}' for v in q_op)}] "
+            "how": f"{design} of the plant linearized at rest at q0 = [{', '.join(f'{v:.6g}' for v in q_op)}] "
                    f"({', '.join(model.coordinates)}; motors where the springs hold the links), "
                    f"Q = diag({q_weight:g} on link positions, "
                    f"1 elsewhere), R = {r_weight:g} I; kappa = velocity gain, "
                    "Lambda = position gain / velocity gain of the coordinate's input row"}
+
+
+def _scale_to_step(plant, Lam, kappa, h, config_dir) -> float:
+    """The largest factor c in [1e-3, 1] (to 5 %) such that the fixed CTCRC with gains c Lambda
+    and c kappa runs the plant file's path (its T) at h with every algorithm of the plant: no stop
+    and no step warning (`runtime.simulation.stability`, as every run checks itself); 1.0
+    where the gains already do."""
+    import math
+    import warnings
+
+    from codegen.errors import SimulationError
+    from runtime import simulate
+    from runtime.simulation.simulate import StepSizeWarning
+    cfg = config.load(plant, config_dir)
+    algs = ("exact", "approximated") if cfg.elastic else ("exact",)
+
+    def ok(c):
+        g = {"Lambda": [v * c for v in Lam], "kappa": [k * c for k in kappa]}
+        for alg in algs:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", StepSizeWarning)
+                try:
+                    simulate(plant, alg, False, gains=g, h=h, config_dir=config_dir)
+                except (SimulationError, StepSizeWarning):
+                    return False
+        return True
+    if ok(1.0):
+        return 1.0
+    lo, hi = 1e-3, 1.0
+    if not ok(lo):
+        raise config.ConfigError(f"{plant}: no scaling of the LQR's gains down to 1e-3 "
+                                 f"makes the fixed CTCRC run its path at h = {h:g} s: lower the "
+                                 "weights (--q, --r) or h")
+    while hi / lo > 1.05:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo

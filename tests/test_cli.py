@@ -49,6 +49,9 @@ def test_main_job_writes_table_runs_and_plots(tmp_path):
 def test_gains_command_prints_lqr_gains_and_refuses_a_bad_point():
     p = cli("gains", "flexible_tr")
     assert p.returncode == 0 and "Lambda = [" in p.stdout and "kappa = [" in p.stdout and "LQR" in p.stdout
+    assert "discrete LQR at h = 0.001 s" in p.stdout and "verified" in p.stdout     # the file's h
+    p = cli("gains", "flexible_tr", "--continuous")
+    assert p.returncode == 0 and "the thesis's continuous LQR" in p.stdout
     p = cli("gains", "flexible_tr", "--q0", "1")          # neither one per link (2) nor per coordinate (3)
     assert p.returncode == 2 and "q0: one value per link (2: ['q_s', 'q_e']) or per coordinate (3:" in p.stderr
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import runtime
 from studies.gains import lqr_gains
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,3 +48,22 @@ def test_the_operating_point_is_given_by_the_links_alone():
     out = subprocess.run([sys.executable, "-m", "actcrc", "gains", "rr_elastic", "--q0", "0.2", "0.4"],
                          cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0 and "Lambda = " in out.stdout, out.stderr
+
+
+@pytest.mark.slow                   # the Panda's fixed libraries, a dozen runs of its path
+def test_gains_designed_for_h_track_at_h_on_the_panda_where_the_continuous_design_stops():
+    """Issue 45.8: the thesis's continuous LQR gives the elastic Panda gains that stop the
+    approximated algorithm at its own h = 1 ms (measured: at t = 0.049 s); designed for the
+    sampled plant (discrete LQR at h) and verified by running the plant file's path with both
+    algorithms, the gains are scaled (measured 0.685) until both track (max |e| over the last
+    second of 10 s: 1.2e-5 and 3.7e-5 rad)."""
+    from codegen.errors import SimulationError
+    cont = lqr_gains("panda_elastic")
+    with pytest.warns(runtime.StepSizeWarning), pytest.raises(SimulationError, match="exceeded the bound"):
+        runtime.simulate("panda_elastic", "approximated", False, T=1.0,
+                         gains={"Lambda": cont["Lambda"], "kappa": cont["kappa"]})
+    g = lqr_gains("panda_elastic", h=1e-3)
+    assert 0.3 < g["scaled"] < 1.0 and "discrete LQR at h = 0.001 s" in g["how"]
+    for alg in ("exact", "approximated"):
+        r = runtime.simulate("panda_elastic", alg, False, gains={"Lambda": g["Lambda"], "kappa": g["kappa"]})
+        assert np.abs(r.link_error[r.t >= r.t[-1] - 1.0]).max() < 1e-4, alg
