@@ -86,6 +86,26 @@ def test_a_run_plots_itself_with_title_labels_and_legends(tmp_path):
     plt.close(fig)
 
 
+def test_a_grasps_figure_shows_the_true_values_change_when_the_plant_does():
+    """Issue 45.11: a run whose plant changes at t = 1 s (m_e1 + 2 kg, a grasp) plots the true
+    estimates stepping there (each of m1, m2, m3 gains 2 kg), not the values of the start; a
+    periodic variation follows P (1 + a cos(w t)); a constant plant keeps its one line."""
+    r = runtime.simulate("flexible_tr", "exact", True, T=2.0, plant_variation={"m_e1": {"change": 2.0, "at": 1.0}})
+    te = r.true_estimates()
+    assert np.array_equal(te[r.t < 1.0], np.tile(r.p_true, ((r.t < 1.0).sum(), 1)))
+    assert np.allclose(te[r.t >= 1.0], r.p_true + 2.0, rtol=0, atol=1e-12)
+    fig = r.plot()
+    legend = [t.get_text() for t in fig.axes[3].get_legend().get_texts()]
+    assert "m1 true: 15 to 17 kg" in legend and "m3 true: 3 to 5 kg" in legend
+    w = runtime.simulate("flexible_tr", "exact", True, T=0.5, plant_variation={"m_e1": [0.1, 3.0]})
+    dm = 0.1 * w.plant_params["m_e1"] * np.cos(3.0 * w.t)       # m1, m2, m3 each hold m_e1 once
+    assert np.allclose(w.true_estimates(), w.p_true + dm[:, None], rtol=0, atol=1e-12)
+    const = runtime.simulate("flexible_tr", "exact", True, T=0.2)
+    assert np.array_equal(const.true_estimates(), np.tile(const.p_true, (const.t.size, 1)))
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
 @pytest.mark.slow                   # several cold builds
 def test_a_rebuild_says_so_and_superseded_libraries_are_removed(tmp_path):
     cfg = tmp_path / "cfg"

@@ -96,13 +96,19 @@ def plot_run(run, path=None):
     iu = list(dict.fromkeys(units.get(u, "") for u in run.input_names))
     _note_clipped(ax["u"], robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +
                                        [-v for v in run.saturation.values()]), iu[0] if len(iu) == 1 else "")
+    truth = run.true_estimates() if run.adaptive else None        # varies with a grasp
     for key, (unit, idx) in zip(pkeys, groups.items()):
         for j in idx:
             name, col = meta["p"][j], colors[j % len(colors)]
             ax[key].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
-            ax[key].axhline(run.p_true[j], color=col, ls=":", lw=1.0,
-                            label=f"{name} true = {run.p_true[j]:.4g}{' ' + unit if unit else ''}")
-        ph, pt = run.p_hat[:, idx], run.p_true[idx]
+            tj = truth[:, j]
+            if np.ptp(tj) > 0:
+                ax[key].plot(t, tj, color=col, ls=":", lw=1.0,
+                             label=f"{name} true: {tj[0]:.4g} to {tj[-1]:.4g}{' ' + unit if unit else ''}")
+            else:
+                ax[key].axhline(tj[0], color=col, ls=":", lw=1.0,
+                                label=f"{name} true = {tj[0]:.4g}{' ' + unit if unit else ''}")
+        ph, pt = run.p_hat[:, idx], truth[:, idx]
         lo = min(float(np.nanmin(ph)), float(pt.min()))     # the whole convergence
         hi = max(float(np.nanmax(ph)), float(pt.max()))
         pad = 0.08 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))

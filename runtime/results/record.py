@@ -83,6 +83,31 @@ class Run:
         nq = len(self.meta["coordinates"])
         return self.observer["x_hat"] - self.x[:, :2 * nq]
 
+    def true_estimates(self) -> np.ndarray:
+        """(N+1, r) the estimates' true values at each sample: ``p_true`` in every row, except
+        where the plant varies in time (``plant_variation``: a grasp's change of payload, a
+        periodic mass), there the true plant's parameters P (1 + a cos(w t)) + change ramp(t)
+        mapped to the estimates by the library's ``to_p``."""
+        const = np.tile(np.asarray(self.p_true, float), (len(self.t), 1))
+        th = self.signature.theta
+        if self.theta is None or "vary_amp" not in th or not len(th["vary_amp"].names):
+            return const
+        get = lambda b: np.asarray(th.get(self.theta, b), float)          # noqa: E731
+        amp, w, d, t0, T = (get(b) for b in ("vary_amp", "vary_omega", "vary_change", "vary_at", "vary_over"))
+        if not (np.any(amp) or np.any(d)):
+            return const
+        from ..compiled.library import run_library
+        lib = run_library(self)
+        if lib is None:
+            return const
+        names = self.meta["parameters"]
+        P = np.tile([float(self.plant_params[n]) for n in names], (len(self.t), 1))
+        t = self.t[:, None]
+        ramp = np.where(t < t0, 0.0, np.where(t >= t0 + T, 1.0, (t - t0) / np.where(T > 0, T, 1.0)))
+        cols = [names.index(n) for n in th["vary_amp"].names]
+        P[:, cols] = P[:, cols] * (1 + amp * np.cos(w * t)) + d * ramp
+        return np.array(lib.function("to_p").map(len(self.t))(P.T)).T
+
     def excitation(self, rel: float = 1e-6) -> dict:
         """How well the run excited the estimates: M = sum_n W_r^T W_r h over its samples
         (the regressor along the run). Returns M, its eigenvalues (ascending), condition

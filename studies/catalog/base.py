@@ -146,10 +146,11 @@ def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
         est = []
         for label, r in runs.items():
             if r.adaptive:
+                truth = r.true_estimates()           # a varying plant's change in time
                 for j, p in enumerate(r.meta["p"]):
                     ax[k].plot(r.t, r.p_hat[:, j], color=col[label], ls=styles[j % 4],
                                label=label if j == 0 else None)
-                    ax[k].axhline(r.p_true[j], color="k", lw=0.5, ls=":")
+                    ax[k].plot(r.t, truth[:, j], color="k", lw=0.5, ls=":")
                 est.append(r.p_hat)
                 names = r.meta["p"]
         true = np.concatenate([r.p_true for r in runs.values() if r.adaptive])
