@@ -147,7 +147,11 @@ KEYS = {
     "[limits]": {
         "position": ("table of [low, high]", "rad or m", "none", "link = its range"),
         "source": ("text", "", "none", "where the limits come from"),
-        **{k: ("table or number", f"rad/s^{i + 1}".replace("^1", ""), "none", f"the links' {k} limit")
+        **{k: ("table or number", f"rad/s^{i + 1}".replace("^1", ""), "none",
+               f"the links' {k} limit" + {"velocity": " (a path from waypoints needs it)",
+                                          "acceleration": " (a path from waypoints needs it)",
+                                          "jerk": " (none: a path from waypoints is limited by velocity and "
+                                                  "acceleration alone, and says so with its peak jerk)"}.get(k, ""))
            for i, k in enumerate(RATE_LIMITS)},
     },
     "[parameters], [saturation]": {
@@ -182,7 +186,7 @@ _RUN = {"plant": ("plant name or TOML path", "", "required", "the plant file"),
         "h": ("number", "s", "the plant file's", "each run's step"),
         "mode": ("\"sampled\", \"continuous\", \"deployed\" or \"variable\"", "", "\"sampled\"", "how the loop is integrated"),
         "set": ("table", "", "{}", "fixed overrides by dotted name (`plant_params.k`, `gains.Gamma`, `saturation.u_s`)"),
-        "waypoints": ("rows or CSV path", "rad or m", "none", "the desired path as data for every run"),
+        "waypoints": ("rows or CSV path", "rad or m", "none", "the desired path as data for every run (a plant file with waypoints needs no [model.trajectory]: its compiled expression path then holds the first waypoint)"),
         "method": (" or ".join(f'"{m}"' for m in WAYPOINT_METHODS), "", "\"through\"", "how the path meets the waypoints"),
         "engine": ("\"model\" or \"mujoco\"", "", "the plant file's", "the plant the loop closes on"),
         "adaptation": (" or ".join(f'"{law}"' for law in LAW_GAINS), "", "the plant file's", "the adaptive law")}

@@ -215,6 +215,38 @@ def test_waypoints_in_the_plant_file_make_its_runs_follow_them(tmp_path, form):
     assert "-table-" in Path(r.lib_dir).name and r.meta["reference"]["kind"] == "table"
 
 
+@pytest.mark.slow                   # the two-link URDF arm's libraries of a plant without an expression path
+@pytest.mark.parametrize("form", ["inline", "file"])
+def test_waypoints_alone_make_a_plant_and_a_missing_jerk_limit_is_a_printed_rule(tmp_path, form, capsys):
+    """Issue 45.6: a URDF plant file with [trajectory] waypoints and no [model.trajectory], its
+    [limits] velocity and acceleration only (KUKA publishes no jerk limit): its runs follow the
+    waypoints, its compiled expression path holds the first waypoint, and the path generator
+    says in one printed line that velocity and acceleration alone limit it, with its peak jerk."""
+    W = [[0.3, 1.0], [0.9, 0.4], [0.1, 1.3]]
+    text = (ROOT / "tests" / "data" / "rr_elastic_urdf.toml").read_text()
+    cut = text.index("[model.trajectory]")
+    text = text[:cut] + text[text.index("[gains.fixed]"):]
+    if form == "file":
+        (tmp_path / "pick.csv").write_text("q_e1,q_e2\n" + "".join(f"{a},{b}\n" for a, b in W))
+        way = 'waypoints = "pick.csv"'
+    else:
+        way = f"waypoints = {W}"
+    (tmp_path / "rr_elastic.urdf").write_text((ROOT / "tests" / "data" / "rr_elastic.urdf").read_text())
+    f = tmp_path / "rr_waypoints_only.toml"
+    f.write_text(text + f"\n[trajectory]\n{way}\nmethod = \"rest\"\n\n[limits]\n"
+                 "velocity = { q_e1 = 1.5, q_e2 = 1.5 }\nacceleration = { q_e1 = 6.0, q_e2 = 6.0 }\n")
+    from codegen.plant import config
+    assert config.load(str(f)).model["trajectory"]["desired"] == {"q_e1": "0.3", "q_e2": "1.0"}
+    r = runtime.simulate(str(f), "exact", True, T=1.0)
+    tr = Trajectory.rest_to_rest(np.array(W), runtime.limits(str(f)))
+    np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-12)
+    err = capsys.readouterr().err
+    assert "[limits] gives no jerk limit: the path is limited by its velocity and acceleration alone" in err
+    assert "its peak jerk per link: q_e1 " in err
+    ratio = tr.check(runtime.limits(str(f)))
+    assert abs(np.nanmax(ratio[:2]) - 1.0) < 1e-9 and np.isnan(ratio[2]).all()     # acceleration binds
+
+
 @pytest.mark.parametrize("trajectory, match", [
     ('waypoints = [[0.3, -0.4]]', "at least 2 rows of 2 numbers"),
     ('waypoints = [[0.3, -0.4], [0.1]]', "at least 2 rows of 2 numbers"),

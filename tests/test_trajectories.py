@@ -147,7 +147,7 @@ def test_after_the_end_the_path_holds_its_last_pose_at_rest():
     (WAY, {**LIM, "velocity": [2.0, 0.0, 2.0]}, "velocity of joint q2 must be positive"),
     (WAY, {**LIM, "jerk": [1.0, -1.0, 1.0]}, "jerk of joint q2 must be positive"),
     (WAY, {**LIM, "acceleration": [1.0, np.nan, 1.0]}, "acceleration of joint q2 must be positive"),
-    (WAY, {k: v for k, v in LIM.items() if k != "jerk"}, "jerk missing"),
+    (WAY, {k: v for k, v in LIM.items() if k != "acceleration"}, "acceleration missing"),
     (WAY, {**LIM, "velocity": [1.0, 2.0]}, "velocity needs 3 values"),
     (WAY, {**LIM, "position": [(-1, 1), (-1, 1), (-1.8, -1.2)]}, "waypoint 2 puts joint q3 at -2"),
     (np.r_[WAY[:2], WAY[1:2]], LIM, "two consecutive waypoints are equal"),

@@ -223,6 +223,11 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     tpars = model.get("trajectory", {}).get("parameters", [])
     tr = dict(tables.get("trajectory", {}))
     waypoints, method = _waypoint_keys(tr, model, where, path)
+    if waypoints is not None and not model.get("trajectory", {}).get("desired"):
+        # waypoints alone: the compiled expression path holds the first waypoint; runs follow
+        # the waypoints, as data (runtime.simulation.prepare)
+        model["trajectory"] = {**model.get("trajectory", {}),
+                               "desired": {c: repr(v) for c, v in _first_waypoint(waypoints, model).items()}}
     if tr and not tpars:
         raise ConfigError(f"{where} [trajectory]: values are given, but [model.trajectory] declares "
                           "no trajectory parameters (is the desired trajectory missing?)")
@@ -336,6 +341,23 @@ def _engine_table(table, where: str) -> dict:
 
 
 WAYPOINT_METHODS = ("through", "rest")
+
+
+def _first_waypoint(waypoints, model: dict) -> dict:
+    """link -> its first waypoint [rad or m] (rows, or a CSV whose header names the links; a
+    CSV this cannot read gives zeros, and the path's own reader names its fault at run time)."""
+    links = _links(model)
+    if isinstance(waypoints, list):
+        return dict(zip(links, waypoints[0]))
+    import csv
+    try:
+        with open(waypoints, newline="") as fh:
+            rows = csv.reader(fh)
+            head = [h.strip() for h in next(rows)]
+            first = [float(v) for v in next(rows)]
+        return {c: first[head.index(c)] for c in links}
+    except (OSError, StopIteration, ValueError, IndexError):
+        return {c: 0.0 for c in links}
 
 
 def _waypoint_keys(tr: dict, model: dict, where: str, path):

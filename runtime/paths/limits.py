@@ -105,7 +105,7 @@ def positive(v, what):
     return v
 
 
-def parse_limits(limits, joints, require=("velocity", "acceleration", "jerk")) -> dict:
+def parse_limits(limits, joints, require=("velocity", "acceleration")) -> dict:
     """Validate a limits mapping for ``joints``: name -> array (joints,) (position: (joints, 2)).
     Each rate limit a positive finite number per joint (or one for all); ``require``: the
     keys that must be there."""

@@ -3,6 +3,7 @@
 A waypoint CSV holds at most as many rows as a reference table has knots (CAP + 1)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,12 +46,19 @@ def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Tra
     lim = plant_limits(plant, config_dir)
     if isinstance(rows, (str, Path)):
         rows = read_csv(rows, lim["joints"], max_rows=CAP + 1)
-    missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
+    where = getattr(plant, "where", plant)
+    missing = [k for k in ("velocity", "acceleration") if k not in lim]
     if missing:
-        where = getattr(plant, "where", plant)
         raise ConfigError(f"{where}: its [limits] give no {', '.join(missing)} for every link; a path "
                           "from waypoints needs them (add them to the plant file)")
     if method not in ("through", "rest"):
         raise ConfigError(f"waypoint method must be 'through' or 'rest', got {method!r}")
     make = Trajectory.through if method == "through" else Trajectory.rest_to_rest
-    return make(rows, lim, joints=lim["joints"])
+    tr = make(rows, lim, joints=lim["joints"])
+    if "jerk" not in lim:            # the documented rule (docs: the plant-file reference, [limits])
+        peak = tr.peaks()[3]
+        print(f"note: {where} [limits] gives no jerk limit: the path is limited by its velocity and "
+              f"acceleration alone (its jerk and snap are the degree-9 segments' own); its peak jerk "
+              f"per link: {', '.join(f'{j} {v:.3g}' for j, v in zip(lim['joints'], peak))} [per s^3]",
+              file=sys.stderr)
+    return tr
