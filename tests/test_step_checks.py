@@ -97,3 +97,33 @@ def test_export_warns_as_the_deployed_run_does(tmp_path, cfg_dir):
     edit(cfg_dir, "flexible_tr", "Gamma = [1000.0, 4500.0, 4000.0]", f"Gamma = {G30}")
     with pytest.warns(runtime.StepSizeWarning, match="closes the gap"):
         export("flexible_tr", "exact", True, out=tmp_path / "c", config_dir=cfg_dir)
+
+
+@pytest.mark.slow                   # rr_elastic's library; a dozen linearizations per gain
+def test_a_gain_a_thousand_times_too_large_is_named_with_its_factor():
+    """Issue 45.10: rr_elastic with its adaptive Gamma a thousand times too large diverges at
+    once; no gain lowered tenfold restores its loop, and the warning no longer says so and blames
+    h: it searches each gain down to a thousandfold, then each group (every Gamma, kappa or
+    Lambda entry), and names what restores the loop. The named change passes the check."""
+    g = runtime.prepare("rr_elastic", "exact", True).gains
+    big = {"Lambda": list(g["Lambda"]), "kappa": list(g["kappa"]), "Gamma": [v * 1000 for v in g["Gamma"]]}
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        with pytest.raises(runtime.SimulationError):
+            runtime.simulate("rr_elastic", "exact", True, T=1.0, gains=big)
+    msg = [str(x.message) for x in w if isinstance(x.message, runtime.StepSizeWarning)]
+    assert len(msg) == 1 and "no gain or group" not in msg[0], msg
+    single = re.search(r"lowering (\w+)\[(\w+)\] from (\S+) to (\S+) \(its largest safe value, (\S+) times lower\)", msg[0])
+    group = re.search(r"lowering every (\w+) entry (\d+) times lower", msg[0])
+    assert single or group, msg[0]
+    fixed = {k: list(v) for k, v in big.items()}
+    if single:
+        names = runtime.prepare("rr_elastic", "exact", True).signature.theta[single.group(1)].names
+        fixed[single.group(1)][list(names).index(single.group(2))] = float(single.group(4)) * 0.99
+        assert float(single.group(5)) > 10
+    else:
+        fixed[group.group(1)] = [v / float(group.group(2)) for v in fixed[group.group(1)]]
+    s = runtime.prepare("rr_elastic", "exact", True, gains=fixed)
+    from runtime.simulation.controller import initial_state
+    from runtime.simulation.stability import diagnose
+    assert diagnose(s, initial_state(s), 1e-3, "sampled") is None

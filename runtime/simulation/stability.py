@@ -152,25 +152,53 @@ def diagnose(s, x0, h: float, mode: str, T: float | None = None, update: str | N
     t0, x = hits[0]
     _, v = growing_direction(s.lib, step, s.theta, x, h, euler, t0)
     grows = _what_grows(s, v, euler) if v is not None else "the whole state"
-    fixes = []
-    th = s.signature.theta
-    for name in ("Gamma", "kappa", "Lambda"):
-        b = th.blocks.get(name)
-        for i, entry in enumerate(b.names if b is not None else []):
-            k = b.offset + i
-            safe = _largest(lambda val: not flagged(_with(s.theta, k, val)), float(s.theta[k]))
-            if safe is not None:
-                fixes.append((safe / s.theta[k], f"{name}[{entry}] from {s.theta[k]:.4g} to {safe:.3g}"))
-    fixes.sort(reverse=True)                     # the smallest change first
+    fixes = _fixes(s, flagged)
     h_safe = _largest(lambda hh: not flagged(s.theta, hh), h, lowest=1e-3) or 0.0
-    gain = (f"lowering {fixes[0][1]} (its largest safe value) restores it"
+    gain = (f"lowering {fixes[0][1]} restores it"
             + (f" (or {', '.join(f for _, f in fixes[1:3])})" if len(fixes) > 1 else "")
-            if fixes else "no single gain lowered tenfold restores it")
+            if fixes else "no gain or group of gains lowered up to a thousandfold restores it")
     where = "at its start" if t0 == 0.0 else f"on the desired path at t = {t0:.3g} s"
     return (f"{s.spec.plant} {s.name} ({mode}): the step h = {h:g} s is likely too large for this closed "
             f"loop with these gains (linearized {where}, one step of h makes it grow where steps "
             f"of h/10 do not); what grows: {grows}; {gain}; with these gains the largest safe step "
             f"is about {h_safe:.2g} s")
+
+
+GAIN_GROUPS = ("Gamma", "kappa", "Lambda")
+
+
+def _fixes(s, flagged) -> list:
+    """(ratio new / old, text) of the lowered gains that restore the loop, the smallest change
+    first: each gain alone to its largest safe value within tenfold; else each alone by a
+    factor up to a thousand; else each group (every Gamma, kappa or Lambda entry at once) by
+    the smallest of 10, 100, 1000 that restores it."""
+    th = s.signature.theta
+    blocks = [(name, th.blocks.get(name)) for name in GAIN_GROUPS]
+    entries = [(name, i, entry, b.offset + i) for name, b in blocks if b is not None
+               for i, entry in enumerate(b.names)]
+    for lowest in (0.1, 1e-3):
+        fixes = []
+        for name, _, entry, k in entries:
+            g = float(s.theta[k])
+            safe = _largest(lambda val: not flagged(_with(s.theta, k, val)), g, lowest=lowest)
+            if safe is not None:
+                by = "" if g / safe < 10 else f", {g / safe:.3g} times lower"
+                fixes.append((safe / g, f"{name}[{entry}] from {g:.4g} to {safe:.3g} (its largest safe value{by})"))
+        if fixes:
+            return sorted(fixes, reverse=True)
+    for factor in (10.0, 100.0, 1000.0):
+        fixes = []
+        for name, b in blocks:
+            if b is None or not b.size:
+                continue
+            t = np.array(s.theta, float)
+            t[b.slice] /= factor
+            if not flagged(t):
+                fixes.append((1 / factor, f"every {name} entry {factor:g} times lower ({name}[{b.names[0]}] "
+                                          f"from {s.theta[b.offset]:.4g} to {t[b.offset]:.3g}, ...)"))
+        if fixes:
+            return fixes
+    return []
 
 
 def _with(theta, k, v):
