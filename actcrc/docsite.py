@@ -59,14 +59,15 @@ KEYS = {
         "units": ("table", "", "SI by kind", "parameter or coordinate name = its unit label (figures)"),
     },
     "[model] of a URDF arm": {
-        "urdf": ("path", "", "required", "the URDF file (relative to the plant file, or `example-robot-data:...`)"),
+        "urdf": ("path", "", "required", "the URDF file (relative to the plant file, `example-robot-data:...` or `package://<package>/...`; a `.xacro` is refused: expand it with `xacro` first). A `<transmission>`'s rotor inertia (Drake's `drake:rotor_inertia`) times its gear ratio squared (`drake:gear_ratio`, else ROS's `<mechanicalReduction>`) is `J_m_<joint>`'s default"),
+        "packages": ("table", "", "{}", "package = \"folder\" (relative to the plant file): where `package://` URIs of the URDF and its meshes point; then `ROS_PACKAGE_PATH`, then a folder of that name above the URDF"),
         "joints": ("list of names", "", "required", "the actuated joints, base to tip"),
         "locked": ("table", "rad or m", "{}", "joint = its fixed value (merged into its parent)"),
         "elastic": ("\"all\" or list", "", "[]", "the joints with an elastic transmission (Spong's model)"),
         "gravity": ("list of 3 numbers", "m/s^2", "[0, 0, -9.81]", "gravity in the root frame"),
         "estimate": ("\"payload\", \"base\" or \"inertial\"", "", "required", "what the adaptive law estimates"),
         "payload": ("link name", "", "required for payload", "the link an unknown payload sits on"),
-        "trajectory": ("table", "", "required", "the desired path as expressions of t (see below)"),
+        "trajectory": ("table", "", "required (unless [trajectory] gives waypoints)", "the desired path as expressions of t (see below)"),
     },
     "[[model.bodies]]": {
         "name": ("text", "", "required", "the body's name (errors and figures)"),

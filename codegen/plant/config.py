@@ -210,7 +210,8 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
             raise ConfigError(f"{name}: a URDF plant is read from a file (its urdf path is relative to it)")
         sp = urdf_plant.check(model, tables.get("parameters", {}), name, Path(path))
         model.update(urdf_plant.energy_table(sp, model))
-        tables["parameters"] = {**{n: 0.0 for n in model["parameters"]}, **tables.get("parameters", {})}
+        tables["parameters"] = {**{n: 0.0 for n in model["parameters"]}, **sp.defaults,
+                                **tables.get("parameters", {})}
     else:
         check_keys(model, _MODEL, f"{where} [model]")
     for key in ("coordinates", "parameters", "inputs"):

@@ -11,6 +11,8 @@ with c the centre of mass and I the inertia about the body frame's origin, in bo
 """
 from __future__ import annotations
 
+import math
+
 import contextlib
 import io
 from dataclasses import dataclass, field, replace
@@ -49,6 +51,7 @@ class Arm:
     joint_child: dict = field(default_factory=dict) # every joint -> its child link
     joint_types: dict = field(default_factory=dict) # every joint -> its URDF type
     dynamics: dict = field(default_factory=dict)    # chain joint -> its <dynamics> (damping, friction)
+    rotors: dict = field(default_factory=dict)      # chain joint -> (rotor inertia or None, gear ratio)
     label: str = ""                                 # what errors name the URDF by
 
     @property
@@ -126,10 +129,15 @@ def _moved(phi, R, p):
     return np.array([m, *h_new, I_new[0, 0], I_new[0, 1], I_new[1, 1], I_new[0, 2], I_new[1, 2], I_new[2, 2]])
 
 
-def resolve(urdf: str, where: Path) -> Path:
-    """The URDF file: ``<distribution>:<path inside it>`` (a file an installed Python package
-    ships, e.g. ``example-robot-data:robots/panda_description/urdf/panda.urdf``), an absolute
-    path, or a path relative to the plant file's folder ``where``."""
+def resolve(urdf: str, where: Path, packages: dict | None = None) -> Path:
+    """The URDF file: ``package://<package>/<path>`` (`codegen.plant.packages`),
+    ``<distribution>:<path inside it>`` (a file an installed Python package ships, e.g.
+    ``example-robot-data:robots/panda_description/urdf/panda.urdf``), an absolute path, or a
+    path relative to the plant file's folder ``where``. A ``.xacro`` file is refused."""
+    from codegen.plant.packages import SCHEME, refuse_xacro, resolve_uri
+    refuse_xacro(Path(urdf), f"urdf = {urdf!r}")
+    if urdf.startswith(SCHEME):
+        return resolve_uri(urdf, packages or {}, Path(where) / "plant", f"urdf = {urdf!r}")
     if ":" in urdf and not Path(urdf).is_absolute() and not urdf[1:3] == ":\\":
         dist, rel = urdf.split(":", 1)
         try:
@@ -168,7 +176,55 @@ def load(path: Path, joints: list[str], locked: dict | None = None, label: str |
                    joint_child={j.name: j.child for j in robot.joints},
                    joint_types={j.name: j.type for j in robot.joints},
                    dynamics={j.name: (float(j.dynamics.damping or 0.0), float(j.dynamics.friction or 0.0))
-                             for j in robot.joints if j.name in joints and j.dynamics is not None})
+                             for j in robot.joints if j.name in joints and j.dynamics is not None},
+                   rotors=transmissions(text, joints, label))
+
+
+def _local(tag: str) -> str:
+    """An XML tag without its namespace: ``{http://drake.mit.edu}rotor_inertia`` and an
+    undeclared ``drake:rotor_inertia`` alike -> ``rotor_inertia``."""
+    return tag.rsplit("}", 1)[-1].rsplit(":", 1)[-1]
+
+
+def transmissions(text: str, joints, label: str) -> dict:
+    """joint -> (rotor inertia [kg m^2] or None, gear ratio) of the URDF's ``<transmission>``
+    elements on ``joints``: Drake's ``drake:rotor_inertia`` and ``drake:gear_ratio`` (on the
+    actuator), ROS's ``<mechanicalReduction>`` (on the actuator or the transmission) as the
+    ratio where Drake's is absent (default 1). The reflected rotor inertia is inertia x ratio^2."""
+    import xml.etree.ElementTree as ET
+    try:
+        root = ET.fromstring(text.replace("drake:", "drake_"))     # undeclared prefixes parse too
+    except ET.ParseError:
+        return {}
+    out = {}
+    for tr in root.iter():
+        if _local(tr.tag) != "transmission":
+            continue
+        js = [e.get("name") for e in tr if _local(e.tag) == "joint"]
+        inertia, ratio, reduction = None, None, None
+        for e in tr.iter():
+            name = _local(e.tag).replace("drake_", "")
+            val = e.get("value") if e.get("value") is not None else (e.text or "").strip()
+            if name in ("rotor_inertia", "gear_ratio", "mechanicalReduction"):
+                try:
+                    v = float(val)
+                except (TypeError, ValueError):
+                    raise ConfigError(f"{label}: transmission {tr.get('name')!r}: {name} = {val!r} "
+                                      "is not a number") from None
+                low_ok = v >= 0 if name == "rotor_inertia" else v > 0
+                if not (math.isfinite(v) and low_ok):
+                    raise ConfigError(f"{label}: transmission {tr.get('name')!r}: {name} = {v:g} must be "
+                                      f"finite and {'> 0' if name != 'rotor_inertia' else '>= 0'}")
+                if name == "rotor_inertia":
+                    inertia = v
+                elif name == "gear_ratio":
+                    ratio = v
+                else:
+                    reduction = v
+        for j in js:
+            if j in joints:
+                out[j] = (inertia, ratio if ratio is not None else (reduction if reduction is not None else 1.0))
+    return out
 
 
 TOL = 1e-9      # relative slack of the inertia checks (URDF numbers are rounded when written)

@@ -25,7 +25,7 @@ import numpy as np
 from codegen.errors import ConfigError
 from codegen.plant import urdf as urdfmod
 
-MODEL_KEYS = {"urdf", "joints", "locked", "elastic", "gravity", "estimate", "payload", "trajectory"}
+MODEL_KEYS = {"urdf", "joints", "locked", "elastic", "gravity", "estimate", "payload", "trajectory", "packages"}
 ESTIMATES = ("inertial", "base", "payload")
 
 
@@ -38,6 +38,7 @@ class SpatialPlant:
     gravity: np.ndarray
     estimate: str
     payload: str | None
+    defaults: dict = None       # parameter -> its value from the URDF (J_m_<joint> of a transmission)
 
     @property
     def joints(self):
@@ -112,7 +113,9 @@ def check(model: dict, values: dict, name: str, path: Path, strict: bool = True)
     if not isinstance(locked, dict):
         raise ConfigError(f"{where}: locked must be a table joint = value, got {locked!r}")
     locked = {k: number(v, f"{where} locked {k}") for k, v in locked.items()}
-    file = urdfmod.resolve(model["urdf"], Path(path).parent)
+    from codegen.plant.packages import check_packages
+    packages = check_packages(model.get("packages"), f"{where} packages", Path(path).parent)
+    file = urdfmod.resolve(model["urdf"], Path(path).parent, packages)
     st = file.stat() if file.exists() else None
     if st is None:
         raise ConfigError(f"{where}: urdf = {model['urdf']!r}: no such file {file}")
@@ -135,14 +138,18 @@ def check(model: dict, values: dict, name: str, path: Path, strict: bool = True)
         arm.body_of(payload)
     elif payload is not None:
         raise ConfigError(f"{where}: payload is given, but estimate is {est!r}, not \"payload\"")
-    sp = SpatialPlant(name, arm, elastic, np.asarray(g, float), est, payload)
+    # a transmission's reflected rotor inertia (Drake's rotor_inertia x gear_ratio^2) is J_m's default
+    defaults = {f"J_m_{j}": I * r ** 2 for j, (I, r) in arm.rotors.items() if j in elastic and I}
+    sp = SpatialPlant(name, arm, elastic, np.asarray(g, float), est, payload, defaults)
     payload_names = [f"payload_{p}" for p in urdfmod.PHI] if est == "payload" else []
     check_keys(values, set(sp.parameters) | set(payload_names), f"{path} [parameters]")
     for j in elastic:
         for p in ("k", "J_m"):
-            if f"{p}_{j}" not in values:
-                raise ConfigError(f"{path} [parameters]: missing {p}_{j} (elastic joint {j!r})")
-            number(values[f"{p}_{j}"], f"{path} [parameters] {p}_{j}", positive=True)
+            v = values.get(f"{p}_{j}", defaults.get(f"{p}_{j}"))
+            if v is None:
+                raise ConfigError(f"{path} [parameters]: missing {p}_{j} (elastic joint {j!r})"
+                                  + ("; its URDF's transmission gives no rotor inertia" if p == "J_m" else ""))
+            number(v, f"{path} [parameters] {p}_{j}", positive=True)
     return sp
 
 

@@ -39,16 +39,13 @@ from .engine_options import INTEGRATORS, EngineOptions
 POINT_INERTIA = 1e-12      # [kg m^2] added to the payload's inertia (MuJoCo needs it positive)
 
 
-def mesh_file(name: str, urdf: Path) -> Path:
-    """A URDF mesh's file: ``package://<pkg>/<path>`` (found in an ancestor folder of the URDF
-    named ``<pkg>``, as ROS and example-robot-data lay packages out), an absolute path, or a
-    path relative to the URDF's folder."""
-    if name.startswith("package://"):
-        pkg, _, rest = name[len("package://"):].partition("/")
-        for d in Path(urdf).resolve().parents:
-            if d.name == pkg and (d / rest).is_file():
-                return d / rest
-        raise ConfigError(f"{urdf.name}: mesh {name!r}: no folder {pkg!r} above the URDF holds {rest!r}")
+def mesh_file(name: str, urdf: Path, packages: dict | None = None) -> Path:
+    """A URDF mesh's file: ``package://<pkg>/<path>`` (``packages``, ROS_PACKAGE_PATH, or an
+    ancestor folder of the URDF named ``<pkg>``: `codegen.plant.packages`), an absolute path,
+    or a path relative to the URDF's folder."""
+    from codegen.plant.packages import SCHEME, resolve_uri
+    if name.startswith(SCHEME):
+        return resolve_uri(name, packages or {}, Path(urdf), f"{urdf.name}: mesh")
     p = Path(name) if Path(name).is_absolute() else Path(urdf).parent / name
     if not p.is_file():
         raise ConfigError(f"{urdf.name}: mesh {name!r}: no file {str(p)!r}")
@@ -250,9 +247,12 @@ class MujocoPlant:
     def _spec(self, cfg, meta, pp, o: EngineOptions, geometry: bool):
         """The URDF through MuJoCo's compiler; ``geometry``: with its collision meshes (they
         collide only with ``contact``; else they are drawn only)."""
+        from codegen.plant.packages import check_packages
         from codegen.plant.urdf import resolve
         mj = self.mj
-        urdf = resolve(cfg.model["urdf"], Path(cfg.path).parent if cfg.path else Path("."))
+        folder = Path(cfg.path).parent if cfg.path else Path(".")
+        packages = check_packages(cfg.model.get("packages"), f"{cfg.where} [model] packages", folder)
+        urdf = resolve(cfg.model["urdf"], folder, packages)
         text = re.sub(r"<visual\b.*?</visual>", "", urdf.read_text(), flags=re.S)
         if not geometry:
             text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
@@ -261,7 +261,7 @@ class MujocoPlant:
         spec.compiler.fusestatic = False
         spec.compiler.discardvisual = False           # the meshes drawn only (no contact) stay
         for m in spec.meshes:
-            m.file = str(mesh_file(m.file, urdf))
+            m.file = str(mesh_file(m.file, urdf, packages))
         for g in spec.geoms:
             g.contype = g.conaffinity = 1 if o.contact else 0
             g.rgba, g.group = [0.85, 0.85, 0.88, 1.0], 0
