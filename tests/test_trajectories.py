@@ -237,3 +237,34 @@ def test_the_trajectory_command_makes_checks_saves_and_plots_a_path(tmp_path):
     csv.write_text(",".join(joints) + "\n0,0,0,-1.5,0,1.5,0\n0,0,0,x,0,1.5,0\n")
     r = cli()
     assert r.returncode != 0 and "not a CSV of numbers" in r.stderr and "Traceback" not in r.stderr
+
+
+PANDA_W = np.array([[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]]) + np.linspace(0, 1, 5)[:, None] * np.array(
+    [[1.0, 0.5, 0.8, 0.6, 1.2, 0.9, -1.0]])
+PANDA_W[2, 2] -= 0.3                   # joint 3 turns at the middle waypoint
+
+
+@pytest.mark.parametrize("W", [PANDA_W, np.array([[0.0, -0.3, 0.0, -1.5, 0.0, 1.5, 0.0], [0.8, 0.3, 0, -1.5, 0, 1.5, 0],
+                                                  [-0.8, -0.3, 0, -1.5, 0, 1.5, 0], [0.8, 0.3, 0, -1.5, 0, 1.5, 0],
+                                                  [0.0, -0.3, 0.0, -1.5, 0.0, 1.5, 0.0]])])
+def test_through_has_a_time_per_segment_stays_near_its_waypoints_and_is_never_slower_than_stopping(W):
+    """Issue 45.5 on the Panda within Franka's limits: between two waypoints each joint stays
+    within their range plus 5 % of their distance (exact extrema), the path is no longer than
+    rest_to_rest's (a path along which the joints keep their direction is shorter: measured
+    1.694 s against 1.983 s), a limit binds, and the joint swinging between +-0.8 never passes
+    0.8 (the global spline it replaced swung joint 1 to -2.58 rad, and took 12.4 s against 5.9)."""
+    import runtime
+    from runtime.paths.through import _segment_extrema
+    lim = runtime.limits("panda_elastic")
+    tr, rest = Trajectory.through(W, lim), Trajectory.rest_to_rest(W, lim)
+    assert tr.duration <= rest.duration + 1e-12
+    np.testing.assert_allclose(tr.evaluate(tr.knots)[:, 0], W, rtol=0, atol=1e-12)
+    for s in range(W.shape[0] - 1):
+        lo, hi = _segment_extrema(tr.coeffs[s], tr.knots[s + 1] - tr.knots[s], 0)
+        a, b = np.minimum(W[s], W[s + 1]), np.maximum(W[s], W[s + 1])
+        assert np.all(lo >= a - 0.05 * (b - a) - 1e-12) and np.all(hi <= b + 0.05 * (b - a) + 1e-12), s
+    assert np.nanmax(tr.check(lim)) == pytest.approx(1.0, abs=1e-3)
+    if W is PANDA_W:
+        assert tr.duration < 0.9 * rest.duration
+    else:
+        assert tr.peaks()[0][0] <= 0.8 + 1e-12

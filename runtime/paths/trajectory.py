@@ -8,8 +8,8 @@ Its constructors make paths whose derivatives 0 to 4 are continuous:
 
 - `Trajectory.rest_to_rest`: degree-9 segments at rest (derivatives 1 to 4 zero) at
   every waypoint, each as short as the limits allow;
-- `Trajectory.through`: one degree-9 interpolating spline (C^8) through every
-  waypoint, at rest at both ends, its time scaled until every limit holds;
+- `Trajectory.through`: degree-9 Hermite segments through every waypoint without stopping
+  (C^4), a time per segment within the limits, its overshoot bounded (`runtime.paths.through`);
 - `Trajectory.from_samples`: time-stamped positions fitted by a degree-5 (C^4)
   least-squares spline within a tolerance;
 - `Trajectory.hermite`: derivatives 0 to 4 given at knots (say, an expression path
@@ -203,23 +203,19 @@ class Trajectory:
         return cls(knots, coeffs, joints, units)
 
     @classmethod
-    def through(cls, waypoints, limits, joints=None, units=None, t0: float = 0.0) -> "Trajectory":
-        """One degree-9 spline (continuous derivatives up to the eighth) through every waypoint
-        without stopping, derivatives 1 to 4 zero at both ends. The waypoints' times start as
-        the rest-to-rest segments' and are then scaled by one factor until the binding limit
-        is reached exactly (scaling time by s divides the k-th derivative by s^k), verified on
-        the result by `peaks` (exact extrema)."""
-        from scipy.interpolate import make_interp_spline
+    def through(cls, waypoints, limits, joints=None, units=None, t0: float = 0.0,
+                margin: float | None = 0.05) -> "Trajectory":
+        """Through every waypoint without stopping, at rest at both ends, derivatives 0 to 4
+        continuous: degree-9 Hermite segments, a time per segment (each rescaled until its
+        binding limit is reached), the waypoint velocities monotone (Fritsch-Butland) and
+        damped until no joint leaves a segment's two waypoints by more than ``margin`` times
+        their distance (None: unbounded); never slower than `rest_to_rest` (returned where it
+        would be). Verified by `peaks` (exact extrema). See `runtime.paths.through`."""
+        from .through import through
         W, joints, lim = _prepared(waypoints, limits, joints)
-        times = cls.rest_to_rest(W, limits, joints, units).knots
-        J = W.shape[1]
-        rest = [(k, np.zeros(J)) for k in range(1, 5)]
-        spl = make_interp_spline(times, W, k=9, bc_type=(rest, rest))
-        traj = cls._from_bspline(spl, times, joints, units)
-        s = _time_scale(traj.peaks(), lim)
-        traj = traj.scaled(s)
-        traj = Trajectory(traj.knots - traj.knots[0] + t0, traj.coeffs, joints, units)
-        traj.check(limits, "trajectory through the waypoints")   # position overshoot, and the rates
+        rest = cls.rest_to_rest(W, limits, joints, units, t0)
+        traj = through(cls, W, lim, joints, units, t0, rest, margin)
+        traj.check(limits, "trajectory through the waypoints")   # position range, and the rates
         return traj
 
     @classmethod
@@ -288,17 +284,6 @@ def _hermite9(a, b, T):
                     for k in range(5)])
     c[5:] = np.linalg.solve(A, rhs)
     return c
-
-
-def _time_scale(peaks, lim) -> float:
-    """The one factor s with max over k, j of peak_k,j / (s^k limit_k,j) = 1."""
-    s = 0.0
-    for k, name in enumerate(RATE_LIMITS, start=1):
-        if name in lim:
-            s = max(s, float(np.max((peaks[k] / lim[name]) ** (1 / k))))
-    if not s > 0:
-        raise ConfigError("trajectory: the path does not move")
-    return s
 
 
 def _prepared(waypoints, limits, joints):
