@@ -77,6 +77,7 @@ nav:
       - Command line: reference/cli.md
       - Python API: reference/python.md
       - C API of the export: reference/c-api.md
+      - Troubleshooting: reference/troubleshooting.md
   - Results:
       - Experiment report: experiments/report.md
       - Benchmarks: benchmarks.md

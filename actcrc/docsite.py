@@ -363,6 +363,8 @@ def pages(folder: Path = REF):
                        ("run-options", run_options_page), ("cli", cli_page), ("c-api", c_api_page),
                        ("python", python_page)):
         (folder / f"{name}.md").write_text(make())
+    from actcrc.troubleshooting import page as troubleshooting
+    (folder / "troubleshooting.md").write_text(troubleshooting())
 
 
 TUTORIAL_PAGES = ("planar-plant", "urdf-arm", "waypoints", "cortex-m", "sweep", "tuning")

@@ -1,0 +1,111 @@
+"""The site's troubleshooting page, generated from the project's own refusals and warnings: each
+case is provoked here, when the docs are built, so the page quotes what the code says today."""
+from __future__ import annotations
+
+import warnings
+
+
+def _caught(f) -> str:
+    """The first line of what ``f`` warns (a StepSizeWarning) or, if nothing, raises (a
+    ConfigError, a SimulationError): the message a user sees first."""
+    raised = None
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        try:
+            f()
+        except Exception as e:                 # the message is the point: every kind is quoted
+            raised = str(e).splitlines()[0]
+    from runtime import StepSizeWarning
+    for x in w:
+        if isinstance(x.message, StepSizeWarning):
+            return str(x.message).splitlines()[0]
+    if raised is not None:
+        return raised
+    raise RuntimeError(f"{f}: neither raised nor warned (the troubleshooting page quotes what it says)")
+
+
+def _step_warning():
+    import runtime
+    runtime.simulate("flexible_tr", "exact", True, T=0.2, h=2e-2)
+
+
+def _unobservable():
+    import runtime
+    runtime.simulate("flexible_tr", "exact", True, T=0.1, mode="deployed", sensors={"measured": ["q_m"]})
+
+
+def _diverges():
+    import runtime
+    from codegen.plant.config import load
+    g = load("rr_elastic").gains["adaptive"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runtime.simulate("rr_elastic", "exact", True, T=0.5, gains={**g, "Gamma": [v * 1000 for v in g["Gamma"]]})
+
+
+def _no_friction_table():
+    import runtime
+    runtime.simulate("flexible_tr", "exact", True, T=0.01, friction="model")
+
+
+def _xacro():
+    from pathlib import Path
+
+    from codegen.plant.urdf import resolve
+    resolve("my_arm.urdf.xacro", Path("."))
+
+
+def _bad_key():
+    import runtime
+    runtime.simulate("flexible_tr", "exact", True, T=0.01, gains={"kapa": [1.0]})
+
+
+def cases() -> list[tuple[str, str, str]]:
+    """(title, the message as the code says it, what to do), provoked now."""
+    from actcrc.docsite import TUTORIAL_TOOLS
+    tool, pkgs = TUTORIAL_TOOLS["cortex-m"]
+    return [
+        ("A step-size warning", _caught(_step_warning),
+         "The run goes ahead, but its loop, linearized, grows at this h: lower the gain it names to "
+         "the value it names (or the group, where one gain is not enough), or take the step it names. "
+         "In the deployed mode it may offer `update='ab2'` instead."),
+        ("A run that stops", _caught(_diverges),
+         "A state or an input left its bound: the run's result up to there is on the exception "
+         "(`err.result`); the step warning before it names the gain to lower."),
+        ("A sensor set that cannot observe the state", _caught(_unobservable),
+         "The observer would estimate a state those sensors cannot see: add a sensor group "
+         "(`q`, `q_m`, `tau`, ...) that sees the coordinates it names."),
+        ("No cross compiler", f"tutorial cortex-m skipped: {tool} not found (Debian: apt-get install {pkgs})",
+         f"`make docs` skips the Cortex-M tutorial and keeps its figure; to run it (and `actcrc export "
+         f"... --target cortex-m4`) install `{pkgs}` (Debian and Ubuntu; `.ci/run` does)."),
+        ("No offscreen OpenGL", "video: no offscreen OpenGL for MuJoCo (MUJOCO_GL=...); install EGL "
+         "(apt-get install libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6, and MUJOCO_GL=osmesa)",
+         "Videos (`actcrc animate`) render with MuJoCo offscreen: install EGL, or OSMesa "
+         "and set `MUJOCO_GL=osmesa`; simulation itself needs neither."),
+        ("Friction asked of a plant without any", _caught(_no_friction_table),
+         "Add a `[friction]` table to the plant file (see Plant files), or run without `friction=`."),
+        ("A misspelt key", _caught(_bad_key),
+         "Every key of a run and a plant file is checked before anything is built; the message names "
+         "the key and, where one is close, the one meant."),
+        ("A .xacro file", _caught(_xacro),
+         "Expand it once with ROS's xacro (it evaluates Python expressions, which this project never "
+         "does on a file's behalf) and name the .urdf in the plant file."),
+    ]
+
+
+def page() -> str:
+    """The Markdown of the page."""
+    L = ["# Troubleshooting", "",
+         "What the toolchain says when something is wrong, and what to do. Each message below was "
+         "produced by the code itself when this site was built (`actcrc.troubleshooting`), so it is "
+         "what you will see. Every refusal is one line naming the file, key or value at fault, "
+         "before anything is built or run.", "",
+         "A first run of a plant builds its compiled library into `./generated` (a minute or so for "
+         "a 7-axis arm; `building <plant> (no library yet) ...` on stderr); later runs load it, and "
+         "a changed plant file or generator rebuilds it (`... (model, options or generator "
+         "changed)`). Serve the site with `python -m http.server -d site` for its search box.", ""]
+    from codegen.plant.config import ROOT
+    for title, msg, todo in cases():
+        msg = msg.replace(str(ROOT) + "/", "")          # the checkout's own files, by their path in it
+        L += [f"## {title}", "", "```text", msg, "```", "", todo, ""]
+    return "\n".join(L)
