@@ -39,6 +39,7 @@ extra_javascript:
 plugins:
   - search
   - offline                # navigation and search from file:// (site/index.html opened as a file)
+  - glightbox              # a figure opens full size on click (its script served by the site)
   - mkdocstrings:
       handlers:
         python:
