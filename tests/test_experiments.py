@@ -237,11 +237,12 @@ def test_extra_grasp_both_algorithms_relearn_a_payload_picked_up_during_the_moti
 
 def test_extra_references_a_snap_continuous_path_keeps_the_torque_rate_where_jerk_jumps_do_not(tmp_path_factory):
     """Issue 25's study: the same waypoints and Franka's limits; the exact ACTCRC's torque rate
-    on the snap-continuous path is below Franka's 1000 Nm/s, Ruckig's jerk-limited profile and
-    the quintics exceed it even slowed to the same duration (measured below)."""
+    on the snap-continuous path is below Franka's 1000 Nm/s (measured 388 Nm/s over its 2.30 s),
+    Ruckig's jerk-limited profile exceeds it even slowed to the same duration (5.4e4, slowed
+    1.3e4 Nm/s), the quintics unslowed (2.1e3; slowed to 2.30 s they need 822)."""
     v = outcome("extra-references", tmp_path_factory)
     ours = v["snap-continuous_exact"]
-    assert ours["peak_du"] < 1000.0                              # measured 114 Nm/s
+    assert ours["peak_du"] < 1000.0                              # measured 388 Nm/s
     for other in ("ruckig", "ruckig_slowed", "quintic"):
         assert v[f"{other}_exact"]["peak_du"] > 5 * ours["peak_du"], other
     for key, m in v.items():                                     # every run tracks
