@@ -39,9 +39,12 @@ def read_csv(path, columns, max_rows: int = MAX_CSV_ROWS) -> np.ndarray:
     return rows
 
 
+_SAID: set = set()          # plant files whose missing jerk limit this process has said
+
+
 def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Trajectory:
     """The path through ``rows`` (points, links), or a CSV of them naming the links, within
-    the plant file's [limits] (velocity, acceleration, jerk needed): ``method`` "through"
+    the plant file's [limits] (velocity and acceleration needed; without jerk, said once): ``method`` "through"
     (`Trajectory.through`) or "rest" (`Trajectory.rest_to_rest`)."""
     lim = plant_limits(plant, config_dir)
     if isinstance(rows, (str, Path)):
@@ -55,7 +58,8 @@ def from_waypoints(plant, rows, method: str = "through", config_dir=None) -> Tra
         raise ConfigError(f"waypoint method must be 'through' or 'rest', got {method!r}")
     make = Trajectory.through if method == "through" else Trajectory.rest_to_rest
     tr = make(rows, lim, joints=lim["joints"])
-    if "jerk" not in lim:            # the documented rule (docs: the plant-file reference, [limits])
+    if "jerk" not in lim and str(where) not in _SAID:     # the documented rule, once per plant file
+        _SAID.add(str(where))
         peak = tr.peaks()[3]
         print(f"note: {where} [limits] gives no jerk limit: the path is limited by its velocity and "
               f"acceleration alone (its jerk and snap are the degree-9 segments' own); its peak jerk "
