@@ -295,11 +295,16 @@ def cmd_identify(args):
     """``actcrc identify``: a plant's parameters from logs (weighted least squares, standard errors)."""
     from runtime.identification.fit import identify
     r = identify(args.plant, args.logs, cutoff=args.cutoff, decimate=args.decimate, validate=args.validate,
-                 config_dir=args.config_dir)
-    print(f"# {r.plant}: from {len(args.logs)} log(s), low-pass {r.cutoff:g} Hz, weighted least squares")
+                 config_dir=args.config_dir, consistent=args.consistent)
+    print(f"# {r.plant}: from {len(args.logs)} log(s), low-pass {r.cutoff:g} Hz, weighted least squares"
+          + (", the link side physically consistent (pseudo-inertia LMI)" if args.consistent else ""))
     for side, s in r.sides.items():
-        extra = "".join(f", {k.replace('_', ' ')} {v:.3g}" for k, v in s.items() if k != "rows")
+        extra = "".join(f", {k.replace('_', ' ')} {v:.3g}" for k, v in s.items() if k not in ("rows", "consistent"))
         print(f"# {side}: {s['rows']} rows{extra}")
+        for body, e in (s.get("consistent") or {}).items():
+            if isinstance(e, dict):
+                print(f"#   {body}: smallest eigenvalue of its pseudo-inertia {e['min_eig_unconstrained']:.3g} "
+                      f"unconstrained, {e['min_eig']:.3g} consistent")
     w = max(len(n) for n in r.values)
     for n, v in r.values.items():
         print(f"{n:<{w}}  {v:14.6g}  +- {r.se[n]:.3g}")
@@ -457,6 +462,7 @@ def _identification_commands(sub):
     idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
     idf.add_argument("--cutoff", type=float, default=10.0, help="zero-phase low-pass cut-off [Hz] (default 10)")
     idf.add_argument("--decimate", type=int, default=10, help="keep every n-th filtered sample (default 10)")
+    idf.add_argument("--consistent", action="store_true", help="every body's pseudo-inertia positive semi-definite and the link friction non-negative (Wensing et al. 2017; CVXPY)")
     idf.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
     idf.set_defaults(func=cmd_identify)
 

@@ -103,6 +103,33 @@ def test_the_panda_is_identified_from_its_logs(logs):
     assert r.validation_rms == r.validation["rms"] and len(r.validation_rms) == 7
 
 
+@pytest.mark.slow
+def test_a_point_mass_payload_is_fitted_physically_consistent(paths, tmp_path):
+    """Wensing et al.'s LMI: a point mass (1 kg, 0.1 m out along the hand's z axis) has a rank-one
+    pseudo-inertia J, so noise makes the unconstrained fit's J indefinite; consistent=True refits
+    the link side with J >= 0 and the friction >= 0 (CVXPY, Clarabel). Measured: min eig(J)
+    -1.1e-4 unconstrained, -1.7e-12 constrained; the mass 0.99994 kg, mcz 0.09995 kg m, Ixx and
+    Iyy 0.00999 (0.00994, 0.00988 unconstrained) and Izz 0 kg m^2; the weighted cost 1.0 % higher."""
+    from runtime.identification.consistent import pseudo_inertia
+    point = {"payload_m": 1.0, "payload_mcz": 0.1, "payload_Ixx": 0.01, "payload_Iyy": 0.01, "payload_Izz": 0.0}
+    ex = paths[0]
+    r = runtime.simulate("panda_elastic", "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory(),
+                         plant_params=point)
+    log = write_log(r, tmp_path / "point.csv", noise=NOISE, seed=3)
+    free = runtime.identify("panda_elastic", [log])
+    fit = runtime.identify("panda_elastic", [log], consistent=True)
+    rep = fit.sides["links"]["consistent"]
+    names = [f"payload_{p}" for p in ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")]
+    eig = lambda v: np.linalg.eigvalsh(pseudo_inertia([v[n] for n in names]))[0]   # noqa: E731
+    assert eig(free.values) < -1e-5 and rep["payload"]["min_eig_unconstrained"] == pytest.approx(eig(free.values))
+    assert eig(fit.values) >= -1e-9 and rep["payload"]["min_eig"] >= -1e-9
+    for n in ("payload_m", "payload_mcz"):
+        truth = point[n]
+        assert abs(fit.values[n] - truth) < 1e-3, (n, fit.values[n])
+    assert all(fit.values[n] >= -1e-8 for n in fit.values if n.startswith("link_"))      # the link side's
+    assert 0 <= rep["cost_increase"] < 0.05
+
+
 RR_FRICTION = """
 [friction]
 motor_coulomb = 0.5

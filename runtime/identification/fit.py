@@ -102,7 +102,7 @@ class Identified:
 
 
 def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_scale: float | None = None,
-             validate=None, config_dir=None) -> Identified:
+             validate=None, config_dir=None, consistent: bool = False) -> Identified:
     """Identify a plant's parameters from logs (see the module).
 
     Parameters
@@ -119,6 +119,10 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
         v_s of the friction's tanh [rad/s] (default the plant file's, else 0.01).
     validate : path, optional
         A log not fitted: its link torques predicted, the rms error per joint.
+    consistent : bool
+        Fit the link side again with every body's pseudo-inertia positive semi-definite and the
+        friction non-negative (`runtime.identification.consistent`, CVXPY); the standard errors
+        stay those of the unconstrained fit.
 
     Returns
     -------
@@ -155,7 +159,7 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
                 else "the joint torques)"))
     data = [_prepared(x, cutoff, decimate, p) for p, x in zip(logs, raw)]
     out = Identified(cfg.name, cutoff=float(cutoff), velocity_scale=vs, plant_keys=set(cfg.parameters))
-    _links(out, d, data, "tau" if elastic else "u", vs)
+    _links(out, d, data, "tau" if elastic else "u", vs, consistent)
     if elastic and all("q_m" in x for x in data):
         _springs(out, joints, data)
         if all("u" in x for x in data):
@@ -214,7 +218,7 @@ def _identifiable(A: np.ndarray) -> np.ndarray:
 
 
 def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):
-    """(p, se, residual rms, condition): weighted least squares, each group of rows (``rows_of``:
+    """(p, se, residual rms, condition, row weights): weighted least squares, each group of rows (``rows_of``:
     a group index per row) weighted by 1 / its residual standard deviation of the ordinary fit;
     over the identifiable columns (`_identifiable`), the others NaN (standard error infinite)."""
     keep = _identifiable(A)
@@ -236,7 +240,7 @@ def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):
     cov = (rw @ rw / dof) * np.linalg.inv(Aw.T @ Aw)
     pf, sef = np.full(full, np.nan), np.full(full, np.inf)
     pf[keep], sef[keep] = p, np.sqrt(np.diag(cov))
-    return pf, sef, float(np.sqrt(np.mean((y - A @ p) ** 2))), float(cond)
+    return pf, sef, float(np.sqrt(np.mean((y - A @ p) ** 2))), float(cond), w
 
 
 def _link_rows(d, x: dict, torque: str, vs: float):
@@ -256,22 +260,25 @@ def _link_rows(d, x: dict, torque: str, vs: float):
     return A, y.reshape(-1), np.tile(np.arange(J), M), names
 
 
-def _links(out: Identified, d, data, torque, vs):
+def _links(out: Identified, d, data, torque, vs, consistent=False):
     parts = [_link_rows(d, x, torque, vs) for x in data]
     A = np.vstack([p[0] for p in parts])
     y = np.concatenate([p[1] for p in parts])
     g = np.concatenate([p[2] for p in parts])
-    p, se, rms, cond = _wls(A, y, g)
+    p, se, rms, cond, w = _wls(A, y, g)
+    out.sides["links"] = {"rows": int(A.shape[0]), "condition": cond, "residual_rms": rms}
+    if consistent:
+        from .consistent import solve
+        p, out.sides["links"]["consistent"] = solve(A, y, w, parts[0][3], p)
     for n, v, e in zip(parts[0][3], p, se):
         out.values[n], out.se[n] = float(v), float(e)
-    out.sides["links"] = {"rows": int(A.shape[0]), "condition": cond, "residual_rms": rms}
 
 
 def _springs(out: Identified, joints, data):
     for j, c in enumerate(joints):
         dq = np.concatenate([x["q_m"][:, j] - x["q"][:, j] for x in data])[:, None]
         tau = np.concatenate([x["tau"][:, j] for x in data])
-        p, se, rms, cond = _wls(dq, tau, np.zeros(tau.size, int))
+        p, se, rms, cond, _ = _wls(dq, tau, np.zeros(tau.size, int))
         out.values[f"k_{c}"], out.se[f"k_{c}"] = float(p[0]), float(se[0])
     out.sides["springs"] = {"rows": int(sum(x["q"].shape[0] for x in data))}
 
@@ -283,7 +290,7 @@ def _rotors(out: Identified, joints, data, vs):
         qdd = np.concatenate([x["q_mdd"][:, j] for x in data])
         y = np.concatenate([x["u"][:, j] - x["tau"][:, j] for x in data])
         A = np.column_stack([qdd, np.tanh(qd / vs), qd])
-        p, se, r, cond = _wls(A, y, np.zeros(y.size, int))
+        p, se, r, cond, _ = _wls(A, y, np.zeros(y.size, int))
         for n, v, e in zip((f"J_m_{c}", f"motor_coulomb__{c}", f"motor_viscous__{c}"), p, se):
             out.values[n], out.se[n] = float(v), float(e)
         rms.append(r)
