@@ -364,7 +364,7 @@ def pages(folder: Path = REF):
                        ("python", python_page)):
         (folder / f"{name}.md").write_text(make())
     from actcrc.troubleshooting import page as troubleshooting
-    (folder / "troubleshooting.md").write_text(troubleshooting())
+    (folder / "troubleshooting.md").write_text(troubleshooting(TUTORIAL_TOOLS))
 
 
 TUTORIAL_PAGES = ("planar-plant", "urdf-arm", "waypoints", "cortex-m", "sweep", "tuning")
@@ -439,7 +439,8 @@ def build_site(docs: Path = DOCS, site: Path = config.ROOT / "site") -> None:
     import yaml
     cfg = yaml.safe_load((config.ROOT / "mkdocs.yml").read_text())
     cfg.update(docs_dir=str(docs), site_dir=str(site))
-    cfg["plugins"][2]["mkdocstrings"]["handlers"]["python"]["paths"] = [str(config.ROOT)]
+    mkdocstrings = next(p for p in cfg["plugins"] if isinstance(p, dict) and "mkdocstrings" in p)
+    mkdocstrings["mkdocstrings"]["handlers"]["python"]["paths"] = [str(config.ROOT)]
     with tempfile.TemporaryDirectory() as d:
         yml = Path(d) / "mkdocs.yml"
         yml.write_text(yaml.safe_dump(cfg, sort_keys=False))

@@ -60,10 +60,10 @@ def _bad_key():
     runtime.simulate("flexible_tr", "exact", True, T=0.01, gains={"kapa": [1.0]})
 
 
-def cases() -> list[tuple[str, str, str]]:
-    """(title, the message as the code says it, what to do), provoked now."""
-    from actcrc.docsite import TUTORIAL_TOOLS
-    tool, pkgs = TUTORIAL_TOOLS["cortex-m"]
+def cases(tools: dict) -> list[tuple[str, str, str]]:
+    """(title, the message as the code says it, what to do), provoked now; ``tools``: the
+    docs build's tutorial -> (tool, Debian packages) (`actcrc.docsite.TUTORIAL_TOOLS`)."""
+    tool, pkgs = tools["cortex-m"]
     return [
         ("A step-size warning", _caught(_step_warning),
          "The run goes ahead, but its loop, linearized, grows at this h: lower the gain it names to "
@@ -93,8 +93,8 @@ def cases() -> list[tuple[str, str, str]]:
     ]
 
 
-def page() -> str:
-    """The Markdown of the page."""
+def page(tools: dict) -> str:
+    """The Markdown of the page (``tools`` as for `cases`)."""
     L = ["# Troubleshooting", "",
          "What the toolchain says when something is wrong, and what to do. Each message below was "
          "produced by the code itself when this site was built (`actcrc.troubleshooting`), so it is "
@@ -105,7 +105,7 @@ def page() -> str:
          "a changed plant file or generator rebuilds it (`... (model, options or generator "
          "changed)`). Serve the site with `python -m http.server -d site` for its search box.", ""]
     from codegen.plant.config import ROOT
-    for title, msg, todo in cases():
+    for title, msg, todo in cases(tools):
         msg = msg.replace(str(ROOT) + "/", "")          # the checkout's own files, by their path in it
         L += [f"## {title}", "", "```text", msg, "```", "", todo, ""]
     return "\n".join(L)

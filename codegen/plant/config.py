@@ -224,11 +224,7 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     tpars = model.get("trajectory", {}).get("parameters", [])
     tr = dict(tables.get("trajectory", {}))
     waypoints, method = _waypoint_keys(tr, model, where, path)
-    if waypoints is not None and not model.get("trajectory", {}).get("desired"):
-        # waypoints alone: the compiled expression path holds the first waypoint; runs follow
-        # the waypoints, as data (runtime.simulation.prepare)
-        model["trajectory"] = {**model.get("trajectory", {}),
-                               "desired": {c: repr(v) for c, v in _first_waypoint(waypoints, model).items()}}
+    _hold_first_waypoint(model, waypoints)
     if tr and not tpars:
         raise ConfigError(f"{where} [trajectory]: values are given, but [model.trajectory] declares "
                           "no trajectory parameters (is the desired trajectory missing?)")
@@ -342,6 +338,14 @@ def _engine_table(table, where: str) -> dict:
 
 
 WAYPOINT_METHODS = ("through", "rest")
+
+
+def _hold_first_waypoint(model: dict, waypoints):
+    """Waypoints alone (no [model.trajectory] desired path): the compiled expression path holds
+    the first waypoint; runs follow the waypoints, as data (runtime.simulation.prepare)."""
+    if waypoints is not None and not model.get("trajectory", {}).get("desired"):
+        model["trajectory"] = {**model.get("trajectory", {}),
+                               "desired": {c: repr(v) for c, v in _first_waypoint(waypoints, model).items()}}
 
 
 def _first_waypoint(waypoints, model: dict) -> dict:

@@ -96,24 +96,7 @@ def plot_run(run, path=None):
     iu = list(dict.fromkeys(units.get(u, "") for u in run.input_names))
     _note_clipped(ax["u"], robust_ylim(ax["u"], [run.u], t, [v for v in run.saturation.values()] +
                                        [-v for v in run.saturation.values()]), iu[0] if len(iu) == 1 else "")
-    truth = run.true_estimates() if run.adaptive else None        # varies with a grasp
-    for key, (unit, idx) in zip(pkeys, groups.items()):
-        for j in idx:
-            name, col = meta["p"][j], colors[j % len(colors)]
-            ax[key].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
-            tj = truth[:, j]
-            if np.ptp(tj) > 0:
-                ax[key].plot(t, tj, color=col, ls=":", lw=1.0,
-                             label=f"{name} true: {tj[0]:.4g} to {tj[-1]:.4g}{' ' + unit if unit else ''}")
-            else:
-                ax[key].axhline(tj[0], color=col, ls=":", lw=1.0,
-                                label=f"{name} true = {tj[0]:.4g}{' ' + unit if unit else ''}")
-        ph, pt = run.p_hat[:, idx], truth[:, idx]
-        lo = min(float(np.nanmin(ph)), float(pt.min()))     # the whole convergence
-        hi = max(float(np.nanmax(ph)), float(pt.max()))
-        pad = 0.08 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
-        ax[key].set_ylim(lo - pad, hi + pad)
-        ax[key].set(ylabel=f"estimates\n[{unit or '-'}]")
+    _estimates(ax, run, pkeys, groups, colors)
     if "spring" in ax:
         for j, (link, motor) in enumerate(meta["transmissions"]):
             ax["spring"].plot(t, springs[:, j], color=colors[j % len(colors)], lw=1.0,
@@ -171,3 +154,26 @@ def trajectory_figure(tr, limits: dict, path, title: str = "desired path"):
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
+
+
+
+def _estimates(ax, run, pkeys, groups, colors):
+    """Each unit's estimates panel: p_hat and its true values (a line where the plant varies in
+    time, `Run.true_estimates`), the axis over the whole convergence."""
+    truth, t = run.true_estimates(), run.t
+    for key, (unit, idx) in zip(pkeys, groups.items()):
+        for j in idx:
+            name, col = run.meta["p"][j], colors[j % len(colors)]
+            ax[key].plot(t, run.p_hat[:, j], color=col, lw=1.0, label=f"{name}_hat")
+            tj = truth[:, j]
+            u = f" {unit}" if unit else ""
+            if np.ptp(tj) > 0:
+                ax[key].plot(t, tj, color=col, ls=":", lw=1.0, label=f"{name} true: {tj[0]:.4g} to {tj[-1]:.4g}{u}")
+            else:
+                ax[key].axhline(tj[0], color=col, ls=":", lw=1.0, label=f"{name} true = {tj[0]:.4g}{u}")
+        ph, pt = run.p_hat[:, idx], truth[:, idx]
+        lo = min(float(np.nanmin(ph)), float(pt.min()))     # the whole convergence
+        hi = max(float(np.nanmax(ph)), float(pt.max()))
+        pad = 0.08 * max(hi - lo, 1e-9 * max(abs(hi), 1.0))
+        ax[key].set_ylim(lo - pad, hi + pad)
+        ax[key].set(ylabel=f"estimates\n[{unit or '-'}]")
