@@ -364,7 +364,7 @@ def pages(folder: Path = REF):
                        ("python", python_page)):
         (folder / f"{name}.md").write_text(make())
     from actcrc.troubleshooting import page as troubleshooting
-    (folder / "troubleshooting.md").write_text(troubleshooting(TUTORIAL_TOOLS))
+    (folder / "troubleshooting.md").write_text(troubleshooting(TUTORIAL_TOOLS, skipped))
 
 
 TUTORIAL_PAGES = ("planar-plant", "urdf-arm", "waypoints", "cortex-m", "sweep", "tuning")
@@ -419,6 +419,12 @@ def headline_figure(folder: Path = DOCS / "figures") -> Path:
     return folder / "headline.png"
 
 
+def skipped(name: str, tool: str, packages: str) -> str:
+    """The line `make docs` prints for a tutorial whose tool is missing."""
+    return (f"tutorial {name} skipped: {tool} not found (Debian: apt-get install {packages}); "
+            "its figures are those of the last full build")
+
+
 def tutorials(names=TUTORIAL_PAGES, docs: Path = DOCS):
     """Run every tutorial of ``docs``, each in a scratch folder of its own, its figures into
     ``docs/tutorials/figures``, and draw the headline figure into ``docs/figures``."""
@@ -427,8 +433,7 @@ def tutorials(names=TUTORIAL_PAGES, docs: Path = DOCS):
         for name in names:
             tool, packages = TUTORIAL_TOOLS.get(name, (None, None))
             if tool and shutil.which(tool) is None:
-                print(f"tutorial {name} skipped: {tool} not found (Debian: apt-get install {packages}); "
-                      "its figures are those of the last full build", flush=True)
+                print(skipped(name, tool, packages), flush=True)
                 continue
             print(f"tutorial {name} ...", flush=True)
             run_tutorial(name, Path(d) / name, docs / "tutorials" / "figures", docs / "tutorials")

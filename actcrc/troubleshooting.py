@@ -60,9 +60,11 @@ def _bad_key():
     runtime.simulate("flexible_tr", "exact", True, T=0.01, gains={"kapa": [1.0]})
 
 
-def cases(tools: dict) -> list[tuple[str, str, str]]:
-    """(title, the message as the code says it, what to do), provoked now; ``tools``: the
-    docs build's tutorial -> (tool, Debian packages) (`actcrc.docsite.TUTORIAL_TOOLS`)."""
+def cases(tools: dict, skipped) -> list[tuple[str, str, str]]:
+    """(title, the message as the code says it, what to do), provoked now or, where the machine
+    cannot provoke it, formatted by the function that says it; ``tools``, ``skipped``: the docs
+    build's tutorial -> (tool, Debian packages) and its skip line (`actcrc.docsite`)."""
+    from runtime.media.video import no_gl
     tool, pkgs = tools["cortex-m"]
     return [
         ("A step-size warning", _caught(_step_warning),
@@ -75,11 +77,10 @@ def cases(tools: dict) -> list[tuple[str, str, str]]:
         ("A sensor set that cannot observe the state", _caught(_unobservable),
          "The observer would estimate a state those sensors cannot see: add a sensor group "
          "(`q`, `q_m`, `tau`, ...) that sees the coordinates it names."),
-        ("No cross compiler", f"tutorial cortex-m skipped: {tool} not found (Debian: apt-get install {pkgs})",
+        ("No cross compiler", skipped("cortex-m", tool, pkgs),
          f"`make docs` skips the Cortex-M tutorial and keeps its figure; to run it (and `actcrc export "
          f"... --target cortex-m4`) install `{pkgs}` (Debian and Ubuntu; `.ci/run` does)."),
-        ("No offscreen OpenGL", "video: no offscreen OpenGL for MuJoCo (MUJOCO_GL=...); install EGL "
-         "(apt-get install libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6, and MUJOCO_GL=osmesa)",
+        ("No offscreen OpenGL", no_gl("<MuJoCo's error>"),
          "Videos (`actcrc animate`) render with MuJoCo offscreen: install EGL, or OSMesa "
          "and set `MUJOCO_GL=osmesa`; simulation itself needs neither."),
         ("Friction asked of a plant without any", _caught(_no_friction_table),
@@ -93,8 +94,8 @@ def cases(tools: dict) -> list[tuple[str, str, str]]:
     ]
 
 
-def page(tools: dict) -> str:
-    """The Markdown of the page (``tools`` as for `cases`)."""
+def page(tools: dict, skipped) -> str:
+    """The Markdown of the page (``tools``, ``skipped`` as for `cases`)."""
     L = ["# Troubleshooting", "",
          "What the toolchain says when something is wrong, and what to do. Each message below was "
          "produced by the code itself when this site was built (`actcrc.troubleshooting`), so it is "
@@ -105,7 +106,7 @@ def page(tools: dict) -> str:
          "a changed plant file or generator rebuilds it (`... (model, options or generator "
          "changed)`). Serve the site with `python -m http.server -d site` for its search box.", ""]
     from codegen.plant.config import ROOT
-    for title, msg, todo in cases(tools):
+    for title, msg, todo in cases(tools, skipped):
         msg = msg.replace(str(ROOT) + "/", "")          # the checkout's own files, by their path in it
         L += [f"## {title}", "", "```text", msg, "```", "", todo, ""]
     return "\n".join(L)

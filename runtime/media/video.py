@@ -86,6 +86,13 @@ def animate(run, out, fps: float = 25.0, speed: float = 1.0, size=(640, 480), pr
     return out
 
 
+def no_gl(why: str) -> str:
+    """The one line a video gives where MuJoCo finds no offscreen OpenGL (``why``: its error)."""
+    return (f"video: no offscreen OpenGL for MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}: "
+            f"{why}); install EGL (apt-get install libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6, "
+            "and MUJOCO_GL=osmesa)")
+
+
 def video_size(size) -> tuple[int, int]:
     """(width, height) [px]: even whole numbers from 16 to MAX_VIDEO_SIDE."""
     try:
@@ -143,10 +150,7 @@ class _ArmFrames:
         try:
             self.renderer = mj.Renderer(model, h, w, max_geom=10000)
         except Exception as e:             # no GL: one line naming what to install
-            raise ConfigError("video: no offscreen OpenGL for MuJoCo (MUJOCO_GL="
-                              f"{os.environ.get('MUJOCO_GL', '')!r}: {str(e).splitlines()[0]}); install EGL "
-                              "(apt-get install libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6, and "
-                              "MUJOCO_GL=osmesa)") from None
+            raise ConfigError(no_gl(str(e).splitlines()[0])) from None
 
     def _hand_path(self, Q):
         """The hand's position [m] at every sample of the run (MuJoCo's forward kinematics)."""

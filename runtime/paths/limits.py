@@ -54,16 +54,23 @@ def _candidates(tr, k, j):
     return memo[(k, j)]
 
 
+def piece_candidates(c, T: float, k: int):
+    """(times in [0, T], values) of the extrema candidates of the k-th derivative of one
+    piece's polynomial with coefficients ``c`` (of (t - t_s)^m): its ends and the real roots of
+    the next derivative inside."""
+    p = np.polynomial.Polynomial(c)
+    d = p.deriv(k) if k else p
+    pts = [0.0, T] + ([x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T)
+                       and 0 < x.real < T] if d.degree() > 0 else [])
+    return np.array(pts), d(np.array(pts))
+
+
 def _extrema(tr, k, j):
     ts, vs = [], []
     for s in range(tr.knots.size - 1):
-        T = tr.knots[s + 1] - tr.knots[s]
-        p = np.polynomial.Polynomial(tr.coeffs[s, :, j])
-        d = p.deriv(k) if k else p
-        pts = [0.0, T] + ([x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T)
-                           and 0 < x.real < T] if d.degree() > 0 else [])
-        ts += [tr.knots[s] + x for x in pts]
-        vs += list(d(np.array(pts)))
+        pts, v = piece_candidates(tr.coeffs[s, :, j], tr.knots[s + 1] - tr.knots[s], k)
+        ts += list(tr.knots[s] + pts)
+        vs += list(v)
     return np.array(ts), np.array(vs)
 
 

@@ -17,25 +17,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .limits import RATE_LIMITS
+from .limits import RATE_LIMITS, piece_candidates
 
 MARGIN = 0.05          # overshoot allowed beyond a segment's two waypoints: 5 % of their distance
 PASSES = 12            # rescaling passes of the segments' times
 
 
 def _segment_extrema(coeffs, T, k):
-    """(values of q^(k) at the candidates) of one segment's polynomial, per joint: (J,) min, max."""
-    lo, hi = [], []
-    for j in range(coeffs.shape[1]):
-        p = np.polynomial.Polynomial(coeffs[:, j])
-        d = p.deriv(k) if k else p
-        pts = [0.0, T]
-        if d.degree() > 0:
-            pts += [x.real for x in d.deriv().roots() if abs(x.imag) <= 1e-9 * max(1.0, T) and 0 < x.real < T]
-        v = d(np.array(pts))
-        lo.append(v.min())
-        hi.append(v.max())
-    return np.array(lo), np.array(hi)
+    """(J,) min and max of q^(k) over one segment (coefficients (10, J)), exact."""
+    v = [piece_candidates(coeffs[:, j], T, k)[1] for j in range(coeffs.shape[1])]
+    return np.array([x.min() for x in v]), np.array([x.max() for x in v])
 
 
 def _velocities(W, T, damp):

@@ -11,7 +11,6 @@ from codegen.files import atomic_path
 from codegen.plant.config import ConfigError, data_dir
 
 from runtime import Run, metrics, simulate
-from runtime.compiled.library import get_library
 from runtime.results.plot import robust_ylim as _robust_ylim
 
 
@@ -110,15 +109,6 @@ def spring_label(run: Run) -> str:
     """Axis label of :func:`spring_torque`."""
     link, motor = run.meta["transmissions"][0]
     return f"spring (K_k q) on {motor} (N or Nm)"
-
-
-def true_p_of_t(run: Run, name, a, w):
-    """(N+1, r) true estimated parameters when plant parameter ``name`` is P (1 + a cos(w t))."""
-    lib, _ = get_library(run.plant)
-    names = run.meta["parameters"]
-    P = np.tile([run.plant_params[n] for n in names], (run.t.size, 1))
-    P[:, names.index(name)] *= 1 + a * np.cos(w * run.t)
-    return np.array(lib.function("to_p").map(run.t.size)(P.T)).T
 
 
 def rel_err(a, b):

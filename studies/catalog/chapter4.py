@@ -8,7 +8,7 @@ import numpy as np
 
 from runtime import prepare, simulate
 
-from .base import Outcome, _figure, _verdict, ed_r, labelled, run_all, settle_time, spec_of, spring_torque, stays_below, steady, true_p_of_t
+from .base import Outcome, _figure, _verdict, ed_r, labelled, run_all, settle_time, spec_of, spring_torque, stays_below, steady
 
 
 def lambda_influence(exp, out, T=None):
@@ -72,7 +72,7 @@ def varying_mass(exp, out, T=None):
     v, rows = {}, []
     for label, r in runs.items():
         (name, (a, w)), = spec_of(exp, label)["plant_variation"].items()
-        p_true_t = true_p_of_t(r, name, a, w)
+        p_true_t = r.true_estimates()
         period = 2 * np.pi / w
         last = r.t >= r.t[-1] - period
         swing = a * r.plant_params[name]            # amplitude of the variation of m3
@@ -86,12 +86,7 @@ def varying_mass(exp, out, T=None):
     st = (f"Over the last period the estimate's error is {v['slow_m3_err']:.2f} of the variation's "
           f"amplitude for the slow mass (it follows, with a lag) and {v['fast_m3_err']:.2f} for the "
           "fast one (it cannot follow: the error is as large as the variation).")
-
-    def extra(fig, ax):
-        for label, r in runs.items():
-            (name, (a, w)), = spec_of(exp, label)["plant_variation"].items()
-            ax[1].plot(r.t, true_p_of_t(r, name, a, w)[:, 2], "k--", lw=0.6)
-    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out, extra=extra))
+    return Outcome(exp, v, rows, _verdict(ok), st, _figure(runs, exp, out))   # m(t) drawn by _figure
 
 
 def saturation(exp, out, T=None):

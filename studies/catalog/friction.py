@@ -7,13 +7,13 @@ rest after it, the payload estimate and the friction estimates against the truth
 from __future__ import annotations
 
 import math
-import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from codegen.errors import SimulationError
+from codegen.files import write_text
 from codegen.plant import config
 
 from runtime import limits, simulate
@@ -41,15 +41,15 @@ def _case_friction(case: dict, motors: list) -> dict:
 def plant_with_friction(arm: str, fr: dict, folder: Path) -> Path:
     """The arm's plant file with a [friction] table of these values (one file per case; the
     library is the same for every case: the values are parameters)."""
-    src = config.load(arm)
-    text = Path(src.where).read_text()
-    urdf = src.model.get("urdf") if isinstance(src.model, dict) else None
-    if isinstance(urdf, str) and ":" not in urdf and not Path(urdf).is_absolute():
-        shutil.copy(Path(src.where).parent / urdf, folder / urdf)      # a URDF beside the plant file
-    table = lambda i: "{ " + ", ".join(f"{m} = {v[i]!r}" for m, v in fr.items()) + " }"
+    from studies.sweep import companions
+    src = Path(config.load(arm).where)
+    for name, content in companions(src).items():         # the files it names beside it (a URDF)
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        write_text(folder / name, content)
+    table = lambda i: "{ " + ", ".join(f"{m} = {v[i]!r}" for m, v in fr.items()) + " }"   # noqa: E731
     f = folder / f"{Path(arm).stem}_friction.toml"
-    f.write_text(text + f"\n[friction]\nmotor_coulomb = {table(0)}\nmotor_viscous = {table(1)}\n"
-                 f"velocity_scale = {table(2)}\n")
+    write_text(f, src.read_text() + f"\n[friction]\nmotor_coulomb = {table(0)}\nmotor_viscous = "
+               f"{table(1)}\nvelocity_scale = {table(2)}\n")
     return f
 
 
