@@ -9,6 +9,7 @@ theme:
   features:
     - navigation.sections
     - content.code.copy
+    - content.action.edit    # repo_url and edit_uri: set by the docs build (actcrc.docsite.repo_links)
   palette:
     - media: "(prefers-color-scheme: light)"
       scheme: default
@@ -36,6 +37,8 @@ extra:
 extra_javascript:
   - javascripts/mathjax.js
   - javascripts/mathjax/tex-mml-chtml.js     # MathJax 3 served by the site itself (actcrc.docsite)
+hooks:
+  - actcrc/tutorial_pages.py   # a tutorial's captured output under each block, its script's link
 plugins:
   - search
   - offline                # navigation and search from file:// (site/index.html opened as a file)

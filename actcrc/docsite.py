@@ -8,8 +8,11 @@ their figures copied into ``docs/tutorials/figures``.
 tutorials. Neither the pages nor the figures are committed (``.gitignore``)."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
+import io
+import json
 import os
 import re
 import shutil
@@ -19,8 +22,11 @@ import tempfile
 import tomllib
 from pathlib import Path
 
+from actcrc import tutorial_pages
+from codegen.files import write_text
 from codegen.plant import config, friction, urdf_plant
 from codegen.plant.config import ENGINE_KEYS, LAW_GAINS, RATE_LIMITS, WAYPOINT_METHODS
+from runtime.results import legible
 
 DOCS = config.ROOT / "docs"
 REF = DOCS / "reference"
@@ -370,42 +376,82 @@ def pages(folder: Path = REF):
 TUTORIAL_PAGES = ("planar-plant", "urdf-arm", "waypoints", "cortex-m", "sweep", "tuning")
 # a tutorial's tool beyond the README's prerequisites, and the Debian packages that bring it
 TUTORIAL_TOOLS = {"cortex-m": ("arm-none-eabi-gcc", "gcc-arm-none-eabi libnewlib-arm-none-eabi")}
-_BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 
 
 def python_blocks(page: Path) -> list[str]:
     """The ```python blocks of a page, in order."""
-    return _BLOCK.findall(Path(page).read_text())
+    return [body for kind, body in tutorial_pages.steps(Path(page).read_text()) if kind == "python"]
+
+
+class _Tee(io.TextIOBase):
+    """What a tutorial block prints: shown as it comes and kept for its page."""
+
+    def __init__(self, keep: io.StringIO, show):
+        self.keep, self.show = keep, show
+
+    def write(self, s):
+        self.keep.write(s)
+        return self.show.write(s)
+
+    def flush(self):
+        self.show.flush()
 
 
 def run_tutorial(name: str, work: Path, figures: Path = TUTORIALS / "figures",
                  pages_dir: Path = TUTORIALS) -> list[Path]:
-    """Run tutorial ``name``'s Python blocks in order, in one namespace, with ``work`` as the
-    working folder (the project's own pages: this is its code, not a user's data); copy the
-    PNG figures the run writes there into ``figures``; returns their paths."""
+    """Run tutorial ``name``'s blocks in order (its file blocks written into ``work``, its Python
+    blocks run in one namespace, ``work`` the working folder: the project's own pages, its
+    code, not a user's data); keep what each Python block prints in
+    ``pages_dir/output/<name>.json`` (the site shows it under the block); copy the PNG figures
+    the run writes into ``figures``; returns their paths."""
     page = pages_dir / f"{name}.md"
     work.mkdir(parents=True, exist_ok=True)
     figures.mkdir(parents=True, exist_ok=True)
     here = os.getcwd()
     os.chdir(work)
+    outputs = []
     try:
         ns = {"__name__": f"tutorial_{name.replace('-', '_')}"}
-        for i, code in enumerate(python_blocks(page), 1):
+        for i, (kind, code) in enumerate(tutorial_pages.steps(page.read_text()), 1):
+            if kind != "python":
+                Path(kind[5:]).write_text(code)
+                continue
+            keep = io.StringIO()
             try:
-                exec(compile(code, f"{page.name}, block {i}", "exec"), ns)
+                with contextlib.redirect_stdout(_Tee(keep, sys.stdout)), \
+                        contextlib.redirect_stderr(_Tee(keep, sys.stderr)):
+                    exec(compile(code, f"{page.name}, block {i}", "exec"), ns)
             except subprocess.CalledProcessError as e:      # the child's own words, not a bare status
                 out = (e.stderr or e.stdout or "")
                 out = out.decode(errors="replace") if isinstance(out, bytes) else out
                 raise SystemExit(f"tutorial {name}, block {i}: {' '.join(map(str, e.cmd))} failed "
                                  f"(exit {e.returncode}):\n{out[-3000:]}") from None
+            outputs.append(keep.getvalue().replace(str(work.resolve()), ".").replace(str(work), "."))
     finally:
         os.chdir(here)
         import matplotlib.pyplot as plt
+        figs = [plt.figure(n) for n in plt.get_fignums()]
+        bad = [f"figure {f.get_label() or i}: " + "; ".join(legible.problems(f)) for i, f in enumerate(figs, 1)
+               if legible.problems(f)]
         plt.close("all")
+    if bad:                  # the tutorial's own figures, as the site shows them
+        raise SystemExit(f"tutorial {name}: a figure is not legible at the site's page width: " + " | ".join(bad))
+    (pages_dir / "output").mkdir(exist_ok=True)
+    write_text(pages_dir / "output" / f"{name}.json", json.dumps(outputs, indent=1) + "\n")
     out = []
     for png in sorted(work.glob("*.png")):
         out.append(figures / png.name)
         shutil.copy(png, out[-1])
+    return out
+
+
+def write_scripts(names=None, pages_dir: Path = TUTORIALS) -> list[Path]:
+    """Each tutorial as one downloadable script, ``pages_dir/scripts/<name>.py``."""
+    out = []
+    (pages_dir / "scripts").mkdir(parents=True, exist_ok=True)
+    for name in names or TUTORIAL_PAGES:
+        out.append(pages_dir / "scripts" / f"{name}.py")
+        write_text(out[-1], tutorial_pages.script((pages_dir / f"{name}.md").read_text(), name))
     return out
 
 
@@ -429,6 +475,7 @@ def tutorials(names=TUTORIAL_PAGES, docs: Path = DOCS):
     """Run every tutorial of ``docs``, each in a scratch folder of its own, its figures into
     ``docs/tutorials/figures``, and draw the headline figure into ``docs/figures``."""
     headline_figure(docs / "figures")
+    write_scripts(names, docs / "tutorials")
     with tempfile.TemporaryDirectory() as d:
         for name in names:
             tool, packages = TUTORIAL_TOOLS.get(name, (None, None))
@@ -439,11 +486,36 @@ def tutorials(names=TUTORIAL_PAGES, docs: Path = DOCS):
             run_tutorial(name, Path(d) / name, docs / "tutorials" / "figures", docs / "tutorials")
 
 
+def _git(root: Path, *args) -> str:
+    r = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True)
+    return r.stdout.strip() if r.returncode == 0 else ""
+
+
+def repo_links(root: Path = config.ROOT) -> dict:
+    """The site's ``repo_url`` and ``edit_uri``: the clone's remote ``origin`` where it is a web
+    address (https, or git@host:path as https; GitHub's and GitLab's edit paths, else the
+    file view), else the clone's own folder as a file:// address (the page's edit button
+    opens its markdown in the clone: the project has no public address to point at)."""
+    url = _git(root, "remote", "get-url", "origin")
+    m = re.fullmatch(r"git@([\w.-]+):(.+)", url)
+    if m:
+        url = f"https://{m.group(1)}/{m.group(2)}"
+    if url.startswith("https://"):
+        url = url.removesuffix("/").removesuffix(".git")
+        branch = _git(root, "symbolic-ref", "--short", "HEAD") or "main"
+        host = url.split("/")[2]
+        edit = "edit" if "github" in host else "-/edit" if "gitlab" in host else "blob"
+        return {"repo_url": url, "repo_name": "/".join(url.split("/")[3:5]), "edit_uri": f"{edit}/{branch}/docs/"}
+    return {"repo_url": Path(root).resolve().as_uri() + "/", "repo_name": "this clone's sources",
+            "edit_uri": "docs/"}
+
+
 def build_site(docs: Path = DOCS, site: Path = config.ROOT / "site") -> None:
     """``mkdocs build --strict`` of ``docs`` into ``site`` (mkdocs.yml's settings otherwise)."""
     import yaml
     cfg = yaml.safe_load((config.ROOT / "mkdocs.yml").read_text())
-    cfg.update(docs_dir=str(docs), site_dir=str(site))
+    cfg.update(docs_dir=str(docs), site_dir=str(site),
+               hooks=[str(config.ROOT / h) for h in cfg.get("hooks", [])], **repo_links())
     mkdocstrings = next(p for p in cfg["plugins"] if isinstance(p, dict) and "mkdocstrings" in p)
     mkdocstrings["mkdocstrings"]["handlers"]["python"]["paths"] = [str(config.ROOT)]
     with tempfile.TemporaryDirectory() as d:

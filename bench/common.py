@@ -59,11 +59,6 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def _yes(ok):
-    """A target's verdict for the benchmark page."""
-    return "yes" if ok else "**no**"
-
-
 class Driver:
     """The generated C of a library compiled with a timing driver, at one optimization level."""
 

@@ -81,7 +81,7 @@ def report(res) -> list:
          "estimates the rotors' coefficients online) against the same plant's frictionless "
          "controller, exported and compiled at -O2 with the bench driver: `law` the deployed "
          "function alone, `step` the exported `*_step`. Timings interleaved; ratios against the "
-         "frictionless controller of the same run (target <= 1.15).", "",
+         "frictionless controller of the same run.", "",
          "| plant | algorithm | compensation | operations | / frictionless | law [ns] | / frictionless | step [ns] | / frictionless |",
          "|---|---|---|---|---|---|---|---|---|"]
     for r in res["controllers"]:

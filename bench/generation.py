@@ -10,6 +10,7 @@ import numpy as np
 
 from codegen.derive.names import PLANT_BLOCKS
 from runtime import prepare
+from runtime.results import legible
 from runtime.compiled.library import get_library
 from runtime.simulation.prepare import plain_law
 
@@ -123,7 +124,7 @@ def plot_scaling(rows, path: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     n = np.array([r["n"] for r in rows])
-    fig, ax = plt.subplots(1, 3, figsize=(13, 4.3), constrained_layout=True)
+    fig, ax = plt.subplots(3, 1, figsize=(8, 9.5), constrained_layout=True)
     ax[0].loglog(n, [r["ops"] for r in rows], "o-", label="controller operations")
     ax[0].loglog(n, rows[1]["ops"] * (n / 2.0) ** 3, "k:", label="n^3 (through n = 2)")
     ax[1].loglog(n, [r["eval_ns"] for r in rows], "o-", label="one controller evaluation")
@@ -136,7 +137,7 @@ def plot_scaling(rows, path: Path):
         a.set_xticks(n, [str(k) for k in n])
         a.minorticks_off()
         a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=8)
+        a.legend(fontsize=9)
     fig.suptitle("Scaling of planar chains, all joints elastic, exact adaptive ACTCRC (make bench)")
-    fig.savefig(path, dpi=90)
+    legible.save(fig, path, dpi=96)
     plt.close(fig)

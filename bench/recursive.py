@@ -12,7 +12,8 @@ import subprocess
 
 import numpy as np
 
-from .common import _yes
+from runtime.results import legible
+
 
 IN = ["t", "x", "z", "theta", "h"]
 
@@ -237,8 +238,8 @@ def plot(res, path):
     ax.set_xticks(n, [str(k) for k in n])
     ax.minorticks_off()
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.savefig(path, dpi=90)
+    ax.legend(fontsize=9)
+    legible.save(fig, path, dpi=96)
     plt.close(fig)
 
 
@@ -260,8 +261,7 @@ def report(res) -> list:
         L.append(f"| {r['n']} | {r['recursive_ctrl']} | {r['matrix_ctrl']} | {r['recursive_deployed']} | "
                  f"{r['matrix_deployed']} |")
     if fit:
-        L.append(f"\nFitted growth from n = 4 on: recursive deployed n^{fit['recursive_deployed']:.2f} "
-                 f"(target at most 1.2: {_yes(fit['recursive_deployed'] <= 1.2)}), matrix deployed "
+        L.append(f"\nFitted growth from n = 4 on: recursive deployed n^{fit['recursive_deployed']:.2f}, matrix deployed "
                  f"n^{fit['matrix_deployed']:.2f}; with the simulated sensors recursive n^{fit['recursive_ctrl']:.2f}, "
                  f"matrix n^{fit['matrix_ctrl']:.2f} (their H solve is O(n^3)).")
     if res.get("planar"):
@@ -293,14 +293,12 @@ def report(res) -> list:
     by = {(r["algorithm"], r["form"]): r for r in res["panda"]}
     if ("exact", "recursive") in by:
         e, a = by["exact", "recursive"], by["approximated", "recursive"]
-        L.append(f"\nTargets: the exact adaptive controller at most 15000 operations and 4 us: deployed "
-                 f"{e['deployed_ops']} and {e['deployed_ns'] / 1e3:.1f} us ({_yes(e['deployed_ops'] <= 15000 and e['deployed_ns'] <= 4000)}), "
-                 f"with the simulated sensors {e['ctrl_ops']} and {e['ctrl_ns'] / 1e3:.1f} us "
-                 f"({_yes(e['ctrl_ops'] <= 15000 and e['ctrl_ns'] <= 4000)}); the approximated one at most 5000 "
-                 f"operations: {a['ctrl_ops']} ({_yes(a['ctrl_ops'] <= 5000)}). Before this change (commit dc347e6, "
-                 "the old RNEA on 6x6 matrices with URDF round-off kept, H, C and W_r formed): 29303 and 8522 "
-                 "operations (the libraries' `meta.json`); with the recursive programs and the body force as "
-                 "spatial products (commit cafe819, before `rnea.passive_force`): 14968 and 5400.")
+        L.append(f"\nThe exact adaptive controller: deployed {e['deployed_ops']} operations and "
+                 f"{e['deployed_ns'] / 1e3:.1f} us, with the simulated sensors {e['ctrl_ops']} and "
+                 f"{e['ctrl_ns'] / 1e3:.1f} us; the approximated one {a['ctrl_ops']} operations. With the "
+                 "old RNEA on 6x6 matrices (URDF round-off kept; H, C and W_r formed) they were 29303 and 8522 "
+                 "operations; with the recursive programs before the body force was written as spatial "
+                 "products, 14968 and 5400.")
         p = by.get(("exact", "recursive, portable flags"))
         if p:
             L.append(f"\nThe library's flags against the portable ones, exact with the simulated sensors: "
@@ -309,9 +307,9 @@ def report(res) -> list:
         L += ["", "The deployed controllers' generated C for a Cortex-M4 (`arm-none-eabi-gcc -O2 -mthumb "
               "-mcpu=cortex-m4 -mfpu=fpv4-sp-d16`, the CasADi function alone; single: `casadi_real` = float; "
               "stack: its largest frame, `-fstack-usage`). The whole export with its loop, defaults and "
-              "helpers is in the Cortex-M table above; before this change (commit dc347e6, measured by "
-              "`make bench` at that commit) that table read, for the elastic Panda on a Cortex-M4, code / stack of "
-              "step in bytes: " + "; ".join(f"{a} {pr} {c} / {st}" for (a, pr), (c, st) in BEFORE_M4.items())
+              "helpers is in the Cortex-M table above; before the controllers were matrix-free (the same "
+              "`make bench`, at the version with H, C and W_r formed) that table read, for the elastic Panda "
+              "on a Cortex-M4, code / stack of step in bytes: " + "; ".join(f"{a} {pr} {c} / {st}" for (a, pr), (c, st) in BEFORE_M4.items())
               + ".", "",
               "| controller | precision | code [bytes] | largest stack frame [bytes] |", "|---|---|---|---|"]
         for r in res["cortex_m4"]:

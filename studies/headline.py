@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from runtime import Run, simulate
+from runtime.results import legible
 from runtime.results.outputs import staged
 
 PLANT = "flexible_tr"
@@ -41,48 +42,55 @@ def plot_runs(runs: dict, out: Path, k: float):
     r0 = runs["exact"]
     T = r0.T
     t1, t10 = min(1.0, T / 2), min(10.0, T / 2)    # split points (shorter runs: halves)
-    fig, ax = plt.subplots(3, 2, figsize=(13, 10), constrained_layout=True)
+    fig, ax = plt.subplots(3, 2, figsize=(8, 10), constrained_layout=True)
     for alg, r in runs.items():
         e = np.abs(r.link_error)
         for j, c in enumerate(r.meta["links"]):
-            ax[0, 0].semilogy(r.t, e[:, j] + 1e-16, color=colors[j], **style[alg], label=f"|e| of {c}, {alg}")
-        ax[0, 1].plot(r.t, k * (r["q_m"] - r["q_e"]), color=colors[2], **style[alg], label=f"z_e, {alg}")
+            ax[0, 0].semilogy(r.t, e[:, j] + 1e-16, color=colors[j], **style[alg], label=f"|e| of {c}" if alg == "exact" else None)
+        ax[0, 1].plot(r.t, k * (r["q_m"] - r["q_e"]), color=colors[2], **style[alg])
         first = r.t <= t1
         for j, u in enumerate(r.input_names):
-            ax[1, 0].plot(r.t[first], r.u[first, j], color=colors[3 + j], **style[alg], label=f"{u}, {alg}")
-            ax[1, 1].plot(r.t[~first], r.u[~first, j], color=colors[3 + j], **style[alg], label=f"{u}, {alg}")
+            ax[1, 0].plot(r.t[first], r.u[first, j], color=colors[3 + j], **style[alg], label=u if alg == "exact" else None)
+            ax[1, 1].plot(r.t[~first], r.u[~first, j], color=colors[3 + j], **style[alg], label=u if alg == "exact" else None)
         late = r.t >= t10
         for j, p in enumerate(r.meta["p"]):
-            ax[2, 0].plot(r.t, r.p_hat[:, j], color=colors[j], **style[alg], label=f"{p}_hat, {alg}")
+            ax[2, 0].plot(r.t, r.p_hat[:, j], color=colors[j], **style[alg], label=f"{p}_hat" if alg == "exact" else None)
             ax[2, 1].plot(r.t[late], r.p_hat[late, j] - r.p_true[j], color=colors[j], **style[alg],
-                          label=f"{p}_hat - {p}, {alg}")
+                          label=f"{p}_hat - {p}" if alg == "exact" else None)
     for j, (p, v) in enumerate(zip(r0.meta["p"], r0.p_true)):
-        ax[2, 0].axhline(v, color=colors[j], lw=0.8, ls=":", label=f"{p} true = {v:g}")
+        ax[2, 0].axhline(v, color=colors[j], lw=0.8, ls=":")
     ax[2, 1].axhline(0.0, color="k", lw=0.6)
     ax[0, 0].set(title="tracking errors |q_ld - q_l|", ylabel="q_s [m], q_e [rad]")
     ax[0, 1].set(title="spring torque z_e = k (q_m - q_e)", ylabel="z_e [Nm]")
     ax[1, 0].set(title=f"inputs (held), first {t1:g} s", ylabel="u_s [N], u_e [Nm]")
     ax[1, 1].set(title=f"inputs (held), {t1:g} s to {T:g} s", ylabel="u_s [N], u_e [Nm]")
-    ax[2, 0].set(title="estimates p_hat = [m1, m2, m3] (dotted: true)", ylabel="p_hat [kg]")
+    ax[2, 0].set(title="estimates (dotted: true values)", ylabel="p_hat [kg]")
     ax[2, 1].set(title=f"estimate errors after {t10:g} s", ylabel="p_hat - p [kg]")
     _robust = [(ax[0, 1], [k * (r["q_m"] - r["q_e"]) for r in runs.values()], t1)]
     for a, series, start in _robust:          # the start transient is in the first second
         vals = np.concatenate([s_[r0.t >= start] for s_ in series])
         lo, hi = vals.min(), vals.max()
         a.set_ylim(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo))
-        a.text(0.01, 0.95, f"axis from t = {start:g} s on (peak {max(abs(s_).max() for s_ in series):.0f} Nm "
-               "at the start)", transform=a.transAxes, fontsize=7, va="top")
+        a.text(0.01, 0.97, f"axis fits t >= {start:g} s\n(peak {max(abs(s_).max() for s_ in series):.0f} Nm "
+               "before)", transform=a.transAxes, fontsize=9, va="top",
+               bbox=dict(facecolor="white", alpha=0.85, lw=0))
     ax[2, 0].set_ylim(min(r0.p_true) - 10, max(r0.p_true) + 10)
-    ax[2, 0].text(0.01, 0.04, "axis clipped to true +-10 kg (the first second leaves it)",
-                  transform=ax[2, 0].transAxes, fontsize=7)
-    for a in ax.ravel():
+    ax[2, 0].text(0.01, 0.04, "axis clipped to true +-10 kg\n(the first second leaves it)",
+                  transform=ax[2, 0].transAxes, fontsize=9, bbox=dict(facecolor="white", alpha=0.85, lw=0))
+    for a, where in zip(ax.ravel(), ("upper right", None, "upper right", "lower right", "right", "lower right")):
         a.set_xlabel("t [s]")
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7, ncol=2)
-    fig.suptitle(f"Adaptive ACTCRC of the flexible TR-robot from m_e1_hat = 0: exact (solid) and "
+        if where:
+            a.legend(fontsize=9, ncol=1, loc=where)
+    fig.legend([plt.Line2D([], [], color="0.3", **style[alg]) for alg in runs], list(runs),
+               loc="outside lower center", ncol=len(runs), fontsize=9)
+    fig.suptitle(f"Adaptive ACTCRC of the flexible TR-robot from m_e1_hat = 0\nexact (solid) and "
                  f"approximated (dashed), T = {T:g} s, h = {r0.h:g} s", fontsize=11)
     path = out / "headline.png"
-    fig.savefig(path, dpi=100)
+    try:
+        legible.save(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     plt.close(fig)
     return path
 

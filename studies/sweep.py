@@ -27,6 +27,7 @@ import numpy as np
 
 from codegen.files import atomic_path, private_folder, write_text
 from codegen.plant.config import ENGINES, ConfigError, check_keys, config_path, is_real
+from runtime.results import legible
 
 _TOP = {"plant", "algorithm", "adaptive", "T", "h", "mode", "set", "grid", "random", "waypoints", "method",
         "engine", "adaptation"}
@@ -339,8 +340,7 @@ def dask_client(scheduler=None, workers=None):
 
 def save_figure(fig, path: Path, dpi: int):
     """``fig`` written to ``path`` through `codegen.files.atomic_path`."""
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi)
+    legible.save(fig, path, dpi=dpi)
 
 
 def _read_table(path: Path):
@@ -503,7 +503,7 @@ def _plot_against(plt, sweep, rows, groups, levels, v, units, ylab, out) -> str:
     from matplotlib.ticker import FixedLocator
     vals, labels, scalar = levels[v]
     other = next((g for g in sweep.grid if g != v), None)
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plt.subplots(figsize=(7.3, 4.2))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     marks = "osD^v<>"
     ov, olab, _ = levels[other] if other else ([None], {json.dumps(None): ""}, True)
@@ -524,7 +524,7 @@ def _plot_against(plt, sweep, rows, groups, levels, v, units, ylab, out) -> str:
            ylabel=f"{ylab}\n(max |q_ld - q_l|, last 10 % of T)", yscale="log",
            title=f"{sweep.plant}: final error against {v}")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=9)
     fig.tight_layout()
     name = f"final_error_vs_{v.replace('.', '_')}.png"
     save_figure(fig, out / name, 90)
@@ -565,7 +565,7 @@ def _draws_histogram(plt, sweep, rows, groups, levels, ylab, out) -> str:
     """The spread of the final error over the random draws: one row per grid point, a dot per
     draw, one colour per algorithm."""
     cells = sorted({json.dumps([r.get(g) for g in sweep.grid]) for r in rows})
-    fig, ax = plt.subplots(figsize=(9, 1.2 + 0.45 * len(cells) * max(len(groups), 1)))
+    fig, ax = plt.subplots(figsize=(7.3, 1.2 + 0.45 * len(cells) * max(len(groups), 1)))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     ticks, names = [], []
     for ci, c in enumerate(cells):
@@ -581,12 +581,12 @@ def _draws_histogram(plt, sweep, rows, groups, levels, ylab, out) -> str:
                      or "all draws")
     n = max(sum(1 for r in rows if [r.get(k) for k in sweep.grid] == json.loads(c)) for c in cells) \
         // max(len(groups), 1)
-    ax.set_yticks(ticks, names, fontsize=8)
+    ax.set_yticks(ticks, names, fontsize=9)
     ax.set_xscale("log")
     ax.set(xlabel=ylab, title=f"{sweep.plant}: final error over {n} random draws per grid point\n"
                               f"(seed {sweep.seed}; one row per grid point and algorithm)")
     ax.grid(True, axis="x", which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=9)
     fig.tight_layout()
     save_figure(fig, out / "final_error_distribution.png", 90)
     plt.close(fig)

@@ -2,7 +2,11 @@
 name has a docstring, and (slow) the tutorials run, make their figures, and the site builds
 with ``mkdocs build --strict``."""
 import ast
+import html
+import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -103,6 +107,19 @@ def test_the_tutorials_run_and_the_site_builds_strict(tmp_path):
             assert (docs / "tutorials" / "figures" / img.split(")")[0]).stat().st_size > 10_000
     docsite.build_site(docs, tmp_path / "site")
     assert (tmp_path / "site" / "index.html").exists()
+    # each tutorial page shows what its blocks printed in this run, and links its script
+    page = (tmp_path / "site" / "tutorials" / "planar-plant.html").read_text()
+    printed = json.loads((docs / "tutorials" / "output" / "planar-plant.json").read_text())
+    run_block = next(o for o in printed if "max |e| over the last second: " in o)
+    assert "m_hat(10 s) = " in run_block
+    assert html.escape(run_block.splitlines()[-1], quote=False) in page and "Running this tutorial" in page
+    assert 'href="../scripts/planar-plant.py"' in page or 'href="scripts/planar-plant.py"' in page
+    assert (tmp_path / "site" / "tutorials" / "scripts" / "planar-plant.py").exists()
+    # an edit link on each written page (to its markdown), none on the generated reference
+    links = docsite.repo_links()
+    assert links["repo_url"] + links["edit_uri"] + "concepts/algorithms.md" in \
+        (tmp_path / "site" / "concepts" / "algorithms.html").read_text()
+    assert "Edit this page" not in (tmp_path / "site" / "reference" / "cli.html").read_text()
     assert (tmp_path / "site" / "reference" / "python.html").read_text().count("simulate") > 3
     # offline and from file://: every script and stylesheet the pages load is the site's own
     import re
@@ -111,6 +128,39 @@ def test_the_tutorials_run_and_the_site_builds_strict(tmp_path):
     assert len(pages) > 20 and not [p for p in pages if external.search(p.read_text())]
     assert (tmp_path / "site" / "javascripts" / "mathjax" / "tex-mml-chtml.js").stat().st_size > 500_000
     assert list((tmp_path / "site" / "javascripts" / "mathjax" / "output" / "chtml" / "fonts" / "woff-v2").glob("*.woff"))
+    # an equation renders in a real browser, from file:// with no network (.ci/run installs chromium)
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("chromium not installed (Debian: apt-get install chromium): the rendering check not run")
+    dom = subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
+                          "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
+                          "--virtual-time-budget=8000", "--dump-dom",
+                          (tmp_path / "site" / "concepts" / "algorithms.html").as_uri()],
+                         capture_output=True, text=True, timeout=120).stdout
+    assert dom.count("<mjx-container") > 50          # MathJax typeset the page's equations
+
+
+def test_a_tutorials_file_blocks_are_written_its_outputs_shown_and_its_script_runs_the_same_steps(tmp_path):
+    """The tutorial grammar: a titled block is a file written where it stands, Python blocks
+    run in order and print under themselves on the page, the script does the same steps."""
+    from actcrc import tutorial_pages
+    page = tmp_path / "demo.md"
+    page.write_text('# Demo\n\nText.\n\n```toml title="a.toml"\nx = 1\n```\n\n```python\n'
+                    'from pathlib import Path\nprint(Path("a.toml").read_text().strip())\n```\n\n'
+                    'More.\n\n```python\nprint("second", 2)\nimport sys; print("to stderr", file=sys.stderr)\n```\n')
+    docsite.run_tutorial("demo", tmp_path / "work", tmp_path / "figs", tmp_path)
+    outputs = json.loads((tmp_path / "output" / "demo.json").read_text())
+    assert outputs == ["x = 1\n", "second 2\nto stderr\n"]
+    shown = tutorial_pages.with_outputs(page.read_text(), outputs, "scripts/demo.py")
+    assert shown.index("```text\nx = 1\n```") < shown.index("More.") < shown.index("second 2")
+    assert "[scripts/demo.py](scripts/demo.py)" in shown.split("Text.")[0]
+    script = tmp_path / "demo.py"
+    script.write_text(tutorial_pages.script(page.read_text(), "demo"))
+    (tmp_path / "run").mkdir()
+    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path / "run", capture_output=True, text=True)
+    assert r.stdout == "x = 1\nsecond 2\n" and r.stderr == "to stderr\n"
+    with pytest.raises(ValueError, match="a plain file name only"):
+        tutorial_pages.steps('```toml title="../evil.toml"\nx = 1\n```\n')
 
 
 def test_make_docs_skips_a_tutorial_whose_tool_is_missing_and_says_which_package(tmp_path, monkeypatch, capsys):
@@ -122,6 +172,7 @@ def test_make_docs_skips_a_tutorial_whose_tool_is_missing_and_says_which_package
     ran = []
     monkeypatch.setattr(docsite, "run_tutorial", lambda name, *a, **k: ran.append(name))
     monkeypatch.setattr(docsite, "headline_figure", lambda folder: None)
+    monkeypatch.setattr(docsite, "write_scripts", lambda names, folder: [])
     docsite.tutorials(("planar-plant", "cortex-m"), docs=tmp_path)
     out = capsys.readouterr().out
     assert ran == ["planar-plant"]
@@ -185,3 +236,31 @@ def test_the_troubleshooting_page_quotes_what_the_code_says_now():
     assert by["No cross compiler"] == docsite.skipped("cortex-m", *docsite.TUTORIAL_TOOLS["cortex-m"])
     text = page(docsite.TUTORIAL_TOOLS, docsite.skipped)
     assert text.startswith("# Troubleshooting") and str(ROOT) not in text
+
+
+def test_the_sites_repository_links_follow_the_clones_remote(tmp_path):
+    """origin on GitHub (https or ssh): its edit path on the current branch; no web remote: the
+    clone's own folder as file://."""
+    def git(*a):
+        subprocess.run(["git", "-C", str(tmp_path), *a], check=True, capture_output=True)
+    git("init", "-q", "-b", "trunk")
+    assert docsite.repo_links(tmp_path) == {"repo_url": tmp_path.resolve().as_uri() + "/",
+                                            "repo_name": "this clone's sources", "edit_uri": "docs/"}
+    git("remote", "add", "origin", "git@github.com:someone/actcrc.git")
+    assert docsite.repo_links(tmp_path) == {"repo_url": "https://github.com/someone/actcrc",
+                                            "repo_name": "someone/actcrc", "edit_uri": "edit/trunk/docs/"}
+    git("remote", "set-url", "origin", "https://gitlab.com/group/actcrc.git")
+    assert docsite.repo_links(tmp_path)["edit_uri"] == "-/edit/trunk/docs/"
+
+
+def test_the_pages_a_reader_sees_carry_no_acceptance_columns_or_work_item_names():
+    """The README, the site's written pages, the benchmark page and the experiment report: no
+    "target"/"met" columns or verdicts, no "issue N" (numbers mean nothing to a reader)."""
+    import re
+    pages = [ROOT / "README.md"] + [p for p in (ROOT / "docs").rglob("*.md") if "reference" not in p.parts]
+    column = re.compile(r"^\|.*\|\s*(met|target[^|]*|within 5 %)\s*\|", re.I | re.M)
+    verdict = re.compile(r"\b(Targets?: |target (under|at most|<=|>=))", re.I)
+    work_item = re.compile(r"\bissues? [0-9]+\b", re.I)
+    bad = [f"{p.relative_to(ROOT)}: {m.group(0)[:60]}" for p in pages
+           for rx in (column, verdict, work_item) for m in rx.finditer(p.read_text())]
+    assert bad == []

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from codegen.derive.names import mode as mode_of
-from codegen.files import atomic_path
 
 from ..compiled.metrics import spring_forces
+from . import legible
 
 
 def robust_ylim(ax, series, t, true=()):
@@ -35,7 +35,7 @@ def _note_clipped(ax, clipped, unit=""):
     if clipped:
         u = f" {unit}" if unit else ""
         ax.text(0.01, 0.04, f"axis clipped: values from {clipped[0]:.4g} to {clipped[1]:.4g}{u} "
-                "(start transient)", transform=ax.transAxes, fontsize=7, color="0.3",
+                "(start transient)", transform=ax.transAxes, fontsize=9, color="0.3",
                 bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1))
 
 
@@ -69,7 +69,7 @@ def plot_run(run, path=None):
         groups.setdefault(units.get(name, ""), []).append(j)
     pkeys = [f"p{i}" for i in range(len(groups))]
     panels = ["pos", "err", "u"] + pkeys + (["spring"] if springs is not None else [])
-    fig, axes = plt.subplots(len(panels), 1, figsize=(12, 2.3 * len(panels) + 0.6), sharex=True)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.3 * len(panels) + 0.6), sharex=True)
     ax = dict(zip(panels, np.atleast_1d(axes)))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     links = meta["links"]
@@ -107,17 +107,18 @@ def plot_run(run, path=None):
     for a in ax.values():
         a.grid(True, alpha=0.3)
         # beside the panel, never over its data
-        a.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
+        a.legend(fontsize=9, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
     kind = "adaptive" if run.adaptive else "non-adaptive"
     name = Path(run.plant).stem if str(run.plant).endswith(".toml") else run.plant
     fig.suptitle(f"{name}: {run.algorithm} {kind}, {run.mode}, h = {run.h:g} s, T = {run.T:g} s")
-    fig.subplots_adjust(left=0.08, right=0.78, top=1 - 0.5 / fig.get_figheight(),
+    fig.subplots_adjust(left=0.12, right=0.70, top=1 - 0.5 / fig.get_figheight(),
                         bottom=0.45 / fig.get_figheight(), hspace=0.12)
     fig.align_ylabels()
     if path is not None:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=100)
-        plt.close(fig)
+        try:
+            legible.save(fig, path, dpi=100)
+        finally:
+            plt.close(fig)
     return fig
 
 
@@ -131,7 +132,7 @@ def trajectory_figure(tr, limits: dict, path, title: str = "desired path"):
     lim = parse_limits(limits, tr.joints, require=())
     t = np.linspace(tr.knots[0], tr.knots[-1], 2000)
     d = tr.evaluate(t)
-    fig, axes = plt.subplots(5, 1, figsize=(10, 11), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True, constrained_layout=True)
     unit = tr.units[0] if len(set(tr.units)) == 1 else "rad or m"
     for k, ax in enumerate(axes):
         name = DERIVATIVES[k]
@@ -149,10 +150,11 @@ def trajectory_figure(tr, limits: dict, path, title: str = "desired path"):
         ax.grid(True, alpha=0.3)
     axes[0].set_title(f"{title}: {len(tr.joints)} joints, {tr.duration:.3g} s (grey: knots)")
     axes[-1].set_xlabel("t [s]")
-    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9)
+    try:
+        legible.save(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     return path
 
 
