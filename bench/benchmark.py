@@ -3,7 +3,8 @@
 Every figure is the median of repeated runs after a warm-up, in one invocation;
 ratios are taken pair by pair. Writes ``results/bench.json``,
 ``docs/benchmarks.md`` and ``results/bench_scaling.png``. The sections live in
-``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``laws``, ``friction``, ``recursive``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
+``runs``, ``deployed``, ``references``, ``engine``, ``observer``, ``laws``, ``friction``,
+``identification``, ``recursive``, ``naive``, ``generation`` (measurements) and ``report`` (the page).
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from .engine import bench_engine
 from .observer import bench_observer
 from .laws import bench_laws
 from .friction import bench_friction
+from .identification import bench_identification
 from .recursive import bench_recursive, plot as plot_recursive
 from .references import bench_references
 from .report import markdown
@@ -64,6 +66,8 @@ def bench(out=ROOT / "results", docs=ROOT / "docs", quick=False):
         res["laws"] = bench_laws(work, quick)
         print("friction ...", flush=True)
         res["friction"] = bench_friction(work, quick)
+        print("excitation design and identification ...", flush=True)
+        res["identification"] = bench_identification(work, quick)
         print("matrix-free controllers of URDF arms ...", flush=True)
         res["recursive"] = bench_recursive(work, quick)
         print("sweeps ...", flush=True)

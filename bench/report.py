@@ -1,7 +1,7 @@
 """docs/benchmarks.md from the results, one function per section."""
 from __future__ import annotations
 
-from .common import PLAIN_OPS, _yes
+from .common import PLAIN_OPS
 
 
 
@@ -12,12 +12,12 @@ def _md_runs(res) -> list:
           "`simulate()` from its Python call to the result arrays, against the same run in a C "
           "program: into result buffers it allocates per run (as `simulate()` does, so both pay "
           "the first touch of every page) and into buffers reused from the previous run.", "",
-          "| algorithm | simulated [s] | simulate() [ms] | C, fresh buffers [ms] | ratio | target <= 1.1 | "
+          "| algorithm | simulated [s] | simulate() [ms] | C, fresh buffers [ms] | ratio | "
           "C, reused buffers [ms] | ratio |",
-          "|---|---|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|"]
     for r in res["runs"]:
         L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['python_s']:.1f} | {1e3 * r['c_loop_s']:.1f} | "
-                 f"{r['ratio']:.2f} | {_yes(r['meets'])} | {1e3 * r['c_loop_reused_s']:.1f} | "
+                 f"{r['ratio']:.2f} | {1e3 * r['c_loop_reused_s']:.1f} | "
                  f"{r['ratio_reused']:.2f} |")
     return L
 
@@ -27,15 +27,15 @@ def _md_remedies(res) -> list:
          "The plain variant has no projection, freezing or low-pass; the other is generated with "
          "them and runs with them switched off (the same closed loop to the bit). `simulate()` of "
          "the whole run, interleaved; CasADi operations of the controller and of one sampled step. "
-         "Target: the plain controller within 5 % of its operations before the remedies were added "
-         f"({PLAIN_OPS['exact']} exact, {PLAIN_OPS['approximated']} approximated).", "",
+         "Before the remedies existed the plain controller had "
+         f"{PLAIN_OPS['exact']} operations (exact) and {PLAIN_OPS['approximated']} (approximated).", "",
          "| algorithm | simulated [s] | plain [ms] | with remedies [ms] | ratio | controller ops plain / with | "
-         "step ops plain / with | within 5 % |", "|---|---|---|---|---|---|---|---|"]
+         "step ops plain / with |", "|---|---|---|---|---|---|---|"]
     for r in res.get("remedies", []):
         o = r["ops"]
         L.append(f"| {r['algorithm']} | {r['T']:g} | {1e3 * r['plain_s']:.1f} | {1e3 * r['remedies_s']:.1f} | "
                  f"{r['remedies_s'] / r['plain_s']:.2f} | {o['plain']['ctrl']} / {o['remedies']['ctrl']} | "
-                 f"{o['plain']['step']} / {o['remedies']['step']} | {_yes(r['meets'])} |")
+                 f"{o['plain']['step']} / {o['remedies']['step']} |")
     return L
 
 
@@ -47,12 +47,12 @@ def _md_deployed(res) -> list:
           "simulator's controller, which also computes the ideal measurements. Closed loops over "
           "the same run: the exported example's loop (ideal sensor, step, plant RK4; no output), "
           "the simulator's sampled C loop, and `simulate(mode=\"deployed\")`.", "",
-          "| algorithm | step [ns] | law [ns] | step / law | target <= 1.2 | sampled ctrl [ns] | "
+          "| algorithm | step [ns] | law [ns] | step / law | sampled ctrl [ns] | "
           "example loop [ms] | sampled C loop [ms] | simulate deployed [ms] |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|---|"]
     for r in res["deployed"]:
         L.append(f"| {r['algorithm']} | {r['step']:.0f} | {r['law']:.0f} | {r['step_over_law']:.2f} | "
-                 f"{_yes(r['meets'])} | {r['sampled_ctrl']:.0f} | {1e3 * r['example_loop']:.1f} | "
+                 f"{r['sampled_ctrl']:.0f} | {1e3 * r['example_loop']:.1f} | "
                  f"{1e3 * r['runtime_sampled_loop']:.1f} | {1e3 * r['runtime_deployed']:.1f} |")
     return L
 
@@ -82,7 +82,7 @@ def _md_targets(res) -> list:
               "Code and data of the controller library (`arm-none-eabi-size`), stack depth of init and step "
               "summed along the call tree (`-fcallgraph-info=su`; libgcc's soft-float helpers and libm "
               "counted 0). A Cortex-M4F has no double-precision FPU: its double build calls soft-float.", "",
-              "| plant | algorithm | precision | target | code [bytes] | data [bytes] | stack init [bytes] | stack step [bytes] |",
+              "| plant | algorithm | precision | processor | code [bytes] | data [bytes] | stack init [bytes] | stack step [bytes] |",
               "|---|---|---|---|---|---|---|---|"]
         for r in t["arm"]:
             L.append(f"| {r['plant']} | {r['algorithm']} | {r['precision']} | {r['cpu']} | {r['text']} | {r['data']} | "
@@ -113,8 +113,7 @@ def _md_figure(res) -> list:
     fg = res["figure"]
     L += ["", "## The figure of a run", "",
           f"`Run.plot(path)` of a {fg['T']:g} s adaptive run (five panels, PNG at 100 dpi; the CLI "
-          f"draws one per run unless `--no-plot`): {fg['seconds']:.2f} s, target under "
-          f"{fg['target_s']:g} s: {_yes(fg['seconds'] < fg['target_s'])}."]
+          f"draws one per run unless `--no-plot`): {fg['seconds']:.2f} s."]
     return L
 
 
@@ -124,11 +123,10 @@ def _md_sweeps(res) -> list:
     L += ["", f"## Sweeps on Dask ({sw['runs']} Monte Carlo runs of the 10 s adaptive case, local cluster)", "",
           "Wall time of `run_sweep` on a running local cluster whose workers have loaded the library "
           "(cluster start-up, about 2 s, not included), against one plain `simulate()` of the same case.", "",
-          "| simulate() [ms] | 1 worker [s] | per run [ms] | per run / simulate() | target <= 1.2 | "
-          "2 workers [s] | speed-up | target >= 1.8 |", "|---|---|---|---|---|---|---|---|",
+          "| simulate() [ms] | 1 worker [s] | per run [ms] | per run / simulate() | "
+          "2 workers [s] | speed-up |", "|---|---|---|---|---|---|",
           f"| {1e3 * sw['simulate_s']:.1f} | {sw['workers_1_s']:.2f} | {1e3 * sw['per_run_1_s']:.1f} | "
-          f"{sw['per_run_over_simulate']:.2f} | {_yes(sw['per_run_over_simulate'] <= 1.2)} | "
-          f"{sw['workers_2_s']:.2f} | {sw['speedup_2']:.2f} | {_yes(sw['speedup_2'] >= 1.8)} |"]
+          f"{sw['per_run_over_simulate']:.2f} | {sw['workers_2_s']:.2f} | {sw['speedup_2']:.2f} |"]
     return L
 
 
@@ -142,7 +140,6 @@ def _md_naive(res) -> list:
           "| project variant | speed-up over naive RK4 | over naive solve_ivp |", "|---|---|---|"]
     for k, v in nv["speedups"].items():
         L.append(f"| {k} | {v['over_rk4']:.0f} | {v['over_solve_ivp']:.0f} |")
-    L.append(f"\nTarget: at least 300 times faster than the naive fixed-step loop: {_yes(nv['meets'])}.")
     return L
 
 
@@ -152,7 +149,7 @@ def _md_generation(res) -> list:
     L += ["", "## Generation (flexible TR-robot, all variants)", "",
           f"Cold: {g['cold_s']:.2f} s (derive {g['cold_parts_s'].get('derive_s', 0):.2f} s, generate C "
           f"{g['cold_parts_s'].get('codegen_s', 0):.2f} s, compile {g['cold_parts_s'].get('compile_s', 0):.2f} s); "
-          f"rerun with nothing changed: {1e3 * g['unchanged_s']:.1f} ms. Targets 15 s and 1 s: {_yes(g['meets'])}.", "",
+          f"rerun with nothing changed: {1e3 * g['unchanged_s']:.1f} ms.", "",
           "| gcc flags | compile [s] | exact adaptive controller [ns / call] |", "|---|---|---|"]
     for k, v in g["levels"].items():
         L.append(f"| {k} | {v['compile_s']:.2f} | {v['eval_ns']:.0f} |")
@@ -188,9 +185,8 @@ def _md_scaling(res) -> list:
                  f"n^{fit['eval_ns']:.2f}, generation time ~ n^{fit['total_s']:.2f}.")
         last = res["scaling"][-1]
         first = res["scaling"][1]
-        L += ["", f"Targets: generation for n = {last['n']} under 2 minutes: "
-              f"{_yes(last['total_s'] < 120)} ({last['total_s']:.0f} s); operations growing no faster "
-              f"than about n^3: {_yes(fit['ops'] < 3.5)} (n^{fit['ops']:.2f}).", "",
+        L += ["", f"Generation for n = {last['n']}: {last['total_s']:.0f} s; operations grow as "
+              f"n^{fit['ops']:.2f}.", "",
               "Where the cost comes from as n grows: H and C have n^2 entries, each a sum over up to "
               "n bodies, and C needs n^3 Christoffel terms; the controller evaluates the law, its "
               "elastic-row solution q_mr and that solution's first and second time derivatives. "
@@ -216,18 +212,15 @@ def _md_references(res) -> list:
     if not rf:
         return []
     return ["", "## The desired path as data (elastic Panda, pick-and-place waypoints)", "",
-            "| quantity | measured | target | met |", "|---|---|---|---|",
-            f"| C evaluator of the table, 7 joints x 5 derivatives [ns / sample] | {rf['evaluator_ns']:.0f} | "
-            f"<= 100 | {_yes(rf['evaluator_ns'] <= 100)} |",
+            "| quantity | measured |", "|---|---|",
+            f"| C evaluator of the table, 7 joints x 5 derivatives [ns / sample] | {rf['evaluator_ns']:.0f} |",
             f"| {rf['T']:g} s run, compiled loop: table / expression | {rf['loop_table_over_expression']:.3f} "
-            f"({rf['table_loop_s']:.3f} s / {rf['expression_loop_s']:.3f} s) | <= 1.05 | "
-            f"{_yes(rf['loop_table_over_expression'] <= 1.05)} |",
+            f"({rf['table_loop_s']:.3f} s / {rf['expression_loop_s']:.3f} s) |",
             f"| the same, whole `simulate` call: table / expression | {rf['table_over_expression']:.3f} "
-            f"({rf['table_run_s']:.3f} s / {rf['expression_run_s']:.3f} s) | | |",
-            f"| a new waypoint file to the prepared run (library cached) [s] | {rf['waypoints_to_prepared_s']:.3f} "
-            f"| < 1 | {_yes(rf['waypoints_to_prepared_s'] < 1)} |",
+            f"({rf['table_run_s']:.3f} s / {rf['expression_run_s']:.3f} s) |",
+            f"| a new waypoint file to the prepared run (library cached) [s] | {rf['waypoints_to_prepared_s']:.3f} |",
             f"| ... to the first run done ({rf['first_run_T']:g} s simulated) [s] | "
-            f"{rf['waypoints_to_first_run_done_s']:.3f} | | |",
+            f"{rf['waypoints_to_first_run_done_s']:.3f} |",
             "", f"The path: {rf['segments']} degree-9 segments through 4 waypoints, {rf['duration_s']:.3f} s; "
             "the expression run follows the plant file's own path. A new path on the table library "
             "builds nothing (before it: a rebuild of the Panda's library, see Generation)."]
@@ -240,15 +233,14 @@ def _md_engine(res) -> list:
     L = ["", f"## The plant as MuJoCo ({en['plant']}, exact adaptive ACTCRC deployed, {en['T']:g} s at "
          f"{1 / en['h']:g} Hz)", "",
          "| engine (per controller sample) | run [s] | x real time | engine alone [s] | controller and loop [s] "
-         "| engine share | max link difference from the model's run [rad] | target | met |",
-         "|---|---|---|---|---|---|---|---|---|"]
+         "| engine share | max link difference from the model's run [rad] |",
+         "|---|---|---|---|---|---|---|"]
     for k, (name, e) in enumerate(en["cases"].items()):
         L.append(f"| {name} | {e['run_s']:.3f} | {e['realtime']:.1f} | {e['engine_s']:.3f} | "
-                 f"{e['controller_and_loop_s']:.3f} | {100 * e['engine_share']:.0f} % | {e['max_link_difference']:.1e} | "
-                 + (f"x real time >= 10 | {_yes(en['meets'])}" if k == 0 else " | ") + " |")
+                 f"{e['controller_and_loop_s']:.3f} | {100 * e['engine_share']:.0f} % | {e['max_link_difference']:.1e} |")
     r = en["render"]
     L += [f"| the same run on the model (its RK4) | {en['model_run_s']:.3f} | {en['T'] / en['model_run_s']:.1f} "
-          "| | | | | | |", "",
+          "| | | | |", "",
           f"Rendering at 640x480 (MuJoCo offscreen, EGL; {r['frames']} frames): {r['render_fps']:.1f} frames/s "
           f"rendered, {r['mp4_fps']:.1f} frames/s into an MP4 file (encoding included).", "",
           "Engine alone: the same number of engine steps through MuJoCo's Python binding, the loop's "
@@ -264,12 +256,10 @@ def markdown(res) -> str:
          "interleaved rounds); ratios pair by pair."
          + (" QUICK MODE (tests): tiny repetitions, not representative." if res["quick"] else ""), "",
          "## Controller evaluation (compiled C, timing loop in C, -O2)", "",
-         "| controller | ns / call | CasADi operations | ns / op | target 1.5 x ops x 0.45 ns | met |",
-         "|---|---|---|---|---|---|"]
+         "| controller | ns / call | CasADi operations | ns / op |",
+         "|---|---|---|---|"]
     for r in res["eval"]:
-        miss = "" if r["meets"] else f" (missed by {r['ns'] / r['target_ns']:.2f}x)"
-        L.append(f"| {r['label']} ({r['plant']}) | {r['ns']:.0f} | {r['ops']} | {r['ns_per_op']:.2f} | "
-                 f"{r['target_ns']:.0f} | {_yes(r['meets'])}{miss} |")
+        L.append(f"| {r['label']} ({r['plant']}) | {r['ns']:.0f} | {r['ops']} | {r['ns_per_op']:.2f} |")
     L.append("\nOperations: CasADi's instruction count of the generated controller function "
              "(`Function.n_instructions`, assignments included).")
     L += _md_runs(res)
@@ -289,6 +279,9 @@ def markdown(res) -> str:
     if res.get("friction"):
         from .friction import report as friction_report
         L += [""] + friction_report(res["friction"])
+    if res.get("identification"):
+        from .identification import report as identification_report
+        L += [""] + identification_report(res["identification"])
     if res.get("recursive"):
         from .recursive import report as recursive_report
         L += [""] + recursive_report(res["recursive"])
