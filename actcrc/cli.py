@@ -291,12 +291,23 @@ def cmd_excite(args):
         print(f"wrote {args.out}")
 
 
+def _cutoff(text: str):
+    """--cutoff: a frequency [Hz], or none."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a frequency in Hz or none, got {text!r}") from None
+
+
 def cmd_identify(args):
     """``actcrc identify``: a plant's parameters from logs (weighted least squares, standard errors)."""
     from runtime.identification.fit import identify
     r = identify(args.plant, args.logs, cutoff=args.cutoff, decimate=args.decimate, validate=args.validate,
                  config_dir=args.config_dir, consistent=args.consistent)
-    print(f"# {r.plant}: from {len(args.logs)} log(s), low-pass {r.cutoff:g} Hz, weighted least squares"
+    band = "unfiltered" if r.cutoff is None else f"low-pass {r.cutoff:g} Hz"
+    print(f"# {r.plant}: from {len(args.logs)} log(s), {band}, weighted least squares"
           + (", the link side physically consistent (pseudo-inertia LMI)" if args.consistent else ""))
     for side, s in r.sides.items():
         extra = "".join(f", {k.replace('_', ' ')} {v:.3g}" for k, v in s.items() if k not in ("rows", "consistent"))
@@ -457,10 +468,12 @@ def _identification_commands(sub):
     idf = sub.add_parser("identify", help="identify a plant's parameters from logs (CSV: t, q_, q_m_, tau_, "
                                           "u_ per joint), with standard errors")
     idf.add_argument("plant")
-    idf.add_argument("logs", nargs="+", help="CSV logs")
+    idf.add_argument("logs", nargs="+", help="CSV logs, or run files (.npz)")
     idf.add_argument("--out", help="write the identified numbers as a plant-file fragment (.toml)")
     idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
-    idf.add_argument("--cutoff", type=float, default=10.0, help="zero-phase low-pass cut-off [Hz] (default 10)")
+    idf.add_argument("--cutoff", type=_cutoff, default=10.0,
+                     help="zero-phase low-pass cut-off [Hz] (default 10); none: noise-free logs, unfiltered "
+                          "(they give qd_ and qdd_ columns)")
     idf.add_argument("--decimate", type=int, default=10, help="keep every n-th filtered sample (default 10)")
     idf.add_argument("--consistent", action="store_true", help="every body's pseudo-inertia positive semi-definite and the link friction non-negative (Wensing et al. 2017; CVXPY)")
     idf.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)

@@ -104,6 +104,34 @@ def test_the_panda_is_identified_from_its_logs(logs):
 
 
 @pytest.mark.slow
+def test_noise_free_logs_give_the_parameters_to_round_off_and_a_run_file_is_a_log(logs, tmp_path):
+    """The model plant's run logged noise-free with its true accelerations (ideal
+    accelerometers) and fitted unfiltered (cutoff=None): the payload's ten parameters, every
+    spring and rotor inertia to 1e-8 relative, the friction (none) to 1e-8. The run file itself
+    (Run.save's .npz) is read as a log: its velocities are the state's."""
+    (_, run), _ = logs
+    clean = write_log(run, tmp_path / "clean.csv", accelerations=True)
+    r = runtime.identify("panda_elastic", [clean], cutoff=None, decimate=5)
+    truth = run.plant_params
+    payload = [n for n in r.values if n.startswith("payload_")]
+    assert len(payload) == 10
+    err = np.linalg.norm([r.values[n] - truth[n] for n in payload]) / np.linalg.norm([truth[n] for n in payload])
+    assert err < 1e-8, err
+    for j in run.meta["links"]:
+        assert abs(r.values[f"k_{j}"] / truth[f"k_{j}"] - 1) < 1e-8, j
+        assert abs(r.values[f"J_m_{j}"] / truth[f"J_m_{j}"] - 1) < 1e-8, j
+        for side in ("link_coulomb", "link_viscous", "motor_coulomb", "motor_viscous"):
+            assert abs(r.values[f"{side}__{j}"]) < 1e-8, (side, j)
+    with pytest.raises(ConfigError, match=r"without filtering \(cutoff None\) the log must give qd_<joint>"):
+        runtime.identify("panda_elastic", [logs[0][0]], cutoff=None)
+    npz = run.save(tmp_path / "run.npz")[0]
+    r = runtime.identify("panda_elastic", [npz])
+    assert abs(r.values["payload_m"] - 1.0) < 1e-3 and abs(r.values["k_panda_joint1"] / truth["k_panda_joint1"] - 1) < 1e-3
+    with pytest.raises(ConfigError, match="a run of panda_elastic whose links are"):
+        runtime.identify(str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml"), [npz])
+
+
+@pytest.mark.slow
 def test_a_point_mass_payload_is_fitted_physically_consistent(paths, tmp_path):
     """Wensing et al.'s LMI: a point mass (1 kg, 0.1 m out along the hand's z axis) has a rank-one
     pseudo-inertia J, so noise makes the unconstrained fit's J indefinite; consistent=True refits
@@ -204,3 +232,6 @@ def test_the_cli_excites_and_identifies(logs, tmp_path):
     p = subprocess.run(base + ["identify", "panda_elastic", str(tmp_path / "missing.csv")], cwd=ROOT,
                        capture_output=True, text=True)
     assert p.returncode == 2 and "cannot be read" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(base + ["identify", "panda_elastic", str(log), "--cutoff", "none"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "must give qd_<joint>" in p.stderr and "Traceback" not in p.stderr

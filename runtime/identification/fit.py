@@ -39,7 +39,7 @@ class Identified:
         Per side (links, springs, rotors) the rows fitted and, where one fit serves it, the
         regressor's condition number and the residual's rms [Nm].
     cutoff, velocity_scale : float
-        The low-pass cut-off [Hz] and the friction's v_s [rad/s].
+        The low-pass cut-off [Hz] (None: unfiltered) and the friction's v_s [rad/s].
     validation : dict or None
         The validation log's link-torque rms error per joint, absolute and relative.
     """
@@ -47,7 +47,7 @@ class Identified:
     values: dict = field(default_factory=dict)
     se: dict = field(default_factory=dict)
     sides: dict = field(default_factory=dict)         # side -> {rows, condition, residual_rms}
-    cutoff: float = 10.0
+    cutoff: float | None = 10.0
     velocity_scale: float = 0.01
     plant_keys: set = field(default_factory=set)
     validation: dict | None = None
@@ -75,7 +75,8 @@ class Identified:
         """The identified numbers as a plant file's ``[parameters]`` and ``[friction]`` tables,
         each standard error in a comment."""
         from codegen.files import atomic_path
-        lines = [f"# identified by actcrc from logs of {self.plant}: zero-phase low-pass at {self.cutoff:g} Hz, "
+        band = "noise-free logs, unfiltered" if self.cutoff is None else f"zero-phase low-pass at {self.cutoff:g} Hz"
+        lines = [f"# identified by actcrc from logs of {self.plant}: {band}, "
                  "weighted least squares;", "# each value's standard error after it.", "", "[parameters]"]
         other = []
         for n, v in self.values.items():
@@ -111,8 +112,9 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
         A plant name or plant file: its links, model and what it estimates.
     logs : list of path
         CSV logs (`runtime.identification.logs`).
-    cutoff : float
-        The low-pass cut-off [Hz].
+    cutoff : float or None
+        The low-pass cut-off [Hz]; None: the logs are noise-free and used as they are (their
+        velocities and accelerations given).
     decimate : int
         Keep every decimate-th filtered sample.
     velocity_scale : float, optional
@@ -141,8 +143,8 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
         logs = [logs]
     if not logs:
         raise ConfigError("identify: give at least one log")
-    if not (isinstance(cutoff, (int, float)) and 0 < cutoff < 1e4):
-        raise ConfigError(f"cutoff: a frequency in Hz above 0, got {cutoff!r}")
+    if cutoff is not None and not (isinstance(cutoff, (int, float)) and 0 < cutoff < 1e4):
+        raise ConfigError(f"cutoff: a frequency in Hz above 0 (or None: no filtering), got {cutoff!r}")
     if isinstance(decimate, bool) or not isinstance(decimate, int) or not 1 <= decimate <= 1000:
         raise ConfigError(f"decimate: a whole number from 1 to 1000, got {decimate!r}")
     vs = velocity_scale or _file_velocity_scale(cfg)
@@ -158,7 +160,8 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
                 "the joint torque sensors: link and motor sides together are not identified)" if elastic
                 else "the joint torques)"))
     data = [_prepared(x, cutoff, decimate, p) for p, x in zip(logs, raw)]
-    out = Identified(cfg.name, cutoff=float(cutoff), velocity_scale=vs, plant_keys=set(cfg.parameters))
+    out = Identified(cfg.name, cutoff=None if cutoff is None else float(cutoff), velocity_scale=vs,
+                     plant_keys=set(cfg.parameters))
     _links(out, d, data, "tau" if elastic else "u", vs, consistent)
     if elastic and all("q_m" in x for x in data):
         _springs(out, joints, data)
@@ -177,28 +180,41 @@ def _file_velocity_scale(cfg) -> float:
     return float(next(iter(fr.truth.values()))["velocity_scale"])
 
 
-def _prepared(log: dict, cutoff: float, decimate: int, where) -> dict:
-    """Every signal low-passed (filtfilt), q and q_m with their first two derivatives
-    (Savitzky-Golay), the ends dropped, decimated."""
+DERIVATIVES = {"q": ("qd", "qdd"), "q_m": ("qd_m", "qdd_m")}    # a position's velocity, acceleration
+_INTERNAL = {"qd_m": "q_md", "qdd_m": "q_mdd"}
+
+
+def _prepared(log: dict, cutoff: float | None, decimate: int, where) -> dict:
+    """Every signal low-passed (filtfilt), q and q_m with their first two derivatives (the log's
+    own where it has them, low-passed alike, else Savitzky-Golay), the ends dropped, decimated.
+    ``cutoff`` None: a noise-free log, used as it is (its derivatives required)."""
     from scipy.signal import butter, filtfilt, savgol_filter
     t = log["t"]
     dt = float(np.mean(np.diff(t)))
     fs = 1.0 / dt
+    if cutoff is None:
+        for s, ds in DERIVATIVES.items():
+            gone = [d for d in ds if s in log and d not in log]
+            if gone:
+                raise ConfigError(f"log {where}: without filtering (cutoff None) the log must give "
+                                  f"{gone[0]}_<joint> (its derivatives are not taken from noise-free data)")
+        out = {_INTERNAL.get(s, s): v for s, v in log.items() if s != "t"}
+        return {s: v[::decimate] for s, v in out.items()}
     if cutoff >= 0.5 * fs:
         raise ConfigError(f"log {where}: the cut-off {cutoff:g} Hz is not below half its sample rate {fs:g} Hz")
     win = max(7, 2 * int(round(0.5 * fs / cutoff)) + 1)
     if t.size < 4 * win:
         raise ConfigError(f"log {where}: {t.size} rows, too few for a filter window of {win}")
     b, a = butter(4, cutoff / (0.5 * fs))
-    out = {}
-    for s, v in log.items():
-        if s == "t":
+    low = {s: filtfilt(b, a, v, axis=0) for s, v in log.items() if s != "t"}
+    out = {s: v for s, v in low.items() if s in ("q", "q_m", "tau", "u")}
+    for s, (d1, d2) in DERIVATIVES.items():
+        if s not in low:
             continue
-        f = filtfilt(b, a, v, axis=0)
-        out[s] = f
-        if s in ("q", "q_m"):
-            out[s + "d"] = savgol_filter(f, win, 4, deriv=1, delta=dt, axis=0)
-            out[s + "dd"] = savgol_filter(f, win, 4, deriv=2, delta=dt, axis=0)
+        v1 = low[d1] if d1 in low else savgol_filter(low[s], win, 4, deriv=1, delta=dt, axis=0)
+        v2 = (low[d2] if d2 in low else savgol_filter(low[d1], win, 4, deriv=1, delta=dt, axis=0) if d1 in low
+              else savgol_filter(low[s], win, 4, deriv=2, delta=dt, axis=0))
+        out[_INTERNAL.get(d1, d1)], out[_INTERNAL.get(d2, d2)] = v1, v2
     keep = slice(win, t.size - win, decimate)
     return {s: v[keep] for s, v in out.items()}
 

@@ -164,7 +164,14 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
     random_cond = cond(*_exact_scale(a_r, b_r, q0, w, limits, pos))
     res = minimize(lambda x: math.log(cond(*unpack(x))), x0, method="SLSQP",
                    constraints=[{"type": "ineq", "fun": margins}], options={"maxiter": maxiter, "ftol": 1e-6})
-    x = res.x if np.all(margins(res.x) >= -1e-9) else x0
+    x = res.x
+    if not np.all(margins(x) >= -1e-9):           # SLSQP ended outside the limits: shrink it inside
+        try:
+            x = _feasible(x, margins, shrink=0.95)
+        except ConfigError:
+            x = x0
+    if cond(*unpack(x)) > cond(*unpack(x0)):
+        x = x0
     a, b = _exact_scale(*unpack(x), q0, w, limits, pos)
     ex = Excitation(cfg.name, list(d.coordinates), T, q0, a, b, cond(a, b), random_cond,
                     [d.parameters[i] for i in cols])
