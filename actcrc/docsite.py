@@ -149,7 +149,7 @@ KEYS = {
         "floor": ("number", "m", "0", "the floor's height under the arm (with contact)"),
         "integrator": ("\"rk4\", \"euler\" or \"implicitfast\"", "", "\"rk4\"", "MuJoCo's integrator"),
         "substeps": ("integer", "", "the rule's", "MuJoCo steps per controller sample (default as the model plant's, h / m |lambda|_max <= 0.2; at most 10,000)"),
-        "plant": ("plant name", "", "none", "another plant file's model as the engine (a rigid law on an elastic arm)"),
+        "plant": ("plant name", "", "none", "another plant file's model as the engine: a rigid law on an elastic arm, or the same arm's hidden truth (its own URDF, numbers and friction; a run from rest starts where its springs hold the links; the approximated algorithm only, the exact one's measured accelerations would be its own model's)"),
     },
     "[limits]": {
         "position": ("table of [low, high]", "rad or m", "none", "link = its range"),

@@ -285,3 +285,36 @@ def test_a_locked_joint_is_welded_where_the_joint_would_hold_its_body(joint, val
         name = a.body(k).name
         np.testing.assert_allclose(db.xpos[b.body(name).id], da.xpos[k], rtol=0, atol=1e-12, err_msg=name)
         np.testing.assert_allclose(db.xmat[b.body(name).id], da.xmat[k], rtol=0, atol=1e-12, err_msg=name)
+
+
+@SLOW
+def test_another_plant_file_of_the_same_arm_is_the_hidden_truth(tmp_path):
+    """engine_options plant = a plant file with the same coordinates and inputs: MuJoCo is that
+    file's arm, its numbers and its friction (the controller keeps its own model). The arm's own
+    file as the truth gives its own run bit for bit; a truth with stiffer springs and rotor
+    friction gives the run of those numbers and that friction given directly (the truth starts at
+    rest where its own springs hold the links). The exact algorithm, whose measured accelerations
+    would be its own plant's and not the truth's, is refused."""
+    import shutil
+    shutil.copy(ROOT / "tests" / "data" / "rr_elastic.urdf", tmp_path / "rr_elastic.urdf")
+    text = (ROOT / "tests" / "data" / "rr_elastic_urdf.toml").read_text()
+    same = tmp_path / "same.toml"
+    same.write_text(text)
+    hold = runtime.Trajectory.rest_to_rest(np.array([[0.2, 0.8], [0.5, 1.1]]),
+                                           {"velocity": [1.0, 1.0], "acceleration": [5.0, 5.0], "jerk": [100.0, 100.0]},
+                                           joints=["q_e1", "q_e2"])
+    kw = dict(T=0.5, mode="deployed", engine="mujoco", reference=hold)    # from rest, held by the springs
+    own = runtime.simulate(RR, "approximated", True, **kw)
+    assert np.array_equal(runtime.simulate(RR, "approximated", True, engine_options={"plant": str(same)}, **kw).x, own.x)
+    k = {n: 1.3 * v for n, v in own.plant_params.items() if n.startswith("k_")}
+    stiff = tmp_path / "stiff.toml"
+    body = text
+    for n, v in k.items():
+        body = "\n".join(f"{n} = {v!r}" if line.startswith(f"{n} ") or line.startswith(f"{n}=") else line
+                         for line in body.splitlines())
+    stiff.write_text(body + "\n[friction]\nmotor_coulomb = 0.4\n")
+    truth = runtime.simulate(RR, "approximated", True, engine_options={"plant": str(stiff)}, **kw)
+    given = runtime.simulate(RR, "approximated", True, plant_params=k, engine_options={"motor_friction": [0.4, 0.4]}, **kw)
+    assert np.abs(truth.x - given.x).max() < 1e-12 and np.abs(truth.x - own.x).max() > 1e-4
+    with pytest.raises(ConfigError, match="hidden truth.*run the approximated algorithm"):
+        runtime.simulate(RR, "exact", True, engine_options={"plant": str(stiff)}, **kw)

@@ -2,6 +2,7 @@
 limits, and the weighted least-squares identification of the link, spring and rotor sides from
 logs of a simulated elastic Panda with sensor noise."""
 import math
+import re
 import subprocess
 import sys
 import tomllib
@@ -193,11 +194,17 @@ def test_rotor_friction_is_identified_and_the_fragment_is_a_plant_file(tmp_path)
         assert abs(r.values[f"J_m_{j}"] / run.plant_params[f"J_m_{j}"] - 1) < 0.05, j
     frag = tomllib.loads(r.to_toml(tmp_path / "identified.toml").read_text())
     assert set(frag["parameters"]) <= set(run.plant_params)
-    ident = tmp_path / "ident_rr.toml"
-    ident.write_text(text + "\n[friction]" + (tmp_path / "identified.toml").read_text().split("[friction]")[1])
+    # the plant file write() makes runs as it is (elsewhere too): its numbers the identified ones,
+    # its friction compensated by them, the payload estimates starting at the identified values
+    (tmp_path / "elsewhere").mkdir()
+    ident = r.write(tmp_path / "elsewhere" / "ident_rr.toml")
     from codegen.plant import config
-    fr = config.load(str(ident)).friction
-    assert abs(fr.truth["q_e1_m"]["coulomb"] / 0.5 - 1) < 0.05
+    cfg = config.load(str(ident))
+    assert abs(cfg.friction.truth["q_e1_m"]["coulomb"] / 0.5 - 1) < 0.05 and cfg.friction.compensate == "model"
+    assert cfg.parameters["J_m_q_e1"] == r.values["J_m_q_e1"]
+    assert cfg.estimate_start["payload_m"] == pytest.approx(r.values["payload_m"])
+    again = runtime.simulate(str(ident), "exact", True, T=0.2)
+    assert again.p_hat[0][again.meta["p"].index("payload_m")] == pytest.approx(r.values["payload_m"])
 
 
 def _log(tmp_path, header, rows):
@@ -235,3 +242,62 @@ def test_the_cli_excites_and_identifies(logs, tmp_path):
     p = subprocess.run(base + ["identify", "panda_elastic", str(log), "--cutoff", "none"], cwd=ROOT,
                        capture_output=True, text=True)
     assert p.returncode == 2 and "must give qd_<joint>" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_the_hidden_truths_urdf_is_perturbed_within_its_bounds_and_carries_the_payload(tmp_path):
+    """extra-identification's truth: each link's mass within +-20 % of the URDF's, its centre of
+    mass within 2 cm, the hand one body with the 1 kg payload (parallel axes: its inertia about
+    the merged centre of mass is the two bodies' about it)."""
+    import re as re_
+    from codegen.plant.urdf import resolve
+    from studies.catalog.identification import PAYLOAD, _merge, perturbed_urdf
+    src = resolve("example-robot-data:robots/panda_description/urdf/panda.urdf", ROOT, None)
+    links = [f"panda_link{i}" for i in range(1, 8)] + ["panda_hand"]
+    truth = perturbed_urdf(src, tmp_path / "t.urdf", np.random.default_rng(0), links, 0.2, 0.02)
+    text, orig = (tmp_path / "t.urdf").read_text(), src.read_text()
+    assert "<visual" not in text and "<collision" not in text
+    for name in links[:-1]:
+        m0 = float(re_.search(rf'<link name="{name}">.*?<mass value="([^"]+)"', orig, re_.S).group(1))
+        c0 = np.array(re_.search(rf'<link name="{name}">.*?xyz="([^"]+)"', orig, re_.S).group(1).split(), float)
+        m, c = truth[name]
+        assert 0.8 * m0 <= m <= 1.2 * m0 and np.abs(np.array(c) - c0).max() <= 0.02 + 1e-12, name
+    m, c = truth["panda_hand"]
+    assert 1.0 + 0.8 * 0.73 <= m <= 1.0 + 1.2 * 0.73
+    # parallel axes: a point mass and a body merged keep mass, first moment and the inertia sum
+    m_, c_, I_ = _merge(2.0, np.zeros(3), np.eye(3), PAYLOAD[0], np.array([0.0, 0.0, 0.3]), np.zeros((3, 3)))
+    assert m_ == 3.0 and np.allclose(m_ * c_, [0.0, 0.0, 0.3])
+    d1, d2 = -c_, np.array([0.0, 0.0, 0.3]) - c_
+    assert np.allclose(I_, np.eye(3) + 2.0 * (d1 @ d1 * np.eye(3) - np.outer(d1, d1)) + (d2 @ d2 * np.eye(3) - np.outer(d2, d2)))
+
+
+@pytest.mark.slow
+def test_a_base_parameter_is_started_by_its_name_and_an_unknown_name_refused(tmp_path):
+    """A URDF arm estimating its base parameters names them in [estimate] start (signed: a
+    first moment may be negative), as Identified.write does; a name that is neither a parameter
+    nor an estimate is refused in one line when the run starts; a Gamma list is checked against
+    the number of base parameters (it was "expected 0 values" before they are derived)."""
+    import shutil
+    shutil.copy(ROOT / "tests" / "data" / "rr_elastic.urdf", tmp_path / "rr_elastic.urdf")
+    text = (ROOT / "tests" / "data" / "rr_elastic_urdf.toml").read_text()
+    text = text.replace('estimate = "payload"\npayload = "payload"', 'estimate = "base"')
+    text = re.sub(r"^Gamma = \[.*\]$", "Gamma = 1.0", text, flags=re.M)
+    text = re.sub(r"^(sigma|nu) = \[.*\]$", r"\1 = 0.001", text, flags=re.M)
+    text = text.replace("payload_m = 1.0", "")
+    base = runtime.dynamics(str(_write(tmp_path / "b.toml", text))).parameters
+    name = next(n for n in base if n != "known")
+    f = _write(tmp_path / "b.toml", text + f"\n[estimate]\nstart = {{ {name} = -0.123 }}\n")
+    r = runtime.simulate(str(f), "exact", True, T=0.01)
+    assert r.p_hat[0][r.meta["p"].index(name)] == -0.123
+    # a per-estimate gain list is checked against the estimates once they are derived (not against 0)
+    wrong = _write(tmp_path / "wrong.toml", text.replace("Gamma = 1.0", "Gamma = [1.0, 2.0]"))
+    with pytest.raises(ConfigError, match=f"Gamma: expected {len(base) - ('known' in base)} values, got 2"):
+        runtime.simulate(str(wrong), "exact", True, T=0.01)
+    bad = _write(tmp_path / "bad.toml", text + "\n[estimate]\nstart = { no_such_estimate = 1.0 }\n")
+    with pytest.raises(ConfigError, match="neither parameters nor estimates of this plant") as e:
+        runtime.simulate(str(bad), "exact", True, T=0.01)
+    assert "\n" not in str(e.value)
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path

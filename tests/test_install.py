@@ -77,3 +77,17 @@ def test_the_generated_dir_variable_is_honoured_by_generate_and_simulate(install
                        env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0 and "building" not in r.stderr, r.stderr
     assert not (tmp_path / "generated").exists()
+
+
+def test_the_wheel_installs_the_top_level_names_the_install_page_lists(installed):
+    """What the wheel claims in site-packages is what docs/installation.md says it claims."""
+    import re
+    import zipfile
+    bin_, _ = installed
+    wheel = next((bin_.parent.parent / "dist").glob("actcrc-*.whl"))
+    tops = {n.split("/")[0] for n in zipfile.ZipFile(wheel).namelist() if "/" in n}
+    tops = {t for t in tops if not t.endswith((".dist-info", ".data"))}
+    page = (ROOT / "docs" / "installation.md").read_text()
+    table = page.split("The wheel installs these top-level packages:")[1].split("\n\n")[1]
+    listed = set(re.findall(r"^\| `(\w+)`(?:, `(\w+)`)?", table, re.M))
+    assert tops == {n for pair in listed for n in pair if n}

@@ -243,7 +243,10 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
         raise ConfigError(f"{where} [gains.friction]: a table with Gamma only (the friction estimates' "
                           f"gains), got {fr_gains!r}")
     sizes = gain_sizes(model)
+    derived = kind == "urdf" and model.get("estimate") in ("base", "inertial")     # estimates counted once derived
     for gkind, g in gains.items():
+        if derived and isinstance(g, dict):     # a per-estimate list is checked against their number then
+            g = {k: v for k, v in g.items() if not (k in PER_ESTIMATE and isinstance(v, (list, tuple)))}
         validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
                        adaptive=gkind != "fixed", law=gkind if gkind in LAW_GAINS else "gradient")
     adaptation = _adaptation_table(tables.get("adaptation", {}), where)
@@ -258,9 +261,12 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
     est = tables.get("estimate", {})
     check_keys(est, {"start"}, f"{where} [estimate]")
     for k, v in est.get("start", {}).items():
-        if k not in params:
+        if k in params:
+            number(v, f"{where} [estimate.start] {k}", nonnegative=True)
+        elif kind == "urdf" and model.get("estimate") in ("base", "inertial") and NAME.match(str(k)):
+            number(v, f"{where} [estimate.start] {k}")     # an estimate by its name (checked once derived)
+        else:
             raise ConfigError(f"{where} [estimate.start]: '{k}' is not a parameter{suggest(k, params)}")
-        number(v, f"{where} [estimate.start] {k}", nonnegative=True)
     saturation = _saturation(tables.get("saturation", {}), model, where, sp if kind == "urdf" else None)
     limits = _limits(tables.get("limits", {}), model, where, sp if kind == "urdf" else None)
     rate_limits = _rate_limits(tables.get("limits", {}), model, where, sp if kind == "urdf" else None)
@@ -545,6 +551,9 @@ def _check_references(model: dict, where: str):
 def default_parameterization(model_table) -> str:
     """The parameterization a plant's library uses unless told: lumped where declared."""
     return "lumped" if model_table.get("lumped") else "physical"
+
+
+PER_ESTIMATE = ("Gamma", "sigma", "nu", "p_prior")     # one value per estimate (or one for all)
 
 
 def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:

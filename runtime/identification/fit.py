@@ -11,11 +11,15 @@ Each log is low-passed without phase (a 4th-order Butterworth by SciPy's filtfil
 Hz), differentiated by Savitzky-Golay filters of the same band (degree 4, window about
 fs / cutoff), its first and last windows dropped and decimated. The fit is weighted least
 squares: an ordinary fit first, then each joint's rows weighted by the inverse of its residual
-standard deviation; the standard errors are those of the weighted fit, sqrt(diag(s^2 (A^T A)^-1)).
+standard deviation; the standard errors are those of the weighted fit, sqrt(diag(s^2 (A^T A)^-1)),
+times sqrt(r / (2 cutoff)) where the rows come r a second: the residuals are low-passed at the
+cut-off, so about 2 cutoff of them a second are independent, not r (without the factor the
+errors of 1 kHz logs decimated tenfold at 10 Hz are 2.2 times too small).
 """
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,6 +55,10 @@ class Identified:
     velocity_scale: float = 0.01
     plant_keys: set = field(default_factory=set)
     validation: dict | None = None
+    se_scale: float = 1.0         # the filter's correlation: sqrt(rows per second / (2 cutoff))
+    source: str | None = None     # the plant file identified
+    estimated: list = field(default_factory=list)    # the regressor's estimates (the law's p)
+    by_name: bool = False         # a URDF arm estimating its base or inertial parameters: started by name
 
     @property
     def stderr(self) -> dict:
@@ -68,8 +76,57 @@ class Identified:
         return None if self.validation is None else self.validation["rms"]
 
     def write(self, path) -> Path:
-        """The plant-file fragment (`to_toml`)."""
-        return self.to_toml(path)
+        """A plant file that runs as it is: the identified plant file's text with each
+        identified ``[parameters]`` value replaced (its standard error and the logs named in
+        comments), the rotors' and links' identified friction as its ``[friction]`` table
+        (``compensate = "model"``; any table it had replaced) and the identified estimates
+        that are not plant parameters (base or lumped) as its ``[estimate] start``."""
+        from codegen.files import write_text
+        if not self.source:
+            raise ConfigError(f"write: {self.plant} was not identified from a plant file")
+        src, path = Path(self.source), Path(path)
+        text = src.read_text()
+        if src.parent.resolve() != path.parent.resolve():     # a URDF beside the plant file: named absolutely
+            text = re.sub(r'^(urdf\s*=\s*")([^":]+)(")', lambda m: m.group(1) + str((src.parent / m.group(2)).resolve())
+                          + m.group(3), text, count=1, flags=re.M)
+        head = [f"# identified by actcrc (runtime.identify) from logs of {self.plant}: "
+                + ("unfiltered noise-free logs" if self.cutoff is None else f"zero-phase low-pass at {self.cutoff:g} Hz")
+                + ", weighted least squares; each identified value's standard error after it"]
+        for n, v in self.values.items():
+            if n in self.plant_keys and math.isfinite(v):
+                pat = re.compile(rf"^{re.escape(n)}\s*=.*$", re.M)
+                line = f"{n} = {v!r}    # identified, +- {self.se[n]:.3g}"
+                text, hits = pat.subn(line, text, count=1)
+                if not hits:
+                    text = re.sub(r"^\[parameters\][^\n]*\n", lambda m: m.group(0) + line + "\n", text, count=1, flags=re.M)
+        text = re.sub(r"^\[friction(\.\w+)?\][^\[]*", "", text, flags=re.M)      # the identified friction replaces it
+        text = re.sub(r"^\[estimate\][^\[]*", "", text, flags=re.M)
+        fr = self._friction_lines()
+        starts, other = {}, []
+        for n in self.estimated:
+            v = self.values.get(n, math.nan)
+            if not math.isfinite(v):
+                other.append(f"# {n}: not identified from these logs")
+            elif (n in self.plant_keys and v >= 0) or (n not in self.plant_keys and self.by_name):
+                starts[n] = v
+            else:
+                other.append(f"# {n} = {v!r} (identified; not a start this plant file can name)")
+        extra = ["", "[friction]"] + fr + ['compensate = "model"'] if fr else []
+        if starts:
+            extra += ["", "[estimate]   # the identified estimates the adaptive law starts from",
+                      "start = { " + ", ".join(f"{n} = {v!r}" for n, v in starts.items()) + " }"]
+        extra += other
+        return write_text(path, "\n".join(head) + "\n" + text.rstrip("\n") + "\n" + "\n".join(extra) + "\n")
+
+    def _friction_lines(self) -> list:
+        fr = {}
+        for n, v in self.values.items():
+            if n.startswith(("link_", "motor_")) and math.isfinite(v):
+                key, joint = n.rsplit("__", 1)
+                fr.setdefault(key, []).append(f"{joint} = {max(v, 0.0)!r}")
+        if not fr:
+            return []
+        return [f"{k} = {{ {', '.join(v)} }}" for k, v in fr.items()] + [f"velocity_scale = {self.velocity_scale!r}"]
 
     def to_toml(self, path) -> Path:
         """The identified numbers as a plant file's ``[parameters]`` and ``[friction]`` tables,
@@ -161,12 +218,20 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
                 else "the joint torques)"))
     data = [_prepared(x, cutoff, decimate, p) for p, x in zip(logs, raw)]
     out = Identified(cfg.name, cutoff=None if cutoff is None else float(cutoff), velocity_scale=vs,
-                     plant_keys=set(cfg.parameters))
+                     plant_keys=set(cfg.parameters), source=cfg.path,
+                     estimated=[n for n in d.parameters if n != "known"],
+                     by_name=cfg.is_urdf and cfg.model.get("estimate") in ("base", "inertial"))
     _links(out, d, data, "tau" if elastic else "u", vs, consistent)
     if elastic and all("q_m" in x for x in data):
         _springs(out, joints, data)
         if all("u" in x for x in data):
             _rotors(out, joints, data, vs)
+    # the residuals are low-passed: about 2 cutoff independent samples a second, not the rows'
+    # rate; the standard errors of white residuals are scaled by the square root of the ratio
+    if cutoff is not None:
+        rows_per_s = 1.0 / (float(np.mean(np.diff(raw[0]["t"]))) * decimate)
+        out.se_scale = math.sqrt(max(1.0, rows_per_s / (2.0 * cutoff)))
+        out.se = {n: e * out.se_scale for n, e in out.se.items()}
     if validate is not None:
         out.validation = _validate(out, d, _prepared(read_log(validate, joints), cutoff, decimate, validate),
                                    "tau" if elastic else "u", vs)

@@ -146,6 +146,13 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
         if p_hat0 is None:
             start = start_values(s.cfg, s.params)
             p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
+            named = {k: v for k, v in s.cfg.estimate_start.items() if k not in meta["parameters"]}
+            bad = sorted(set(named) - set(meta["p"]))
+            if bad:
+                raise ConfigError(f"{s.cfg.where} [estimate] start: {bad} neither parameters nor estimates "
+                                  f"of this plant; its estimates: {list(meta['p'])}")
+            for k, v in named.items():          # an estimate started by its own name (a base parameter)
+                p_hat0[list(meta["p"]).index(k)] = float(v)
         blocks["p_hat"] = vector(np.ravel(p_hat0), sig.x["p_hat"].size, "p_hat0")
         n_p = sig.x["p_hat"].size
         lo, hi = ((sig.theta.get(s.theta, "p_min"), sig.theta.get(s.theta, "p_max")) if "p_min" in sig.theta

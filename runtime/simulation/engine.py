@@ -7,8 +7,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from codegen.derive.names import algorithm as algorithm_of
 from codegen.plant.config import ConfigError
 
+from ..paths.reference import held_by_springs
 from .engine_options import EngineOptions, parse_options
 from .mujoco_plant import MujocoPlant
 
@@ -19,9 +21,12 @@ _ENGINE_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ct
 
 def engine_plant(s, o: EngineOptions, h: float, x0) -> MujocoPlant:
     """The MuJoCo plant of prepared run ``s`` at its initial state ``x0``: its own model, or
-    (option ``plant``) another plant file's whose links are this plant's coordinates and whose
-    inputs are this plant's (a rigid law on the elastic arm): that plant's true parameters, its
-    motors where the springs hold the links at rest; the loop reads its links only."""
+    (option ``plant``) another plant file's: one with this plant's coordinates and inputs (the
+    same arm's hidden truth: its own URDF, numbers and friction), or one whose links are this
+    plant's coordinates and whose inputs are this plant's (a rigid law on the elastic arm): that
+    plant's true parameters, its motors where the springs hold the links at rest (the truth of a
+    run from rest: at rest where its own springs hold the run's links); the loop reads its links
+    only."""
     meta = s.lib.meta
     nq = len(meta["coordinates"])
     if o.plant is None:
@@ -29,12 +34,24 @@ def engine_plant(s, o: EngineOptions, h: float, x0) -> MujocoPlant:
         plant.set_state(x0[:nq], x0[nq:2 * nq])
         return plant
     from .prepare import prepare
-    from ..paths.reference import held_by_springs
     e = prepare(o.plant, "exact", False)
     em = e.lib.meta
+    if em["coordinates"] == meta["coordinates"] and em["inputs"] == meta["inputs"]:
+        if algorithm_of(s.spec.algorithm).measured:
+            raise ConfigError(f"engine option plant = {o.plant!r} (the arm's hidden truth): the {s.spec.algorithm} "
+                              "algorithm's measured accelerations and jerks would be its own plant's, not the "
+                              "truth's; run the approximated algorithm, which measures none")
+        plant = MujocoPlant(e.cfg, em, e.plant_params, o, h)
+        q, qd = np.array(x0[:nq], float), np.array(x0[nq:2 * nq], float)
+        if not qd.any():                 # a run from rest: the truth at rest there, held by its own springs
+            q = np.array(held_by_springs(e.lib, e.plant_params, [q[meta["coordinates"].index(c)] for c in em["links"]]))
+            x0[:nq] = q                  # the run starts (and its record) where the truth is
+        plant.set_state(q, qd)
+        return plant
     if em["links"] != meta["coordinates"] or em["inputs"] != meta["inputs"]:
-        raise ConfigError(f"engine option plant = {o.plant!r}: its links {em['links']} and inputs {em['inputs']} "
-                          f"must be this plant's coordinates {meta['coordinates']} and inputs {meta['inputs']}")
+        raise ConfigError(f"engine option plant = {o.plant!r}: its coordinates and inputs must be this plant's "
+                          f"({meta['coordinates']}, {meta['inputs']}), or its links {em['links']} and inputs "
+                          f"{em['inputs']} this plant's coordinates and inputs")
     plant = MujocoPlant(e.cfg, em, e.plant_params, o, h)
     q = held_by_springs(e.lib, e.plant_params, x0[:nq])
     qd = np.zeros(len(q))

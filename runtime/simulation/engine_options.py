@@ -90,7 +90,12 @@ def resolve_engine(cfg, engine=None, engine_options=None) -> tuple[str, dict]:
     table.pop("mjcf", None)                 # the plant's model file, not an option
     if name != "mujoco":
         return name, dict(engine_options or {})
-    return name, {**friction_options(cfg), **table, **(engine_options or {})}
+    chosen = {**table, **(engine_options or {})}
+    truth = cfg
+    if isinstance(chosen.get("plant"), str):        # another plant file is the engine: its friction
+        from codegen.plant.config import load
+        truth = load(chosen["plant"])
+    return name, {**friction_options(truth), **chosen}
 
 
 def friction_options(cfg) -> dict:

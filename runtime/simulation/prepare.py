@@ -13,7 +13,7 @@ from functools import lru_cache
 import numpy as np
 
 from codegen.plant.friction import compensated, theta_blocks
-from codegen.plant.config import (ConfigError, PlantConfig, check_law, gain_sizes, number, suggest, validate_gains,
+from codegen.plant.config import (PER_ESTIMATE, ConfigError, PlantConfig, check_law, gain_sizes, number, suggest, validate_gains,
                                   validate_parameters, vector)
 
 from codegen.derive.names import algorithm as algorithm_of
@@ -230,7 +230,10 @@ def precheck(spec: RunSpec, cfg: PlantConfig):
         raise ConfigError(f"saturation: unknown input(s) {sorted(bad)}; inputs: {list(model['inputs'])}")
     if spec.gains is not None:
         n_est = len(spec.estimate) if spec.estimate else None
-        validate_gains(spec.gains, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True,
+        g = spec.gains
+        if n_est is None and cfg.is_urdf and model.get("estimate") in ("base", "inertial") and isinstance(g, dict):
+            g = {k: v for k, v in g.items() if not (k in PER_ESTIMATE and isinstance(v, (list, tuple)))}   # once derived
+        validate_gains(g, gain_sizes(model, n_est), "gains", spec.adaptive, partial=True,
                        law=law_of(spec, cfg))
     if not model.get("transmissions") and (algorithm_of(spec.algorithm).needs_elastic or spec.measurement == "model"):
         raise ConfigError(f"{cfg.name} is rigid (no elastic transmission): it has only the exact "

@@ -21,6 +21,7 @@ from .chapter4 import kappa_influence, lambda_influence, lqr_gains, saturation, 
 from .extras import arm_payload, grasp, model_based, sensor_study
 from .engines import mujoco_friction
 from .friction import friction_study
+from .identification import identification_study
 from .observers import observer_study
 from .laws import law_study
 from .references import path_references
@@ -30,7 +31,7 @@ ANALYSES = {f.__name__: f for f in (model_based,
     rigid_adaptive, mass_gamma, free_response, rigid_on_flexible, two_mass_ctcrc, ctcrc, actcrc,
     lambda_influence, kappa_influence, soft_spring, varying_mass, saturation, stiffness_estimate,
     exact_vs_approximated, tolerance_sweep, sensor_study, lqr_gains, arm_payload, grasp, path_references,
-    mujoco_friction, observer_study, law_study, friction_study)}
+    mujoco_friction, observer_study, law_study, friction_study, identification_study)}
 
 
 def run_experiment(exp: Experiment, out=Path("results") / "figures", T=None) -> Outcome:

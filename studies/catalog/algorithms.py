@@ -9,7 +9,7 @@ from codegen.errors import SimulationError
 
 from runtime import Run, simulate
 
-from .base import Outcome, _fig_path, _save, _verdict, steady
+from .base import Outcome, _fig_path, _save, _verdict, figure_legend, steady, title
 
 
 def exact_vs_approximated(exp, out, T=None):
@@ -118,9 +118,10 @@ def _draw_orders(exp, v, hs, links, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
+    fig, grid = plt.subplots(2, 2, figsize=(8, 7.5), layout="constrained", height_ratios=(1.3, 1))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for a, key in zip(ax, ("fixed", "adaptive")):
+    ax = grid[0]
+    for a, key, room in zip(ax, ("fixed", "adaptive"), grid[1]):
         for i, (name, mk) in enumerate((("exact", "o-"), ("approximated", "s--"), ("continuous", "^:"),
                                         ("deployed exact", "x-."), ("deployed approximated", "+-."))):
             E = np.array(v[key][name])
@@ -129,8 +130,11 @@ def _draw_orders(exp, v, hs, links, path):
                          label=f"{name}, {c} (order {v[key]['order_' + name][j]:.2f})")
         a.set(xlabel="h [s]", ylabel="max |e|, last 10 s [m] or [rad]",
               title=f"{exp.id}: {'non-adaptive' if key == 'fixed' else 'adaptive'}")
+        a.set_xticks(hs, [f"{h:.2g}" for h in hs])          # the steps run, not log-axis minor labels
+        a.minorticks_off()
         a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))
+        room.axis("off")                          # the legend's own room under its panel
+        room.legend(*a.get_legend_handles_labels(), fontsize=9, ncol=1, loc="upper center")
     return _save(fig, path)
 
 
@@ -263,7 +267,7 @@ def tolerance_sweep(exp, out, T=None):
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(2, 2, figsize=(12, 9))
+        fig, ax = plt.subplots(2, 2, figsize=(8, 9.5), layout="constrained")
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         marks = {"exact": "o-", "approximated": "s--", "approximated_stage": "^-."}
         for c, key in enumerate(("fixed", "adaptive")):
@@ -285,14 +289,14 @@ def tolerance_sweep(exp, out, T=None):
             a.plot([], [], ":", color="0.5", label="a run stopped (colour of its algorithm)")
             kind = "non-adaptive" if key == "fixed" else "adaptive"
             a.set(xlabel="relative tolerance rtol", ylabel="max |e|, last 10 s [m] or [rad]",
-                  title=f"{exp.id}: {kind}, steady error")
+                  title=f"{kind}: steady error")
             b.set(xlabel="relative tolerance rtol", ylabel="accepted step, last 10 s [s]",
                   title=f"{kind}: the steps the controller sees")
             for x in (a, b):
                 x.invert_xaxis()
                 x.grid(True, which="both", alpha=0.3)
-                x.legend(fontsize=6)
-        fig.tight_layout()
+        figure_legend(fig, ax.ravel(), 2)
+        title(fig, exp)
         return _save(fig, path)
     agrees = exact_tracks_tol and bool(five)
     return Outcome(exp, v, rows, _verdict(agrees, exact_tracks_tol or bool(five)), st,

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.files import atomic_path
 from codegen.plant.config import ConfigError, data_dir
 
 from runtime import Run, metrics, simulate
+from runtime.results import legible
 from runtime.results.plot import robust_ylim as _robust_ylim
 
 
@@ -126,7 +126,7 @@ def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
     styles = ["-", "--", ":", "-."]
     any_adaptive = any(r.adaptive for r in runs.values())
     n = 2 + any_adaptive + bool(spring)
-    fig, ax = plt.subplots(n, 1, figsize=(10, 2.6 * n), sharex=True, constrained_layout=True)
+    fig, ax = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True, constrained_layout=True)
     col = {label: colors[i % len(colors)] for i, label in enumerate(runs)}
     for label, r in runs.items():
         ax[0].semilogy(r.t, np.abs(r.link_error).max(axis=1) + 1e-16, color=col[label], label=label)
@@ -146,7 +146,7 @@ def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
         true = np.concatenate([r.p_true for r in runs.values() if r.adaptive])
         big = max(float(np.nanmax(np.abs(e))) for e in est)
         if big > 20 * np.abs(true).max():        # wound-up estimates: log beyond twice the truth
-            ax[k].set_yscale("symlog", linthresh=2 * float(np.abs(true).max()))
+            symlog(ax[k], 2 * float(np.abs(true).max()), big)
         else:
             _robust_ylim(ax[k], est, next(iter(runs.values())).t, true)
         for j, p in enumerate(names):                  # the line styles' key
@@ -163,29 +163,58 @@ def _figure(runs: dict, exp: Experiment, out, spring=False, extra=None):
     ax[k].set(ylabel="inputs (held)\n[N] or [Nm]")
     for j, u in enumerate(inputs):
         ax[k].plot([], [], color="k", ls=styles[j % 4], label=u)
-    ax[k].set_title("the axis shows the run after its first tenth", fontsize=8, loc="left")
+    ax[k].set_title("the axis shows the run after its first tenth", fontsize=9, loc="left")
     k += 1
     if spring:
         for label, r in runs.items():
             ax[k].plot(r.t, spring_torque(r), color=col[label], label=label)
         ax[k].set(ylabel=spring_label(next(iter(runs.values()))).replace(" (", "\n("))
-        ax[k].set_yscale("symlog", linthresh=1)
+        symlog(ax[k], 1.0, max(float(np.nanmax(np.abs(spring_torque(r)))) for r in runs.values()))
     ax[-1].set_xlabel("t [s]")
     for a in ax:
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7, loc="upper right", ncol=2)
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+        a.legend(fontsize=9, loc="upper right", ncol=2)
+    title(fig, exp)
     if extra:
         extra(fig, ax)
     return _save(fig, path)
 
 
+def symlog(ax, lin: float, big: float) -> None:
+    """A symmetric log y axis, linear within +-``lin``, ticked at 0 and at most four decades a
+    side up to ``big`` (none inside the linear band, where labels would collide)."""
+    ax.set_yscale("symlog", linthresh=lin)
+    big = big if np.isfinite(big) else 1e3 * lin
+    lo, hi = np.ceil(np.log10(lin)), max(np.ceil(np.log10(max(big, lin))), np.ceil(np.log10(lin)))
+    step = max(1, int(np.ceil((hi - lo + 1) / 4)))
+    exps = [e for e in np.arange(hi, lo - 1, -step) if step == 1 or e - lo >= step / 2]   # none by the band
+    decades = 10.0 ** np.array(sorted(exps))
+    ax.set_yticks(np.concatenate([-decades[::-1], [0.0], decades]))
+    ax.minorticks_off()
+
+
+def figure_legend(fig, axes, ncol: int) -> None:
+    """One legend for the figure, under its panels: every label of ``axes`` once."""
+    seen = {}
+    for a in axes:
+        for hnd, lab in zip(*a.get_legend_handles_labels()):
+            seen.setdefault(lab, hnd)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=ncol, fontsize=9)
+
+
+def title(fig, exp, extra: str = "") -> None:
+    """The figure's title: the experiment's id and title (and ``extra``), wrapped to the page."""
+    import textwrap
+    fig.suptitle("\n".join(textwrap.wrap(f"{exp.id}: {exp.title}{extra}", 90)), fontsize=10)
+
+
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    try:
+        legible.save(fig, path, dpi=96)
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -8,7 +8,8 @@ import numpy as np
 
 from runtime import initial_state, prepare
 
-from .base import Outcome, _fig_path, _figure, _save, _verdict, labelled, rel_err, run_all, spring_torque, steady
+from .base import (Outcome, _fig_path, _figure, _save, _verdict, labelled, rel_err, run_all, spring_torque, steady,
+                   symlog)
 
 
 def free_response(exp, out, T=None):
@@ -68,7 +69,7 @@ def free_response(exp, out, T=None):
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(3, 1, figsize=(10, 8), constrained_layout=True)
+        fig, ax = plt.subplots(3, 1, figsize=(8, 7.5), constrained_layout=True)
         for i, n in enumerate(coords):
             ax[0].plot(sol.t, sol.y[i], label=n)
         ax[0].plot(sol.t, defl, label=dname)
@@ -80,7 +81,7 @@ def free_response(exp, out, T=None):
         ax[2].set(xlim=(T - 1, T), xlabel="t [s]", ylabel=f"{dname} [rad], last second")
         for a in ax:
             a.grid(True, alpha=0.3)
-            a.legend(fontsize=8)
+            a.legend(fontsize=9)
         return _save(fig, path)
     return Outcome(exp, v, rows, _verdict(ok), st, draw(_fig_path(out, exp)))
 
@@ -142,12 +143,12 @@ def rigid_on_flexible(exp, out, T=None):
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(2, 1, figsize=(10, 5), sharex=True, constrained_layout=True)
+        fig, ax = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True, constrained_layout=True)
         ax[0].semilogy(tt, np.abs(e) + 1e-16)
         ax[0].set(ylabel="|q_ed - q_e| [m]", title=f"{exp.id}: {exp.title}")
         ax[1].plot(tt, np.array(us).ravel())
         ax[1].set(ylabel="u [N]", xlabel="t [s]")
-        ax[1].set_yscale("symlog", linthresh=10)
+        symlog(ax[1], 10.0, float(np.nanmax(np.abs(np.array(us, float)))))
         for a in ax:
             a.grid(True, alpha=0.3)
         return _save(fig, path)
@@ -182,10 +183,11 @@ def ctcrc(exp, out, T=None):
     st = f"The rest oscillation in the last 10 s stays at {v['steady']:.1e}, below 1e-4."
 
     def extra(fig, ax):
-        ins = ax[0].inset_axes([0.55, 0.45, 0.4, 0.45])
+        ins = ax[0].inset_axes([0.58, 0.3, 0.38, 0.42])
         ins.plot(r.t[last], r.link_error[last])
-        ins.set_title("last 10 s", fontsize=7)
-        ins.tick_params(labelsize=6)
+        ins.set_title("last 10 s", fontsize=9)
+        ins.tick_params(labelsize=9)
+        ax[0].legend(fontsize=9, loc="lower left")
     return Outcome(exp, v, rows, _verdict(ok), st,
                    _figure(runs, exp, out, spring=True, extra=extra))
 

@@ -16,7 +16,7 @@ from codegen.errors import SimulationError
 
 from runtime import metrics, simulate
 
-from .base import Outcome, _fig_path, _save
+from .base import Outcome, _fig_path, _save, title
 
 KINDS = {"motor_friction": ("motor Coulomb friction", "Nm"), "motor_damping": ("motor viscous damping", "Nm s/rad")}
 
@@ -175,7 +175,7 @@ def _draw(exp, curves, levels, tol, o, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 2, figsize=(11, 8), sharex="col", layout="constrained")
+    fig, ax = plt.subplots(2, 2, figsize=(8, 7.5), sharex="col", layout="constrained")
     styles = ["-", "--", ":"]
     for col, (kind, (name, unit)) in enumerate(KINDS.items()):
         for (P, label, k), (nominal, by) in curves.items():
@@ -202,7 +202,7 @@ def _draw(exp, curves, levels, tol, o, path):
         ax[1, col].set(ylabel="Panda's payload mass estimate at T [kg]", xlabel=f"{name} [{unit}]")
         for a in ax[:, col]:
             a.grid(True, which="both", alpha=0.3)
-        ax[1, col].legend(fontsize=7, loc="upper left")
-    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=8)
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+        ax[1, col].legend(fontsize=9, loc="upper left")
+    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=9)
+    title(fig, exp)
     return _save(fig, path)

@@ -10,7 +10,7 @@ from codegen.errors import SimulationError
 
 from runtime import Run, initial_state, metrics, prepare, simulate
 
-from .base import Outcome, _fig_path, _figure, _rms_error, _save, _verdict, run_all, steady
+from .base import Outcome, _fig_path, _figure, _rms_error, _save, _verdict, figure_legend, run_all, steady, title
 
 
 ALGS = (("exact", "exact", None), ("approximated", "approximated", None),
@@ -124,13 +124,13 @@ def _draw_sensors(exp, v, o, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
+    fig, ax = plt.subplots(2, 3, figsize=(8, 7.5), layout="constrained", sharey="row")
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    groups = (("encoder resolution [bits per turn]", [c for c in v["conditions"] if c.endswith("bits")],
+    groups = (("encoder resolution\n[bits per turn]", [c for c in v["conditions"] if c.endswith("bits")],
                o["bits"], False),
-              ("velocity noise sigma [m/s or rad/s]", [c for c in v["conditions"] if c.startswith("qd")],
+              ("velocity noise sigma\n[m/s or rad/s]", [c for c in v["conditions"] if c.startswith("qd")],
                o["qd_noise"], True),
-              ("exact: accelerometer noise sigma [m/s^2 or rad/s^2]", v["accel_conditions"],
+              ("exact: accelerometer noise\nsigma [m/s^2 or rad/s^2]", v["accel_conditions"],
                o["accel_noise"], True))
     for col, (xlabel, conds, xs, logx) in enumerate(groups):
         for i, (n, _, _) in enumerate(ALGS):
@@ -154,11 +154,14 @@ def _draw_sensors(exp, v, o, path):
             a_.set_yscale("log")
             if logx:
                 a_.set_xscale("log")
-            a_.set(xlabel=xlabel, ylabel=ylabel)
+            a_.set(xlabel=xlabel)
+            if col == 0:
+                a_.set_ylabel(ylabel)
             a_.grid(True, which="both", alpha=0.3)
-        ax[0, col].set_title(f"{exp.id}: tracking (thin lines: ideal sensors)", fontsize=9)
+        ax[0, col].set_title("tracking\n(thin lines: ideal sensors)", fontsize=9)
         ax[1, col].set_title("input activity", fontsize=9)
-    ax[0, 0].legend(fontsize=7)
+    figure_legend(fig, ax.ravel(), 2)
+    title(fig, exp)
     return _save(fig, path)
 
 
@@ -264,7 +267,7 @@ def _mass_and_error_axes(runs):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    fig, ax = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
     for (label, r), ls in zip(runs.items(), ("-", "--")):
         ax[0].plot(r.t, r.p_hat[:, 0], ls=ls, label=label)
         ax[1].semilogy(r.t, np.abs(r.link_error).max(axis=1), ls=ls, label=label)
@@ -275,8 +278,8 @@ def _finish(fig, ax, exp, path, **legend):
     """Grid, legends (``legend``: where) and the experiment's title; the figure saved."""
     for a in ax:
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=8, **legend)
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+        a.legend(fontsize=9, **legend)
+    title(fig, exp)
     return _save(fig, path)
 
 

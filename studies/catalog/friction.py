@@ -19,7 +19,7 @@ from codegen.plant import config
 from runtime import limits, simulate
 from runtime.paths.trajectory import Trajectory
 
-from .base import Outcome, _fig_path, _save
+from .base import Outcome, _fig_path, _save, title
 
 COMPENSATIONS = ("none", "model", "adaptive")
 # Gaz et al. (IEEE RA-L 2019), the Panda's identified joint friction
@@ -171,7 +171,7 @@ def _draw(exp, o, v, path):
     import matplotlib.pyplot as plt
     arms = [a["plant"] for a in o["arms"]]
     engines = v["engines"]
-    fig, ax = plt.subplots(len(arms) + 1, len(engines), figsize=(6 * len(engines), 3.3 * (len(arms) + 1)),
+    fig, ax = plt.subplots(len(arms) + 1, len(engines), figsize=(8, 3.2 * (len(arms) + 1)),
                            squeeze=False, layout="constrained", sharey="row")
     comps = COMPENSATIONS + (f"adaptive, kappa_m x{float(o.get('kappa_m_scale', 10.0)):g}",)
     colors = dict(zip(comps, ("C3", "C0", "C2", "C4")))
@@ -194,20 +194,20 @@ def _draw(exp, o, v, path):
             if row < len(arms):
                 base = v[f"{P}|frictionless|{engine}|exact"]
                 a.axhline(base["path_error"], color="k", ls=":", lw=0.8, label="without friction (exact)")
-            a.set_xticks(range(len(shown)), shown, fontsize=8)
+            a.set_xticks(range(len(shown)), shown, fontsize=9)
             a.grid(True, alpha=0.3)
             if row < len(arms):
                 a.set_yscale("log")
-                a.set_title(f"{P} on {'the model plant (smooth friction)' if engine == 'model' else 'MuJoCo (dry friction)'}",
-                            fontsize=9)
+                where = "the model plant\n(smooth friction)" if engine == "model" else "MuJoCo\n(dry friction)"
+                a.set_title(f"{P} on {where}", fontsize=9)
                 a.set_ylabel(f"max |q_ld - q_l| along the path\nafter {o.get('settle', 2.0):g} s [rad]")
             else:
                 a.axhline(1.0, color="k", ls=":", lw=0.8)
-                a.set_title(f"{P}'s payload mass estimate at the end (true 1 kg, dotted)", fontsize=9)
+                a.set_title(f"{P}: payload mass at the end\n(true 1 kg, dotted)", fontsize=9)
                 a.set_ylabel("payload mass estimate [kg]")
-                a.set_xlabel("motor friction on every rotor: f_c [Nm] / f_v [Nm s/rad]")
+                a.set_xlabel("rotor friction f_c [Nm] / f_v [Nm s/rad]")
     if any(isinstance(m, dict) and m.get("status", "ok") != "ok" for m in v.values()):
         ax[0, 0].plot([], [], "x", color="k", label="the run stops (plotted at 1 rad)")
-    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=5, fontsize=8)
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=9)
+    title(fig, exp)
     return _save(fig, path)

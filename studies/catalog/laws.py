@@ -16,7 +16,7 @@ from codegen.plant.config import LAW_GAINS, load
 
 from runtime import simulate
 
-from .base import Outcome, _fig_path, _save
+from .base import Outcome, _fig_path, _save, figure_legend, title
 
 LAWS = tuple(LAW_GAINS)
 ALGS = ("exact", "approximated")
@@ -142,8 +142,9 @@ def _draw(exp, o, runs, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     cases = o["cases"]
-    fig, ax = plt.subplots(2, len(cases), figsize=(6 * len(cases), 8), sharex="col", squeeze=False,
+    fig, ax = plt.subplots(2, len(cases), figsize=(8, 7.5), sharex="col", squeeze=False,
                            layout="constrained")
     ls = {"exact": "-", "approximated": "--"}
     for col, case in enumerate(cases):
@@ -158,13 +159,12 @@ def _draw(exp, o, runs, path):
                                    ls=ls[alg], lw=2.6 if law == "gradient" else 1.0, label=f"{law}, {alg}",
                                    zorder=1 if law == "gradient" else 2)
             a.axhline(0.01, color="k", lw=0.6, ls=":")
-            a.set(ylabel="|p_hat - p| / |p|", title=f"{case['name']}, " + ("noisy sensors" if noisy else "exact sensors"))
+            a.set_title(f"{case['name']}\n" + ("noisy sensors" if noisy else "exact sensors"), fontsize=9)
+            if col == 0:
+                a.set_ylabel("|p_hat - p| / |p|")
             a.grid(True, which="both", alpha=0.3)
         ax[1, col].set(xlabel="t [s]")
-    seen = {}
-    for a in ax.ravel():
-        for hnd, lab in zip(*a.get_legend_handles_labels()):
-            seen.setdefault(lab, hnd)
-    fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=6, fontsize=8)
-    fig.suptitle(f"{exp.id}: {exp.title} (dotted: 1 %)", fontsize=10)
+        ax[1, col].xaxis.set_major_locator(MaxNLocator(4, integer=True))
+    figure_legend(fig, ax.ravel(), 3)
+    title(fig, exp, " (dotted: 1 %)")
     return _save(fig, path)

@@ -14,7 +14,7 @@ from codegen.errors import ConfigError, SimulationError
 
 from runtime import simulate
 
-from .base import Outcome, _fig_path, _save
+from .base import Outcome, _fig_path, _save, figure_legend, title
 
 ALGS = ("exact", "approximated")
 FILTER_NAMES = {"tomei": "Tomei's observer", "ekf": "the extended Kalman filter"}
@@ -130,7 +130,7 @@ def _draw(exp, o, curves, sets, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     plants = [a["plant"] for a in o["plants"]]
-    fig, ax = plt.subplots(3, len(plants), figsize=(6 * len(plants), 10), sharex="col", squeeze=False,
+    fig, ax = plt.subplots(3, len(plants), figsize=(8, 9.5), sharex="col", squeeze=False,
                            layout="constrained")
     ls = {"exact": "-", "approximated": "--"}
     for col, P in enumerate(plants):
@@ -151,10 +151,6 @@ def _draw(exp, o, curves, sets, path):
         ax[2, col].set(ylabel="observer |q_hat - q| [rad]\n(RMS over 50 samples)", xlabel="t [s]")
         for a in ax[:, col]:
             a.grid(True, which="both", alpha=0.3)
-    seen = {}                              # every line once (a refused set has none on some plants)
-    for a in ax[0]:
-        for hnd, lab in zip(*a.get_legend_handles_labels()):
-            seen.setdefault(lab, hnd)
-    fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=5, fontsize=8)
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+    figure_legend(fig, ax[0], 3)           # every line once (a refused set has none on some plants)
+    title(fig, exp)
     return _save(fig, path)

@@ -14,7 +14,7 @@ from runtime import limits, simulate
 from runtime.paths.trajectory import Trajectory
 from runtime.paths.waypoints import from_waypoints
 
-from .base import Outcome, _fig_path, _save
+from .base import Outcome, _fig_path, _save, title
 
 QUINTIC_PEAKS = {1: 1.875, 2: 5.773502691896258, 3: 60.0}     # of 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]
 
@@ -130,7 +130,7 @@ def _draw(exp, runs, refs, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, len(refs), figsize=(5 * len(refs), 7), sharey="row", squeeze=False)
+    fig, ax = plt.subplots(2, len(refs), figsize=(8, 6.5), sharey="row", squeeze=False)
     for col, name in enumerate(refs):
         r = runs[(name, "exact")]
         for i, u in enumerate(r.input_names):
@@ -138,14 +138,14 @@ def _draw(exp, runs, refs, path):
         rate = np.abs(np.diff(r.u, axis=0)).max(axis=1) / r.h
         ax[1, col].semilogy(r.t[1:], np.maximum(rate, 1e-3), lw=0.6, color="k")
         ax[1, col].axhline(1000.0, color="r", ls=":", lw=0.8, label="Franka's limit 1000 Nm/s")
-        ax[0, col].set_title(f"{name}, {refs[name].duration:.2f} s", fontsize=9)
+        ax[0, col].set_title(f"{name},\n{refs[name].duration:.2f} s", fontsize=9)
         ax[1, col].set_xlabel("t [s]")
         for a in ax[:, col]:
             a.grid(True, alpha=0.3)
     ax[0, 0].set_ylabel("motor torque u [Nm] (exact ACTCRC)")
     ax[1, 0].set_ylabel("max over joints |du/dt| [Nm/s]")
-    ax[0, -1].legend(fontsize=7, loc="upper right", ncol=2)
-    ax[1, -1].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"{exp.id}: {exp.title}", fontsize=10)
+    ax[0, -1].legend(fontsize=9, loc="upper right", ncol=1)
+    ax[1, -1].legend(fontsize=9, loc="upper right")
+    title(fig, exp)
     fig.tight_layout()
     return _save(fig, path)
