@@ -234,21 +234,7 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
             raise ConfigError(f"{where} [trajectory]: missing value for '{p}'")
         number(tr[p], f"{where} [trajectory] {p}",
                positive=p not in model.get("trajectory", {}).get("signed", []))
-    gains = tables.get("gains", {})
-    check_keys(gains, {"fixed", "adaptive", "friction", *(law for law in LAW_GAINS if law != "gradient")},
-               f"{where} [gains]")
-    gains = dict(gains)
-    fr_gains = gains.pop("friction", None)
-    if fr_gains is not None and (not isinstance(fr_gains, dict) or set(fr_gains) - {"Gamma"}):
-        raise ConfigError(f"{where} [gains.friction]: a table with Gamma only (the friction estimates' "
-                          f"gains), got {fr_gains!r}")
-    sizes = gain_sizes(model)
-    derived = kind == "urdf" and model.get("estimate") in ("base", "inertial")     # estimates counted once derived
-    for gkind, g in gains.items():
-        if derived and isinstance(g, dict):     # a per-estimate list is checked against their number then
-            g = {k: v for k, v in g.items() if not (k in PER_ESTIMATE and isinstance(v, (list, tuple)))}
-        validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
-                       adaptive=gkind != "fixed", law=gkind if gkind in LAW_GAINS else "gradient")
+    gains, fr_gains = _gain_tables(tables.get("gains", {}), model, kind, where)
     adaptation = _adaptation_table(tables.get("adaptation", {}), where)
     sim = dict(tables.get("simulation", {}))
     check_keys(sim, _SIM, f"{where} [simulation]")
@@ -554,6 +540,27 @@ def default_parameterization(model_table) -> str:
 
 
 PER_ESTIMATE = ("Gamma", "sigma", "nu", "p_prior")     # one value per estimate (or one for all)
+
+
+def _gain_tables(gains: dict, model: dict, kind: str, where: str) -> tuple[dict, dict | None]:
+    """(the [gains.*] tables but friction's, [gains.friction]) checked: each table's keys and
+    sizes; a URDF arm estimating its base or inertial parameters has its per-estimate lists
+    checked once they are derived (their number is not known before)."""
+    check_keys(gains, {"fixed", "adaptive", "friction", *(law for law in LAW_GAINS if law != "gradient")},
+               f"{where} [gains]")
+    gains = dict(gains)
+    fr_gains = gains.pop("friction", None)
+    if fr_gains is not None and (not isinstance(fr_gains, dict) or set(fr_gains) - {"Gamma"}):
+        raise ConfigError(f"{where} [gains.friction]: a table with Gamma only (the friction estimates' "
+                          f"gains), got {fr_gains!r}")
+    sizes = gain_sizes(model)
+    derived = kind == "urdf" and model.get("estimate") in ("base", "inertial")
+    for gkind, g in gains.items():
+        if derived and isinstance(g, dict):
+            g = {k: v for k, v in g.items() if not (k in PER_ESTIMATE and isinstance(v, (list, tuple)))}
+        validate_gains(g, sizes, f"{where} [gains.{gkind}]", partial=True,
+                       adaptive=gkind != "fixed", law=gkind if gkind in LAW_GAINS else "gradient")
+    return gains, fr_gains
 
 
 def gain_sizes(model: dict, n_estimates: int | None = None) -> dict:

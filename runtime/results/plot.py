@@ -69,7 +69,8 @@ def plot_run(run, path=None):
         groups.setdefault(units.get(name, ""), []).append(j)
     pkeys = [f"p{i}" for i in range(len(groups))]
     panels = ["pos", "err", "u"] + pkeys + (["spring"] if springs is not None else [])
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.3 * len(panels) + 0.6), sharex=True)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.3 * len(panels) + 0.6), sharex=True,
+                             layout="constrained")          # the labels and the legends beside the panels fit
     ax = dict(zip(panels, np.atleast_1d(axes)))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     links = meta["links"]
@@ -111,8 +112,6 @@ def plot_run(run, path=None):
     kind = "adaptive" if run.adaptive else "non-adaptive"
     name = Path(run.plant).stem if str(run.plant).endswith(".toml") else run.plant
     fig.suptitle(f"{name}: {run.algorithm} {kind}, {run.mode}, h = {run.h:g} s, T = {run.T:g} s")
-    fig.subplots_adjust(left=0.12, right=0.70, top=1 - 0.5 / fig.get_figheight(),
-                        bottom=0.45 / fig.get_figheight(), hspace=0.12)
     fig.align_ylabels()
     if path is not None:
         try:
