@@ -410,6 +410,8 @@ def run_tutorial(name: str, work: Path, figures: Path = TUTORIALS / "figures",
     here = os.getcwd()
     os.chdir(work)
     outputs = []
+    import matplotlib.pyplot as plt
+    before = set(plt.get_fignums())             # the tutorial's own figures are checked, no others
     try:
         ns = {"__name__": f"tutorial_{name.replace('-', '_')}"}
         for i, (kind, code) in enumerate(tutorial_pages.steps(page.read_text()), 1):
@@ -429,11 +431,11 @@ def run_tutorial(name: str, work: Path, figures: Path = TUTORIALS / "figures",
             outputs.append(keep.getvalue().replace(str(work.resolve()), ".").replace(str(work), "."))
     finally:
         os.chdir(here)
-        import matplotlib.pyplot as plt
-        figs = [plt.figure(n) for n in plt.get_fignums()]
+        figs = [plt.figure(n) for n in plt.get_fignums() if n not in before]
         bad = [f"figure {f.get_label() or i}: " + "; ".join(legible.problems(f)) for i, f in enumerate(figs, 1)
                if legible.problems(f)]
-        plt.close("all")
+        for f in figs:
+            plt.close(f)
     if bad:                  # the tutorial's own figures, as the site shows them
         raise SystemExit(f"tutorial {name}: a figure is not legible at the site's page width: " + " | ".join(bad))
     (pages_dir / "output").mkdir(exist_ok=True)
@@ -494,8 +496,9 @@ def _git(root: Path, *args) -> str:
 def repo_links(root: Path = config.ROOT) -> dict:
     """The site's ``repo_url`` and ``edit_uri``: the clone's remote ``origin`` where it is a web
     address (https, or git@host:path as https; GitHub's and GitLab's edit paths, else the
-    file view), else the clone's own folder as a file:// address (the page's edit button
-    opens its markdown in the clone: the project has no public address to point at)."""
+    file view), else no ``repo_url`` (MkDocs takes web addresses only) and an ``edit_uri`` of
+    the clone's own docs folder as a file:// address: the page's edit button opens its markdown
+    in the clone (the project has no public address to point at)."""
     url = _git(root, "remote", "get-url", "origin")
     m = re.fullmatch(r"git@([\w.-]+):(.+)", url)
     if m:
@@ -506,8 +509,7 @@ def repo_links(root: Path = config.ROOT) -> dict:
         host = url.split("/")[2]
         edit = "edit" if "github" in host else "-/edit" if "gitlab" in host else "blob"
         return {"repo_url": url, "repo_name": "/".join(url.split("/")[3:5]), "edit_uri": f"{edit}/{branch}/docs/"}
-    return {"repo_url": Path(root).resolve().as_uri() + "/", "repo_name": "this clone's sources",
-            "edit_uri": "docs/"}
+    return {"edit_uri": (Path(root).resolve() / "docs").as_uri() + "/"}     # MkDocs takes no file:// repo_url
 
 
 def build_site(docs: Path = DOCS, site: Path = config.ROOT / "site") -> None:

@@ -14,7 +14,7 @@ def bench_identification(work, quick):
     """``design``: the Panda's excitation (10 s, 5 harmonics, 200 samples) [s], its condition
     number against a random feasible path's; ``identify``: seconds of logs and rows, and the
     seconds of each stage (one run each: these are seconds, not nanoseconds). ``quick`` (the
-    test): a short design and 2 s of logs."""
+    test): a short design, and 2 s of logs along the plant file's own path."""
     import runtime
     from runtime.identification import fit
     from runtime.identification.logs import read_log, write_log
@@ -24,8 +24,10 @@ def bench_identification(work, quick):
     t0 = time.perf_counter()
     ex = excitation(plant, duration=10.0, harmonics=5, seed=0, **kw)
     design_s = time.perf_counter() - t0
-    T = 1.0 if quick else ex.T
-    run = runtime.simulate(plant, "exact", False, T=T, mode="deployed", reference=ex.trajectory())
+    if quick:                   # the test: the plant file's own path (no second library for a table path)
+        run = runtime.simulate(plant, "exact", False, T=1.0, mode="deployed")
+    else:
+        run = runtime.simulate(plant, "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory())
     folder = Path(tempfile.mkdtemp(dir=work))
     copies = 2 if quick else 6                      # six 10 s logs (noise seeds 0-5): 60 s at 1 kHz
     logs = [write_log(run, folder / f"log{i}.csv", noise=NOISE, seed=i) for i in range(copies)]

@@ -339,8 +339,12 @@ def dask_client(scheduler=None, workers=None):
 
 
 def save_figure(fig, path: Path, dpi: int):
-    """``fig`` written to ``path`` through `codegen.files.atomic_path`."""
-    legible.save(fig, path, dpi=dpi)
+    """``fig`` written to ``path`` through `codegen.files.atomic_path` (and closed, written or not)."""
+    import matplotlib.pyplot as plt
+    try:
+        legible.save(fig, path, dpi=dpi)
+    finally:
+        plt.close(fig)
 
 
 def _read_table(path: Path):
@@ -522,7 +526,7 @@ def _plot_against(plt, sweep, rows, groups, levels, v, units, ylab, out) -> str:
         ax.set_xticklabels([labels[json.dumps(x)] for x in vals])
     ax.set(xlabel=v + _unit(v, units) + ("" if scalar else " (values listed in summary.md)"),
            ylabel=f"{ylab}\n(max |q_ld - q_l|, last 10 % of T)", yscale="log",
-           title=f"{sweep.plant}: final error against {v}")
+           title=f"{Path(sweep.plant).stem}: final error against {v}")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=9)
     fig.tight_layout()
@@ -551,7 +555,7 @@ def _heatmaps(plt, sweep, rows, groups, levels, units, out, meta_links=()) -> li
         ax.set_yticks(range(len(xb)), [lb[json.dumps(x)] for x in xb])
         med = "\n(median over the random draws)" if sweep.seed is not None else ""
         ax.set(xlabel=a + _unit(a, units), ylabel=b + _unit(b, units),
-               title=f"{sweep.plant}, {_group_label(g)}: log10 final error{med}")
+               title=f"{Path(sweep.plant).stem}, {_group_label(g)}:\nlog10 final error{med}")
         fig.colorbar(im, ax=ax, label=f"log10 {_error_label(units, meta_links)}")
         fig.tight_layout()
         name = f"heatmap_{g[0]}_{'adaptive' if g[1] else 'fixed'}.png"
@@ -564,6 +568,7 @@ def _heatmaps(plt, sweep, rows, groups, levels, units, out, meta_links=()) -> li
 def _draws_histogram(plt, sweep, rows, groups, levels, ylab, out) -> str:
     """The spread of the final error over the random draws: one row per grid point, a dot per
     draw, one colour per algorithm."""
+    from matplotlib.ticker import NullFormatter
     cells = sorted({json.dumps([r.get(g) for g in sweep.grid]) for r in rows})
     fig, ax = plt.subplots(figsize=(7.3, 1.2 + 0.45 * len(cells) * max(len(groups), 1)))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -583,8 +588,10 @@ def _draws_histogram(plt, sweep, rows, groups, levels, ylab, out) -> str:
         // max(len(groups), 1)
     ax.set_yticks(ticks, names, fontsize=9)
     ax.set_xscale("log")
-    ax.set(xlabel=ylab, title=f"{sweep.plant}: final error over {n} random draws per grid point\n"
-                              f"(seed {sweep.seed}; one row per grid point and algorithm)")
+    ax.xaxis.set_minor_formatter(NullFormatter())       # a narrow log range labels its minor ticks over each other
+    ax.set(xlabel=ylab)
+    fig.suptitle(f"{Path(sweep.plant).stem}: final error over {n} random draws per grid point\n"
+                 f"(seed {sweep.seed}; one row per grid point and algorithm)", fontsize=10)
     ax.grid(True, axis="x", which="both", alpha=0.3)
     ax.legend(fontsize=9)
     fig.tight_layout()

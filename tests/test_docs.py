@@ -117,7 +117,7 @@ def test_the_tutorials_run_and_the_site_builds_strict(tmp_path):
     assert (tmp_path / "site" / "tutorials" / "scripts" / "planar-plant.py").exists()
     # an edit link on each written page (to its markdown), none on the generated reference
     links = docsite.repo_links()
-    assert links["repo_url"] + links["edit_uri"] + "concepts/algorithms.md" in \
+    assert links.get("repo_url", "") + links["edit_uri"] + "concepts/algorithms.md" in \
         (tmp_path / "site" / "concepts" / "algorithms.html").read_text()
     assert "Edit this page" not in (tmp_path / "site" / "reference" / "cli.html").read_text()
     assert (tmp_path / "site" / "reference" / "python.html").read_text().count("simulate") > 3
@@ -239,13 +239,12 @@ def test_the_troubleshooting_page_quotes_what_the_code_says_now():
 
 
 def test_the_sites_repository_links_follow_the_clones_remote(tmp_path):
-    """origin on GitHub (https or ssh): its edit path on the current branch; no web remote: the
-    clone's own folder as file://."""
+    """origin on GitHub (https or ssh): its edit path on the current branch; no web remote: no
+    repo_url (MkDocs takes web addresses only), the clone's docs folder as a file:// edit_uri."""
     def git(*a):
         subprocess.run(["git", "-C", str(tmp_path), *a], check=True, capture_output=True)
     git("init", "-q", "-b", "trunk")
-    assert docsite.repo_links(tmp_path) == {"repo_url": tmp_path.resolve().as_uri() + "/",
-                                            "repo_name": "this clone's sources", "edit_uri": "docs/"}
+    assert docsite.repo_links(tmp_path) == {"edit_uri": (tmp_path.resolve() / "docs").as_uri() + "/"}
     git("remote", "add", "origin", "git@github.com:someone/actcrc.git")
     assert docsite.repo_links(tmp_path) == {"repo_url": "https://github.com/someone/actcrc",
                                             "repo_name": "someone/actcrc", "edit_uri": "edit/trunk/docs/"}

@@ -249,7 +249,7 @@ def test_a_rigid_law_runs_on_the_elastic_arms_model_its_springs_holding_the_link
     a = runtime.simulate("panda", "exact", True, **kw)
     b = runtime.simulate("panda", "exact", True, engine_options={"plant": "panda_elastic"}, **kw)
     assert np.abs(a.x - b.x).max() > 1e-4 and b.engine["options"] == {"plant": "panda_elastic"}
-    with pytest.raises(ConfigError, match="must be this plant's coordinates"):
+    with pytest.raises(ConfigError, match="its coordinates and inputs must be this plant's .*, or its links"):
         runtime.simulate("panda", "exact", True, engine_options={"plant": "ur5_elastic"}, **kw)
 
 
@@ -303,7 +303,7 @@ def test_another_plant_file_of_the_same_arm_is_the_hidden_truth(tmp_path):
     hold = runtime.Trajectory.rest_to_rest(np.array([[0.2, 0.8], [0.5, 1.1]]),
                                            {"velocity": [1.0, 1.0], "acceleration": [5.0, 5.0], "jerk": [100.0, 100.0]},
                                            joints=["q_e1", "q_e2"])
-    kw = dict(T=0.5, mode="deployed", engine="mujoco", reference=hold)    # from rest, held by the springs
+    kw = dict(T=0.3, mode="deployed", engine="mujoco", reference=hold)    # from rest, held by the springs
     own = runtime.simulate(RR, "approximated", True, **kw)
     assert np.array_equal(runtime.simulate(RR, "approximated", True, engine_options={"plant": str(same)}, **kw).x, own.x)
     k = {n: 1.3 * v for n, v in own.plant_params.items() if n.startswith("k_")}

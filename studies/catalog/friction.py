@@ -199,11 +199,11 @@ def _draw(exp, o, v, path):
             if row < len(arms):
                 a.set_yscale("log")
                 where = "the model plant\n(smooth friction)" if engine == "model" else "MuJoCo\n(dry friction)"
-                a.set_title(f"{P} on {where}", fontsize=9)
+                a.set_title(f"{Path(P).stem} on {where}", fontsize=9)
                 a.set_ylabel(f"max |q_ld - q_l| along the path\nafter {o.get('settle', 2.0):g} s [rad]")
             else:
                 a.axhline(1.0, color="k", ls=":", lw=0.8)
-                a.set_title(f"{P}: payload mass at the end\n(true 1 kg, dotted)", fontsize=9)
+                a.set_title(f"{Path(P).stem}: payload mass at the end\n(true 1 kg, dotted)", fontsize=9)
                 a.set_ylabel("payload mass estimate [kg]")
                 a.set_xlabel("rotor friction f_c [Nm] / f_v [Nm s/rad]")
     if any(isinstance(m, dict) and m.get("status", "ok") != "ok" for m in v.values()):
