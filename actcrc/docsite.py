@@ -470,7 +470,7 @@ def headline_figure(folder: Path = DOCS / "figures") -> Path:
 def skipped(name: str, tool: str, packages: str) -> str:
     """The line `make docs` prints for a tutorial whose tool is missing."""
     return (f"tutorial {name} skipped: {tool} not found (Debian: apt-get install {packages}); "
-            "its figures are those of the last full build")
+            "its page keeps the figures of the last full build, or says they are not built")
 
 
 def tutorials(names=TUTORIAL_PAGES, docs: Path = DOCS):

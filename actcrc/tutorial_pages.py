@@ -93,6 +93,20 @@ def with_outputs(text: str, outputs: list[str], script_name: str | None = None) 
     return page
 
 
+_FIGURE = re.compile(r"^!\[([^\]]*)\]\((figures/[^)\s]+)\)[ \t]*$", re.M)
+
+
+def without_missing_figures(text: str, folder: Path) -> str:
+    """A tutorial's markdown with each figure its run has not made (a tutorial the build
+    skipped on a machine without its tool, and no earlier full build) replaced by a note."""
+    def one(m):
+        if (folder / m.group(2)).exists():
+            return m.group(0)
+        return (f"!!! note \"Figure not built here\"\n    *{m.group(1)}*: this documentation build skipped "
+                "the tutorial (its tool is not installed; `make docs` said which package brings it).")
+    return _FIGURE.sub(one, text)
+
+
 def on_page_markdown(markdown, page, config, files):
     """MkDocs hook: a tutorial's page with its outputs and its script's link; the generated
     reference pages without an edit link."""
@@ -105,4 +119,5 @@ def on_page_markdown(markdown, page, config, files):
     saved = folder / "output" / f"{src.stem}.json"
     outputs = json.loads(saved.read_text()) if saved.exists() else []
     script_file = folder / "scripts" / f"{src.stem}.py"
-    return with_outputs(markdown, outputs, f"scripts/{src.stem}.py" if script_file.exists() else None)
+    return with_outputs(without_missing_figures(markdown, folder), outputs,
+                        f"scripts/{src.stem}.py" if script_file.exists() else None)

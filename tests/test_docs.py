@@ -159,6 +159,11 @@ def test_a_tutorials_file_blocks_are_written_its_outputs_shown_and_its_script_ru
     (tmp_path / "run").mkdir()
     r = subprocess.run([sys.executable, str(script)], cwd=tmp_path / "run", capture_output=True, text=True)
     assert r.stdout == "x = 1\nsecond 2\n" and r.stderr == "to stderr\n"
+    (tmp_path / "figures").mkdir(exist_ok=True)
+    (tmp_path / "figures" / "made.png").write_bytes(b"png")
+    page = "![made](figures/made.png)\n\n![skipped](figures/skipped.png)\n"
+    kept = tutorial_pages.without_missing_figures(page, tmp_path)
+    assert "![made](figures/made.png)" in kept and "figures/skipped.png" not in kept and "Figure not built here" in kept
     with pytest.raises(ValueError, match="a plain file name only"):
         tutorial_pages.steps('```toml title="../evil.toml"\nx = 1\n```\n')
 
