@@ -19,7 +19,6 @@ errors of 1 kHz logs decimated tenfold at 10 Hz are 2.2 times too small).
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,52 +80,8 @@ class Identified:
         comments), the rotors' and links' identified friction as its ``[friction]`` table
         (``compensate = "model"``; any table it had replaced) and the identified estimates
         that are not plant parameters (base or lumped) as its ``[estimate] start``."""
-        from codegen.files import write_text
-        if not self.source:
-            raise ConfigError(f"write: {self.plant} was not identified from a plant file")
-        src, path = Path(self.source), Path(path)
-        text = src.read_text()
-        if src.parent.resolve() != path.parent.resolve():     # a URDF beside the plant file: named absolutely
-            text = re.sub(r'^(urdf\s*=\s*")([^":]+)(")', lambda m: m.group(1) + str((src.parent / m.group(2)).resolve())
-                          + m.group(3), text, count=1, flags=re.M)
-        head = [f"# identified by actcrc (runtime.identify) from logs of {self.plant}: "
-                + ("unfiltered noise-free logs" if self.cutoff is None else f"zero-phase low-pass at {self.cutoff:g} Hz")
-                + ", weighted least squares; each identified value's standard error after it"]
-        for n, v in self.values.items():
-            if n in self.plant_keys and math.isfinite(v):
-                pat = re.compile(rf"^{re.escape(n)}\s*=.*$", re.M)
-                line = f"{n} = {v!r}    # identified, +- {self.se[n]:.3g}"
-                text, hits = pat.subn(line, text, count=1)
-                if not hits:
-                    text = re.sub(r"^\[parameters\][^\n]*\n", lambda m: m.group(0) + line + "\n", text, count=1, flags=re.M)
-        text = re.sub(r"^\[friction(\.\w+)?\][^\[]*", "", text, flags=re.M)      # the identified friction replaces it
-        text = re.sub(r"^\[estimate\][^\[]*", "", text, flags=re.M)
-        fr = self._friction_lines()
-        starts, other = {}, []
-        for n in self.estimated:
-            v = self.values.get(n, math.nan)
-            if not math.isfinite(v):
-                other.append(f"# {n}: not identified from these logs")
-            elif (n in self.plant_keys and v >= 0) or (n not in self.plant_keys and self.by_name):
-                starts[n] = v
-            else:
-                other.append(f"# {n} = {v!r} (identified; not a start this plant file can name)")
-        extra = ["", "[friction]"] + fr + ['compensate = "model"'] if fr else []
-        if starts:
-            extra += ["", "[estimate]   # the identified estimates the adaptive law starts from",
-                      "start = { " + ", ".join(f"{n} = {v!r}" for n, v in starts.items()) + " }"]
-        extra += other
-        return write_text(path, "\n".join(head) + "\n" + text.rstrip("\n") + "\n" + "\n".join(extra) + "\n")
-
-    def _friction_lines(self) -> list:
-        fr = {}
-        for n, v in self.values.items():
-            if n.startswith(("link_", "motor_")) and math.isfinite(v):
-                key, joint = n.rsplit("__", 1)
-                fr.setdefault(key, []).append(f"{joint} = {max(v, 0.0)!r}")
-        if not fr:
-            return []
-        return [f"{k} = {{ {', '.join(v)} }}" for k, v in fr.items()] + [f"velocity_scale = {self.velocity_scale!r}"]
+        from .written import write_plant_file
+        return write_plant_file(self, path)
 
     def to_toml(self, path) -> Path:
         """The identified numbers as a plant file's ``[parameters]`` and ``[friction]`` tables,
