@@ -7,6 +7,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from codegen.plant.config import ROOT
+
 NOISE = {"q": 1e-5, "q_m": 1e-5, "tau": 0.05, "u": 0.05}      # encoders [rad], torques [Nm]
 
 
@@ -14,7 +16,8 @@ def bench_identification(work, quick):
     """``design``: the Panda's excitation (10 s, 5 harmonics, 200 samples) [s], its condition
     number against a random feasible path's; ``identify``: seconds of logs and rows, and the
     seconds of each stage (one run each: these are seconds, not nanoseconds). ``quick`` (the
-    test): a short design, and 2 s of logs along the plant file's own path."""
+    test): a short design on the Panda's model (no library), and 2 s of logs of the two-link
+    URDF arm (the library the recursive section builds)."""
     import runtime
     from runtime.identification import fit
     from runtime.identification.logs import read_log, write_log
@@ -24,7 +27,8 @@ def bench_identification(work, quick):
     t0 = time.perf_counter()
     ex = excitation(plant, duration=10.0, harmonics=5, seed=0, **kw)
     design_s = time.perf_counter() - t0
-    if quick:                   # the test: the plant file's own path (no second library for a table path)
+    if quick:                   # the test: logs of the two-link URDF arm (its library the recursive section's)
+        plant = str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml")
         run = runtime.simulate(plant, "exact", False, T=1.0, mode="deployed")
     else:
         run = runtime.simulate(plant, "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory())
@@ -49,6 +53,7 @@ def bench_identification(work, quick):
     return {"design": {"plant": plant, "seconds": design_s, "condition": ex.condition,
                        "random_condition": ex.random_condition, "quick": quick},
             "identify": {"log_seconds": float(copies * run.t[-1]), "rows": int(copies * run.t.size),
+                         "signals": 4 * len(joints), "logs": copies,
                          "read_s": read_s, "prepare_s": prepare_s, "fit_s": fit_s,
                          "consistent_s": consistent_s - plain_s, "total_s": consistent_s}}
 
@@ -62,8 +67,8 @@ def report(r) -> list:
             f"Designing the exciting path (`runtime.excitation`, 10 s, 5 harmonics, 200 samples, SLSQP): "
             f"{d['seconds']:.1f} s; its stacked regressor's condition number {d['condition']:.2f} against "
             f"{d['random_condition']:.2f} for a random feasible path.", "",
-            f"Identifying from {i['log_seconds']:.0f} s of 1 kHz logs ({i['rows']} rows of 28 signals: six 10 s "
-            "logs of one deployed run along that path, each with its own sensor noise), "
+            f"Identifying from {i['log_seconds']:.0f} s of 1 kHz logs ({i['rows']} rows of {i.get('signals', 28)} "
+            f"signals: {i.get('logs', 6)} logs of one deployed run, each with its own sensor noise), "
             "`runtime.identify(..., consistent=True)`, one run each:", "",
             "| stage | seconds | share |", "|---|---|---|",
             f"| reading the CSV files | {i['read_s']:.2f} | {100 * share['read']:.0f} % |",

@@ -33,6 +33,9 @@ def _algorithms(plant):
 
 
 def test_every_shipped_plants_adaptive_controllers_build_for_cortex_m4_and_m7(tmp_path):
+    """Every shipped plant's exports build for the Cortex-M4; the Cortex-M7 target (the same C
+    under -mcpu=cortex-m7 -mfpu=fpv5-d16) for the TR-robot's (every plant's on M7 doubled the
+    suite's longest compile for the same code)."""
     _need("arm-none-eabi-gcc")
     folders = [export(p, a, True, out=tmp_path / f"{p}_{a}", remedies=False)
                for p in SHIPPED for a in _algorithms(p)]
@@ -40,8 +43,10 @@ def test_every_shipped_plants_adaptive_controllers_build_for_cortex_m4_and_m7(tm
     def build(job):
         d, target = job
         return d, target, subprocess.run(["make", "-s", target], cwd=d, capture_output=True, text=True)
+    jobs = [(d, "cortex-m4") for d in folders] + [(d, "cortex-m7") for d in folders if d.name.startswith("flexible_tr_")]
+    assert len(jobs) > len(folders)
     with ThreadPoolExecutor(2) as pool:
-        done = list(pool.map(build, [(d, t) for d in folders for t in ("cortex-m4", "cortex-m7")]))
+        done = list(pool.map(build, jobs))
     for d, target, r in done:
         assert r.returncode == 0, (d.name, target, r.stderr[-1500:])
         total = re.search(r"^\s*(\d+)\s+(\d+)\s+(\d+)\s+\d+\s+\w+\s+\(TOTALS\)", r.stdout, re.M)

@@ -59,7 +59,8 @@ def solve(A, y, w, names: list, p_ols) -> tuple[np.ndarray, dict]:
     if not blocks:
         raise ConfigError("consistent: the logs fit no body's ten inertial parameters (a URDF arm with "
                           "estimate = \"payload\" has them)")
-    scale = np.maximum(np.abs(A).max(axis=0), 1e-12)            # columns scaled for the solver
+    scale = np.abs(A).max(axis=0)                               # columns scaled for the solver;
+    scale = np.where(scale > 1e-12 * max(scale.max(), 1e-300), scale, 1.0)   # an unexcited column (a planar arm's) at 1
     As, ws = (A / scale) * w[:, None], w
     p = cp.Variable(A.shape[1])
     q = cp.multiply(p, 1 / scale)                               # the parameters themselves
