@@ -416,7 +416,7 @@ def run_tutorial(name: str, work: Path, figures: Path = TUTORIALS / "figures",
         ns = {"__name__": f"tutorial_{name.replace('-', '_')}"}
         for i, (kind, code) in enumerate(tutorial_pages.steps(page.read_text()), 1):
             if kind != "python":
-                Path(kind[5:]).write_text(code)
+                write_text(Path(kind[5:]), code)
                 continue
             keep = io.StringIO()
             try:
@@ -432,8 +432,8 @@ def run_tutorial(name: str, work: Path, figures: Path = TUTORIALS / "figures",
     finally:
         os.chdir(here)
         figs = [plt.figure(n) for n in plt.get_fignums() if n not in before]
-        bad = [f"figure {f.get_label() or i}: " + "; ".join(legible.problems(f)) for i, f in enumerate(figs, 1)
-               if legible.problems(f)]
+        found = [(f.get_label() or str(i), legible.problems(f)) for i, f in enumerate(figs, 1)]
+        bad = [f"figure {label}: " + "; ".join(why) for label, why in found if why]
         for f in figs:
             plt.close(f)
     if bad:                  # the tutorial's own figures, as the site shows them
