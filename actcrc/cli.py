@@ -278,11 +278,13 @@ def cmd_excite(args):
     """``actcrc excite``: an exciting Fourier path of a plant within its limits (identification)."""
     from runtime.paths.excitation import excitation
     ex = excitation(args.plant, duration=args.duration, harmonics=args.harmonics, samples=args.samples,
-                    seed=args.seed, config_dir=args.config_dir)
+                    seed=args.seed, config_dir=args.config_dir, columns=args.columns)
     print(f"# {ex.plant}: a Fourier path of {ex.a.shape[1]} harmonics per joint, period {ex.T:g} s, "
           f"at rest at t = 0 and T, exciting {len(ex.parameters)} parameters")
-    print(f"condition number of the stacked regressor: {ex.condition:.4g} "
-          f"(a random path of the same form within the limits: {ex.random_condition:.4g})")
+    for fit, c in ex.conditions.items():
+        if fit != "cost":
+            print(f"condition number of the {fit}' fit{' (worst joint)' if fit == 'rotors' else ''}: {c:.4g} "
+                  f"(a random path of the same form within the limits: {ex.random_conditions[fit]:.4g})")
     for name in ("velocity", "acceleration", "jerk"):
         j = max(range(len(ex.joints)), key=lambda i: ex.peaks[name][i])
         print(f"{name:>12}: largest {100 * ex.peaks[name][j]:.1f} % of its limit ({ex.joints[j]})")
@@ -305,7 +307,7 @@ def cmd_identify(args):
     """``actcrc identify``: a plant's parameters from logs (weighted least squares, standard errors)."""
     from runtime.identification.fit import identify
     r = identify(args.plant, args.logs, cutoff=args.cutoff, decimate=args.decimate, validate=args.validate,
-                 config_dir=args.config_dir, consistent=args.consistent)
+                 config_dir=args.config_dir, consistent=args.consistent, period=args.period)
     band = "unfiltered" if r.cutoff is None else f"low-pass {r.cutoff:g} Hz"
     print(f"# {r.plant}: from {len(args.logs)} log(s), {band}, weighted least squares"
           + (", the link side physically consistent (pseudo-inertia LMI)" if args.consistent else ""))
@@ -314,8 +316,9 @@ def cmd_identify(args):
         print(f"# {side}: {s['rows']} rows{extra}")
         for body, e in (s.get("consistent") or {}).items():
             if isinstance(e, dict):
-                print(f"#   {body}: smallest eigenvalue of its pseudo-inertia {e['min_eig_unconstrained']:.3g} "
-                      f"unconstrained, {e['min_eig']:.3g} consistent")
+                before = (f" {e['min_eig_unconstrained']:.3g} unconstrained,"
+                          if "min_eig_unconstrained" in e else "")
+                print(f"#   {body}: smallest eigenvalue of its pseudo-inertia{before} {e['min_eig']:.3g} consistent")
     w = max(len(n) for n in r.values)
     for n, v in r.values.items():
         print(f"{n:<{w}}  {v:14.6g}  +- {r.se[n]:.3g}")
@@ -323,7 +326,9 @@ def cmd_identify(args):
         print("validation (link torque rms error, relative): " +
               ", ".join(f"{e:.3g}" for e in r.validation["relative"]))
     if args.out:
-        print(f"wrote {r.to_toml(args.out)}")
+        print(f"wrote {r.write(args.out)}" + (f" and {Path(args.out).with_suffix('.urdf')}" if r.full else ""))
+    if args.fragment:
+        print(f"wrote {r.to_toml(args.fragment)}")
 
 
 def cmd_show(args):
@@ -462,6 +467,9 @@ def _identification_commands(sub):
     xc.add_argument("--harmonics", type=int, default=5, help="harmonics per joint (default 5, at least 5)")
     xc.add_argument("--samples", type=int, default=200, help="samples of a period in the regressor (default 200)")
     xc.add_argument("--seed", type=int, default=0, help="the random start (default 0)")
+    xc.add_argument("--columns", choices=("all", "inertial"), default="all",
+                    help="design for every fit identify makes (default: the links' estimates and friction, "
+                         "the rotors) or for the links' inertial estimates alone")
     xc.add_argument("--out", help="write the path sampled at 1 ms (.csv: t, q_, qd_, qdd_ per joint)")
     xc.add_argument("--config-dir", dest="config_dir", default=argparse.SUPPRESS)
     xc.set_defaults(func=cmd_excite)
@@ -469,8 +477,12 @@ def _identification_commands(sub):
                                           "u_ per joint), with standard errors")
     idf.add_argument("plant")
     idf.add_argument("logs", nargs="+", help="CSV logs, or run files (.npz)")
-    idf.add_argument("--out", help="write the identified numbers as a plant-file fragment (.toml)")
+    idf.add_argument("--out", help="write the identified plant file (.toml), a file that runs as it is "
+                                   "(with --consistent on an arm estimating its base parameters, its URDF beside it)")
+    idf.add_argument("--fragment", help="write the identified numbers alone as a plant-file fragment (.toml)")
     idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
+    idf.add_argument("--period", type=float, help="the exciting path's period [s]: a validation log must "
+                                                  "last at least one")
     idf.add_argument("--cutoff", type=_cutoff, default=10.0,
                      help="zero-phase low-pass cut-off [Hz] (default 10); none: noise-free logs, unfiltered "
                           "(they give qd_ and qdd_ columns)")

@@ -43,19 +43,35 @@ def bench_identification(work, quick):
     for p, x in zip(logs, raw):
         fit._prepared(x, 10.0, 10, p)
     prepare_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    runtime.identify(plant, logs)
-    plain_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    runtime.identify(plant, logs, consistent=True)
-    consistent_s = time.perf_counter() - t0
-    fit_s = max(plain_s - read_s - prepare_s, 0.0)
+    from runtime.identification import consistent
+    spent = {"fit": 0.0, "consistent": 0.0}
+
+    def timed(f, key):
+        def run(*a, **k):
+            t = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[key] += time.perf_counter() - t
+        return run
+    saved = {n: getattr(fit, n) for n in ("_links", "_springs", "_rotors")} | {"solve": consistent.solve}
+    try:            # each stage timed where it runs (a difference of two whole runs is noise at these sizes)
+        for n in ("_links", "_springs", "_rotors"):
+            setattr(fit, n, timed(saved[n], "fit"))
+        consistent.solve = timed(saved["solve"], "consistent")
+        t0 = time.perf_counter()
+        runtime.identify(plant, logs, consistent=True)
+        consistent_s = time.perf_counter() - t0
+    finally:
+        for n, f in saved.items():
+            setattr(consistent if n == "solve" else fit, n, f)
+    fit_s = spent["fit"] - spent["consistent"]          # _links calls the consistency step
     return {"design": {"plant": plant, "seconds": design_s, "condition": ex.condition,
                        "random_condition": ex.random_condition, "quick": quick},
             "identify": {"log_seconds": float(copies * run.t[-1]), "rows": int(copies * run.t.size),
                          "signals": 4 * len(joints), "logs": copies,
                          "read_s": read_s, "prepare_s": prepare_s, "fit_s": fit_s,
-                         "consistent_s": consistent_s - plain_s, "total_s": consistent_s}}
+                         "consistent_s": spent["consistent"], "total_s": consistent_s}}
 
 
 def report(r) -> list:
@@ -63,10 +79,11 @@ def report(r) -> list:
     d, i = r["design"], r["identify"]
     total = i["total_s"]
     share = {k: i[f"{k}_s"] / total for k in ("read", "prepare", "fit", "consistent")}
+    other = max(total - sum(i[f"{k}_s"] for k in ("read", "prepare", "fit", "consistent")), 0.0)   # read and prepare are timed apart
     return ["## Excitation design and identification (elastic Panda, its 1 kg payload)", "",
             f"Designing the exciting path (`runtime.excitation`, 10 s, 5 harmonics, 200 samples, SLSQP): "
-            f"{d['seconds']:.1f} s; its stacked regressor's condition number {d['condition']:.2f} against "
-            f"{d['random_condition']:.2f} for a random feasible path.", "",
+            f"{d['seconds']:.1f} s; the condition number of the links' fit (the payload and the links' friction) "
+            f"{d['condition']:.2f} against {d['random_condition']:.2f} for a random feasible path.", "",
             f"Identifying from {i['log_seconds']:.0f} s of 1 kHz logs ({i['rows']} rows of {i.get('signals', 28)} "
             f"signals: {i.get('logs', 6)} logs of one deployed run, each with its own sensor noise), "
             "`runtime.identify(..., consistent=True)`, one run each:", "",
@@ -77,4 +94,5 @@ def report(r) -> list:
             f"{100 * share['fit']:.0f} % |",
             f"| the consistency step (pseudo-inertia LMI, CVXPY with Clarabel) | {i['consistent_s']:.2f} | "
             f"{100 * share['consistent']:.0f} % |",
+            f"| the rest (loading the plant, the regressor function) | {other:.2f} | {100 * other / total:.0f} % |",
             f"| total | {total:.2f} | |"]

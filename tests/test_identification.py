@@ -22,16 +22,19 @@ NOISE = {"q": 1e-5, "q_m": 1e-5, "tau": 0.05, "u": 0.05}       # encoders [rad],
 
 @pytest.fixture(scope="module")
 def paths():
-    """Two exciting paths of the elastic Panda (seeds 0 and 1), 10 s, 5 harmonics."""
-    return [excitation("panda_elastic", duration=10.0, harmonics=5, samples=100, maxiter=60, seed=s)
-            for s in (0, 1)]
+    """Two exciting paths of the elastic Panda (seeds 0 and 1), 10 s, 5 harmonics, designed for
+    its payload's parameters alone (``columns="inertial"``: this plant has no friction; with the
+    friction and rotor columns in the design, the default, the payload's inertias come out with
+    standard errors about twice as large, 1.1-1.5e-4 against 4-8e-5 kg m^2, measured)."""
+    return [excitation("panda_elastic", duration=10.0, harmonics=5, samples=100, maxiter=60, seed=s,
+                       columns="inertial") for s in (0, 1)]
 
 
 @pytest.mark.slow
 def test_the_exciting_path_is_at_rest_periodic_within_the_limits_and_well_conditioned(paths):
     """At rest at t = 0 and T (q = q0, qd..q4 = 0), periodic, within Franka's limits by its exact
     extrema (the roots of the next derivative: no grid point between misses one), and the
-    stacked payload regressor's condition number below a random feasible path's (measured 2.08
+    payload regressor's condition number below half a random feasible path's (measured 2.08
     against 11.1)."""
     ex = paths[0]
     v = ex.evaluate([0.0, ex.T])
@@ -185,6 +188,11 @@ def test_rotor_friction_is_identified_and_the_fragment_is_a_plant_file(tmp_path)
     p = tmp_path / "rr_friction.toml"
     p.write_text(text.replace("[simulation]", "[simulation]\nq0 = { q_e1 = 0.3, q_e2 = 1.2 }") + RR_FRICTION)
     ex = excitation(str(p), duration=10.0, harmonics=5, samples=100, maxiter=60)
+    # designed for the links' estimates and friction and for the rotors (the default; measured:
+    # links 27.2 against 150, rotors 4.16 against 10.4; the planar arm's out-of-plane payload
+    # columns, which no motion excites, left out)
+    assert ex.conditions["links"] < 0.5 * ex.random_conditions["links"]
+    assert ex.conditions["rotors"] < 0.5 * ex.random_conditions["rotors"]
     run = runtime.simulate(str(p), "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory())
     log = write_log(run, tmp_path / "log.csv", noise=NOISE)
     r = runtime.identify(str(p), [log])
@@ -228,6 +236,19 @@ def test_a_bad_log_is_refused_in_one_line(tmp_path, header, rows, message):
     assert "\n" not in str(e.value).strip()
 
 
+@pytest.mark.parametrize("period, message", [
+    (10.0, r"lasts 0.002 s, shorter than one period of the exciting path \(10 s\)"),
+    (-1.0, "period: the exciting path's period in seconds, above 0, got -1.0"),
+    (math.nan, "period: the exciting path's period in seconds, above 0, got nan"),
+])
+def test_a_validation_log_shorter_than_one_period_is_refused_before_the_fit(tmp_path, period, message):
+    cols = ["t"] + [f"{s}_{j}" for s in ("q", "q_m", "tau", "u") for j in ("q_e1", "q_e2")]
+    f = _log(tmp_path, cols, [[k * 0.001] + [0.0] * 8 for k in range(3)])
+    with pytest.raises(ConfigError, match=message) as e:
+        runtime.identify(str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml"), [f], validate=f, period=period)
+    assert "\n" not in str(e.value).strip()
+
+
 @pytest.mark.slow
 def test_the_cli_excites_and_identifies(logs, tmp_path):
     (log, _), (val, _) = logs
@@ -236,6 +257,17 @@ def test_the_cli_excites_and_identifies(logs, tmp_path):
                                str(tmp_path / "id.toml")], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "payload_m" in p.stdout and "validation" in p.stdout and (tmp_path / "id.toml").is_file()
+    from codegen.plant import config       # --out is the plant file that runs as it is (Identified.write)
+    assert config.load(str(tmp_path / "id.toml")).friction.compensate == "model"
+    rr = _rr_base(tmp_path, str(ROOT / "tests" / "data" / "rr_elastic.urdf"), "rr.toml")
+    p = subprocess.run(base + ["excite", str(rr), "--samples", "50", "--out", str(tmp_path / "x.csv")], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "condition number of the links' fit" in p.stdout and "condition number of the rotors' fit" in p.stdout
+    assert (tmp_path / "x.csv").read_text().startswith("t,q_q_e1,q_q_e2,qd_q_e1")
+    p = subprocess.run(base + ["identify", "panda_elastic", str(log), "--validate", str(val), "--period", "1e6"],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and "shorter than one period" in p.stderr and "Traceback" not in p.stderr
     p = subprocess.run(base + ["identify", "panda_elastic", str(tmp_path / "missing.csv")], cwd=ROOT,
                        capture_output=True, text=True)
     assert p.returncode == 2 and "cannot be read" in p.stderr and "Traceback" not in p.stderr
@@ -296,6 +328,60 @@ def test_a_base_parameter_is_started_by_its_name_and_an_unknown_name_refused(tmp
     with pytest.raises(ConfigError, match="neither parameters nor estimates of this plant") as e:
         runtime.simulate(str(bad), "exact", True, T=0.01)
     assert "\n" not in str(e.value)
+
+
+RR_LIMITS = RR_FRICTION[RR_FRICTION.index("[limits]"):]
+
+
+def _rr_base(tmp_path, urdf: str, name: str):
+    """The two-link elastic URDF arm estimating its base parameters, on ``urdf``."""
+    text = (ROOT / "tests" / "data" / "rr_elastic_urdf.toml").read_text()
+    text = text.replace('estimate = "payload"\npayload = "payload"', 'estimate = "base"')
+    text = re.sub(r"^Gamma = \[.*\]$", "Gamma = 1.0", text, flags=re.M)
+    text = re.sub(r"^(sigma|nu) = \[.*\]$", r"\1 = 0.001", text, flags=re.M)
+    text = text.replace("payload_m = 1.0", "").replace('"rr_elastic.urdf"', f'"{urdf}"')
+    text = text.replace("[simulation]", "[simulation]\nq0 = { q_e1 = 0.3, q_e2 = 1.2 }")
+    return _write(tmp_path / name, text + RR_LIMITS)
+
+
+@pytest.mark.slow
+def test_every_links_parameters_are_recovered_from_the_base_ones_physically_consistent(tmp_path):
+    """A hidden truth (the two-link arm's masses 1.2 and 0.8 times the URDF's, its centres of mass
+    moved) logged noise-free along the nominal model's exciting path; identified on the nominal
+    plant file (estimate = "base") with consistent=True: the base parameters are the truth's to
+    1e-8 relative, every link's ten recovered parameters satisfy its pseudo-inertia LMI and map
+    back onto the base ones (p_base = K phi), and the plant file written beside its own URDF of
+    them loads with those base parameters and runs."""
+    import shutil
+    from runtime.identification.consistent import pseudo_inertia
+    src = (ROOT / "tests" / "data" / "rr_elastic.urdf").read_text()
+    shutil.copy(ROOT / "tests" / "data" / "rr_elastic.urdf", tmp_path / "rr_elastic.urdf")
+    truth = src.replace('<origin xyz="0.3 0 0" rpy="0 0 0"/>\n      <mass value="2.0"/>',
+                        '<origin xyz="0.33 0.02 0" rpy="0 0 0"/>\n      <mass value="2.4"/>')
+    truth = truth.replace('<origin xyz="0.25 0 0" rpy="0 0 0"/>\n      <mass value="1.5"/>',
+                          '<origin xyz="0.22 -0.01 0" rpy="0 0 0"/>\n      <mass value="1.2"/>')
+    assert truth.count("2.4") == 1 and truth.count("1.2") == 1
+    _write(tmp_path / "rr_truth.urdf", truth)
+    nominal, true = _rr_base(tmp_path, "rr_elastic.urdf", "nominal.toml"), _rr_base(tmp_path, "rr_truth.urdf", "truth.toml")
+    d, dt = runtime.dynamics(str(nominal)), runtime.dynamics(str(true))
+    assert d.parameters == dt.parameters and np.abs(d.values - dt.values).max() > 0.05
+    ex = excitation(str(nominal), duration=10.0, harmonics=5, samples=100, maxiter=60)
+    run = runtime.simulate(str(true), "exact", False, T=ex.T, mode="deployed", reference=ex.trajectory())
+    log = write_log(run, tmp_path / "log.csv", accelerations=True)
+    r = runtime.identify(str(nominal), [log], cutoff=None, consistent=True)
+    est = np.array([r.values[n] for n in d.parameters])
+    assert np.linalg.norm(est - dt.values) <= 1e-8 * np.linalg.norm(dt.values), (est, dt.values)
+    phi = np.array([r.full[n] for n in d.inertial["full"]])
+    for b in range(len(phi) // 10):
+        assert np.linalg.eigvalsh(pseudo_inertia(phi[10 * b:10 * b + 10]))[0] > 0, b
+    assert np.allclose(d.inertial["map"] @ phi, dt.values, rtol=0, atol=1e-8)
+    (tmp_path / "out").mkdir()
+    f = r.write(tmp_path / "out" / "identified.toml")
+    assert 'urdf = "identified.urdf"' in f.read_text() and (tmp_path / "out" / "identified.urdf").is_file()
+    again = runtime.dynamics(str(f))
+    assert np.allclose(again.values, dt.values, rtol=0, atol=1e-8)
+    short = runtime.simulate(str(f), "exact", True, T=0.01)
+    assert np.allclose(short.p_hat[0], [r.values[n] for n in short.meta["p"]], rtol=0, atol=1e-12)
 
 
 def _write(path, text):

@@ -31,6 +31,11 @@ class Dynamics:
         Their values in the plant, (len(parameters),).
     base : object
         The base parameters' report (URDF plants with ``estimate = "base"``).
+    inertial : dict or None
+        A URDF plant estimating its base parameters: ``full`` (the 10 n link parameters' names,
+        ``m_<joint>``, ``mcx_<joint>``, ...), ``base`` (the base parameters, K's rows), ``map`` K (r, 10 n) with
+        p_base = K phi, ``phi`` (the URDF's phi about each body's frame), ``bodies`` (joint ->
+        the URDF links merged into its body, its own first) and ``urdf`` (the file).
 
     ``H(q)`` (n, n), ``C(q, qd)`` (n, n), ``g(q)`` (n,) and ``regressor(q, qd, qd_r, qdd_r)``
     (n, len(values)) evaluate them.
@@ -44,6 +49,7 @@ class Dynamics:
     _g: object = field(repr=False)
     _W: object = field(repr=False)
     base: str | None = None
+    inertial: dict | None = field(default=None, repr=False)
 
     def _vec(self, x, what):
         a = np.asarray(x, float).ravel()
@@ -130,10 +136,16 @@ def _spatial(sp, cfg) -> Dynamics:
         W = ca.horzcat(W, F["tau"](ca.vertcat(x, ca.DM.zeros(len(p)))))
         names, values = names + ["known"], np.concatenate([p, [1.0]])
     Wf = ca.Function("W", [q, qd, qd_r, qdd_r], [W], {"cse": True})
+    inertial = None
+    if T.base is not None:
+        from codegen.spatial import rnea
+        inertial = {"full": list(T.base.full), "base": list(T.base.names), "map": T.base.map(), "phi": rnea.phi_values(sp.arm),
+                    "bodies": {b.joint: list(b.links) for b in sp.arm.bodies}, "urdf": sp.arm.path}
     return Dynamics(sp.name, sp.joints, names, np.asarray(values, float),
                     lambda q: F["H"](np.concatenate([q, p])),
                     lambda q, qd: F["C"](np.concatenate([q, qd, p])),
-                    lambda q: F["g"](np.concatenate([q, p])), Wf, T.base.report() if T.base else None)
+                    lambda q: F["g"](np.concatenate([q, p])), Wf, T.base.report() if T.base else None,
+                    inertial)
 
 
 def _lagrange(cfg, params) -> Dynamics:

@@ -45,6 +45,10 @@ class Identified:
         The low-pass cut-off [Hz] (None: unfiltered) and the friction's v_s [rad/s].
     validation : dict or None
         The validation log's link-torque rms error per joint, absolute and relative.
+    full : dict
+        With ``consistent=True`` on an arm estimating its base parameters: every link's ten
+        parameters (``m_<joint>`` [kg], ``mcx_<joint>`` [kg m], ``Ixx_<joint>`` [kg m^2] about
+        the body's frame, ...), each link's pseudo-inertia positive semi-definite.
     """
     plant: str
     values: dict = field(default_factory=dict)
@@ -58,6 +62,9 @@ class Identified:
     source: str | None = None     # the plant file identified
     estimated: list = field(default_factory=list)    # the regressor's estimates (the law's p)
     by_name: bool = False         # a URDF arm estimating its base or inertial parameters: started by name
+    full: dict = field(default_factory=dict)         # consistent=True, estimate = "base": every link's 10 parameters
+    bodies: dict = field(default_factory=dict)       # joint -> the URDF links of its body (its own first)
+    urdf: str | None = None                          # the URDF those link parameters belong to
 
     @property
     def stderr(self) -> dict:
@@ -115,7 +122,7 @@ class Identified:
 
 
 def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_scale: float | None = None,
-             validate=None, config_dir=None, consistent: bool = False) -> Identified:
+             validate=None, config_dir=None, consistent: bool = False, period: float | None = None) -> Identified:
     """Identify a plant's parameters from logs (see the module).
 
     Parameters
@@ -136,7 +143,11 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
     consistent : bool
         Fit the link side again with every body's pseudo-inertia positive semi-definite and the
         friction non-negative (`runtime.identification.consistent`, CVXPY); the standard errors
-        stay those of the unconstrained fit.
+        stay those of the unconstrained fit. An arm estimating its base parameters gets every
+        link's ten parameters recovered (``full``; `Identified.write` writes their URDF).
+    period : float, optional
+        The exciting path's period T [s] (`runtime.excitation`'s ``T``): a validation log
+        shorter than one period is refused (it would not sample what the fit did).
 
     Returns
     -------
@@ -159,11 +170,19 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
         raise ConfigError(f"cutoff: a frequency in Hz above 0 (or None: no filtering), got {cutoff!r}")
     if isinstance(decimate, bool) or not isinstance(decimate, int) or not 1 <= decimate <= 1000:
         raise ConfigError(f"decimate: a whole number from 1 to 1000, got {decimate!r}")
+    if period is not None and (isinstance(period, bool) or not isinstance(period, (int, float))
+                               or not math.isfinite(period) or period <= 0):
+        raise ConfigError(f"period: the exciting path's period in seconds, above 0, got {period!r}")
     vs = velocity_scale or _file_velocity_scale(cfg)
     d = dynamics(plant, config_dir=config_dir)
     joints = list(d.coordinates)
     elastic = bool(cfg.model.get("transmissions"))
     raw = [read_log(p, joints) for p in logs]
+    vlog = None if validate is None else read_log(validate, joints)     # refused before any fit
+    if vlog is not None and period is not None and vlog["t"][-1] - vlog["t"][0] < period * (1 - 1e-9):
+        raise ConfigError(f"validate: the log {validate} lasts {vlog['t'][-1] - vlog['t'][0]:g} s, shorter "
+                          f"than one period of the exciting path ({period:g} s): it would not sample "
+                          "what the fit did")
     need = ["tau"] if elastic else ["u"]
     for p, x in zip(logs, raw):
         missing = [s for s in need if s not in x]
@@ -188,8 +207,7 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
         out.se_scale = math.sqrt(max(1.0, rows_per_s / (2.0 * cutoff)))
         out.se = {n: e * out.se_scale for n, e in out.se.items()}
     if validate is not None:
-        out.validation = _validate(out, d, _prepared(read_log(validate, joints), cutoff, decimate, validate),
-                                   "tau" if elastic else "u", vs)
+        out.validation = _validate(out, d, _prepared(vlog, cutoff, decimate, validate), "tau" if elastic else "u", vs)
     return out
 
 
@@ -305,7 +323,11 @@ def _links(out: Identified, d, data, torque, vs, consistent=False):
     out.sides["links"] = {"rows": int(A.shape[0]), "condition": cond, "residual_rms": rms}
     if consistent:
         from .consistent import solve
-        p, out.sides["links"]["consistent"] = solve(A, y, w, parts[0][3], p)
+        p, rep = solve(A, y, w, parts[0][3], p, d.inertial)
+        if d.inertial is not None:            # every link's parameters, recovered from the base ones
+            out.full = dict(zip(d.inertial["full"], rep.pop("phi").tolist()))
+            out.bodies, out.urdf = d.inertial["bodies"], d.inertial["urdf"]
+        out.sides["links"]["consistent"] = rep
     for n, v, e in zip(parts[0][3], p, se):
         out.values[n], out.se[n] = float(v), float(e)
 

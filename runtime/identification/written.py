@@ -6,6 +6,8 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
+
 from codegen.plant.config import ConfigError
 
 
@@ -16,7 +18,11 @@ def write_plant_file(r, path) -> Path:
         raise ConfigError(f"write: {r.plant} was not identified from a plant file")
     src, path = Path(r.source), Path(path)
     text = src.read_text()
-    if src.parent.resolve() != path.parent.resolve():     # a URDF beside the plant file: named absolutely
+    if r.full:             # every link's recovered parameters: a URDF of them beside the plant file
+        urdf = write_urdf(r, path.with_suffix(".urdf"))
+        text = re.sub(r'^(urdf\s*=\s*")([^"]+)(")', lambda m: m.group(1) + urdf.name + m.group(3), text,
+                      count=1, flags=re.M)
+    elif src.parent.resolve() != path.parent.resolve():     # a URDF beside the plant file: named absolutely
         text = re.sub(r'^(urdf\s*=\s*")([^":]+)(")', lambda m: m.group(1) + str((src.parent / m.group(2)).resolve())
                       + m.group(3), text, count=1, flags=re.M)
     head = [f"# identified by actcrc (runtime.identify) from logs of {r.plant}: "
@@ -46,6 +52,46 @@ def write_plant_file(r, path) -> Path:
                   "start = { " + ", ".join(f"{n} = {v!r}" for n, v in starts.items()) + " }"]
     extra += other
     return write_text(path, "\n".join(head) + "\n" + text.rstrip("\n") + "\n" + "\n".join(extra) + "\n")
+
+
+def write_urdf(r, dest: Path) -> Path:
+    """The identified arm's URDF at ``dest``: ``r.urdf`` with each body's ``<inertial>`` the
+    recovered link parameters (``r.full``: mass, centre of mass and the inertia about it, on the
+    body's own link; the links merged into the body lose theirs, which the body's now holds);
+    everything else of the file (joints, visuals, transmissions) as it was. XML parsed as data
+    (ElementTree), never evaluated."""
+    import xml.etree.ElementTree as ET
+    from codegen.files import write_text
+    from codegen.plant.urdf import inertia_matrix
+    try:
+        tree = ET.parse(r.urdf)
+    except (OSError, ET.ParseError) as e:
+        raise ConfigError(f"write: cannot read the identified arm's URDF {r.urdf} ({e})") from None
+    links = {e.get("name"): e for e in tree.getroot().iter("link")}
+    for joint, own in r.bodies.items():
+        phi = np.array([r.full[f"{p}_{joint}"] for p in ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")])
+        m = max(float(phi[0]), 0.0)
+        c = phi[1:4] / m if m > 0 else np.zeros(3)
+        I = inertia_matrix(phi) - m * (c @ c * np.eye(3) - np.outer(c, c))      # about the centre of mass
+        for k, name in enumerate(own):
+            old = links[name].find("inertial")
+            if old is not None:
+                links[name].remove(old)
+            if k == 0:
+                links[name].insert(0, _inertial(ET, m, c, I, joint))
+    ET.indent(tree)
+    return write_text(dest, ET.tostring(tree.getroot(), encoding="unicode") + "\n")
+
+
+def _inertial(ET, m, c, I, joint):
+    e = ET.Element("inertial")
+    ET.SubElement(e, "origin", rpy="0 0 0", xyz=" ".join(repr(float(v)) for v in c))
+    ET.SubElement(e, "mass", value=repr(float(m)))
+    ET.SubElement(e, "inertia", **{k: repr(float(I[i, j])) for k, (i, j) in
+                                   {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1),
+                                    "iyz": (1, 2), "izz": (2, 2)}.items()})
+    e.append(ET.Comment(f" identified by actcrc: the body of {joint}, its links merged "))
+    return e
 
 
 def _friction_lines(r) -> list:

@@ -7,9 +7,17 @@ Swevers et al. (1997): each link follows
 w = 2 pi / T, periodic over the duration T and infinitely differentiable, so that the exact
 algorithm can follow it. It starts (and, being periodic, ends) at rest at q0: c_j sets q(0) = q0
 and the coefficients satisfy qd(0) = qdd(0) = q3(0) = q4(0) = 0 (four linear equations per
-joint). The coefficients minimize the condition number of the stacked regressor W(q, qd, qd,
-qdd) of the plant's estimated parameters (`runtime.dynamics`: what identification fits) over M
-samples of a period, under the plant's ``[limits]`` on a dense grid (SciPy's SLSQP); the result
+joint). The coefficients minimize the condition numbers of the fits identification makes
+(`runtime.identify`), over M samples of a period: the links' stacked regressor, W(q, qd, qd, qdd)
+of the plant's estimated parameters (`runtime.dynamics`) beside each link's friction columns
+tanh(qd / v_s) and qd; on an elastic plant also each rotor's [qdd_m, tanh(qd_m / v_s), qd_m]
+(its inertia and friction), taken along the links' path (q_m = q + tau / k differs from q by the
+springs' deflection, a small fraction of the motion). The links' columns are those some motion
+excites (QR with column pivoting at random states: a planar arm's payload has out-of-plane
+parameters none can, left out as identify leaves them). The cost is log cond(links) plus the mean
+over the rotors of log cond(rotor); a spring's fit is one column per joint (its condition is 1,
+its accuracy the torque's amplitude). Under the plant's ``[limits]`` on a dense grid (SciPy's
+SLSQP); the result
 is then checked against the limits exactly: the extrema of a trigonometric polynomial are the
 roots of its derivative, a polynomial of degree 2N in z = exp(i w t), and where one lies beyond
 a limit the oscillation is scaled down until none does.
@@ -42,7 +50,11 @@ class Excitation:
     a, b : numpy.ndarray
         The Fourier coefficients, (J, N) [rad/s].
     condition, random_condition : float
-        cond(W) of this path and of a random path of the same form within the limits.
+        cond of the links' fit (the estimated parameters and the links' friction) of this path
+        and of a random path of the same form within the limits.
+    conditions, random_conditions : dict
+        Per fit (``links``; an elastic plant's ``rotors``: the largest over its joints) of this
+        path and the random one; ``cost`` the design's (log cond(links) + mean log cond(rotor)).
     peaks : dict
         Peak |derivative| / limit per kind (velocity, acceleration, jerk) and the position's
         margin, from the exact extrema.
@@ -57,6 +69,8 @@ class Excitation:
     random_condition: float = math.nan
     parameters: list = field(default_factory=list)
     peaks: dict = field(default_factory=dict)
+    conditions: dict = field(default_factory=dict)
+    random_conditions: dict = field(default_factory=dict)
 
     @property
     def omega(self) -> float:
@@ -110,7 +124,7 @@ def _rest_matrix(N: int) -> np.ndarray:
 
 
 def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int = 200, seed: int = 0,
-               config_dir=None, maxiter: int = 200) -> Excitation:
+               config_dir=None, maxiter: int = 200, columns: str = "all") -> Excitation:
     """An exciting path of a plant within its limits (see the module).
 
     Parameters
@@ -126,6 +140,10 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
         M, the samples of a period the regressor is stacked over.
     seed : int
         The random start (and the random path compared with).
+    columns : str
+        ``"all"``: the fits of the module (the links' estimates and friction, the rotors);
+        ``"inertial"``: the links' estimated parameters alone (a plant whose friction and rotors
+        are known: their columns then cost the inertial ones nothing).
 
     Returns
     -------
@@ -144,6 +162,8 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
     T = _positive(duration, "duration", 1e-2, 1e4)
     N = _count(harmonics, "harmonics", 5, 50)
     M = _count(samples, "samples", 10, 100_000)
+    if columns not in ("all", "inertial"):
+        raise ConfigError(f"columns: \"all\" or \"inertial\", got {columns!r}")
     cfg = cfgmod.load(plant, config_dir)
     lim = plant_limits(cfg)
     missing = [k for k in ("velocity", "acceleration", "jerk") if k not in lim]
@@ -156,13 +176,16 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
     q0 = np.array([float(cfg.q0.get(c, 0.0)) for c in d.coordinates])
     limits = np.array([lim["velocity"], lim["acceleration"], lim["jerk"]], float)     # (3, J)
     pos = np.array(lim["position"], float) if "position" in lim else None
-    unpack, cond, margins = _problem(d, q0, 2 * math.pi / T, T, N, M, limits, pos)
+    from runtime.identification.fit import _file_velocity_scale
+    rotors = bool(cfg.model.get("transmissions"))
+    unpack, conds, margins = _problem(d, q0, 2 * math.pi / T, T, N, M, limits, pos,
+                                      _file_velocity_scale(cfg), rotors and columns == "all", columns == "all")
     w = 2 * math.pi / T
     rng = np.random.default_rng(seed)
     x0 = _feasible(rng.normal(size=J * N2), margins)
     a_r, b_r = unpack(x0)
-    random_cond = cond(*_exact_scale(a_r, b_r, q0, w, limits, pos))
-    res = minimize(lambda x: math.log(cond(*unpack(x))), x0, method="SLSQP",
+    random = conds(*_exact_scale(a_r, b_r, q0, w, limits, pos))
+    res = minimize(lambda x: conds(*unpack(x))["cost"], x0, method="SLSQP",
                    constraints=[{"type": "ineq", "fun": margins}], options={"maxiter": maxiter, "ftol": 1e-6})
     x = res.x
     if not np.all(margins(x) >= -1e-9):           # SLSQP ended outside the limits: shrink it inside
@@ -170,19 +193,21 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
             x = _feasible(x, margins, shrink=0.95)
         except ConfigError:
             x = x0
-    if cond(*unpack(x)) > cond(*unpack(x0)):
+    if conds(*unpack(x))["cost"] > conds(*unpack(x0))["cost"]:
         x = x0
     a, b = _exact_scale(*unpack(x), q0, w, limits, pos)
-    ex = Excitation(cfg.name, list(d.coordinates), T, q0, a, b, cond(a, b), random_cond,
-                    [d.parameters[i] for i in cols])
+    c = conds(a, b)
+    ex = Excitation(cfg.name, list(d.coordinates), T, q0, a, b, c["links"], random["links"],
+                    [d.parameters[i] for i in cols], conditions=c, random_conditions=random)
     ex.peaks = _peaks(a, b, q0, w, limits, pos)
     return ex
 
 
-def _problem(d, q0, w, T, N, M, limits, pos):
-    """(unpack, cond, margins) of the design: x -> (a, b) over the null space of the rest
-    conditions; cond(W) of the estimated parameters' regressor at M samples of a period; the
-    limits' margins (>= 0 inside) on a dense grid."""
+def _problem(d, q0, w, T, N, M, limits, pos, v_s: float = 0.01, rotors: bool = False, friction: bool = True):
+    """(unpack, conds, margins) of the design: x -> (a, b) over the null space of the rest
+    conditions; (a, b) -> the fits' condition numbers at M samples of a period (``links``,
+    ``rotors`` where the plant has them, and the design's ``cost``); the limits' margins (>= 0
+    inside) on a dense grid."""
     cols = [i for i, n in enumerate(d.parameters) if n != "known"]
     J = len(d.coordinates)
     t = (np.arange(M) + 0.5) * T / M
@@ -194,11 +219,31 @@ def _problem(d, q0, w, T, N, M, limits, pos):
         c = (Z @ x.reshape(J, -1).T).T                   # (J, 2N)
         return c[:, :N], c[:, N:]
 
-    def cond(a, b):
-        v = _series(a, b, q0, w, t)
-        W = np.array(Wm(v[0].T, v[1].T, v[1].T, v[2].T)).reshape(J, M, -1).transpose(1, 0, 2)
-        s = np.linalg.svd(W.reshape(M * J, -1)[:, cols], compute_uv=False)
+    def cond(A):
+        s = np.linalg.svd(A, compute_uv=False)
         return s[0] / max(s[-1], 1e-300)
+
+    # the columns any motion can excite (QR with column pivoting of the regressor at random
+    # states, as identify finds them): a planar arm's payload has out-of-plane ones that none can
+    rng = np.random.default_rng(0)
+    qs, vs_, as_ = (rng.uniform(-s_, s_, (M, J)) for s_ in (math.pi, 2.0, 2.0))
+    Wr = np.array(Wm(qs.T, vs_.T, vs_.T, as_.T)).reshape(J, M, -1).transpose(1, 0, 2)[:, :, cols]
+    from runtime.identification.fit import _identifiable
+    cols = [cols[i] for i in _identifiable(Wr.reshape(M * J, -1))]
+
+    def conds(a, b):
+        v = _series(a, b, q0, w, t)
+        W = np.array(Wm(v[0].T, v[1].T, v[1].T, v[2].T)).reshape(J, M, -1).transpose(1, 0, 2)[:, :, cols]
+        fr = np.zeros((M, J, 2 * J if friction else 0))  # each link's tanh(qd / v_s), qd (identify's columns)
+        for j in range(J if friction else 0):
+            fr[:, j, 2 * j], fr[:, j, 2 * j + 1] = np.tanh(v[1][:, j] / v_s), v[1][:, j]
+        out = {"links": cond(np.concatenate([W, fr], axis=2).reshape(M * J, -1))}
+        out["cost"] = math.log(out["links"])
+        if rotors:
+            r = [cond(np.column_stack([v[2][:, j], np.tanh(v[1][:, j] / v_s), v[1][:, j]])) for j in range(J)]
+            out["rotors"] = max(r)
+            out["cost"] += float(np.mean(np.log(r)))
+        return out
 
     def margins(x):
         v = _series(*unpack(x), q0, w, grid)
@@ -206,7 +251,7 @@ def _problem(d, q0, w, T, N, M, limits, pos):
         if pos is not None:
             out += [(v[0] - pos[:, 0]).ravel(), (pos[:, 1] - v[0]).ravel()]
         return np.concatenate(out)
-    return unpack, cond, margins
+    return unpack, conds, margins
 
 
 def _feasible(x, margins, shrink: float = 0.7) -> np.ndarray:

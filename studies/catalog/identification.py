@@ -154,6 +154,7 @@ def identification_study(exp, out, T=None):
         motors = [t["motor"] for t in cfg.model["transmissions"]]
         ex = excitation(str(nominal), duration=float(o["duration"]), harmonics=int(o["harmonics"]), seed=0)
         v["condition"], v["random_condition"] = ex.condition, ex.random_condition
+        v["rotor_condition"], v["random_rotor_condition"] = ex.conditions["rotors"], ex.random_conditions["rotors"]
         eng = {"engine": "mujoco", "engine_options": {"plant": str(truth)}, "plant_params": numbers}
         drive = simulate(str(nominal), "approximated", False, T=ex.T, mode="deployed", reference=ex.trajectory(), **eng)
         pick = _path("panda_elastic", o["waypoints"], "panda_elastic")
@@ -162,7 +163,9 @@ def identification_study(exp, out, T=None):
         val = simulate(str(nominal), "approximated", False, T=TT, mode="deployed", reference=pick, **eng)
         log = write_log(drive, folder / "excitation.csv", noise=NOISE, seed=1)
         vlog = write_log(val, folder / "validation.csv", noise=NOISE, seed=2)
-        r = identify(str(nominal), [log], validate=vlog, velocity_scale=0.01)
+        r = identify(str(nominal), [log], validate=vlog, velocity_scale=0.01, consistent=True)
+        rep = r.sides["links"]["consistent"]
+        v["min_pseudo_inertia_eig"] = min(rep[j]["min_eig"] for j in joints)
         v["validation_relative"] = r.validation["relative"]
         v["validation_rms"] = r.validation["rms"]
         v["validation_allowed"] = [max(0.05 * a / max(rel, 1e-300), 1.5 * NOISE["tau"])
@@ -186,8 +189,12 @@ def identification_study(exp, out, T=None):
         runs = {}
         for label, f in (("unperturbed URDF, nominal numbers", nominal), ("identified", ident)):
             runs[label], v[f"track|{label}"] = _track(f, truth, pick, TT, settle)
-    rows += [("condition number of the stacked base regressor: designed / random path",
+    rows += [("condition number of the links' fit (base parameters and link friction): designed / random path",
               f"{v['condition']:.3g} / {v['random_condition']:.3g}"),
+             ("condition number of the rotors' fit (inertia and friction), worst joint: designed / random path",
+              f"{v['rotor_condition']:.3g} / {v['random_rotor_condition']:.3g}"),
+             ("every link's ten parameters recovered from the base ones: smallest pseudo-inertia eigenvalue",
+              f"{v['min_pseudo_inertia_eig']:.3g} (positive: physically consistent)"),
              ("validation torque error per joint [Nm] (allowed: 5 % of its RMS or 1.5x the 0.05 Nm noise)",
               ", ".join(f"{x:.3f} ({y:.3f})" for x, y in zip(v["validation_rms"], v["validation_allowed"]))),
              ("stiffness error per joint [%]", ", ".join(f"{100 * x:+.2f}" for x in v["k_err"])),
