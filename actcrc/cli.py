@@ -312,7 +312,7 @@ def cmd_identify(args):
     print(f"# {r.plant}: from {len(args.logs)} log(s), {band}, weighted least squares"
           + (", the link side physically consistent (pseudo-inertia LMI)" if args.consistent else ""))
     for side, s in r.sides.items():
-        extra = "".join(f", {k.replace('_', ' ')} {v:.3g}" for k, v in s.items() if k not in ("rows", "consistent"))
+        extra = "".join(f", {k.replace('_', ' ')} {v:.3g}" for k, v in s.items() if k not in ("rows", "consistent", "joint_residual"))
         print(f"# {side}: {s['rows']} rows{extra}")
         for body, e in (s.get("consistent") or {}).items():
             if isinstance(e, dict):
@@ -329,6 +329,8 @@ def cmd_identify(args):
         print(f"wrote {r.write(args.out)}" + (f" and {Path(args.out).with_suffix('.urdf')}" if r.full else ""))
     if args.fragment:
         print(f"wrote {r.to_toml(args.fragment)}")
+    if args.report:
+        print("wrote " + " and ".join(map(str, r.report(args.report, noise=args.noise))))
 
 
 def cmd_show(args):
@@ -481,6 +483,9 @@ def _identification_commands(sub):
                                    "(with --consistent on an arm estimating its base parameters, its URDF beside it)")
     idf.add_argument("--fragment", help="write the identified numbers alone as a plant-file fragment (.toml)")
     idf.add_argument("--validate", help="a log not fitted: its link torques predicted")
+    idf.add_argument("--report", help="write a report (.md, its figure beside it as .png): condition numbers, "
+                                      "parameters with standard errors, the validation log's torque errors")
+    idf.add_argument("--noise", type=float, help="the torque sensors' noise [Nm], drawn in the report's figure")
     idf.add_argument("--period", type=float, help="the exciting path's period [s]: a validation log must "
                                                   "last at least one")
     idf.add_argument("--cutoff", type=_cutoff, default=10.0,

@@ -254,9 +254,16 @@ def test_the_cli_excites_and_identifies(logs, tmp_path):
     (log, _), (val, _) = logs
     base = [sys.executable, "-m", "actcrc"]
     p = subprocess.run(base + ["identify", "panda_elastic", str(log), "--validate", str(val), "--out",
-                               str(tmp_path / "id.toml")], cwd=ROOT, capture_output=True, text=True)
+                               str(tmp_path / "id.toml"), "--report", str(tmp_path / "id.md"), "--noise", "0.05"],
+                       cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "payload_m" in p.stdout and "validation" in p.stdout and (tmp_path / "id.toml").is_file()
+    # the report: each fit's condition number, every parameter with its standard error, the
+    # validation log's torque error per joint against the fit's residual; its figure beside it
+    md = (tmp_path / "id.md").read_text()
+    assert "| links | " in md and "| `payload_m` | " in md and "![identification](id.png)" in md
+    assert len(re.findall(r"^\| [1-7] \| [0-9.e-]+ \| ", md, re.M)) == 7 and "0.05 Nm" in md
+    assert (tmp_path / "id.png").stat().st_size > 10_000
     from codegen.plant import config       # --out is the plant file that runs as it is (Identified.write)
     assert config.load(str(tmp_path / "id.toml")).friction.compensate == "model"
     rr = _rr_base(tmp_path, str(ROOT / "tests" / "data" / "rr_elastic.urdf"), "rr.toml")
@@ -380,6 +387,8 @@ def test_every_links_parameters_are_recovered_from_the_base_ones_physically_cons
     assert 'urdf = "identified.urdf"' in f.read_text() and (tmp_path / "out" / "identified.urdf").is_file()
     again = runtime.dynamics(str(f))
     assert np.allclose(again.values, dt.values, rtol=0, atol=1e-8)
+    md, png = r.report(tmp_path / "out" / "identified.md")
+    assert "pseudo-inertia positive definite" in md.read_text() and png.is_file()
     short = runtime.simulate(str(f), "exact", True, T=0.01)
     assert np.allclose(short.p_hat[0], [r.values[n] for n in short.meta["p"]], rtol=0, atol=1e-12)
 

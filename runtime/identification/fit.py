@@ -90,6 +90,14 @@ class Identified:
         from .written import write_plant_file
         return write_plant_file(self, path)
 
+    def report(self, path, noise: float | None = None) -> tuple[Path, Path]:
+        """A markdown report at ``path`` (``.md``) and its figure beside it (``.png``): each
+        fit's rows, condition number and residual, every parameter with its standard error,
+        the validation log's torque error per joint against the fit's residual (and the torque
+        sensors' ``noise`` [Nm], where given). Returns both paths."""
+        from .report import write_report
+        return write_report(self, path, noise)
+
     def to_toml(self, path) -> Path:
         """The identified numbers as a plant file's ``[parameters]`` and ``[friction]`` tables,
         each standard error in a comment."""
@@ -320,7 +328,8 @@ def _links(out: Identified, d, data, torque, vs, consistent=False):
     y = np.concatenate([p[1] for p in parts])
     g = np.concatenate([p[2] for p in parts])
     p, se, rms, cond, w = _wls(A, y, g)
-    out.sides["links"] = {"rows": int(A.shape[0]), "condition": cond, "residual_rms": rms}
+    out.sides["links"] = {"rows": int(A.shape[0]), "condition": cond, "residual_rms": rms,
+                          "joint_residual": [float(1.0 / w[g == j][0]) for j in range(int(g.max()) + 1)]}
     if consistent:
         from .consistent import solve
         p, rep = solve(A, y, w, parts[0][3], p, d.inertial)
