@@ -236,6 +236,16 @@ def test_a_bad_log_is_refused_in_one_line(tmp_path, header, rows, message):
     assert "\n" not in str(e.value).strip()
 
 
+def test_a_log_with_fewer_rows_than_parameters_is_refused_in_one_line(tmp_path):
+    """Noise-free (no filter window to refuse it first): 5 rows, 10 payload parameters and 4
+    link friction coefficients."""
+    cols = ["t"] + [f"{s}_{j}" for s in ("q", "qd", "qdd", "tau") for j in ("q_e1", "q_e2")]
+    f = _log(tmp_path, cols, [[k * 0.001] + [0.1 * k] * 8 for k in range(5)])
+    with pytest.raises(ConfigError, match=r"the logs give 10 rows \(after decimation\) for 14 parameters: too few") as e:
+        runtime.identify(str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml"), [f], cutoff=None, decimate=1)
+    assert "\n" not in str(e.value).strip()
+
+
 @pytest.mark.parametrize("period, message", [
     (10.0, r"lasts 0.002 s, shorter than one period of the exciting path \(10 s\)"),
     (-1.0, "period: the exciting path's period in seconds, above 0, got -1.0"),

@@ -283,6 +283,9 @@ def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):
     """(p, se, residual rms, condition, row weights): weighted least squares, each group of rows (``rows_of``:
     a group index per row) weighted by 1 / its residual standard deviation of the ordinary fit;
     over the identifiable columns (`_identifiable`), the others NaN (standard error infinite)."""
+    if A.shape[0] <= A.shape[1]:
+        raise ConfigError(f"the logs give {A.shape[0]} rows (after decimation) for {A.shape[1]} parameters: too few "
+                          "for a fit with standard errors (longer logs, or a smaller decimate)")
     keep = _identifiable(A)
     if keep.size == 0:
         raise ConfigError("the logs do not excite any parameter: record along an exciting path "
