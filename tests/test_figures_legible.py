@@ -55,3 +55,14 @@ def test_every_figure_the_project_writes_goes_through_the_check():
                 if re.search(r"\.savefig\(", line) and f.name != "legible.py":
                     found.append(f"{f.relative_to(ROOT)}:{i}")
     assert found == []
+
+
+def test_a_figure_legend_wider_than_the_figure_is_refused():
+    """A legend under the panels with labels too long for its columns runs off both edges (the
+    friction study's did, before): named, so save refuses it."""
+    fig, ax = plt.subplots(figsize=(7.3, 3), layout="constrained")
+    for k in range(6):
+        ax.plot([0, 1], [k, k + 1], label=f"adaptive, composite law, kappa_m x30, Gamma_f 1000, case {k}")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=9)
+    assert any("runs off the figure" in p and p.startswith("the legend of") for p in legible.problems(fig))
+    plt.close(fig)

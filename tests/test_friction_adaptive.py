@@ -63,35 +63,71 @@ def test_the_lyapunov_function_with_the_friction_estimates_never_increases(plant
     assert np.abs(Vn - Vn[0] - integral).max() > 1e-3 * Vf[0]
 
 
+LINK_TEXT = (ROOT / "configs" / "plants" / "flexible_tr.toml").read_text() + FRICTION.replace(
+    "compensate", "link_coulomb = { q_s = 0.5 }\nlink_viscous = { q_s = 0.2, q_e = 0.1 }\ncompensate").replace(
+    "Gamma = [40.0, 20.0]", "Gamma = [40.0, 20.0, 40.0, 20.0, 40.0, 20.0]")
+
+
 @pytest.mark.slow
-def test_with_link_friction_too_the_links_take_the_models_numbers_and_v_still_never_increases(tmp_path):
+def test_with_link_friction_too_every_coordinates_friction_is_estimated_and_v_never_increases(tmp_path):
     """Link-side friction beside the rotor's (the TR-robot's two links, Coulomb and viscous):
-    "adaptive" estimates the rotor's and compensates the links' by the model's numbers (here
-    the truth's), so the same V with the rotor's term never rises along the continuous loop and
-    V(t) - V(0) is the integral of -ed_r^T kappa ed_r; the law told only the rotor's estimates
-    (the links' model numbers zero) leaves V's balance off by more than its friction term."""
-    link = "link_coulomb = { q_s = 0.5 }\nlink_viscous = { q_s = 0.2, q_e = 0.1 }\n"
-    text = (ROOT / "configs" / "plants" / "flexible_tr.toml").read_text() + FRICTION.replace(
-        "compensate", link + "compensate")
-    files = [tmp_path / "ftr_link_friction.toml", tmp_path / "ftr_link_friction_untold.toml"]
-    files[0].write_text(text)
-    files[1].write_text(text.replace("[gains.friction]", "[friction.model]\nlink_coulomb = 0.0\n"
-                                     "link_viscous = 0.0\n\n[gains.friction]"))
+    "adaptive" estimates every coordinate's, a link's from the link's own error qd_lr - qd_l
+    (W_r's friction columns: its Y(qd_l) on the link rows), so V with every estimate's term
+    never rises along the continuous loop and V(t) - V(0) is the integral of -ed_r^T kappa ed_r;
+    the same V without the links' terms is off balance by more than 1e-3 of V(0). A link's
+    estimates start where [estimate] start names them."""
+    text = LINK_TEXT
+    f = tmp_path / "ftr_link_friction.toml"
+    f.write_text(text)
     h = 1e-4
-    s = prepare(str(files[0]), "exact", True)
-    assert s.signature.x["fr_hat"].names == ("q_m_coulomb_hat", "q_m_viscous_hat")
+    s = prepare(str(f), "exact", True)
+    names = s.signature.x["fr_hat"].names
+    assert names == ("q_s_coulomb_hat", "q_s_viscous_hat", "q_e_coulomb_hat", "q_e_viscous_hat",
+                     "q_m_coulomb_hat", "q_m_viscous_hat")
+    truth = np.array([0.5, 0.2, 0.0, 0.1, 1.0, 0.3])
     gam = np.array(s.signature.theta.get(s.theta, "Gamma_friction"))
-    balance = []
-    for told, f in zip((True, False), files):
-        run = runtime.simulate(str(f), "exact", True, T=2.0, h=h, mode="continuous")
-        V, Vdot = lyapunov(run, s)
-        ft = _fr(run) - TRUTH
-        V = V + 0.5 * np.einsum("ni,i,ni->n", ft, 1 / gam, ft)
-        integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
-        balance.append(np.abs(V - V[0] - integral).max() / V[0])
-        if told:
-            assert np.diff(V).max() < 1e-9 * V[0], np.diff(V).max()
-    assert balance[0] < 1e-5 and balance[1] > 1e-3, balance
+    run = runtime.simulate(str(f), "exact", True, T=2.0, h=h, mode="continuous")
+    V, Vdot = lyapunov(run, s)
+    ft = _fr(run) - truth
+    terms = 0.5 * ft ** 2 / gam
+    V = V + terms.sum(axis=1)
+    integral = np.concatenate([[0], np.cumsum(0.5 * h * (Vdot[1:] + Vdot[:-1]))])
+    assert np.diff(V).max() < 1e-9 * V[0], np.diff(V).max()
+    assert np.abs(V - V[0] - integral).max() < 1e-5 * V[0]
+    Vn = V - terms[:, :4].sum(axis=1)                      # without the links' terms
+    assert np.abs(Vn - Vn[0] - integral).max() > 1e-3 * V[0]
+    assert np.abs(_fr(run)[-1, :4]).max() > 0.01          # the links' estimates moved
+    started = tmp_path / "ftr_link_friction_started.toml"
+    started.write_text(text.replace("start = { m_e1 = 0.0 }", "start = { m_e1 = 0.0, q_s_coulomb = 0.4, q_m_viscous = 0.25 }"))
+    r = runtime.simulate(str(started), "exact", True, T=0.01)
+    assert _fr(r)[0].tolist() == [0.4, 0.0, 0.0, 0.0, 0.0, 0.25]
+
+
+@pytest.mark.slow
+def test_with_link_estimates_in_q_mr_its_derivatives_and_their_rates_are_the_time_derivatives(tmp_path):
+    """The links' friction estimates enter q_mr (the elastic link's rows) and the stiff link's
+    input: the exact algorithm's qd_mr and qdd_mr take their first and second rates. Along the
+    continuous loop of the TR-robot with link and rotor friction, estimated, qd_mr and qdd_mr
+    and every estimate's rate against central differences (from t = 0.5 s, O(h^2): halving the
+    difference's step divides the mismatch by 3 to 5)."""
+    f = tmp_path / "ftr_link_friction.toml"
+    f.write_text(LINK_TEXT)
+    h = 2e-4
+    r = runtime.simulate(str(f), "exact", True, T=2.0, h=h, mode="continuous")
+    sl = slice(2500, -2)
+
+    def check(x, dx, what):
+        cd, cd2 = (x[2:] - x[:-2]) / (2 * h), (x[4:] - x[:-4]) / (4 * h)
+        err, err2 = np.abs(cd - dx[1:-1])[sl], np.abs(cd2 - dx[2:-2])[sl]
+        scale = np.abs(dx).max()
+        assert scale > 0 and err.max() < 1e-5 * scale, (what, err.max(), scale)
+        assert 3.0 < err2.max() / err.max() < 5.0, (what, err2.max() / err.max())
+    check(r["q_m_r"], r["q_m_r_dot"], "qd_mr")
+    check(r["q_m_r_dot"], r["q_m_r_ddot"], "qdd_mr")
+    rate = r.signature.y.get(r.y, "fr_hat_dot")
+    for k, name in enumerate(r.signature.x["fr_hat"].names):
+        if np.abs(rate[:, k]).max() > 1e-6:
+            check(_fr(r)[:, k], rate[:, k], name)
 
 
 @pytest.mark.slow
@@ -153,26 +189,27 @@ def test_adaptive_friction_runs_in_every_mode_and_law_and_the_export_is_the_depl
 
 
 @pytest.mark.slow
-def test_on_mujoco_the_panda_with_rotor_friction_tracks_closer_when_the_law_estimates_it(tmp_path):
-    """The elastic Panda on MuJoCo (its friction dry, as it is), 1 Nm Coulomb and 0.3 Nm s/rad
-    viscous friction on every rotor, every payload parameter unknown from zero, 10 s of its
-    path: adaptive compensation brings max |e| after the first 2 s from 0.10 rad (none) to
-    1.0e-2 (measured, both algorithms) and the payload mass to 1.10 kg (of 1.00). Issue 42's
-    aim, 1e-3 rad and 5 %, is not met: compensation with the friction's true numbers does not
-    reach it either on MuJoCo (8.2e-3: its dry friction sticks at the path's reversals, where the
-    law's smooth tanh(qd / 0.01) does not), while on the model plant (the smooth friction) the
-    adaptive law reaches 1.0e-3 after 18 s and the model's numbers 1.5e-4 after 4 s."""
-    p = "tests/data/panda_friction.toml"
-    frozen = tmp_path / "panda_friction_frozen.toml"          # the same library, the estimates held at
-    frozen.write_text((ROOT / p).read_text() + "\n[gains.friction]\nGamma = 1e-12\n")     # zero: none
-    kw = dict(T=10.0, mode="deployed", engine="mujoco")
+def test_on_mujoco_the_panda_with_rotor_friction_tracks_to_1e_3_when_the_law_estimates_it(tmp_path):
+    """Issue 42's aim: the elastic Panda on MuJoCo (its friction dry, as it is), 1 Nm Coulomb and
+    0.3 Nm s/rad viscous friction on every rotor, every payload parameter unknown from zero, 10 s
+    of its path: with adaptive compensation max |e| after the first 2 s under 1e-3 rad and the
+    payload mass within 5 %, both algorithms (measured 3.8e-4 rad and 1.0003 kg exact, 3.8e-4
+    and 1.0002 approximated); the same run told nothing (friction "none") 3.6e-3. The gains:
+    the composite law (its prediction error is the torque sensors' link-side equation, which the
+    motors' friction does not enter: the gradient law with the same gains ends at 0.82 kg), the
+    rotors' damping gains 30 times the shipped ones, the friction estimates' gain 1000."""
+    p = tmp_path / "panda_friction_tuned.toml"
+    p.write_text((ROOT / "tests" / "data" / "panda_friction.toml").read_text() + "\n[gains.friction]\nGamma = 1000.0\n")
+    from codegen.plant import config
+    k = list(config.load(str(p)).gains["adaptive"]["kappa"])
+    gains = {"kappa": k[:7] + [30 * v for v in k[7:]]}
+    kw = dict(T=10.0, mode="deployed", engine="mujoco", gains=gains, adaptation="composite")
     for alg in ("exact", "approximated"):
-        r = runtime.simulate(p, alg, True, **kw)
+        r = runtime.simulate(str(p), alg, True, **kw)
+        assert r.adaptation == "composite" and np.abs(r.signature.x.get(r.x, "fr_hat")[-1]).max() > 0.1
         e = np.abs(r.link_error[r.t >= 2.0]).max()
         m = r.p_hat[-1][r.meta["p"].index("payload_m")]
-        none = runtime.simulate(str(frozen), alg, True, **kw)
-        assert np.abs(none.signature.x.get(none.x, "fr_hat")).max() < 1e-6
+        assert e <= 1e-3 and abs(m - 1.0) <= 0.05, (alg, e, m)
+        none = runtime.simulate(str(p), alg, True, friction="none", **kw)
         e0 = np.abs(none.link_error[none.t >= 2.0]).max()
-        m0 = none.p_hat[-1][none.meta["p"].index("payload_m")]
-        assert e < 0.15 * e0 and e < 0.02, (alg, e, e0)
-        assert abs(m - 1.0) < 0.15 and abs(m - 1.0) < abs(m0 - 1.0), (alg, m, m0)
+        assert e0 > 3 * e and e0 > 1e-3, (alg, e, e0)

@@ -46,7 +46,8 @@ class Variant:
     table: bool = False          # the desired path as an input (the ref block), not an expression
     law: str = "gradient"        # the adaptive law (codegen.derive.adaptation.LAWS)
     friction: tuple = ()         # the coordinates with friction (codegen.plant.friction)
-    friction_estimates: tuple = ()   # the rotors whose f_c, f_v the law estimates ("adaptive")
+    friction_estimates: tuple = ()   # the coordinates whose f_c, f_v the law estimates ("adaptive")
+    friction_coulomb: tuple | None = None   # those of ``friction`` with a Coulomb term (None: every one)
 
     @property
     def name(self):
@@ -144,10 +145,12 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
                   for k, blk in enumerate(("q_mr", "qd_mr", "qdd_mr"))]
             mot_in = [driven[i] for i in self.mi]
             prog.assign([self.u[j] for j in mot_in], [Y[i] for i in self.mi])
-            if self.fe:
-                prog.assign(sum(self.frh_d, []), self.friction_rates())
+            targets, rates = self.friction_rates("motors")
+            if targets:
+                prog.assign(targets, rates)
         elif v.adaptive:
             self.assign_rates(prog, self.clipped())
+            self.assign_link_friction_rates(prog, second=False)
         if v.adaptive:
             self.assign_applied_rates(prog)
         y += self.adapter.rate_blocks(self)
@@ -196,6 +199,7 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
         clip_s = self.clipped(stiff_in)
         if self.v.adaptive and not self.integrate_mr:
             self.assign_rates(prog, clip_s)
+        self.assign_link_friction_rates(prog, second=self.source.applies_input)   # the measured chain's qdd_mr
         prog.assign(self.lr[3], sp.Matrix(self.des[3]) + c["Lam"] * (sp.Matrix(self.des[2]) - sp.Matrix(c["qdd_l"])))
         self.source.motor_reference(self, prog, c, self.q_mr_formula(Y), clip_s, measured, hold)
         return self.mr

@@ -58,23 +58,40 @@ class Law:
         friction (codegen.plant.friction), at the true plant's or the law's (``"model"``) numbers."""
         col = [sp.Integer(0)] * self.n
         est = dict(zip(self.fe, self.frh)) if which == "model" else {}
+        coulomb = self.fr if self.v.friction_coulomb is None else self.v.friction_coulomb
         for c, (fc, fv, vs) in zip(self.fr, self.fr_true if which == "truth" else self.fr_model):
             i = self.m.coordinates.index(c)
             fc, fv = est.get(c, (fc, fv))          # the adaptive law's estimates in the model's place
-            col[i] = fc * sp.tanh(self.qd[i] / vs) + fv * self.qd[i]
+            col[i] = (fc * sp.tanh(self.qd[i] / vs) if c in coulomb else 0) + fv * self.qd[i]
         return sp.Matrix(col)
 
-    def friction_rates(self):
-        """The friction estimates' rates, Gamma Y(qd_m)^T ed_m per rotor with ed_m = qd_mr - qd_m
-        (the motor's own error; Y = [tanh(qd_m / v_s), qd_m]): the gradient law of the rotor's
-        Lyapunov term 1/2 f~^T Gamma^-1 f~ (docs/concepts/friction.md)."""
+    def friction_rates(self, side: str = "motors"):
+        """The friction estimates' rates of one ``side`` ("motors" or "links"), Gamma Y(qd)^T ed
+        per coordinate with Y = [tanh(qd / v_s), qd] and ed its own error: a rotor's ed_m =
+        qd_mr - qd_m, a link's ed_l = qd_lr - qd_l (the link rows of ed_r: W_r's friction
+        columns). The gradient law of the Lyapunov term 1/2 f~^T Gamma^-1 f~
+        (docs/concepts/friction.md). Returns (estimates' rate symbols, expressions)."""
         vs = dict(zip(self.fr, (row[2] for row in self.fr_model)))
-        out = []
-        for c, (gc, gv) in zip(self.fe, self.Gam_fr):
-            i, j = self.m.coordinates.index(c), self.M.index(c)
-            ed = self.mr[1][j] - self.qd[i]
+        targets, out = [], []
+        for k, (c, (gc, gv)) in enumerate(zip(self.fe, self.Gam_fr)):
+            link = k in self.fe_links
+            if link != (side == "links"):
+                continue
+            i = self.m.coordinates.index(c)
+            ed = (self.lr[1][self.L.index(c)] if link else self.mr[1][self.M.index(c)]) - self.qd[i]
+            targets += self.frh_d[k]
             out += [gc * sp.tanh(self.qd[i] / vs[c]) * ed, gv * self.qd[i] * ed]
-        return out
+        return targets, out
+
+    def assign_link_friction_rates(self, prog, second: bool):
+        """A link's friction estimates' rates (they need qd_lr, not qd_mr) and, with ``second``
+        (the exact algorithm's qdd_mr), their time derivatives."""
+        targets, rates = self.friction_rates("links")
+        if not targets:
+            return
+        prog.assign(targets, rates)
+        if second:
+            prog.derivative(sum((self.frh_dd[k] for k in self.fe_links), []), rates)
 
     def q_mr_formula(self, Y):
         """q_mr solved from the elastic-link rows of the law (column of expressions)."""

@@ -66,6 +66,10 @@ class Symbols:
         self.fe = fe
         self.frh = [[_S(f"{c}_{f}_hat") for f in ESTIMATED] for c in fe]
         self.frh_d = [[_S(f"{c}_{f}_hat_dot") for f in ESTIMATED] for c in fe]
+        # a link's estimates enter q_mr (its rows are the elastic-link rows' and the stiff
+        # inputs'): their second rate, for the exact algorithm's qdd_mr
+        self.frh_dd = [[_S(f"{c}_{f}_hat_ddot") for f in ESTIMATED] for c in fe]
+        self.fe_links = [k for k, c in enumerate(fe) if c in self.L]
         self.Gam_fr = [[_S(f"Gamma_{c}_{f}") for f in ESTIMATED] for c in fe]
         self.umax = _vec(f"umax_{u}" for u in m.inputs)
         self.h = _S("h")
@@ -126,6 +130,9 @@ class Symbols:
         if self.v.adaptive and not self.integrate_mr:
             r.update(zip(self.p, self.pd))
             r.update(zip(self.pd, self.pdd))
+        for k in self.fe_links:              # a link's friction estimates move within q_mr's chain
+            r.update(zip(self.frh[k], self.frh_d[k]))
+            r.update(zip(self.frh_d[k], self.frh_dd[k]))
         for row, rrow in zip(self.Wf, self.Wfd):
             r.update(zip(row, rrow))
         r.update(zip(self.tauw, self.tauwd))

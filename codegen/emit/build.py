@@ -41,7 +41,7 @@ LAST_TIMINGS: dict = {}      # seconds spent deriving, generating C and compilin
 
 
 def variants(model, par=None, measurement="plant", remedies=False, table=False, law="gradient", friction=(),
-             friction_estimates=()):
+             friction_estimates=(), friction_coulomb=None):
     """Controller variants generated for a plant (no approximated k estimation).
 
     ``measurement="model"`` adds the exact variants with qdd_l, q3_l from the model;
@@ -53,14 +53,15 @@ def variants(model, par=None, measurement="plant", remedies=False, table=False, 
     """
     k_est = bool(par and par.stiffness_estimates)
     friction, fe = tuple(friction), tuple(friction_estimates)
+    fcoul = friction if friction_coulomb is None else tuple(friction_coulomb)
     kinds = (True,) if law != "gradient" or fe else (False, True)
     out = [Variant(a, ad, remedies=remedies, table=table, law=law if ad else "gradient", friction=friction,
-                   friction_estimates=fe if ad else ())
+                   friction_estimates=fe if ad else (), friction_coulomb=fcoul)
            for a in algorithms_for(model.elastic) for ad in kinds
            if not (k_est and ad and algorithm(a).differences)]
     if measurement == "model" and model.elastic:
         out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient", friction,
-                        fe if ad else ())
+                        fe if ad else (), fcoul)
                 for ad in kinds]
     return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).measured,
                                                             v.measurement, model.elastic, k_est) is None]
@@ -213,7 +214,8 @@ def _derive_variants(model, par, options) -> dict:
     programs = {}
     for v in variants(model, par, options.get("measurement", "plant"), options.get("remedies", False),
                       options.get("reference") == "table", options.get("law", "gradient"),
-                      options.get("friction", ()), options.get("friction_estimates", ())):
+                      options.get("friction", ()), options.get("friction_estimates", ()),
+                      options.get("friction_coulomb")):
         if options.get("only") and v.name not in options["only"]:
             continue
         d = Derivation(par, v)

@@ -114,6 +114,8 @@ def library_options(cfg: PlantConfig, estimate=None, only=None, measurement="pla
         opts["observer"] = True
     if cfg.friction is not None:          # which coordinates have friction (its values are theta's)
         opts["friction"] = list(cfg.friction.coordinates)
+        if set(cfg.friction.coulomb) != set(cfg.friction.coordinates):      # viscous only on the others
+            opts["friction_coulomb"] = list(cfg.friction.coulomb)
         if cfg.friction.compensate == "adaptive":     # the law's estimates of the rotors' friction
             from codegen.plant.friction import estimated
             opts["friction_estimates"] = list(estimated(cfg.friction, cfg.model))

@@ -246,8 +246,13 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
         number(v, f"{where} [simulation] {k}", positive=True)
     est = tables.get("estimate", {})
     check_keys(est, {"start"}, f"{where} [estimate]")
+    friction = _friction(tables.get("friction"), fr_gains, model, where, sp.arm.dynamics if kind == "urdf" else None)
+    from codegen.plant.friction import estimate_names, estimated
+    fr_estimates = set(estimate_names(estimated(friction, model)))
     for k, v in est.get("start", {}).items():
-        if k in params:
+        if k in fr_estimates:              # a friction estimate (compensate = "adaptive") by its name
+            number(v, f"{where} [estimate.start] {k}", nonnegative=True)
+        elif k in params:
             number(v, f"{where} [estimate.start] {k}", nonnegative=True)
         elif kind == "urdf" and model.get("estimate") in ("base", "inertial") and NAME.match(str(k)):
             number(v, f"{where} [estimate.start] {k}")     # an estimate by its name (checked once derived)
@@ -263,8 +268,7 @@ def _validate(tables: dict, name: str, path) -> PlantConfig:
                        waypoints=waypoints, waypoint_method=method,
                        engine=_engine_table(tables.get("engine", {}), where), adaptation=adaptation,
                        measured=_sensors_table(tables.get("sensors", {}), model, where),
-                       friction=_friction(tables.get("friction"), fr_gains, model, where,
-                                         sp.arm.dynamics if kind == "urdf" else None))
+                       friction=friction)
 
 
 def _friction(table, gains, model: dict, where: str, urdf_dynamics=None):
@@ -612,17 +616,26 @@ def check_forgetting_bound(k_0: float, Gamma, where: str) -> None:
                           f"{norm:g} (least squares starts at P(0) = diag(Gamma) and keeps |P|_F below k_0)")
 
 
+def _differences(algorithm: str) -> bool:
+    """Whether an algorithm forms the link accelerations by two-point differences (its registry
+    entry, codegen.derive.names; an unknown name: no)."""
+    from codegen.derive.names import REGISTRY
+    return algorithm in REGISTRY and REGISTRY[algorithm].differences
+
+
 def law_refusal(law: str, algorithm: str, measured: bool, measurement: str, elastic: bool,
                 stiffness_estimated=False) -> str | None:
     """Why an adaptive variant cannot use ``law`` (one line), or None if it can. ``measured``: the
-    algorithm measures the link accelerations (its registry entry, codegen.derive.names)."""
+    algorithm measures the link accelerations (its registry entry, codegen.derive.names); the
+    prediction laws take them from an algorithm that forms them by two-point differences too
+    (the approximated one: its qdd_l, the same the law's chain uses)."""
     if law not in PREDICTION_LAWS:
         return None
     if not elastic:
         why = "its prediction error is on the spring torque K (q_m - q), and the plant is rigid"
-    elif not measured:
+    elif not measured and not _differences(algorithm):
         why = (f"its prediction error needs the link accelerations, which the {algorithm} algorithm "
-               "does not measure (use the exact algorithm)")
+               "neither measures nor forms (use the exact algorithm)")
     elif measurement != "plant":
         why = ("with the model's own link accelerations its prediction error W p_hat - tau is "
                "zero by construction (use measurement='plant')")

@@ -14,6 +14,8 @@ viscous one), added to the plant's H qdd + C qd + g + K_k q. The table::
     link_viscous = 0.0                        # [N or Nm (s/m or s/rad)] on the links
     velocity_scale = 0.01                     # v_s [rad/s or m/s]: one value or per coordinate
     compensate = "none"                       # what the controller does: none | model | adaptive
+    estimate = ["motors", "links"]            # what "adaptive" estimates (default: the sides
+                                              # this table names; the rest take the model's numbers)
 
     [friction.model]                          # the controller's numbers where they differ from
     motor_coulomb = 0.9                       # the truth (default: the truth's)
@@ -22,10 +24,11 @@ The values are the plant's truth (theta's ``friction`` block, never the deployed
 ``compensate = "model"`` gives the law the model's numbers (theta's ``friction_model`` block),
 ``"none"`` gives it zeros: switching needs no new library. Which coordinates have friction
 (every motor where a motor_* key is given, every link where a link_* key is) is the only part
-that enters the generated code, with ``"adaptive"``: the rotors' f_c, f_v are estimated online
-(the law's own states ``fr_hat``, from zero, gains ``[gains.friction] Gamma``: a library of
-their own; the links' friction compensated by the model's numbers; see
-docs/concepts/friction.md for the law and its Lyapunov function). A URDF plant's
+that enters the generated code, with ``"adaptive"``: the f_c, f_v of every coordinate with
+friction are estimated online (the law's own states ``fr_hat``, from ``[estimate] start`` or
+zero, gains ``[gains.friction] Gamma``: a library of their own), a rotor's from the motor's
+error, a link's from the link's (W_r's friction columns); see docs/concepts/friction.md for the
+law and its Lyapunov function). A URDF plant's
 ``<dynamics damping friction>`` are its links' defaults where the file has a [friction] table.
 """
 from __future__ import annotations
@@ -54,6 +57,8 @@ class Friction:
     model: dict = field(default_factory=dict)
     compensate: str = "none"
     gamma: tuple = ()                                # [gains.friction] Gamma, one per estimate
+    estimate: tuple = ()                             # the coordinates "adaptive" estimates
+    coulomb: tuple = ()                              # the coordinates with a Coulomb term (the others: viscous only)
 
 
 def names(coordinates) -> list[str]:
@@ -62,29 +67,35 @@ def names(coordinates) -> list[str]:
 
 
 def estimated(fr: Friction | None, model: dict) -> tuple:
-    """The coordinates whose friction the adaptive compensation estimates: every rotor with
-    friction (their error signal is the motor's own, qd_mr - qd_m)."""
+    """The coordinates whose friction the adaptive compensation estimates (``[friction]
+    estimate``: the sides, "motors" and "links"; by default those the table itself names, so that
+    a URDF's <dynamics> defaults are compensated by their numbers, not estimated), each with its
+    own error signal: a rotor's qd_mr - qd_m, a link's qd_lr - qd_l (the link rows of ed_r: W_r's
+    friction columns, see docs/concepts/friction.md). The others take the model's numbers."""
     if fr is None:
         return ()
-    motors = {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
-    return tuple(c for c in fr.coordinates if c in motors)
+    return tuple(fr.estimate)
+
+
+def motors_of(model: dict) -> set:
+    """The plant's motor coordinates (its transmissions')."""
+    return {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
 
 
 def estimate_names(coords) -> list[str]:
-    """The friction estimates' names: <motor>_coulomb, <motor>_viscous, motor by motor."""
+    """The friction estimates' names: <coordinate>_coulomb, <coordinate>_viscous, coordinate by
+    coordinate."""
     return [f"{c}_{f}" for c in coords for f in ESTIMATED]
 
 
 def check_adaptive(fr: Friction | None, model: dict, adaptive: bool, where: str):
     """Why ``compensate = "adaptive"`` cannot run (a ConfigError), else nothing: it estimates the
-    rotors' friction (the link side's, where a plant has it, is compensated by the model's
-    numbers: link-side estimates would be columns of W_r, not built)."""
+    friction of every coordinate that has it (rotors and links)."""
     if fr is None:
         raise ConfigError(f"friction='adaptive': {where} has no [friction] table to estimate")
-    if not estimated(fr, model):
-        raise ConfigError(f"{where} [friction] compensate = 'adaptive' estimates the rotors' friction, "
-                          "and the plant has no motor friction (link-side estimates are not built: "
-                          "use compensate = 'model')")
+    if not fr.estimate:
+        raise ConfigError(f"{where} [friction] compensate = 'adaptive': its estimate sides have no "
+                          "friction to estimate")
     if not adaptive:
         raise ConfigError("friction='adaptive' estimates the friction online: it needs an adaptive run")
 
@@ -103,7 +114,7 @@ def compensated(cfg, compensate: str | None, adaptive: bool):
 
 def friction_gains(value, coords, where: str) -> list[float]:
     """``[gains.friction] Gamma``: one positive number for every estimate, or one per estimate
-    (<motor>_coulomb, <motor>_viscous, motor by motor); default GAMMA."""
+    (<coordinate>_coulomb, <coordinate>_viscous, coordinate by coordinate); default GAMMA."""
     n = 2 * len(coords)
     if value is None:
         return [GAMMA] * n
@@ -161,9 +172,10 @@ def parse(table, model: dict, where: str, urdf_dynamics: dict | None = None) -> 
     where = f"{where} [friction]"
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: must be a table, got {table!r}")
-    bad = set(table) - _KEYS - {"compensate", "model"}
+    bad = set(table) - _KEYS - {"compensate", "model", "estimate"}
     if bad:
-        raise ConfigError(f"{where}: unknown key(s) {sorted(bad)}; keys: {sorted(_KEYS) + ['compensate', 'model']}")
+        raise ConfigError(f"{where}: unknown key(s) {sorted(bad)}; keys: "
+                          f"{sorted(_KEYS) + ['compensate', 'estimate', 'model']}")
     coords = list(model.get("coordinates", []))
     drives = {tr.get("link"): tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
     motors = [c for c in coords if c in drives.values()]
@@ -188,7 +200,19 @@ def parse(table, model: dict, where: str, urdf_dynamics: dict | None = None) -> 
     if bad:
         raise ConfigError(f"{where}.model: unknown key(s) {sorted(bad)}; keys: {sorted(_KEYS)}")
     model_values = _numbers(mtable, with_friction, side, drives, f"{where}.model", truth)
-    return Friction(with_friction, truth, model_values, check_compensate(table.get("compensate", "none"), where))
+    named = [s for s in ("motor", "link") if any(k.startswith(s + "_") for k in table)]
+    sides = table.get("estimate", [f"{s}s" for s in named])
+    if isinstance(sides, str):
+        sides = [sides]
+    if not isinstance(sides, list) or not all(x in ("motors", "links") for x in sides):
+        raise ConfigError(f"{where}: estimate is a list of the sides \"motors\" and \"links\" (what "
+                          f"compensate = 'adaptive' estimates), got {table['estimate']!r}")
+    est = tuple(c for c in with_friction if any(c in side[x[:-1]] for x in sides))
+    # a Coulomb term where the truth or the model has one, or an estimate: a URDF's damping alone
+    # (its <dynamics friction> zero) is viscous friction, and its code has no tanh
+    coulomb = tuple(c for c in with_friction if truth[c]["coulomb"] > 0 or model_values[c]["coulomb"] > 0 or c in est)
+    return Friction(with_friction, truth, model_values, check_compensate(table.get("compensate", "none"), where),
+                    estimate=est, coulomb=coulomb)
 
 
 def _numbers(table: dict, coords: tuple, side: dict, drives: dict, where: str, default) -> dict:

@@ -96,7 +96,10 @@ def _placement(fig, legends: set, ticks: set, drawn: set) -> list[str]:
         boxes.append((text, b.expanded(1.0, 1.0).shrunk(0.98, 0.9), id(t) in ticks))
     for lg in fig.findobj(lambda a: hasattr(a, "get_texts") and hasattr(a, "legend_handles")):
         if lg.get_visible() and lg.get_texts():
-            boxes.append(("legend: " + lg.get_texts()[0].get_text()[:20], lg.get_window_extent(r), False))
+            b = lg.get_window_extent(r)
+            if b.x0 < -1 or b.y0 < -1 or b.x1 > W + 1 or b.y1 > H + 1:
+                out.append(f"the legend of {lg.get_texts()[0].get_text()[:30]!r} runs off the figure")
+            boxes.append(("legend: " + lg.get_texts()[0].get_text()[:20], b, False))
     for i in range(len(boxes)):
         for j in range(i + 1, len(boxes)):
             (ta, ba, ka), (tb, bb, kb) = boxes[i], boxes[j]

@@ -146,7 +146,8 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
         if p_hat0 is None:
             start = start_values(s.cfg, s.params)
             p_hat0 = np.array(s.lib.function("to_p")([start[p] for p in meta["parameters"]])).ravel()
-            named = {k: v for k, v in s.cfg.estimate_start.items() if k not in meta["parameters"]}
+            fr_names = [n[:-len("_hat")] for n in sig.x["fr_hat"].names] if "fr_hat" in sig.x else []
+            named = {k: v for k, v in s.cfg.estimate_start.items() if k not in meta["parameters"] and k not in fr_names}
             bad = sorted(set(named) - set(meta["p"]))
             if bad:
                 raise ConfigError(f"{s.cfg.where} [estimate] start: {bad} neither parameters nor estimates "
@@ -165,8 +166,9 @@ def initial_state(s: Prepared, q0=None, qd0=None, p_hat0=None, h=1e-3) -> np.nda
     if "q_mr" in sig.x:
         blocks["q_mr"] = [at[c] for c in meta["motors"]]
     blocks.update(_prediction_start(sig, s.theta))
-    if "fr_hat" in sig.x:               # the friction estimates start from zero
-        blocks["fr_hat"] = np.zeros(sig.x["fr_hat"].size)
+    if "fr_hat" in sig.x:               # the friction estimates: [estimate] start by name, else zero
+        start = s.cfg.estimate_start
+        blocks["fr_hat"] = [float(start.get(n[:-len("_hat")], 0.0)) for n in sig.x["fr_hat"].names]
     x0 = sig.x.pack(blocks)
     if "q_mr" in sig.x:
         y0 = Controller(s).evaluate(0.0, x0, h=h)["q_mr_alg"]

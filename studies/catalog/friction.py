@@ -81,10 +81,20 @@ def _measure(r, dur: float, settle: float, fr: dict) -> dict:
     return out
 
 
-def _run(f, alg, comp, engine, tr, T, gains, dur, settle, fr) -> dict:
+def tuned(o: dict) -> tuple[str, float, float, str]:
+    """(label, rotors' kappa scale, friction gain, law) of the study's tuned adaptive column:
+    the composite law (its prediction error is the joint torque sensors' link-side equation, which
+    the motors' friction does not enter), the rotors' damping gains scaled, the friction
+    estimates' gain raised."""
+    scale, gf = float(o.get("kappa_m_scale", 30.0)), float(o.get("friction_gain", 1000.0))
+    law = str(o.get("law", "composite"))
+    return f"adaptive, {law} law, kappa_m x{scale:g}, Gamma_f {gf:g}", scale, gf, law
+
+
+def _run(f, alg, comp, engine, tr, T, gains, dur, settle, fr, law=None) -> dict:
     try:
         r = simulate(str(f), alg, True, T=T, mode="deployed", reference=tr, engine=engine,
-                     friction=comp, gains=gains)
+                     friction=comp, gains=gains, adaptation=law)
     except SimulationError as err:
         t = err.result.t
         return {"status": f"stops at t = {t[-1]:.3f} s" if len(t) else "stops", "path_error": math.nan,
@@ -94,10 +104,10 @@ def _run(f, alg, comp, engine, tr, T, gains, dur, settle, fr) -> dict:
 
 def friction_study(exp, out, T=None):
     """Every arm and friction case, on the model plant and MuJoCo, with every compensation
-    and both algorithms (and adaptive with the rotors' damping gain scaled, ``kappa_m_scale``)."""
+    and both algorithms (and adaptive tuned: `tuned`)."""
     o = exp.options
     settle, hold = float(o.get("settle", 2.0)), float(o.get("hold", 2.0))
-    scale = float(o.get("kappa_m_scale", 10.0))
+    label, scale, gf, law = tuned(o)
     engines = o.get("engines", ["model", "mujoco"])
     v, rows = {"cases": [c["name"] for c in o["cases"]], "engines": engines}, []
     with tempfile.TemporaryDirectory() as work:
@@ -125,13 +135,16 @@ def friction_study(exp, out, T=None):
                 motors = [tr["motor"] for tr in cfg.model["transmissions"]]
                 fr = _case_friction(case, motors)
                 f = plant_with_friction(P, fr, folder)
+                f_tuned = write_text(folder / f"{f.stem}_tuned.toml",
+                                     f.read_text() + f"\n[gains.friction]\nGamma = {gf!r}\n")
                 for engine in engines:
-                    for comp in COMPENSATIONS + ("adaptive, kappa_m x%g" % scale,):
+                    for comp in COMPENSATIONS + (label,):
                         for alg in ("exact", "approximated"):
-                            g = strong if comp.startswith("adaptive,") else None
+                            t = comp == label
                             key = f"{P}|{case['name']}|{engine}|{comp}|{alg}"
-                            v[key] = m = _run(f, alg, comp.split(",")[0], None if engine == "model" else engine,
-                                              tr, TT, g, dur, settle, fr)
+                            v[key] = m = _run(f_tuned if t else f, alg, comp.split(",")[0],
+                                              None if engine == "model" else engine, tr, TT, strong if t else None,
+                                              dur, settle, fr, law if t else None)
                             rows.append((f"{P}, {case['name']}, {engine}, {comp}, {alg}: max |e| along the "
                                          "path / at rest [rad], payload [kg]" + (", max f_c error" if "coulomb_err" in m else ""),
                                          _row_text(m)))
@@ -150,19 +163,22 @@ def _row_text(m):
 def _statement(o, v):
     P = o["arms"][0]["plant"]
     case = o["cases"][min(1, len(o["cases"]) - 1)]["name"]
+    label = tuned(o)[0]
+    comps = COMPENSATIONS + (label,)
     parts = []
     for engine in v["engines"]:
-        e = {c: v[f"{P}|{case}|{engine}|{c}|exact"] for c in COMPENSATIONS}
-        txt = ", ".join(f"{c} {e[c]['path_error']:.1e}" if e[c]["status"] == "ok" else f"{c} {e[c]['status']}"
-                        for c in COMPENSATIONS)
+        e = {c: v[f"{P}|{case}|{engine}|{c}|exact"] for c in comps}
+        txt = ", ".join(f"{'tuned' if c == label else c} {e[c]['path_error']:.1e}" if e[c]["status"] == "ok"
+                        else f"{c} {e[c]['status']}" for c in comps)
         base = v[f"{P}|frictionless|{engine}|exact"]["path_error"]
         parts.append(f"on {'the model plant' if engine == 'model' else 'MuJoCo'}: {txt} rad "
                      f"(without friction {base:.1e})")
     return (f"{P} with motor friction {case}, the exact ACTCRC's max |e| along the path after "
-            f"{o.get('settle', 2.0):g} s, " + "; ".join(parts) + ". On the model plant the smooth "
-            "friction is the law's own form, and told the truth the law cancels it; on MuJoCo the "
-            "friction is dry: it sticks at every waypoint, where no smooth term follows it, and the "
-            "rotors' damping gain decides how far the motors lag.")
+            f"{o.get('settle', 2.0):g} s, " + "; ".join(parts) + f" (tuned: {label}). On the model plant the "
+            "smooth friction is the law's own form, and told the truth the law cancels it; on MuJoCo the "
+            "friction is dry and sticks at every waypoint, where no smooth term follows it. The gradient "
+            "law's payload estimate takes the motors' lag for the payload's; the composite law's "
+            "prediction error, on the joint torque sensors' link-side equation, does not see the motors' friction.")
 
 
 def _draw(exp, o, v, path):
@@ -173,7 +189,7 @@ def _draw(exp, o, v, path):
     engines = v["engines"]
     fig, ax = plt.subplots(len(arms) + 1, len(engines), figsize=(8, 3.2 * (len(arms) + 1)),
                            squeeze=False, layout="constrained", sharey="row")
-    comps = COMPENSATIONS + (f"adaptive, kappa_m x{float(o.get('kappa_m_scale', 10.0)):g}",)
+    comps = COMPENSATIONS + (tuned(o)[0],)
     colors = dict(zip(comps, ("C3", "C0", "C2", "C4")))
     cases = v["cases"]
     for col, engine in enumerate(engines):
@@ -208,6 +224,6 @@ def _draw(exp, o, v, path):
                 a.set_xlabel("rotor friction f_c [Nm] / f_v [Nm s/rad]")
     if any(isinstance(m, dict) and m.get("status", "ok") != "ok" for m in v.values()):
         ax[0, 0].plot([], [], "x", color="k", label="the run stops (plotted at 1 rad)")
-    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=9)
+    fig.legend(*ax[0, 0].get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=9)
     title(fig, exp)
     return _save(fig, path)
