@@ -239,12 +239,17 @@ def test_extra_references_a_snap_continuous_path_keeps_the_torque_rate_where_jer
     """Issue 25's study: the same waypoints and Franka's limits; the exact ACTCRC's torque rate
     on the snap-continuous path is below Franka's 1000 Nm/s (measured 388 Nm/s over its 2.30 s),
     Ruckig's jerk-limited profile exceeds it even slowed to the same duration (5.4e4, slowed
-    1.3e4 Nm/s), the quintics unslowed (2.1e3; slowed to 2.30 s they need 822)."""
+    1.3e4 Nm/s), the quintics unslowed (2.1e3; slowed to 2.30 s they need 822). TOPP-RA's
+    time-optimal timing of the same geometric path under the velocity and acceleration limits
+    takes 1.40 s and 47 times Franka's jerk limit."""
     v = outcome("extra-references", tmp_path_factory)
     ours = v["snap-continuous_exact"]
     assert ours["peak_du"] < 1000.0                              # measured 388 Nm/s
     for other in ("ruckig", "ruckig_slowed", "quintic"):
         assert v[f"{other}_exact"]["peak_du"] > 5 * ours["peak_du"], other
+    tp = v.pop("toppra")       # time-optimal along the same geometry, velocity and acceleration limits only
+    assert tp["duration_s"] < ours["duration_s"] and tp["velocity"] <= 1 + 1e-6 and tp["acceleration"] <= 1.01
+    assert tp["jerk"] > 10                                       # measured 47x Franka's jerk limit
     for key, m in v.items():                                     # every run tracks
         assert m["max_e"] < 0.05, key
 

@@ -213,3 +213,21 @@ def test_on_mujoco_the_panda_with_rotor_friction_tracks_to_1e_3_when_the_law_est
         none = runtime.simulate(str(p), alg, True, friction="none", **kw)
         e0 = np.abs(none.link_error[none.t >= 2.0]).max()
         assert e0 > 3 * e and e0 > 1e-3, (alg, e, e0)
+
+
+@pytest.mark.slow
+def test_the_prediction_laws_take_the_links_friction_out_of_the_torque_they_predict(tmp_path):
+    """Composite adaptation's prediction error e_p = W_f p - tau_f on the TR-robot with friction on
+    both links (compensated by the model's numbers, the truth's): at the true parameters it is
+    round-off along the continuous loop (measured 4e-13 of tau_f's 181), since tau is the spring
+    torque less the links' friction as the law has it; without that it would be the filtered
+    friction, 0.5 Nm and more."""
+    f = tmp_path / "ftr_link_model.toml"
+    f.write_text((ROOT / "configs" / "plants" / "flexible_tr.toml").read_text() + "\n[friction]\n"
+                 "link_coulomb = { q_s = 0.5 }\nlink_viscous = { q_s = 0.2, q_e = 0.1 }\ncompensate = \"model\"\n")
+    r = runtime.simulate(str(f), "exact", True, T=1.0, h=1e-4, mode="continuous", adaptation="composite")
+    s = prepare(str(f), "exact", True, adaptation="composite")
+    p = np.array(s.lib.function("to_p")([r.plant_params[n] for n in s.lib.meta["parameters"]])).ravel()
+    Wf, tf = r.signature.x.get(r.x, "W_f"), r.signature.x.get(r.x, "tau_f")
+    e_p = np.einsum("nlp,p->nl", Wf.reshape(len(r.t), tf.shape[1], -1), p) - tf
+    assert np.abs(tf).max() > 10 and np.abs(e_p).max() < 1e-9 * np.abs(tf).max()

@@ -4,6 +4,7 @@ ROS's tags) as the reflected rotor inertia's default, package:// URIs through th
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from codegen.errors import ConfigError
@@ -83,3 +84,30 @@ def test_a_xacro_file_is_refused_with_the_command_that_expands_it(tmp_path):
     f = _plant(tmp_path, "", urdf_key='"arm.urdf.xacro"')
     with pytest.raises(ConfigError, match=r"a \.xacro file is a macro program .* xacro arm\.urdf\.xacro > arm\.urdf"):
         config.load(str(f))
+
+
+def test_a_seven_axis_arms_transmissions_give_every_rotor_inertia(tmp_path):
+    """Issue 45.9 on a 7-axis arm: the Panda's URDF with a Drake transmission per joint (rotor
+    inertias and gear ratios of harmonic-drive size) and its plant file without J_m lines:
+    every J_m is rotor inertia x ratio^2, and the plant derives its dynamics from them."""
+    import re
+    import runtime
+    from codegen.plant.urdf import resolve
+    cfg0 = config.load("panda_elastic")
+    src = resolve(cfg0.model["urdf"], Path(cfg0.path).parent, None)
+    joints = cfg0.model["joints"]
+    rotor, ratio = [1.2e-4, 1.2e-4, 1.0e-4, 1.0e-4, 4e-5, 4e-5, 2e-5], [100, 100, 100, 100, 80, 80, 80]
+    tr = "".join(f'<transmission type="SimpleTransmission" name="t{k}"><joint name="{j}"/><actuator name="a{k}">'
+                 f'<drake:rotor_inertia value="{r!r}"/><drake:gear_ratio value="{g}"/></actuator><mechanicalReduction>1</mechanicalReduction></transmission>'
+                 for k, (j, r, g) in enumerate(zip(joints, rotor, ratio)))
+    text = src.read_text().replace("</robot>", tr + "</robot>").replace(
+        "<robot ", '<robot xmlns:drake="http://drake.mit.edu" ', 1)
+    (tmp_path / "panda_drake.urdf").write_text(text)
+    plant = re.sub(r"^J_m_\w+ = .*\n", "", Path(cfg0.path).read_text(), flags=re.M)
+    plant = re.sub(r'^urdf = ".*"$', 'urdf = "panda_drake.urdf"', plant, flags=re.M)
+    (tmp_path / "panda_drake.toml").write_text(plant)
+    cfg = config.load(str(tmp_path / "panda_drake.toml"))
+    for j, r, g in zip(joints, rotor, ratio):
+        assert cfg.parameters[f"J_m_{j}"] == pytest.approx(r * g ** 2, rel=1e-12), j
+    d = runtime.dynamics(str(tmp_path / "panda_drake.toml"))
+    assert np.all(np.linalg.eigvalsh(d.H([cfg0.q0.get(c, 0.0) for c in joints])) > 0)

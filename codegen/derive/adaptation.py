@@ -65,8 +65,9 @@ class GradientAdaptation:
 
     def prediction(self):
         """(W, tau) on the link rows: W(q, qd, qdd_l) p = tau, the link rows of the model
-        H qdd + C qd + g + K q = D u at the measured state, link accelerations and applied input,
-        so tau is the spring torque K (q_m - q) less the known part (plus D u on a stiff link)."""
+        H qdd + C qd + g + K q + F(qd) = D u at the measured state, link accelerations and applied
+        input, so tau is the spring torque K (q_m - q) less the known part and the links' friction
+        as the law has it (the model's numbers, or its estimates) (plus D u on a stiff link)."""
         li, n = self.li, self.n
         qdd = sp.Matrix([self.qdd[i] if i in li else 0 for i in range(n)])
         W, Y0 = self.par.regressor(sp.Matrix(self.qd), qdd, sp.Matrix(self.q))
@@ -74,6 +75,7 @@ class GradientAdaptation:
         u = sp.Matrix([sp.Min(sp.Max(self.u[j], -self.umax[j]), self.umax[j]) if any(D[:, j]) else 0
                        for j in range(len(self.u))])
         tau = D * u - (self.par.K * sp.Matrix(self.q)).extract(li, [0]) - Y0.extract(li, [0])
+        tau = tau - self.friction("model").extract(li, [0])     # the links' friction, as the law has it
         return W.extract(li, list(range(len(self.p)))), tau
 
     def assign_prediction_rates(self, prog):

@@ -3,7 +3,9 @@ limits, with three references through the same waypoints and limits: this projec
 snap-continuous spline, Ruckig's jerk-limited profile and a rest-to-rest quintic per segment
 (as the ros2 joint_trajectory_controller interpolates points without velocities). Each is
 given to the adaptive exact and approximated ACTCRC as a table (runtime.Trajectory), so the
-compiled controllers are the same for all three."""
+compiled controllers are the same for all three. Beside them, TOPP-RA's time-optimal timing of
+the snap-continuous path's geometry under the velocity and acceleration limits (its duration,
+the bound no jerk-limited timing of that path reaches, and the jerk it would take)."""
 from __future__ import annotations
 
 import numpy as np
@@ -76,6 +78,37 @@ def ruckig_path(W, lim, joints) -> Trajectory:
     return Trajectory(knots, coeffs, joints)
 
 
+def toppra_retimed(tr, lim, samples: int = 101) -> dict:
+    """TOPP-RA (Pham and Pham 2018) along the geometric path of ``tr``: the time-optimal timing
+    under the velocity and acceleration limits (TOPP-RA takes no jerk limit), on the path
+    re-sampled at ``samples`` points uniform in joint-space arc length (a cubic spline through
+    them; the rest ends make the path's own time a degenerate parameter). Returns its duration
+    [s] and its peak |velocity|, |acceleration| and |jerk| over the limits (the jerk from
+    differences of its acceleration on a 20001-point grid)."""
+    try:
+        import toppra
+        import toppra.algorithm as algo
+        import toppra.constraint as constraint
+    except ImportError:
+        raise ConfigError("the reference study needs the toppra package (pip install toppra)") from None
+    dense = tr.evaluate(np.linspace(tr.knots[0], tr.knots[-1], 4001))[:, 0]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    u = np.linspace(0.0, arc[-1], samples)
+    path = toppra.SplineInterpolator(u, np.column_stack([np.interp(u, arc, dense[:, j]) for j in range(dense.shape[1])]))
+    vl, al, jl = (np.asarray(lim[k], float) for k in ("velocity", "acceleration", "jerk"))
+    pc = [constraint.JointVelocityConstraint(np.column_stack([-vl, vl])),
+          constraint.JointAccelerationConstraint(np.column_stack([-al, al]))]
+    jt = algo.TOPPRA(pc, path, gridpoints=np.linspace(*path.path_interval, 1001),
+                     parametrizer="ParametrizeConstAccel").compute_trajectory(0, 0)
+    if jt is None:
+        raise ConfigError("TOPP-RA found no timing along the path")
+    ts = np.linspace(0.0, jt.duration, 20001)
+    qd, qdd = jt(ts, 1), jt(ts, 2)
+    q3 = np.diff(qdd, axis=0) / np.diff(ts)[:, None]
+    return {"duration_s": float(jt.duration), "velocity": float((np.abs(qd).max(0) / vl).max()),
+            "acceleration": float((np.abs(qdd).max(0) / al).max()), "jerk": float((np.abs(q3).max(0) / jl).max())}
+
+
 def path_references(exp, out, T=None):
     """The three references for the adaptive exact and approximated ACTCRC: peak motor torque,
     peak torque rate, tracking error, spring deflection and duration, and the torques."""
@@ -102,6 +135,10 @@ def path_references(exp, out, T=None):
                          "max |e| [rad] / RMS e [rad] / peak spring deflection [rad]",
                          " / ".join(f"{v[key][k]:{f}}" for k, f in (("duration_s", ".3f"), ("peak_u", ".1f"),
                                     ("peak_du", ".3g"), ("max_e", ".2e"), ("rms_e", ".2e"), ("peak_deflection", ".2e")))))
+    v["toppra"] = tp = toppra_retimed(refs["snap-continuous (this project)"], lim)
+    rows.append(("TOPP-RA, time-optimal along the snap-continuous path's geometry (velocity and acceleration "
+                 "limits only): duration [s] / peak velocity, acceleration, jerk over Franka's limits",
+                 f"{tp['duration_s']:.3f} / {tp['velocity']:.3f}, {tp['acceleration']:.3f}, {tp['jerk']:.1f}"))
     ours, rk, rks = v["snap-continuous_exact"], v["ruckig_exact"], v["ruckig_slowed_exact"]
     st = (f"Through the same waypoints within Franka's limits, the snap-continuous path takes "
           f"{ours['duration_s']:.2f} s, Ruckig's {rk['duration_s']:.2f} s and the quintics "
@@ -110,7 +147,10 @@ def path_references(exp, out, T=None):
           f"Ruckig's and {v['quintic_exact']['peak_du']:.3g} Nm/s on the quintics' (Franka's limit: "
           f"1000 Nm/s); slowed to the same duration, Ruckig's still needs {rks['peak_du']:.3g} Nm/s and the "
           f"quintics' {v['quintic_slowed_exact']['peak_du']:.3g} Nm/s: a jump in jerk is a step in the motor "
-          "reference's acceleration.")
+          "reference's acceleration. TOPP-RA, time-optimal along the same geometric path under the velocity "
+          f"and acceleration limits alone, takes {tp['duration_s']:.2f} s, its jerk {tp['jerk']:.0f} times "
+          "Franka's limit (TOPP-RA takes none): the snap-continuous path's extra time is what the jerk and "
+          "snap limits cost.")
     return Outcome(exp, v, rows, "measured", st, _draw(exp, runs, refs, _fig_path(out, exp)))
 
 
