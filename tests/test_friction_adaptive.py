@@ -164,10 +164,13 @@ def test_the_friction_estimates_rates_are_their_derivatives_along_a_run(plant):
 
 
 @pytest.mark.slow
-def test_adaptive_friction_runs_in_every_mode_and_law_and_the_export_is_the_deployed_run(plant, tmp_path):
-    """Both algorithms in every mode each declares, the sigma law beside the gradient one (the
-    friction estimates keep the gradient law), and the export: its params carry the friction
-    gains, its example (double; and single precision compiled) equals the deployed run to 1e-12."""
+def test_adaptive_friction_runs_in_every_mode_and_law_and_the_export_is_the_deployed_run(tmp_path):
+    """With friction estimated on both links and the rotor: both algorithms in every mode each
+    declares, the sigma law beside the gradient one (the friction estimates keep the gradient
+    law), and the export: its params carry every estimate's gain, its example (double; and single
+    precision compiled) equals the deployed run to 1e-12."""
+    plant = str(tmp_path / "ftr_link_friction.toml")
+    (tmp_path / "ftr_link_friction.toml").write_text(LINK_TEXT)
     for alg in ("exact", "approximated"):
         for mode in runtime.prepare(plant, alg, True).variant.loops:
             r = runtime.simulate(plant, alg, True, T=0.2, mode=mode)
@@ -175,7 +178,8 @@ def test_adaptive_friction_runs_in_every_mode_and_law_and_the_export_is_the_depl
     sig = runtime.simulate(plant, "exact", True, T=0.2, adaptation="sigma")
     assert np.abs(_fr(sig)[-1]).max() > 0
     d = runtime.export(plant, "exact", True, out=tmp_path / "c")
-    assert "Gamma_friction_q_m_coulomb" in (d / "controller.h").read_text()
+    head = (d / "controller.h").read_text()
+    assert "Gamma_friction_q_m_coulomb" in head and "Gamma_friction_q_s_viscous" in head
     subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
     out = subprocess.run(["./example", "1", "1e-3"], cwd=d, check=True, capture_output=True, text=True)
     (tmp_path / "out.csv").write_text(out.stdout)
@@ -193,8 +197,8 @@ def test_on_mujoco_the_panda_with_rotor_friction_tracks_to_1e_3_when_the_law_est
     """Issue 42's aim: the elastic Panda on MuJoCo (its friction dry, as it is), 1 Nm Coulomb and
     0.3 Nm s/rad viscous friction on every rotor, every payload parameter unknown from zero, 10 s
     of its path: with adaptive compensation max |e| after the first 2 s under 1e-3 rad and the
-    payload mass within 5 %, both algorithms (measured 3.8e-4 rad and 1.0003 kg exact, 3.8e-4
-    and 1.0002 approximated); the same run told nothing (friction "none") 3.6e-3. The gains:
+    payload mass within 5 %, both algorithms (measured 3.8e-4 rad and 1.0000 kg exact, 3.8e-4
+    and 1.0000 approximated); the same run told nothing (friction "none") 3.6e-3. The gains:
     the composite law (its prediction error is the torque sensors' link-side equation, which the
     motors' friction does not enter: the gradient law with the same gains ends at 0.82 kg), the
     rotors' damping gains 30 times the shipped ones, the friction estimates' gain 1000."""
@@ -231,3 +235,43 @@ def test_the_prediction_laws_take_the_links_friction_out_of_the_torque_they_pred
     Wf, tf = r.signature.x.get(r.x, "W_f"), r.signature.x.get(r.x, "tau_f")
     e_p = np.einsum("nlp,p->nl", Wf.reshape(len(r.t), tf.shape[1], -1), p) - tf
     assert np.abs(tf).max() > 10 and np.abs(e_p).max() < 1e-9 * np.abs(tf).max()
+
+
+def test_w_r_with_the_friction_columns_times_the_parameters_is_the_friction_extended_dynamics():
+    """Issue 42's regressor identity, symbolically (exact, not to 1e-12): on the TR-robot with
+    friction on both links and its rotor, estimated, the law's rows are
+    [W_r | Y(qd)] [p_hat; f_hat] + K q_r + kappa ed_r with Y's columns tanh(qd_i / v_s,i) and qd_i
+    in row i of each coordinate; and [W_r | Y] [p; f] is H qdd_r + C qd_r + g + F(qd) with the
+    plant's own H, C, g and F."""
+    import sympy as sp
+    from codegen.derive.controller import Derivation, Variant
+    from conftest import derived
+    _, model, dyn, par = derived("flexible_tr")
+    coords = ("q_s", "q_e", "q_m")
+    d = Derivation(par, Variant("exact", True, friction=coords, friction_estimates=coords))
+    q_r, qd_r, qdd_r = d._full_refs()
+    qd = sp.Matrix(d.qd)
+    n = len(model.coordinates)
+    Yf = sp.zeros(n, 2 * len(coords))           # the friction columns, built here by hand
+    vs = dict(zip(d.fr, (row[2] for row in d.fr_model)))
+    for k, c in enumerate(coords):
+        i = model.coordinates.index(c)
+        Yf[i, 2 * k], Yf[i, 2 * k + 1] = sp.tanh(qd[i] / vs[c]), qd[i]
+    fhat = sp.Matrix(sum(d.frh, []))
+    W, Y0 = par.regressor(qd_r, qdd_r, q_r)
+    rows = d.law() - (W * sp.Matrix(par.p) + Y0 + par.K * q_r + sp.diag(*d.kap) * (qd_r - qd))
+    assert (rows - Yf * fhat).applyfunc(sp.simplify) == sp.zeros(n, 1)
+    # at the plant's own numbers: the friction-extended dynamics
+    f_true = sp.Matrix([s for row in d.fr_true for s in row[:2]])
+    vs_true = {c: row[2] for c, row in zip(d.fr, d.fr_true)}
+    F = sp.Matrix([f_true[2 * coords.index(c)] * sp.tanh(qd[model.coordinates.index(c)] / vs_true[c])
+                   + f_true[2 * coords.index(c) + 1] * qd[model.coordinates.index(c)] if c in coords else 0
+                   for c in model.coordinates])
+    Yt = sp.zeros(n, 2 * len(coords))
+    for k, c in enumerate(coords):
+        i = model.coordinates.index(c)
+        Yt[i, 2 * k], Yt[i, 2 * k + 1] = sp.tanh(qd[i] / vs_true[c]), qd[i]
+    lhs = (W * sp.Matrix(par.p) + Y0).subs(dict(zip(par.p, par.to_p))) + Yt * f_true
+    rhs = dyn.H * qdd_r + dyn.C * qd_r + dyn.g + d.friction("truth")
+    assert (lhs - rhs).applyfunc(sp.simplify) == sp.zeros(n, 1)
+    assert (d.friction("truth") - F).applyfunc(sp.simplify) == sp.zeros(n, 1)
