@@ -24,7 +24,7 @@ def bench_laws(work, quick):
         for alg in ("exact", "approximated"):
             cases, ops, refused = {}, {}, {}
             for law in laws:
-                why = law_refusal(law, alg, algorithm(alg).measured, "plant", elastic)
+                why = law_refusal(law, alg, algorithm(alg).accelerations, "plant", elastic)
                 if why:
                     refused[law] = {"plant": plant, "algorithm": alg, "law": law, "refused": why}
                     continue

@@ -128,7 +128,7 @@ def test_every_shipped_energy_plants_gains_for_each_law_track(plant, law):
     cfg = cfgmod.load(plant)
     T = float(cfg.simulation.get("T", 10.0))
     for alg in algorithms_for(cfg.elastic):
-        if law_refusal(law, alg, algorithm(alg).measured, "plant", cfg.elastic):   # refused before a build
+        if law_refusal(law, alg, algorithm(alg).accelerations, "plant", cfg.elastic):   # refused before a build
             with pytest.raises(ConfigError, match=f"adaptation '{law}'"):
                 prepare(plant, alg, True, adaptation=law)
             continue
@@ -179,7 +179,7 @@ def test_every_law_runs_in_every_mode_it_declares(plant, law):
     the law cannot serve is refused before anything is built."""
     from codegen.derive.names import ALGORITHMS
     for alg in ALGORITHMS:
-        if law_refusal(law, alg, algorithm(alg).measured, "plant", True):
+        if law_refusal(law, alg, algorithm(alg).accelerations, "plant", True):
             with pytest.raises(ConfigError, match=f"adaptation '{law}'"):
                 prepare(plant, alg, True, adaptation=law)
             continue

@@ -327,9 +327,9 @@ def test_extra_observer_each_sensor_set_tracks_or_is_refused(tmp_path_factory):
 def test_extra_adaptation_compares_every_law_on_the_energy_cases(tmp_path):
     """Issue 27's study on case 3.5 and 2.2's set point (the Panda's case runs in make figures;
     here it would build five more Panda libraries): on 3.5 least squares settles first, then
-    composite adaptation, and the gradient law not within the run; the prediction laws are
-    refused for the approximated algorithm with one line; desired compensation's regressor at a
-    set point is zero, so noise moves nothing."""
+    composite adaptation, and the gradient law not within the run, for the approximated algorithm
+    as for the exact one; desired compensation's regressor at a set point is zero, so noise moves
+    nothing."""
     import dataclasses
     exp = get("extra-adaptation")
     exp = dataclasses.replace(exp, options={**exp.options, "cases": exp.options["cases"][:2]})
@@ -339,10 +339,12 @@ def test_extra_adaptation_compares_every_law_on_the_energy_cases(tmp_path):
     t = {law: v[f"3.5 flexible TR-robot|{law}|exact|ideal"]["settle_norm"]
          for law in ("gradient", "composite", "least_squares")}
     assert t["least_squares"] < t["composite"] < 30.0 and math.isinf(t["gradient"]), t
+    # the approximated algorithm's prediction laws (its two-point link accelerations) settle as
+    # the exact one's (measured on 3.5: 13.58 against 13.37 s composite, 7.64 against 7.61 s least squares)
+    for law in ("composite", "least_squares"):
+        r = v[f"3.5 flexible TR-robot|{law}|approximated|ideal"]
+        assert r["status"] == "ok" and r["settle_norm"] < 1.1 * t[law], (law, r)
     for case in ("3.5 flexible TR-robot", "2.2 set point (two masses)"):
-        for law in ("composite", "least_squares"):
-            r = v[f"{case}|{law}|approximated|ideal"]
-            assert r["status"] == "refused" and "approximated algorithm" in r["why"]
         for law in ("gradient", "sigma", "e_modification", "desired_compensation"):
             for alg in ("exact", "approximated"):
                 assert v[f"{case}|{law}|{alg}|noisy"]["status"] == "ok", (case, law, alg)

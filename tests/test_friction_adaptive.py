@@ -198,7 +198,8 @@ def test_on_mujoco_the_panda_with_rotor_friction_tracks_to_1e_3_when_the_law_est
     0.3 Nm s/rad viscous friction on every rotor, every payload parameter unknown from zero, 10 s
     of its path: with adaptive compensation max |e| after the first 2 s under 1e-3 rad and the
     payload mass within 5 %, both algorithms (measured 3.8e-4 rad and 1.0000 kg exact, 3.8e-4
-    and 1.0000 approximated); the same run told nothing (friction "none") 3.6e-3. The gains:
+    and 1.0000 approximated; the same run told nothing, friction "none", 3.6e-3: a library of its
+    own, left to the report's extra-friction study, which has that column on MuJoCo). The gains:
     the composite law (its prediction error is the torque sensors' link-side equation, which the
     motors' friction does not enter: the gradient law with the same gains ends at 0.82 kg), the
     rotors' damping gains 30 times the shipped ones, the friction estimates' gain 1000."""
@@ -214,9 +215,6 @@ def test_on_mujoco_the_panda_with_rotor_friction_tracks_to_1e_3_when_the_law_est
         e = np.abs(r.link_error[r.t >= 2.0]).max()
         m = r.p_hat[-1][r.meta["p"].index("payload_m")]
         assert e <= 1e-3 and abs(m - 1.0) <= 0.05, (alg, e, m)
-        none = runtime.simulate(str(p), alg, True, friction="none", **kw)
-        e0 = np.abs(none.link_error[none.t >= 2.0]).max()
-        assert e0 > 3 * e and e0 > 1e-3, (alg, e, e0)
 
 
 @pytest.mark.slow

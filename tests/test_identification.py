@@ -368,7 +368,8 @@ def test_every_links_parameters_are_recovered_from_the_base_ones_physically_cons
     plant file (estimate = "base") with consistent=True: the base parameters are the truth's to
     1e-8 relative, every link's ten recovered parameters satisfy its pseudo-inertia LMI and map
     back onto the base ones (p_base = K phi), and the plant file written beside its own URDF of
-    them loads with those base parameters and runs."""
+    them loads with those base parameters (that a written file runs, and starts its estimates
+    where it says: the rotor-friction test and the base-parameter start test)."""
     import shutil
     from runtime.identification.consistent import pseudo_inertia
     src = (ROOT / "tests" / "data" / "rr_elastic.urdf").read_text()
@@ -399,8 +400,6 @@ def test_every_links_parameters_are_recovered_from_the_base_ones_physically_cons
     assert np.allclose(again.values, dt.values, rtol=0, atol=1e-8)
     md, png = r.report(tmp_path / "out" / "identified.md")
     assert "pseudo-inertia positive definite" in md.read_text() and png.is_file()
-    short = runtime.simulate(str(f), "exact", True, T=0.01)
-    assert np.allclose(short.p_hat[0], [r.values[n] for n in short.meta["p"]], rtol=0, atol=1e-12)
 
 
 def _write(path, text):

@@ -116,7 +116,7 @@ def test_the_deployed_filters_are_the_exact_discretization_under_a_held_input(la
 
 def test_bad_requests_get_one_line_each():
     for kw, match in [
-            (dict(algorithm="approximated"), "link accelerations, which the approximated algorithm"),
+            (dict(plant="rigid_tr"), "prediction error is on the spring torque K \\(q_m - q\\), and the plant is rigid"),
             (dict(measurement="model"), "zero by construction"),
             (dict(gains={"lambda_0": -1.0}), r"lambda_0\[0\]: must not be negative"),
             (dict(gains={"lambda_0": float("nan")}), "lambda_0"),
@@ -124,9 +124,9 @@ def test_bad_requests_get_one_line_each():
             (dict(gains={"lambda_f": 0.0}), "lambda_f"),
             (dict(gains={"R": [1.0, -1.0]}), "R"),
     ]:
-        alg = kw.pop("algorithm", "exact")
+        plant = kw.pop("plant", "flexible_tr")
         with pytest.raises(ConfigError, match=match):
-            prepare("flexible_tr", alg, True, adaptation="least_squares", **kw)
+            prepare(plant, "exact", True, adaptation="least_squares", **kw)
     with pytest.raises(ConfigError, match="beyond half the sample rate"):
         runtime.simulate("flexible_tr", "exact", True, T=0.1, h=1e-2, adaptation="composite",
                          gains={"lambda_f": 400.0})

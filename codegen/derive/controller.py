@@ -92,7 +92,7 @@ class Derivation(Symbols, Blocks, Law, GradientAdaptation):
             raise ModelError(f"measurement must be 'plant' or 'model', got {variant.measurement!r}")
         if variant.law not in LAWS:
             raise ModelError(f"adaptation must be one of {list(LAWS)}, got {variant.law!r}")
-        why = variant.adaptive and law_refusal(variant.law, variant.algorithm, algorithm_of(variant.algorithm).measured,
+        why = variant.adaptive and law_refusal(variant.law, variant.algorithm, algorithm_of(variant.algorithm).accelerations,
                                                variant.measurement, m.elastic, bool(self.par.stiffness_estimates))
         if why:
             raise ModelError(f"plant '{m.name}': {why}")

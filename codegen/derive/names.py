@@ -55,6 +55,11 @@ class Algorithm:
     modes: tuple
     needs_elastic: bool
 
+    @property
+    def accelerations(self) -> bool:
+        """Whether the law has link accelerations: measured, or two-point differences."""
+        return self.measured or self.differences
+
     def takes_measurements(self, elastic: bool, measurement: str = "plant") -> bool:
         """Whether the deployed controller reads measured qdd_l, q3_l (beside q, qd)."""
         return self.measured and elastic and measurement == "plant"
@@ -76,7 +81,7 @@ class Algorithm:
     def laws(self, elastic: bool, measurement: str = "plant") -> list:
         """The adaptive laws an adaptive variant of this algorithm can take (each a library)."""
         from codegen.plant.config import LAW_GAINS, law_refusal
-        return [law for law in LAW_GAINS if law_refusal(law, self.name, self.measured, measurement, elastic) is None]
+        return [law for law in LAW_GAINS if law_refusal(law, self.name, self.accelerations, measurement, elastic) is None]
 
 
 REGISTRY = {

@@ -63,7 +63,7 @@ def variants(model, par=None, measurement="plant", remedies=False, table=False, 
         out += [Variant("exact", ad, "model", remedies, table, law if ad else "gradient", friction,
                         fe if ad else (), fcoul)
                 for ad in kinds]
-    return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).measured,
+    return [v for v in out if not v.adaptive or law_refusal(v.law, v.algorithm, algorithm(v.algorithm).accelerations,
                                                             v.measurement, model.elastic, k_est) is None]
 
 

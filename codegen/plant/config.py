@@ -616,24 +616,17 @@ def check_forgetting_bound(k_0: float, Gamma, where: str) -> None:
                           f"{norm:g} (least squares starts at P(0) = diag(Gamma) and keeps |P|_F below k_0)")
 
 
-def _differences(algorithm: str) -> bool:
-    """Whether an algorithm forms the link accelerations by two-point differences (its registry
-    entry, codegen.derive.names; an unknown name: no)."""
-    from codegen.derive.names import REGISTRY
-    return algorithm in REGISTRY and REGISTRY[algorithm].differences
-
-
 def law_refusal(law: str, algorithm: str, measured: bool, measurement: str, elastic: bool,
                 stiffness_estimated=False) -> str | None:
     """Why an adaptive variant cannot use ``law`` (one line), or None if it can. ``measured``: the
-    algorithm measures the link accelerations (its registry entry, codegen.derive.names); the
-    prediction laws take them from an algorithm that forms them by two-point differences too
-    (the approximated one: its qdd_l, the same the law's chain uses)."""
+    algorithm has the link accelerations, measured or formed by two-point differences (its
+    registry entry's ``accelerations``, codegen.derive.names: the approximated algorithm's
+    qdd_l, the same its chain uses)."""
     if law not in PREDICTION_LAWS:
         return None
     if not elastic:
         why = "its prediction error is on the spring torque K (q_m - q), and the plant is rigid"
-    elif not measured and not _differences(algorithm):
+    elif not measured:
         why = (f"its prediction error needs the link accelerations, which the {algorithm} algorithm "
                "neither measures nor forms (use the exact algorithm)")
     elif measurement != "plant":

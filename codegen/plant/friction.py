@@ -77,9 +77,12 @@ def estimated(fr: Friction | None, model: dict) -> tuple:
     return tuple(fr.estimate)
 
 
-def motors_of(model: dict) -> set:
-    """The plant's motor coordinates (its transmissions')."""
-    return {tr.get("motor") for tr in model.get("transmissions", []) if isinstance(tr, dict)}
+def velocity_scale(fr: Friction | None) -> float:
+    """The v_s an identification or an exciting path's friction columns take: the plant's first
+    coordinate's (its truth), else VELOCITY_SCALE."""
+    if fr is None or not fr.truth:
+        return VELOCITY_SCALE
+    return float(next(iter(fr.truth.values()))["velocity_scale"])
 
 
 def estimate_names(coords) -> list[str]:

@@ -86,6 +86,16 @@ class BaseParameters:
         return "\n".join(lines)
 
 
+def identifiable_columns(A, tol: float = 1e-6) -> np.ndarray:
+    """The columns of ``A`` its rows determine, in order: QR with column pivoting (Gautier's
+    numerical base parameters), those whose pivot |R_ii| is at least ``tol`` times the largest;
+    the others are linear combinations of them, or never excited."""
+    _, R, piv = sl.qr(np.asarray(A, float), mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > tol * d[0])) if d.size and d[0] > 0 else 0
+    return np.sort(piv[:rank])
+
+
 def base_parameters(regressor, n: int, names: list[str], samples: int = 60, seed: int = 0,
                     q_range=np.pi, v_range=2.0) -> BaseParameters:
     """Base parameters of a regressor of ``n`` joints over the full parameters ``names``,

@@ -174,23 +174,13 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
         logs = [logs]
     if not logs:
         raise ConfigError("identify: give at least one log")
-    if cutoff is not None and not (isinstance(cutoff, (int, float)) and 0 < cutoff < 1e4):
-        raise ConfigError(f"cutoff: a frequency in Hz above 0 (or None: no filtering), got {cutoff!r}")
-    if isinstance(decimate, bool) or not isinstance(decimate, int) or not 1 <= decimate <= 1000:
-        raise ConfigError(f"decimate: a whole number from 1 to 1000, got {decimate!r}")
-    if period is not None and (isinstance(period, bool) or not isinstance(period, (int, float))
-                               or not math.isfinite(period) or period <= 0):
-        raise ConfigError(f"period: the exciting path's period in seconds, above 0, got {period!r}")
+    _check_arguments(cutoff, decimate, period)
     vs = velocity_scale or _file_velocity_scale(cfg)
     d = dynamics(plant, config_dir=config_dir)
     joints = list(d.coordinates)
     elastic = bool(cfg.model.get("transmissions"))
     raw = [read_log(p, joints) for p in logs]
-    vlog = None if validate is None else read_log(validate, joints)     # refused before any fit
-    if vlog is not None and period is not None and vlog["t"][-1] - vlog["t"][0] < period * (1 - 1e-9):
-        raise ConfigError(f"validate: the log {validate} lasts {vlog['t'][-1] - vlog['t'][0]:g} s, shorter "
-                          f"than one period of the exciting path ({period:g} s): it would not sample "
-                          "what the fit did")
+    vlog = None if validate is None else _validation_log(validate, joints, period)    # refused before any fit
     need = ["tau"] if elastic else ["u"]
     for p, x in zip(logs, raw):
         missing = [s for s in need if s not in x]
@@ -219,11 +209,30 @@ def identify(plant, logs, cutoff: float = 10.0, decimate: int = 10, velocity_sca
     return out
 
 
+def _check_arguments(cutoff, decimate, period):
+    """One line for a cut-off, decimation or period that cannot be."""
+    if cutoff is not None and not (isinstance(cutoff, (int, float)) and 0 < cutoff < 1e4):
+        raise ConfigError(f"cutoff: a frequency in Hz above 0 (or None: no filtering), got {cutoff!r}")
+    if isinstance(decimate, bool) or not isinstance(decimate, int) or not 1 <= decimate <= 1000:
+        raise ConfigError(f"decimate: a whole number from 1 to 1000, got {decimate!r}")
+    if period is not None and (isinstance(period, bool) or not isinstance(period, (int, float))
+                               or not math.isfinite(period) or period <= 0):
+        raise ConfigError(f"period: the exciting path's period in seconds, above 0, got {period!r}")
+
+
+def _validation_log(path, joints, period) -> dict:
+    """The validation log, refused where it is shorter than one period of the exciting path."""
+    vlog = read_log(path, joints)
+    if period is not None and vlog["t"][-1] - vlog["t"][0] < period * (1 - 1e-9):
+        raise ConfigError(f"validate: the log {path} lasts {vlog['t'][-1] - vlog['t'][0]:g} s, shorter "
+                          f"than one period of the exciting path ({period:g} s): it would not sample "
+                          "what the fit did")
+    return vlog
+
+
 def _file_velocity_scale(cfg) -> float:
-    fr = cfg.friction
-    if fr is None or not fr.truth:
-        return 0.01
-    return float(next(iter(fr.truth.values()))["velocity_scale"])
+    from codegen.plant.friction import velocity_scale
+    return velocity_scale(cfg.friction)
 
 
 DERIVATIVES = {"q": ("qd", "qdd"), "q_m": ("qd_m", "qdd_m")}    # a position's velocity, acceleration
@@ -269,14 +278,10 @@ IDENTIFIABLE = 1e-6      # a column whose pivot is below this times the largest 
 
 
 def _identifiable(A: np.ndarray) -> np.ndarray:
-    """The columns the rows determine: QR with column pivoting (Gautier's numerical base
-    parameters), those whose pivot |R_ii| is at least IDENTIFIABLE times the largest; the others
-    are linear combinations of them (or never excited) and are not identified."""
-    from scipy.linalg import qr
-    _, R, piv = qr(A, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
-    rank = int(np.sum(d > IDENTIFIABLE * d[0])) if d.size and d[0] > 0 else 0
-    return np.sort(piv[:rank])
+    """The columns the rows determine (`codegen.spatial.base_parameters.identifiable_columns`:
+    Gautier's numerical base parameters); the others are combinations of them or not excited."""
+    from codegen.spatial.base_parameters import identifiable_columns
+    return identifiable_columns(A, IDENTIFIABLE)
 
 
 def _wls(A: np.ndarray, y: np.ndarray, rows_of: np.ndarray):

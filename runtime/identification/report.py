@@ -77,7 +77,7 @@ def _figure(r, png: Path, noise):
     import matplotlib.pyplot as plt
     from runtime.results import legible
     val = r.validation is not None
-    fig, ax = plt.subplots(1, 2 if val else 1, figsize=(8, 4.2) if val else (5, 4.2), layout="constrained",
+    fig, ax = plt.subplots(1, 2 if val else 1, figsize=(8, 4.2) if val else (6.5, 4.4), layout="constrained",
                            squeeze=False)
     a = ax[0, 0]
     names = [n for n, v in r.values.items() if math.isfinite(v) and math.isfinite(r.se[n])]
@@ -88,7 +88,7 @@ def _figure(r, png: Path, noise):
     a.semilogy(range(len(names)), [r.se[n] for n in names], "k_", ms=7, label="its standard error")
     a.set(xlabel="parameter (the report's order)", ylabel="|value| and standard error [SI]",
           title=f"{len(names)} parameters identified")
-    fig.legend(*a.get_legend_handles_labels(), loc="outside lower center", ncol=5, fontsize=9)
+    fig.legend(*a.get_legend_handles_labels(), loc="outside lower center", ncol=5 if val else 3, fontsize=9)
     a.grid(True, alpha=0.3)
     if val:
         a = ax[0, 1]

@@ -176,10 +176,10 @@ def excitation(plant, duration: float = 10.0, harmonics: int = 5, samples: int =
     q0 = np.array([float(cfg.q0.get(c, 0.0)) for c in d.coordinates])
     limits = np.array([lim["velocity"], lim["acceleration"], lim["jerk"]], float)     # (3, J)
     pos = np.array(lim["position"], float) if "position" in lim else None
-    from runtime.identification.fit import _file_velocity_scale
+    from codegen.plant.friction import velocity_scale
     rotors = bool(cfg.model.get("transmissions"))
     unpack, conds, margins = _problem(d, q0, 2 * math.pi / T, T, N, M, limits, pos,
-                                      _file_velocity_scale(cfg), rotors and columns == "all", columns == "all")
+                                      velocity_scale(cfg.friction), rotors and columns == "all", columns == "all")
     w = 2 * math.pi / T
     rng = np.random.default_rng(seed)
     x0 = _feasible(rng.normal(size=J * N2), margins)
@@ -228,8 +228,8 @@ def _problem(d, q0, w, T, N, M, limits, pos, v_s: float = 0.01, rotors: bool = F
     rng = np.random.default_rng(0)
     qs, vs_, as_ = (rng.uniform(-s_, s_, (M, J)) for s_ in (math.pi, 2.0, 2.0))
     Wr = np.array(Wm(qs.T, vs_.T, vs_.T, as_.T)).reshape(J, M, -1).transpose(1, 0, 2)[:, :, cols]
-    from runtime.identification.fit import _identifiable
-    cols = [cols[i] for i in _identifiable(Wr.reshape(M * J, -1))]
+    from codegen.spatial.base_parameters import identifiable_columns
+    cols = [cols[i] for i in identifiable_columns(Wr.reshape(M * J, -1))]
 
     def conds(a, b):
         v = _series(a, b, q0, w, t)

@@ -239,7 +239,7 @@ def precheck(spec: RunSpec, cfg: PlantConfig):
         raise ConfigError(f"{cfg.name} is rigid (no elastic transmission): it has only the exact "
                           "algorithm with ideal measurements (Slotine-Li)")
     if spec.adaptive:
-        check_law(law_of(spec, cfg), spec.algorithm, algorithm_of(spec.algorithm).measured, spec.measurement,
+        check_law(law_of(spec, cfg), spec.algorithm, algorithm_of(spec.algorithm).accelerations, spec.measurement,
                   cfg.elastic)
     est = list(spec.estimate) if spec.estimate else list(model.get("lumped") or model.get("unknown", []))
     bad = set(spec.projection or {}) - set(est)
