@@ -16,9 +16,9 @@ PLANTS = ("flexible_tr", "panda_elastic")
 def bench_laws(work, quick):
     """Rows (plant, algorithm, law): operations, ns of the deployed law and step (interleaved
     over the laws of one plant and algorithm), or why the law is refused. ``quick`` (the test):
-    flexible_tr and three laws only (each law's export builds a library of its own)."""
+    flexible_tr and two laws only (each law's export builds a library of its own)."""
     rows = []
-    plants, laws = (PLANTS[:1], ("gradient", "composite", "least_squares")) if quick else (PLANTS, LAWS)
+    plants, laws = (PLANTS[:1], ("gradient", "composite")) if quick else (PLANTS, LAWS)
     for plant in plants:
         elastic = load(plant).elastic
         for alg in ("exact", "approximated"):

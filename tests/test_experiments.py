@@ -242,7 +242,10 @@ def test_extra_references_a_snap_continuous_path_keeps_the_torque_rate_where_jer
     1.3e4 Nm/s), the quintics unslowed (2.1e3; slowed to 2.30 s they need 822). TOPP-RA's
     time-optimal timing of the same geometric path under the velocity and acceleration limits
     takes 1.40 s and 47 times Franka's jerk limit."""
-    v = outcome("extra-references", tmp_path_factory)
+    import dataclasses          # the exact algorithm's runs (the claims are on them; make figures runs both)
+    e = get("extra-references")
+    v = run_experiment(dataclasses.replace(e, options={**e.options, "algorithms": ["exact"]}),
+                       tmp_path_factory.mktemp("fig")).values
     ours = v["snap-continuous_exact"]
     assert ours["peak_du"] < 1000.0                              # measured 388 Nm/s
     for other in ("ruckig", "ruckig_slowed", "quintic"):
@@ -282,7 +285,7 @@ def test_extra_friction_the_truths_numbers_cancel_it_and_the_estimates_recover_p
     further (3.3e-3); estimating the rotors' friction it recovers part (2.3e-3, both engines)."""
     import dataclasses
     e = get("extra-friction")
-    o = {**e.options, "cases": [c for c in e.options["cases"] if c["name"] == "1 / 0.3"],
+    o = {**e.options, "cases": [c for c in e.options["cases"] if c["name"] == "1 / 0.3"], "law": "gradient",
          "arms": [{"plant": str(ROOT / "tests" / "data" / "rr_elastic_urdf.toml"),
                    "waypoints": [[0.0, 1.0], [0.8, 0.5], [-0.3, 1.4], [0.0, 1.0]]}]}
     out = run_experiment(dataclasses.replace(e, options=o), tmp_path)

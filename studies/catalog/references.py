@@ -126,7 +126,7 @@ def path_references(exp, out, T=None):
     runs, v, rows = {}, {}, []
     for name, tr in cases.items():
         tr.check(lim, name)
-        for alg in ("exact", "approximated"):
+        for alg in exp.options.get("algorithms", ("exact", "approximated")):
             TT = T or round(tr.duration + hold, 3)
             runs[(name, alg)] = r = simulate(exp.plant, alg, True, T=TT, h=1e-3, reference=tr)
             key = f"{name.split()[0].lower().rstrip(',')}{'_slowed' if 'slowed' in name else ''}_{alg}"
