@@ -441,11 +441,17 @@ def _object(tmp: Path, src: str, obj: str, cache: Path):
 
 
 def _prune(cache: Path, keep: int = 256):
-    """Keep the ``keep`` most recently used objects of the cache."""
+    """Keep the ``keep`` most recently used objects of the cache. Another process may prune the
+    same cache at once: an object gone between the listing and its stat is skipped."""
     if not cache.is_dir():
         return
-    files = sorted(cache.glob("*.o"), key=lambda f: f.stat().st_mtime, reverse=True)
-    for f in files[keep:]:
+    aged = []
+    for f in cache.glob("*.o"):
+        try:
+            aged.append((f.stat().st_mtime, f))
+        except FileNotFoundError:
+            continue
+    for _, f in sorted(aged, key=lambda a: a[0], reverse=True)[keep:]:
         f.unlink(missing_ok=True)
 
 
