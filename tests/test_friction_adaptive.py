@@ -250,11 +250,14 @@ def test_w_r_with_the_friction_columns_times_the_parameters_is_the_friction_exte
     q_r, qd_r, qdd_r = d._full_refs()
     qd = sp.Matrix(d.qd)
     n = len(model.coordinates)
-    Yf = sp.zeros(n, 2 * len(coords))           # the friction columns, built here by hand
-    vs = dict(zip(d.fr, (row[2] for row in d.fr_model)))
-    for k, c in enumerate(coords):
-        i = model.coordinates.index(c)
-        Yf[i, 2 * k], Yf[i, 2 * k + 1] = sp.tanh(qd[i] / vs[c]), qd[i]
+
+    def columns(vs):                             # the friction columns, built here by hand
+        Y = sp.zeros(n, 2 * len(coords))
+        for k, c in enumerate(coords):
+            i = model.coordinates.index(c)
+            Y[i, 2 * k], Y[i, 2 * k + 1] = sp.tanh(qd[i] / vs[c]), qd[i]
+        return Y
+    Yf = columns(dict(zip(d.fr, (row[2] for row in d.fr_model))))
     fhat = sp.Matrix(sum(d.frh, []))
     W, Y0 = par.regressor(qd_r, qdd_r, q_r)
     rows = d.law() - (W * sp.Matrix(par.p) + Y0 + par.K * q_r + sp.diag(*d.kap) * (qd_r - qd))
@@ -265,11 +268,7 @@ def test_w_r_with_the_friction_columns_times_the_parameters_is_the_friction_exte
     F = sp.Matrix([f_true[2 * coords.index(c)] * sp.tanh(qd[model.coordinates.index(c)] / vs_true[c])
                    + f_true[2 * coords.index(c) + 1] * qd[model.coordinates.index(c)] if c in coords else 0
                    for c in model.coordinates])
-    Yt = sp.zeros(n, 2 * len(coords))
-    for k, c in enumerate(coords):
-        i = model.coordinates.index(c)
-        Yt[i, 2 * k], Yt[i, 2 * k + 1] = sp.tanh(qd[i] / vs_true[c]), qd[i]
-    lhs = (W * sp.Matrix(par.p) + Y0).subs(dict(zip(par.p, par.to_p))) + Yt * f_true
+    lhs = (W * sp.Matrix(par.p) + Y0).subs(dict(zip(par.p, par.to_p))) + columns(vs_true) * f_true
     rhs = dyn.H * qdd_r + dyn.C * qd_r + dyn.g + d.friction("truth")
     assert (lhs - rhs).applyfunc(sp.simplify) == sp.zeros(n, 1)
     assert (d.friction("truth") - F).applyfunc(sp.simplify) == sp.zeros(n, 1)
