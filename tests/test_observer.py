@@ -239,6 +239,89 @@ def test_the_single_precision_export_with_an_observer_tracks(tmp_path):
     assert errs["single"] < 2 * errs["double"] + 1e-4, errs
 
 
+def _textbook_ekf(lib, nominal, x0, P0, Q, R, rows, u, y, h, m):
+    """The discrete EKF the observer claims to be, dense and plain (NumPy): RK4 over h / m per
+    substep; the first substep's Jacobian by the textbook chain J_s = A_s (I + c_s h J_(s-1)),
+    A = [[0, I], [-H^-1 dr/dx]], F_1 = I + h/6 sum w_s J_s, F = F_1^m; P = F P F^T + diag(Q);
+    then each measured row's Joseph update. The model's H, n and dr/dx are the library's."""
+    meta = lib.meta
+    plant, nq = meta["plant"], len(meta["coordinates"])
+    terms, jac = lib.function(f"{plant}_obs_terms"), lib.function(f"{plant}_obs_jac")
+    C = np.array(lib.function(f"{plant}_obs_rows")(nominal)).T[rows]
+
+    def f(t, x, u, lin):
+        H, n = (np.array(v) for v in terms(t, x[:nq], x[nq:], u, nominal))
+        a = np.linalg.solve(H, -n).ravel()
+        if not lin:
+            return np.r_[x[nq:], a], None
+        X = np.linalg.solve(H, np.array(jac(t, x[:nq], x[nq:], u, nominal, a)).T)
+        return np.r_[x[nq:], a], np.block([[np.zeros((nq, nq)), np.eye(nq)], [-X]])
+
+    def rk4(t, x, u, hs, lin):
+        c, w = (0.0, 0.5, 0.5, 1.0), (1.0, 2.0, 2.0, 1.0)
+        k, J, F = [], None, np.eye(2 * nq)
+        for s in range(4):
+            ks, A = f(t + c[s] * hs, x + c[s] * hs * k[-1] if s else x, u, lin)
+            k.append(ks)
+            if lin:
+                J = A if s == 0 else A @ (np.eye(2 * nq) + c[s] * hs * J)
+                F = F + hs / 6 * w[s] * J
+        return x + hs / 6 * (k[0] + 2 * k[1] + 2 * k[2] + k[3]), F
+
+    x, P, out = np.array(x0, float), np.diag(P0), []
+    for i in range(len(y)):
+        if i:
+            for j in range(m):
+                x, Fj = rk4((i - 1) * h + j * h / m, x, u[i - 1], h / m, j == 0)
+                F1 = Fj if j == 0 else F1
+            F = np.linalg.matrix_power(F1, m)
+            P = F @ P @ F.T + np.diag(Q)
+        for c, yi, Ri in zip(C, y[i], R):
+            v = P @ c
+            S = c @ v + Ri
+            k = v / S
+            x = x + k * (yi - c @ x)
+            IK = np.eye(2 * nq) - np.outer(k, c)
+            P = IK @ P @ IK.T + Ri * np.outer(k, k)
+        out.append(x)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("plant, measured, T", [
+    ("flexible_tr", ["q"], 0.5), ("two_mass", ["q_m"], 0.5),
+    pytest.param("panda_elastic", ["q"], 0.2, marks=pytest.mark.slow)])
+def test_the_compiled_filter_is_the_textbook_ekf(plant, measured, T):
+    """Issue 45.2: the compiled observer (its Jacobian chain on the model's structural nonzeros,
+    the Cholesky solves on H's envelope, the Joseph update on P's upper triangle) gives the
+    estimates of the plain dense EKF (`_textbook_ekf`) to 1e-9, from a start 0.05 off with the
+    default start covariance and R = 1e-6 (the filter's arithmetic matters all along its
+    transient), beside the controller (feed off: the run itself is today's); on the Panda with
+    its three substeps per sample and 28 states."""
+    from codegen.plant.config import SENSORS
+    from runtime import prepare
+    from runtime.simulation.loop_options import nominal_plant
+    from runtime.simulation.sensors import ACCEL, P0_DEFAULT
+    s = prepare(plant, "exact", True, observer=True)
+    grp = s.lib.meta["variants"]["exact_adaptive"]["deployed"]["observer"]["sensors"]
+    nq = len(s.lib.meta["coordinates"])
+    today = _deployed(plant, T=T, measured=measured, observer={"filter": "ekf"})
+    x0 = _wrong_start(today, 0.05)
+    r = _deployed(plant, T=T, measured=measured, observer={"filter": "ekf", "x0": x0, "R": 1e-6, "feed": False})
+    h = float(r.t[1] - r.t[0])
+    start = {g: sum(len(grp[k]) for k in SENSORS[:SENSORS.index(g)]) for g in SENSORS}
+    rows = [start[g] + i for g in measured for i in range(len(grp[g]))]
+    nominal = nominal_plant(s)
+    C = np.array(s.lib.function(f"{s.lib.meta['plant']}_obs_rows")(nominal)).T[rows]
+    xs = r.x[:, :2 * nq]
+    Q = np.r_[np.full(nq, (ACCEL * h * h / 2) ** 2), np.full(nq, (ACCEL * h) ** 2)]
+    ref = _textbook_ekf(s.lib, nominal, x0, np.full(2 * nq, P0_DEFAULT), Q, np.full(len(rows), 1e-6),
+                        rows, r.u, xs @ C.T, h, r.substeps or 1)
+    got = r.observer["x_hat"]
+    assert got.shape == ref.shape
+    assert np.abs(ref[0] - xs[0]).max() >= 1e-3 and np.abs(ref[-1] - xs[-1]).max() < 1e-2   # it converges
+    assert np.abs(got - ref).max() <= 1e-9, np.abs(got - ref).max()
+
+
 def _observability(plant, stiffness=None):
     """measured set -> observable?, for every set with a position sensor, at the start of the
     plant's deployed run (the nominal model; ``stiffness``: every spring's k set to it)."""

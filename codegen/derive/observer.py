@@ -59,10 +59,17 @@ def plant_sensors(d) -> Program:
 
 
 def plant_model(d) -> Program:
-    """The plant's H(q) and n(q, qd) = C qd + g + K q at (t, q, qd, pp), and its input map
-    D u: what the observer predicts with (at the nominal parameters) and linearizes."""
+    """The plant model the observer predicts with (at the nominal parameters) and linearizes:
+    H(q) and n(q, qd) = C qd + g + K q + F(qd) - D u at (t, q, qd, u, pp), and the inverse
+    dynamics r(a) = H a + n at an acceleration input ``a`` (a URDF arm's by one RNEA call: its
+    Jacobian in [q; qd] is the cheaper one to differentiate)."""
     prog = d.plant_program()
+    cs = d.m.coordinates
+    a = [sp.Symbol(f"obs_a_{i}") for i in range(len(cs))]
+    prog.block_input("a", [("a", [f"{c}_acc" for c in cs], a)])
     H, n = d.plant_terms()
+    Du = d.par.dyn.D * sp.Matrix(d.u)
     prog.outputs["H"] = sp.Matrix(H)
-    prog.outputs["n"] = sp.Matrix(n) - d.par.dyn.D * sp.Matrix(d.u)
+    prog.outputs["n"] = sp.Matrix(n) - Du
+    prog.outputs["r"] = d.par.dyn.rows(sp.Matrix(a)).xreplace(d._plant_sub()) + d.friction() - Du
     return prog

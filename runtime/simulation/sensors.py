@@ -265,8 +265,9 @@ def check_observable(lib, mask: np.ndarray, x0, nominal, measured, what: str):
     coords, plant = meta["coordinates"], meta["plant"]
     nq = len(coords)
     xo = np.asarray(x0, float)[:2 * nq]
-    model = lib.function(f"{plant}_obs_model")
-    _, H, JT = (np.array(v) for v in model(0.0, xo[:nq], xo[nq:], np.zeros(len(meta["inputs"])), nominal))
+    u0 = np.zeros(len(meta["inputs"]))
+    H, n = (np.array(v) for v in lib.function(f"{plant}_obs_terms")(0.0, xo[:nq], xo[nq:], u0, nominal))
+    JT = np.array(lib.function(f"{plant}_obs_jac")(0.0, xo[:nq], xo[nq:], u0, nominal, np.linalg.solve(H, -n)))
     C = np.array(lib.function(f"{plant}_obs_rows")(nominal)).T   # (stored transposed)
     A = np.block([[np.zeros((nq, nq)), np.eye(nq)], [-np.linalg.solve(H, JT.T)]])
     n = 2 * nq

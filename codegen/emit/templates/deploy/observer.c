@@ -10,94 +10,165 @@
 #define NYS {{ nys }}
 #define NU {{ nu }}
 
-/* H X = B for the symmetric positive definite n x n H (row-major, overwritten by its Cholesky
-   factor) and the m columns of B (row-major n x m, overwritten by X); 1 if H is not positive
-   definite. */
-static int chol_solve({{ real }}* H, {{ real }}* B, int n, int m) {
+/* The model's structure (codegen.emit.observer.structure): H's envelope (each row's first
+   structurally nonzero column; its Cholesky factor keeps it) and the columns of X = H^-1 dr/dx
+   that can be nonzero, by rows. The loops below skip the rest, which is exactly zero. */
+static const int HFIRST[NQ] = { {{ first | join(", ") }} };
+static const int XPTR[NQ + 1] = { {{ xptr | join(", ") }} };
+static const int XIDX[{{ xidx | length }}] = { {{ xidx | join(", ") }} };
+
+/* y[0..n) -= a x[0..n) (y and x apart: the loops vectorize) */
+static void axpy({{ real }}* restrict y, {{ real }} a, const {{ real }}* restrict x, int n) {
+  int k;
+  for (k = 0; k < n; ++k) y[k] -= a * x[k];
+}
+
+/* y[0..n) += (a0 x0 + a1 x1) + (a2 x2 + a3 x3), x_l = x[l * NO ..]: four rows of a product at once */
+static void rows4({{ real }}* restrict y, const {{ real }}* a, const {{ real }}* restrict x, int n) {
+  int k;
+  for (k = 0; k < n; ++k) y[k] += (a[0] * x[k] + a[1] * x[NO + k]) + (a[2] * x[2 * NO + k] + a[3] * x[3 * NO + k]);
+}
+
+/* H <- its Cholesky factor L (lower, row-major, on its envelope), dinv its diagonal's
+   reciprocals; 1 if H is not positive definite. */
+static int chol_factor({{ real }}* H, {{ real }}* dinv) {
   int i, j, k;
-  for (j = 0; j < n; ++j) {
-    {{ real }} d = H[j * n + j];
-    for (k = 0; k < j; ++k) d -= H[j * n + k] * H[j * n + k];
+  for (j = 0; j < NQ; ++j) {
+    {{ real }} d = H[j * NQ + j];
+    for (k = HFIRST[j]; k < j; ++k) d -= H[j * NQ + k] * H[j * NQ + k];
     if (!(d > {{ zero }})) return 1;
     d = SQRT(d);
-    H[j * n + j] = d;
-    for (i = j + 1; i < n; ++i) {
-      {{ real }} a = H[i * n + j];
-      for (k = 0; k < j; ++k) a -= H[i * n + k] * H[j * n + k];
-      H[i * n + j] = a / d;
-    }
-  }
-  for (k = 0; k < m; ++k) {
-    for (i = 0; i < n; ++i) {            /* L z = b */
-      {{ real }} a = B[i * m + k];
-      for (j = 0; j < i; ++j) a -= H[i * n + j] * B[j * m + k];
-      B[i * m + k] = a / H[i * n + i];
-    }
-    for (i = n - 1; i >= 0; --i) {       /* L^T x = z */
-      {{ real }} a = B[i * m + k];
-      for (j = i + 1; j < n; ++j) a -= H[j * n + i] * B[j * m + k];
-      B[i * m + k] = a / H[i * n + i];
+    H[j * NQ + j] = d;
+    dinv[j] = {{ one }} / d;
+    for (i = j + 1; i < NQ; ++i) {
+      {{ real }} a;
+      if (HFIRST[i] > j) continue;
+      a = H[i * NQ + j];
+      for (k = HFIRST[i] > HFIRST[j] ? HFIRST[i] : HFIRST[j]; k < j; ++k) a -= H[i * NQ + k] * H[j * NQ + k];
+      H[i * NQ + j] = a * dinv[j];
     }
   }
   return 0;
 }
 
-/* The model at x = [q; qd] under u: its rate xdot = [qd; qdd] and, if A, its linearization
-   A = d xdot / dx (row-major NO x NO). */
-static int model(const {{ P }}_obs_params* op, {{ real }} t, const {{ real }}* x, const {{ real }}* u,
-                 {{ real }}* xdot, {{ real }}* A) {
-  const casadi_real* arg[{{ sz_arg }}];
-  casadi_real* res[{{ sz_res }}];
-  casadi_int iw[{{ sz_iw }}];
-  casadi_real w[{{ sz_w }}];
-  {{ real }} H[NQ * NQ], X[NQ * NO];
-  int i, j;
-  arg[0] = &t; arg[1] = x; arg[2] = x + NQ; arg[3] = u; arg[4] = op->pp;
-  res[0] = xdot + NQ; res[1] = H; res[2] = X;
-  if ({{ P }}_obs_model(arg, res, iw, w, 0)) return 1;
-  for (i = 0; i < NQ; ++i) xdot[i] = x[NQ + i];
-  if (!A) return 0;
-  if (chol_solve(H, X, NQ, NO)) return 1;     /* X = H^-1 dr/dx */
-  for (i = 0; i < NQ; ++i)
-    for (j = 0; j < NO; ++j) {
-      A[i * NO + j] = j == NQ + i ? {{ one }} : {{ zero }};
-      A[(NQ + i) * NO + j] = -X[i * NO + j];
-    }
-  return 0;
-}
-
-/* out = A (I + c J) (row-major NO x NO; out may not alias A or J) */
-static void stage_jacobian(const {{ real }}* A, const {{ real }}* J, {{ real }} c, {{ real }}* out) {
+/* B <- H^-1 B for the factor L (and dinv) of chol_factor and the m columns of B (row-major
+   NQ x m), a row at a time: L z = b, then L^T x = z. */
+static void chol_apply(const {{ real }}* L, const {{ real }}* dinv, {{ real }}* B, int m) {
   int i, j, k;
-  for (i = 0; i < NO; ++i)
-    for (j = 0; j < NO; ++j) {
-      {{ real }} a = A[i * NO + j];
-      for (k = 0; k < NO; ++k) a += c * A[i * NO + k] * J[k * NO + j];
-      out[i * NO + j] = a;
+  for (i = 0; i < NQ; ++i) {
+    {{ real }}* bi = B + i * m;
+    for (j = HFIRST[i]; j < i; ++j) axpy(bi, L[i * NQ + j], B + j * m, m);
+    for (k = 0; k < m; ++k) bi[k] *= dinv[i];
+  }
+  for (i = NQ - 1; i >= 0; --i) {
+    {{ real }}* bi = B + i * m;
+    for (j = i + 1; j < NQ; ++j)
+      if (HFIRST[j] <= i) axpy(bi, L[j * NQ + i], B + j * m, m);
+    for (k = 0; k < m; ++k) bi[k] *= dinv[i];
+  }
+}
+
+/* b <- H^-1 b, one column (chol_apply's arithmetic, without its row loops) */
+static void chol_apply1(const {{ real }}* L, const {{ real }}* dinv, {{ real }}* b) {
+  int i, j;
+  for (i = 0; i < NQ; ++i) {
+    {{ real }} a = b[i];
+    for (j = HFIRST[i]; j < i; ++j) a -= L[i * NQ + j] * b[j];
+    b[i] = a * dinv[i];
+  }
+  for (i = NQ - 1; i >= 0; --i) {
+    {{ real }} a = b[i];
+    for (j = i + 1; j < NQ; ++j)
+      if (HFIRST[j] <= i) a -= L[j * NQ + i] * b[j];
+    b[i] = a * dinv[i];
+  }
+}
+
+/* The model at x = [q; qd] under u: its rate xdot = [qd; qdd] (H qdd = -n) and, if X, the
+   linearization's X = H^-1 dr/dx (row-major NQ x NO; d qdd / dx = -X). */
+static int model(const {{ P }}_obs_params* op, {{ real }} t, const {{ real }}* x, const {{ real }}* u,
+                 {{ real }}* xdot, {{ real }}* X) {
+  const casadi_real* arg[{{ [t_sz_arg, j_sz_arg] | max }}];
+  casadi_real* res[{{ [t_sz_res, j_sz_res] | max }}];
+  casadi_int iw[{{ [t_sz_iw, j_sz_iw] | max }}];
+  casadi_real w[{{ [t_sz_w, j_sz_w] | max }}];
+  {{ real }} H[NQ * NQ], dinv[NQ];
+  int i;
+  arg[0] = &t; arg[1] = x; arg[2] = x + NQ; arg[3] = u; arg[4] = op->pp;
+  res[0] = H; res[1] = xdot + NQ;
+  if ({{ P }}_obs_terms(arg, res, iw, w, 0)) return 1;
+  for (i = 0; i < NQ; ++i) {
+    xdot[i] = x[NQ + i];
+    xdot[NQ + i] = -xdot[NQ + i];
+  }
+  if (chol_factor(H, dinv)) return 1;
+  chol_apply1(H, dinv, xdot + NQ);
+  if (!X) return 0;
+  arg[5] = xdot + NQ;
+  res[0] = X;
+  if ({{ P }}_obs_jac(arg, res, iw, w, 0)) return 1;
+  chol_apply(H, dinv, X, NO);
+  return 0;
+}
+
+/* B_s = d a_s / dx, the stage's acceleration rows of its Jacobian, from X_s and the two stages
+   before (Bm1, Bm2; c, cm1 their RK4 coefficients c_s, c_(s-1)): the stage's state is
+   x + c h k_(s-1), whose kinematic rows' Jacobian is [0 I] + c_(s-1) h B_(s-2), so
+   B_s = -X - c h (X_q [0 I] + c_(s-1) h X_q B_(s-2) + X_qd B_(s-1)), on X's nonzeros. */
+static void stage_rows(const {{ real }}* X, const {{ real }}* Bm1, const {{ real }}* Bm2, {{ real }} c,
+                       {{ real }} cm1, {{ real }} h, {{ real }}* Bs) {
+  int i, j, p;
+  for (i = 0; i < NQ; ++i) {
+    {{ real }}* b = Bs + i * NO;
+    const {{ real }}* xi = X + i * NO;
+    for (j = 0; j < NO; ++j) b[j] = -xi[j];
+    if (c == {{ zero }}) continue;
+    for (p = XPTR[i]; p < XPTR[i + 1]; ++p) {
+      int k = XIDX[p];
+      if (k < NQ) {
+        b[NQ + k] -= c * h * xi[k];
+        if (cm1 != {{ zero }}) axpy(b, c * cm1 * h * h * xi[k], Bm2 + k * NO, NO);
+      } else axpy(b, c * h * xi[k], Bm1 + (k - NQ) * NO, NO);
     }
+  }
 }
 
 /* x <- one RK4 step of the model over h from t under o->u; F its Jacobian (row-major; not
-   formed if F is 0) */
+   formed if F is 0): F = I + [h [0 I] + h^2/6 (B_1 + B_2 + B_3); h/6 (B_1 + 2 B_2 + 2 B_3 + B_4)] */
 static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }} t, {{ real }} h, {{ real }}* F) {
   static const {{ real }} c[4] = { {{ zero }}, {{ f }}(0.5), {{ f }}(0.5), {{ one }} };
   static const {{ real }} wgt[4] = { {{ one }}, {{ f }}(2.0), {{ f }}(2.0), {{ one }} };
-  {{ real }} xs[NO], k[4][NO], A[NO * NO], J[2][NO * NO];
-  int s, i;
-  if (F) for (i = 0; i < NO * NO; ++i) F[i] = {{ zero }};
+  {{ real }} xs[NO], k[4][NO], X[NQ * NO], B[4][NQ * NO];
+  int s, i, j;
   for (s = 0; s < 4; ++s) {
     for (i = 0; i < NO; ++i) xs[i] = s ? o->x[i] + c[s] * h * k[s - 1][i] : o->x[i];
-    if (model(op, t + c[s] * h, xs, o->u, k[s], F ? A : 0)) return 1;
-    if (!F) continue;
-    if (s) stage_jacobian(A, J[(s - 1) % 2], c[s] * h, J[s % 2]);
-    else for (i = 0; i < NO * NO; ++i) J[0][i] = A[i];
-    for (i = 0; i < NO * NO; ++i) F[i] += h / {{ f }}(6.0) * wgt[s] * J[s % 2][i];
+    if (model(op, t + c[s] * h, xs, o->u, k[s], F ? X : 0)) return 1;
+    if (F) stage_rows(X, s ? B[s - 1] : 0, s > 1 ? B[s - 2] : 0, c[s], s ? c[s - 1] : {{ zero }}, h, B[s]);
   }
-  for (i = 0; i < NO; ++i) {
+  for (i = 0; i < NO; ++i)
     o->x[i] += h / {{ f }}(6.0) * (k[0][i] + {{ f }}(2.0) * k[1][i] + {{ f }}(2.0) * k[2][i] + k[3][i]);
-    if (F) F[i * NO + i] += {{ one }};
-  }
+  if (!F) return 0;
+  for (i = 0; i < NQ; ++i)
+    for (j = 0; j < NO; ++j) {
+      F[i * NO + j] = (i == j ? {{ one }} : {{ zero }}) + (j == NQ + i ? h : {{ zero }}) +
+                      h * h / {{ f }}(6.0) * (B[0][i * NO + j] + B[1][i * NO + j] + B[2][i * NO + j]);
+      F[(NQ + i) * NO + j] = (j == NQ + i ? {{ one }} : {{ zero }}) + h / {{ f }}(6.0) *
+          (wgt[0] * B[0][i * NO + j] + wgt[1] * B[1][i * NO + j] + wgt[2] * B[2][i * NO + j] + wgt[3] * B[3][i * NO + j]);
+    }
   return 0;
+}
+
+/* out = a b (row-major NO x NO; out may not alias a or b), a row of out at a time, four
+   rows of b per pass (measured 2 times faster than one at -O2) */
+static void product(const {{ real }}* restrict a, const {{ real }}* restrict b, {{ real }}* restrict out) {
+  int i, j, k;
+  for (i = 0; i < NO; ++i) {
+    {{ real }}* r = out + i * NO;
+    const {{ real }}* ai = a + i * NO;
+    for (j = 0; j < NO; ++j) r[j] = {{ zero }};
+    for (k = 0; k + 3 < NO; k += 4) rows4(r, ai + k, b + k * NO, NO);
+    for (; k < NO; ++k) axpy(r, -ai[k], b + k * NO, NO);
+  }
 }
 
 /* predict in op->substeps RK4 steps of h / substeps (the plant's fastest mode resolved, as the
@@ -105,19 +176,14 @@ static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }}
    the m-th power (its Jacobian chain once per sample; m - 1 products) */
 static int predict_sub(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }} t, {{ real }} h, {{ real }}* F) {
   {{ real }} F1[NO * NO], G[NO * NO], hs;
-  int m = op->substeps > {{ one }} ? (int)op->substeps : 1, j, i, k, l;
+  int m = op->substeps > {{ one }} ? (int)op->substeps : 1, j, i;
   if (m == 1) return predict(op, o, t, h, F);
   hs = h / ({{ real }})m;
   for (j = 0; j < m; ++j) {
     if (predict(op, o, t + ({{ real }})j * hs, hs, (F && !j) ? F1 : 0)) return 1;
     if (!F) continue;
     if (!j) { for (i = 0; i < NO * NO; ++i) F[i] = F1[i]; continue; }
-    for (i = 0; i < NO; ++i)               /* F <- F1 F */
-      for (k = 0; k < NO; ++k) {
-        {{ real }} a = {{ zero }};
-        for (l = 0; l < NO; ++l) a += F1[i * NO + l] * F[l * NO + k];
-        G[i * NO + k] = a;
-      }
+    product(F1, F, G);                   /* F <- F1 F */
     for (i = 0; i < NO * NO; ++i) F[i] = G[i];
   }
   return 0;
@@ -211,58 +277,68 @@ static int algebraic(const {{ real }}* C, const {{ P }}_obs_params* op, const {{
   return 0;
 }
 
-/* P <- F P F^T + diag(Q) */
+/* P's lower triangle <- its upper. A macro, not a function: gcc 12.2 at -O1 drops the calls of a
+   static function that only copies within one array (for some sizes: NO = 4, 8), which the
+   export's tests (at -O1) caught. */
+#define MIRROR(P) do { int mj_, mk_; for (mj_ = 0; mj_ < NO; ++mj_) \
+    for (mk_ = mj_ + 1; mk_ < NO; ++mk_) (P)[mk_ * NO + mj_] = (P)[mj_ * NO + mk_]; } while (0)
+
+/* P <- F P F^T + diag(Q): FP = F P, then the upper triangle of FP F^T (row i of it is
+   sum_k FP[i][k] F[j][k], j >= i: four columns of F^T per pass), mirrored */
 static void propagate({{ P }}_observer* o, const {{ P }}_obs_params* op, const {{ real }}* F) {
-  {{ real }} FP[NO * NO];
+  {{ real }} FP[NO * NO], Ft[NO * NO];
   int i, j, k;
+  product(F, o->P, FP);
   for (i = 0; i < NO; ++i)
-    for (j = 0; j < NO; ++j) {
-      {{ real }} a = {{ zero }};
-      for (k = 0; k < NO; ++k) a += F[i * NO + k] * o->P[k * NO + j];
-      FP[i * NO + j] = a;
-    }
-  for (i = 0; i < NO; ++i)
-    for (j = 0; j < NO; ++j) {
-      {{ real }} a = i == j ? op->Q[i] : {{ zero }};
-      for (k = 0; k < NO; ++k) a += FP[i * NO + k] * F[j * NO + k];
-      o->P[i * NO + j] = a;
-    }
+    for (j = 0; j < NO; ++j) Ft[j * NO + i] = F[i * NO + j];
+  for (i = 0; i < NO; ++i) {
+    {{ real }}* r = o->P + i * NO;
+    const {{ real }}* fi = FP + i * NO;
+    for (j = i; j < NO; ++j) r[j] = {{ zero }};
+    for (k = 0; k + 3 < NO; k += 4)
+      rows4(r + i, fi + k, Ft + k * NO + i, NO - i);
+    for (; k < NO; ++k) axpy(r + i, -fi[k], Ft + k * NO + i, NO - i);
+    r[i] += op->Q[i];
+  }
+  MIRROR(o->P);
 }
 
-/* The update by measured row i: S = c P c^T + R, k = P c^T / S; the covariance in Joseph form,
-   in order: W = (I - k c) P = P - k v^T (v = P c^T), P = W (I - k c)^T + R k k^T
-   = W - (W c^T) k^T + R k k^T, then symmetrized. */
-static int update_row({{ P }}_observer* o, const {{ P }}_obs_params* op, int i, {{ real }} yi) {
-  const {{ real }}* c = o->C + i * NO;
-  {{ real }} v[NO], kg[NO], wc[NO], S = op->R[i], innov = yi;
+/* P's upper triangle (row j from column j) += S k_j k_k - (k_j v_k + v_j k_k): the Joseph update,
+   (I - k c) P (I - k c)^T + R k k^T = P - k v^T - v k^T + S k k^T for P symmetric, v = P c^T */
+static void joseph({{ real }}* restrict P, {{ real }} S, const {{ real }}* restrict kg, const {{ real }}* restrict v) {
   int j, k;
   for (j = 0; j < NO; ++j) {
-    {{ real }} a = {{ zero }};
-    for (k = 0; k < NO; ++k) a += o->P[j * NO + k] * c[k];
-    v[j] = a;
-    innov -= c[j] * o->x[j];
+    {{ real }}* r = P + j * NO;
+    {{ real }} kj = kg[j], vj = v[j];
+    for (k = j; k < NO; ++k) r[k] += S * (kj * kg[k]) - (kj * v[k] + vj * kg[k]);
   }
-  for (j = 0; j < NO; ++j) S += c[j] * v[j];
+}
+
+/* The update by measured row i (c, on its nonzeros): v = P c^T, S = c v + R, k = v / S, and
+   the Joseph update of P's upper triangle (the caller mirrors it after the last row). */
+static int update_row({{ P }}_observer* o, const {{ P }}_obs_params* op, int i, {{ real }} yi) {
+  const {{ real }}* c = o->C + i * NO;
+  {{ real }} v[NO], kg[NO], S = op->R[i], innov = yi;
+  int nz[NO], nn = 0, j, p;
+  for (j = 0; j < NO; ++j) if (c[j] != {{ zero }}) nz[nn++] = j;
+  for (j = 0; j < NO; ++j) {
+    {{ real }} a = {{ zero }};
+    for (p = 0; p < nn; ++p) {
+      int l = nz[p];
+      a += (j <= l ? o->P[j * NO + l] : o->P[l * NO + j]) * c[l];
+    }
+    v[j] = a;
+  }
+  for (p = 0; p < nn; ++p) {
+    innov -= c[nz[p]] * o->x[nz[p]];
+    S += c[nz[p]] * v[nz[p]];
+  }
   if (!isfinite(S) || !(S > {{ zero }})) return 1;
   for (j = 0; j < NO; ++j) {
     kg[j] = v[j] / S;
     o->x[j] += kg[j] * innov;
   }
-  for (j = 0; j < NO; ++j)
-    for (k = 0; k < NO; ++k) o->P[j * NO + k] -= kg[j] * v[k];
-  for (j = 0; j < NO; ++j) {
-    {{ real }} a = {{ zero }};
-    for (k = 0; k < NO; ++k) a += o->P[j * NO + k] * c[k];
-    wc[j] = a;
-  }
-  for (j = 0; j < NO; ++j)
-    for (k = 0; k < NO; ++k) o->P[j * NO + k] += -wc[j] * kg[k] + op->R[i] * kg[j] * kg[k];
-  for (j = 0; j < NO; ++j)
-    for (k = j + 1; k < NO; ++k) {
-      {{ real }} a = {{ f }}(0.5) * (o->P[j * NO + k] + o->P[k * NO + j]);
-      o->P[j * NO + k] = a;
-      o->P[k * NO + j] = a;
-    }
+  joseph(o->P, S, kg, v);
   return 0;
 }
 
@@ -293,6 +369,7 @@ int {{ P }}_observe(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }
     }
     for (i = 0; i < NYS; ++i)
       if (op->mask[i] != {{ zero }} && update_row(o, op, i, y[i])) return {{ M }}_OBS_NON_FINITE_RESULT;
+    MIRROR(o->P);
     /* algebraic = 2: the positions from their measurements, the velocities the filter's */
     if (op->algebraic != {{ zero }} && algebraic(o->C, op, y, o->x, 1)) return {{ M }}_OBS_NON_FINITE_RESULT;
   }
