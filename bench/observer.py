@@ -17,8 +17,14 @@ from pathlib import Path
 SETS = {"full state": None, "link side (q)": ["q"]}
 
 
-def _example_ns(d: Path, n: int) -> float:
-    subprocess.run(["make", "-s", "example"], cwd=d, check=True, capture_output=True)
+HOST = "-std=c99 -O3 -march=native -ffp-contract=off"     # the host's own flags (no fused multiply-adds)
+
+
+def _example_ns(d: Path, n: int, cflags: str | None = None) -> float:
+    """Median ns per sample of the example's --bench, built with the export's flags (-O2, portable)
+    or ``cflags`` (everything rebuilt)."""
+    subprocess.run(["make", "-s", "-B", "example"] + ([f"CFLAGS={cflags}"] if cflags else []), cwd=d, check=True,
+                   capture_output=True)
     out = subprocess.run(["./example", "--bench", str(n)], cwd=d, check=True, capture_output=True, text=True).stdout
     return float(re.search(r"median (\d+) ns", out).group(1))
 
@@ -27,7 +33,8 @@ def _arm(d: Path, cpu: str) -> dict:
     out = subprocess.run(["make", "-s", cpu], cwd=d, check=True, capture_output=True, text=True).stdout
     text, data = re.search(r"^\s*(\d+)\s+(\d+)\s+\d+\s+\d+\s+\w+\s+\(TOTALS\)", out, re.M).groups()
     stacks = {k: int(v) for k, v in re.findall(r"stack of (\w+): (\d+) bytes", out)}
-    return {"text": int(text), "data": int(data), "stack": stacks}
+    observer = sum(int(t) for t in re.findall(r"^\s*(\d+)\s+\d+\s+\d+\s+\d+\s+\w+\s+\S*observer\S*\.o$", out, re.M))
+    return {"text": int(text), "data": int(data), "stack": stacks, "observer text": observer}
 
 
 def bench_observer(work: Path, quick: bool) -> dict:
@@ -46,6 +53,8 @@ def bench_observer(work: Path, quick: bool) -> dict:
                                precision=precision, remedies=False,
                                sensors={"measured": measured} if measured else None)
                     ns[name] = _example_ns(d, n)
+                    if measured:
+                        ns["host flags"] = _example_ns(d, n, HOST)
                     if shutil.which("arm-none-eabi-gcc") and not quick and precision == "single":
                         for cpu in ("cortex-m4", "cortex-m7"):
                             arm.append({"plant": plant, "algorithm": alg, "precision": precision, "cpu": cpu,
@@ -62,24 +71,29 @@ def report(res: dict) -> list[str]:
          "The exported example's `--bench` (one run each, at h = 1 ms): median ns per sample of the "
          "controller's step with the full state measured, and of the observer (an extended Kalman filter "
          "of the link positions), the model's accelerations (exact algorithm) and the step with the link "
-         "side only measured. Plain law (`--no-remedies`).", "",
-         "| plant | algorithm | precision | full state [ns] | link side, with the observer [ns] | ratio |",
-         "|---|---|---|---|---|---|"]
+         "side only measured. Plain law (`--no-remedies`). The export's flags (`-O2`, portable); the "
+         f"last column the same export built with the host's (`{HOST}`).", "",
+         "| plant | algorithm | precision | full state [ns] | link side, with the observer [ns] | ratio | "
+         "the observer alone [ns] | link side, host flags [ns] |",
+         "|---|---|---|---|---|---|---|---|"]
     for r in res["rows"]:
+        host = r.get("ns host flags")
         L.append(f"| {r['plant']} | {r['algorithm']} | {r['precision']} | {r['ns full state']:.0f} | "
-                 f"{r['ns link side (q)']:.0f} | {r['ratio']:.1f} |")
+                 f"{r['ns link side (q)']:.0f} | {r['ratio']:.1f} | "
+                 f"{r['ns link side (q)'] - r['ns full state']:.0f} | {f'{host:.0f}' if host else '-'} |")
     if res["arm"]:
         L += ["", "Cortex-M builds of the same exports (`make cortex-m4`, `make cortex-m7`; -O2 -mthumb): "
               "code (text) and data of the controller library in single precision, the deepest stack "
               "of the step and, with the observer, of the observer's update.", "",
-              "| plant | algorithm | precision | cpu | sensors | text [B] | data [B] | stack of step [B] | "
-              "stack of observe [B] |", "|---|---|---|---|---|---|---|---|---|"]
+              "| plant | algorithm | precision | cpu | sensors | text [B] | of which the observer's [B] | data [B] | "
+              "stack of step [B] | stack of observe [B] |", "|---|---|---|---|---|---|---|---|---|---|"]
         for a in res["arm"]:
             st = a["stack"]
             step = next(v for k, v in st.items() if k.endswith("_step"))
             obs = next((v for k, v in st.items() if k.endswith("_observe")), None)
             L.append(f"| {a['plant']} | {a['algorithm']} | {a['precision']} | {a['cpu']} | {a['sensors']} | "
-                     f"{a['text']} | {a['data']} | {step} | {obs if obs is not None else '-'} |")
+                     f"{a['text']} | {a.get('observer text') or '-'} | {a['data']} | {step} | "
+                     f"{obs if obs is not None else '-'} |")
     return L
 
 
