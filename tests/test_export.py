@@ -1,5 +1,6 @@
 """The exported C controller: self-contained C99, what runs there is what was simulated."""
 import ctypes
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -384,8 +385,10 @@ def _readme_snippet(d: Path) -> str:
 @pytest.mark.parametrize("algorithm", ["exact", "approximated"])
 def test_every_export_variant_and_its_readme_loop_compile_with_every_warning_an_error(tmp_path, algorithm):
     """Precision x sensor set x reference (issue 45.7: the single-precision export with a path
-    set a variable it never read): each folder builds under -Wall -Wextra -Werror -pedantic, and
-    the README's loop, as printed, compiles against its controller.h."""
+    set a variable it never read): each folder builds under -Wall -Wextra -Werror -pedantic with
+    gcc and with clang, and the README's loop, as printed, compiles against its controller.h."""
+    compilers = ["gcc", "clang"]
+    missing = [c for c in compilers if shutil.which(c) is None]
     tr = _waypoint_path()
     for precision in ("double", "single"):
         for sensors in (None, {"measured": ["q"]}):
@@ -393,9 +396,13 @@ def test_every_export_variant_and_its_readme_loop_compile_with_every_warning_an_
                 name = f"{precision}-{'q' if sensors else 'full'}-{'path' if reference else 'expr'}"
                 d = export("flexible_tr", algorithm, True, out=tmp_path / name, precision=precision,
                            sensors=sensors, reference=reference)
-                p = subprocess.run(["make", "-s", f"CFLAGS={STRICT}"], cwd=d, capture_output=True, text=True)
-                assert p.returncode == 0, (name, p.stderr)
                 (d / "loop.c").write_text(_readme_snippet(d))
-                p = subprocess.run(["gcc", *STRICT.split(), "-c", "-o", "loop.o", "loop.c"], cwd=d,
-                                   capture_output=True, text=True)
-                assert p.returncode == 0, (name, _readme_snippet(d), p.stderr)
+                for cc in (c for c in compilers if c not in missing):
+                    p = subprocess.run(["make", "-s", "-B", f"CC={cc}", f"CFLAGS={STRICT}"], cwd=d,
+                                       capture_output=True, text=True)
+                    assert p.returncode == 0, (name, cc, p.stderr)
+                    p = subprocess.run([cc, *STRICT.split(), "-c", "-o", "loop.o", "loop.c"], cwd=d,
+                                       capture_output=True, text=True)
+                    assert p.returncode == 0, (name, cc, _readme_snippet(d), p.stderr)
+    if missing:        # CI installs clang (.ci/run); the gcc builds above passed
+        pytest.skip(f"missing {missing}: apt-get install {' '.join(missing)}")
