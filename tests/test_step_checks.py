@@ -127,3 +127,39 @@ def test_a_gain_a_thousand_times_too_large_is_named_with_its_factor():
     from runtime.simulation.controller import initial_state
     from runtime.simulation.stability import diagnose
     assert diagnose(s, initial_state(s), 1e-3, "sampled") is None
+
+
+def _named_fix(s, msg: str, gains: dict) -> dict:
+    """``gains`` with the change a step warning names applied (a gain to 0.99 of its largest safe
+    value, or a group lowered by its factor)."""
+    single = re.search(r"lowering (\w+)\[(\w+)\] from (\S+) to (\S+) \(its largest safe value", msg)
+    group = re.search(r"lowering every (\w+) entry (\d+) times lower", msg)
+    assert single or group, msg
+    fixed = {k: list(v) for k, v in gains.items()}
+    if single:
+        names = list(s.signature.theta[single.group(1)].names)
+        fixed[single.group(1)][names.index(single.group(2))] = float(single.group(4)) * 0.99
+    else:
+        fixed[group.group(1)] = [v / float(group.group(2)) for v in fixed[group.group(1)]]
+    return fixed
+
+
+@pytest.mark.slow                   # the elastic Panda's library; a few dozen linearizations of 45 states
+@pytest.mark.parametrize("gain, expect", [("Gamma", "Gamma[payload_m]"), ("kappa", "every kappa entry")])
+def test_the_step_check_names_a_thousandfold_gain_on_a_stiff_7_axis_arm(gain, expect):
+    """Issue 45.10 on a 7-axis arm: the elastic Panda (stiffness 1e4 Nm/rad, 3 substeps) with
+    one gain group a thousand times too large. Its kappa so large that steps of h / 10 grow
+    nearly as fast as h had passed the check (the loop diverged at 2 ms with no warning): the
+    reference step is now refined to h / 1000. The check names the gain and the factor that
+    restore the loop, and the named change passes it."""
+    from runtime.simulation.controller import initial_state
+    from runtime.simulation.stability import diagnose
+    g = runtime.prepare("panda_elastic", "exact", True).gains
+    big = {k: list(v) for k, v in g.items()}
+    big[gain] = [v * 1000 for v in g[gain]]
+    s = runtime.prepare("panda_elastic", "exact", True, gains=big)
+    msg = diagnose(s, initial_state(s), 1e-3, "sampled")
+    assert msg is not None and expect in msg and "no gain or group" not in msg, msg
+    fixed = runtime.prepare("panda_elastic", "exact", True, gains=_named_fix(s, msg, big))
+    assert diagnose(fixed, initial_state(fixed), 1e-3, "sampled") is None
+

@@ -98,12 +98,21 @@ def growth_rate(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
     return math.inf if not math.isfinite(r) else math.log(max(r, 1e-300)) / h
 
 
+FINEST = 1000          # the finest reference step h / FINEST of `step_too_large`
+
+
 def step_too_large(lib, step, theta, x0, h, euler=None, t0=0.0) -> bool:
-    """Whether h makes the linearized loop grow much faster than it does at h / 10."""
+    """Whether h makes the linearized loop grow much faster than it does at a finer step: h / 10,
+    or, where that grows at least half as fast as h (a gain so large that h / 10 is too coarse as
+    well: the Panda's kappa a thousandfold), h / 100, then h / 1000."""
     s = growth_rate(lib, step, theta, x0, h, euler, t0)
     if s <= 1e-6:
         return False
-    return s > 2 * max(growth_rate(lib, step, theta, x0, h / 10, euler, t0), 0.0) + MARGIN
+    k, ref = 10, growth_rate(lib, step, theta, x0, h / 10, euler, t0)
+    while ref > 0.5 * s and k < FINEST:          # h / 10 grows at least half as fast as h: too coarse too
+        k *= 10
+        ref = min(ref, growth_rate(lib, step, theta, x0, h / k, euler, t0))
+    return s > 2 * max(ref, 0.0) + MARGIN
 
 
 def largest_safe_step(lib, step, theta, x0, h, euler=None, t0=0.0) -> float:
