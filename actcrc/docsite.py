@@ -65,7 +65,7 @@ KEYS = {
         "units": ("table", "", "SI by kind", "parameter or coordinate name = its unit label (figures)"),
     },
     "[model] of a URDF arm": {
-        "urdf": ("path", "", "required", "the URDF file (relative to the plant file, `example-robot-data:...` or `package://<package>/...`; a `.xacro` is refused: expand it with `xacro` first). A `<transmission>`'s rotor inertia (Drake's `drake:rotor_inertia`) times its gear ratio squared (`drake:gear_ratio`, else ROS's `<mechanicalReduction>`) is `J_m_<joint>`'s default"),
+        "urdf": ("path", "", "required", "the URDF file (relative to the plant file, `example-robot-data:...` or `package://<package>/...`; or a `.xacro`, expanded by the project's own grammar: properties, args, macros, includes, conditionals, blocks and arithmetic; never evaluated as Python). A `<transmission>`'s rotor inertia (Drake's `drake:rotor_inertia`) times its gear ratio squared (`drake:gear_ratio`, else ROS's `<mechanicalReduction>`) is `J_m_<joint>`'s default"),
         "packages": ("table", "", "{}", "package = \"folder\" (relative to the plant file): where `package://` URIs of the URDF and its meshes point; then `ROS_PACKAGE_PATH`, then a folder of that name above the URDF"),
         "joints": ("list of names", "", "required", "the actuated joints, base to tip"),
         "locked": ("table", "rad or m", "{}", "joint = its fixed value (merged into its parent)"),

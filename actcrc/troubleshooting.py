@@ -49,10 +49,16 @@ def _no_friction_table():
 
 
 def _xacro():
+    import tempfile
     from pathlib import Path
 
-    from codegen.plant.urdf import resolve
-    resolve("my_arm.urdf.xacro", Path("."))
+    from codegen.plant.xacro import expand
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "my_arm.urdf.xacro"
+        f.write_text('<robot name="my_arm" xmlns:xacro="http://www.ros.org/wiki/xacro">'
+                     '<xacro:property name="p" value="${xacro.load_yaml(\'arm.yaml\')}"/>'
+                     '<link name="${p}"/></robot>')
+        expand(f)
 
 
 def _bad_key():
@@ -88,9 +94,11 @@ def cases(tools: dict, skipped) -> list[tuple[str, str, str]]:
         ("A misspelt key", _caught(_bad_key),
          "Every key of a run and a plant file is checked before anything is built; the message names "
          "the key and, where one is close, the one meant."),
-        ("A .xacro file", _caught(_xacro),
-         "Expand it once with ROS's xacro (it evaluates Python expressions, which this project never "
-         "does on a file's behalf) and name the .urdf in the plant file."),
+        ("A .xacro construct outside the grammar", _caught(_xacro),
+         "A .xacro is expanded by this project's own grammar (properties, args, macros, includes, "
+         "conditionals, blocks, arithmetic; `codegen.plant.xacro`), never evaluated as Python as ROS's "
+         "xacro does: YAML files, property dictionaries and the environment are not read. Expand such a "
+         "file once with ROS's xacro (`xacro my_arm.urdf.xacro > my_arm.urdf`) and name the .urdf."),
     ]
 
 

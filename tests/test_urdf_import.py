@@ -1,6 +1,6 @@
 """Real arms' files (issue 45.9): a transmission's rotor inertia and gear ratio (Drake's and
 ROS's tags) as the reflected rotor inertia's default, package:// URIs through the plant file's
-[model] packages or ROS_PACKAGE_PATH, and a .xacro refused with the command that expands it."""
+[model] packages or ROS_PACKAGE_PATH, and .xacro files expanded by the project's own grammar."""
 import shutil
 from pathlib import Path
 
@@ -79,11 +79,100 @@ def test_package_uris_resolve_through_the_plant_files_packages_or_ros_package_pa
         config.load(str(f))
 
 
-def test_a_xacro_file_is_refused_with_the_command_that_expands_it(tmp_path):
-    (tmp_path / "arm.urdf.xacro").write_text("<robot/>")
-    f = _plant(tmp_path, "", urdf_key='"arm.urdf.xacro"')
-    with pytest.raises(ConfigError, match=r"a \.xacro file is a macro program .* xacro arm\.urdf\.xacro > arm\.urdf"):
-        config.load(str(f))
+XACRO = DATA / "xacro"
+
+
+def _bodies(arm):
+    return [(b.joint, b.kind, np.round(np.asarray(b.phi, float), 12).tolist()) for b in arm.bodies]
+
+
+def test_a_xacro_arm_expands_to_its_urdf_and_its_plant_is_the_same(tmp_path):
+    """Issue 45.9: the two-link arm as a .xacro (properties, an arg, a macro file included
+    through $(find ...), macros with defaults, ^-defaults and a block, insert_block, if and
+    unless): its plant file loads, its arm is the URDF's body for body, and the fingerprint
+    covers the expansion (a changed included file is another arm)."""
+    from codegen.plant.urdf_plant import of_config
+    from codegen.plant.xacro import expand
+    shutil.copytree(XACRO, tmp_path / "x")
+    pk = '\npackages = { rr_description = "x/rr_description" }'
+    f = _plant(tmp_path, "", urdf_key='"x/rr_elastic.urdf.xacro"', extra_model=pk)
+    urdf = _plant(tmp_path / "x", (DATA / "rr_elastic.urdf").read_text())
+    a, b = of_config(config.load(str(f))).arm, of_config(config.load(str(urdf))).arm
+    assert _bodies(a) == _bodies(b) and len(a.bodies) == 2
+    assert a.path.endswith(".xacro") and a.sha256 != b.sha256
+    text = expand(tmp_path / "x" / "rr_elastic.urdf.xacro", {"rr_description": tmp_path / "x" / "rr_description"})
+    assert "xacro" not in text and 'izz="0.03125"' in text and 'xyz="0.5 0 0"' in text
+    inc = tmp_path / "x" / "rr_description" / "urdf" / "link.xacro"
+    inc.write_text(inc.read_text().replace('<mass value="${m}"/>', '<mass value="${m * 2}"/>'))
+    c = of_config(config.load(str(f))).arm
+    assert c.sha256 != a.sha256 and c.bodies[0].phi[0] == 2 * a.bodies[0].phi[0]
+
+
+@pytest.mark.parametrize("body, match", [
+    ("${__import__('os').system('true')}", "cannot read"),
+    ("${__import__('os')}", "no function '__import__'"),
+    ("${props['m']}", "property dictionaries are not read"),
+    ("${xacro.load_yaml('x.yaml')}", "attributes .* are not read"),
+    ("$(env HOME)", r"\$\(env \.\.\.\) is not read"),
+    ("${undefined_thing * 2}", "no property 'undefined_thing'"),
+    ("${1 / 0}", "division by zero"),
+    ("${10 ** 1000}", "a power out of range|out of range"),
+    ("${(1 + 2}", "expected"),
+])
+def test_a_xacro_expression_is_read_by_a_grammar_never_evaluated(tmp_path, body, match):
+    """Issue 45.9 (and 44: user text is data): what ${...} may hold is the module's grammar;
+    anything else (Python, dictionaries, YAML, the environment) is refused in one line."""
+    from codegen.plant.xacro import expand
+    f = tmp_path / "a.urdf.xacro"
+    f.write_text(f'<robot name="a" xmlns:xacro="http://www.ros.org/wiki/xacro"><link name="{body}"/></robot>')
+    with pytest.raises(ConfigError, match=match):
+        expand(f)
+
+
+@pytest.mark.parametrize("xml, match", [
+    ('<xacro:element xacro:name="link" name="a"/>', "xacro:element is not read"),
+    ('<xacro:nothing_defined/>', "xacro:nothing_defined is not read here"),
+    ('<xacro:macro name="m" params="a"><link name="${a}"/></xacro:macro><xacro:m/>', "without its parameter 'a'"),
+    ('<xacro:macro name="m" params="a"><link name="${a}"/></xacro:macro><xacro:m a="1" b="2"/>', "no parameter 'b'"),
+    ('<xacro:macro name="m" params=""><xacro:m/></xacro:macro><xacro:m/>', "nested deeper than"),
+    ('<xacro:include filename="a.urdf.xacro"/>', "nested deeper than"),
+    ('<xacro:include filename="missing.xacro"/>', "no file"),
+    ('<xacro:if value="maybe"><link name="x"/></xacro:if>', "is not true or false"),
+    ('<link name="$(arg nope)"/>', "no xacro:arg 'nope'"),
+])
+def test_a_xacro_construct_outside_the_grammar_is_refused_in_one_line(tmp_path, xml, match):
+    from codegen.plant.xacro import expand
+    f = tmp_path / "a.urdf.xacro"
+    f.write_text(f'<robot name="a" xmlns:xacro="http://www.ros.org/wiki/xacro">{xml}</robot>')
+    with pytest.raises(ConfigError, match=match):
+        expand(f)
+
+
+def test_a_xacro_without_its_namespace_is_refused_naming_it(tmp_path):
+    from codegen.plant.xacro import expand
+    f = tmp_path / "a.urdf.xacro"
+    f.write_text('<robot name="a"><xacro:property name="x" value="1"/></robot>')
+    with pytest.raises(ConfigError, match=r'not well-formed XML .*xmlns:xacro="http://www.ros.org/wiki/xacro"'):
+        expand(f)
+
+
+def test_a_seven_axis_xacro_that_includes_the_panda_urdf_is_the_panda(tmp_path):
+    """Issue 45.9 on a 7-axis arm: a .xacro that includes the Panda's URDF from its package
+    (example-robot-data's panda_description, through $(find ...)) loads as the Panda's plant."""
+    from codegen.plant.urdf_plant import of_config
+    shipped = config.load("panda_elastic")
+    src = Path(of_config(shipped).arm.path)
+    pkg = next(p for p in src.parents if p.name == "panda_description")
+    (tmp_path / "panda.urdf.xacro").write_text(
+        '<robot name="panda" xmlns:xacro="http://www.ros.org/wiki/xacro">\n'
+        f'  <xacro:include filename="$(find panda_description)/{src.relative_to(pkg)}"/>\n</robot>\n')
+    text = Path(shipped.path).read_text()
+    cut = text.index("urdf =")
+    line = text[cut:text.index("\n", cut)]
+    (tmp_path / "panda_elastic.toml").write_text(text.replace(line, 'urdf = "panda.urdf.xacro"\npackages = '
+                                                              f'{{ panda_description = "{pkg}" }}'))
+    a, b = of_config(config.load(str(tmp_path / "panda_elastic.toml"))).arm, of_config(shipped).arm
+    assert len(a.bodies) == 7 and _bodies(a) == _bodies(b)
 
 
 def test_a_seven_axis_arms_transmissions_give_every_rotor_inertia(tmp_path):

@@ -7,8 +7,8 @@ package's folder is, in this order:
 3. a folder named ``<package>`` above the URDF (as ROS workspaces and example-robot-data lay
    packages out).
 
-No file is executed or expanded: a ``.xacro`` file is refused with the command that expands it
-(xacro evaluates Python expressions; this project reads robot files as data).
+No file is executed: a ``.xacro`` file is expanded by this project's own grammar
+(`codegen.plant.xacro`), never by ROS's xacro (which evaluates Python expressions).
 """
 from __future__ import annotations
 
@@ -68,13 +68,3 @@ def resolve_uri(uri: str, packages: dict, near: Path, what: str) -> Path:
             return Path(d) / rest
     raise ConfigError(f"{what}: {uri!r}: package {pkg!r} not found (give [model] packages = "
                       f"{{ {pkg} = \"folder\" }}, or set ROS_PACKAGE_PATH), or it has no {rest!r}")
-
-
-def refuse_xacro(path: Path, label: str):
-    """A ``.xacro`` file is not read: one line with the command that expands it."""
-    if str(path).endswith(".xacro"):
-        out = Path(path).name[:-len(".xacro")]
-        out = out if out.endswith(".urdf") else out + ".urdf"
-        raise ConfigError(f"{label}: a .xacro file is a macro program (xacro evaluates Python "
-                          f"expressions), not read here: expand it first (pip install xacro; "
-                          f"xacro {Path(path).name} > {out}) and name the .urdf")

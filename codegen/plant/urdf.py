@@ -53,6 +53,7 @@ class Arm:
     dynamics: dict = field(default_factory=dict)    # chain joint -> its <dynamics> (damping, friction)
     rotors: dict = field(default_factory=dict)      # chain joint -> (rotor inertia or None, gear ratio)
     label: str = ""                                 # what errors name the URDF by
+    sha256: str = ""                                # of the URDF text read (a .xacro: its expansion)
 
     @property
     def joints(self) -> list[str]:
@@ -133,9 +134,9 @@ def resolve(urdf: str, where: Path, packages: dict | None = None) -> Path:
     """The URDF file: ``package://<package>/<path>`` (`codegen.plant.packages`),
     ``<distribution>:<path inside it>`` (a file an installed Python package ships, e.g.
     ``example-robot-data:robots/panda_description/urdf/panda.urdf``), an absolute path, or a
-    path relative to the plant file's folder ``where``. A ``.xacro`` file is refused."""
-    from codegen.plant.packages import SCHEME, refuse_xacro, resolve_uri
-    refuse_xacro(Path(urdf), f"urdf = {urdf!r}")
+    path relative to the plant file's folder ``where``. A ``.xacro`` file is expanded where it
+    is read (`load`, `codegen.plant.xacro.read_urdf`)."""
+    from codegen.plant.packages import SCHEME, resolve_uri
     if urdf.startswith(SCHEME):
         return resolve_uri(urdf, packages or {}, Path(where) / "plant", f"urdf = {urdf!r}")
     if ":" in urdf and not Path(urdf).is_absolute() and not urdf[1:3] == ":\\":
@@ -153,15 +154,16 @@ def resolve(urdf: str, where: Path, packages: dict | None = None) -> Path:
     return p if p.is_absolute() else Path(where) / p
 
 
-def load(path: Path, joints: list[str], locked: dict | None = None, label: str | None = None) -> Arm:
+def load(path: Path, joints: list[str], locked: dict | None = None, label: str | None = None,
+         packages: dict | None = None) -> Arm:
     """Parse the URDF at ``path`` into the serial :class:`Arm` of ``joints`` (base to tip);
     every other movable joint must be ``locked`` at a value [rad or m]. ``label`` is what
     errors name the file by (the plant file's key, say); every number the URDF carries is
-    checked for what a physical robot can have (:func:`check_physical`)."""
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise ConfigError(f"urdf: cannot read {path}: {e.strerror}") from None
+    checked for what a physical robot can have (:func:`check_physical`). A ``.xacro`` file is
+    expanded first (`codegen.plant.xacro`; ``packages`` for its ``$(find ...)``)."""
+    import hashlib
+    from codegen.plant.xacro import read_urdf
+    text = read_urdf(path, packages)
     from urdf_parser_py.urdf import URDF
     try:
         with contextlib.redirect_stderr(io.StringIO()):      # it prints about unknown tags
@@ -171,6 +173,8 @@ def load(path: Path, joints: list[str], locked: dict | None = None, label: str |
     label = f"{label or path} (robot {robot.name!r})"
     check_physical(robot, label)
     return replace(_build(robot, label, list(joints), dict(locked or {})), path=str(path), label=label,
+                   sha256=hashlib.sha256(text.encode() if str(path).endswith(".xacro")
+                                         else Path(path).read_bytes()).hexdigest(),
                    limits={j.name: j.limit for j in robot.joints if j.name in joints},
                    all_links=[ln.name for ln in robot.links],
                    joint_child={j.name: j.child for j in robot.joints},

@@ -69,7 +69,7 @@ def energy_table(sp: SpatialPlant, model: dict) -> dict:
         units.update({f"payload_{p}": u for p, u in zip(urdfmod.PHI, ["kg"] + ["kg m"] * 3 + ["kg m^2"] * 6)})
     kinetic = " + ".join(f"J_m_{j}*{j}_m_dot**2/2" for j in sp.elastic) or "0"
     import hashlib
-    sha = hashlib.sha256(Path(sp.arm.path).read_bytes()).hexdigest()    # the fingerprint covers the URDF
+    sha = sp.arm.sha256             # the fingerprint covers the URDF (a .xacro: its expansion)
     return {"urdf_sha256": sha, "coordinates": sp.coordinates, "parameters": sp.parameters + payload,
             "known": sp.parameters, "unknown": payload,
             "inputs": {f"u_{j}": (f"{j}_m" if j in sp.elastic else j) for j in sp.joints},
@@ -119,8 +119,10 @@ def check(model: dict, values: dict, name: str, path: Path, strict: bool = True)
     st = file.stat() if file.exists() else None
     if st is None:
         raise ConfigError(f"{where}: urdf = {model['urdf']!r}: no such file {file}")
-    arm = _arm(str(file), st.st_mtime_ns, tuple(joints), tuple(sorted(locked.items())),
-               f"{where} urdf = {model['urdf']!r}")
+    from codegen.plant.xacro import read_urdf
+    text = read_urdf(file, packages) if file.name.endswith(".xacro") else None    # its includes change too
+    arm = _arm(str(file), st.st_mtime_ns if text is None else hash(text), tuple(joints), tuple(sorted(locked.items())),
+               f"{where} urdf = {model['urdf']!r}", tuple(sorted((k, str(v)) for k, v in packages.items())))
     elastic = model.get("elastic", "all")
     if elastic == "all":
         elastic = list(joints)
@@ -154,8 +156,8 @@ def check(model: dict, values: dict, name: str, path: Path, strict: bool = True)
 
 
 @lru_cache(maxsize=16)
-def _arm(file: str, mtime_ns: int, joints: tuple, locked: tuple, label: str) -> urdfmod.Arm:
-    return urdfmod.load(Path(file), list(joints), dict(locked), label)
+def _arm(file: str, mtime_ns: int, joints: tuple, locked: tuple, label: str, packages: tuple = ()) -> urdfmod.Arm:
+    return urdfmod.load(Path(file), list(joints), dict(locked), label, {k: Path(v) for k, v in packages})
 
 
 def of_config(cfg) -> SpatialPlant:

@@ -63,8 +63,9 @@ def write_urdf(r, dest: Path) -> Path:
     import xml.etree.ElementTree as ET
     from codegen.files import write_text
     from codegen.plant.urdf import inertia_matrix
+    from codegen.plant.xacro import read_urdf
     try:
-        tree = ET.parse(r.urdf)
+        tree = ET.ElementTree(ET.fromstring(read_urdf(r.urdf)))     # a .xacro: its expansion
     except (OSError, ET.ParseError) as e:
         raise ConfigError(f"write: cannot read the identified arm's URDF {r.urdf} ({e})") from None
     links = {e.get("name"): e for e in tree.getroot().iter("link")}

@@ -253,7 +253,8 @@ class MujocoPlant:
         folder = Path(cfg.path).parent if cfg.path else Path(".")
         packages = check_packages(cfg.model.get("packages"), f"{cfg.where} [model] packages", folder)
         urdf = resolve(cfg.model["urdf"], folder, packages)
-        text = re.sub(r"<visual\b.*?</visual>", "", urdf.read_text(), flags=re.S)
+        from codegen.plant.xacro import read_urdf
+        text = re.sub(r"<visual\b.*?</visual>", "", read_urdf(urdf, packages), flags=re.S)
         if not geometry:
             text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
         text = re.sub(r"<dynamics\b[^>]*/>", "", text)          # the URDF's own damping: not the model's
