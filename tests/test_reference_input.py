@@ -247,6 +247,28 @@ def test_waypoints_alone_make_a_plant_and_a_missing_jerk_limit_is_a_printed_rule
     assert abs(np.nanmax(ratio[:2]) - 1.0) < 1e-9 and np.isnan(ratio[2]).all()     # acceleration binds
 
 
+@pytest.mark.slow                   # a library of its own for the Panda (its compiled path holds the first waypoint)
+def test_waypoints_alone_drive_a_seven_axis_arm_without_a_jerk_limit(tmp_path, capsys):
+    """Issue 45.6 on a 7-axis arm: the elastic Panda's plant file without [model.trajectory],
+    its [trajectory] four waypoints (a pick-and-place inside Franka's limits) and its [limits]
+    Franka's velocity and acceleration without the jerk limit: its run follows the waypoints'
+    rest-to-rest path, and the rule for the missing jerk limit is printed."""
+    text = (ROOT / "configs" / "plants" / "panda_elastic.toml").read_text()
+    text = text[:text.index("[model.trajectory]")] + text[text.index("# kappa: 10 s^-1"):]
+    text = "\n".join(line for line in text.split("\n") if not line.startswith("jerk = "))
+    W = [[0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0], [0.4, 0.3, -0.2, -1.9, 0.2, 1.9, 0.5],
+         [-0.3, 0.1, 0.2, -1.2, -0.2, 1.3, -0.4], [0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0]]
+    f = tmp_path / "panda_waypoints.toml"
+    f.write_text(text + f"\n[trajectory]\nwaypoints = {W}\nmethod = \"rest\"\n")
+    r = runtime.simulate(str(f), "exact", True, T=2.0)
+    tr = Trajectory.rest_to_rest(np.array(W), runtime.limits(str(f)))
+    np.testing.assert_allclose(r.q_d, tr.evaluate(r.t)[:, 0], rtol=0, atol=1e-12)
+    assert r.q_d.shape[1] == 7 and np.abs(r.q_d - r.q_d[0]).max() > 0.3       # it moves through them
+    err = capsys.readouterr().err
+    assert "[limits] gives no jerk limit: the path is limited by its velocity and acceleration alone" in err
+    assert "its peak jerk per link: panda_joint1 " in err
+
+
 @pytest.mark.parametrize("trajectory, match", [
     ('waypoints = [[0.3, -0.4]]', "at least 2 rows of 2 numbers"),
     ('waypoints = [[0.3, -0.4], [0.1]]', "at least 2 rows of 2 numbers"),
