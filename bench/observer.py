@@ -53,7 +53,7 @@ def bench_observer(work: Path, quick: bool) -> dict:
                                precision=precision, remedies=False,
                                sensors={"measured": measured} if measured else None)
                     ns[name] = _example_ns(d, n)
-                    if measured:
+                    if measured and not quick:
                         ns["host flags"] = _example_ns(d, n, HOST)
                     if shutil.which("arm-none-eabi-gcc") and not quick and precision == "single":
                         for cpu in ("cortex-m4", "cortex-m7"):

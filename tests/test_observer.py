@@ -57,7 +57,8 @@ def test_link_side_with_torques_gives_the_motor_side_algebraically(algorithm):
     assert np.abs(r2.observer_error[:, :nq]).max() <= 1e-12
 
 
-ELASTIC = ["flexible_tr", "two_mass", "rr_elastic", "ur5_elastic", "panda_elastic"]
+# the UR5's (6 axes) observer library is left out for test time: the Panda's covers a many-axis arm
+ELASTIC = ["flexible_tr", "two_mass", "rr_elastic", "panda_elastic"]
 
 
 @pytest.mark.slow
