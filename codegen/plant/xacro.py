@@ -244,15 +244,17 @@ class _Expander:
         self.args = {}
 
     # --- text: $(...) and ${...} -------------------------------------------------------
-    def subst(self, text: str, scope: _Scope, where: str):
-        """The value of an attribute or text: a lone ``${...}`` keeps its type; else a string."""
-        if text is None or ("$" not in text):
+    def subst(self, text, scope: _Scope, where: str, depth: int = 0):
+        """The value of an attribute or text: a lone ``${...}`` keeps its type; else a string
+        (``depth``: properties evaluated inside properties)."""
+        if text is None or ("${" not in text and "$(" not in text):
             return text
         text = re.sub(r"\$\((\w+)\s*([^)]*)\)", lambda m: self.dollar(m.group(1), m.group(2).strip(), where), text)
         parts = re.split(r"(\$\{[^}]*\})", text)
         if len(parts) == 3 and not parts[0] and not parts[2]:
-            return self.evaluate(parts[1][2:-1], scope, where)
-        return "".join(_text(self.evaluate(p[2:-1], scope, where)) if p.startswith("${") else p for p in parts)
+            return self.evaluate(parts[1][2:-1], scope, where, depth)
+        return "".join(_text(self.evaluate(p[2:-1], scope, where, depth)) if p.startswith("${") else p
+                       for p in parts)
 
     def dollar(self, what: str, arg: str, where: str) -> str:
         if what == "arg":
@@ -282,19 +284,9 @@ class _Expander:
                 raise ConfigError(f"{where}: ${{{body}}}: properties defined by each other without end")
             if not isinstance(raw, str):
                 return raw
-            v = self.subst_deep(raw, scope, where, depth + 1)
+            v = self.subst(raw, scope, where, depth + 1)
             return _number(v) if isinstance(v, str) else v
         return _Expr(body, value, where).parse()
-
-    def subst_deep(self, text, scope, where, depth):
-        if "${" not in text and "$(" not in text:
-            return text
-        text = re.sub(r"\$\((\w+)\s*([^)]*)\)", lambda m: self.dollar(m.group(1), m.group(2).strip(), where), text)
-        parts = re.split(r"(\$\{[^}]*\})", text)
-        if len(parts) == 3 and not parts[0] and not parts[2]:
-            return self.evaluate(parts[1][2:-1], scope, where, depth)
-        return "".join(_text(self.evaluate(p[2:-1], scope, where, depth)) if p.startswith("${") else p
-                       for p in parts)
 
     # --- elements --------------------------------------------------------------------------
     @staticmethod
