@@ -64,8 +64,14 @@ def write_urdf(r, dest: Path) -> Path:
     from codegen.files import write_text
     from codegen.plant.urdf import inertia_matrix
     from codegen.plant.xacro import read_urdf
+    packages = {}
+    if r.source and str(r.urdf).endswith(".xacro"):      # its $(find ...): the plant file's packages
+        from codegen.plant.config import load
+        from codegen.plant.packages import check_packages
+        cfg = load(str(r.source))
+        packages = check_packages(cfg.model.get("packages"), f"{cfg.where} packages", Path(r.source).parent)
     try:
-        tree = ET.ElementTree(ET.fromstring(read_urdf(r.urdf)))     # a .xacro: its expansion
+        tree = ET.ElementTree(ET.fromstring(read_urdf(r.urdf, packages)))     # a .xacro: its expansion
     except (OSError, ET.ParseError) as e:
         raise ConfigError(f"write: cannot read the identified arm's URDF {r.urdf} ({e})") from None
     links = {e.get("name"): e for e in tree.getroot().iter("link")}
