@@ -274,7 +274,8 @@ def _textbook_ekf(lib, nominal, x0, P0, Q, R, rows, u, y, h, m):
         if i:
             for j in range(m):
                 x, Fj = rk4((i - 1) * h + j * h / m, x, u[i - 1], h / m, j == 0)
-                F1 = Fj if j == 0 else F1
+                if j == 0:
+                    F1 = Fj
             F = np.linalg.matrix_power(F1, m)
             P = F @ P @ F.T + np.diag(Q)
         for c, yi, Ri in zip(C, y[i], R):

@@ -32,32 +32,31 @@ import numpy as np
 from codegen.emit.translate import run_program, sx_inputs
 
 
-def _model(plant: str, mprog) -> list[ca.Function]:
+def _model(plant: str, mprog):
+    """([``<plant>_obs_terms``, ``<plant>_obs_jac``], their `structure`)."""
     ins = sx_inputs(mprog, ["t", "q", "qd", "u", "pp", "a"])
     outs = run_program(mprog, ins)
     nq = ins["q"].numel()
     H = ca.reshape(outs["H"], nq, nq) if outs["H"].size2() == 1 else outs["H"]
-    x = ca.vertcat(ins["q"], ins["qd"])
+    J = ca.jacobian(outs["r"], ca.vertcat(ins["q"], ins["qd"]))
     state = [ins[k] for k in ("t", "q", "qd", "u", "pp")]
     terms = ca.Function(f"{plant}_obs_terms", state, [ca.densify(H), ca.densify(outs["n"])],
                         ["t", "q", "qd", "u", "pp"], ["H", "n"], {"cse": True})
-    jac = ca.Function(f"{plant}_obs_jac", state + [ins["a"]], [ca.densify(ca.jacobian(outs["r"], x).T)],
+    jac = ca.Function(f"{plant}_obs_jac", state + [ins["a"]], [ca.densify(J.T)],
                       ["t", "q", "qd", "u", "pp", "a"], ["dr_dx_T"], {"cse": True})
-    return [terms, jac]
+    return [terms, jac], structure(H, J)
 
 
-def structure(mprog) -> dict:
-    """What is structurally zero, for the C's loops: ``first`` (each row's first structurally
-    nonzero column of H at or left of the diagonal: its envelope, which its Cholesky factor keeps)
-    and ``xptr``/``xidx`` (the columns of X = H^-1 dr/dx that can be nonzero, by rows, CSR):
-    H^-1 couples the rows of each connected block of H's pattern."""
-    ins = sx_inputs(mprog, ["t", "q", "qd", "u", "pp", "a"])
-    outs = run_program(mprog, ins)
-    nq = ins["q"].numel()
-    H = ca.reshape(outs["H"], nq, nq) if outs["H"].size2() == 1 else outs["H"]
+def structure(H: ca.SX, J: ca.SX) -> dict:
+    """What is structurally zero in the inertia ``H`` (n x n) and ``J`` = dr/dx (n x 2n), for the
+    C's loops: ``first`` (each row's first structurally nonzero column of H at or left of the
+    diagonal: its envelope, which its Cholesky factor keeps) and ``xptr``/``xidx`` (the columns
+    of X = H^-1 dr/dx that can be nonzero, by rows, CSR): H^-1 couples the rows of each connected
+    block of H's pattern."""
+    nq = H.size1()
     Hp = np.array(ca.DM(ca.sparsify(H).sparsity(), 1)) != 0
     Hp = Hp | Hp.T | np.eye(nq, dtype=bool)
-    R = np.array(ca.DM(ca.jacobian(outs["r"], ca.vertcat(ins["q"], ins["qd"])).sparsity(), 1)) != 0
+    R = np.array(ca.DM(J.sparsity(), 1)) != 0
     reach = Hp.copy()                       # the connected blocks: the closure of H's pattern
     for _ in range(nq):
         nxt = (reach.astype(int) @ Hp.astype(int)) > 0
@@ -72,7 +71,8 @@ def structure(mprog) -> dict:
 
 
 def functions(plant: str, mprog, sprog):
-    """(controller-side functions, plant-side functions) of the library's observer."""
+    """(controller-side functions, plant-side functions, the model's `structure`) of the
+    library's observer."""
     ins = sx_inputs(sprog, ["q", "qd", "pp"])
     y = run_program(sprog, ins)["y"]
     x = ca.vertcat(ins["q"], ins["qd"])
@@ -81,7 +81,8 @@ def functions(plant: str, mprog, sprog):
                        ["pp"], ["C_y_T"], {"cse": True})
     sensors = ca.Function(f"{plant}_sensors", [ins["q"], ins["qd"], ins["pp"]], [ca.densify(y)],
                           ["q", "qd", "pp"], ["y"], {"cse": True})
-    return [*_model(plant, mprog), rows], [sensors]
+    model, struct = _model(plant, mprog)
+    return [*model, rows], [sensors], struct
 
 
 def write(folder: Path, dv) -> list[str]:
@@ -93,7 +94,7 @@ def write(folder: Path, dv) -> list[str]:
     from codegen.emit.deploy import FLOAT_MATH, _casadi_file, _sizes
     plant, single = dv.plant, folder / "single"
     single.mkdir(parents=True, exist_ok=True)
-    ctrl, plant_side = functions(plant, dv.mprog, dv.sprog)
+    ctrl, plant_side, struct = functions(plant, dv.mprog, dv.sprog)
     pragma = render("deploy/casadi_pragma.c")
     _casadi_file(folder, f"{plant}_observer_casadi", ctrl, pragma)
     _casadi_file(folder, f"{plant}_sensors_casadi", plant_side, pragma)
@@ -101,7 +102,7 @@ def write(folder: Path, dv) -> list[str]:
                  {"casadi_real": "float", "include_math": False})
     c = {**dv.common(), "P": plant, "M": c_prefix(plant), "coords": dv.d.m.coordinates,
          "groups": dv.sensor_groups, "npp": sum(len(n) for _, n in dv.pprog.signature["pp"]),
-         **structure(dv.mprog), **_sizes("t_", ctrl[0]), **_sizes("j_", ctrl[1]), **_sizes("r_", ctrl[2]),
+         **struct, **_sizes("t_", ctrl[0]), **_sizes("j_", ctrl[1]), **_sizes("r_", ctrl[2]),
          **_sizes("y_", plant_side[0])}
     for where, real in ((folder, "double"), (single, "float")):
         lit = {"zero": "0.0f", "one": "1.0f", "f": "(float)"} if real == "float" else {"zero": "0.0", "one": "1.0", "f": ""}

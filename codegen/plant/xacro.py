@@ -90,21 +90,19 @@ class _Expr:
             self.fail(f"unexpected {self.peek()[1]!r}")
         return v
 
-    def disjunction(self):
-        v = self.conjunction()
-        while self.peek() == (2, "or"):
+    def _chain(self, word: str, operand, join):
+        """operand (word operand)*, folded left by ``join``: ``or`` and ``and``."""
+        v = operand()
+        while self.peek() == (2, word):
             self.take()
-            w = self.conjunction()
-            v = v or w
+            v = join(v, operand())
         return v
 
+    def disjunction(self):
+        return self._chain("or", self.conjunction, lambda a, b: a or b)
+
     def conjunction(self):
-        v = self.negation()
-        while self.peek() == (2, "and"):
-            self.take()
-            w = self.negation()
-            v = v and w
-        return v
+        return self._chain("and", self.negation, lambda a, b: a and b)
 
     def negation(self):
         if self.peek() == (2, "not"):
