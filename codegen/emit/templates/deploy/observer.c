@@ -17,16 +17,47 @@ static const int HFIRST[NQ] = { {{ first | join(", ") }} };
 static const int XPTR[NQ + 1] = { {{ xptr | join(", ") }} };
 static const int XIDX[{{ xidx | length }}] = { {{ xidx | join(", ") }} };
 
-/* y[0..n) -= a x[0..n) (y and x apart: the loops vectorize) */
+/* The kernels below take n even (every n is NO = 2 NQ, or NO less an even column) and write
+   their loops in pairs of elements, which gcc's -O2 (its "very cheap" vectorizer) and clang
+   turn into vector code whatever n is. */
+
+/* y[0..n) -= a x[0..n) (y and x apart) */
 static void axpy({{ real }}* restrict y, {{ real }} a, const {{ real }}* restrict x, int n) {
   int k;
-  for (k = 0; k < n; ++k) y[k] -= a * x[k];
+  for (k = 0; k < n; k += 2) {
+    y[k] -= a * x[k];
+    y[k + 1] -= a * x[k + 1];
+  }
 }
 
 /* y[0..n) += (a0 x0 + a1 x1) + (a2 x2 + a3 x3), x_l = x[l * NO ..]: four rows of a product at once */
 static void rows4({{ real }}* restrict y, const {{ real }}* a, const {{ real }}* restrict x, int n) {
   int k;
-  for (k = 0; k < n; ++k) y[k] += (a[0] * x[k] + a[1] * x[NO + k]) + (a[2] * x[2 * NO + k] + a[3] * x[3 * NO + k]);
+  for (k = 0; k < n; k += 2) {
+    y[k] += (a[0] * x[k] + a[1] * x[NO + k]) + (a[2] * x[2 * NO + k] + a[3] * x[3 * NO + k]);
+    y[k + 1] += (a[0] * x[k + 1] + a[1] * x[NO + k + 1]) + (a[2] * x[2 * NO + k + 1] + a[3] * x[3 * NO + k + 1]);
+  }
+}
+
+/* rows4 for eight rows of x at once */
+static void rows8({{ real }}* restrict y, const {{ real }}* a, const {{ real }}* restrict x, int n) {
+  int k;
+  for (k = 0; k < n; k += 2) {
+    y[k] += ((a[0] * x[k] + a[1] * x[NO + k]) + (a[2] * x[2 * NO + k] + a[3] * x[3 * NO + k])) +
+            ((a[4] * x[4 * NO + k] + a[5] * x[5 * NO + k]) + (a[6] * x[6 * NO + k] + a[7] * x[7 * NO + k]));
+    y[k + 1] += ((a[0] * x[k + 1] + a[1] * x[NO + k + 1]) + (a[2] * x[2 * NO + k + 1] + a[3] * x[3 * NO + k + 1])) +
+                ((a[4] * x[4 * NO + k + 1] + a[5] * x[5 * NO + k + 1]) + (a[6] * x[6 * NO + k + 1] + a[7] * x[7 * NO + k + 1]));
+  }
+}
+
+/* y[0..n) += (a0 x0 + a1 x1) + (a2 x2 + a3 x3): four scaled rows from anywhere */
+static void acc4({{ real }}* restrict y, {{ real }} a0, const {{ real }}* restrict x0, {{ real }} a1, const {{ real }}* restrict x1,
+                 {{ real }} a2, const {{ real }}* restrict x2, {{ real }} a3, const {{ real }}* restrict x3, int n) {
+  int k;
+  for (k = 0; k < n; k += 2) {
+    y[k] += (a0 * x0[k] + a1 * x1[k]) + (a2 * x2[k] + a3 * x3[k]);
+    y[k + 1] += (a0 * x0[k + 1] + a1 * x1[k + 1]) + (a2 * x2[k + 1] + a3 * x3[k + 1]);
+  }
 }
 
 /* H <- its Cholesky factor L (lower, row-major, on its envelope), dinv its diagonal's
@@ -117,19 +148,24 @@ static int model(const {{ P }}_obs_params* op, {{ real }} t, const {{ real }}* x
    B_s = -X - c h (X_q [0 I] + c_(s-1) h X_q B_(s-2) + X_qd B_(s-1)), on X's nonzeros. */
 static void stage_rows(const {{ real }}* X, const {{ real }}* Bm1, const {{ real }}* Bm2, {{ real }} c,
                        {{ real }} cm1, {{ real }} h, {{ real }}* Bs) {
-  int i, j, p;
+  const {{ real }}* src[NO];           /* the rows of B_(s-1), B_(s-2) that X's row scales, */
+  {{ real }} coef[NO];                 /* and by how much: summed four at a time */
+  int i, j, p, n;
   for (i = 0; i < NQ; ++i) {
     {{ real }}* b = Bs + i * NO;
     const {{ real }}* xi = X + i * NO;
     for (j = 0; j < NO; ++j) b[j] = -xi[j];
     if (c == {{ zero }}) continue;
-    for (p = XPTR[i]; p < XPTR[i + 1]; ++p) {
+    for (p = XPTR[i], n = 0; p < XPTR[i + 1]; ++p) {
       int k = XIDX[p];
       if (k < NQ) {
         b[NQ + k] -= c * h * xi[k];
-        if (cm1 != {{ zero }}) axpy(b, c * cm1 * h * h * xi[k], Bm2 + k * NO, NO);
-      } else axpy(b, c * h * xi[k], Bm1 + (k - NQ) * NO, NO);
+        if (cm1 != {{ zero }}) { coef[n] = -c * cm1 * h * h * xi[k]; src[n++] = Bm2 + k * NO; }
+      } else { coef[n] = -c * h * xi[k]; src[n++] = Bm1 + (k - NQ) * NO; }
     }
+    for (p = 0; p + 3 < n; p += 4)
+      acc4(b, coef[p], src[p], coef[p + 1], src[p + 1], coef[p + 2], src[p + 2], coef[p + 3], src[p + 3], NO);
+    for (; p < n; ++p) axpy(b, -coef[p], src[p], NO);
   }
 }
 
@@ -159,14 +195,15 @@ static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }}
 }
 
 /* out = a b (row-major NO x NO; out may not alias a or b), a row of out at a time, four
-   rows of b per pass (measured 2 times faster than one at -O2) */
+   rows of b per pass: eight, then four (fewer loads and stores of out's row) */
 static void product(const {{ real }}* restrict a, const {{ real }}* restrict b, {{ real }}* restrict out) {
   int i, j, k;
   for (i = 0; i < NO; ++i) {
     {{ real }}* r = out + i * NO;
     const {{ real }}* ai = a + i * NO;
     for (j = 0; j < NO; ++j) r[j] = {{ zero }};
-    for (k = 0; k + 3 < NO; k += 4) rows4(r, ai + k, b + k * NO, NO);
+    for (k = 0; k + 7 < NO; k += 8) rows8(r, ai + k, b + k * NO, NO);
+    for (; k + 3 < NO; k += 4) rows4(r, ai + k, b + k * NO, NO);
     for (; k < NO; ++k) axpy(r, -ai[k], b + k * NO, NO);
   }
 }
@@ -284,7 +321,8 @@ static int algebraic(const {{ real }}* C, const {{ P }}_obs_params* op, const {{
     for (mk_ = mj_ + 1; mk_ < NO; ++mk_) (P)[mk_ * NO + mj_] = (P)[mj_ * NO + mk_]; } while (0)
 
 /* P <- F P F^T + diag(Q): FP = F P, then the upper triangle of FP F^T (row i of it is
-   sum_k FP[i][k] F[j][k], j >= i: four columns of F^T per pass), mirrored */
+   sum_k FP[i][k] F[j][k], j >= i0, i0 = i or i - 1, even: eight rows of F^T per pass), mirrored
+   (which overwrites the one entry left of the diagonal that odd rows compute) */
 static void propagate({{ P }}_observer* o, const {{ P }}_obs_params* op, const {{ real }}* F) {
   {{ real }} FP[NO * NO], Ft[NO * NO];
   int i, j, k;
@@ -294,23 +332,28 @@ static void propagate({{ P }}_observer* o, const {{ P }}_obs_params* op, const {
   for (i = 0; i < NO; ++i) {
     {{ real }}* r = o->P + i * NO;
     const {{ real }}* fi = FP + i * NO;
-    for (j = i; j < NO; ++j) r[j] = {{ zero }};
-    for (k = 0; k + 3 < NO; k += 4)
-      rows4(r + i, fi + k, Ft + k * NO + i, NO - i);
-    for (; k < NO; ++k) axpy(r + i, -fi[k], Ft + k * NO + i, NO - i);
+    int i0 = i - i % 2;
+    for (j = i0; j < NO; ++j) r[j] = {{ zero }};
+    for (k = 0; k + 7 < NO; k += 8) rows8(r + i0, fi + k, Ft + k * NO + i0, NO - i0);
+    for (; k + 3 < NO; k += 4) rows4(r + i0, fi + k, Ft + k * NO + i0, NO - i0);
+    for (; k < NO; ++k) axpy(r + i0, -fi[k], Ft + k * NO + i0, NO - i0);
     r[i] += op->Q[i];
   }
   MIRROR(o->P);
 }
 
-/* P's upper triangle (row j from column j) += S k_j k_k - (k_j v_k + v_j k_k): the Joseph update,
-   (I - k c) P (I - k c)^T + R k k^T = P - k v^T - v k^T + S k k^T for P symmetric, v = P c^T */
+/* P's upper triangle (row j from column j, or j - 1 for odd j: kernels' pairs) += S k_j k_k -
+   (k_j v_k + v_j k_k): the Joseph update, (I - k c) P (I - k c)^T + R k k^T = P - k v^T - v k^T +
+   S k k^T for P symmetric, v = P c^T */
 static void joseph({{ real }}* restrict P, {{ real }} S, const {{ real }}* restrict kg, const {{ real }}* restrict v) {
   int j, k;
   for (j = 0; j < NO; ++j) {
     {{ real }}* r = P + j * NO;
     {{ real }} kj = kg[j], vj = v[j];
-    for (k = j; k < NO; ++k) r[k] += S * (kj * kg[k]) - (kj * v[k] + vj * kg[k]);
+    for (k = j - j % 2; k < NO; k += 2) {
+      r[k] += S * (kj * kg[k]) - (kj * v[k] + vj * kg[k]);
+      r[k + 1] += S * (kj * kg[k + 1]) - (kj * v[k + 1] + vj * kg[k + 1]);
+    }
   }
 }
 
