@@ -14,18 +14,26 @@ import sys
 import tempfile
 from pathlib import Path
 
+from bench.common import _interleaved
+
 SETS = {"full state": None, "link side (q)": ["q"]}
 
 
 HOST = "-std=c99 -O3 -march=native -ffp-contract=off"     # the host's own flags (no fused multiply-adds)
 
 
-def _example_ns(d: Path, n: int, cflags: str | None = None) -> float:
-    """Median ns per sample of the example's --bench, built with the export's flags (-O2, portable)
-    or ``cflags`` (everything rebuilt)."""
+def _example(d: Path, tag: str, cflags: str | None = None) -> Path:
+    """The example of the export ``d`` built with its own flags (-O2, portable) or ``cflags``
+    (everything rebuilt), kept as ``example-<tag>``."""
     subprocess.run(["make", "-s", "-B", "example"] + ([f"CFLAGS={cflags}"] if cflags else []), cwd=d, check=True,
                    capture_output=True)
-    out = subprocess.run(["./example", "--bench", str(n)], cwd=d, check=True, capture_output=True, text=True).stdout
+    return Path(shutil.copy(d / "example", d / f"example-{tag}"))
+
+
+def _example_ns(exe: Path, n: int) -> float:
+    """Median ns per sample of the example's --bench over n samples."""
+    out = subprocess.run([str(exe), "--bench", str(n)], cwd=exe.parent, check=True, capture_output=True,
+                         text=True).stdout
     return float(re.search(r"median (\d+) ns", out).group(1))
 
 
@@ -39,36 +47,41 @@ def _arm(d: Path, cpu: str) -> dict:
 
 def bench_observer(work: Path, quick: bool) -> dict:
     """Per plant and precision: median ns per sample of the exported exact adaptive controller
-    with and without the observer (one run each), and the Cortex builds in single precision."""
+    with and without the observer (every example built first, then timed in interleaved rounds:
+    the median of the rounds' medians), and the Cortex builds in single precision."""
     from runtime.standalone.export import export
     plants = ["flexible_tr"] if quick else ["flexible_tr", "panda_elastic"]
-    n = 2000 if quick else 20_000
-    rows, arm = [], []
+    n, rounds = (2000, 1) if quick else (20_000, 5)
+    cases, arm = {}, []
     for plant in plants:
         for alg in ("exact",):                 # the observer's cost does not depend on the law
             for precision in ("double", "single"):
-                ns = {}
                 for name, measured in SETS.items():
                     d = export(plant, alg, True, out=work / f"obs_{plant}_{alg}_{precision}_{bool(measured)}",
                                precision=precision, remedies=False,
                                sensors={"measured": measured} if measured else None)
-                    ns[name] = _example_ns(d, n)
+                    key = (plant, alg, precision)
+                    cases[key + (name,)] = _example(d, "export")
                     if measured and not quick:
-                        ns["host flags"] = _example_ns(d, n, HOST)
+                        cases[key + ("host flags",)] = _example(d, "host", HOST)
                     if shutil.which("arm-none-eabi-gcc") and not quick and precision == "single":
                         for cpu in ("cortex-m4", "cortex-m7"):
                             arm.append({"plant": plant, "algorithm": alg, "precision": precision, "cpu": cpu,
                                         "sensors": name, **_arm(d, cpu)})
-                rows.append({"plant": plant, "algorithm": alg, "precision": precision, "samples": n,
-                             **{f"ns {k}": v for k, v in ns.items()},
-                             "ratio": ns["link side (q)"] / ns["full state"]})
+    ns = _interleaved({k: (lambda exe=exe: _example_ns(exe, n)) for k, exe in cases.items()}, rounds)
+    rows = []
+    for key in dict.fromkeys(k[:3] for k in cases):
+        r = {k[3]: v for k, v in ns.items() if k[:3] == key}
+        rows.append({"plant": key[0], "algorithm": key[1], "precision": key[2], "samples": n, "rounds": rounds,
+                     **{f"ns {k}": v for k, v in r.items()}, "ratio": r["link side (q)"] / r["full state"]})
     return {"rows": rows, "arm": arm}
 
 
 def report(res: dict) -> list[str]:
     """The markdown of this section."""
     L = ["## The observer", "",
-         "The exported example's `--bench` (one run each, at h = 1 ms): median ns per sample of the "
+         "The exported example's `--bench` (every build timed in five interleaved rounds, at h = 1 ms: the "
+         "median of the rounds' medians): ns per sample of the "
          "controller's step with the full state measured, and of the observer (an extended Kalman filter "
          "of the link positions), the model's accelerations (exact algorithm) and the step with the link "
          "side only measured. Plain law (`--no-remedies`). The export's flags (`-O2`, portable); the "

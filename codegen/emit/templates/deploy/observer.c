@@ -20,6 +20,7 @@ static const int XIDX[{{ xidx | length }}] = { {{ xidx | join(", ") }} };
 /* The kernels below take n even (every n is NO = 2 NQ, or NO less an even column) and write
    their loops in pairs of elements, which gcc's -O2 (its "very cheap" vectorizer) and clang
    turn into vector code whatever n is. */
+typedef char observer_state_size_is_even[NO % 2 == 0 ? 1 : -1];
 
 /* y[0..n) -= a x[0..n) (y and x apart) */
 static void axpy({{ real }}* restrict y, {{ real }} a, const {{ real }}* restrict x, int n) {
