@@ -195,8 +195,8 @@ static int predict(const {{ P }}_obs_params* op, {{ P }}_observer* o, {{ real }}
   return 0;
 }
 
-/* out = a b (row-major NO x NO; out may not alias a or b), a row of out at a time, four
-   rows of b per pass: eight, then four (fewer loads and stores of out's row) */
+/* out = a b (row-major NO x NO; out may not alias a or b), a row of out at a time, eight rows
+   of b per pass, then four, then one (the fewer passes, the fewer loads and stores of out's row) */
 static void product(const {{ real }}* restrict a, const {{ real }}* restrict b, {{ real }}* restrict out) {
   int i, j, k;
   for (i = 0; i < NO; ++i) {
